@@ -1,0 +1,1 @@
+# Peer benchmarks live behind `parallax bench ...`; peers found here are optional.

@@ -1,0 +1,51 @@
+#pragma once
+// Image<T>: an owned, interleaved W x H x C raster with a row stride (in
+// elements, >= W*C) so rows can be padded for GPU uploads.
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "core/error.h"
+
+namespace px {
+
+template <class T>
+class Image {
+ public:
+  Image() = default;
+  Image(int w, int h, int c, T fill = T{}) : Image(w, h, c, size_t(w) * c, fill) {}
+  Image(int w, int h, int c, size_t stride, T fill) : w_(w), h_(h), c_(c), stride_(stride) {
+    if (w < 0 || h < 0 || c <= 0 || stride < size_t(w) * c) throw Error("Image: invalid shape");
+    data_.assign(stride_ * size_t(h), fill);
+  }
+
+  int width() const { return w_; }
+  int height() const { return h_; }
+  int channels() const { return c_; }
+  size_t stride() const { return stride_; }  // elements per row
+  bool empty() const { return w_ == 0 || h_ == 0; }
+  size_t pixels() const { return size_t(w_) * h_; }
+  bool contiguous() const { return stride_ == size_t(w_) * c_; }
+
+  T* row(int y) { return data_.data() + size_t(y) * stride_; }
+  const T* row(int y) const { return data_.data() + size_t(y) * stride_; }
+  T& at(int x, int y, int ch = 0) { return row(y)[size_t(x) * c_ + ch]; }
+  const T& at(int x, int y, int ch = 0) const { return row(y)[size_t(x) * c_ + ch]; }
+
+  T* data() { return data_.data(); }
+  const T* data() const { return data_.data(); }
+  size_t size() const { return data_.size(); }  // elements, including padding
+  std::vector<T>& storage() { return data_; }
+  const std::vector<T>& storage() const { return data_; }
+
+ private:
+  int w_ = 0, h_ = 0, c_ = 1;
+  size_t stride_ = 0;
+  std::vector<T> data_;
+};
+
+using ImageU8 = Image<uint8_t>;
+using ImageU16 = Image<uint16_t>;
+using ImageF = Image<float>;
+
+}  // namespace px

@@ -29,8 +29,10 @@ add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)
 add_compile_definitions(PX_VERSION="${PROJECT_VERSION}")
 
 add_subdirectory(engine)
-px_kernel_registry()
-add_subdirectory(apps)
+if(TARGET px_gpu)  # TEMP until engine/gpu lands
+  px_kernel_registry()
+  add_subdirectory(apps)
+endif()
 if(PX_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

@@ -1,0 +1,43 @@
+// parallax: the command-line front end. Exit codes: 0 ok, 2 bad input
+// (px::Error or a usage error), 1 internal failure.
+#include <cstdio>
+#include <exception>
+
+#include "commands.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "gpu/context.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"Parallax: GPU-compute 3D reconstruction on Vulkan"};
+  app.set_version_flag("--version", std::string("parallax ") + PX_VERSION);
+  app.require_subcommand(1);
+  px::cli::Globals g;
+  app.add_option("--device", g.device, "GPU by name substring or index (also $PX_DEVICE)");
+  app.add_flag("-q,--quiet", g.quiet, "No progress or info on stderr");
+  app.add_flag("-v,--verbose", g.verbose, "Debug logging");
+  app.parse_complete_callback([&] {
+    if (g.quiet) px::log::set_level(px::log::Level::warn);
+    if (g.verbose) px::log::set_level(px::log::Level::debug);
+    if (!g.device.empty()) px::gpu::set_default_device(g.device);
+  });
+  CLI::App* bench = app.add_subcommand("bench", "Benchmarks: ours against peers, in the same run");
+  bench->require_subcommand(1);
+  px::cli::Families f{app, *bench, g};
+  px::cli::add_info(f);
+  px::cli::add_gpu_bench(f);
+  px::cli::add_demo(f);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    int rc = app.exit(e);
+    return rc == 0 ? 0 : 2;
+  } catch (const px::Error& e) {
+    std::fprintf(stderr, "parallax: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "parallax: internal error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,25 @@
+// Shared Catch2 main. `--px-dataset` marks a test that needs ../shared/data:
+// it exits 77 (ctest SKIP_RETURN_CODE) with a message when the folder is absent.
+#define CATCH_CONFIG_RUNNER
+#include <catch2/catch.hpp>
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <vector>
+
+#include "test_util.h"
+
+int main(int argc, char** argv) {
+  std::vector<char*> args;
+  bool dataset = false;
+  for (int i = 0; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--px-dataset")) dataset = true;
+    else args.push_back(argv[i]);
+  }
+  if (dataset && !std::filesystem::is_directory(px::test::data_dir())) {
+    std::printf("SKIP: dataset folder %s is absent\n", px::test::data_dir().c_str());
+    return 77;
+  }
+  return Catch::Session().run(int(args.size()), args.data());
+}

@@ -1,2 +1,3 @@
 # One target per module; each depends only downward: core <- gpu <- io <- algorithms.
 add_subdirectory(core)
+add_subdirectory(io)

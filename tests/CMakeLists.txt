@@ -31,3 +31,4 @@ function(px_add_test name)
 endfunction()
 
 px_add_test(core SOURCES core/test_core.cpp)
+px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)

@@ -1,0 +1,251 @@
+#include "io/image_io.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+
+#define STB_IMAGE_IMPLEMENTATION
+#define STBI_FAILURE_USERMSG
+#include <stb/stb_image.h>
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#include <stb/stb_image_write.h>
+
+namespace px::io {
+namespace {
+
+std::string ext_of(const std::string& path) {
+  std::string e = std::filesystem::path(path).extension().string();
+  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
+  return e;
+}
+
+void check_channels(const std::string& path, int c) {
+  if (c < 1 || c > 4) fail(path, strf("channels: %d is not 1-4", c));
+}
+
+template <class T>
+Image<T> contiguous(const Image<T>& im) {
+  if (im.contiguous()) return im;
+  Image<T> out(im.width(), im.height(), im.channels());
+  for (int y = 0; y < im.height(); ++y)
+    std::memcpy(out.row(y), im.row(y), sizeof(T) * im.width() * im.channels());
+  return out;
+}
+
+template <class T, class Load>
+Image<T> load_stb(const std::string& path, int want, Load load) {
+  auto bytes = read_file(path);
+  if (bytes.empty()) fail(path, "file is empty");
+  int w = 0, h = 0, c = 0;
+  T* px = load(bytes.data(), int(bytes.size()), &w, &h, &c, want);
+  if (!px) fail(path, std::string("cannot decode image: ") + stbi_failure_reason());
+  int ch = want ? want : c;
+  Image<T> im(w, h, ch);
+  std::memcpy(im.data(), px, sizeof(T) * size_t(w) * h * ch);
+  stbi_image_free(px);
+  return im;
+}
+
+}  // namespace
+
+ImageU8 read_image_u8(const std::string& path, int want) {
+  if (want < 0 || want > 4) fail(path, "requested channels must be 0-4");
+  return load_stb<uint8_t>(path, want, stbi_load_from_memory);
+}
+
+ImageU16 read_image_u16(const std::string& path, int want) {
+  if (want < 0 || want > 4) fail(path, "requested channels must be 0-4");
+  return load_stb<uint16_t>(path, want, stbi_load_16_from_memory);
+}
+
+ImageF read_image_f(const std::string& path) {
+  std::string e = ext_of(path);
+  if (e == ".exr") return read_exr(path);
+  if (e == ".pfm") return read_pfm(path);
+  ImageU16 u = read_image_u16(path);
+  bool is16 = stbi_is_16_bit(path.c_str());
+  float s = is16 ? 1.f / 65535.f : 1.f / 255.f;
+  if (!is16) {
+    // stb widens 8-bit to 16-bit by scaling; undo it by re-reading as 8-bit.
+    ImageU8 b = read_image_u8(path);
+    ImageF f(b.width(), b.height(), b.channels());
+    for (size_t i = 0; i < b.size(); ++i) f.data()[i] = b.data()[i] * s;
+    return f;
+  }
+  ImageF f(u.width(), u.height(), u.channels());
+  for (size_t i = 0; i < u.size(); ++i) f.data()[i] = u.data()[i] * s;
+  return f;
+}
+
+void write_png(const std::string& path, const ImageU8& im) {
+  check_channels(path, im.channels());
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    if (!stbi_write_png(tmp.c_str(), im.width(), im.height(), im.channels(), im.data(),
+                        int(im.stride())))
+      fail(path, "cannot write PNG");
+  });
+}
+
+void write_jpg(const std::string& path, const ImageU8& im, int quality) {
+  check_channels(path, im.channels());
+  ImageU8 c = contiguous(im);
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    if (!stbi_write_jpg(tmp.c_str(), c.width(), c.height(), c.channels(), c.data(), quality))
+      fail(path, "cannot write JPG");
+  });
+}
+
+// stb_image_write has no 16-bit PNG: write it with a minimal encoder using
+// stored (uncompressed) deflate blocks. Readers of every kind accept these.
+namespace {
+uint32_t crc32(const uint8_t* p, size_t n, uint32_t c = 0xffffffffu) {
+  static uint32_t table[256];
+  static bool init = [] {
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t v = i;
+      for (int k = 0; k < 8; ++k) v = (v & 1) ? 0xedb88320u ^ (v >> 1) : v >> 1;
+      table[i] = v;
+    }
+    return true;
+  }();
+  (void)init;
+  for (size_t i = 0; i < n; ++i) c = table[(c ^ p[i]) & 0xff] ^ (c >> 8);
+  return c;
+}
+void put32(std::vector<uint8_t>& v, uint32_t x) {
+  for (int s = 24; s >= 0; s -= 8) v.push_back(uint8_t(x >> s));
+}
+void chunk(std::vector<uint8_t>& out, const char* type, const std::vector<uint8_t>& data) {
+  put32(out, uint32_t(data.size()));
+  size_t start = out.size();
+  out.insert(out.end(), type, type + 4);
+  out.insert(out.end(), data.begin(), data.end());
+  put32(out, crc32(out.data() + start, out.size() - start) ^ 0xffffffffu);
+}
+}  // namespace
+
+void write_png16(const std::string& path, const ImageU16& im) {
+  check_channels(path, im.channels());
+  const int w = im.width(), h = im.height(), c = im.channels();
+  std::vector<uint8_t> raw;  // filter byte 0 + big-endian samples per row
+  raw.reserve(size_t(h) * (1 + size_t(w) * c * 2));
+  for (int y = 0; y < h; ++y) {
+    raw.push_back(0);
+    const uint16_t* r = im.row(y);
+    for (int i = 0; i < w * c; ++i) {
+      raw.push_back(uint8_t(r[i] >> 8));
+      raw.push_back(uint8_t(r[i] & 0xff));
+    }
+  }
+  std::vector<uint8_t> z = {0x78, 0x01};
+  uint32_t a = 1, b = 0;
+  for (uint8_t v : raw) {
+    a = (a + v) % 65521;
+    b = (b + a) % 65521;
+  }
+  for (size_t off = 0; off < raw.size() || off == 0; off += 65535) {
+    size_t n = std::min<size_t>(65535, raw.size() - off);
+    z.push_back(off + n >= raw.size() ? 1 : 0);
+    z.push_back(uint8_t(n));
+    z.push_back(uint8_t(n >> 8));
+    z.push_back(uint8_t(~n));
+    z.push_back(uint8_t(~n >> 8));
+    z.insert(z.end(), raw.begin() + off, raw.begin() + off + n);
+    if (raw.empty()) break;
+  }
+  put32(z, (b << 16) | a);
+  static const uint8_t color_type[5] = {0, 0, 4, 2, 6};
+  std::vector<uint8_t> ihdr;
+  put32(ihdr, w);
+  put32(ihdr, h);
+  ihdr.insert(ihdr.end(), {16, color_type[c], 0, 0, 0});
+  std::vector<uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  chunk(png, "IHDR", ihdr);
+  chunk(png, "IDAT", z);
+  chunk(png, "IEND", {});
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size()));
+    if (!f) fail(path, "cannot write PNG");
+  });
+}
+
+ImageF read_pfm(const std::string& path) {
+  auto bytes = read_file(path);
+  size_t pos = 0;
+  auto token = [&](const char* field) {
+    while (pos < bytes.size() && std::isspace(bytes[pos])) ++pos;
+    size_t s = pos;
+    while (pos < bytes.size() && !std::isspace(bytes[pos])) ++pos;
+    if (s == pos) fail(path, std::string("header: missing ") + field);
+    return std::string(bytes.begin() + s, bytes.begin() + pos);
+  };
+  std::string magic = token("magic");
+  int c = magic == "Pf" ? 1 : magic == "PF" ? 3 : 0;
+  if (!c) fail(path, "header: magic is '" + magic + "', expected Pf or PF");
+  int w = 0, h = 0;
+  double scale = 0;
+  try {
+    w = std::stoi(token("width"));
+    h = std::stoi(token("height"));
+    scale = std::stod(token("scale"));
+  } catch (const std::logic_error&) {
+    fail(path, "header: width, height or scale is not a number");
+  }
+  if (w <= 0 || h <= 0 || w > (1 << 16) || h > (1 << 16)) fail(path, strf("header: bad size %dx%d", w, h));
+  if (scale == 0) fail(path, "header: scale must be non-zero");
+  ++pos;  // exactly one whitespace byte ends the header
+  size_t need = size_t(w) * h * c * 4;
+  if (bytes.size() < pos + need)
+    fail(path, strf("data: truncated, %zu of %zu bytes", bytes.size() - std::min(pos, bytes.size()), need));
+  bool little = scale < 0;
+  bool swap = little != (std::endian::native == std::endian::little);
+  ImageF im(w, h, c);
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* src = bytes.data() + pos + size_t(h - 1 - y) * w * c * 4;
+    float* dst = im.row(y);
+    for (int i = 0; i < w * c; ++i) {
+      uint32_t u;
+      std::memcpy(&u, src + 4 * i, 4);
+      if (swap) u = __builtin_bswap32(u);
+      std::memcpy(dst + i, &u, 4);
+    }
+  }
+  return im;
+}
+
+void write_pfm(const std::string& path, const ImageF& im) {
+  if (im.channels() != 1 && im.channels() != 3) fail(path, "channels: PFM holds 1 or 3");
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp, std::ios::binary);
+    f << (im.channels() == 1 ? "Pf" : "PF") << "\n" << im.width() << " " << im.height() << "\n"
+      << (std::endian::native == std::endian::little ? "-1.0" : "1.0") << "\n";
+    for (int y = im.height() - 1; y >= 0; --y)
+      f.write(reinterpret_cast<const char*>(im.row(y)), std::streamsize(4) * im.width() * im.channels());
+    if (!f) fail(path, "cannot write PFM");
+  });
+}
+
+void write_image(const std::string& path, const ImageF& im) {
+  std::string e = ext_of(path);
+  if (e == ".exr") return write_exr(path, im);
+  if (e == ".pfm") return write_pfm(path, im);
+  ImageU8 b(im.width(), im.height(), im.channels());
+  for (int y = 0; y < im.height(); ++y)
+    for (int i = 0; i < im.width() * im.channels(); ++i) {
+      float v = im.row(y)[i];
+      b.row(y)[i] = uint8_t(std::lround(std::clamp(std::isfinite(v) ? v : 0.f, 0.f, 1.f) * 255.f));
+    }
+  if (e == ".png") return write_png(path, b);
+  if (e == ".jpg" || e == ".jpeg") return write_jpg(path, b);
+  fail(path, "unknown image extension '" + e + "' (png, jpg, exr, pfm)");
+}
+
+}  // namespace px::io

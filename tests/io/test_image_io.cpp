@@ -1,0 +1,157 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "io/image_io.h"
+#include "test_util.h"
+
+using namespace px;
+
+namespace {
+ImageF ramp(int w, int h, int c) {
+  ImageF im(w, h, c);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int k = 0; k < c; ++k) im.at(x, y, k) = 0.25f * x - 1.5f * y + k + 0.001f * x * y;
+  return im;
+}
+void truncate_file(const std::filesystem::path& p, size_t keep) {
+  auto b = read_file(p);
+  b.resize(std::min(keep, b.size()));
+  std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+}
+}  // namespace
+
+TEST_CASE("PFM round-trips bit-exactly with Middlebury row order", "[io]") {
+  auto dir = test::scratch("pfm");
+  for (int c : {1, 3}) {
+    ImageF im = ramp(7, 5, c);
+    im.at(2, 3, 0) = NAN;
+    auto p = (dir / "a.pfm").string();
+    io::write_pfm(p, im);
+    // First stored row is the bottom image row.
+    auto bytes = read_file(p);
+    std::string hdr(bytes.begin(), bytes.begin() + 14);
+    REQUIRE(hdr.rfind(c == 1 ? "Pf\n7 5\n-1.0\n" : "PF\n7 5\n-1.0\n", 0) == 0);
+    float first;
+    std::memcpy(&first, bytes.data() + 12, 4);
+    REQUIRE(first == im.at(0, 4, 0));
+    ImageF back = io::read_pfm(p);
+    REQUIRE(back.channels() == c);
+    for (size_t i = 0; i < im.size(); ++i)
+      REQUIRE((std::isnan(im.data()[i]) ? std::isnan(back.data()[i]) : back.data()[i] == im.data()[i]));
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("PFM reads big-endian files", "[io]") {
+  auto dir = test::scratch("pfmbe");
+  auto p = dir / "be.pfm";
+  {
+    std::ofstream f(p, std::ios::binary);
+    f << "Pf\n2 1\n1.0\n";
+    const uint8_t data[8] = {0x3f, 0x80, 0, 0, 0x40, 0, 0, 0};  // 1.0f, 2.0f big-endian
+    f.write(reinterpret_cast<const char*>(data), 8);
+  }
+  ImageF im = io::read_pfm(p.string());
+  REQUIRE(im.at(0, 0) == 1.f);
+  REQUIRE(im.at(1, 0) == 2.f);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("PFM errors name the file and the field", "[io]") {
+  auto dir = test::scratch("pfmbad");
+  auto p = dir / "t.pfm";
+  io::write_pfm(p.string(), ramp(8, 8, 1));
+  truncate_file(p, 100);
+  try {
+    io::read_pfm(p.string());
+    FAIL("no throw");
+  } catch (const Error& e) {
+    REQUIRE(std::string(e.what()).find(p.string()) != std::string::npos);
+    REQUIRE(std::string(e.what()).find("truncated") != std::string::npos);
+  }
+  std::ofstream(p) << "P5\n1 1\n255\n";
+  REQUIRE_THROWS_WITH(io::read_pfm(p.string()), Catch::Contains("magic"));
+  std::ofstream(p) << "Pf\nx 1\n-1\n";
+  REQUIRE_THROWS_WITH(io::read_pfm(p.string()), Catch::Contains("not a number"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("PNG 8-bit and 16-bit round-trip", "[io]") {
+  auto dir = test::scratch("png");
+  for (int c = 1; c <= 4; ++c) {
+    ImageU8 a(13, 7, c);
+    ImageU16 b(13, 7, c);
+    for (size_t i = 0; i < a.size(); ++i) {
+      a.data()[i] = uint8_t(i * 37);
+      b.data()[i] = uint16_t(i * 4099 + 7);
+    }
+    io::write_png((dir / "a.png").string(), a);
+    io::write_png16((dir / "b.png").string(), b);
+    ImageU8 a2 = io::read_image_u8((dir / "a.png").string());
+    ImageU16 b2 = io::read_image_u16((dir / "b.png").string());
+    REQUIRE(a2.channels() == c);
+    REQUIRE(b2.channels() == c);
+    REQUIRE(a2.storage() == a.storage());
+    REQUIRE(b2.storage() == b.storage());
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("JPG writes and reads back close to the input", "[io]") {
+  auto dir = test::scratch("jpg");
+  ImageU8 a(32, 16, 3);
+  for (int y = 0; y < 16; ++y)
+    for (int x = 0; x < 32; ++x)
+      for (int k = 0; k < 3; ++k) a.at(x, y, k) = uint8_t(x * 6 + k * 20);
+  io::write_jpg((dir / "a.jpg").string(), a, 98);
+  ImageU8 b = io::read_image_u8((dir / "a.jpg").string());
+  double err = 0;
+  for (size_t i = 0; i < a.size(); ++i) err += std::abs(int(a.data()[i]) - int(b.data()[i]));
+  REQUIRE(err / a.size() < 3.0);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("EXR round-trips float channels exactly", "[io]") {
+  auto dir = test::scratch("exr");
+  for (int c = 1; c <= 4; ++c) {
+    ImageF im = ramp(9, 6, c);
+    auto p = (dir / "a.exr").string();
+    io::write_exr(p, im);
+    ImageF back = io::read_exr(p);
+    REQUIRE(back.channels() == c);
+    REQUIRE(back.storage() == im.storage());
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("Truncated and corrupt image files give a clear error", "[io]") {
+  auto dir = test::scratch("bad");
+  ImageU8 a(64, 64, 3, 100);
+  auto png = dir / "a.png";
+  io::write_png(png.string(), a);
+  truncate_file(png, 40);
+  REQUIRE_THROWS_AS(io::read_image_u8(png.string()), Error);
+  auto exr = dir / "a.exr";
+  io::write_exr(exr.string(), ramp(64, 64, 3));
+  truncate_file(exr, 200);
+  REQUIRE_THROWS_WITH(io::read_exr(exr.string()), Catch::Contains(exr.string()));
+  std::ofstream(dir / "junk.jpg") << "not an image at all";
+  REQUIRE_THROWS_AS(io::read_image_u8((dir / "junk.jpg").string()), Error);
+  REQUIRE_THROWS_WITH(io::read_image_u8((dir / "missing.png").string()), Catch::Contains("cannot open"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("Middlebury ground truth loads as 8-bit PGM", "[io][dataset]") {
+  auto p = test::data("stereo/middlebury2003/teddy/disp2.pgm");
+  if (!std::filesystem::exists(p)) return;
+  ImageU8 gt = io::read_image_u8(p);
+  REQUIRE(gt.width() == 450);
+  REQUIRE(gt.height() == 375);
+  REQUIRE(gt.channels() == 1);
+}

@@ -29,10 +29,8 @@ add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)
 add_compile_definitions(PX_VERSION="${PROJECT_VERSION}")
 
 add_subdirectory(engine)
-if(TARGET px_gpu)  # TEMP until engine/gpu lands
-  px_kernel_registry()
-  add_subdirectory(apps)
-endif()
+px_kernel_registry()
+add_subdirectory(apps)
 if(PX_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

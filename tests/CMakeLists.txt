@@ -32,3 +32,4 @@ endfunction()
 
 px_add_test(core SOURCES core/test_core.cpp)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
+px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)

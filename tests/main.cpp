@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <vector>
@@ -11,6 +12,8 @@
 #include "test_util.h"
 
 int main(int argc, char** argv) {
+  // Tests are deterministic only on lavapipe: choose it unless told otherwise.
+  setenv("PX_DEVICE", "lavapipe", 0);
   std::vector<char*> args;
   bool dataset = false;
   for (int i = 0; i < argc; ++i) {

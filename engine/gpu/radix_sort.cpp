@@ -1,0 +1,64 @@
+#include "gpu/radix_sort.h"
+
+#include <algorithm>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "gpu/context.h"
+#include "gpu/gpu_interface.h"
+
+namespace px::gpu {
+
+RadixSort::RadixSort(Context& ctx) : ctx_(ctx) {
+  sg_ = ctx.features().subgroup_size;
+  if (sg_ < 4 || sg_ > 128 || (sg_ & (sg_ - 1)))
+    throw Error(strf("radix sort: subgroup size %u unsupported (needs a power of two in 4..128)", sg_));
+  block_keys_ = sg_ * PX_RADIX_ITEMS_PER_LANE;
+}
+
+void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits) {
+  if (key_bits == 0 || key_bits > (key64 ? 64u : 32u))
+    throw Error(strf("radix sort: key_bits %u must be 1..%u", key_bits, key64 ? 64 : 32));
+  if (n > (1ull << 31)) throw Error("radix sort: more than 2^31 keys");
+  const uint64_t kw = key64 ? 2 : 1;
+  keys.check_range(0, n * 4 * kw);
+  if (values) values->check_range(0, n * 4);
+  if (n <= 1) return;
+
+  const uint32_t nb = uint32_t((n + block_keys_ - 1) / block_keys_);
+  ensure_size(s, tmp_keys_, n * 4 * kw);
+  if (values) ensure_size(s, tmp_vals_, n * 4);
+  ensure_size(s, hist_, (uint64_t(PX_RADIX_BINS) * nb + PX_RADIX_BINS) * 4);
+
+  std::vector<std::pair<uint32_t, uint32_t>> spec = {
+      {PX_SPEC_WG, sg_}, {PX_SPEC_KEY64, key64 ? 1u : 0u}, {PX_SPEC_VALUES, values ? 1u : 0u}};
+  auto kernel = [&](const char* name) -> const Kernel& {
+    return ctx_.kernel({name, 0, sizeof(RadixPush), spec, sg_});
+  };
+  const Kernel& up = kernel("gpu/radix_upsweep");
+  const Kernel& scan = kernel("gpu/radix_scan");
+  const Kernel& scatter = kernel("gpu/radix_scatter");
+
+  const Buffer* kin = &keys;
+  const Buffer* kout = &tmp_keys_;
+  const Buffer* vin = values;
+  const Buffer* vout = values ? &tmp_vals_ : nullptr;
+  const uint32_t passes = (key_bits + 7) / 8;
+  Groups grid = grid_1d(ctx_, nb);
+  for (uint32_t pass = 0; pass < passes; ++pass) {
+    RadixPush p{kin->address(), kout->address(), vin ? vin->address() : 0, vout ? vout->address() : 0,
+                hist_.address(), uint32_t(n), pass * 8, nb, block_keys_,
+                (1u << std::min(8u, key_bits - pass * 8)) - 1, 0};
+    s.dispatch(up, grid, {}, p);
+    s.dispatch(scan, {PX_RADIX_BINS, 1, 1}, {}, p);
+    s.dispatch(scatter, grid, {}, p);
+    std::swap(kin, kout);
+    std::swap(vin, vout);
+  }
+  if (passes % 2) {  // result is in the temporaries: copy back (vkCmdCopyBuffer is the fast path)
+    s.copy(tmp_keys_, keys, n * 4 * kw);
+    if (values) s.copy(tmp_vals_, *values, n * 4);
+  }
+}
+
+}  // namespace px::gpu

@@ -1,0 +1,26 @@
+#pragma once
+// Minimal SPIR-V reflection: the descriptor bindings, push-constant block size
+// and local size of a compute module, enough to check a kernel against what the
+// host declares (niagara's parseShader does the same).
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace px::gpu {
+
+struct Reflection {
+  struct Binding {
+    uint32_t set, binding;
+    bool storage;  // storage buffer (true) or uniform buffer
+  };
+  std::vector<Binding> bindings;  // sorted by (set, binding)
+  uint32_t push_size = 0;         // bytes, 0 when there is no push block
+  uint32_t local_size[3] = {1, 1, 1};
+  bool local_size_from_spec = false;  // local_size_x_id etc.
+};
+
+// Throws px::Error (naming `name`) on malformed SPIR-V.
+Reflection reflect_spirv(std::span<const uint32_t> words, const std::string& name);
+
+}  // namespace px::gpu

@@ -1,0 +1,165 @@
+#include <catch2/catch.hpp>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "core/error.h"
+#include "gpu/context.h"
+#include "gpu/gpu_interface.h"
+#include "gpu/kernel.h"
+#include "gpu/registry.h"
+#include "gpu/spirv_reflect.h"
+#include "gpu/stream.h"
+#include "test_util.h"
+
+using namespace px;
+using namespace px::gpu;
+
+TEST_CASE("Tests run on lavapipe with its features queried", "[gpu]") {
+  Context& ctx = default_context();
+  const Features& f = ctx.features();
+  REQUIRE(f.is_lavapipe);
+  REQUIRE(f.subgroup_size >= 4);
+  REQUIRE(f.max_storage_buffer_range >= (64u << 20));
+  REQUIRE(f.max_workgroup_count[0] >= 65535);
+  REQUIRE(f.max_shared_memory >= 16384);
+  REQUIRE(f.timestamps);
+}
+
+TEST_CASE("Every embedded kernel reflects cleanly and names are unique and sorted", "[gpu]") {
+  auto table = embedded_kernels();
+  REQUIRE(table.size() >= 5);
+  for (size_t i = 0; i < table.size(); ++i) {
+    INFO(table[i].name);
+    if (i) REQUIRE(std::string(table[i - 1].name) < table[i].name);
+    Reflection r = reflect_spirv({table[i].words, table[i].count}, table[i].name);
+    // Set 0 only, bindings dense from 0: the host binds buffers by position.
+    for (size_t b = 0; b < r.bindings.size(); ++b) {
+      REQUIRE(r.bindings[b].set == 0);
+      REQUIRE(r.bindings[b].binding == b);
+      REQUIRE(r.bindings[b].storage);
+    }
+    REQUIRE(r.push_size <= 128);  // the Vulkan minimum for maxPushConstantsSize
+  }
+}
+
+TEST_CASE("Kernel creation checks the host declaration against reflection", "[gpu]") {
+  Context& ctx = default_context();
+  // Right declaration works; wrong push size or binding count fails loudly.
+  REQUIRE_NOTHROW(ctx.kernel({"gpu/scan", 0, sizeof(ScanPush)}));
+  REQUIRE_THROWS_WITH(ctx.kernel({"gpu/scan", 0, sizeof(ScanPush) - 8}), Catch::Contains("push constants"));
+  REQUIRE_THROWS_WITH(ctx.kernel({"gpu/scan", 2, sizeof(ScanPush)}), Catch::Contains("bindings"));
+  REQUIRE_THROWS_WITH(ctx.kernel({"gpu/nonexistent", 0, 0}), Catch::Contains("not embedded"));
+  // And the check itself, on a synthetic reflection with two bindings.
+  Reflection r;
+  r.bindings = {{0, 0, true}, {0, 2, true}};
+  r.push_size = 16;
+  REQUIRE_THROWS_WITH(check_interface(r, {"x", 2, 16}), Catch::Contains("bindings"));
+  r.bindings[1].binding = 1;
+  REQUIRE_NOTHROW(check_interface(r, {"x", 2, 16}));
+}
+
+TEST_CASE("Reflection rejects malformed SPIR-V", "[gpu]") {
+  std::vector<uint32_t> junk = {0x07230203u, 0x00010500u, 0, 100, 0, 0x00ff0011u};
+  REQUIRE_THROWS_AS(reflect_spirv(junk, "junk"), Error);
+  std::vector<uint32_t> bad_magic = {1, 2, 3, 4, 5};
+  REQUIRE_THROWS_WITH(reflect_spirv(bad_magic, "junk"), Catch::Contains("magic"));
+}
+
+TEST_CASE("Buffers are move-only RAII with range-checked access", "[gpu]") {
+  Context& ctx = default_context();
+  Buffer a(ctx, 64);
+  REQUIRE(a.valid());
+  Buffer b = std::move(a);
+  REQUIRE(!a.valid());
+  REQUIRE(b.size() == 64);
+  std::vector<uint32_t> v(16, 7);
+  b.upload(v);
+  REQUIRE(b.download<uint32_t>(16) == v);
+  REQUIRE_THROWS_AS(b.upload(v, 1), Error);
+  REQUIRE_THROWS_AS(b.download<uint32_t>(17), Error);
+  REQUIRE_THROWS_AS(b.addr<uint32_t>(10, 7), Error);
+  REQUIRE(b.addr<uint32_t>(4) == b.address() + 16);
+  for (Memory m : {Memory::upload, Memory::readback}) {
+    Buffer h(ctx, 32, m);
+    REQUIRE(h.host_visible());
+  }
+}
+
+TEST_CASE("Stream fill and copy match a CPU reference, with stage timings", "[gpu]") {
+  Context& ctx = default_context();
+  for (uint64_t n : {1ull, 7ull, 1023ull, 65537ull}) {
+    Buffer a(ctx, n * 4), b(ctx, (n + 3) * 4);
+    Stream s(ctx);
+    s.stage("fill");
+    s.fill(a, 0xdeadbeefu);
+    s.fill(b, 5u);
+    s.stage("copy");
+    s.copy(a, b, n * 4, 0, 12);
+    s.submit_and_wait();
+    auto got = b.download<uint32_t>(n + 3);
+    std::vector<uint32_t> want(n + 3, 0xdeadbeefu);
+    want[0] = want[1] = want[2] = 5u;
+    REQUIRE(got == want);
+    auto t = s.timings();
+    REQUIRE(t.size() == 2);
+    REQUIRE(t[0].first == "fill");
+    REQUIRE(t[1].first == "copy");
+    REQUIRE(t[0].second >= 0);
+  }
+  Buffer small(ctx, 16);
+  Stream s(ctx);
+  REQUIRE_THROWS_AS(s.copy(small, small, 32), Error);
+  REQUIRE_THROWS_AS(s.fill(small, 0, 2, 4), Error);
+}
+
+TEST_CASE("Dispatch refuses mismatched buffers and push constants", "[gpu]") {
+  Context& ctx = default_context();
+  const Kernel& k = ctx.kernel({"gpu/scan", 0, sizeof(ScanPush)});
+  Stream s(ctx);
+  Buffer b(ctx, 16);
+  REQUIRE_THROWS_WITH(s.dispatch(k, {1, 1, 1}, {Bind(b)}, ScanPush{}), Catch::Contains("buffers"));
+  REQUIRE_THROWS_WITH(s.dispatch(k, {1, 1, 1}, {}, ReducePush{}), Catch::Contains("push constants"));
+}
+
+TEST_CASE("grid_1d splits large dispatches within device limits", "[gpu]") {
+  Context& ctx = default_context();
+  Groups g = grid_1d(ctx, 100000);
+  REQUIRE(g.x <= 65535);
+  REQUIRE(uint64_t(g.x) * g.y >= 100000);
+  REQUIRE(grid_1d(ctx, 5).x == 5);
+}
+
+TEST_CASE("The pipeline cache is written to disk and reloaded", "[gpu]") {
+  auto dir = test::scratch("pcache");
+  const char* old = std::getenv("PX_PIPELINE_CACHE");
+  std::string saved = old ? old : "";
+  setenv("PX_PIPELINE_CACHE", dir.c_str(), 1);
+  {
+    Context ctx;
+    ctx.kernel({"gpu/reduce", 0, sizeof(ReducePush), {{PX_SPEC_REDUCE_OP, 2}}});
+  }
+  size_t files = 0;
+  uintmax_t bytes = 0;
+  for (auto& e : std::filesystem::directory_iterator(dir)) {
+    ++files;
+    bytes = e.file_size();
+  }
+  REQUIRE(files == 1);
+  REQUIRE(bytes > 0);
+  {
+    Context ctx;  // loads the blob; creation must still succeed
+    REQUIRE_NOTHROW(ctx.kernel({"gpu/reduce", 0, sizeof(ReducePush), {{PX_SPEC_REDUCE_OP, 2}}}));
+  }
+  if (old) setenv("PX_PIPELINE_CACHE", saved.c_str(), 1);
+  else unsetenv("PX_PIPELINE_CACHE");
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("Device selection by name, index and errors", "[gpu]") {
+  auto devs = list_devices();
+  REQUIRE(!devs.empty());
+  REQUIRE_THROWS_WITH(Context("no-such-gpu-xyz"), Catch::Contains("no such Vulkan device"));
+  Context by_index(std::to_string(default_context().device_index()));
+  REQUIRE(by_index.features().name == default_context().features().name);
+}

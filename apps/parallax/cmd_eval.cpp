@@ -1,0 +1,46 @@
+// `parallax eval images --pred DIR --gt DIR [--white-bg] [--json]`: PSNR and
+// SSIM of rendered views against ground truth (shared by splat and NeRF).
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+
+#include "commands.h"
+#include "learn/metrics.h"
+
+namespace px::cli {
+
+void add_eval(Families& fam) {
+  auto* eval = fam.app.add_subcommand("eval", "Score results against ground truth");
+  eval->require_subcommand(1);
+  auto* cmd = eval->add_subcommand("images", "PSNR and SSIM of images paired by file name");
+  struct Opts {
+    std::string pred, gt;
+    bool white = false, json = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--pred", o->pred, "Folder of rendered images")->required();
+  cmd->add_option("--gt", o->gt, "Folder of ground-truth images (same file names)")->required();
+  cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
+  cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
+  cmd->callback([o] {
+    auto scores = learn::eval_image_dirs(o->pred, o->gt, o->white ? 1.f : 0.f);
+    double mp = 0, ms = 0;
+    for (auto& s : scores) {
+      mp += s.psnr;
+      ms += s.ssim;
+    }
+    mp /= scores.size();
+    ms /= scores.size();
+    if (o->json) {
+      nlohmann::json j;
+      for (auto& s : scores) j["images"].push_back({{"name", s.name}, {"psnr", s.psnr}, {"ssim", s.ssim}});
+      j["mean"] = {{"psnr", mp}, {"ssim", ms}, {"count", scores.size()}};
+      std::printf("%s\n", j.dump(2).c_str());
+      return;
+    }
+    for (auto& s : scores) std::printf("%-32s PSNR %7.3f dB  SSIM %.4f\n", s.name.c_str(), s.psnr, s.ssim);
+    std::printf("mean over %zu images: PSNR %.3f dB  SSIM %.4f\n", scores.size(), mp, ms);
+  });
+}
+
+}  // namespace px::cli

@@ -1,0 +1,32 @@
+#pragma once
+// Image quality metrics shared by splatting, NeRF and `parallax eval images`.
+// Images are float in [0, 1]; metrics average over all channels.
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+
+namespace px::learn {
+
+// 10 log10(1 / MSE); +inf for identical images. Sizes must match.
+double psnr(const ImageF& a, const ImageF& b);
+
+// SSIM (Wang et al. 2004) with an 11x11 Gaussian window, sigma 1.5,
+// C1 = 0.01^2, C2 = 0.03^2, valid region only (no padding), mean over
+// channels: the definition the 3DGS and NeRF papers report.
+double ssim(const ImageF& a, const ImageF& b);
+
+// RGBA over a constant background -> RGB; RGB passes through; gray -> RGB.
+ImageF to_rgb(const ImageF& im, float background);
+
+struct ImageScore {
+  std::string name;
+  double psnr, ssim;
+};
+
+// Pairs files by name in two folders (PNG/JPG/EXR), composites RGBA over
+// `background`, and scores each pair. Throws px::Error for a missing pair or
+// a size mismatch, naming the file.
+std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float background);
+
+}  // namespace px::learn

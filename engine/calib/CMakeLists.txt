@@ -1,0 +1,2 @@
+add_library(px_calib STATIC chessboard.cpp)
+target_link_libraries(px_calib PUBLIC px_geometry px_core)

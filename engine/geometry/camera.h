@@ -9,6 +9,7 @@
 //   y'' = y' radial + p1 (r2 + 2y'^2) + 2 p2 x'y'
 //   u = fx x'' + cx,  v = fy y'' + cy
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <array>
 
 namespace px::geometry {

@@ -32,3 +32,5 @@ endfunction()
 
 px_add_test(core SOURCES core/test_core.cpp)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
+px_add_test(calib SOURCES calib/test_calib.cpp LIBS px_calib nlohmann_json::nlohmann_json)
+px_add_test(calib_dataset SOURCES calib/test_calib_dataset.cpp LIBS px_calib DATASET)

@@ -1,0 +1,186 @@
+#include "calib/calib_io.h"
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+
+namespace px::calib {
+namespace {
+
+using json = nlohmann::json;
+
+constexpr const char* kFormat = "parallax-calibration";
+
+template <class M>
+json mat(const M& m) {
+  json a = json::array();
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) a.push_back(m(r, c));
+  return a;
+}
+
+json camera_json(const Camera& c, double rms, const std::vector<double>& view_rms) {
+  json d = json::array();
+  const int n = c.d.rational() ? 8 : 5;
+  for (int i = 0; i < n; ++i) d.push_back(c.d.c[i]);
+  json j = {{"width", c.width}, {"height", c.height}, {"K", mat(c.k.K())}, {"dist", d}};
+  if (rms >= 0) j["rms"] = rms;
+  if (!view_rms.empty()) j["view_rms"] = view_rms;
+  return j;
+}
+
+json record_json(const CalibRecord& r) {
+  return {{"board", {{"cols", r.cols}, {"rows", r.rows}, {"square", r.square}}},
+          {"views", r.views},
+          {"rejected", r.rejected}};
+}
+
+void write_json(const std::string& path, const json& j) {
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp);
+    f << j.dump(2) << "\n";
+    if (!f) fail(path, "write failed");
+  });
+}
+
+// Field access with errors naming the file and the dotted field path.
+struct Reader {
+  std::string path;
+  const json& get(const json& o, const std::string& key, const std::string& where) const {
+    if (!o.is_object() || !o.contains(key)) fail(path, where + key + ": missing");
+    return o.at(key);
+  }
+  std::vector<double> numbers(const json& o, const std::string& key, const std::string& where, size_t n) const {
+    const json& a = get(o, key, where);
+    if (!a.is_array() || a.size() != n) fail(path, where + key + strf(": expected %zu numbers", n));
+    std::vector<double> v;
+    for (const auto& x : a) {
+      if (!x.is_number()) fail(path, where + key + ": expected numbers");
+      v.push_back(x.get<double>());
+      if (!std::isfinite(v.back())) fail(path, where + key + ": not finite");
+    }
+    return v;
+  }
+  int integer(const json& o, const std::string& key, const std::string& where) const {
+    const json& x = get(o, key, where);
+    if (!x.is_number_integer() || x.get<long long>() <= 0 || x.get<long long>() > 1 << 20)
+      fail(path, where + key + ": expected a positive integer");
+    return x.get<int>();
+  }
+  template <int R, int C>
+  Eigen::Matrix<double, R, C> matrix(const json& o, const std::string& key, const std::string& where) const {
+    const auto v = numbers(o, key, where, R * C);
+    Eigen::Matrix<double, R, C> m;
+    for (int r = 0; r < R; ++r)
+      for (int c = 0; c < C; ++c) m(r, c) = v[r * C + c];
+    return m;
+  }
+  Camera camera(const json& o, const std::string& where) const {
+    Camera c;
+    c.width = integer(o, "width", where);
+    c.height = integer(o, "height", where);
+    const Mat3 K = matrix<3, 3>(o, "K", where);
+    if (K(0, 0) <= 0 || K(1, 1) <= 0) fail(path, where + "K: focal lengths must be positive");
+    c.k = geometry::Intrinsics::from_K(K);
+    const json& d = get(o, "dist", where);
+    if (!d.is_array() || !(d.size() == 4 || d.size() == 5 || d.size() == 8))
+      fail(path, where + "dist: expected 4, 5 or 8 numbers (k1 k2 p1 p2 [k3 [k4 k5 k6]])");
+    const auto v = numbers(o, "dist", where, d.size());
+    for (size_t i = 0; i < v.size(); ++i) c.d.c[i] = v[i];
+    return c;
+  }
+  Roi roi(const json& o, const std::string& key, const std::string& where) const {
+    const auto v = numbers(o, key, where, 4);
+    return {int(v[0]), int(v[1]), int(v[2]), int(v[3])};
+  }
+};
+
+json parse(const std::string& path) {
+  json j;
+  try {
+    j = json::parse(read_text(path));
+  } catch (const json::parse_error& e) {
+    fail(path, strf("not valid JSON (%s)", e.what()));
+  }
+  if (!j.is_object() || j.value("format", "") != kFormat)
+    fail(path, std::string("format: expected \"") + kFormat + "\"");
+  return j;
+}
+
+}  // namespace
+
+void write_mono_calib(const std::string& path, const MonoCalibration& c, const CalibRecord& rec) {
+  json j = {{"format", kFormat}, {"version", 1}};
+  j["camera"] = camera_json(c.camera, c.rms, c.view_rms);
+  j.update(record_json(rec));
+  write_json(path, j);
+}
+
+void write_stereo_calib(const std::string& path, const StereoCalibration& c, const Rectification& r,
+                        const CalibRecord& rec) {
+  json j = {{"format", kFormat}, {"version", 1}};
+  j["left"] = camera_json(c.left, -1, c.view_rms_left);
+  j["right"] = camera_json(c.right, -1, c.view_rms_right);
+  j["stereo"] = {{"R", mat(c.R)}, {"T", mat(c.T)}, {"E", mat(c.E)}, {"F", mat(c.F)},
+                 {"rms", c.rms}, {"view_rms", c.view_rms}};
+  j["rectification"] = {{"width", r.width},   {"height", r.height}, {"R1", mat(r.R1)},
+                        {"R2", mat(r.R2)},    {"P1", mat(r.P1)},    {"P2", mat(r.P2)},
+                        {"Q", mat(r.Q)},      {"roi1", {r.roi1.x, r.roi1.y, r.roi1.width, r.roi1.height}},
+                        {"roi2", {r.roi2.x, r.roi2.y, r.roi2.width, r.roi2.height}},
+                        {"vertical", r.vertical}};
+  j.update(record_json(rec));
+  write_json(path, j);
+}
+
+Camera load_camera(const std::string& path) {
+  const json j = parse(path);
+  Reader rd{path};
+  if (j.contains("camera")) return rd.camera(j["camera"], "camera.");
+  if (j.contains("left")) return rd.camera(j["left"], "left.");
+  fail(path, "camera: missing (neither \"camera\" nor \"left\")");
+}
+
+StereoCalib load_stereo_calib(const std::string& path) {
+  const json j = parse(path);
+  Reader rd{path};
+  StereoCalib s;
+  s.left = rd.camera(rd.get(j, "left", ""), "left.");
+  s.right = rd.camera(rd.get(j, "right", ""), "right.");
+  if (s.left.width != s.right.width || s.left.height != s.right.height)
+    fail(path, "right.width/height: differ from the left camera's");
+  const json& st = rd.get(j, "stereo", "");
+  s.R = rd.matrix<3, 3>(st, "R", "stereo.");
+  if ((s.R * s.R.transpose() - Mat3::Identity()).norm() > 1e-6 || s.R.determinant() < 0)
+    fail(path, "stereo.R: not a rotation matrix");
+  s.T = rd.matrix<3, 1>(st, "T", "stereo.");
+  if (s.T.norm() == 0) fail(path, "stereo.T: zero baseline");
+  Mat3 Tx;
+  Tx << 0, -s.T.z(), s.T.y(), s.T.z(), 0, -s.T.x(), -s.T.y(), s.T.x(), 0;
+  s.E = st.contains("E") ? rd.matrix<3, 3>(st, "E", "stereo.") : Mat3(Tx * s.R);
+  s.F = st.contains("F") ? rd.matrix<3, 3>(st, "F", "stereo.")
+                         : Mat3(s.right.k.K().inverse().transpose() * s.E * s.left.k.K().inverse());
+  s.rms = st.value("rms", 0.0);
+  if (j.contains("rectification")) {
+    const json& r = j["rectification"];
+    const std::string w = "rectification.";
+    s.rect.width = rd.integer(r, "width", w);
+    s.rect.height = rd.integer(r, "height", w);
+    s.rect.R1 = rd.matrix<3, 3>(r, "R1", w);
+    s.rect.R2 = rd.matrix<3, 3>(r, "R2", w);
+    s.rect.P1 = rd.matrix<3, 4>(r, "P1", w);
+    s.rect.P2 = rd.matrix<3, 4>(r, "P2", w);
+    s.rect.Q = rd.matrix<4, 4>(r, "Q", w);
+    s.rect.roi1 = rd.roi(r, "roi1", w);
+    s.rect.roi2 = rd.roi(r, "roi2", w);
+    s.rect.vertical = r.value("vertical", false);
+  } else {
+    s.rect = stereo_rectify(s.left, s.right, s.R, s.T);
+  }
+  return s;
+}
+
+}  // namespace px::calib

@@ -22,5 +22,7 @@ struct Families {
 void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
+void add_calib(Families& f);   // calib mono|stereo, stereo rectify
+void add_active(Families& f);  // sl patterns|decode, tof decode
 
 }  // namespace px::cli

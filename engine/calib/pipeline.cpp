@@ -33,7 +33,7 @@ DetectedViews detect_views(const std::vector<std::string>& paths, const Chessboa
       out.used.push_back(paths[i]);
     } else {
       out.rejected.push_back(paths[i]);
-      log::info("no board in %s", paths[i].c_str());
+      log::debug("no board in %s", paths[i].c_str());
     }
     prog.update(i + 1);
   }
@@ -60,7 +60,7 @@ DetectedViews detect_stereo_views(const std::vector<std::string>& left, const st
       out.used.push_back(name);
     } else {
       out.rejected.push_back(name);
-      log::info("no board in %s", (a.found ? right[i] : left[i]).c_str());
+      log::debug("no board in %s", (a.found ? right[i] : left[i]).c_str());
     }
     prog.update(i + 1);
   }

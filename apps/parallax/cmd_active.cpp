@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <numeric>
+#include <random>
 
 #include "active/structured_light.h"
 #include "active/tof.h"
@@ -194,6 +195,87 @@ void add_active(Families& fam) {
     write_pair(w, *tout, "phase", a.phase);
     finish(w, *tjson, info);
   });
+}
+
+}  // namespace px::cli
+
+namespace px::cli {
+
+// Demo stage: a camera-projector rig (projector 0.2 m to the right, turned
+// back towards the scene) views a tilted plane with a bump. The generated
+// patterns are projected by bilinear sampling at each pixel's exact projector
+// position, with albedo, ambient light and noise (sigma 0.01); the decoded
+// depth is compared with the truth.
+void demo_active(const std::string& out_dir) {
+  using geometry::Vec2;
+  using geometry::Vec3;
+  const int w = 320, h = 240;
+  active::ProjectorCamera rig;
+  rig.camera.width = w, rig.camera.height = h;
+  rig.camera.k = {300, 300, 159.5, 119.5};
+  rig.camera.d.c = {-0.05, 0.01, 0, 0, 0, 0, 0, 0};
+  rig.projector = {400, 400, 255.5, 191.5};
+  rig.R = geometry::rodrigues(Vec3(0.0, 0.15, 0.0));
+  rig.T = Vec3(-0.2, 0.0, 0.02);
+  active::PatternOptions po;
+  po.width = 512, po.height = 384, po.period = 16;
+  const auto patterns = active::make_patterns(po);
+  ImageF truth(w, h, 1), u(w, h, 1), v(w, h, 1);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const Vec2 n = rig.camera.unproject(Vec2(x, y));
+      const double z = 1.0 + 0.3 * n.x() + 0.15 * std::exp(-(n.x() * n.x() + n.y() * n.y()) / 0.03);
+      const Vec3 p = rig.R * Vec3(n.x() * z, n.y() * z, z) + rig.T;
+      truth.at(x, y) = float(z);
+      u.at(x, y) = float(rig.projector.fx * p.x() / p.z() + rig.projector.cx);
+      v.at(x, y) = float(rig.projector.fy * p.y() / p.z() + rig.projector.cy);
+    }
+  std::mt19937 rng(5);
+  std::normal_distribution<float> noise(0, 0.01f);
+  std::vector<ImageF> caps;
+  for (const ImageF& pat : patterns) {
+    ImageF c(w, h, 1);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const float px = std::clamp(u.at(x, y), 0.f, po.width - 1.001f), py = std::clamp(v.at(x, y), 0.f, po.height - 1.001f);
+        const int x0 = int(px), y0 = int(py);
+        const float fx = px - x0, fy = py - y0;
+        const float s = (1 - fy) * ((1 - fx) * pat.at(x0, y0) + fx * pat.at(x0 + 1, y0)) +
+                        fy * ((1 - fx) * pat.at(x0, y0 + 1) + fx * pat.at(x0 + 1, y0 + 1));
+        const float albedo = 0.6f + 0.3f * std::sin(0.04f * x) * std::cos(0.05f * y);
+        c.at(x, y) = 0.05f + albedo * s + noise(rng);
+      }
+    caps.push_back(std::move(c));
+  }
+  const active::Decoded d = active::decode(caps, {po.steps, po.period, po.gray_bits(), 0.05f});
+  const ImageF depth = active::depth_from_phase(d.unwrapped, po.period, rig);
+  ImageF err(w, h, 1);
+  double e2 = 0, worst = 0;
+  int n = 0, jumps = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const double e = depth.at(x, y) - truth.at(x, y);
+      err.at(x, y) = float(std::abs(e));
+      if (!std::isfinite(e)) continue;
+      e2 += e * e, worst = std::max(worst, std::abs(e)), ++n;
+      jumps += std::abs(active::phase_to_column(d.unwrapped.at(x, y), po.period) - u.at(x, y)) > po.period / 2;
+    }
+  const std::string dir = out_dir + "/active";
+  std::filesystem::create_directories(dir);
+  Written wr;
+  write_pair(wr, dir, "wrapped", d.wrapped);
+  write_pair(wr, dir, "unwrapped", d.unwrapped);
+  write_pair(wr, dir, "modulation", d.modulation);
+  write_pair(wr, dir, "depth", depth);
+  write_pair(wr, dir, "depth_error", err);
+  for (int k : {0, po.steps + 2}) {
+    ImageF c = caps[k];
+    for (size_t i = 0; i < c.size(); ++i) c.data()[i] = std::clamp(c.data()[i], 0.f, 1.f);
+    io::write_image(dir + strf("/capture_%02d.png", k), c);
+  }
+  std::printf("[active]  phase shift N=%d + %d Gray bits, %dx%d: depth RMS %.2f mm, max %.2f mm, %d of %d pixels "
+              "with a 2pi error\n",
+              po.steps, po.gray_bits(), w, h, 1e3 * std::sqrt(e2 / std::max(n, 1)), 1e3 * worst, jumps, n);
 }
 
 }  // namespace px::cli

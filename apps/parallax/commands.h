@@ -24,5 +24,6 @@ void add_gpu_bench(Families& f);
 void add_demo(Families& f);
 void add_calib(Families& f);   // calib mono|stereo, stereo rectify
 void add_active(Families& f);  // sl patterns|decode, tof decode
+void demo_active(const std::string& out_dir);  // demo stage: structured-light depth
 
 }  // namespace px::cli

@@ -8,6 +8,7 @@
 #include <numeric>
 #include <random>
 
+#include "active/decode_gpu.h"
 #include "active/structured_light.h"
 #include "active/tof.h"
 #include "calib/calib_io.h"
@@ -133,7 +134,7 @@ void add_active(Families& fam) {
       o.gray_bits = int(gray.size());
       for (const auto& p : gray) caps.push_back(read_gray(p.string()));
     }
-    const active::Decoded d = active::decode(caps, o);
+    const active::Decoded d = active::decode_gpu(gpu::default_context(), caps, o);
     std::filesystem::create_directories(*dout);
     Written w;
     write_pair(w, *dout, "wrapped", d.wrapped);
@@ -175,12 +176,13 @@ void add_active(Families& fam) {
       for (const auto& p : ps) q.push_back(read_gray(p));
       return q;
     };
-    active::ToFFrame a = active::demodulate4(load4(*q1), *f1 * 1e6);
+    gpu::Context& ctx = gpu::default_context();
+    active::ToFFrame a = active::demodulate4_gpu(ctx, load4(*q1), *f1 * 1e6);
     ImageF depth = a.depth;
     json info = {{"range_m", active::unambiguous_range(*f1 * 1e6)}};
     if (!q2->empty()) {
       check_option(*f2 > 0, "--freq2", "needed with --images2 (MHz)");
-      const active::ToFFrame b = active::demodulate4(load4(*q2), *f2 * 1e6);
+      const active::ToFFrame b = active::demodulate4_gpu(ctx, load4(*q2), *f2 * 1e6);
       active::DualFreqOptions o{*f1 * 1e6, *f2 * 1e6, 0};
       depth = active::unwrap_dual(a.depth, b.depth, o);
       const long g = std::gcd(std::lround(*f1 * 1e3), std::lround(*f2 * 1e3));
@@ -247,7 +249,7 @@ void demo_active(const std::string& out_dir) {
       }
     caps.push_back(std::move(c));
   }
-  const active::Decoded d = active::decode(caps, {po.steps, po.period, po.gray_bits(), 0.05f});
+  const active::Decoded d = active::decode_gpu(gpu::default_context(), caps, {po.steps, po.period, po.gray_bits(), 0.05f});
   const ImageF depth = active::depth_from_phase(d.unwrapped, po.period, rig);
   ImageF err(w, h, 1);
   double e2 = 0, worst = 0;

@@ -8,6 +8,7 @@
 
 #include "calib/calib_io.h"
 #include "calib/pipeline.h"
+#include "calib/rectify_gpu.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -171,8 +172,9 @@ void run_rectify(const std::string& calib_path, const std::string& left, const s
     return f;
   };
   const auto& rc = c.rect;
-  const ImageF lr = calib::remap_bilinear(to_f(l8), calib::rectify_map(c.left, rc.R1, rc.P1, rc.width, rc.height));
-  const ImageF rr = calib::remap_bilinear(to_f(r8), calib::rectify_map(c.right, rc.R2, rc.P2, rc.width, rc.height));
+  gpu::Context& ctx = gpu::default_context();
+  const ImageF lr = calib::rectify_gpu(ctx, to_f(l8), c.left, rc.R1, rc.P1, rc.width, rc.height);
+  const ImageF rr = calib::rectify_gpu(ctx, to_f(r8), c.right, rc.R2, rc.P2, rc.width, rc.height);
   std::filesystem::create_directories(out);
   const std::string lp = out + "/left_rect.png", rp = out + "/right_rect.png", pp = out + "/pair_lines.png";
   io::write_png(lp, to_u8(lr));

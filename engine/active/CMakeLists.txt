@@ -1,2 +1,3 @@
-add_library(px_active STATIC structured_light.cpp tof.cpp)
-target_link_libraries(px_active PUBLIC px_geometry px_core)
+px_add_shaders(active sl_decode.comp tof_decode.comp)
+add_library(px_active STATIC structured_light.cpp tof.cpp decode_gpu.cpp)
+target_link_libraries(px_active PUBLIC px_geometry px_gpu px_core)

@@ -36,3 +36,10 @@ px_add_test(calib SOURCES calib/test_calib.cpp calib/test_calib_gpu.cpp LIBS px_
 px_add_test(calib_dataset SOURCES calib/test_calib_dataset.cpp LIBS px_calib DATASET)
 px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)
 px_add_test(active SOURCES active/test_active.cpp active/test_active_gpu.cpp LIBS px_active)
+# End-to-end CLI checks of calib / active (bad input: exit 2, one stderr line).
+if(TARGET parallax)
+  add_test(NAME cli_active COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_active.sh $<TARGET_FILE:parallax>)
+  add_test(NAME cli_calib COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_calib.sh $<TARGET_FILE:parallax> ${PX_DATA_DIR})
+  set_tests_properties(cli_active PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe" LABELS unit TIMEOUT 120)
+  set_tests_properties(cli_calib PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe" LABELS dataset SKIP_RETURN_CODE 77 TIMEOUT 120)
+endif()

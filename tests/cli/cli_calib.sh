@@ -1,0 +1,33 @@
+#!/bin/bash
+# End to end on the chessboard set: calib mono/stereo --json, stereo rectify,
+# and bad input (exit 2, one line on stderr). usage: cli_calib.sh PARALLAX DATA
+set -u
+P=$1
+D=$2/stereo/calib-chessboard
+[ -d "$D" ] || { echo "SKIP: $D is absent"; exit 77; }
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+# Bad input exits 2 with exactly one error line ("parallax: ..."), the last
+# line on stderr (a finished progress bar may precede it without -q).
+bad() {
+  "$P" "$@" >"$T/out" 2>"$T/err"
+  rc=$?
+  [ $rc -eq 2 ] || fail "'$*' exited $rc, expected 2"
+  [ "$(grep -c '^parallax: ' "$T/err")" -eq 1 ] || fail "'$*': expected one error line: $(cat "$T/err")"
+  tail -n 1 "$T/err" | grep -q '^parallax: ' || fail "'$*': the error is not the last line: $(cat "$T/err")"
+}
+"$P" -q calib mono --images "$D/left*.jpg" --board 9x6 --square 1 --out "$T/mono.json" --json >"$T/m.json" || fail "calib mono"
+python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['rms']<0.1575 and len(j['views'])>=24, j['rms']" "$T/m.json" || fail "calib mono --json"
+"$P" -q calib stereo --left "$D/left*.jpg" --right "$D/right*.jpg" --board 9x6 --out "$T/st.json" --json >"$T/s.json" || fail "calib stereo"
+python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['rms']<0.189 and j['rectified_row_error']<0.134, j['rms']" "$T/s.json" || fail "calib stereo --json"
+"$P" -q stereo rectify --calib "$T/st.json" --left "$D/left01.jpg" --right "$D/right01.jpg" --out "$T/rect" >/dev/null || fail "stereo rectify"
+[ -s "$T/rect/pair_lines.png" ] || fail "no pair_lines.png"
+bad calib mono --images "$D/none*.jpg" --out "$T/x.json"
+bad calib mono --images "$D/left*.jpg" --board 9by6 --out "$T/x.json"
+bad calib mono --images "$D/left0[1-2].jpg" --out "$T/x.json"
+bad calib stereo --left "$D/left0*.jpg" --right "$D/right*.jpg" --out "$T/x.json"
+echo '{"format": "parallax-calibration", "left": {"width": 640}}' >"$T/bad.json"
+bad stereo rectify --calib "$T/bad.json" --left "$D/left01.jpg" --right "$D/right01.jpg" --out "$T/r"
+[ ! -e "$T/x.json" ] || fail "a failed run left x.json behind"
+echo "cli_calib: ok"

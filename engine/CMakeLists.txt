@@ -2,6 +2,7 @@
 add_subdirectory(core)
 add_subdirectory(gpu)
 add_subdirectory(io)
+add_subdirectory(learn)
 add_subdirectory(geometry)
 add_subdirectory(calib)
 add_subdirectory(active)

@@ -86,6 +86,14 @@ ImageF chess_response(const ImageF& s, int r) {
   return out;
 }
 
+// Mean intensity around p over a small cross of 5 samples.
+double sample(const ImageF& im, const Vec2& p, double rad) {
+  double v = bilinear(im, p.x(), p.y());
+  v += bilinear(im, p.x() + rad, p.y()) + bilinear(im, p.x() - rad, p.y());
+  v += bilinear(im, p.x(), p.y() + rad) + bilinear(im, p.x(), p.y() - rad);
+  return v / 5;
+}
+
 struct Candidate {
   Vec2 p;
   float score;
@@ -127,19 +135,11 @@ class Detector {
  public:
   Detector(const ImageF& smooth, std::vector<Candidate> cand) : s_(smooth), c_(std::move(cand)), used_(c_.size(), 0) {}
 
-  // Mean intensity around p over a small cross of 5 samples.
-  double sample(const Vec2& p, double rad) const {
-    double v = bilinear(s_, p.x(), p.y());
-    v += bilinear(s_, p.x() + rad, p.y()) + bilinear(s_, p.x() - rad, p.y());
-    v += bilinear(s_, p.x(), p.y() + rad) + bilinear(s_, p.x(), p.y() - rad);
-    return v / 5;
-  }
-
   // Is p an X-junction for grid steps u, v: the four squares around it alternate.
   bool is_x(const Vec2& p, const Vec2& u, const Vec2& v) const {
     const double rad = 0.12 * std::min(u.norm(), v.norm());
-    const double q1 = sample(p + 0.5 * (u + v), rad), q3 = sample(p - 0.5 * (u + v), rad);
-    const double q2 = sample(p + 0.5 * (u - v), rad), q4 = sample(p - 0.5 * (u - v), rad);
+    const double q1 = sample(s_, p + 0.5 * (u + v), rad), q3 = sample(s_, p - 0.5 * (u + v), rad);
+    const double q2 = sample(s_, p + 0.5 * (u - v), rad), q4 = sample(s_, p - 0.5 * (u - v), rad);
     double gap = std::min(q1, q3) - std::max(q2, q4);
     double mean = 0.5 * (q1 + q3 - q2 - q4);
     if (gap < 0) {
@@ -358,12 +358,11 @@ Chessboard detect_chessboard(const ImageU8& gray, const ChessboardOptions& opt) 
         for (int j = 0; j < H / 2; ++j)
           for (int i = 0; i < W; ++i) std::swap(P(i, j), P(i, H - 1 - j));
       // Cell colours must alternate; cell (0,0) is made dark by a 180 degree turn.
-      Detector probe(smooth, {});
       std::vector<double> cell((W - 1) * (H - 1));
       for (int j = 0; j + 1 < H; ++j)
         for (int i = 0; i + 1 < W; ++i) {
           const Vec2 c = 0.25 * (P(i, j) + P(i + 1, j) + P(i, j + 1) + P(i + 1, j + 1));
-          cell[j * (W - 1) + i] = probe.sample(c, 0.1 * (P(i + 1, j) - P(i, j)).norm());
+          cell[j * (W - 1) + i] = sample(smooth, c, 0.1 * (P(i + 1, j) - P(i, j)).norm());
         }
       double even = 0, odd = 0;
       for (int j = 0; j + 1 < H; ++j)

@@ -169,7 +169,8 @@ ImageF remap_bilinear(const ImageF& src, const ImageF& map, float border) {
     for (int u = 0; u < map.width(); ++u) {
       const float x = map.at(u, v, 0), y = map.at(u, v, 1);
       if (!(x >= 0 && y >= 0 && x <= W - 1 && y <= H - 1)) continue;
-      const int x0 = std::min(int(x), W - 2 < 0 ? 0 : W - 2), y0 = std::min(int(y), H - 2 < 0 ? 0 : H - 2);
+      // x == W - 1 exactly samples the last column with weight 1.
+      const int x0 = std::min(int(x), std::max(W - 2, 0)), y0 = std::min(int(y), std::max(H - 2, 0));
       const float fx = x - x0, fy = y - y0;
       const int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
       for (int c = 0; c < C; ++c)

@@ -285,5 +285,8 @@ TEST_CASE("calibration JSON round trip and bad files") {
   j["left"]["dist"] = {1, 2, 3};
   CHECK_THAT(message(write("dist.json", j.dump())), Catch::Contains("left.dist"));
   CHECK_THROWS_AS(load_stereo_calib((dir / "missing.json").string()), Error);
+  // Every truncation is an error naming the file, never a crash or a partial result.
+  for (size_t len = 0; len < good.size(); len += 23)
+    CHECK_THAT(message(write("t.json", good.substr(0, len))), Catch::Contains("t.json"));
   std::filesystem::remove_all(dir);
 }

@@ -37,3 +37,16 @@ TEST_CASE("calib-chessboard: detection, mono and stereo RMS, rectification", "[d
     CHECK(rectified_row_error(s.left, s.right, r, d.left, d.right) <= 0.134);  // OpenCV: 0.134
   }
 }
+
+TEST_CASE("calib-chessboard: asking for another board size finds nothing", "[dataset]") {
+  // A 9x6 board contains 8x6 and 9x5 grids; a wrong board must never be reported.
+  const auto paths = files("left1*.jpg");
+  for (const auto& [cols, rows] : {std::pair{8, 6}, std::pair{9, 5}, std::pair{10, 6}, std::pair{7, 4}}) {
+    ChessboardOptions b;
+    b.cols = cols, b.rows = rows;
+    const DetectedViews d = detect_views(paths, b, 1.0);
+    INFO(cols << "x" << rows);
+    CHECK(d.used.empty());
+    CHECK(d.rejected.size() == paths.size());
+  }
+}

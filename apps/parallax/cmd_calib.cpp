@@ -207,6 +207,46 @@ void run_rectify(const std::string& calib_path, const std::string& left, const s
               rc.roi2.x, rc.roi2.y);
 }
 
+bool is_yaml(const std::string& p) {
+  const std::string e = std::filesystem::path(p).extension().string();
+  return e == ".yml" || e == ".yaml";
+}
+
+// JSON <-> OpenCV YAML, stereo or mono, chosen by extension and content.
+void run_convert(const std::string& in, const std::string& out) {
+  const std::string text = read_text(in);
+  bool stereo;
+  if (is_yaml(in)) {
+    stereo = text.find("\nK1:") != std::string::npos;
+  } else {
+    json j;
+    try {
+      j = json::parse(text);
+    } catch (const json::parse_error&) {
+      fail(in, "not valid JSON");
+    }
+    stereo = j.is_object() && j.contains("stereo");
+  }
+  const std::string e = std::filesystem::path(out).extension().string();
+  if (!is_yaml(out) && e != ".json") fail(out, "extension: expected .json, .yml or .yaml");
+  if (stereo) {
+    const calib::StereoCalib c = is_yaml(in) ? calib::read_opencv_yaml_stereo(in) : calib::load_stereo_calib(in);
+    if (is_yaml(out)) calib::write_opencv_yaml(out, c);
+    else calib::write_stereo_calib(out, c);
+  } else {
+    const calib::Camera c = is_yaml(in) ? calib::read_opencv_yaml_camera(in) : calib::load_camera(in);
+    if (is_yaml(out)) {
+      calib::write_opencv_yaml(out, c);
+    } else {
+      calib::MonoCalibration m;
+      m.camera = c;
+      m.rms = -1;  // unknown: not written
+      calib::write_mono_calib(out, m, {});
+    }
+  }
+  std::printf("wrote %s (%s)\n", out.c_str(), stereo ? "stereo" : "mono");
+}
+
 }  // namespace
 
 void add_calib(Families& fam) {
@@ -231,6 +271,12 @@ void add_calib(Families& fam) {
   stereo->add_option("--alpha", *alpha, "Rectification scaling: -1 keep focal (default), 0 all valid, 1 all kept");
   add_common(stereo, *sa);
   stereo->callback([=] { run_stereo(*left, *right, *sa, *fix, *alpha); });
+
+  auto* conv = calib->add_subcommand("convert", "Convert a calibration between JSON and OpenCV YAML");
+  auto cin = std::make_shared<std::string>(), cout_ = std::make_shared<std::string>();
+  conv->add_option("--in", *cin, "Calibration file (.json, or OpenCV .yml/.yaml)")->required();
+  conv->add_option("--out", *cout_, "Output file (.json, .yml or .yaml)")->required();
+  conv->callback([=] { run_convert(*cin, *cout_); });
 
   // `stereo` is shared with the matcher's commands: join it if it exists.
   CLI::App* st = nullptr;  // Debian's CLI11 has no get_subcommand_no_throw

@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
@@ -34,6 +36,7 @@ json camera_json(const Camera& c, double rms, const std::vector<double>& view_rm
 }
 
 json record_json(const CalibRecord& r) {
+  if (r.cols == 0) return json::object();  // a converted file: no board was seen
   return {{"board", {{"cols", r.cols}, {"rows", r.rows}, {"square", r.square}}},
           {"views", r.views},
           {"rejected", r.rejected}};
@@ -181,6 +184,210 @@ StereoCalib load_stereo_calib(const std::string& path) {
     s.rect = stereo_rectify(s.left, s.right, s.R, s.T);
   }
   return s;
+}
+
+namespace {
+
+template <class M>
+void yaml_matrix(std::ostream& o, const char* name, const M& m) {
+  o << name << ": !!opencv-matrix\n   rows: " << m.rows() << "\n   cols: " << m.cols() << "\n   dt: d\n   data: [ ";
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) o << (r || c ? ", " : "") << strf("%.17g", m(r, c));
+  o << " ]\n";
+}
+
+Eigen::Matrix<double, 1, Eigen::Dynamic> dist_row(const Camera& c) {
+  const int n = c.d.rational() ? 8 : 5;
+  Eigen::Matrix<double, 1, Eigen::Dynamic> d(1, n);
+  for (int i = 0; i < n; ++i) d[i] = c.d.c[i];
+  return d;
+}
+
+void write_yaml(const std::string& path, const std::string& text) {
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp);
+    f << text;
+    if (!f) fail(path, "write failed");
+  });
+}
+
+// Top-level "name: value" scalars and "name: !!opencv-matrix" blocks.
+struct Yaml {
+  std::string path;
+  std::map<std::string, std::string> scalars;
+  std::map<std::string, std::pair<Eigen::MatrixXd, bool>> mats;
+
+  explicit Yaml(const std::string& p) : path(p) {
+    std::istringstream in(read_text(p));
+    std::string line, cur;
+    std::map<std::string, std::string> fields;
+    std::string data;
+    bool in_data = false;
+    auto flush = [&] {
+      if (cur.empty()) return;
+      int rows = 0, cols = 0;
+      try {
+        rows = std::stoi(fields.at("rows")), cols = std::stoi(fields.at("cols"));
+      } catch (const std::exception&) {
+        fail(path, cur + ": rows/cols missing");
+      }
+      if (rows <= 0 || cols <= 0 || rows > 64 || cols > 64) fail(path, cur + ": bad rows/cols");
+      std::vector<double> v;
+      std::string tok;
+      std::istringstream ds(data);
+      while (std::getline(ds, tok, ',')) {
+        const size_t a = tok.find_first_not_of(" \t\n[]"), b = tok.find_last_not_of(" \t\n[]");
+        if (a == std::string::npos) continue;
+        try {
+          v.push_back(std::stod(tok.substr(a, b - a + 1)));
+        } catch (const std::exception&) {
+          fail(path, cur + ": data: not a number");
+        }
+      }
+      if (int(v.size()) != rows * cols) fail(path, cur + strf(": data: expected %d numbers", rows * cols));
+      Eigen::MatrixXd m(rows, cols);
+      for (int r = 0; r < rows; ++r)
+        for (int c = 0; c < cols; ++c) m(r, c) = v[r * cols + c];
+      mats[cur] = {m, true};
+      cur.clear(), fields.clear(), data.clear();
+      in_data = false;
+    };
+    bool first = true;
+    while (std::getline(in, line)) {
+      if (first) {
+        if (line.rfind("%YAML", 0) != 0) fail(path, "not an OpenCV YAML file (no %YAML header)");
+        first = false;
+        continue;
+      }
+      if (line.empty() || line == "---" || line[0] == '#') continue;
+      if (in_data) {
+        data += line;
+        if (line.find(']') != std::string::npos) flush();
+        continue;
+      }
+      const size_t colon = line.find(':');
+      if (colon == std::string::npos) fail(path, "unexpected line: " + line);
+      std::string key = line.substr(0, colon), val = line.substr(colon + 1);
+      val.erase(0, val.find_first_not_of(' '));
+      if (line[0] != ' ') {
+        flush();
+        if (val.rfind("!!opencv-matrix", 0) == 0) cur = key;
+        else scalars[key] = val;
+        continue;
+      }
+      if (cur.empty()) fail(path, "unexpected indented line: " + line);
+      key.erase(0, key.find_first_not_of(' '));
+      if (key == "data") {
+        data = val;
+        in_data = val.find(']') == std::string::npos;
+        if (!in_data) flush();
+      } else {
+        fields[key] = val;
+      }
+    }
+    if (in_data) fail(path, cur + ": data: no closing ] (truncated?)");
+    flush();
+  }
+  const Eigen::MatrixXd& mat(const std::string& name, int rows, int cols) const {
+    auto it = mats.find(name);
+    if (it == mats.end()) fail(path, name + ": missing");
+    if (it->second.first.rows() != rows || it->second.first.cols() != cols)
+      fail(path, name + strf(": expected %dx%d", rows, cols));
+    return it->second.first;
+  }
+  bool has(const std::string& name) const { return mats.count(name) > 0; }
+  int integer(const std::string& name) const {
+    auto it = scalars.find(name);
+    if (it == scalars.end()) fail(path, name + ": missing");
+    int v = 0;
+    try {
+      v = std::stoi(it->second);
+    } catch (const std::exception&) {
+      fail(path, name + ": not an integer");
+    }
+    if (v <= 0) fail(path, name + ": must be positive");
+    return v;
+  }
+  Camera camera(const std::string& K, const std::string& D, int w, int h) const {
+    Camera c;
+    c.width = w, c.height = h;
+    const Mat3 k = mat(K, 3, 3);
+    if (k(0, 0) <= 0 || k(1, 1) <= 0) fail(path, K + ": focal lengths must be positive");
+    c.k = geometry::Intrinsics::from_K(k);
+    auto it = mats.find(D);
+    if (it == mats.end()) fail(path, D + ": missing");
+    const Eigen::MatrixXd& d = it->second.first;
+    const long n = d.size();
+    if (!(n == 4 || n == 5 || n == 8)) fail(path, D + ": expected 4, 5 or 8 coefficients");
+    for (long i = 0; i < n; ++i) c.d.c[i] = d.data()[i];
+    return c;
+  }
+};
+
+}  // namespace
+
+void write_opencv_yaml(const std::string& path, const StereoCalib& c) {
+  std::ostringstream o;
+  o << "%YAML:1.0\n---\nimage_width: " << c.left.width << "\nimage_height: " << c.left.height << "\n";
+  yaml_matrix(o, "K1", c.left.k.K());
+  yaml_matrix(o, "D1", dist_row(c.left));
+  yaml_matrix(o, "K2", c.right.k.K());
+  yaml_matrix(o, "D2", dist_row(c.right));
+  yaml_matrix(o, "R", c.R);
+  yaml_matrix(o, "T", c.T);
+  yaml_matrix(o, "E", c.E);
+  yaml_matrix(o, "F", c.F);
+  yaml_matrix(o, "R1", c.rect.R1);
+  yaml_matrix(o, "R2", c.rect.R2);
+  yaml_matrix(o, "P1", c.rect.P1);
+  yaml_matrix(o, "P2", c.rect.P2);
+  yaml_matrix(o, "Q", c.rect.Q);
+  write_yaml(path, o.str());
+}
+
+void write_opencv_yaml(const std::string& path, const Camera& c) {
+  std::ostringstream o;
+  o << "%YAML:1.0\n---\nimage_width: " << c.width << "\nimage_height: " << c.height << "\n";
+  yaml_matrix(o, "K", c.k.K());
+  yaml_matrix(o, "D", dist_row(c));
+  write_yaml(path, o.str());
+}
+
+StereoCalib read_opencv_yaml_stereo(const std::string& path) {
+  const Yaml y(path);
+  const int w = y.integer("image_width"), h = y.integer("image_height");
+  StereoCalib s;
+  s.left = y.camera("K1", "D1", w, h);
+  s.right = y.camera("K2", "D2", w, h);
+  s.R = y.mat("R", 3, 3);
+  if ((s.R * s.R.transpose() - Mat3::Identity()).norm() > 1e-6 || s.R.determinant() < 0)
+    fail(path, "R: not a rotation matrix");
+  s.T = y.has("T") && y.mats.at("T").first.rows() == 1 ? Vec3(y.mat("T", 1, 3).transpose()) : Vec3(y.mat("T", 3, 1));
+  Mat3 Tx;
+  Tx << 0, -s.T.z(), s.T.y(), s.T.z(), 0, -s.T.x(), -s.T.y(), s.T.x(), 0;
+  s.E = y.has("E") ? Mat3(y.mat("E", 3, 3)) : Mat3(Tx * s.R);
+  s.F = y.has("F") ? Mat3(y.mat("F", 3, 3))
+                   : Mat3(s.right.k.K().inverse().transpose() * s.E * s.left.k.K().inverse());
+  if (y.has("R1") && y.has("P1")) {
+    s.rect = stereo_rectify(s.left, s.right, s.R, s.T);  // ROIs, then the file's matrices
+    s.rect.R1 = y.mat("R1", 3, 3), s.rect.R2 = y.mat("R2", 3, 3);
+    s.rect.P1 = y.mat("P1", 3, 4), s.rect.P2 = y.mat("P2", 3, 4);
+    if (y.has("Q")) s.rect.Q = y.mat("Q", 4, 4);
+  } else {
+    s.rect = stereo_rectify(s.left, s.right, s.R, s.T);
+  }
+  return s;
+}
+
+Camera read_opencv_yaml_camera(const std::string& path) {
+  const Yaml y(path);
+  return y.camera(y.has("K") ? "K" : "K1", y.has("K") ? "D" : "D1", y.integer("image_width"), y.integer("image_height"));
+}
+
+void write_stereo_calib(const std::string& path, const StereoCalib& c) {
+  StereoCalibration s;
+  s.left = c.left, s.right = c.right, s.R = c.R, s.T = c.T, s.E = c.E, s.F = c.F, s.rms = c.rms;
+  write_stereo_calib(path, s, c.rect, {});
 }
 
 }  // namespace px::calib

@@ -35,4 +35,18 @@ Camera load_camera(const std::string& path);
 // A stereo file, as `stereo match --calib` and `stereo rectify` read it.
 StereoCalib load_stereo_calib(const std::string& path);
 
+// OpenCV FileStorage YAML ("%YAML:1.0", !!opencv-matrix): stereo files hold
+// image_width, image_height, K1 D1 K2 D2 R T E F and, when rectified,
+// R1 R2 P1 P2 Q; mono files hold image_width, image_height, K, D. The reader
+// takes that subset of YAML (what cv::FileStorage writes). OpenCV's files
+// carry no valid regions: the reader recomputes roi1/roi2 with the default
+// rectification options.
+void write_opencv_yaml(const std::string& path, const StereoCalib& c);
+void write_opencv_yaml(const std::string& path, const Camera& c);
+StereoCalib read_opencv_yaml_stereo(const std::string& path);
+Camera read_opencv_yaml_camera(const std::string& path);
+
+// Writes a loaded stereo calibration back as JSON (for conversions).
+void write_stereo_calib(const std::string& path, const StereoCalib& c);
+
 }  // namespace px::calib

@@ -288,5 +288,41 @@ TEST_CASE("calibration JSON round trip and bad files") {
   // Every truncation is an error naming the file, never a crash or a partial result.
   for (size_t len = 0; len < good.size(); len += 23)
     CHECK_THAT(message(write("t.json", good.substr(0, len))), Catch::Contains("t.json"));
+
+  // OpenCV YAML round trip, and a reader that names bad fields.
+  const std::string yml = (dir / "c.yml").string();
+  write_opencv_yaml(yml, back);
+  const StereoCalib y = read_opencv_yaml_stereo(yml);
+  CHECK((y.R - s.R).norm() < 1e-12);
+  CHECK((y.T - s.T).norm() < 1e-12);
+  CHECK((y.rect.P2 - r.P2).norm() < 1e-9);
+  CHECK(y.left.d.c == s.left.d.c);
+  CHECK(read_opencv_yaml_camera(yml).k.fx == s.left.k.fx);
+  auto ymsg = [](const std::string& p) {
+    try {
+      read_opencv_yaml_stereo(p);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  std::string ytext = read_text(yml);
+  CHECK_THAT(ymsg(write("noheader.yml", ytext.substr(10))), Catch::Contains("%YAML"));
+  std::string ybad = ytext;
+  ybad.replace(ybad.find("rows: 3"), 7, "rows: 2");
+  CHECK_THAT(ymsg(write("rows.yml", ybad)), Catch::Contains("K1: data: expected 6 numbers"));
+  // A truncation is an error naming the file, or (cut between whole matrices
+  // after the required ones) a valid file with the same R and T.
+  for (size_t len = 0; len < ytext.size(); len += 41) {
+    const std::string p = write("ty.yml", ytext.substr(0, len));
+    const std::string m = ymsg(p);
+    if (m == "no error") {
+      const StereoCalib t = read_opencv_yaml_stereo(p);
+      CHECK((t.R - s.R).norm() < 1e-12);
+      CHECK((t.T - s.T).norm() < 1e-12);
+    } else {
+      CHECK_THAT(m, Catch::Contains("ty.yml"));
+    }
+  }
   std::filesystem::remove_all(dir);
 }

@@ -160,15 +160,15 @@ ImageU8 to_u8(const ImageF& f) {
 void run_rectify(const std::string& calib_path, const std::string& left, const std::string& right,
                  const std::string& out, bool as_json) {
   const calib::StereoCalib c = calib::load_stereo_calib(calib_path);
-  const ImageU8 l8 = io::read_image_u8(left, 1), r8 = io::read_image_u8(right, 1);
+  const ImageU8 l8 = io::read_image_u8(left), r8 = io::read_image_u8(right);
   for (const auto& [im, path, cam] : {std::tuple{&l8, &left, &c.left}, std::tuple{&r8, &right, &c.right}})
     if (im->width() != cam->width || im->height() != cam->height)
       fail(*path, strf("size: %dx%d, but the calibration is for %dx%d", im->width(), im->height(), cam->width,
                        cam->height));
   auto to_f = [](const ImageU8& u) {
-    ImageF f(u.width(), u.height(), 1);
+    ImageF f(u.width(), u.height(), u.channels());
     for (int y = 0; y < u.height(); ++y)
-      for (int x = 0; x < u.width(); ++x) f.at(x, y) = u.at(x, y);
+      for (int x = 0; x < u.width() * u.channels(); ++x) f.row(y)[x] = u.row(y)[x];
     return f;
   };
   const auto& rc = c.rect;
@@ -186,12 +186,12 @@ void run_rectify(const std::string& calib_path, const std::string& left, const s
     const ImageF& src = k ? rr : lr;
     for (int y = 0; y < rc.height; ++y)
       for (int x = 0; x < rc.width; ++x) {
-        const uint8_t v = uint8_t(std::clamp(std::lround(src.at(x, y)), 0l, 255l));
         const int X = vert ? x : x + k * rc.width, Y = vert ? y + k * rc.height : y;
         const bool line = (vert ? x : y) % 32 == 16;
-        pair.at(X, Y, 0) = line ? 0 : v;
-        pair.at(X, Y, 1) = line ? 255 : v;
-        pair.at(X, Y, 2) = line ? 0 : v;
+        for (int c = 0; c < 3; ++c) {
+          const float v = src.at(x, y, std::min(c, src.channels() - 1));
+          pair.at(X, Y, c) = line ? (c == 1 ? 255 : 0) : uint8_t(std::clamp(std::lround(v), 0l, 255l));
+        }
       }
   }
   io::write_png(pp, pair);

@@ -8,7 +8,6 @@ namespace px::calib {
 
 ImageF rectify_gpu(gpu::Context& ctx, const ImageF& src, const Camera& cam, const Mat3& Rr, const Mat34& P,
                    int width, int height, float border) {
-  if (src.channels() != 1) throw Error("rectify: the GPU path takes 1-channel images");
   if (src.empty() || width <= 0 || height <= 0) throw Error("rectify: empty image");
   std::vector<float> prm(PX_RECTIFY_PARAMS);
   const Mat3 Ri = Rr.transpose();
@@ -17,26 +16,33 @@ ImageF rectify_gpu(gpu::Context& ctx, const ImageF& src, const Camera& cam, cons
   const double pv[4] = {P(0, 0), P(1, 1), P(0, 2), P(1, 2)}, kv[4] = {cam.k.fx, cam.k.fy, cam.k.cx, cam.k.cy};
   for (int i = 0; i < 4; ++i) prm[PX_RECTIFY_P + i] = float(pv[i]), prm[PX_RECTIFY_K + i] = float(kv[i]);
   for (int i = 0; i < 8; ++i) prm[PX_RECTIFY_DIST + i] = float(cam.d.c[i]);
-  std::vector<float> pix(src.pixels());
-  for (int y = 0; y < src.height(); ++y)
-    for (int x = 0; x < src.width(); ++x) pix[size_t(y) * src.width() + x] = src.at(x, y);
-  const size_t n = size_t(width) * height;
-  gpu::Buffer bs(ctx, pix.size() * 4), bd(ctx, n * 4), bp(ctx, prm.size() * 4);
+  // Channels as planes, one dispatch each, all in one submit.
+  const int C = src.channels();
+  const size_t in_plane = src.pixels(), out_plane = size_t(width) * height;
+  std::vector<float> pix(in_plane * C);
+  for (int c = 0; c < C; ++c)
+    for (int y = 0; y < src.height(); ++y)
+      for (int x = 0; x < src.width(); ++x) pix[c * in_plane + size_t(y) * src.width() + x] = src.at(x, y, c);
+  gpu::Buffer bs(ctx, pix.size() * 4), bd(ctx, out_plane * C * 4), bp(ctx, prm.size() * 4);
   bs.upload(pix);
   bp.upload(prm);
   const auto& k = ctx.kernel({"calib/rectify", 0, sizeof(RectifyPush)});
   gpu::Stream s(ctx);
-  const RectifyPush push{bs.address(), bd.address(),           bp.address(), uint32_t(src.width()),
-                         uint32_t(src.height()), uint32_t(width), uint32_t(height), border, 0};
-  s.dispatch(k,
-             {uint32_t((width + PX_RECTIFY_WG_X - 1) / PX_RECTIFY_WG_X),
-              uint32_t((height + PX_RECTIFY_WG_Y - 1) / PX_RECTIFY_WG_Y), 1},
-             {}, push);
+  for (int c = 0; c < C; ++c) {
+    const RectifyPush push{bs.addr<float>(c * in_plane, in_plane), bd.addr<float>(c * out_plane, out_plane),
+                           bp.address(), uint32_t(src.width()), uint32_t(src.height()), uint32_t(width),
+                           uint32_t(height), border, 0};
+    s.dispatch(k,
+               {uint32_t((width + PX_RECTIFY_WG_X - 1) / PX_RECTIFY_WG_X),
+                uint32_t((height + PX_RECTIFY_WG_Y - 1) / PX_RECTIFY_WG_Y), 1},
+               {}, push);
+  }
   s.submit_and_wait();
-  const auto out = bd.download<float>(n);
-  ImageF im(width, height, 1);
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) im.at(x, y) = out[size_t(y) * width + x];
+  const auto out = bd.download<float>(out_plane * C);
+  ImageF im(width, height, C);
+  for (int c = 0; c < C; ++c)
+    for (int y = 0; y < height; ++y)
+      for (int x = 0; x < width; ++x) im.at(x, y, c) = out[c * out_plane + size_t(y) * width + x];
   return im;
 }
 

@@ -7,7 +7,7 @@
 
 namespace px::calib {
 
-// src: 1 channel. For plain undistortion pass Rr = I and P = [K_new | 0].
+// Any number of channels. For plain undistortion pass Rr = I and P = [K_new | 0].
 ImageF rectify_gpu(gpu::Context& ctx, const ImageF& src, const Camera& cam, const Mat3& Rr, const Mat34& P,
                    int width, int height, float border = 0.f);
 

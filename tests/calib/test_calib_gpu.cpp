@@ -41,6 +41,17 @@ TEST_CASE("rectify_gpu matches the CPU remap on awkward sizes", "[gpu]") {
       }
     CHECK(border_mismatch <= std::max(1, (ow + oh) / 50));
   }
-  CHECK_THROWS_AS(rectify_gpu(ctx, ImageF(4, 4, 3), test::test_camera(4, 4), Mat3::Identity(), Mat34::Zero(), 4, 4),
-                  Error);
+  // Colour: each channel as the CPU remap does it.
+  const Camera cam = test::test_camera(64, 48);
+  ImageF rgb(64, 48, 3);
+  for (size_t i = 0; i < rgb.size(); ++i) rgb.data()[i] = u(rng);
+  Mat34 P = Mat34::Zero();
+  P.leftCols<3>() = cam.k.K();
+  const ImageF ref = remap_bilinear(rgb, rectify_map(cam, Mat3::Identity(), P, 64, 48));
+  const ImageF got = rectify_gpu(ctx, rgb, cam, Mat3::Identity(), P, 64, 48);
+  REQUIRE(got.channels() == 3);
+  for (int y = 4; y < 44; ++y)
+    for (int x = 4; x < 60; ++x)
+      for (int c = 0; c < 3; ++c) REQUIRE(got.at(x, y, c) == Approx(ref.at(x, y, c)).margin(0.05));
+  CHECK_THROWS_AS(rectify_gpu(ctx, ImageF(), cam, Mat3::Identity(), P, 4, 4), Error);
 }

@@ -326,3 +326,58 @@ TEST_CASE("calibration JSON round trip and bad files") {
   }
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("chessboard: blur, low contrast, steep tilt, uneven light, small squares") {
+  const Camera cam = test::test_camera(320, 240);
+  const test::RayCache rays(cam, 3);
+  const auto obj = board_points(9, 6, 1.0);
+  struct Case {
+    const char* name;
+    test::BoardScene b;
+    double z, rx, ry, blur, gradient;
+  };
+  test::BoardScene low;
+  low.dark = 100, low.bright = 140, low.background = 120;
+  const std::vector<Case> cases = {
+      {"blur 1.5 px", {}, 15, 0.2, 0.2, 1.5, 0},
+      {"contrast 40", low, 15, 0.2, -0.2, 0, 0},
+      {"tilt 55 deg", {}, 13, 0.95, 0.1, 0, 0},
+      {"light 0.3-1.0", {}, 15, -0.1, 0.3, 0, 0.7},
+      {"squares ~11 px", {}, 26, 0.1, 0.2, 0, 0},
+  };
+  for (const Case& c : cases) {
+    const Pose pose = test::board_pose(c.b, c.z, c.rx, c.ry, 0.3);
+    ImageU8 im = rays.render(c.b, pose, 1.5, 3);
+    ImageF f(im.width(), im.height(), 1);
+    for (int y = 0; y < im.height(); ++y)
+      for (int x = 0; x < im.width(); ++x) f.at(x, y) = im.at(x, y) * float(1 - c.gradient * x / im.width());
+    if (c.blur > 0) {
+      // Separable Gaussian.
+      const int r = int(3 * c.blur);
+      ImageF t = f;
+      for (int pass = 0; pass < 2; ++pass) {
+        const ImageF s = t;
+        for (int y = 0; y < s.height(); ++y)
+          for (int x = 0; x < s.width(); ++x) {
+            double acc = 0, w = 0;
+            for (int k = -r; k <= r; ++k) {
+              const int u = std::clamp(pass ? y + k : x + k, 0, (pass ? s.height() : s.width()) - 1);
+              const double g = std::exp(-0.5 * k * k / (c.blur * c.blur));
+              acc += g * (pass ? s.at(x, u) : s.at(u, y)), w += g;
+            }
+            t.at(x, y) = float(acc / w);
+          }
+      }
+      f = t;
+    }
+    for (int y = 0; y < im.height(); ++y)
+      for (int x = 0; x < im.width(); ++x) im.at(x, y) = uint8_t(std::lround(std::clamp(f.at(x, y), 0.f, 255.f)));
+    const Chessboard det = detect_chessboard(im);
+    INFO(c.name);
+    REQUIRE(det.found);
+    const auto truth = project_board(cam, pose, obj);
+    double mean = 0;
+    for (size_t i = 0; i < truth.size(); ++i) mean += (det.corners[i] - truth[i]).norm() / truth.size();
+    CHECK(mean < 0.15);
+  }
+}

@@ -1,6 +1,7 @@
 // GPU decode kernels against the CPU references on awkward sizes.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "active/decode_gpu.h"
@@ -46,6 +47,10 @@ TEST_CASE("sl decode: GPU matches CPU", "[gpu]") {
       if (!std::isnan(cu)) REQUIRE(std::abs(gu - cu) < 1e-3 + 4e-7 * std::abs(cu));
     }
     if (n > 3) CHECK(std::isnan(g.unwrapped.at(3, 0)));
+    // Per-pixel kernels without atomics: reruns are bit-identical.
+    const Decoded again = decode_gpu(ctx, cap, o);
+    CHECK(std::memcmp(again.unwrapped.data(), g.unwrapped.data(), n * sizeof(float)) == 0);
+    CHECK(std::memcmp(again.modulation.data(), g.modulation.data(), n * sizeof(float)) == 0);
   }
 }
 

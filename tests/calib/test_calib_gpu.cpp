@@ -1,5 +1,6 @@
 // The GPU rectify kernel against the CPU reference (rectify_map + remap_bilinear).
 #include <catch2/catch.hpp>
+#include <cstring>
 #include <random>
 
 #include "calib/rectify_gpu.h"
@@ -40,6 +41,8 @@ TEST_CASE("rectify_gpu matches the CPU remap on awkward sizes", "[gpu]") {
         REQUIRE(b == Approx(a).margin(0.05));
       }
     CHECK(border_mismatch <= std::max(1, (ow + oh) / 50));
+    const ImageF again = rectify_gpu(ctx, src, cam, Rr, P, ow, oh, -1.f);
+    CHECK(std::memcmp(again.data(), got.data(), got.size() * sizeof(float)) == 0);  // bit-identical rerun
   }
   // Colour: each channel as the CPU remap does it.
   const Camera cam = test::test_camera(64, 48);

@@ -3,7 +3,7 @@
 # and bad input (exit 2, one line on stderr). usage: cli_calib.sh PARALLAX DATA
 set -u
 P=$1
-D=$2/stereo/calib-chessboard
+D=${PX_DATA:-$2}/stereo/calib-chessboard  # $PX_DATA overrides, as in the C++ tests
 [ -d "$D" ] || { echo "SKIP: $D is absent"; exit 77; }
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT

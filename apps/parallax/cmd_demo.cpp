@@ -11,6 +11,8 @@
 #include "core/timer.h"
 #include "gpu/context.h"
 #include "gpu/radix_sort.h"
+#include "scene/dataset.h"
+#include "scene/scene.h"
 
 namespace px::cli {
 namespace {
@@ -50,6 +52,19 @@ void stage_gpu(Demo& d) {
               ctx.features().name.c_str(), (unsigned long long)n, ms, n / ms / 1e3);
 }
 
+// Stage 1: the default scene (embedded scenes/tabletop.json) as a multi-view
+// dataset and a stereo pair in DIR/scene/; later stages read them.
+void stage_scene(Demo& d) {
+  scene::Scene s = scene::load_scene_or_shipped("tabletop");
+  scene::DatasetOptions o;
+  o.points = 5000;
+  Timer t;
+  auto mv = scene::write_multiview(*d.ctx, s, (d.out / "scene" / "views").string(), o);
+  auto st = scene::write_stereo(*d.ctx, s, (d.out / "scene" / "stereo").string(), o);
+  std::printf("[scene]   %s: %d views + stereo pair at %dx%d, %zu triangles, max disparity %.1f px, in %.1f s\n",
+              s.name.c_str(), mv.views, mv.width, mv.height, s.triangle_count(), st.max_disparity, t.seconds());
+}
+
 }  // namespace
 
 void add_demo(Families& fam) {
@@ -60,6 +75,7 @@ void add_demo(Families& fam) {
     Demo d{*out, &gpu::default_context()};
     std::filesystem::create_directories(d.out);
     const std::vector<std::pair<const char*, std::function<void(Demo&)>>> stages = {
+        {"scene", stage_scene},
         {"gpu", stage_gpu},
     };
     Timer total;

@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   px::cli::Families f{app, *bench, g};
   px::cli::add_info(f);
   px::cli::add_gpu_bench(f);
+  px::cli::add_scene(f);
   px::cli::add_demo(f);
   try {
     app.parse(argc, argv);

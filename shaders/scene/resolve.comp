@@ -1,0 +1,187 @@
+#version 460
+// Resolve: one invocation per output pixel. Colour averages the ss x ss
+// raster samples (Lambert: ambient + directional lights, no shadows); depth,
+// normal and instance come from the centre sample only (ss is odd), so they
+// are exact, never blended.
+#extension GL_GOOGLE_include_directive : require
+#include "common/px.glsl"
+#include "scene/scene_interface.h"
+#include "scene/scene_common.glsl"
+
+layout(local_size_x = PX_SCENE_RESOLVE_WG, local_size_y = PX_SCENE_RESOLVE_WG) in;
+layout(push_constant) uniform Push { ResolvePush pc; };
+
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer SceneU4 { uvec4 v[]; };
+
+// ---- procedural patterns (deterministic hashes, no textures needed)
+uint hash2(ivec2 p, uint seed) {
+  uint h = uint(p.x) * 0x8da6b343u ^ uint(p.y) * 0xd8163841u ^ seed * 0xcb1ab31fu;
+  h ^= h >> 16;
+  h *= 0x7feb352du;
+  h ^= h >> 15;
+  h *= 0x846ca68bu;
+  h ^= h >> 16;
+  return h;
+}
+float rnd(ivec2 p, uint seed) { return float(hash2(p, seed) >> 8) * (1.0 / 16777216.0); }
+float value_noise(vec2 q, uint seed) {
+  vec2 f = floor(q), r = q - f;
+  ivec2 i = ivec2(f);
+  vec2 w = r * r * (3.0 - 2.0 * r);
+  float a = rnd(i, seed), b = rnd(i + ivec2(1, 0), seed), c = rnd(i + ivec2(0, 1), seed), d = rnd(i + ivec2(1, 1), seed);
+  return mix(mix(a, b, w.x), mix(c, d, w.x), w.y);
+}
+float fbm(vec2 q, uint seed) {
+  float s = 0.0, amp = 0.5;
+  for (int o = 0; o < 4; ++o) {
+    s += amp * value_noise(q, seed + uint(o));
+    q *= 2.03;
+    amp *= 0.5;
+  }
+  return s / 0.9375;
+}
+
+vec4 texel(uvec4 info, int x, int y) {
+  x = ((x % int(info.y)) + int(info.y)) % int(info.y);
+  y = ((y % int(info.z)) + int(info.z)) % int(info.z);
+  return unpackUnorm4x8(PxU32(pc.texels).v[info.x + uint(y) * info.y + uint(x)]);
+}
+vec3 sample_texture(uint tex, vec2 uv) {
+  uvec4 info = SceneU4(pc.tex_info).v[tex];
+  vec2 p = uv * vec2(info.yz) - 0.5;
+  vec2 f = floor(p), r = p - f;
+  int x = int(f.x), y = int(f.y);
+  vec4 a = mix(texel(info, x, y), texel(info, x + 1, y), r.x);
+  vec4 b = mix(texel(info, x, y + 1), texel(info, x + 1, y + 1), r.x);
+  return mix(a, b, r.y).rgb;
+}
+
+vec3 albedo(uint mat, vec2 uv) {
+  PxVec4 m = PxVec4(pc.materials);
+  vec3 c1 = m.v[4 * mat].rgb, c2 = m.v[4 * mat + 1].rgb;
+  vec4 p = m.v[4 * mat + 2];
+  uvec4 u = SceneU4(pc.materials).v[4 * mat + 3];
+  float scale = p.x, detail = p.y;
+  vec2 q = uv * scale;
+  uint seed = mat * 7919u + 17u;
+  vec3 c = c1;
+  if (u.x == PX_MAT_TEXTURE) {
+    c = c1 * sample_texture(u.y, q);
+  } else if (u.x == PX_MAT_CHECKER) {
+    ivec2 i = ivec2(floor(q));
+    c = ((i.x + i.y) & 1) == 0 ? c1 : c2;
+  } else if (u.x == PX_MAT_NOISE) {
+    c = mix(c2, c1, fbm(q, seed));
+  } else if (u.x == PX_MAT_BRICKS) {
+    vec2 b = vec2(q.x, q.y * 2.0);
+    float row = floor(b.y);
+    b.x += 0.5 * mod(row, 2.0);
+    vec2 f = fract(b);
+    ivec2 id = ivec2(floor(b));
+    bool mortar = f.x < 0.05 || f.y < 0.1;
+    c = mortar ? c2 : c1 * (0.75 + 0.5 * rnd(id, seed));
+  } else if (u.x == PX_MAT_SPECKLE) {
+    vec2 g = q * 4.0;
+    ivec2 cell = ivec2(floor(g));
+    vec2 centre = vec2(cell) + vec2(rnd(cell, seed), rnd(cell, seed + 1u));
+    float rad = 0.15 + 0.25 * rnd(cell, seed + 2u);
+    c = distance(g, centre) < rad ? c2 : c1;
+  }
+  if (detail > 0.0) c *= 1.0 - detail + detail * 2.0 * fbm(q * 4.0 + 13.0, seed + 101u) * 1.0;
+  return clamp(c, 0.0, 1.0);
+}
+
+struct Hit {
+  vec3 n;
+  vec3 color;
+  float z;
+  uint inst;
+};
+
+// Shades triangle `tri` along camera-space ray d (world direction wd).
+Hit shade(ViewParams vp, uint tri, vec3 d, vec3 wd) {
+  PxVec4 verts = PxVec4(pc.verts);
+  uvec4 t = SceneTris(pc.tris).v[tri];
+  vec4 a0 = verts.v[2 * t.x], a1 = verts.v[2 * t.y], a2 = verts.v[2 * t.z];
+  vec4 n0 = verts.v[2 * t.x + 1], n1 = verts.v[2 * t.y + 1], n2 = verts.v[2 * t.z + 1];
+  vec3 h = intersect(d, xform(vp.w2c, a0.xyz), xform(vp.w2c, a1.xyz), xform(vp.w2c, a2.xyz), true);
+  vec3 b = vec3(1.0 - h.y - h.z, h.y, h.z);
+  vec2 uv = b.x * vec2(a0.w, n0.w) + b.y * vec2(a1.w, n1.w) + b.z * vec2(a2.w, n2.w);
+  vec3 n = b.x * n0.xyz + b.y * n1.xyz + b.z * n2.xyz;
+  vec3 fn = cross(a1.xyz - a0.xyz, a2.xyz - a0.xyz);
+  if (dot(n, n) < 1e-12) n = fn;
+  n = normalize(n);
+  if (dot(fn, wd) > 0.0) n = -n;  // back face seen: two-sided lighting and normals
+  Hit r;
+  r.n = n;
+  r.z = h.x;
+  r.inst = t.w & 0xffffu;
+  PxVec4 env = PxVec4(pc.env);
+  vec3 light = env.v[0].rgb;
+  uint nl = uint(env.v[2].w);
+  for (uint i = 0; i < nl; ++i) light += max(dot(n, -env.v[3 + 2 * i].xyz), 0.0) * env.v[4 + 2 * i].rgb;
+  r.color = albedo(t.w >> 16, uv) * light;
+  return r;
+}
+
+vec3 background(vec3 wd) {
+  PxVec4 env = PxVec4(pc.env);
+  vec4 b = env.v[1];
+  if (uint(b.w) == PX_BG_GRADIENT) {
+    float s = clamp(normalize(wd).z, 0.0, 1.0);
+    return mix(b.rgb, env.v[2].rgb, s);
+  }
+  return b.rgb;
+}
+
+void main() {
+  ViewParams vp = SceneViews(pc.views).v[pc.view];
+  uint w = vp.size[0], h = vp.size[1], rw = vp.size[2];
+  uvec2 px = gl_GlobalInvocationID.xy;
+  if (px.x >= w || px.y >= h) return;
+  uint ss = vp.opts[0];
+  bool distorted = vp.opts[1] != 0u;
+  PxU32 ib = PxU32(pc.idbuf);
+  vec4 dist = vec4(vp.dist[0], vp.dist[1], vp.dist[2], vp.dist[3]);
+  bool transparent = uint(PxVec4(pc.env).v[1].w) == PX_BG_TRANSPARENT;
+  vec4 acc = vec4(0.0);
+  vec4 geom = vec4(0.0);
+  uint inst = 0u;
+  for (uint j = 0u; j < ss; ++j) {
+    for (uint i = 0u; i < ss; ++i) {
+      uvec2 rp;
+      vec3 d;
+      if (distorted) {
+        vec2 pix = vec2(px) + (vec2(i, j) + 0.5) / float(ss);
+        vec2 xd = (pix - vec2(vp.k[2], vp.k[3])) / vec2(vp.k[0], vp.k[1]);
+        vec2 xn = undistort(xd, dist, vp.misc[0]);
+        d = vec3(xn, 1.0);
+        vec2 r = xn * vec2(vp.rk[0], vp.rk[1]) + vec2(vp.rk[2], vp.rk[3]);
+        rp = uvec2(clamp(ivec2(floor(r)), ivec2(0), ivec2(vp.size[2] - 1u, vp.size[3] - 1u)));
+      } else {
+        rp = px * ss + uvec2(i, j);
+        d = raster_ray(vp, rp.x, rp.y);
+      }
+      vec3 wd = rotate3(vp.c2w, d);
+      uint tri = ib.v[rp.y * rw + rp.x];
+      bool centre = i == ss / 2u && j == ss / 2u;
+      if (tri == PX_SCENE_NO_TRI) {
+        acc += transparent ? vec4(0.0) : vec4(background(wd), 1.0);
+        continue;
+      }
+      Hit hit = shade(vp, tri, d, wd);
+      acc += vec4(hit.color, 1.0);
+      if (centre) {
+        float z = distorted ? hit.z : uintBitsToFloat(PxU32(pc.zbuf).v[rp.y * rw + rp.x]);
+        geom = vec4(hit.n, z);
+        inst = hit.inst;
+      }
+    }
+  }
+  acc /= float(ss * ss);
+  if (transparent && acc.a > 0.0) acc.rgb /= acc.a;  // straight (not premultiplied) alpha
+  uint o = px.y * w + px.x;
+  PxVec4(pc.color).v[o] = acc;
+  PxVec4(pc.geom).v[o] = geom;
+  PxU32(pc.inst).v[o] = inst;
+}

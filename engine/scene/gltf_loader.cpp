@@ -9,6 +9,9 @@
 #include <functional>
 
 #include "core/error.h"
+#include "core/fs.h"
+#include <string_view>
+#include <algorithm>
 
 #define TINYGLTF_IMPLEMENTATION
 #define TINYGLTF_NO_STB_IMAGE
@@ -115,6 +118,14 @@ Eigen::Matrix4d node_matrix(const tinygltf::Node& n) {
 }  // namespace
 
 GltfMesh load_gltf(const std::string& path) {
+  {
+    // tinygltf has no Draco decoder and fails on such files with an obscure
+    // accessor error: name the real cause instead.
+    std::vector<uint8_t> bytes = read_file(path);
+    std::string_view head(reinterpret_cast<const char*>(bytes.data()), std::min<size_t>(bytes.size(), 1 << 20));
+    if (head.find("\"KHR_draco_mesh_compression\"") != std::string_view::npos)
+      fail(path, "meshes: KHR_draco_mesh_compression is not supported (decompress the file first)");
+  }
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(load_image, nullptr);
   tinygltf::Model model;
@@ -123,6 +134,12 @@ GltfMesh load_gltf(const std::string& path) {
   bool ok = glb ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
                 : loader.LoadASCIIFromFile(&model, &err, &warn, path);
   if (!ok) fail(path, "glTF: " + (err.empty() ? std::string("cannot load") : err));
+  for (const std::string& e : model.extensionsRequired)
+    if (e == "KHR_draco_mesh_compression") fail(path, "extensionsRequired: KHR_draco_mesh_compression is not supported");
+  for (const auto& mesh : model.meshes)
+    for (const auto& prim : mesh.primitives)
+      if (prim.extensions.count("KHR_draco_mesh_compression"))
+        fail(path, "meshes: KHR_draco_mesh_compression is not supported (decompress the file first)");
   Reader rd{model, path};
   GltfMesh out;
   for (size_t i = 0; i < model.materials.size(); ++i) {

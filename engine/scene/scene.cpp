@@ -209,7 +209,7 @@ Material parse_material(const Ctx& c, const json& j, const std::string& name, Sc
   m.type = it->second;
   m.color = c.color(j, p, "color", m.color);
   m.color2 = c.color(j, p, "color2", m.color2);
-  m.scale = float(c.num(j, p, "scale", m.scale));
+  m.scale = float(c.num(j, p, "scale", m.type == MaterialType::texture ? 1.0 : m.scale));
   m.detail = float(c.num(j, p, "detail", m.type == MaterialType::constant ? 0.0 : m.detail));
   if (m.type == MaterialType::texture) {
     std::string file = c.req_str(j, p, "file");
@@ -367,6 +367,7 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
         m.name = obj.name + "/" + gm.name;
         m.color = gm.base_color;
         m.detail = 0;
+        m.scale = 1;  // glTF uvs are texture coordinates
         if (gm.texture.empty()) m.type = MaterialType::constant;
         else {
           m.type = MaterialType::texture;

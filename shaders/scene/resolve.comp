@@ -124,6 +124,27 @@ Hit shade(ViewParams vp, uint tri, vec3 d, vec3 wd) {
   return r;
 }
 
+// Distorted views: the exact pixel ray is not a raster sample ray, so the
+// nearest triangle hit by it among the 3x3 raster samples around it wins.
+uint nearest_hit(ViewParams vp, uvec2 rp, vec3 d) {
+  PxU32 ib = PxU32(pc.idbuf);
+  PxVec4 verts = PxVec4(pc.verts);
+  uint best = PX_SCENE_NO_TRI;
+  float bz = 1e30;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      ivec2 q = ivec2(rp) + ivec2(dx, dy);
+      if (q.x < 0 || q.y < 0 || q.x >= int(vp.size[2]) || q.y >= int(vp.size[3])) continue;
+      uint tri = ib.v[uint(q.y) * vp.size[2] + uint(q.x)];
+      if (tri == PX_SCENE_NO_TRI || tri == best) continue;
+      uvec4 t = SceneTris(pc.tris).v[tri];
+      vec3 h = intersect(d, xform(vp.w2c, verts.v[2 * t.x].xyz), xform(vp.w2c, verts.v[2 * t.y].xyz),
+                         xform(vp.w2c, verts.v[2 * t.z].xyz), false);
+      if (h.x >= vp.misc[1] && h.x < bz) bz = h.x, best = tri;
+    }
+  return best;
+}
+
 vec3 background(vec3 wd) {
   PxVec4 env = PxVec4(pc.env);
   vec4 b = env.v[1];
@@ -164,6 +185,7 @@ void main() {
       }
       vec3 wd = rotate3(vp.c2w, d);
       uint tri = ib.v[rp.y * rw + rp.x];
+      if (distorted) tri = nearest_hit(vp, rp, d);
       bool centre = i == ss / 2u && j == ss / 2u;
       if (tri == PX_SCENE_NO_TRI) {
         acc += transparent ? vec4(0.0) : vec4(background(wd), 1.0);

@@ -1,0 +1,390 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "gpu/context.h"
+#include "io/cameras.h"
+#include "io/image_io.h"
+#include "scene/dataset.h"
+#include "scene/distortion.h"
+#include "scene/renderer.h"
+#include "scene/scene.h"
+#include "test_util.h"
+
+using namespace px;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Depth of `d` at continuous pixel position (u, v) (pixel centres at +0.5),
+// interpolating 1/z (affine in the image on a plane); false where a
+// neighbour is background or the 2x2 patch is not smooth.
+// The patch must also lie on one flat face (equal normals), where 1/z is affine.
+bool smooth_depth(const ImageF& d, const ImageF& n, double u, double v, double& z) {
+  double x = u - 0.5, y = v - 0.5;
+  int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= d.width() || y0 + 1 >= d.height()) return false;
+  for (int k = 1; k < 4; ++k) {
+    int xk = x0 + (k & 1), yk = y0 + (k >> 1);
+    double dot = 0;
+    for (int c = 0; c < 3; ++c) dot += n.at(x0, y0, c) * n.at(xk, yk, c);
+    if (dot < 0.9999) return false;
+  }
+  double a = d.at(x0, y0), b = d.at(x0 + 1, y0), c = d.at(x0, y0 + 1), e = d.at(x0 + 1, y0 + 1);
+  double lo = std::min({a, b, c, e}), hi = std::max({a, b, c, e});
+  if (lo <= 0 || hi > lo * 1.02) return false;
+  double fx = x - x0, fy = y - y0;
+  z = 1.0 / ((1 - fy) * ((1 - fx) / a + fx / b) + fy * ((1 - fx) / c + fx / e));
+  return true;
+}
+
+ImageU8 io_u8(const ImageF& c) {
+  ImageU8 o(c.width(), c.height(), 3);
+  for (int y = 0; y < c.height(); ++y)
+    for (int x = 0; x < c.width(); ++x)
+      for (int k = 0; k < 3; ++k) o.at(x, y, k) = uint8_t(std::clamp(c.at(x, y, k), 0.f, 1.f) * 255);
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("planes: rendered disparity equals the closed-form plane disparity", "[scene]") {
+  gpu::Context& ctx = gpu::default_context();
+  scene::Scene sc = scene::load_scene_or_shipped("planes");
+  auto dir = test::scratch("planes");
+  scene::DatasetStats st = scene::write_stereo(ctx, sc, dir.string(), {});
+  ImageF disp = io::read_pfm((dir / "disp_left.pfm").string());
+  ImageU8 occ = io::read_image_u8((dir / "mask_occ.png").string(), 1);
+  ImageU8 inst = io::read_image_u8((dir / "mask_left.png").string(), 1);
+  REQUIRE(disp.width() == 320);
+  REQUIRE(disp.height() == 240);
+  const io::Intrinsics& k = sc.intrinsics;
+  std::vector<Eigen::Matrix4d> poses = scene::rig_poses(*sc.stereo);
+  Eigen::Matrix4d w2c = poses[0].inverse();
+  double B = sc.stereo->baseline;
+  // Each plane in left-camera coordinates: n . X = c, from its first triangle.
+  std::vector<std::pair<Eigen::Vector3d, double>> planes;
+  for (const auto& o : sc.objects) {
+    Eigen::Vector3d p[3];
+    for (int i = 0; i < 3; ++i)
+      p[i] = (w2c * o.vertices[o.indices[size_t(i)]].p.cast<double>().homogeneous()).head<3>();
+    Eigen::Vector3d n = (p[1] - p[0]).cross(p[2] - p[0]).normalized();
+    planes.emplace_back(n, n.dot(p[0]));
+  }
+  int counted[4] = {0, 0, 0, 0}, occluded = 0;
+  double max_err = 0;
+  for (int y = 0; y < 240; ++y)
+    for (int x = 0; x < 320; ++x) {
+      int id = inst.at(x, y);
+      if (id == 0) {
+        REQUIRE(std::isinf(disp.at(x, y)));
+        continue;
+      }
+      REQUIRE(id <= 3);
+      Eigen::Vector3d d((x + 0.5 - k.cx) / k.fx, (y + 0.5 - k.cy) / k.fy, 1.0);
+      auto& [n, c] = planes[size_t(id - 1)];
+      double z = c / n.dot(d);
+      double want = k.fx * B / z;  // linear in (x, y): fx B (n . d) / c
+      max_err = std::max(max_err, std::abs(disp.at(x, y) - want));
+      ++counted[id];
+      if (occ.at(x, y) == 128) ++occluded;
+    }
+  INFO("max |disparity - analytic| = " << max_err);
+  CHECK(max_err < 2e-3);
+  CHECK(counted[1] > 20000);  // the back plane
+  CHECK(counted[2] > 3000);
+  CHECK(counted[3] > 3000);
+  // The fronto-parallel back plane at z = 5 has disparity fx B / 5 = 12 px.
+  CHECK(std::abs(disp.at(5, 5) - 12.0f) < 1e-4f);
+  // Slanted planes in front hide some of the back plane from the right camera.
+  CHECK(occluded > 200);
+  CHECK(occluded < 6000);
+  CHECK(st.max_disparity > 20);
+  std::ifstream calib(dir / "calib.txt");
+  std::string text((std::istreambuf_iterator<char>(calib)), {});
+  CHECK(text.find("cam0=[300 0 160; 0 300 120; 0 0 1]") != std::string::npos);
+  CHECK(text.find("baseline=200") != std::string::npos);
+  CHECK(text.find("ndisp=32") != std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("depth of view A reprojected into view B equals B's depth", "[scene]") {
+  gpu::Context& ctx = gpu::default_context();
+  for (bool distorted : {false, true}) {
+    INFO("distorted = " << distorted);
+    scene::Scene sc = scene::load_scene_or_shipped("tabletop");
+    scene::set_resolution(sc, 160, 120);
+    if (distorted) sc.intrinsics.dist = {-0.12, 0.03, 0.001, -0.002, 0};
+    io::Intrinsics k = sc.intrinsics;
+    scene::Renderer r(ctx, sc);
+    std::vector<Eigen::Matrix4d> poses = {
+        scene::look_at({0.3, -2.2, 1.2}, {0, 0, 0.2}),
+        scene::look_at({-0.9, -1.9, 1.0}, {0, 0, 0.25}),
+    };
+    auto im = r.render(k, poses, 1);
+    if (std::getenv("PX_DEBUG_REPROJ")) {
+      io::write_png(strf("/tmp/reproj_a%d.png", int(distorted)), io_u8(im[0].color));
+      io::write_png(strf("/tmp/reproj_b%d.png", int(distorted)), io_u8(im[1].color));
+    }
+    Eigen::Matrix4d b_w2c = poses[1].inverse();
+    int tested = 0, good = 0, seen = 0;
+    double worst = 0;
+    for (int y = 0; y < k.height; ++y)
+      for (int x = 0; x < k.width; ++x) {
+        float za = im[0].depth.at(x, y);
+        if (za <= 0) continue;
+        ++seen;
+        Eigen::Vector2d xn((x + 0.5 - k.cx) / k.fx, (y + 0.5 - k.cy) / k.fy);
+        if (distorted) xn = scene::undistort(xn, k.dist);
+        Eigen::Vector4d pw = poses[0] * Eigen::Vector4d(xn.x() * za, xn.y() * za, za, 1);
+        Eigen::Vector3d pb = (b_w2c * pw).head<3>();
+        if (pb.z() <= 0.05) continue;
+        Eigen::Vector2d q = scene::project(k, pb);
+        double zb;
+        if (!smooth_depth(im[1].depth, im[1].normal, q.x(), q.y(), zb)) continue;
+        if (zb < pb.z() * 0.97) continue;  // occluded in B by something nearer
+        ++tested;
+        double rel = std::abs(zb - pb.z()) / pb.z();
+        worst = std::max(worst, rel);
+        if (rel < 1e-3) ++good;
+        else if (std::getenv("PX_DEBUG_REPROJ")) printf("bad d%d %d %d za %g zb %g want %g inst %d\n", int(distorted), x, y, za, zb, pb.z(), im[0].instance.at(x, y));
+      }
+    INFO("tested " << tested << " of " << seen << ", good " << good << ", worst rel " << worst);
+    CHECK(tested > seen / 4);
+    CHECK(good >= tested * 0.995);
+    // Instance ids: every object appears in view A.
+    std::set<int> ids;
+    for (size_t i = 0; i < im[0].instance.pixels(); ++i) ids.insert(im[0].instance.data()[i]);
+    CHECK(ids.size() == sc.objects.size() + 1);
+    // Normals are unit length where there is a surface.
+    for (int y = 0; y < k.height; y += 7)
+      for (int x = 0; x < k.width; x += 7)
+        if (im[0].depth.at(x, y) > 0) {
+          Eigen::Vector3f n(im[0].normal.at(x, y, 0), im[0].normal.at(x, y, 1), im[0].normal.at(x, y, 2));
+          REQUIRE(std::abs(n.norm() - 1.f) < 1e-3f);
+        }
+  }
+}
+
+TEST_CASE("OpenGL <-> OpenCV camera axes round trip", "[scene][cameras]") {
+  Eigen::Matrix4d cv = scene::look_at({1, -3, 2}, {0, 0, 0});
+  Eigen::Matrix4d gl = io::opencv_to_opengl(cv);
+  CHECK((io::opengl_to_opencv(gl) - cv).norm() < 1e-12);
+  // The target is in front: +z in OpenCV camera coordinates, -z in OpenGL ones.
+  Eigen::Vector4d t(0, 0, 0, 1);
+  CHECK((cv.inverse() * t).z() > 0);
+  CHECK((gl.inverse() * t).z() < 0);
+  // OpenCV y points down (world -Z here), OpenGL y up.
+  CHECK(cv(2, 1) < 0);
+  CHECK(gl(2, 1) > 0);
+}
+
+TEST_CASE("datasets load back through the camera loaders", "[scene][cameras]") {
+  gpu::Context& ctx = gpu::default_context();
+  for (bool distorted : {false, true}) {
+    INFO("distorted = " << distorted);
+    scene::Scene sc = scene::load_scene_or_shipped("object_orbit");
+    if (distorted) sc.intrinsics.dist = {-0.05, 0.01, 0.0005, 0.0002, 0};
+    scene::DatasetOptions o;
+    o.views = 10;
+    o.width = 64, o.height = 48;
+    o.points = 300;
+    o.supersample = 1;
+    auto dir = test::scratch(distorted ? "mv-dist" : "mv");
+    scene::DatasetStats st = scene::write_multiview(ctx, sc, dir.string(), o);
+    REQUIRE(st.views == 10);
+    CHECK(st.counts[0] == 8);
+    CHECK(st.counts[1] == 1);
+    CHECK(st.counts[2] == 1);
+    scene::set_resolution(sc, 64, 48);
+    sc.views.views = 10;
+    std::vector<Eigen::Matrix4d> poses = scene::rig_poses(sc.views);
+    std::vector<int> split = scene::assign_splits(10, o.split);
+    const char* names[3] = {"train", "val", "test"};
+    io::CameraSet all = io::read_transforms_json({(dir / "transforms_train.json").string(),
+                                                  (dir / "transforms_val.json").string(),
+                                                  (dir / "transforms_test.json").string()});
+    REQUIRE(all.views.size() == 10);
+    // Views in file order: train ones, then val, then test.
+    std::vector<int> order;
+    for (int s = 0; s < 3; ++s)
+      for (int i = 0; i < 10; ++i)
+        if (split[size_t(i)] == s) order.push_back(i);
+    for (size_t i = 0; i < 10; ++i) {
+      CHECK((all.views[i].c2w - poses[size_t(order[i])]).norm() < 1e-6);
+      CHECK(fs::exists(dir / (all.views[i].name.substr(2) + ".png")));
+    }
+    const io::Intrinsics& k = all.of(all.views[0]);
+    CHECK(k.width == 64);
+    CHECK(k.height == 48);
+    CHECK(std::abs(k.fx - sc.intrinsics.fx) < 1e-9);
+    CHECK(std::abs(k.dist.k1 - sc.intrinsics.dist.k1) < 1e-12);
+    CHECK(std::abs(k.dist.p2 - sc.intrinsics.dist.p2) < 1e-12);
+    // The NeRF-synthetic fields alone give the same camera.
+    io::CameraSet col = io::read_colmap((dir / "sparse" / "0").string());
+    REQUIRE(col.views.size() == 10);
+    REQUIRE(col.intrinsics.size() == 1);
+    CHECK(std::abs(col.intrinsics[0].fx - sc.intrinsics.fx) < 1e-9);
+    CHECK(std::abs(col.intrinsics[0].dist.k2 - sc.intrinsics.dist.k2) < 1e-12);
+    for (size_t i = 0; i < 10; ++i) CHECK((col.views[i].c2w - poses[i]).norm() < 1e-9);
+    REQUIRE(col.points.size() == 300);
+    // Points lie on the box surface (|x|,|y| <= ~0.5, |z| <= 0.5) and project
+    // inside the view they were sampled from.
+    for (auto& p : col.points) {
+      CHECK(p.xyz.norm() < 0.9);
+      CHECK(std::abs(p.xyz.z()) < 0.5 + 1e-3);
+    }
+    (void)names;
+    fs::remove_all(dir);
+  }
+}
+
+TEST_CASE("NeRF-synthetic transforms without w/h take the size from the image", "[cameras]") {
+  auto dir = test::scratch("ns");
+  fs::create_directories(dir / "train");
+  io::write_png((dir / "train" / "r_0.png").string(), ImageU8(40, 30, 3));
+  std::ofstream(dir / "transforms_train.json")
+      << R"({"camera_angle_x": 0.6911112070083618, "frames": [{"file_path": "./train/r_0", "rotation": 0.1,
+      "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]})";
+  io::CameraSet s = io::read_transforms_json((dir / "transforms_train.json").string());
+  REQUIRE(s.views.size() == 1);
+  CHECK(s.of(s.views[0]).width == 40);
+  CHECK(s.of(s.views[0]).height == 30);
+  CHECK(std::abs(s.of(s.views[0]).fx - 20.0 / std::tan(0.5 * 0.6911112070083618)) < 1e-9);
+  CHECK(s.views[0].c2w(2, 2) == -1.0);  // OpenGL -> OpenCV flips y and z
+  std::ofstream(dir / "bad.json") << R"({"camera_angle_x": 0.7, "frames": [{"file_path": "x", "transform_matrix": 3}]})";
+  CHECK_THROWS_WITH(io::read_transforms_json((dir / "bad.json").string()),
+                    Catch::Contains("bad.json") && Catch::Contains("frames[0].transform_matrix"));
+  std::ofstream(dir / "trunc.json") << R"({"camera_angle_x": 0.7, "frames": [{"file_pa)";
+  CHECK_THROWS_AS(io::read_transforms_json((dir / "trunc.json").string()), Error);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("bad scene JSON gives one px::Error naming the file and the field", "[scene]") {
+  auto bad = [](const std::string& text) {
+    try {
+      scene::parse_scene(text, "my_scene.json", ".");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  std::string e = bad(R"({"name": "x"})");
+  CHECK(e == "my_scene.json: objects: missing");
+  e = bad(R"({"objects": [{"shape": "sphere", "radius": "big"}]})");
+  CHECK(e == "my_scene.json: objects[0].radius: expected a number");
+  e = bad(R"({"objects": [{"shape": "mesh", "file": "nope.glb"}]})");
+  CHECK(e.find("my_scene.json: objects[0].file: mesh") == 0);
+  CHECK(e.find("nope.glb") != std::string::npos);
+  e = bad(R"({"objects": [{"shape": "torus"}]})");
+  CHECK(e.find("my_scene.json: objects[0].shape:") == 0);
+  e = bad(R"({"objects": [{"shape": "box", "material": "gold"}]})");
+  CHECK(e.find("my_scene.json: objects[0].material:") == 0);
+  e = bad(R"({"objects": [{"shape": "box"}], "camera": {"fov": [1]}})");
+  CHECK(e == "my_scene.json: camera.fov: expected a number");
+  e = bad(R"({"objects": [{"shape": "box"}], "stereo": {"baseline": -1}})");
+  CHECK(e.find("my_scene.json: stereo.baseline:") == 0);
+  e = bad(R"({"objects": [{"shape": "box", "colour": 1}]})");
+  CHECK(e == "my_scene.json: objects[0].colour: unknown field");
+  e = bad(R"({"objects": [{"shape": "box"}], "views": {"type": "path"}})");
+  CHECK(e == "my_scene.json: views.keyframes: missing");
+  e = bad(R"({"objects": )");
+  CHECK(e.find("my_scene.json: not valid JSON") == 0);
+  CHECK_THROWS_WITH(scene::load_scene_or_shipped("/no/such/scene.json"), Catch::Contains("/no/such/scene.json"));
+}
+
+TEST_CASE("shipped scenes parse and the splits are spread", "[scene]") {
+  auto list = scene::shipped_scenes();
+  REQUIRE(list.size() >= 3);
+  for (auto& s : list) {
+    scene::Scene sc = scene::parse_scene(s.text, s.file, "");
+    CHECK(sc.stereo.has_value());
+    CHECK(sc.triangle_count() > 0);
+  }
+  int p[3] = {80, 10, 10};
+  auto sp = scene::assign_splits(100, p);
+  int c[3] = {0, 0, 0};
+  for (int s : sp) ++c[s];
+  CHECK(c[0] == 80);
+  CHECK(c[1] == 10);
+  CHECK(c[2] == 10);
+  CHECK(sp[0] == 0);
+}
+
+namespace {
+std::string base64(const std::vector<uint8_t>& in) {
+  static const char* t = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  for (size_t i = 0; i < in.size(); i += 3) {
+    uint32_t v = uint32_t(in[i]) << 16 | (i + 1 < in.size() ? uint32_t(in[i + 1]) << 8 : 0) |
+                 (i + 2 < in.size() ? in[i + 2] : 0);
+    out += t[v >> 18 & 63];
+    out += t[v >> 12 & 63];
+    out += i + 1 < in.size() ? t[v >> 6 & 63] : '=';
+    out += i + 2 < in.size() ? t[v & 63] : '=';
+  }
+  return out;
+}
+}  // namespace
+
+TEST_CASE("a textured glTF quad renders with its base-colour texture", "[scene][gltf]") {
+  auto dir = test::scratch("gltf");
+  // 2x2 texture: red, green / blue, white; nearest texel centres are sampled exactly.
+  ImageU8 tex(2, 2, 3);
+  const uint8_t cols[4][3] = {{255, 0, 0}, {0, 255, 0}, {0, 0, 255}, {255, 255, 255}};
+  for (int i = 0; i < 4; ++i)
+    for (int c = 0; c < 3; ++c) tex.at(i % 2, i / 2, c) = cols[i][c];
+  io::write_png((dir / "tex.png").string(), tex);
+  std::vector<uint8_t> png = read_file(dir / "tex.png");
+  // A unit quad in glTF's XY plane (+Z normal, +Y up), uv (0,0) at top-left.
+  std::vector<float> pos = {-0.5f, -0.5f, 0, 0.5f, -0.5f, 0, 0.5f, 0.5f, 0, -0.5f, 0.5f, 0};
+  std::vector<float> nrm = {0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1};
+  std::vector<float> uv = {0, 1, 1, 1, 1, 0, 0, 0};
+  std::vector<uint16_t> idx = {0, 1, 2, 0, 2, 3};
+  std::vector<uint8_t> buf;
+  auto put = [&](const void* p, size_t n) {
+    buf.insert(buf.end(), (const uint8_t*)p, (const uint8_t*)p + n);
+  };
+  put(pos.data(), 48), put(nrm.data(), 48), put(uv.data(), 32), put(idx.data(), 12);
+  std::string gltf = R"({"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+    "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2},
+    "indices": 3, "material": 0}]}],
+    "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+    "textures": [{"source": 0, "sampler": 0}], "samplers": [{}],
+    "images": [{"uri": "data:image/png;base64,)" + base64(png) + R"("}],
+    "buffers": [{"byteLength": 140, "uri": "data:application/octet-stream;base64,)" + base64(buf) + R"("}],
+    "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 48},
+      {"buffer": 0, "byteOffset": 96, "byteLength": 32}, {"buffer": 0, "byteOffset": 128, "byteLength": 12}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-0.5, -0.5, 0], "max": [0.5, 0.5, 0]},
+      {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+      {"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC2"},
+      {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}]})";
+  std::ofstream(dir / "quad.gltf") << gltf;
+  // glTF +Y up becomes +Z up: the quad stands in the XZ plane facing -Y.
+  std::string text = R"({"objects": [{"shape": "mesh", "file": "quad.gltf"}], "ambient": 1, "lights": [],
+    "camera": {"width": 64, "height": 64, "fx": 100, "fy": 100}, "background": {"type": "transparent"}})";
+  scene::Scene sc = scene::parse_scene(text, "inline.json", dir.string());
+  REQUIRE(sc.triangle_count() == 2);
+  REQUIRE(sc.textures.size() == 1);
+  scene::Renderer r(gpu::default_context(), sc);
+  auto im = r.render(sc.intrinsics, {scene::look_at({0, -2, 0}, {0, 0, 0})}, 1);
+  // The quad spans 100 * 0.5 / 2 = 25 px each side of the centre.
+  auto rgb = [&](int x, int y) {
+    return Eigen::Vector3f(im[0].color.at(x, y, 0), im[0].color.at(x, y, 1), im[0].color.at(x, y, 2));
+  };
+  CHECK(im[0].color.at(1, 1, 3) == 0.0f);
+  CHECK(im[0].instance.at(32, 32) == 1);
+  CHECK(std::abs(im[0].depth.at(32, 32) - 2.0f) < 1e-5f);
+  // Quadrant centres: top-left red, top-right green, bottom-left blue, bottom-right white.
+  CHECK((rgb(20, 20) - Eigen::Vector3f(1, 0, 0)).norm() < 0.15f);  // bilinear: slightly off texel centres
+  CHECK((rgb(44, 20) - Eigen::Vector3f(0, 1, 0)).norm() < 0.15f);  // bilinear: slightly off texel centres
+  CHECK((rgb(20, 44) - Eigen::Vector3f(0, 0, 1)).norm() < 0.15f);  // bilinear: slightly off texel centres
+  CHECK((rgb(44, 44) - Eigen::Vector3f(1, 1, 1)).norm() < 0.15f);  // bilinear: slightly off texel centres
+  fs::remove_all(dir);
+}

@@ -162,6 +162,7 @@ TEST_CASE("depth of view A reprojected into view B equals B's depth", "[scene]")
     std::set<int> ids;
     for (size_t i = 0; i < im[0].instance.pixels(); ++i) ids.insert(im[0].instance.data()[i]);
     CHECK(ids.size() == sc.objects.size() + 1);
+    CHECK(ctx.validation_errors() == 0);
     // Normals are unit length where there is a surface.
     for (int y = 0; y < k.height; y += 7)
       for (int x = 0; x < k.width; x += 7)
@@ -386,5 +387,75 @@ TEST_CASE("a textured glTF quad renders with its base-colour texture", "[scene][
   CHECK((rgb(44, 20) - Eigen::Vector3f(0, 1, 0)).norm() < 0.15f);  // bilinear: slightly off texel centres
   CHECK((rgb(20, 44) - Eigen::Vector3f(0, 0, 1)).norm() < 0.15f);  // bilinear: slightly off texel centres
   CHECK((rgb(44, 44) - Eigen::Vector3f(1, 1, 1)).norm() < 0.15f);  // bilinear: slightly off texel centres
+  fs::remove_all(dir);
+}
+
+TEST_CASE("COLMAP binary and text models read the same cameras", "[cameras]") {
+  auto dir = test::scratch("colmap");
+  // Text.
+  std::ofstream(dir / "cameras.txt") << "# c\n1 OPENCV 640 480 500 510 320 240 -0.1 0.02 0.001 -0.002\n2 SIMPLE_PINHOLE 100 80 90 50 40\n";
+  std::ofstream(dir / "images.txt") << "# i\n7 0.9238795 0 0.3826834 0 1 2 3 1 a.png\n10 20 -1\n8 1 0 0 0 0 0 0 2 b.png\n\n";
+  std::ofstream(dir / "points3D.txt") << "1 0.5 0.25 2 10 20 30 0.5 7 0\n";
+  io::CameraSet t = io::read_colmap_text(dir.string());
+  // Binary, same content.
+  std::vector<uint8_t> b;
+  auto put = [&](auto v) {
+    const uint8_t* p = reinterpret_cast<const uint8_t*>(&v);
+    b.insert(b.end(), p, p + sizeof(v));
+  };
+  auto save = [&](const char* name) {
+    std::ofstream f(dir / name, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+    b.clear();
+  };
+  put(uint64_t(2));
+  put(int32_t(1)), put(int32_t(4)), put(uint64_t(640)), put(uint64_t(480));
+  for (double v : {500.0, 510.0, 320.0, 240.0, -0.1, 0.02, 0.001, -0.002}) put(v);
+  put(int32_t(2)), put(int32_t(0)), put(uint64_t(100)), put(uint64_t(80));
+  for (double v : {90.0, 50.0, 40.0}) put(v);
+  save("cameras.bin");
+  put(uint64_t(2));
+  put(int32_t(7));
+  for (double v : {0.9238795, 0.0, 0.3826834, 0.0, 1.0, 2.0, 3.0}) put(v);
+  put(int32_t(1));
+  for (char c : std::string("a.png")) put(c);
+  put(char(0));
+  put(uint64_t(1)), put(10.0), put(20.0), put(int64_t(-1));
+  put(int32_t(8));
+  for (double v : {1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}) put(v);
+  put(int32_t(2));
+  for (char c : std::string("b.png")) put(c);
+  put(char(0));
+  put(uint64_t(0));
+  save("images.bin");
+  put(uint64_t(1)), put(uint64_t(1)), put(0.5), put(0.25), put(2.0);
+  put(uint8_t(10)), put(uint8_t(20)), put(uint8_t(30)), put(0.5), put(uint64_t(1)), put(int32_t(7)), put(int32_t(0));
+  save("points3D.bin");
+  io::CameraSet bin = io::read_colmap_binary(dir.string());
+  for (const io::CameraSet* s : {&t, &bin}) {
+    REQUIRE(s->intrinsics.size() == 2);
+    REQUIRE(s->views.size() == 2);
+    REQUIRE(s->points.size() == 1);
+    CHECK(s->intrinsics[0].fy == 510);
+    CHECK(s->intrinsics[0].dist.p2 == -0.002);
+    CHECK(s->intrinsics[1].fx == 90);
+    CHECK(s->intrinsics[1].fy == 90);
+    CHECK(s->views[0].name == "a.png");
+    CHECK(s->views[1].intrinsics == 1);
+    CHECK(s->points[0].rgb[2] == 30);
+    // Camera centre = -R^T t.
+    Eigen::Matrix3d R = Eigen::Quaterniond(0.9238795, 0, 0.3826834, 0).normalized().toRotationMatrix();
+    Eigen::Vector3d c = -R.transpose() * Eigen::Vector3d(1, 2, 3);
+    CHECK((s->views[0].c2w.topRightCorner<3, 1>() - c).norm() < 1e-9);
+  }
+  // Truncated binary: a clear error naming the file.
+  {
+    std::vector<uint8_t> all = read_file(dir / "images.bin");
+    std::ofstream f(dir / "images.bin", std::ios::binary | std::ios::trunc);
+    f.write(reinterpret_cast<const char*>(all.data()), 30);
+  }
+  CHECK_THROWS_WITH(io::read_colmap_binary(dir.string()), Catch::Contains("images.bin") && Catch::Contains("truncated"));
+  std::ofstream(dir / "cameras.txt") << "1 FISHEYE 10 10 1 2 3\n";
+  CHECK_THROWS_WITH(io::read_colmap_text(dir.string()), Catch::Contains("cameras.txt: line 1: MODEL"));
   fs::remove_all(dir);
 }

@@ -14,14 +14,14 @@ layout(push_constant) uniform Push { RasterPush pc; };
 void main() {
   uint tri = px_group_index() * PX_SCENE_RASTER_WG + gl_LocalInvocationID.x;
   if (tri >= pc.ntris) return;
-  ViewParams vp = SceneViews(pc.views).v[pc.view];
+  View vp = load_view(pc.views, pc.view);
   uvec4 t = SceneTris(pc.tris).v[tri];
   PxVec4 verts = PxVec4(pc.verts);
   vec3 v[3];
-  v[0] = xform(vp.w2c, verts.v[2 * t.x].xyz);
-  v[1] = xform(vp.w2c, verts.v[2 * t.y].xyz);
-  v[2] = xform(vp.w2c, verts.v[2 * t.z].xyz);
-  float znear = vp.misc[1];
+  v[0] = xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.x].xyz);
+  v[1] = xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.y].xyz);
+  v[2] = xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.z].xyz);
+  float znear = vp.misc.y;
   // Screen bounds of the triangle clipped to z >= znear.
   vec2 lo = vec2(1e30), hi = vec2(-1e30);
   int inside = 0;
@@ -39,9 +39,9 @@ void main() {
     }
   }
   if (inside == 0) return;
-  uint rw = vp.size[2], rh = vp.size[3];
-  vec2 plo = lo * vec2(vp.rk[0], vp.rk[1]) + vec2(vp.rk[2], vp.rk[3]);
-  vec2 phi = hi * vec2(vp.rk[0], vp.rk[1]) + vec2(vp.rk[2], vp.rk[3]);
+  uint rw = vp.size.z, rh = vp.size.w;
+  vec2 plo = lo * vec2(vp.rk.x, vp.rk.y) + vec2(vp.rk.z, vp.rk.w);
+  vec2 phi = hi * vec2(vp.rk.x, vp.rk.y) + vec2(vp.rk.z, vp.rk.w);
   if (phi.x < 0.0 || phi.y < 0.0 || plo.x > float(rw) || plo.y > float(rh)) return;
   int x0 = max(int(floor(plo.x - 0.5)), 0), y0 = max(int(floor(plo.y - 0.5)), 0);
   int x1 = min(int(ceil(phi.x + 0.5)), int(rw) - 1), y1 = min(int(ceil(phi.y + 0.5)), int(rh) - 1);

@@ -87,7 +87,11 @@ vec3 albedo(uint mat, vec2 uv) {
     float rad = 0.15 + 0.25 * rnd(cell, seed + 2u);
     c = distance(g, centre) < rad ? c2 : c1;
   }
-  if (detail > 0.0) c *= 1.0 - detail + detail * 2.0 * fbm(q * 4.0 + 13.0, seed + 101u) * 1.0;
+  if (detail > 0.0) {
+    vec2 qd = q * 4.0 + 13.0;  // two octaves of fine noise
+    float n = (value_noise(qd, seed + 101u) + 0.5 * value_noise(qd * 2.03, seed + 102u)) / 1.5;
+    c *= 1.0 - detail + detail * 2.0 * n;
+  }
   return clamp(c, 0.0, 1.0);
 }
 
@@ -99,12 +103,12 @@ struct Hit {
 };
 
 // Shades triangle `tri` along camera-space ray d (world direction wd).
-Hit shade(ViewParams vp, uint tri, vec3 d, vec3 wd) {
+Hit shade(View vp, uint tri, vec3 d, vec3 wd) {
   PxVec4 verts = PxVec4(pc.verts);
   uvec4 t = SceneTris(pc.tris).v[tri];
   vec4 a0 = verts.v[2 * t.x], a1 = verts.v[2 * t.y], a2 = verts.v[2 * t.z];
   vec4 n0 = verts.v[2 * t.x + 1], n1 = verts.v[2 * t.y + 1], n2 = verts.v[2 * t.z + 1];
-  vec3 h = intersect(d, xform(vp.w2c, a0.xyz), xform(vp.w2c, a1.xyz), xform(vp.w2c, a2.xyz), true);
+  vec3 h = intersect(d, xf(vp.w0, vp.w1, vp.w2, a0.xyz), xf(vp.w0, vp.w1, vp.w2, a1.xyz), xf(vp.w0, vp.w1, vp.w2, a2.xyz), true);
   vec3 b = vec3(1.0 - h.y - h.z, h.y, h.z);
   vec2 uv = b.x * vec2(a0.w, n0.w) + b.y * vec2(a1.w, n1.w) + b.z * vec2(a2.w, n2.w);
   vec3 n = b.x * n0.xyz + b.y * n1.xyz + b.z * n2.xyz;
@@ -126,7 +130,7 @@ Hit shade(ViewParams vp, uint tri, vec3 d, vec3 wd) {
 
 // Distorted views: the exact pixel ray is not a raster sample ray, so the
 // nearest triangle hit by it among the 3x3 raster samples around it wins.
-uint nearest_hit(ViewParams vp, uvec2 rp, vec3 d) {
+uint nearest_hit(View vp, uvec2 rp, vec3 d) {
   PxU32 ib = PxU32(pc.idbuf);
   PxVec4 verts = PxVec4(pc.verts);
   uint best = PX_SCENE_NO_TRI;
@@ -134,13 +138,13 @@ uint nearest_hit(ViewParams vp, uvec2 rp, vec3 d) {
   for (int dy = -1; dy <= 1; ++dy)
     for (int dx = -1; dx <= 1; ++dx) {
       ivec2 q = ivec2(rp) + ivec2(dx, dy);
-      if (q.x < 0 || q.y < 0 || q.x >= int(vp.size[2]) || q.y >= int(vp.size[3])) continue;
-      uint tri = ib.v[uint(q.y) * vp.size[2] + uint(q.x)];
+      if (q.x < 0 || q.y < 0 || q.x >= int(vp.size.z) || q.y >= int(vp.size.w)) continue;
+      uint tri = ib.v[uint(q.y) * vp.size.z + uint(q.x)];
       if (tri == PX_SCENE_NO_TRI || tri == best) continue;
       uvec4 t = SceneTris(pc.tris).v[tri];
-      vec3 h = intersect(d, xform(vp.w2c, verts.v[2 * t.x].xyz), xform(vp.w2c, verts.v[2 * t.y].xyz),
-                         xform(vp.w2c, verts.v[2 * t.z].xyz), false);
-      if (h.x >= vp.misc[1] && h.x < bz) bz = h.x, best = tri;
+      vec3 h = intersect(d, xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.x].xyz), xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.y].xyz),
+                         xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.z].xyz), false);
+      if (h.x >= vp.misc.y && h.x < bz) bz = h.x, best = tri;
     }
   return best;
 }
@@ -156,14 +160,14 @@ vec3 background(vec3 wd) {
 }
 
 void main() {
-  ViewParams vp = SceneViews(pc.views).v[pc.view];
-  uint w = vp.size[0], h = vp.size[1], rw = vp.size[2];
+  View vp = load_view(pc.views, pc.view);
+  uint w = vp.size.x, h = vp.size.y, rw = vp.size.z;
   uvec2 px = gl_GlobalInvocationID.xy;
   if (px.x >= w || px.y >= h) return;
-  uint ss = vp.opts[0];
-  bool distorted = vp.opts[1] != 0u;
+  uint ss = vp.opts.x;
+  bool distorted = vp.opts.y != 0u;
   PxU32 ib = PxU32(pc.idbuf);
-  vec4 dist = vec4(vp.dist[0], vp.dist[1], vp.dist[2], vp.dist[3]);
+  vec4 dist = vp.dist;
   bool transparent = uint(PxVec4(pc.env).v[1].w) == PX_BG_TRANSPARENT;
   vec4 acc = vec4(0.0);
   vec4 geom = vec4(0.0);
@@ -174,16 +178,16 @@ void main() {
       vec3 d;
       if (distorted) {
         vec2 pix = vec2(px) + (vec2(i, j) + 0.5) / float(ss);
-        vec2 xd = (pix - vec2(vp.k[2], vp.k[3])) / vec2(vp.k[0], vp.k[1]);
-        vec2 xn = undistort(xd, dist, vp.misc[0]);
+        vec2 xd = (pix - vec2(vp.k.z, vp.k.w)) / vec2(vp.k.x, vp.k.y);
+        vec2 xn = undistort(xd, dist, vp.misc.x);
         d = vec3(xn, 1.0);
-        vec2 r = xn * vec2(vp.rk[0], vp.rk[1]) + vec2(vp.rk[2], vp.rk[3]);
-        rp = uvec2(clamp(ivec2(floor(r)), ivec2(0), ivec2(vp.size[2] - 1u, vp.size[3] - 1u)));
+        vec2 r = xn * vec2(vp.rk.x, vp.rk.y) + vec2(vp.rk.z, vp.rk.w);
+        rp = uvec2(clamp(ivec2(floor(r)), ivec2(0), ivec2(vp.size.z - 1u, vp.size.w - 1u)));
       } else {
         rp = px * ss + uvec2(i, j);
         d = raster_ray(vp, rp.x, rp.y);
       }
-      vec3 wd = rotate3(vp.c2w, d);
+      vec3 wd = vec3(dot(vp.c0.xyz, d), dot(vp.c1.xyz, d), dot(vp.c2.xyz, d));
       uint tri = ib.v[rp.y * rw + rp.x];
       if (distorted) tri = nearest_hit(vp, rp, d);
       bool centre = i == ss / 2u && j == ss / 2u;

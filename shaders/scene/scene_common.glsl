@@ -1,19 +1,31 @@
 // Shared by raster.comp and resolve.comp: buffers, camera rays, triangles.
-layout(buffer_reference, std430, buffer_reference_align = 4) buffer SceneViews { ViewParams v[]; };
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer SceneTris { uvec4 v[]; };
 
-vec3 xform(const float m[12], vec3 p) {
-  return vec3(m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3], m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
-              m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11]);
+// ViewParams loaded as vec4s (no arrays in registers: LLVM keeps struct
+// arrays in memory, which made the resolve 3x slower on lavapipe).
+struct View {
+  vec4 w0, w1, w2;  // world -> camera rows
+  vec4 c0, c1, c2;  // camera -> world rows
+  vec4 k, dist, rk, misc;
+  uvec4 size, opts;
+};
+View load_view(uvec2 addr, uint i) {
+  PxVec4 b = PxVec4(addr);
+  uint o = 12u * i;
+  View v;
+  v.w0 = b.v[o], v.w1 = b.v[o + 1u], v.w2 = b.v[o + 2u];
+  v.c0 = b.v[o + 3u], v.c1 = b.v[o + 4u], v.c2 = b.v[o + 5u];
+  v.k = b.v[o + 6u], v.dist = b.v[o + 7u], v.rk = b.v[o + 8u], v.misc = b.v[o + 9u];
+  v.size = floatBitsToUint(b.v[o + 10u]), v.opts = floatBitsToUint(b.v[o + 11u]);
+  return v;
 }
-vec3 rotate3(const float m[12], vec3 d) {
-  return vec3(m[0] * d.x + m[1] * d.y + m[2] * d.z, m[4] * d.x + m[5] * d.y + m[6] * d.z,
-              m[8] * d.x + m[9] * d.y + m[10] * d.z);
+vec3 xf(vec4 r0, vec4 r1, vec4 r2, vec3 p) {
+  return vec3(dot(r0.xyz, p) + r0.w, dot(r1.xyz, p) + r1.w, dot(r2.xyz, p) + r2.w);
 }
 
 // Camera-space ray direction (x, y, 1) through the centre of raster sample (rx, ry).
-vec3 raster_ray(ViewParams vp, uint rx, uint ry) {
-  return vec3((float(rx) + 0.5 - vp.rk[2]) / vp.rk[0], (float(ry) + 0.5 - vp.rk[3]) / vp.rk[1], 1.0);
+vec3 raster_ray(View vp, uint rx, uint ry) {
+  return vec3((float(rx) + 0.5 - vp.rk.z) / vp.rk.x, (float(ry) + 0.5 - vp.rk.w) / vp.rk.y, 1.0);
 }
 
 // Ray from the camera centre along d (d.z = 1) against a camera-space

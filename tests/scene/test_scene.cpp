@@ -145,6 +145,11 @@ TEST_CASE("depth of view A reprojected into view B equals B's depth", "[scene]")
         Eigen::Vector4d pw = poses[0] * Eigen::Vector4d(xn.x() * za, xn.y() * za, za, 1);
         Eigen::Vector3d pb = (b_w2c * pw).head<3>();
         if (pb.z() <= 0.05) continue;
+        // Skip points B sees at grazing angles (on its silhouettes, where a
+        // sub-pixel shift flips the surface behind): |n . ray| < 0.3.
+        Eigen::Vector3d nA(im[0].normal.at(x, y, 0), im[0].normal.at(x, y, 1), im[0].normal.at(x, y, 2));
+        Eigen::Vector3d ray = (pw.head<3>() - poses[1].topRightCorner<3, 1>()).normalized();
+        if (std::abs(nA.dot(ray)) < 0.3) continue;
         Eigen::Vector2d q = scene::project(k, pb);
         double zb;
         if (!smooth_depth(im[1].depth, im[1].normal, q.x(), q.y(), zb)) continue;
@@ -152,12 +157,12 @@ TEST_CASE("depth of view A reprojected into view B equals B's depth", "[scene]")
         ++tested;
         double rel = std::abs(zb - pb.z()) / pb.z();
         worst = std::max(worst, rel);
-        if (rel < 1e-3) ++good;
-        else if (std::getenv("PX_DEBUG_REPROJ")) printf("bad d%d %d %d za %g zb %g want %g inst %d\n", int(distorted), x, y, za, zb, pb.z(), im[0].instance.at(x, y));
+        if (rel < 2e-5) ++good;  // float precision: the depth is exact
+        else if (std::getenv("PX_DEBUG_REPROJ")) printf("bad d%d %d %d za %g zb %g want %g inst %d q %.2f %.2f instB %d\n", int(distorted), x, y, za, zb, pb.z(), im[0].instance.at(x, y), q.x(), q.y(), im[1].instance.at(int(q.x()), int(q.y())));
       }
     INFO("tested " << tested << " of " << seen << ", good " << good << ", worst rel " << worst);
     CHECK(tested > seen / 4);
-    CHECK(good >= tested * 0.995);
+    CHECK(good == tested);
     // Instance ids: every object appears in view A.
     std::set<int> ids;
     for (size_t i = 0; i < im[0].instance.pixels(); ++i) ids.insert(im[0].instance.data()[i]);

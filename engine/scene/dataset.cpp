@@ -89,6 +89,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
   std::vector<Eigen::Matrix4d> poses = rig_poses(sc.views);
   Renderer r(ctx, sc);
   std::vector<ViewImages> im = r.render(k, poses, sc.supersample | 1);
+  log::debug("scene %s: rendered %zu views in %.2f s", sc.name.c_str(), poses.size(), t.seconds());
   std::vector<int> split = assign_splits(int(poses.size()), o.split);
   static const char* names[3] = {"train", "val", "test"};
   bool alpha = sc.background.type == BackgroundType::transparent;
@@ -121,6 +122,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
     io::write_transforms_json((fs::path(dir) / strf("transforms_%s.json", names[s])).string(), set, idx[s]);
     st.counts[s] = int(idx[s].size());
   }
+  log::debug("scene %s: images written at %.2f s", sc.name.c_str(), t.seconds());
   // COLMAP: points sampled on visible surfaces (random pixels of random
   // views), each with its track over every view that sees it.
   io::CameraSet cm = set;
@@ -154,6 +156,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
     ++n;
   }
   io::write_colmap_text((fs::path(dir) / "sparse" / "0").string(), cm, tracks);
+  log::debug("scene %s: COLMAP model written at %.2f s", sc.name.c_str(), t.seconds());
   st.views = int(poses.size());
   st.width = k.width, st.height = k.height;
   st.points = cm.points.size();

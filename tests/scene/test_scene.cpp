@@ -106,6 +106,72 @@ TEST_CASE("planes: rendered disparity equals the closed-form plane disparity", "
   CHECK(occluded > 200);
   CHECK(occluded < 6000);
   CHECK(st.max_disparity > 20);
+  // Occlusion against geometry: a left pixel is occluded when the segment from
+  // the right camera centre to its surface point crosses another plane's
+  // rectangle, or it leaves the right image. Labels may differ only next to
+  // a label change (sub-pixel boundary placement).
+  struct Rect {
+    Eigen::Vector3d o, e1, e2, n;
+    double lo1, hi1, lo2, hi2;
+  };
+  std::vector<Rect> rects;
+  for (const auto& ob : sc.objects) {
+    Rect r;
+    r.o = ob.vertices[0].p.cast<double>();
+    r.e1 = (ob.vertices[1].p.cast<double>() - r.o).normalized();
+    r.n = planes.size() ? (ob.vertices[ob.indices[1]].p - ob.vertices[ob.indices[0]].p)
+                              .cross(ob.vertices[ob.indices[2]].p - ob.vertices[ob.indices[0]].p)
+                              .cast<double>()
+                              .normalized()
+                        : Eigen::Vector3d::UnitZ();
+    r.e2 = r.n.cross(r.e1);
+    r.lo1 = r.lo2 = 1e30, r.hi1 = r.hi2 = -1e30;
+    for (auto& v : ob.vertices) {
+      Eigen::Vector3d q = v.p.cast<double>() - r.o;
+      r.lo1 = std::min(r.lo1, q.dot(r.e1)), r.hi1 = std::max(r.hi1, q.dot(r.e1));
+      r.lo2 = std::min(r.lo2, q.dot(r.e2)), r.hi2 = std::max(r.hi2, q.dot(r.e2));
+    }
+    rects.push_back(r);
+  }
+  Eigen::Vector3d cr = poses[1].topRightCorner<3, 1>();
+  ImageU8 want_occ(320, 240, 1, 0);
+  for (int y = 0; y < 240; ++y)
+    for (int x = 0; x < 320; ++x) {
+      int id = inst.at(x, y);
+      if (id == 0) continue;
+      Eigen::Vector3d d((x + 0.5 - k.cx) / k.fx, (y + 0.5 - k.cy) / k.fy, 1.0);
+      double z = planes[size_t(id - 1)].second / planes[size_t(id - 1)].first.dot(d);
+      Eigen::Vector3d pw = (poses[0] * (d * z).homogeneous()).head<3>();
+      bool occluded = x + 0.5 - k.fx * B / z < 0;
+      for (size_t r = 0; r < rects.size() && !occluded; ++r) {
+        if (int(r) == id - 1) continue;
+        const Rect& R = rects[r];
+        Eigen::Vector3d dir = pw - cr;
+        double den = R.n.dot(dir);
+        if (std::abs(den) < 1e-12) continue;
+        double t = R.n.dot(R.o - cr) / den;
+        if (t <= 0 || t >= 1 - 1e-6) continue;
+        Eigen::Vector3d q = cr + t * dir - R.o;
+        double a = q.dot(R.e1), b = q.dot(R.e2);
+        occluded = a >= R.lo1 && a <= R.hi1 && b >= R.lo2 && b <= R.hi2;
+      }
+      want_occ.at(x, y) = occluded ? 128 : 255;
+    }
+  int mismatches = 0, boundary = 0;
+  for (int y = 0; y < 240; ++y)
+    for (int x = 0; x < 320; ++x) {
+      if (want_occ.at(x, y) == occ.at(x, y)) continue;
+      bool edge = false;
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy) {
+          int xx = std::clamp(x + dx, 0, 319), yy = std::clamp(y + dy, 0, 239);
+          edge = edge || want_occ.at(xx, yy) != want_occ.at(x, y);
+        }
+      (edge ? boundary : mismatches)++;
+    }
+  INFO("occlusion labels: " << mismatches << " interior mismatches, " << boundary << " on boundaries");
+  CHECK(mismatches == 0);
+  CHECK(boundary < 400);
   std::ifstream calib(dir / "calib.txt");
   std::string text((std::istreambuf_iterator<char>(calib)), {});
   CHECK(text.find("cam0=[300 0 160; 0 300 120; 0 0 1]") != std::string::npos);

@@ -35,3 +35,11 @@ px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
 px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)
 px_add_test(scene SOURCES scene/test_scene.cpp LIBS px_scene)
 px_add_test(scene_gltf SOURCES scene/test_gltf.cpp LIBS px_scene DATASET)
+# CLI: shipped scenes are listed from any folder; bad scene input exits 2 with one line.
+add_test(NAME scene_cli_list COMMAND parallax scene list WORKING_DIRECTORY /)
+set_tests_properties(scene_cli_list PROPERTIES PASS_REGULAR_EXPRESSION "tabletop.*\n?.*" LABELS unit
+  ENVIRONMENT "PX_DEVICE=lavapipe")
+add_test(NAME scene_cli_bad_input COMMAND sh -c
+  "echo '{\"objects\": [{\"shape\": \"box\", \"size\": 3}]}' > bad_scene.json && $0 scene render bad_scene.json --out bad_out 2> err.txt; rc=$?; cat err.txt; test $rc -eq 2 && grep -q 'bad_scene.json: objects\\[0\\].size: expected \\[x, y, z\\]' err.txt && test ! -e bad_out"
+  $<TARGET_FILE:parallax>)
+set_tests_properties(scene_cli_bad_input PROPERTIES LABELS unit ENVIRONMENT "PX_DEVICE=lavapipe")

@@ -48,12 +48,10 @@ double num_or(const json& j, const std::string& path, const char* field, double 
   return j.contains(field) ? num(j, path, field) : dflt;
 }
 
-// Fills intrinsics from instant-ngp / NeRF-synthetic fields in `j` (top level
-// or a frame); `base` supplies defaults. `need_size` resolves w/h lazily.
-bool parse_intrinsics(const json& j, const std::string& path, const std::string& where,
-                      Intrinsics& k) {
+// Overrides `k` with the instant-ngp fields present in `j` (the top level or
+// one frame); returns whether any was present.
+bool parse_intrinsics(const json& j, const std::string& path, Intrinsics& k) {
   bool any = false;
-  auto f = [&](const char* name) { return where + name; };
   if (j.contains("w")) k.width = int(num(j, path, "w")), any = true;
   if (j.contains("h")) k.height = int(num(j, path, "h")), any = true;
   if (j.contains("fl_x")) k.fx = num(j, path, "fl_x"), any = true;
@@ -64,7 +62,6 @@ bool parse_intrinsics(const json& j, const std::string& path, const std::string&
                            {"p1", &k.dist.p1}, {"p2", &k.dist.p2}}) {
     if (j.contains(name)) *dst = num(j, path, name), any = true;
   }
-  (void)f;
   return any;
 }
 
@@ -102,7 +99,7 @@ CameraSet read_transforms_json(const std::string& path) {
   }
   if (!j.contains("frames") || !j["frames"].is_array()) fail(path, "frames: missing or not an array");
   Intrinsics base;
-  parse_intrinsics(j, path, "", base);
+  parse_intrinsics(j, path, base);
   bool have_angle_x = j.contains("camera_angle_x");
   double ax = have_angle_x ? num(j, path, "camera_angle_x") : 0;
   double ay = num_or(j, path, "camera_angle_y", 0);
@@ -131,7 +128,7 @@ CameraSet read_transforms_json(const std::string& path) {
     v.id = idx;
     v.c2w = opengl_to_opencv(gl);
     Intrinsics k = base;
-    parse_intrinsics(fr, path, where + ".", k);
+    parse_intrinsics(fr, path, k);
     if (k.width <= 0 || k.height <= 0) image_size(path, set.root, v.name, k.width, k.height);
     if (k.fx <= 0) {
       if (!have_angle_x) fail(path, "fl_x: missing (and no camera_angle_x)");

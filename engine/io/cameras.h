@@ -51,8 +51,10 @@ struct CameraSet {
   std::vector<Point3> points;  // COLMAP points3D (empty for transforms.json)
   std::string root;            // folder that image names are relative to
   // instant-ngp scene normalisation, kept as read (defaults when absent).
+  // has_scale/has_offset say whether the file gave them (instant-ngp's own
+  // defaults when absent are scale 0.33, offset (0.5, 0.5, 0.5)).
   double aabb_scale = 0;       // 0 = absent
-  double scale = 1;            // instant-ngp default when absent is 0.33; we keep 1 = "not given"
+  double scale = 1;
   bool has_scale = false, has_offset = false;
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();
 

@@ -88,8 +88,6 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
   const io::Intrinsics& k = sc.intrinsics;
   std::vector<Eigen::Matrix4d> poses = rig_poses(sc.views);
   Renderer r(ctx, sc);
-  std::vector<ViewImages> im = r.render(k, poses, sc.supersample | 1);
-  log::debug("scene %s: rendered %zu views in %.2f s", sc.name.c_str(), poses.size(), t.seconds());
   std::vector<int> split = assign_splits(int(poses.size()), o.split);
   static const char* names[3] = {"train", "val", "test"};
   bool alpha = sc.background.type == BackgroundType::transparent;
@@ -102,14 +100,29 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
   for (int s = 0; s < 3; ++s)
     if (o.split[s] > 0) fs::create_directories(fs::path(dir) / names[s]);
   std::vector<std::string> colmap_names;
+  // Render and write in batches; only depth and 8-bit colour stay in memory
+  // (for the COLMAP points), so long, large renders fit.
+  std::vector<ImageF> depth(poses.size());
+  std::vector<ImageU8> color(poses.size());
+  double gpu_ms = 0;
+  const size_t batch = 16;
+  std::vector<ViewImages> im;
   for (size_t i = 0; i < poses.size(); ++i) {
+    if (i % batch == 0) {
+      std::vector<Eigen::Matrix4d> chunk(poses.begin() + long(i), poses.begin() + long(std::min(poses.size(), i + batch)));
+      im = r.render(k, chunk, sc.supersample | 1);
+      gpu_ms += r.gpu_ms();
+    }
+    ViewImages& vi = im[i % batch];
     int s = split[i];
     std::string stem = strf("%s/r_%03d", names[s], counter[s]++);
     std::string base = (fs::path(dir) / stem).string();
-    io::write_png(base + ".png", to_u8(im[i].color, alpha));
-    io::write_exr(base + "_depth.exr", im[i].depth);
-    io::write_exr(base + "_normal.exr", im[i].normal);
-    write_mask(base + "_mask.png", im[i].instance, sc.objects.size());
+    color[i] = to_u8(vi.color, alpha);
+    io::write_png(base + ".png", color[i]);
+    io::write_exr(base + "_depth.exr", vi.depth);
+    io::write_exr(base + "_normal.exr", vi.normal);
+    write_mask(base + "_mask.png", vi.instance, sc.objects.size());
+    depth[i] = std::move(vi.depth);
     io::CameraView v;
     v.name = "./" + stem;
     v.c2w = poses[i];
@@ -134,12 +147,12 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
   for (auto& p : poses) w2c.push_back(p.inverse());
   for (int n = 0, tries = 0; n < o.points && tries < o.points * 20; ++tries) {
     int v = pv(rng), x = px(rng), y = py(rng);
-    float z = im[size_t(v)].depth.at(x, y);
+    float z = depth[size_t(v)].at(x, y);
     if (z <= 0) continue;
     io::Point3 pt;
     pt.xyz = unproject(k, poses[size_t(v)], x + 0.5, y + 0.5, z);
     for (int c = 0; c < 3; ++c)
-      pt.rgb[c] = uint8_t(std::lround(std::clamp(im[size_t(v)].color.at(x, y, c), 0.f, 1.f) * 255.f));
+      pt.rgb[c] = color[size_t(v)].at(x, y, c);
     std::vector<io::Observation> tr;
     for (size_t j = 0; j < poses.size(); ++j) {
       Eigen::Vector3d pc = (w2c[j] * pt.xyz.homogeneous()).head<3>();
@@ -147,7 +160,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
       Eigen::Vector2d q = project(k, pc);
       int qx = int(std::floor(q.x())), qy = int(std::floor(q.y()));
       if (qx < 0 || qy < 0 || qx >= k.width || qy >= k.height) continue;
-      float zj = im[j].depth.at(qx, qy);
+      float zj = depth[j].at(qx, qy);
       if (zj <= 0 || std::abs(zj - pc.z()) > 0.01 * pc.z()) continue;
       tr.push_back({int(j), q.x(), q.y()});
     }
@@ -160,7 +173,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
   st.views = int(poses.size());
   st.width = k.width, st.height = k.height;
   st.points = cm.points.size();
-  st.gpu_ms = r.gpu_ms();
+  st.gpu_ms = gpu_ms;
   st.seconds = t.seconds();
   return st;
 }

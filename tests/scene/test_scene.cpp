@@ -44,14 +44,6 @@ bool smooth_depth(const ImageF& d, const ImageF& n, double u, double v, double& 
   return true;
 }
 
-ImageU8 io_u8(const ImageF& c) {
-  ImageU8 o(c.width(), c.height(), 3);
-  for (int y = 0; y < c.height(); ++y)
-    for (int x = 0; x < c.width(); ++x)
-      for (int k = 0; k < 3; ++k) o.at(x, y, k) = uint8_t(std::clamp(c.at(x, y, k), 0.f, 1.f) * 255);
-  return o;
-}
-
 }  // namespace
 
 TEST_CASE("planes: rendered disparity equals the closed-form plane disparity", "[scene]") {
@@ -194,10 +186,6 @@ TEST_CASE("depth of view A reprojected into view B equals B's depth", "[scene]")
         scene::look_at({-0.9, -1.9, 1.0}, {0, 0, 0.25}),
     };
     auto im = r.render(k, poses, 1);
-    if (std::getenv("PX_DEBUG_REPROJ")) {
-      io::write_png(strf("/tmp/reproj_a%d.png", int(distorted)), io_u8(im[0].color));
-      io::write_png(strf("/tmp/reproj_b%d.png", int(distorted)), io_u8(im[1].color));
-    }
     Eigen::Matrix4d b_w2c = poses[1].inverse();
     int tested = 0, good = 0, seen = 0;
     double worst = 0;
@@ -224,7 +212,6 @@ TEST_CASE("depth of view A reprojected into view B equals B's depth", "[scene]")
         double rel = std::abs(zb - pb.z()) / pb.z();
         worst = std::max(worst, rel);
         if (rel < 2e-5) ++good;  // float precision: the depth is exact
-        else if (std::getenv("PX_DEBUG_REPROJ")) printf("bad d%d %d %d za %g zb %g want %g inst %d q %.2f %.2f instB %d\n", int(distorted), x, y, za, zb, pb.z(), im[0].instance.at(x, y), q.x(), q.y(), im[1].instance.at(int(q.x()), int(q.y())));
       }
     INFO("tested " << tested << " of " << seen << ", good " << good << ", worst rel " << worst);
     CHECK(tested > seen / 4);

@@ -293,6 +293,13 @@ TEST_CASE("datasets load back through the camera loaders", "[scene][cameras]") {
     CHECK(std::abs(col.intrinsics[0].dist.k2 - sc.intrinsics.dist.k2) < 1e-12);
     for (size_t i = 0; i < 10; ++i) CHECK((col.views[i].c2w - poses[i]).norm() < 1e-9);
     REQUIRE(col.points.size() == 300);
+    // Transparent background: RGBA with alpha 0 off the object, 255 on it.
+    ImageU8 rgba = io::read_image_u8((dir / "train" / "r_000.png").string());
+    REQUIRE(rgba.channels() == 4);
+    CHECK(rgba.at(0, 0, 3) == 0);
+    ImageU8 mask = io::read_image_u8((dir / "train" / "r_000_mask.png").string());
+    CHECK(rgba.at(32, 24, 3) == (mask.at(32, 24) ? 255 : 0));
+    CHECK(mask.at(32, 24) == 1);
     // Points lie on the box surface (|x|,|y| <= ~0.5, |z| <= 0.5) and project
     // inside the view they were sampled from.
     for (auto& p : col.points) {
@@ -516,4 +523,51 @@ TEST_CASE("COLMAP binary and text models read the same cameras", "[cameras]") {
   std::ofstream(dir / "cameras.txt") << "1 FISHEYE 10 10 1 2 3\n";
   CHECK_THROWS_WITH(io::read_colmap_text(dir.string()), Catch::Contains("cameras.txt: line 1: MODEL"));
   fs::remove_all(dir);
+}
+
+TEST_CASE("camera rigs: orbit, hemisphere, path and stereo poses", "[scene]") {
+  scene::Rig r;
+  r.type = scene::Rig::Type::orbit;
+  r.views = 12;
+  r.radius = 3;
+  r.target = {0.5, -0.2, 0.3};
+  r.elevation_deg = 30;
+  auto check_look = [&](const Eigen::Matrix4d& m) {
+    Eigen::Vector3d c = m.topRightCorner<3, 1>(), z = m.block<3, 1>(0, 2);
+    CHECK((z - (r.target - c).normalized()).norm() < 1e-9);            // looks at the target
+    CHECK(std::abs(m.topLeftCorner<3, 3>().determinant() - 1) < 1e-9);  // a rotation
+    CHECK(m(2, 0) == Approx(0).margin(1e-12));                         // x stays horizontal (up = +Z)
+  };
+  for (auto& m : scene::rig_poses(r)) {
+    check_look(m);
+    Eigen::Vector3d c = m.topRightCorner<3, 1>();
+    CHECK((c - r.target).norm() == Approx(3));
+    CHECK(c.z() - r.target.z() == Approx(3 * std::sin(30 * M_PI / 180)));
+  }
+  r.type = scene::Rig::Type::hemisphere;
+  r.min_elevation_deg = 10, r.max_elevation_deg = 80;
+  for (auto& m : scene::rig_poses(r)) {
+    check_look(m);
+    double el = std::asin((m(2, 3) - r.target.z()) / 3) * 180 / M_PI;
+    CHECK(el >= 10 - 1e-9);
+    CHECK(el <= 80 + 1e-9);
+  }
+  r.type = scene::Rig::Type::path;
+  r.views = 5;
+  r.keyframes = {{{0, -3, 1}, {0, 0, 0}}, {{3, 0, 1}, {0, 0, 0}}, {{0, 3, 2}, {0, 0, 1}}};
+  auto p = scene::rig_poses(r);
+  REQUIRE(p.size() == 5);
+  CHECK((p[0].topRightCorner<3, 1>() - Eigen::Vector3d(0, -3, 1)).norm() < 1e-12);
+  CHECK((p[2].topRightCorner<3, 1>() - Eigen::Vector3d(3, 0, 1)).norm() < 1e-12);
+  CHECK((p[4].topRightCorner<3, 1>() - Eigen::Vector3d(0, 3, 2)).norm() < 1e-12);
+  CHECK((p[1].topRightCorner<3, 1>() - Eigen::Vector3d(1.5, -1.5, 1)).norm() < 1e-12);
+  r.type = scene::Rig::Type::stereo;
+  r.position = {0.2, -2, 1};
+  r.baseline = 0.15;
+  auto st = scene::rig_poses(r);
+  REQUIRE(st.size() == 2);
+  // Rectified: same rotation, right = left + B along the left camera's x axis.
+  CHECK((st[0].topLeftCorner<3, 3>() - st[1].topLeftCorner<3, 3>()).norm() == 0);
+  Eigen::Vector3d in_left = (st[0].inverse() * st[1].col(3)).head<3>();
+  CHECK((in_left - Eigen::Vector3d(0.15, 0, 0)).norm() < 1e-12);
 }

@@ -2,4 +2,5 @@
 add_subdirectory(core)
 add_subdirectory(gpu)
 add_subdirectory(io)
+add_subdirectory(learn)
 add_subdirectory(scene)

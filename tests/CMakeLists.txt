@@ -33,6 +33,7 @@ endfunction()
 px_add_test(core SOURCES core/test_core.cpp)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
 px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)
+px_add_test(learn SOURCES learn/test_learn.cpp LIBS px_learn)
 px_add_test(scene SOURCES scene/test_scene.cpp LIBS px_scene)
 px_add_test(scene_gltf SOURCES scene/test_gltf.cpp LIBS px_scene DATASET)
 # CLI: shipped scenes are listed from any folder; bad scene input exits 2 with one line.

@@ -26,5 +26,6 @@ void add_eval(Families& f);
 void add_calib(Families& f);   // calib mono|stereo, stereo rectify
 void add_active(Families& f);  // sl patterns|decode, tof decode
 void demo_active(const std::string& out_dir);  // demo stage: structured-light depth
+void add_scene(Families& f);
 
 }  // namespace px::cli

@@ -32,3 +32,5 @@ endfunction()
 
 px_add_test(core SOURCES core/test_core.cpp)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
+px_add_test(points_io SOURCES io/test_points_io.cpp LIBS px_io)
+px_add_test(points_io_data DATASET SOURCES io/test_points_data.cpp LIBS px_io)

@@ -1,2 +1,4 @@
-add_library(px_io STATIC image_io.cpp exr.cpp)
-target_link_libraries(px_io PUBLIC px_core PRIVATE OpenEXR::OpenEXR)
+add_library(px_io STATIC image_io.cpp exr.cpp point_cloud.cpp ply.cpp pcd.cpp las.cpp e57.cpp)
+target_link_libraries(px_io PUBLIC px_core Eigen3::Eigen PRIVATE OpenEXR::OpenEXR EXPAT::EXPAT lzf)
+# Debian installs lzf.h under liblzf/.
+target_include_directories(px_io PRIVATE /usr/include/liblzf)

@@ -1,3 +1,4 @@
 # One target per module; each depends only downward: core <- gpu <- io <- algorithms.
 add_subdirectory(core)
 add_subdirectory(io)
+add_subdirectory(points)

@@ -32,5 +32,6 @@ endfunction()
 
 px_add_test(core SOURCES core/test_core.cpp)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
+px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)
 px_add_test(points_io SOURCES io/test_points_io.cpp LIBS px_io)
 px_add_test(points_io_data DATASET SOURCES io/test_points_data.cpp LIBS px_io)

@@ -1,0 +1,344 @@
+// `parallax points info|convert|filter|normals|register` and
+// `parallax bench points`: point-cloud files and algorithms from the shell.
+#include <nlohmann/json.hpp>
+
+#include <Eigen/Geometry>
+
+#include <cstdio>
+#include <memory>
+#include <sstream>
+
+#include "commands.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "core/timer.h"
+#include "io/points_io.h"
+#include "points/features.h"
+#include "points/filters.h"
+#include "points/normals.h"
+#include "points/registration.h"
+#ifdef PX_BENCH_POINTS
+#include "points_bench.h"
+#endif
+
+namespace px::cli {
+namespace {
+
+using nlohmann::json;
+
+// "a,b,c" -> n doubles, or px::Error naming the option.
+std::vector<double> numbers(const std::string& s, size_t n, const char* option) {
+  std::vector<double> v;
+  std::stringstream ss(s);
+  for (std::string tok; std::getline(ss, tok, ',');) {
+    try {
+      size_t used = 0;
+      v.push_back(std::stod(tok, &used));
+      if (used != tok.size()) throw std::invalid_argument(tok);
+    } catch (const std::exception&) {
+      throw Error(strf("invalid option %s: '%s' is not a number", option, tok.c_str()));
+    }
+  }
+  if (v.size() != n) throw Error(strf("invalid option %s: expected %zu comma-separated numbers, got %zu", option, n, v.size()));
+  return v;
+}
+
+void write_cloud(const std::string& path, const io::PointCloud& pc, const std::string& encoding) {
+  std::string fmt = io::points_format_of(path);
+  if (encoding.empty()) return io::write_points(path, pc);
+  if (fmt == "ply") {
+    if (encoding == "ascii") return io::write_ply(path, pc, io::PlyFormat::ascii);
+    if (encoding == "binary") return io::write_ply(path, pc, io::PlyFormat::binary_le);
+    if (encoding == "binary_be") return io::write_ply(path, pc, io::PlyFormat::binary_be);
+  } else if (fmt == "pcd") {
+    if (encoding == "ascii") return io::write_pcd(path, pc, io::PcdFormat::ascii);
+    if (encoding == "binary") return io::write_pcd(path, pc, io::PcdFormat::binary);
+    if (encoding == "compressed") return io::write_pcd(path, pc, io::PcdFormat::binary_compressed);
+  }
+  throw Error("invalid option --encoding: '" + encoding + "' does not apply to ." + fmt +
+              " (ply: ascii|binary|binary_be, pcd: ascii|binary|compressed)");
+}
+
+json cloud_json(const std::string& path, const io::PointCloud& pc) {
+  auto [lo, hi] = pc.bounds();
+  size_t finite = 0;
+  for (auto& p : pc.positions) finite += p.allFinite();
+  json j = {{"file", path}, {"format", io::points_format_of(path)}, {"points", pc.size()}, {"finite_points", finite},
+            {"organised", pc.organised()}, {"width", pc.width}, {"height", pc.height},
+            {"colors", pc.has_colors()}, {"normals", pc.has_normals()}, {"intensity", pc.has_intensity()},
+            {"triangles", pc.triangles.size()}};
+  j["fields"] = json::array();
+  for (auto& f : pc.fields) j["fields"].push_back(f.name);
+  if (finite) j["bounds"] = {{"min", {lo.x(), lo.y(), lo.z()}}, {"max", {hi.x(), hi.y(), hi.z()}}};
+  return j;
+}
+
+json matrix_json(const Eigen::Matrix4d& T) {
+  json m = json::array();
+  for (int i = 0; i < 4; ++i) m.push_back({T(i, 0), T(i, 1), T(i, 2), T(i, 3)});
+  return m;
+}
+
+void add_info(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("info", "Point count, attributes, fields and bounds of a cloud file");
+  auto file = std::make_shared<std::string>();
+  auto js = std::make_shared<bool>(false);
+  cmd->add_option("FILE", *file, "Cloud file (.ply .pcd .las .e57)")->required();
+  cmd->add_flag("--json", *js, "Machine-readable output on stdout");
+  cmd->callback([file, js] {
+    io::LasInfo las;
+    io::PointCloud pc = io::points_format_of(*file) == "las" ? io::read_las(*file, &las) : io::read_points(*file);
+    json j = cloud_json(*file, pc);
+    if (io::points_format_of(*file) == "las")
+      j["las"] = {{"version", strf("%d.%d", las.version_major, las.version_minor)}, {"point_format", las.point_format},
+                  {"record_length", las.record_length}, {"scale", {las.scale.x(), las.scale.y(), las.scale.z()}},
+                  {"offset", {las.offset.x(), las.offset.y(), las.offset.z()}}, {"vlrs", las.vlr_count}, {"evlrs", las.evlr_count},
+                  {"extra_bytes", las.extra_bytes}};
+    if (*js) {
+      std::printf("%s\n", j.dump(2).c_str());
+      return;
+    }
+    std::printf("%s: %s, %zu points (%zu finite)%s\n", file->c_str(), j["format"].get<std::string>().c_str(), pc.size(),
+                j["finite_points"].get<size_t>(), pc.organised() ? strf(", organised %ux%u", pc.width, pc.height).c_str() : "");
+    std::printf("attributes: xyz%s%s%s", pc.has_colors() ? " rgb" : "", pc.has_normals() ? " normals" : "", pc.has_intensity() ? " intensity" : "");
+    for (auto& f : pc.fields) std::printf(" %s", f.name.c_str());
+    std::printf("\n");
+    if (j.contains("bounds"))
+      std::printf("bounds: [%.6g %.6g %.6g] - [%.6g %.6g %.6g]\n", j["bounds"]["min"][0].get<double>(), j["bounds"]["min"][1].get<double>(),
+                  j["bounds"]["min"][2].get<double>(), j["bounds"]["max"][0].get<double>(), j["bounds"]["max"][1].get<double>(),
+                  j["bounds"]["max"][2].get<double>());
+    if (!pc.triangles.empty()) std::printf("triangles: %zu\n", pc.triangles.size());
+    if (j.contains("las"))
+      std::printf("LAS %s, point format %d, %d VLRs, %d EVLRs, %d extra bytes\n", j["las"]["version"].get<std::string>().c_str(), las.point_format,
+                  las.vlr_count, las.evlr_count, las.extra_bytes);
+  });
+}
+
+void add_convert(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("convert", "Convert between PLY, PCD, LAS and E57 (by extension)");
+  struct O { std::string in, out, encoding; };
+  auto o = std::make_shared<O>();
+  cmd->add_option("IN", o->in, "Input cloud")->required();
+  cmd->add_option("OUT", o->out, "Output cloud")->required();
+  cmd->add_option("--encoding", o->encoding, "ply: ascii|binary|binary_be; pcd: ascii|binary|compressed");
+  cmd->callback([o] {
+    io::PointCloud pc = io::read_points(o->in);
+    write_cloud(o->out, pc, o->encoding);
+    log::info("wrote %zu points to %s", pc.size(), o->out.c_str());
+  });
+}
+
+void add_filter(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("filter", "Crop, downsample and remove outliers (applied in the order listed below)");
+  struct O {
+    std::string in, out, crop, obb, pass, sor, radius, encoding;
+    double voxel = 0, random = -1;
+    size_t uniform = 0, fps = 0;
+    bool json = false;
+  };
+  auto o = std::make_shared<O>();
+  cmd->add_option("IN", o->in, "Input cloud")->required();
+  cmd->add_option("OUT", o->out, "Output cloud")->required();
+  cmd->add_option("--crop", o->crop, "1. Axis-aligned box: xmin,ymin,zmin,xmax,ymax,zmax");
+  cmd->add_option("--crop-obb", o->obb, "2. Oriented box: cx,cy,cz,rx,ry,rz,hx,hy,hz (rotation vector in degrees, half-extents)");
+  cmd->add_option("--pass", o->pass, "3. Pass-through: FIELD,MIN,MAX (x y z r g b nx ny nz intensity or a scalar field)");
+  cmd->add_option("--voxel", o->voxel, "4. Voxel downsample with this cell size");
+  cmd->add_option("--sor", o->sor, "5. Statistical outlier removal: K,STD_RATIO");
+  cmd->add_option("--radius-outlier", o->radius, "6. Radius outlier removal: R,MIN_POINTS");
+  cmd->add_option("--random", o->random, "7. Random downsample: keep this fraction");
+  cmd->add_option("--uniform", o->uniform, "8. Keep every K-th point");
+  cmd->add_option("--fps", o->fps, "9. Farthest-point sample N points");
+  cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
+  cmd->add_flag("--json", o->json, "Per-step counts and times on stdout");
+  cmd->callback([o] {
+    io::PointCloud pc = io::read_points(o->in);
+    json steps = json::array();
+    auto step = [&](const char* name, auto&& f) {
+      Timer t;
+      size_t before = pc.size();
+      pc = f(pc);
+      steps.push_back({{"step", name}, {"in", before}, {"out", pc.size()}, {"ms", t.ms()}});
+      log::info("%s: %zu -> %zu points (%.1f ms)", name, before, pc.size(), t.ms());
+    };
+    if (!o->crop.empty()) {
+      auto v = numbers(o->crop, 6, "--crop");
+      step("crop", [&](const io::PointCloud& c) { return points::crop_aabb(c, {v[0], v[1], v[2]}, {v[3], v[4], v[5]}); });
+    }
+    if (!o->obb.empty()) {
+      auto v = numbers(o->obb, 9, "--crop-obb");
+      points::Obb b;
+      b.center = {v[0], v[1], v[2]};
+      Eigen::Vector3d rv = Eigen::Vector3d(v[3], v[4], v[5]) * M_PI / 180;
+      if (rv.norm() > 0) b.R = Eigen::AngleAxisd(rv.norm(), rv.normalized()).toRotationMatrix();
+      b.half = {v[6], v[7], v[8]};
+      step("crop-obb", [&](const io::PointCloud& c) { return points::crop_obb(c, b); });
+    }
+    if (!o->pass.empty()) {
+      auto c1 = o->pass.find(',');
+      if (c1 == std::string::npos) throw Error("invalid option --pass: expected FIELD,MIN,MAX");
+      std::string field = o->pass.substr(0, c1);
+      auto v = numbers(o->pass.substr(c1 + 1), 2, "--pass");
+      step("pass", [&](const io::PointCloud& c) { return points::pass_through(c, field, v[0], v[1]); });
+    }
+    if (o->voxel != 0) step("voxel", [&](const io::PointCloud& c) { return points::voxel_downsample(c, o->voxel); });
+    if (!o->sor.empty()) {
+      auto v = numbers(o->sor, 2, "--sor");
+      step("sor", [&](const io::PointCloud& c) { return points::statistical_outlier_removal(c, int(v[0]), v[1]); });
+    }
+    if (!o->radius.empty()) {
+      auto v = numbers(o->radius, 2, "--radius-outlier");
+      step("radius-outlier", [&](const io::PointCloud& c) { return points::radius_outlier_removal(c, v[0], int(v[1])); });
+    }
+    if (o->random >= 0) step("random", [&](const io::PointCloud& c) { return points::random_downsample(c, o->random); });
+    if (o->uniform) step("uniform", [&](const io::PointCloud& c) { return points::uniform_downsample(c, o->uniform); });
+    if (o->fps) step("fps", [&](const io::PointCloud& c) { return points::farthest_point_sample(c, o->fps); });
+    write_cloud(o->out, pc, o->encoding);
+    if (o->json) std::printf("%s\n", json{{"out", o->out}, {"points", pc.size()}, {"steps", steps}}.dump(2).c_str());
+  });
+}
+
+points::Neighbourhood neighbourhood(int knn, double radius) {
+  if (knn > 0 && radius > 0) return points::Neighbourhood::Hybrid(radius, knn);
+  if (radius > 0) return points::Neighbourhood::Radius(radius);
+  return points::Neighbourhood::Knn(knn > 0 ? knn : 30);
+}
+
+void add_normals(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("normals", "PCA normals and curvature, optionally oriented");
+  struct O { std::string in, out, orient = "none", encoding; int knn = 0; double radius = 0; };
+  auto o = std::make_shared<O>();
+  cmd->add_option("IN", o->in, "Input cloud")->required();
+  cmd->add_option("OUT", o->out, "Output cloud (normals + a curvature field)")->required();
+  cmd->add_option("--knn", o->knn, "K nearest neighbours (default 30; with --radius: at most K within R)");
+  cmd->add_option("--radius", o->radius, "Neighbours within R");
+  cmd->add_option("--orient", o->orient, "none | viewpoint:X,Y,Z | direction:X,Y,Z | consistent[:K]");
+  cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
+  cmd->callback([o] {
+    // Validate before the (possibly long) estimate.
+    std::string kind = o->orient.substr(0, o->orient.find(':'));
+    std::string arg = o->orient.find(':') == std::string::npos ? "" : o->orient.substr(o->orient.find(':') + 1);
+    if (kind != "none" && kind != "viewpoint" && kind != "direction" && kind != "consistent")
+      throw Error("invalid option --orient: '" + kind + "' is not none, viewpoint, direction or consistent");
+    io::PointCloud pc = io::read_points(o->in);
+    Timer t;
+    points::estimate_normals(pc, neighbourhood(o->knn, o->radius));
+    if (kind == "viewpoint" || kind == "direction") {
+      auto v = numbers(arg, 3, "--orient");
+      if (kind == "viewpoint") points::orient_towards_viewpoint(pc, {v[0], v[1], v[2]});
+      else points::orient_along_direction(pc, {v[0], v[1], v[2]});
+    } else if (kind == "consistent") {
+      points::orient_consistent(pc, arg.empty() ? 10 : int(numbers(arg, 1, "--orient")[0]));
+    }
+    log::info("normals for %zu points in %.1f ms", pc.size(), t.ms());
+    write_cloud(o->out, pc, o->encoding);
+  });
+}
+
+void add_register(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("register", "Align SOURCE onto TARGET; prints T (target <- source), fitness and inlier RMSE");
+  struct O {
+    std::string src, tgt, method = "gicp", init, out, kernel = "none";
+    double voxel = 0, max_dist = 0;
+    int max_iter = 30;
+    bool json = false;
+  };
+  auto o = std::make_shared<O>();
+  cmd->add_option("SOURCE", o->src, "Source cloud")->required();
+  cmd->add_option("TARGET", o->tgt, "Target cloud")->required();
+  cmd->add_option("--method", o->method, "icp | p2plane | gicp | ndt | fpfh-ransac (default gicp)");
+  cmd->add_option("--voxel", o->voxel, "Voxel downsample both clouds first (also sets neighbourhood radii)");
+  cmd->add_option("--max-dist", o->max_dist, "Correspondence distance (default 4*voxel, else 1.0; NDT resolution)");
+  cmd->add_option("--init", o->init, "Initial 4x4 transform (16 numbers, row-major)");
+  cmd->add_option("--kernel", o->kernel, "Robust kernel: none | huber[:k] | cauchy[:k] | tukey[:k]");
+  cmd->add_option("--max-iter", o->max_iter, "Iteration limit (ICP variants, NDT)");
+  cmd->add_option("--out", o->out, "Write the 4x4 transform here");
+  cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
+  cmd->callback([o] {
+    const std::string& m = o->method;
+    if (m != "icp" && m != "p2plane" && m != "gicp" && m != "ndt" && m != "fpfh-ransac")
+      throw Error("invalid option --method: '" + m + "' is not icp, p2plane, gicp, ndt or fpfh-ransac");
+    points::IcpOptions opt;
+    opt.kernel = points::RobustKernel::parse(o->kernel);
+    opt.max_iterations = o->max_iter;
+    check_option(o->voxel >= 0, "--voxel", "must be non-negative");
+    double unit = o->voxel > 0 ? o->voxel : 0.25;  // neighbourhood scale
+    opt.max_dist = o->max_dist > 0 ? o->max_dist : o->voxel > 0 ? 4 * o->voxel : 1.0;
+    Eigen::Matrix4d init = o->init.empty() ? Eigen::Matrix4d::Identity() : points::read_matrix4(o->init);
+    io::PointCloud s = io::read_points(o->src).finite(), t = io::read_points(o->tgt).finite();
+    Timer total;
+    if (o->voxel > 0) s = points::voxel_downsample(s, o->voxel), t = points::voxel_downsample(t, o->voxel);
+    auto nb = points::Neighbourhood::Hybrid(4 * unit, 20);
+    if (m == "p2plane" || m == "gicp" || m == "fpfh-ransac") {
+      if (!t.has_normals()) points::estimate_normals(t, nb);
+      if (m != "p2plane" && !s.has_normals()) points::estimate_normals(s, nb);
+    }
+    points::RegistrationResult r;
+    if (m == "icp") r = points::icp_point_to_point(s, t, init, opt);
+    else if (m == "p2plane") r = points::icp_point_to_plane(s, t, init, opt);
+    else if (m == "gicp") r = points::gicp(s, t, init, opt);
+    else if (m == "ndt") {
+      points::NdtOptions no;
+      no.resolution = o->max_dist > 0 ? o->max_dist : 4 * unit;
+      no.max_iterations = o->max_iter;
+      r = points::ndt(s, t, init, no);
+    } else {
+      // Global: features on the source as given (init applied first).
+      io::PointCloud si = s;
+      for (auto& p : si.positions) p = init.block<3, 3>(0, 0) * p + init.block<3, 1>(0, 3);
+      for (auto& n : si.normals) n = init.block<3, 3>(0, 0).cast<float>() * n;
+      auto fnb = points::Neighbourhood::Hybrid(5 * unit, 100);
+      points::RansacOptions ro;
+      ro.max_dist = ro.distance_check = o->max_dist > 0 ? o->max_dist : 3 * unit;
+      r = points::ransac_registration(si, t, points::compute_fpfh(si, fnb), points::compute_fpfh(t, fnb), ro);
+      r.T = r.T * init;
+    }
+    double ms = total.ms();
+    if (!o->out.empty()) points::write_matrix4(o->out, r.T);
+    if (o->json) {
+      std::printf("%s\n", json{{"method", m}, {"transformation", matrix_json(r.T)}, {"fitness", r.fitness}, {"inlier_rmse", r.inlier_rmse},
+                               {"correspondences", r.correspondences}, {"iterations", r.iterations}, {"converged", r.converged},
+                               {"source_points", s.size()}, {"target_points", t.size()}, {"ms", ms}}.dump(2).c_str());
+      return;
+    }
+    for (int i = 0; i < 4; ++i) std::printf("%12.8f %12.8f %12.8f %12.8f\n", r.T(i, 0), r.T(i, 1), r.T(i, 2), r.T(i, 3));
+    std::printf("fitness %.6f  inlier_rmse %.6f  iterations %d  (%.1f ms)\n", r.fitness, r.inlier_rmse, r.iterations, ms);
+  });
+}
+
+#ifdef PX_BENCH_POINTS
+void add_bench(Families& fam) {
+  auto* cmd = fam.bench.add_subcommand("points", "Lidar-pair pipeline: ours vs Open3D (when python3-open3d is installed)");
+  struct O { std::string data; int reps = 5; bool json = false, no_peers = false; };
+  auto o = std::make_shared<O>();
+  cmd->add_option("--data", o->data, "Folder with source.ply, target.ply, T_target_source.txt (default ../shared/data/points/lidar-pair)");
+  cmd->add_option("--reps", o->reps, "Repetitions per step (best of)")->check(CLI::Range(1, 100));
+  cmd->add_flag("--no-peers", o->no_peers, "Skip Open3D");
+  cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
+  cmd->callback([o] {
+    std::string d = o->data;
+    if (d.empty()) {
+      const char* e = std::getenv("PX_DATA");
+      d = std::string(e ? e : "../shared/data") + "/points/lidar-pair";
+    }
+    auto r = bench::run_points_bench(d, o->reps, !o->no_peers);
+    std::fputs(o->json ? (r.dump(2) + "\n").c_str() : bench::format_points_bench(r).c_str(), stdout);
+  });
+}
+#endif
+
+}  // namespace
+
+void add_points(Families& fam) {
+  auto* pts = fam.app.add_subcommand("points", "Point clouds: files, filters, normals, registration");
+  pts->require_subcommand(1);
+  add_info(*pts);
+  add_convert(*pts);
+  add_filter(*pts);
+  add_normals(*pts);
+  add_register(*pts);
+#ifdef PX_BENCH_POINTS
+  add_bench(fam);
+#endif
+}
+
+}  // namespace px::cli

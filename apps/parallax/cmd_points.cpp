@@ -1,4 +1,4 @@
-// `parallax points info|convert|filter|normals|register` and
+// `parallax points info|convert|filter|normals|register|fuse` and
 // `parallax bench points`: point-cloud files and algorithms from the shell.
 #include <nlohmann/json.hpp>
 
@@ -11,12 +11,16 @@
 #include "commands.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "core/progress.h"
 #include "core/timer.h"
 #include "io/points_io.h"
 #include "points/features.h"
 #include "points/filters.h"
 #include "points/normals.h"
 #include "points/registration.h"
+#include "points/tsdf.h"
+#include "core/fs.h"
+#include "io/image_io.h"
 #ifdef PX_BENCH_POINTS
 #include "points_bench.h"
 #endif
@@ -305,6 +309,109 @@ void add_register(CLI::App& pts) {
   });
 }
 
+
+// transforms.json (NeRF / instant-ngp): intrinsics from fl_x/fl_y/cx/cy or
+// camera_angle_x, and OpenGL camera-to-world matrices (x right, y up, z
+// back), converted here to OpenCV axes.
+struct Frame {
+  std::string stem;
+  Eigen::Matrix4d cam_to_world;
+};
+std::vector<Frame> read_frames(const std::string& path, int w, int h, points::Intrinsics& K) {
+  json j;
+  try {
+    j = json::parse(read_text(path));
+  } catch (const json::exception& e) {
+    fail(path, std::string("json: ") + e.what());
+  }
+  auto num = [&](const json& o, const char* k) -> double {
+    if (!o.contains(k) || !o[k].is_number()) fail(path, std::string(k) + ": missing or not a number");
+    return o[k].get<double>();
+  };
+  if (j.contains("fl_x")) {
+    K.fx = num(j, "fl_x");
+    K.fy = j.contains("fl_y") ? num(j, "fl_y") : K.fx;
+    double sx = j.contains("w") ? w / num(j, "w") : 1.0, sy = j.contains("h") ? h / num(j, "h") : 1.0;  // depth maps may be resized
+    K.fx *= sx, K.fy *= sy;
+    K.cx = (j.contains("cx") ? num(j, "cx") * sx : 0.5 * w) - 0.5;
+    K.cy = (j.contains("cy") ? num(j, "cy") * sy : 0.5 * h) - 0.5;
+  } else {
+    double a = num(j, "camera_angle_x");
+    K.fx = K.fy = 0.5 * w / std::tan(0.5 * a);
+    K.cx = 0.5 * w - 0.5, K.cy = 0.5 * h - 0.5;
+  }
+  if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty()) fail(path, "frames: missing or empty");
+  std::vector<Frame> out;
+  for (auto& f : j["frames"]) {
+    if (!f.contains("transform_matrix") || f["transform_matrix"].size() != 4) fail(path, "frames: transform_matrix: expected 4x4");
+    Eigen::Matrix4d T;
+    for (int r = 0; r < 4; ++r) {
+      if (f["transform_matrix"][r].size() != 4) fail(path, "frames: transform_matrix: expected 4x4");
+      for (int c = 0; c < 4; ++c) T(r, c) = f["transform_matrix"][r][c].get<double>();
+    }
+    Eigen::Matrix4d flip = Eigen::Vector4d(1, -1, -1, 1).asDiagonal();
+    std::string fp = f.value("file_path", "");
+    out.push_back({std::filesystem::path(fp).stem().string(), T * flip});
+  }
+  return out;
+}
+
+void add_fuse(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("fuse", "TSDF-fuse posed depth maps and extract a coloured mesh (PLY)");
+  struct O { std::string depth, color, cameras, out; double voxel = 0.01, trunc = 0, max_depth = 10, scale = 1; };
+  auto o = std::make_shared<O>();
+  cmd->add_option("--depth", o->depth, "Depth maps, a glob such as 'DIR/*.exr' (z-depth; 0 = none)")->required();
+  cmd->add_option("--cameras", o->cameras, "transforms.json with intrinsics and camera-to-world poses")->required();
+  cmd->add_option("--color", o->color, "Colour images, a glob matched to the depth maps by order");
+  cmd->add_option("--voxel", o->voxel, "Voxel size in scene units (default 0.01)");
+  cmd->add_option("--trunc", o->trunc, "Truncation distance (default 4 voxels)");
+  cmd->add_option("--max-depth", o->max_depth, "Ignore depth beyond this (default 10)");
+  cmd->add_option("--depth-scale", o->scale, "Multiply stored depth by this to get scene units");
+  cmd->add_option("--out", o->out, "Output mesh (.ply)")->required();
+  cmd->callback([o] {
+    if (io::points_format_of(o->out) != "ply") throw Error("invalid option --out: meshes are written as .ply");
+    auto depths = glob_paths(o->depth);
+    std::vector<std::filesystem::path> colors;
+    if (!o->color.empty()) {
+      colors = glob_paths(o->color);
+      if (colors.size() != depths.size()) throw Error(strf("--color matches %zu files but --depth %zu", colors.size(), depths.size()));
+    }
+    ImageF first = io::read_image_f(depths[0].string());
+    points::Intrinsics K;
+    auto frames = read_frames(o->cameras, first.width(), first.height(), K);
+    // A depth file belongs to the frame whose file_path stem it starts with; else by order.
+    auto frame_of = [&](size_t i) -> const Frame& {
+      std::string st = depths[i].stem().string();
+      const Frame* best = nullptr;
+      for (auto& f : frames)
+        if (!f.stem.empty() && st.rfind(f.stem, 0) == 0 && (!best || f.stem.size() > best->stem.size())) best = &f;
+      if (best) return *best;
+      if (frames.size() != depths.size()) throw Error(o->cameras + ": cannot match " + depths[i].string() + " to a frame by name, and the counts differ");
+      return frames[i];
+    };
+    points::TsdfOptions to;
+    to.voxel = o->voxel, to.trunc = o->trunc, to.max_depth = o->max_depth;
+    points::TsdfVolume vol(to);
+    Progress bar("fuse", depths.size(), "frames");
+    for (size_t i = 0; i < depths.size(); ++i) {
+      ImageF d = i == 0 ? first : io::read_image_f(depths[i].string());
+      if (d.width() != first.width() || d.height() != first.height()) fail(depths[i].string(), "size differs from the first depth map");
+      if (o->scale != 1)
+        for (int y = 0; y < d.height(); ++y)
+          for (int x = 0; x < d.width(); ++x) d.at(x, y) *= float(o->scale);
+      ImageF c;
+      if (!colors.empty()) c = io::read_image_f(colors[i].string());
+      vol.integrate(d, colors.empty() ? nullptr : &c, K, frame_of(i).cam_to_world);
+      bar.update(i + 1, strf("%zu blocks", vol.block_count()));
+    }
+    bar.finish();
+    io::PointCloud mesh = vol.extract_mesh();
+    if (mesh.triangles.empty()) log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
+    io::write_ply(o->out, mesh);
+    log::info("mesh: %zu vertices, %zu triangles -> %s", mesh.size(), mesh.triangles.size(), o->out.c_str());
+  });
+}
+
 #ifdef PX_BENCH_POINTS
 void add_bench(Families& fam) {
   auto* cmd = fam.bench.add_subcommand("points", "Lidar-pair pipeline: ours vs Open3D (when python3-open3d is installed)");
@@ -336,6 +443,7 @@ void add_points(Families& fam) {
   add_filter(*pts);
   add_normals(*pts);
   add_register(*pts);
+  add_fuse(*pts);
 #ifdef PX_BENCH_POINTS
   add_bench(fam);
 #endif

@@ -174,3 +174,174 @@ TEST_CASE("E57 round-trips cartesian doubles with colour and intensity", "[io][e
 TEST_CASE("Format dispatch rejects unknown extensions", "[io]") {
   REQUIRE_THROWS_WITH(io::read_points("x.xyz"), Catch::Contains("unknown point-cloud extension"));
 }
+
+namespace {
+// A hand-built LAS file: one point per format with known field values.
+std::vector<uint8_t> make_las(int fmt, int minor) {
+  static const int rec[11] = {20, 28, 26, 34, 57, 63, 30, 36, 38, 59, 67};
+  int hdr = minor >= 4 ? 375 : 227, len = rec[fmt] + 3;  // + 3 undocumented extra bytes
+  std::vector<uint8_t> b(size_t(hdr + len), 0);
+  auto put = [&](size_t at, auto v) { std::memcpy(b.data() + at, &v, sizeof v); };
+  std::memcpy(b.data(), "LASF", 4);
+  b[24] = 1, b[25] = uint8_t(minor);
+  put(94, uint16_t(hdr));
+  put(96, uint32_t(hdr));
+  b[104] = uint8_t(fmt);
+  put(105, uint16_t(len));
+  put(107, uint32_t(fmt >= 6 ? 0 : 1));
+  for (int k = 0; k < 3; ++k) put(131 + 8 * k, 0.01), put(155 + 8 * k, 1000.0 * (k + 1));
+  if (minor >= 4) put(247, uint64_t(1));
+  uint8_t* p = b.data() + hdr;
+  auto pp = [&](int at, auto v) { std::memcpy(p + at, &v, sizeof v); };
+  pp(0, int32_t(150)), pp(4, int32_t(-250)), pp(8, int32_t(12345));
+  pp(12, uint16_t(777));
+  if (fmt <= 5) {
+    p[14] = uint8_t(2 | (3 << 3));  // return 2 of 3
+    p[15] = 6;                      // building
+    p[16] = uint8_t(int8_t(-12));
+    pp(18, uint16_t(42));
+    if (fmt == 1 || fmt >= 3) pp(20, 98765.25);
+    int rgb = fmt == 2 ? 20 : 28;
+    if (fmt == 2 || fmt == 3 || fmt == 5) pp(rgb, uint16_t(65535)), pp(rgb + 2, uint16_t(32768)), pp(rgb + 4, uint16_t(0));
+  } else {
+    p[14] = uint8_t(2 | (3 << 4));
+    p[16] = 6;
+    pp(18, int16_t(-2000));  // -12 degrees at 0.006
+    pp(20, uint16_t(42));
+    pp(22, 98765.25);
+    if (fmt == 7 || fmt == 8 || fmt == 10) pp(30, uint16_t(65535)), pp(32, uint16_t(32768)), pp(34, uint16_t(0));
+    if (fmt == 8 || fmt == 10) pp(36, uint16_t(1234));
+  }
+  return b;
+}
+}  // namespace
+
+TEST_CASE("LAS point formats 0-10 decode every standard field", "[io][las]") {
+  auto dir = test::scratch("las-fmt");
+  for (int fmt = 0; fmt <= 10; ++fmt) {
+    INFO("format " << fmt);
+    auto p = dir / ("f" + std::to_string(fmt) + ".las");
+    write_bytes(p, make_las(fmt, fmt >= 6 ? 4 : 2));
+    io::LasInfo info;
+    PointCloud pc = io::read_las(p.string(), &info);
+    REQUIRE(info.point_format == fmt);
+    REQUIRE(info.extra_bytes == 3);
+    REQUIRE(pc.size() == 1);
+    REQUIRE((pc.positions[0] - Eigen::Vector3d(1001.5, 2000 - 2.5, 3000 + 123.45)).norm() < 1e-9);
+    REQUIRE(pc.intensity[0] == 777.f);
+    REQUIRE(pc.field("return_number")->values[0] == 2);
+    REQUIRE(pc.field("number_of_returns")->values[0] == 3);
+    REQUIRE(pc.field("classification")->values[0] == 6);
+    REQUIRE(pc.field("point_source_id")->values[0] == 42);
+    REQUIRE(pc.field("scan_angle")->values[0] == Approx(-12));
+    bool gps = fmt == 1 || fmt >= 3, rgb = fmt == 2 || fmt == 3 || fmt == 5 || fmt == 7 || fmt == 8 || fmt == 10;
+    REQUIRE((pc.field("gps_time") != nullptr) == gps);
+    if (gps) REQUIRE(pc.field("gps_time")->values[0] == 98765.25);
+    REQUIRE(pc.has_colors() == rgb);
+    if (rgb) REQUIRE((pc.colors[0] - Eigen::Vector3f(1.f, 32768.f / 65535.f, 0.f)).norm() < 1e-6);
+    REQUIRE((pc.field("nir") != nullptr) == (fmt == 8 || fmt == 10));
+  }
+  // LAZ and bad versions are refused by name.
+  auto b = make_las(3, 2);
+  b[104] |= 0x80;
+  write_bytes(dir / "z.las", b);
+  REQUIRE_THROWS_WITH(io::read_las((dir / "z.las").string()), Catch::Contains("LAZ"));
+  b = make_las(3, 2);
+  b[25] = 7;
+  write_bytes(dir / "v.las", b);
+  REQUIRE_THROWS_WITH(io::read_las((dir / "v.las").string()), Catch::Contains("version"));
+}
+
+namespace {
+uint32_t crc32c(const uint8_t* p, size_t n) {
+  uint32_t c = 0xFFFFFFFFu;
+  for (size_t i = 0; i < n; ++i) {
+    c ^= p[i];
+    for (int k = 0; k < 8; ++k) c = (c & 1) ? (c >> 1) ^ 0x82F63B78u : c >> 1;
+  }
+  return c ^ 0xFFFFFFFFu;
+}
+// LSB-first bit packing, as E57's bitpack codec.
+std::vector<uint8_t> pack(const std::vector<uint64_t>& v, int bits) {
+  std::vector<uint8_t> out((v.size() * size_t(bits) + 7) / 8, 0);
+  size_t bit = 0;
+  for (uint64_t x : v)
+    for (int b = 0; b < bits; ++b, ++bit)
+      if ((x >> b) & 1) out[bit / 8] |= uint8_t(1 << (bit % 8));
+  return out;
+}
+// One-scan E57 with the given prototype XML and bytestreams; data packet
+// placed so that it straddles a page boundary.
+std::vector<uint8_t> make_e57(const std::string& proto, const std::string& pose, const std::vector<std::vector<uint8_t>>& streams, size_t n) {
+  std::vector<uint8_t> L(48 + 32 + 1000, 0);  // padding pushes the packet across page 0/1
+  size_t sec = 48, pkt = L.size();
+  std::vector<uint8_t> p = {1, 0, 0, 0, uint8_t(streams.size()), 0};
+  for (auto& s : streams) p.push_back(uint8_t(s.size())), p.push_back(uint8_t(s.size() >> 8));
+  for (auto& s : streams) p.insert(p.end(), s.begin(), s.end());
+  while (p.size() % 4) p.push_back(0);
+  uint16_t lm1 = uint16_t(p.size() - 1);
+  std::memcpy(p.data() + 2, &lm1, 2);
+  L.insert(L.end(), p.begin(), p.end());
+  auto phys = [](uint64_t l) { return l / 1020 * 1024 + l % 1020; };
+  L[sec] = 1;
+  uint64_t v = L.size() - sec;
+  std::memcpy(L.data() + sec + 8, &v, 8);
+  v = phys(pkt);
+  std::memcpy(L.data() + sec + 16, &v, 8);
+  std::string x = "<?xml version=\"1.0\"?><e57Root type=\"Structure\" xmlns=\"http://www.astm.org/COMMIT/E57/2010-e57-v1.0\">"
+                  "<data3D type=\"Vector\"><vectorChild type=\"Structure\">" + pose +
+                  "<points type=\"CompressedVector\" fileOffset=\"" + std::to_string(phys(sec)) + "\" recordCount=\"" + std::to_string(n) +
+                  "\"><prototype type=\"Structure\">" + proto + "</prototype><codecs type=\"Vector\"/></points></vectorChild></data3D></e57Root>";
+  size_t xat = L.size();
+  L.insert(L.end(), x.begin(), x.end());
+  size_t pages = (L.size() + 1019) / 1020;
+  L.resize(pages * 1020, 0);
+  std::memcpy(L.data(), "ASTM-E57", 8);
+  uint32_t one = 1;
+  std::memcpy(L.data() + 8, &one, 4);
+  uint64_t hv[4] = {pages * 1024, phys(xat), x.size(), 1024};
+  std::memcpy(L.data() + 16, hv, 32);
+  std::vector<uint8_t> out(pages * 1024);
+  for (size_t i = 0; i < pages; ++i) {
+    std::memcpy(out.data() + i * 1024, L.data() + i * 1020, 1020);
+    uint32_t c = crc32c(out.data() + i * 1024, 1020);
+    for (int k = 0; k < 4; ++k) out[i * 1024 + 1020 + size_t(k)] = uint8_t(c >> (24 - 8 * k));
+  }
+  return out;
+}
+}  // namespace
+
+TEST_CASE("E57 spherical scans with scaled-integer, integer and float fields, invalid points and a pose", "[io][e57]") {
+  auto dir = test::scratch("e57s");
+  std::vector<double> range = {1.0, 2.5, 10.0, 7.0, 0.5}, az = {0, 0.5 * M_PI, M_PI, 1.0, -0.3}, el = {0, 0, 0.25 * M_PI, 0.1, -0.2};
+  std::vector<uint64_t> rq, inten = {0, 100, 4095, 7, 9}, state = {0, 0, 0, 2, 0};
+  for (double r : range) rq.push_back(uint64_t(std::llround(r / 0.001)));
+  std::vector<uint8_t> fa, fe;
+  for (double a : az) { float f = float(a); fa.insert(fa.end(), (uint8_t*)&f, (uint8_t*)&f + 4); }
+  for (double e : el) fe.insert(fe.end(), (uint8_t*)&e, (uint8_t*)&e + 8);
+  std::string proto =
+      "<sphericalRange type=\"ScaledInteger\" minimum=\"0\" maximum=\"100000\" scale=\"0.001\"/>"
+      "<sphericalAzimuth type=\"Float\" precision=\"single\"/><sphericalElevation type=\"Float\"/>"
+      "<intensity type=\"Integer\" minimum=\"0\" maximum=\"4095\"/><sphericalInvalidState type=\"Integer\" minimum=\"0\" maximum=\"2\"/>";
+  // Pose: 90 deg about z, then translate (10, 20, 30).
+  std::string pose = "<pose type=\"Structure\"><rotation type=\"Structure\"><w type=\"Float\">0.70710678118654752</w><x type=\"Float\"/>"
+                     "<y type=\"Float\"/><z type=\"Float\">0.70710678118654752</z></rotation><translation type=\"Structure\">"
+                     "<x type=\"Float\">10</x><y type=\"Float\">20</y><z type=\"Float\">30</z></translation></pose>";
+  auto p = dir / "s.e57";
+  write_bytes(p, make_e57(proto, pose, {pack(rq, 17), fa, fe, pack(inten, 12), pack(state, 2)}, 5));
+  PointCloud pc = io::read_e57(p.string());
+  REQUIRE(pc.size() == 4);  // the invalid point is dropped
+  size_t j = 0;
+  for (size_t i = 0; i < 5; ++i) {
+    if (state[i]) continue;
+    double a = double(float(az[i]));
+    Eigen::Vector3d local(range[i] * std::cos(el[i]) * std::cos(a), range[i] * std::cos(el[i]) * std::sin(a), range[i] * std::sin(el[i]));
+    Eigen::Vector3d world(-local.y() + 10, local.x() + 20, local.z() + 30);
+    REQUIRE((pc.positions[j] - world).norm() < 1e-6);
+    REQUIRE(pc.intensity[j] == float(inten[i]));
+    ++j;
+  }
+  // recordCount beyond the data is an error, not a read past the buffer.
+  write_bytes(p, make_e57(proto, pose, {pack(rq, 17), fa, fe, pack(inten, 12), pack(state, 2)}, 6));
+  REQUIRE_THROWS_WITH(io::read_e57(p.string()), Catch::Contains("shorter than recordCount"));
+}

@@ -61,6 +61,7 @@ void add_demo(Families& fam) {
     std::filesystem::create_directories(d.out);
     const std::vector<std::pair<const char*, std::function<void(Demo&)>>> stages = {
         {"gpu", stage_gpu},
+        {"points", [](Demo& d) { demo_points(d.out); }},
     };
     Timer total;
     for (auto& [name, fn] : stages) {

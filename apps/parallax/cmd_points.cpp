@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <memory>
+#include <random>
 #include <sstream>
 
 #include "commands.h"
@@ -411,6 +412,62 @@ void add_fuse(CLI::App& pts) {
     log::info("mesh: %zu vertices, %zu triangles -> %s", mesh.size(), mesh.triangles.size(), o->out.c_str());
   });
 }
+
+// Demo stage: two scans of a synthetic room (floor, two walls, a box) taken
+// with different samplings and noise, the second from a pose perturbed by 8 deg and
+// 0.4 m; GICP recovers it. Uses the default scene's views once engine/scene
+// exists.
+io::PointCloud demo_room(uint32_t seed, size_t n) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  io::PointCloud pc;
+  for (size_t i = 0; i < n; ++i) {
+    double a = u(rng) * 6, b = u(rng) * 4;
+    switch (i % 5) {
+      case 0: pc.positions.push_back({a, b, 0}); break;
+      case 1: pc.positions.push_back({a, 0, b * 0.7}); break;
+      case 2: pc.positions.push_back({0, b, a * 0.45}); break;
+      case 3: pc.positions.push_back({2 + u(rng), 1.5 + 0.8 * u(rng), 1.0}); break;
+      default: pc.positions.push_back({2 + u(rng), 1.5, u(rng)}); break;
+    }
+  }
+  pc.width = uint32_t(n);
+  return pc;
+}
+
+}  // namespace
+
+void demo_points(const std::filesystem::path& out) {
+  Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();
+  truth.block<3, 3>(0, 0) = Eigen::AngleAxisd(8 * M_PI / 180, Eigen::Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
+  truth.block<3, 1>(0, 3) = Eigen::Vector3d(0.3, -0.2, 0.15).normalized() * 0.4;
+  io::PointCloud tgt = demo_room(1, 40000), src = demo_room(2, 40000);
+  // 5 mm range noise, as a depth sensor would add.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0, 0.005);
+  for (auto* pc : {&tgt, &src})
+    for (auto& p : pc->positions) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  Eigen::Matrix4d inv = truth.inverse();
+  for (auto& p : src.positions) p = inv.block<3, 3>(0, 0) * p + inv.block<3, 1>(0, 3);
+  io::write_ply((out / "points-source.ply").string(), src);
+  io::write_ply((out / "points-target.ply").string(), tgt);
+  Timer t;
+  io::PointCloud s = points::voxel_downsample(src, 0.05), g = points::voxel_downsample(tgt, 0.05);
+  auto nb = points::Neighbourhood::Hybrid(0.2, 20);
+  points::estimate_normals(s, nb);
+  points::estimate_normals(g, nb);
+  points::IcpOptions o;
+  o.max_dist = 0.5;
+  o.max_iterations = 50;
+  auto r = points::gicp(s, g, Eigen::Matrix4d::Identity(), o);
+  auto [rot, tr] = points::pose_error(r.T, truth);
+  points::write_matrix4((out / "points-T.txt").string(), r.T);
+  if (rot > 0.5 || tr > 0.02) throw std::runtime_error(strf("demo: GICP missed the known pose (%.2f deg, %.1f cm)", rot, tr * 100));
+  std::printf("[points]  GICP from an 8 deg / 40 cm start (5 mm noise): error %.4f deg, %.3f cm, fitness %.3f, %zu+%zu points, %.0f ms\n", rot, tr * 100,
+              r.fitness, s.size(), g.size(), t.ms());
+}
+
+namespace {
 
 #ifdef PX_BENCH_POINTS
 void add_bench(Families& fam) {

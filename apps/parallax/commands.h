@@ -3,6 +3,7 @@
 // here. Bench and demo are shared parents that modules add subcommands and
 // stages to.
 #include <CLI/CLI.hpp>
+#include <filesystem>
 #include <string>
 
 namespace px::cli {
@@ -23,5 +24,7 @@ void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
 void add_points(Families& f);  // points ... and bench points
+// The point-cloud stage of `parallax demo`; writes into `out`.
+void demo_points(const std::filesystem::path& out);
 
 }  // namespace px::cli

@@ -1,2 +1,4 @@
-add_library(px_points STATIC kdtree.cpp filters.cpp normals.cpp registration.cpp ndt.cpp features.cpp tsdf.cpp)
-target_link_libraries(px_points PUBLIC px_io Eigen3::Eigen Threads::Threads)
+px_add_shaders(points voxel_keys.comp voxel_flags.comp voxel_centroid.comp)
+
+add_library(px_points STATIC kdtree.cpp filters.cpp normals.cpp registration.cpp ndt.cpp features.cpp tsdf.cpp voxel_gpu.cpp)
+target_link_libraries(px_points PUBLIC px_io px_gpu Eigen3::Eigen Threads::Threads)

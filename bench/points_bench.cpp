@@ -14,6 +14,7 @@
 #include "points/filters.h"
 #include "points/normals.h"
 #include "points/registration.h"
+#include "points/voxel_gpu.h"
 
 namespace px::bench {
 namespace {
@@ -71,6 +72,18 @@ json run_points_bench(const std::string& dir, int reps, bool with_peers) {
   ours["voxel"] = {{"ms", best_ms(4 * reps, [&] { s = points::voxel_downsample(src, 0.25); })}};
   ours["voxel"]["points"] = s.size();
   t = points::voxel_downsample(tgt, 0.25);
+  // The same downsample on the default Vulkan device (lavapipe in CI);
+  // the first call builds pipelines and is not timed.
+  try {
+    auto& ctx = gpu::default_context();
+    points::voxel_downsample_gpu(ctx, src, 0.25);
+    size_t n = 0;
+    ours["voxel_gpu"] = {{"ms", best_ms(4 * reps, [&] { n = points::voxel_downsample_gpu(ctx, src, 0.25).size(); })}, {"points", 0}};
+    ours["voxel_gpu"]["points"] = n;
+    ours["voxel_gpu"]["device"] = ctx.features().name;
+  } catch (const std::exception& e) {
+    log::warn("bench points: GPU voxel step skipped: %s", e.what());
+  }
   auto hyb = points::Neighbourhood::Hybrid(1.0, 20);
   ours["normals"] = {{"ms", best_ms(4 * reps, [&] { points::estimate_normals(s, hyb); })}};
   points::estimate_normals(t, hyb);
@@ -115,7 +128,7 @@ json run_points_bench(const std::string& dir, int reps, bool with_peers) {
 
 std::string format_points_bench(const json& r) {
   std::string s = strf("%-9s %10s %10s %8s   %-22s %-22s\n", "step", "ours ms", "open3d ms", "speedup", "ours err (deg, cm)", "open3d err (deg, cm)");
-  for (const char* k : {"voxel", "normals", "icp", "p2plane", "gicp", "ndt", "fpfh", "ransac"}) {
+  for (const char* k : {"voxel", "voxel_gpu", "normals", "icp", "p2plane", "gicp", "ndt", "fpfh", "ransac"}) {
     if (!r["steps"].contains(k)) continue;
     const json& st = r["steps"][k];
     auto err = [](const json& v) {

@@ -129,7 +129,15 @@ PointCloud read_pcd(const std::string& path) {
     off[k] = rec;
     rec += size_t(fields[k].size) * fields[k].count;
   }
-  if (points > bytes.size() + 1) fail(path, "header: POINTS: more points than the file can hold");
+  // Bound allocations by what the data section can hold before allocating:
+  // >= 1 byte per ascii value, rec bytes per binary record, and LZF expands
+  // at most ~100x.
+  size_t values = 0;
+  for (auto& f : fields) values += size_t(f.count);
+  size_t avail = bytes.size() - std::min(pos, bytes.size());
+  double need = data == "ascii" ? double(points) * double(values) : double(points) * double(rec);
+  double cap = data == "binary_compressed" ? 128.0 * double(avail) + 4096 : double(avail);
+  if (need > cap) fail(path, strf("header: POINTS: %llu points of %zu bytes cannot fit in %zu data bytes", (unsigned long long)points, rec, avail));
 
   // Where each field goes.
   enum Sink { X, Y, Z, NX, NY, NZ, RGB, I, F, SKIP };
@@ -158,7 +166,7 @@ PointCloud read_pcd(const std::string& path) {
   if (!have[0] || !have[1] || !have[2]) fail(path, "header: FIELDS: x, y and z are required");
   pc.positions.assign(points, Eigen::Vector3d::Zero());
   for (int s : sink) {
-    if (s == NX) pc.normals.assign(points, Eigen::Vector3f::Zero());
+    if (s >= NX && s <= NZ) pc.normals.assign(points, Eigen::Vector3f::Zero());
     if (s == RGB) pc.colors.assign(points, Eigen::Vector3f::Zero());
     if (s == I) pc.intensity.assign(points, 0.f);
   }
@@ -186,7 +194,7 @@ PointCloud read_pcd(const std::string& path) {
           const Field& f = fields[k];
           double v;
           std::from_chars_result r;
-          if (!std::strncmp(p, "nan", 3) || !std::strncmp(p, "NaN", 3)) { v = NAN; r = {p + 3, std::errc()}; }
+          if (end - p >= 3 && (!std::strncmp(p, "nan", 3) || !std::strncmp(p, "NaN", 3))) { v = NAN; r = {p + 3, std::errc()}; }
           else r = std::from_chars(p, end, v);
           if (r.ec != std::errc()) fail(path, strf("data: bad number for field %s at point %zu", f.name.c_str(), i));
           p = r.ptr;

@@ -345,3 +345,38 @@ TEST_CASE("E57 spherical scans with scaled-integer, integer and float fields, in
   write_bytes(p, make_e57(proto, pose, {pack(rq, 17), fa, fe, pack(inten, 12), pack(state, 2)}, 6));
   REQUIRE_THROWS_WITH(io::read_e57(p.string()), Catch::Contains("shorter than recordCount"));
 }
+
+TEST_CASE("Corrupted bytes give a cloud or px::Error, never a crash or a huge allocation", "[io][fuzz]") {
+  auto dir = test::scratch("fuzz");
+  PointCloud pc = sample(40, true);
+  pc.triangles = {{0, 1, 2}};
+  std::vector<std::string> files;
+  io::write_ply((dir / "a.ply").string(), pc, io::PlyFormat::binary_le);
+  io::write_ply((dir / "b.ply").string(), pc, io::PlyFormat::ascii);
+  io::write_pcd((dir / "c.pcd").string(), pc, io::PcdFormat::binary_compressed);
+  io::write_pcd((dir / "d.pcd").string(), pc, io::PcdFormat::ascii);
+  io::write_las((dir / "e.las").string(), pc);
+  std::mt19937 rng(11);
+  size_t errors = 0, runs = 0;
+  for (const char* name : {"a.ply", "b.ply", "c.pcd", "d.pcd", "e.las"}) {
+    auto orig = read_file(dir / name);
+    for (int trial = 0; trial < 300; ++trial) {
+      auto b = orig;
+      // Mostly the header, where counts and sizes live.
+      int flips = 1 + int(rng() % 4);
+      for (int k = 0; k < flips; ++k) {
+        size_t at = rng() % std::min<size_t>(b.size(), trial % 2 ? b.size() : 400);
+        b[at] = uint8_t(trial % 3 == 0 ? '9' : rng());
+      }
+      auto p = dir / (std::string("f_") + name);
+      write_bytes(p, b);
+      ++runs;
+      try {
+        io::read_points(p.string()).validate(p.string());
+      } catch (const Error&) {
+        ++errors;
+      }
+    }
+  }
+  REQUIRE(errors > runs / 10);  // the corruption is noticed, and nothing else escaped
+}

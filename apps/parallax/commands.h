@@ -23,6 +23,7 @@ struct Families {
 void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
+void add_eval(Families& f);
 void add_points(Families& f);  // points ... and bench points
 // The point-cloud stage of `parallax demo`; writes into `out`.
 void demo_points(const std::filesystem::path& out);

@@ -78,6 +78,7 @@ void add_demo(Families& fam) {
         {"scene", stage_scene},
         {"gpu", stage_gpu},
         {"active", [](Demo& d) { demo_active(d.out.string()); }},
+        {"points", [](Demo& d) { demo_points(d.out); }},
     };
     Timer total;
     for (auto& [name, fn] : stages) {

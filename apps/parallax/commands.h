@@ -3,6 +3,7 @@
 // here. Bench and demo are shared parents that modules add subcommands and
 // stages to.
 #include <CLI/CLI.hpp>
+#include <filesystem>
 #include <string>
 
 namespace px::cli {
@@ -27,5 +28,8 @@ void add_calib(Families& f);   // calib mono|stereo, stereo rectify
 void add_active(Families& f);  // sl patterns|decode, tof decode
 void demo_active(const std::string& out_dir);  // demo stage: structured-light depth
 void add_scene(Families& f);
+void add_points(Families& f);  // points ... and bench points
+// The point-cloud stage of `parallax demo`; writes into `out`.
+void demo_points(const std::filesystem::path& out);
 
 }  // namespace px::cli

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   px::cli::add_demo(f);
   px::cli::add_calib(f);
   px::cli::add_active(f);
+  px::cli::add_points(f);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,126 @@
+#version 460
+// SGM aggregation of the two opposite paths +r and -r (Hirschmueller 2008):
+//   L_r(p,d) = C(p,d) + min(L_r(p-r,d), L_r(p-r,d+-1) + P1, min_k L_r(p-r,k) + P2')
+//              - min_k L_r(p-r,k),         P2' = max(P1, P2 / (|I(p) - I(p-r)| + 1))
+// A workgroup is one subgroup and one line of pixels along r. It sweeps the
+// line forward, then backward, adding L into the uint16 sum volume (two
+// disparities per word, one 32-bit add). Lane l holds disparities
+// l*KD .. l*KD+KD-1 in registers; neighbours across lanes come by subgroup
+// shuffles, the minimum by subgroupMin: no shared memory, no barriers.
+// The matching cost is computed on the fly from per-pixel features.
+//
+// Bindings: none; push block StereoSgmPush (device addresses).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_shuffle_relative : require
+#include "common/px.glsl"
+#include "stereo/stereo_interface.h"
+
+layout(local_size_x_id = PX_SPEC_STEREO_SG) in;
+layout(constant_id = PX_SPEC_STEREO_KD) const uint KD = 8;
+layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
+layout(push_constant) uniform Push { StereoSgmPush pc; };
+layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
+
+const uint BIG = 1u << 24;
+
+uint bt(uint a, uint b) {
+  // a, b: value | min << 8 | max << 16
+  int u = int(a & 255u), u0 = int((a >> 8) & 255u), u1 = int(a >> 16);
+  int v = int(b & 255u), v0 = int((b >> 8) & 255u), v1 = int(b >> 16);
+  int c0 = max(0, max(u - v1, v0 - u));
+  int c1 = max(0, max(v - u1, u0 - v));
+  return uint(min(c0, c1));
+}
+
+uint match_cost(uvec2 fl, uvec2 fr) {
+  if (COST == PX_STEREO_COST_CENSUS) return bitCount(fl.x ^ fr.x) + bitCount(fl.y ^ fr.y);
+  return bt(fl.y, fr.y) + (bt(fl.x, fr.x) >> 2);
+}
+
+void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
+  const uint lane = gl_SubgroupInvocationID;
+  const uint SG = gl_SubgroupSize;
+  const int W = int(pc.width);
+  const uint Dp = SG * KD;
+  PxUVec2 fL = PxUVec2(pc.feat_l), fR = PxUVec2(pc.feat_r);
+  PxU32 gray = PxU32(pc.gray_l), sum = PxU32(pc.sum);
+  uint Lp[KD], Lc[KD];
+  for (uint k = 0; k < KD; ++k) Lp[k] = BIG;
+  uint minp = 0, prevI = 0;
+  for (int s = 0; s < n; ++s) {
+    int x = x0 + s * sx, y = y0 + s * sy;
+    uint pix = uint(y * W + x);
+    uvec2 fl = fL.v[pix];
+    uint I = gray.v[pix];
+    uint p2a = pc.p2;
+    if (pc.adaptive != 0u && s > 0) p2a = max(pc.p1, pc.p2 / (uint(abs(int(I) - int(prevI))) + 1u));
+    prevI = I;
+    uint left = subgroupShuffleUp(Lp[KD - 1], 1);
+    uint right = subgroupShuffleDown(Lp[0], 1);
+    if (lane == 0u) left = BIG;
+    if (lane == SG - 1u) right = BIG;
+    uint mn = BIG;
+    for (uint k = 0; k < KD; ++k) {
+      uint kk = lane * KD + k;
+      if (kk >= pc.ndisp) {
+        Lc[k] = BIG;
+        continue;
+      }
+      int xr = x - pc.min_disp - int(kk);
+      uint c = (xr < 0 || xr >= W) ? pc.out_cost : match_cost(fl, fR.v[uint(y * W + xr)]);
+      if (s == 0) {
+        Lc[k] = c;
+      } else {
+        uint lm = k == 0u ? left : Lp[k - 1];
+        uint rp = k == KD - 1u ? right : Lp[k + 1];
+        Lc[k] = c + min(min(Lp[k], min(lm, rp) + pc.p1), minp + p2a) - minp;
+      }
+      mn = min(mn, Lc[k]);
+    }
+    minp = subgroupMin(mn);
+    uint base = (pix * Dp + lane * KD) >> 1;
+    for (uint k = 0; k < KD; k += 2) {
+      uint kk = lane * KD + k;
+      uint lo = kk < pc.ndisp ? Lc[k] : 0u;
+      uint hi = kk + 1u < pc.ndisp ? Lc[k + 1] : 0u;
+      uint w = lo | (hi << 16);
+      uint idx = base + (k >> 1);
+      if (init) sum.v[idx] = w;
+      else sum.v[idx] += w;
+    }
+    for (uint k = 0; k < KD; ++k) Lp[k] = Lc[k];
+  }
+}
+
+int steps(int p, int dp, int size) {
+  if (dp > 0) return (size - 1 - p) / dp + 1;
+  if (dp < 0) return p / (-dp) + 1;
+  return 1 << 30;
+}
+
+void main() {
+  uint line = px_group_index();
+  if (line >= pc.lines) return;
+  const int W = int(pc.width), H = int(pc.height);
+  const int dx = pc.dx, dy = pc.dy, adx = abs(dx), ady = abs(dy);
+  // Line starts: pixels p with p - r outside the image. Set A: the first |dx|
+  // columns (last, for dx < 0), every row; set B: the other columns, in the
+  // first |dy| rows (dy >= 0 for every forward direction).
+  int x0, y0;
+  int na = H * min(adx, W);
+  if (int(line) < na) {
+    int col = int(line) / H;
+    y0 = int(line) % H;
+    x0 = dx > 0 ? col : W - 1 - col;
+  } else {
+    int j = int(line) - na, wb = W - adx;
+    int row = j / wb, xi = j % wb;
+    y0 = dy > 0 ? row : H - 1 - row;
+    x0 = dx > 0 ? adx + xi : xi;
+  }
+  int n = min(steps(x0, dx, W), steps(y0, dy, H));
+  sweep(x0, y0, dx, dy, n, pc.init != 0u);
+  sweep(x0 + (n - 1) * dx, y0 + (n - 1) * dy, -dx, -dy, n, false);
+}

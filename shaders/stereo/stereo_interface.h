@@ -1,0 +1,105 @@
+// engine/stereo kernels: matching costs, SGM aggregation, winner-takes-all.
+// Shared by GLSL and C++. Every buffer is a device address (PX_ADDR): the
+// aggregated-cost volume is W*H*Dp*2 bytes and passes 128 MiB quickly
+// (1280x720x128 = 225 MiB).
+//
+// Data layout (all row-major, y then x):
+//   image   [H*W*C] one uint per sample (8- or 16-bit values), interleaved
+//   gray    [H*W]   uint intensity on an 8-bit scale (16-bit input >> 8)
+//   feat    [H*W]   uvec2: census bits (census costs) or packed BT terms:
+//                   .x = I | Imin<<8 | Imax<<16, .y = G | Gmin<<8 | Gmax<<16
+//                   (I intensity, G clipped x-Sobel + cap, min/max over the
+//                   half-pixel neighbourhood, Birchfield-Tomasi)
+//   sum     [H*W*Dp] uint16 aggregated cost, two disparities per uint word,
+//                   disparity index k = d - min_disp, Dp = padded range
+//   disp    [H*W]   float WTA disparity (subpixel), NaN where invalid
+//   disp_r  [H*W]   int right-view integer disparity (LR check), PX_STEREO_NO_DISP none
+//   conf    [H*W]   float confidence in [0,1]
+#ifndef PX_STEREO_INTERFACE_H
+#define PX_STEREO_INTERFACE_H
+#include "common/interface.h"
+// Signed push field (not in common/interface.h yet; dedupe when it is).
+#ifndef PX_INT
+#ifdef __cplusplus
+#define PX_INT int32_t
+#else
+#define PX_INT int
+#endif
+#endif
+
+// Cost kinds (PX_SPEC_STEREO_COST).
+#define PX_STEREO_COST_CENSUS 0
+#define PX_STEREO_COST_BT 1
+
+// Right-view disparity of a pixel with no candidate (INT_MIN).
+#define PX_STEREO_NO_DISP (-2147483647 - 1)
+
+// Workgroup sizes.
+#define PX_STEREO_PREP_WG 64
+#define PX_STEREO_WTA_WG 64
+
+// Specialization constant ids.
+#define PX_SPEC_STEREO_SG 0    // sgm/bm: local_size_x = subgroup size (workgroup = one subgroup)
+#define PX_SPEC_STEREO_KD 1    // sgm/bm: disparities per lane (even); Dp = SG * KD
+#define PX_SPEC_STEREO_COST 2  // PX_STEREO_COST_*
+
+// Out-of-image matches (x - d < 0) cost this much (census: bits, BT: max).
+struct StereoPrepPush {
+  PX_ADDR image;   // [H*W*C] uint samples
+  PX_ADDR gray;    // [H*W] out
+  PX_ADDR feat;    // [H*W] uvec2 out
+  PX_UINT width;
+  PX_UINT height;
+  PX_UINT channels;
+  PX_UINT shift;    // 0 for 8-bit, 8 for 16-bit input (to the 8-bit scale)
+  PX_UINT census_w; // census window (odd), e.g. 9
+  PX_UINT census_h; // e.g. 7
+  PX_UINT cost;     // PX_STEREO_COST_*
+  PX_UINT bt_cap;   // Sobel clip (OpenCV preFilterCap), e.g. 15
+};
+
+// One dispatch aggregates the two opposite paths +r and -r: a workgroup is a
+// line of pixels along r, sweeping forward then backward; lanes hold the
+// disparities. No per-path volume: both add into `sum`.
+struct StereoSgmPush {
+  PX_ADDR feat_l;  // [H*W] uvec2
+  PX_ADDR feat_r;
+  PX_ADDR gray_l;  // [H*W] for the adaptive P2
+  PX_ADDR sum;     // [H*W*Dp/2] uint words (2 x uint16)
+  PX_UINT width;
+  PX_UINT height;
+  PX_UINT ndisp;    // D (disparities min_disp .. min_disp+D-1)
+  PX_INT min_disp;
+  PX_INT dx;       // path direction, forward sweep
+  PX_INT dy;
+  PX_UINT lines;    // number of lines (workgroups)
+  PX_UINT p1;
+  PX_UINT p2;
+  PX_UINT init;     // 1: this dispatch writes sum instead of adding
+  PX_UINT out_cost; // cost of a match outside the right image
+  PX_UINT adaptive; // 1: P2' = max(P1, P2 / (|dI| + 1))
+};
+
+struct StereoWtaPush {
+  PX_ADDR sum;     // [H*W*Dp/2]
+  PX_ADDR disp;    // [H*W] float out
+  PX_ADDR disp_r;  // [H*W] int out
+  PX_ADDR conf;    // [H*W] float out
+  PX_UINT width;
+  PX_UINT height;
+  PX_UINT ndisp;
+  PX_UINT dpad;      // Dp
+  PX_INT min_disp;
+  PX_UINT uniqueness; // percent, 0 = off
+  PX_UINT subpixel;   // 1: parabola
+  PX_UINT pad;
+};
+
+#ifdef __cplusplus
+static_assert(sizeof(StereoPrepPush) == 56 && offsetof(StereoPrepPush, width) == 24);
+static_assert(sizeof(StereoSgmPush) == 80 && offsetof(StereoSgmPush, width) == 32 &&
+              offsetof(StereoSgmPush, adaptive) == 76);
+static_assert(sizeof(StereoWtaPush) == 64 && offsetof(StereoWtaPush, width) == 32 &&
+              offsetof(StereoWtaPush, pad) == 60);
+#endif
+#endif

@@ -1,0 +1,64 @@
+#version 460
+// Winner-takes-all over the aggregated costs, one invocation per pixel:
+// left disparity with parabolic subpixel refinement and the uniqueness test
+// (as OpenCV: invalid when some S(d), |d - best| > 1, has
+// S(d) * (100 - ratio) < S(best) * 100), a confidence (S2 - S1) / S2 with S2
+// the best cost outside best+-1, and the right view's integer disparity
+// (min over d of S(x + d, d)) for the left-right check done after.
+// Invalid disparities are NaN.
+#extension GL_GOOGLE_include_directive : require
+#include "common/px.glsl"
+#include "stereo/stereo_interface.h"
+
+layout(local_size_x = PX_STEREO_WTA_WG) in;
+layout(push_constant) uniform Push { StereoWtaPush pc; };
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer PxI32 { int v[]; };
+
+const uint BIG = 0xffffffffu;
+
+uint S(PxU32 sum, uint pix, uint k) {
+  uint w = sum.v[(pix * pc.dpad + k) >> 1];
+  return (k & 1u) != 0u ? (w >> 16) : (w & 0xffffu);
+}
+
+void main() {
+  uint pix = px_group_index() * PX_STEREO_WTA_WG + gl_LocalInvocationID.x;
+  if (pix >= pc.width * pc.height) return;
+  PxU32 sum = PxU32(pc.sum);
+  uint D = pc.ndisp;
+  uint best = BIG, bi = 0;
+  for (uint k = 0; k < D; ++k) {
+    uint v = S(sum, pix, k);
+    if (v < best) {
+      best = v;
+      bi = k;
+    }
+  }
+  uint second = BIG;
+  for (uint k = 0; k < D; ++k)
+    if (k + 1u < bi || k > bi + 1u) second = min(second, S(sum, pix, k));
+  float d = float(int(bi) + pc.min_disp);
+  if (pc.subpixel != 0u && bi > 0u && bi + 1u < D) {
+    int a = int(S(sum, pix, bi - 1u)), b = int(S(sum, pix, bi + 1u));
+    int denom = a + b - 2 * int(best);
+    if (denom > 0) d += float(a - b) / float(2 * denom);
+  }
+  bool unique = pc.uniqueness == 0u || second == BIG ||
+                second * (100u - pc.uniqueness) >= best * 100u;
+  PxF32(pc.disp).v[pix] = unique ? d : uintBitsToFloat(0x7fc00000u);
+  PxF32(pc.conf).v[pix] = second == BIG ? 1.0 : (second == 0u ? 0.0 : float(second - best) / float(second));
+  // Right view: pixel xr matches left pixel xr + d.
+  uint W = pc.width, xr = pix % W, row = pix - xr;
+  uint rbest = BIG;
+  int rd = PX_STEREO_NO_DISP;
+  for (uint k = 0; k < D; ++k) {
+    int xl = int(xr) + pc.min_disp + int(k);
+    if (xl < 0 || xl >= int(W)) continue;
+    uint v = S(sum, row + uint(xl), k);
+    if (v < rbest) {
+      rbest = v;
+      rd = int(k) + pc.min_disp;
+    }
+  }
+  PxI32(pc.disp_r).v[pix] = rd;
+}

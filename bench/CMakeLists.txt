@@ -1,1 +1,12 @@
 # Peer benchmarks live behind `parallax bench ...`; peers found here are optional.
+find_package(OpenCV QUIET COMPONENTS core calib3d)
+if(OpenCV_FOUND)
+  message(STATUS "bench: OpenCV ${OpenCV_VERSION} found: parallax bench stereo compares against StereoSGBM/StereoBM")
+  add_library(px_bench_opencv STATIC opencv_stereo.cpp)
+  target_include_directories(px_bench_opencv PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(px_bench_opencv PUBLIC px_core PRIVATE ${OpenCV_LIBS})
+  target_compile_definitions(px_bench_opencv INTERFACE PX_HAVE_OPENCV=1)
+  target_link_libraries(parallax PRIVATE px_bench_opencv)
+else()
+  message(STATUS "bench: OpenCV not found: parallax bench stereo measures ours only")
+endif()

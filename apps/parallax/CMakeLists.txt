@@ -1,4 +1,7 @@
-add_executable(parallax main.cpp cmd_info.cpp cmd_gpu_bench.cpp cmd_demo.cpp)
-target_link_libraries(parallax PRIVATE px_gpu px_io CLI11::CLI11 nlohmann_json::nlohmann_json)
+add_executable(parallax main.cpp cmd_info.cpp cmd_gpu_bench.cpp cmd_demo.cpp cmd_stereo.cpp)
+target_link_libraries(parallax PRIVATE px_gpu px_io px_stereo CLI11::CLI11 nlohmann_json::nlohmann_json)
 # The binary sits at the top of the build tree, where the README runs it.
 set_target_properties(parallax PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+# Default Middlebury folder for `parallax bench stereo` (the shared data beside the project).
+get_filename_component(PX_MIDDLEBURY ${CMAKE_SOURCE_DIR}/../shared/data/stereo/middlebury2003 ABSOLUTE)
+target_compile_definitions(parallax PRIVATE PX_DATA_DIR_DEFAULT="${PX_MIDDLEBURY}")

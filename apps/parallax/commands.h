@@ -22,5 +22,6 @@ struct Families {
 void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
+void add_stereo(Families& f);  // stereo match|eval, bench stereo (cmd_stereo.cpp)
 
 }  // namespace px::cli

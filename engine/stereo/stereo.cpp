@@ -54,6 +54,7 @@ void Options::check() const {
 }
 
 std::vector<std::pair<int, int>> path_directions(int paths) {
+  if (paths <= 0) return {};
   std::vector<std::pair<int, int>> d = {{1, 0}, {0, 1}};
   if (paths >= 8) d.insert(d.end(), {{1, 1}, {-1, 1}});
   if (paths >= 16) d.insert(d.end(), {{2, 1}, {1, 2}, {-1, 2}, {-2, 1}});
@@ -71,7 +72,7 @@ ImageU16 widen(const ImageU8& im) {
 
 struct Matcher::Impl {
   gpu::Context& ctx;
-  gpu::Buffer img[2], gray[2], feat[2], sum, disp, disp_r, conf;
+  gpu::Buffer img[2], gray[2], feat[2], cost, sum, disp, disp_r, conf;
   explicit Impl(gpu::Context& c) : ctx(c) {}
 };
 
@@ -101,7 +102,7 @@ Shape shape(gpu::Context& ctx, int D) {
   uint32_t sg = ctx.features().subgroup_size;
   if (sg < 4 || sg > 128 || (sg & (sg - 1))) throw Error(strf("stereo: subgroup size %u unsupported", sg));
   uint32_t kd = (uint32_t(D) + sg - 1) / sg;
-  kd += kd & 1u;
+  kd = (kd + 7u) & ~7u;  // per lane: whole uvec2 cost and uvec4 sum accesses
   return {sg, kd, sg * kd};
 }
 }  // namespace
@@ -109,7 +110,6 @@ Shape shape(gpu::Context& ctx, int D) {
 Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, const Options& o, bool want_sum) {
   o.check();
   check_pair(left, right, bits);
-  if (o.method == Method::bm) throw Error("stereo: --method bm is not implemented on the GPU yet");
   auto& ctx = impl_->ctx;
   auto& I = *impl_;
   const uint32_t W = left.width(), H = left.height(), C = left.channels();
@@ -131,7 +131,9 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
       for (uint32_t x = 0; x < W * C; ++x) v[size_t(y) * W * C + x] = ims[i]->row(y)[x];
     I.img[i].upload(v);
   }
-  ensure(ctx, I.sum, sum_bytes);
+  const bool bm = o.method == Method::bm;
+  if (!bm) ensure(ctx, I.sum, sum_bytes);
+  ensure(ctx, I.cost, npix * sh.dp);
   ensure(ctx, I.disp, npix * 4);
   ensure(ctx, I.disp_r, npix * 4);
   ensure(ctx, I.conf, npix * 4);
@@ -141,7 +143,9 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   const gpu::Kernel& ksgm = ctx.kernel(
       {"stereo/sgm", 0, sizeof(StereoSgmPush),
        {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost}}, sh.sg});
-  const gpu::Kernel& kwta = ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {}});
+  const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {}});
+  const gpu::Kernel& kwta =
+      ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}}});
 
   gpu::Stream s(ctx);
   s.stage("costs");
@@ -151,19 +155,25 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
                      uint32_t(o.bt_cap)};
     s.dispatch(kprep, gpu::grid_1d(ctx, (npix + PX_STEREO_PREP_WG - 1) / PX_STEREO_PREP_WG), {}, p);
   }
+  {
+    StereoCostPush p{I.feat[0].address(), I.feat[1].address(), I.cost.address(), W, H, uint32_t(D), sh.dp,
+                     o.min_disp, uint32_t(o.cost_max()), cost, 0};
+    uint64_t n = npix * sh.dp / 4;
+    s.dispatch(kcost, gpu::grid_1d(ctx, (n + PX_STEREO_COST_WG - 1) / PX_STEREO_COST_WG), {}, p);
+  }
   s.stage("sgm");
   bool first = true;
-  for (auto [dx, dy] : path_directions(o.paths)) {
+  for (auto [dx, dy] : path_directions(bm ? 0 : o.paths)) {
     int adx = std::abs(dx), ady = std::abs(dy);
     uint32_t lines = H * std::min<uint32_t>(adx, W) + (W > uint32_t(adx) ? (W - adx) * std::min<uint32_t>(ady, H) : 0);
-    StereoSgmPush p{I.feat[0].address(), I.feat[1].address(), I.gray[0].address(), I.sum.address(), W, H,
+    StereoSgmPush p{I.cost.address(), 0, I.gray[0].address(), I.sum.address(), W, H,
                     uint32_t(D), o.min_disp, dx, dy, lines, uint32_t(o.p1_value()), uint32_t(o.p2_value()),
                     first ? 1u : 0u, uint32_t(o.cost_max()), o.adaptive_p2 ? 1u : 0u};
     s.dispatch(ksgm, gpu::grid_1d(ctx, lines), {}, p);
     first = false;
   }
   s.stage("wta");
-  StereoWtaPush wp{I.sum.address(), I.disp.address(), I.disp_r.address(), I.conf.address(), W, H, uint32_t(D),
+  StereoWtaPush wp{bm ? I.cost.address() : I.sum.address(), I.disp.address(), I.disp_r.address(), I.conf.address(), W, H, uint32_t(D),
                    sh.dp, o.min_disp, uint32_t(o.uniqueness), o.subpixel ? 1u : 0u, 0};
   s.dispatch(kwta, gpu::grid_1d(ctx, (npix + PX_STEREO_WTA_WG - 1) / PX_STEREO_WTA_WG), {}, wp);
   s.submit_and_wait();
@@ -177,7 +187,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   I.disp.read(r.disp.data(), npix * 4);
   I.conf.read(r.conf.data(), npix * 4);
   I.disp_r.read(r.disp_r.data(), npix * 4);
-  if (want_sum) {
+  if (want_sum && !bm) {
     auto words = I.sum.download<uint32_t>(npix * sh.dp / 2);
     r.sum.resize(npix * D);
     for (uint64_t p = 0; p < npix; ++p)
@@ -190,9 +200,37 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   return r;
 }
 
+namespace {
+// Block matching's texture test: the summed |x-gradient| of the left image
+// over a bm_window square, on the 8-bit scale; below bm_texture = invalid.
+void texture_filter(ImageF& disp, const ImageU16& left, int bits, int win, int thresh) {
+  const int W = left.width(), H = left.height(), C = left.channels(), sh = bits == 16 ? 8 : 0;
+  auto g = [&](int x, int y) -> int {
+    x = std::clamp(x, 0, W - 1);
+    const uint16_t* p = &left.at(x, y);
+    int v = C < 3 ? p[0] : (p[0] * 299 + p[1] * 587 + p[2] * 114 + 500) / 1000;
+    return v >> sh;
+  };
+  std::vector<int64_t> integ(size_t(W + 1) * (H + 1), 0);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      integ[size_t(y + 1) * (W + 1) + x + 1] = std::abs(g(x + 1, y) - g(x - 1, y)) + integ[size_t(y) * (W + 1) + x + 1] +
+                                               integ[size_t(y + 1) * (W + 1) + x] - integ[size_t(y) * (W + 1) + x];
+  const int r = win / 2;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      int x0 = std::max(0, x - r), x1 = std::min(W, x + r + 1), y0 = std::max(0, y - r), y1 = std::min(H, y + r + 1);
+      int64_t s = integ[size_t(y1) * (W + 1) + x1] - integ[size_t(y0) * (W + 1) + x1] - integ[size_t(y1) * (W + 1) + x0] +
+                  integ[size_t(y0) * (W + 1) + x0];
+      if (s < thresh) disp.at(x, y) = kNaN;
+    }
+}
+}  // namespace
+
 Result Matcher::match(const ImageU16& left, const ImageU16& right, int bits, const Options& o) {
   auto t0 = std::chrono::steady_clock::now();
   Raw raw = run_raw(left, right, bits, o);
+  if (o.method == Method::bm && o.bm_texture > 0) texture_filter(raw.disp, left, bits, o.bm_window, o.bm_texture);
   Result r;
   r.raw = raw.disp;
   r.disparity = std::move(raw.disp);

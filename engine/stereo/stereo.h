@@ -47,9 +47,10 @@ struct Options {
   int speckle_size = 200;   // components smaller than this become invalid; 0 = off
   float speckle_diff = 1.0f;
   bool fill = true;         // background-favouring fill: dense output
-  // Block matching.
-  int bm_window = 9;        // odd, 3..21
-  int bm_texture = 0;       // minimum summed |x-gradient| over the window; 0 = off
+  // Block matching (method bm): the census window is the matching block
+  // (census Hamming cost, no aggregation), then the same WTA/refinement.
+  int bm_window = 9;        // texture window, odd, 3..21
+  int bm_texture = 0;       // minimum summed |x-gradient| over bm_window^2; 0 = off
 
   int ndisp() const { return max_disp - min_disp; }
   int cost_max() const;      // largest per-pixel matching cost
@@ -59,7 +60,7 @@ struct Options {
   void check() const;
 };
 
-// Directions of the path pairs for 4/8/16 paths (forward sweeps; each is
+// Directions of the path pairs for 4/8/16 paths (none for 0) (forward sweeps; each is
 // aggregated with its opposite in one dispatch).
 std::vector<std::pair<int, int>> path_directions(int paths);
 

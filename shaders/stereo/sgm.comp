@@ -7,13 +7,15 @@
 // disparities per word, one 32-bit add). Lane l holds disparities
 // l*KD .. l*KD+KD-1 in registers; neighbours across lanes come by subgroup
 // shuffles, the minimum by subgroupMin: no shared memory, no barriers.
-// The matching cost is computed on the fly from per-pixel features.
+// Matching costs come from the uint8 cost volume (stereo/cost), KD/4 words
+// per lane and step.
 //
 // Bindings: none; push block StereoSgmPush (device addresses).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_shuffle_relative : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "stereo/stereo_interface.h"
 
@@ -22,37 +24,26 @@ layout(constant_id = PX_SPEC_STEREO_KD) const uint KD = 8;
 layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
 layout(push_constant) uniform Push { StereoSgmPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 const uint BIG = 1u << 24;
-
-uint bt(uint a, uint b) {
-  // a, b: value | min << 8 | max << 16
-  int u = int(a & 255u), u0 = int((a >> 8) & 255u), u1 = int(a >> 16);
-  int v = int(b & 255u), v0 = int((b >> 8) & 255u), v1 = int(b >> 16);
-  int c0 = max(0, max(u - v1, v0 - u));
-  int c1 = max(0, max(v - u1, u0 - v));
-  return uint(min(c0, c1));
-}
-
-uint match_cost(uvec2 fl, uvec2 fr) {
-  if (COST == PX_STEREO_COST_CENSUS) return bitCount(fl.x ^ fr.x) + bitCount(fl.y ^ fr.y);
-  return bt(fl.y, fr.y) + (bt(fl.x, fr.x) >> 2);
-}
 
 void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
   const uint lane = gl_SubgroupInvocationID;
   const uint SG = gl_SubgroupSize;
   const int W = int(pc.width);
   const uint Dp = SG * KD;
-  PxUVec2 fL = PxUVec2(pc.feat_l), fR = PxUVec2(pc.feat_r);
-  PxU32 gray = PxU32(pc.gray_l), sum = PxU32(pc.sum);
+  PxU32 gray = PxU32(pc.gray_l);
+  PxUVec4 sum4 = PxUVec4(pc.sum);
+  PxUVec2 cost2 = PxUVec2(pc.cost);
   uint Lp[KD], Lc[KD];
-  for (uint k = 0; k < KD; ++k) Lp[k] = BIG;
+  [[unroll]] for (uint k = 0; k < KD; ++k) Lp[k] = BIG;
   uint minp = 0, prevI = 0;
   for (int s = 0; s < n; ++s) {
     int x = x0 + s * sx, y = y0 + s * sy;
     uint pix = uint(y * W + x);
-    uvec2 fl = fL.v[pix];
+    uint cbase = (pix * Dp + lane * KD) >> 3;
+    uvec2 cw = uvec2(0);
     uint I = gray.v[pix];
     uint p2a = pc.p2;
     if (pc.adaptive != 0u && s > 0) p2a = max(pc.p1, pc.p2 / (uint(abs(int(I) - int(prevI))) + 1u));
@@ -62,35 +53,33 @@ void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
     if (lane == 0u) left = BIG;
     if (lane == SG - 1u) right = BIG;
     uint mn = BIG;
-    for (uint k = 0; k < KD; ++k) {
+    [[unroll]] for (uint k = 0; k < KD; ++k) {
+      // Branch-free on purpose: llvmpipe turns loads under divergent control
+      // flow into per-lane loops.
       uint kk = lane * KD + k;
-      if (kk >= pc.ndisp) {
-        Lc[k] = BIG;
-        continue;
-      }
-      int xr = x - pc.min_disp - int(kk);
-      uint c = (xr < 0 || xr >= W) ? pc.out_cost : match_cost(fl, fR.v[uint(y * W + xr)]);
-      if (s == 0) {
-        Lc[k] = c;
-      } else {
-        uint lm = k == 0u ? left : Lp[k - 1];
-        uint rp = k == KD - 1u ? right : Lp[k + 1];
-        Lc[k] = c + min(min(Lp[k], min(lm, rp) + pc.p1), minp + p2a) - minp;
-      }
+      if ((k & 7u) == 0u) cw = cost2.v[cbase + (k >> 3)];
+      uint c = (cw[(k >> 2) & 1u] >> (8u * (k & 3u))) & 255u;
+      uint lm = k == 0u ? left : Lp[k - 1];
+      uint rp = k == KD - 1u ? right : Lp[k + 1];
+      uint agg = s == 0 ? c : c + min(min(Lp[k], min(lm, rp) + pc.p1), minp + p2a) - minp;
+      Lc[k] = kk < pc.ndisp ? agg : BIG;
       mn = min(mn, Lc[k]);
     }
     minp = subgroupMin(mn);
-    uint base = (pix * Dp + lane * KD) >> 1;
-    for (uint k = 0; k < KD; k += 2) {
-      uint kk = lane * KD + k;
-      uint lo = kk < pc.ndisp ? Lc[k] : 0u;
-      uint hi = kk + 1u < pc.ndisp ? Lc[k + 1] : 0u;
-      uint w = lo | (hi << 16);
-      uint idx = base + (k >> 1);
-      if (init) sum.v[idx] = w;
-      else sum.v[idx] += w;
+    // Read-modify-write, unconditional (no divergent stores), 4 words at a
+    // time: on lavapipe the number of load/store instructions is the cost.
+    uint base = (pix * Dp + lane * KD) >> 3;
+    [[unroll]] for (uint k = 0; k < KD; k += 8) {
+      uvec4 w;
+      [[unroll]] for (uint j = 0; j < 4u; ++j) {
+        uint kk = lane * KD + k + 2u * j;
+        w[j] = (kk < pc.ndisp ? Lc[k + 2u * j] : 0u) | ((kk + 1u < pc.ndisp ? Lc[k + 2u * j + 1u] : 0u) << 16);
+      }
+      uint idx = base + (k >> 3);
+      uvec4 old = sum4.v[idx];
+      sum4.v[idx] = (init ? uvec4(0) : old) + w;
     }
-    for (uint k = 0; k < KD; ++k) Lp[k] = Lc[k];
+    [[unroll]] for (uint k = 0; k < KD; ++k) Lp[k] = Lc[k];
   }
 }
 

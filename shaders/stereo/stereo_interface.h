@@ -10,6 +10,10 @@
 //                   .x = I | Imin<<8 | Imax<<16, .y = G | Gmin<<8 | Gmax<<16
 //                   (I intensity, G clipped x-Sobel + cap, min/max over the
 //                   half-pixel neighbourhood, Birchfield-Tomasi)
+//   cost    [H*W*Dp] uint8 matching cost, four disparities per uint word
+//                   (computed once by stereo/cost: on lavapipe every 32-bit
+//                   load is the cost, so paths read 1/4 word per disparity
+//                   instead of the 2-word features of both views)
 //   sum     [H*W*Dp] uint16 aggregated cost, two disparities per uint word,
 //                   disparity index k = d - min_disp, Dp = padded range
 //   disp    [H*W]   float WTA disparity (subpixel), NaN where invalid
@@ -37,11 +41,13 @@
 // Workgroup sizes.
 #define PX_STEREO_PREP_WG 64
 #define PX_STEREO_WTA_WG 64
+#define PX_STEREO_COST_WG 64
 
 // Specialization constant ids.
 #define PX_SPEC_STEREO_SG 0    // sgm/bm: local_size_x = subgroup size (workgroup = one subgroup)
-#define PX_SPEC_STEREO_KD 1    // sgm/bm: disparities per lane (even); Dp = SG * KD
+#define PX_SPEC_STEREO_KD 1    // sgm/bm: disparities per lane (multiple of 8); Dp = SG * KD
 #define PX_SPEC_STEREO_COST 2  // PX_STEREO_COST_*
+#define PX_SPEC_STEREO_VOL8 3  // wta: 1 = read the uint8 cost volume (BM), 0 = uint16 sums
 
 // Out-of-image matches (x - d < 0) cost this much (census: bits, BT: max).
 struct StereoPrepPush {
@@ -58,12 +64,27 @@ struct StereoPrepPush {
   PX_UINT bt_cap;   // Sobel clip (OpenCV preFilterCap), e.g. 15
 };
 
+// One invocation per (pixel, 4 disparities): writes one cost word.
+struct StereoCostPush {
+  PX_ADDR feat_l;  // [H*W] uvec2
+  PX_ADDR feat_r;
+  PX_ADDR cost;    // [H*W*Dp/4] uint words out
+  PX_UINT width;
+  PX_UINT height;
+  PX_UINT ndisp;
+  PX_UINT dpad;
+  PX_INT min_disp;
+  PX_UINT out_cost;
+  PX_UINT cost_kind;  // PX_STEREO_COST_*
+  PX_UINT pad;
+};
+
 // One dispatch aggregates the two opposite paths +r and -r: a workgroup is a
 // line of pixels along r, sweeping forward then backward; lanes hold the
 // disparities. No per-path volume: both add into `sum`.
 struct StereoSgmPush {
-  PX_ADDR feat_l;  // [H*W] uvec2
-  PX_ADDR feat_r;
+  PX_ADDR cost;    // [H*W*Dp/4] uint8 costs
+  PX_ADDR unused;  // retired: right features (costs are precomputed now)
   PX_ADDR gray_l;  // [H*W] for the adaptive P2
   PX_ADDR sum;     // [H*W*Dp/2] uint words (2 x uint16)
   PX_UINT width;
@@ -81,7 +102,7 @@ struct StereoSgmPush {
 };
 
 struct StereoWtaPush {
-  PX_ADDR sum;     // [H*W*Dp/2]
+  PX_ADDR sum;     // [H*W*Dp/2] uint16 sums, or [H*W*Dp/4] uint8 costs (VOL8)
   PX_ADDR disp;    // [H*W] float out
   PX_ADDR disp_r;  // [H*W] int out
   PX_ADDR conf;    // [H*W] float out
@@ -97,6 +118,7 @@ struct StereoWtaPush {
 
 #ifdef __cplusplus
 static_assert(sizeof(StereoPrepPush) == 56 && offsetof(StereoPrepPush, width) == 24);
+static_assert(sizeof(StereoCostPush) == 56 && offsetof(StereoCostPush, width) == 24);
 static_assert(sizeof(StereoSgmPush) == 80 && offsetof(StereoSgmPush, width) == 32 &&
               offsetof(StereoSgmPush, adaptive) == 76);
 static_assert(sizeof(StereoWtaPush) == 64 && offsetof(StereoWtaPush, width) == 32 &&

@@ -1,5 +1,5 @@
 #version 460
-// Winner-takes-all over the aggregated costs, one invocation per pixel:
+// Winner-takes-all over the aggregated costs (or raw costs for BM), one invocation per pixel:
 // left disparity with parabolic subpixel refinement and the uniqueness test
 // (as OpenCV: invalid when some S(d), |d - best| > 1, has
 // S(d) * (100 - ratio) < S(best) * 100), a confidence (S2 - S1) / S2 with S2
@@ -12,11 +12,14 @@
 
 layout(local_size_x = PX_STEREO_WTA_WG) in;
 layout(push_constant) uniform Push { StereoWtaPush pc; };
+// 0: uint16 SGM sums; 1: the uint8 cost volume itself (block matching).
+layout(constant_id = PX_SPEC_STEREO_VOL8) const uint VOL8 = 0;
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer PxI32 { int v[]; };
 
 const uint BIG = 0xffffffffu;
 
 uint S(PxU32 sum, uint pix, uint k) {
+  if (VOL8 != 0u) return (sum.v[(pix * pc.dpad + k) >> 2] >> (8u * (k & 3u))) & 255u;
   uint w = sum.v[(pix * pc.dpad + k) >> 1];
   return (k & 1u) != 0u ? (w >> 16) : (w & 0xffffu);
 }

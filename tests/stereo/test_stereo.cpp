@@ -3,10 +3,16 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
 #include <random>
 
 #include "core/error.h"
+#include "core/fs.h"
 #include "gpu/context.h"
+#include "stereo/demo.h"
+#include "stereo/geometry.h"
 #include "stereo/stereo.h"
 #include "test_util.h"
 
@@ -205,4 +211,97 @@ TEST_CASE("Stereo bad inputs give px::Error", "[stereo]") {
   o.paths = 8;
   o.p2 = 10000;
   CHECK_THROWS_AS(o.check(), Error);
+}
+
+TEST_CASE("Block matching recovers a fronto-parallel plane", "[stereo]") {
+  auto& ctx = gpu::default_context();
+  Matcher m(ctx);
+  ImageU16 L, R;
+  ImageF gt;
+  plane_pair(128, 64, 10.0f, 0, 0, L, R, gt);
+  Options o;
+  o.method = Method::bm;
+  o.max_disp = 24;
+  o.fill = false;
+  o.bm_texture = 5;
+  Result r = m.match(L, R, 8, o);
+  int n = 0, good = 0;
+  for (int y = 4; y < 60; ++y)
+    for (int x = 30; x < 124; ++x, ++n) good += std::fabs(r.disparity.at(x, y) - 10.0f) < 1.0f;
+  CHECK(good > 0.9 * n);
+  // A flat image has no texture: everything is rejected.
+  ImageU16 flat(64, 32, 1, 100);
+  Result f = m.match(flat, flat, 8, o);
+  int valid = 0;
+  for (size_t i = 0; i < f.disparity.pixels(); ++i) valid += !std::isnan(f.disparity.data()[i]);
+  CHECK(valid == 0);
+}
+
+TEST_CASE("Calibration, depth, Q reprojection and PLY", "[stereo]") {
+  auto dir = test::scratch("stereo-geom");
+  {
+    std::ofstream f(dir / "calib.txt");
+    f << "cam0=[1000 0 300; 0 1000 200; 0 0 1]\ncam1=[1000 0 310; 0 1000 200; 0 0 1]\ndoffs=10\nbaseline=100\n"
+         "width=640\nheight=480\nndisp=64\n";
+  }
+  Calib c = read_calibration((dir / "calib.txt").string());
+  CHECK(c.f() == 1000);
+  CHECK(c.doffs == 10);
+  CHECK(c.ndisp == 64);
+  ImageF d(4, 3, 1, 40.0f);
+  d.at(1, 1) = std::numeric_limits<float>::quiet_NaN();
+  ImageF z = disparity_to_depth(d, c.f(), c.baseline, c.doffs);
+  CHECK(z.at(0, 0) == Approx(1000.0 * 100 / 50));
+  CHECK(std::isnan(z.at(1, 1)));
+  ImageF xyz = reproject(d, c.Q());
+  CHECK(xyz.at(2, 2, 2) == Approx(z.at(2, 2)));
+  CHECK(xyz.at(2, 2, 0) == Approx((2 - 300) * z.at(2, 2) / 1000));
+  CHECK(xyz.at(2, 2, 1) == Approx((2 - 200) * z.at(2, 2) / 1000));
+  ImageU8 col(4, 3, 3, 7);
+  size_t n = write_ply_points((dir / "p.ply").string(), xyz, col);
+  CHECK(n == 11);
+  auto bytes = read_file(dir / "p.ply");
+  std::string s(bytes.begin(), bytes.end());
+  auto hdr = s.find("end_header\n");
+  REQUIRE(hdr != std::string::npos);
+  CHECK(s.find("element vertex 11") != std::string::npos);
+  CHECK(bytes.size() == hdr + 11 + 11 * 15);
+  // Bad calibration files name the file and the field.
+  {
+    std::ofstream f(dir / "bad.txt");
+    f << "cam0=[1000 0 300; 0 1000 200]\ndoffs=0\nbaseline=1\n";
+  }
+  try {
+    read_calibration((dir / "bad.txt").string());
+    FAIL("no error");
+  } catch (const Error& e) {
+    CHECK(std::string(e.what()).find("cam0") != std::string::npos);
+  }
+  CHECK_THROWS_AS(read_calibration((dir / "missing.txt").string()), Error);
+  CHECK_THROWS_AS(read_calibration((dir / "x.json").string()), Error);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("Stereo demo stage on a synthetic pair", "[stereo]") {
+  auto& ctx = gpu::default_context();
+  ImageU16 L, R;
+  ImageF gt;
+  plane_pair(160, 96, 8.0f, 0.03f, 0.0f, L, R, gt);
+  ImageU8 l8(160, 96, 1), r8(160, 96, 1);
+  for (size_t i = 0; i < l8.pixels(); ++i) {
+    l8.data()[i] = uint8_t(L.data()[i]);
+    r8.data()[i] = uint8_t(R.data()[i]);
+  }
+  Calib c;
+  c.cam0 = c.cam1 = {200, 0, 80, 0, 200, 48, 0, 0, 1};
+  c.baseline = 0.1;
+  auto dir = test::scratch("stereo-demo");
+  Options o;
+  o.max_disp = 32;
+  DemoReport rep = run_demo(ctx, l8, r8, gt, &c, dir.string(), o);
+  CHECK(rep.bad2 < 0.08);  // the left band without matches is most of the error
+  CHECK(rep.points > 0.95 * 160 * 96);
+  for (const char* f : {"disparity.pfm", "disparity.png", "confidence.png", "depth.exr", "points.ply"})
+    CHECK(std::filesystem::exists(dir / f));
+  std::filesystem::remove_all(dir);
 }

@@ -1,0 +1,388 @@
+// `parallax stereo match|eval` and `parallax bench stereo`.
+#include <nlohmann/json.hpp>
+#include <stb/stb_image.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "commands.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "core/timer.h"
+#include "gpu/context.h"
+#include "io/image_io.h"
+#include "stereo/demo.h"
+#include "stereo/geometry.h"
+#include "stereo/stereo.h"
+#ifdef PX_HAVE_OPENCV
+#include "opencv_stereo.h"
+#endif
+
+namespace px::cli {
+namespace {
+
+struct View {
+  ImageU16 im;  // 1 or 3 channels
+  int bits = 8;
+  ImageU8 colour;  // for the point cloud
+};
+
+ImageU8 to_rgb_or_gray(ImageU8 im) {
+  if (im.channels() == 1 || im.channels() == 3) return im;
+  int c = im.channels() == 2 ? 1 : 3;
+  ImageU8 o(im.width(), im.height(), c);
+  for (int y = 0; y < im.height(); ++y)
+    for (int x = 0; x < im.width(); ++x)
+      for (int k = 0; k < c; ++k) o.at(x, y, k) = im.at(x, y, k);
+  return o;
+}
+
+View load_view(const std::string& path) {
+  if (!std::filesystem::exists(path)) fail(path, "cannot read file (does not exist)");
+  View v;
+  v.colour = to_rgb_or_gray(io::read_image_u8(path));
+  if (stbi_is_16_bit(path.c_str())) {
+    ImageU16 u = io::read_image_u16(path);
+    int c = u.channels() >= 3 ? 3 : 1;
+    v.im = ImageU16(u.width(), u.height(), c);
+    for (int y = 0; y < u.height(); ++y)
+      for (int x = 0; x < u.width(); ++x)
+        for (int k = 0; k < c; ++k) v.im.at(x, y, k) = u.at(x, y, k);
+    v.bits = 16;
+  } else {
+    v.im = stereo::widen(v.colour);
+  }
+  return v;
+}
+
+// GT as PFM (disparities) or an 8/16-bit image divided by `scale`; 0 = unknown (NaN).
+ImageF load_gt(const std::string& path, double scale) {
+  if (!std::filesystem::exists(path)) fail(path, "cannot read file (does not exist)");
+  std::string ext = std::filesystem::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+  ImageF g;
+  if (ext == ".pfm") {
+    g = io::read_pfm(path);
+  } else {
+    if (!(scale > 0)) fail(path, "--gt-scale: must be > 0");
+    ImageU16 u = stbi_is_16_bit(path.c_str()) ? io::read_image_u16(path, 1) : stereo::widen(io::read_image_u8(path, 1));
+    g = ImageF(u.width(), u.height(), 1);
+    for (size_t i = 0; i < u.pixels(); ++i) g.data()[i] = u.data()[i] ? float(u.data()[i] / scale) : NAN;
+  }
+  if (g.channels() != 1) fail(path, "ground truth must have one channel");
+  for (size_t i = 0; i < g.pixels(); ++i)
+    if (!std::isfinite(g.data()[i]) || g.data()[i] <= 0) g.data()[i] = NAN;
+  return g;
+}
+
+nlohmann::json stats_json(const stereo::EvalStats& s) {
+  return {{"n", s.n},           {"bad0.5", 100 * s.bad[0]}, {"bad1", 100 * s.bad[1]}, {"bad2", 100 * s.bad[2]},
+          {"bad4", 100 * s.bad[3]}, {"invalid", 100 * s.invalid}, {"avgerr", s.avgerr}, {"rms", s.rms},
+          {"d1", 100 * s.d1}};
+}
+
+void print_eval(const stereo::Eval& e) {
+  std::printf("%-22s %8s %8s %8s %8s %8s %8s %8s %8s\n", "", "bad0.5%", "bad1%", "bad2%", "bad4%", "invalid%",
+              "avgerr", "rms", "D1%");
+  auto row = [](const char* name, const stereo::EvalStats& s, bool inv) {
+    std::printf("%-22s %8.2f %8.2f %8.2f %8.2f %8s %8.3f %8.3f %8.2f\n", name, 100 * s.bad[0], 100 * s.bad[1],
+                100 * s.bad[2], 100 * s.bad[3], inv ? strf("%.2f", 100 * s.invalid).c_str() : "-", s.avgerr, s.rms,
+                100 * s.d1);
+  };
+  row("all (invalid = bad)", e.all, true);
+  row("valid estimates only", e.valid, false);
+}
+
+struct MatchOpts {
+  std::string left, right, out, calib, method = "sgm", cost = "census", census = "9x7";
+  bool no_subpixel = false, fill = false, no_fill = false, json = false;
+  stereo::Options o;
+};
+
+void run_match(const MatchOpts& m) {
+  stereo::Options o = m.o;
+  if (m.method == "sgm") o.method = stereo::Method::sgm;
+  else if (m.method == "bm") o.method = stereo::Method::bm;
+  else throw Error("invalid option --method: must be sgm or bm, got " + m.method);
+  if (m.cost == "census") o.cost = stereo::Cost::census;
+  else if (m.cost == "bt") o.cost = stereo::Cost::bt;
+  else throw Error("invalid option --cost: must be census or bt, got " + m.cost);
+  if (std::sscanf(m.census.c_str(), "%dx%d", &o.census_w, &o.census_h) != 2)
+    throw Error("invalid option --census: expected WxH (5x5, 7x7 or 9x7), got " + m.census);
+  if (m.no_subpixel) o.subpixel = false;
+  if (m.no_fill) o.fill = false;
+  o.check();
+  View L = load_view(m.left), R = load_view(m.right);
+  if (L.im.width() != R.im.width() || L.im.height() != R.im.height())
+    throw Error(strf("%s: size %dx%d differs from the left image %s (%dx%d)", m.right.c_str(), R.im.width(),
+                     R.im.height(), m.left.c_str(), L.im.width(), L.im.height()));
+  if (L.im.channels() != R.im.channels() || L.bits != R.bits)
+    throw Error(m.right + ": channels or bit depth differ from the left image");
+  std::optional<stereo::Calib> calib;
+  if (!m.calib.empty()) calib = stereo::read_calibration(m.calib);
+  stereo::Matcher matcher(gpu::default_context());
+  stereo::Result r = matcher.match(L.im, R.im, L.bits, o);
+  size_t pts = stereo::write_outputs(m.out, r, o, L.colour, calib ? &*calib : nullptr);
+  if (m.json) {
+    nlohmann::json j{{"width", L.im.width()}, {"height", L.im.height()}, {"ndisp", o.ndisp()},
+                     {"gpu_ms", r.gpu_ms}, {"total_ms", r.total_ms}, {"invalid_before_fill", r.invalid_before_fill},
+                     {"points", pts}, {"out", m.out}};
+    for (auto& [k, v] : r.timings) j["stages_ms"][k] = v;
+    std::printf("%s\n", j.dump(2).c_str());
+  } else {
+    std::printf("stereo match: %dx%d, disparities %d..%d, %s/%s, %d paths: GPU %.1f ms, total %.1f ms, "
+                "invalid before fill %.1f %%%s\n",
+                L.im.width(), L.im.height(), o.min_disp, o.max_disp - 1, m.method.c_str(), m.cost.c_str(), o.paths,
+                r.gpu_ms, r.total_ms, 100 * r.invalid_before_fill,
+                calib ? strf(", %zu points", pts).c_str() : "");
+  }
+}
+
+struct EvalOpts {
+  std::string disp, gt, mask;
+  double gt_scale = 1;
+  bool json = false;
+};
+
+void run_eval(const EvalOpts& e) {
+  ImageF d = io::read_pfm(e.disp);
+  if (d.channels() != 1) fail(e.disp, "disparity must have one channel");
+  ImageF g = load_gt(e.gt, e.gt_scale);
+  ImageU8 mask;
+  if (!e.mask.empty()) mask = io::read_image_u8(e.mask, 1);
+  stereo::Eval r = stereo::evaluate(d, g, e.mask.empty() ? nullptr : &mask);
+  if (e.json) {
+    nlohmann::json j{{"all", stats_json(r.all)}, {"valid", stats_json(r.valid)}};
+    std::printf("%s\n", j.dump(2).c_str());
+  } else {
+    print_eval(r);
+  }
+}
+
+// ---------------------------------------------------------------- bench ----
+
+ImageU8 synth_gray(int w, int h, uint32_t seed) {
+  ImageU8 im(w, h, 1);
+  uint32_t s = seed;
+  for (size_t i = 0; i < im.pixels(); ++i) {
+    s = s * 1664525u + 1013904223u;
+    im.data()[i] = uint8_t(s >> 24);
+  }
+  return im;
+}
+
+// A textured pair with a known shift, so every matcher does real work.
+void synth_pair(int w, int h, int shift, ImageU8& L, ImageU8& R) {
+  ImageU8 t = synth_gray(w + shift, h, 99);
+  L = ImageU8(w, h, 1);
+  R = ImageU8(w, h, 1);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      L.at(x, y) = t.at(x + shift, y);
+      R.at(x, y) = t.at(x, y);
+    }
+}
+
+struct BenchOpts {
+  bool json = false;
+  int reps = 3;
+  std::string data = "";
+  std::vector<std::string> sizes{"640x480/64", "1242x375/128", "1280x720/128"};
+  bool no_peer = false, no_accuracy = false;
+};
+
+ImageU8 gray_of(const ImageU8& c) {
+  if (c.channels() == 1) return c;
+  ImageU8 g(c.width(), c.height(), 1);
+  for (int y = 0; y < c.height(); ++y)
+    for (int x = 0; x < c.width(); ++x)
+      g.at(x, y) = uint8_t((c.at(x, y, 0) * 299 + c.at(x, y, 1) * 587 + c.at(x, y, 2) * 114 + 500) / 1000);
+  return g;
+}
+
+void run_bench(const BenchOpts& b) {
+  gpu::Context& ctx = gpu::default_context();
+  stereo::Matcher matcher(ctx);
+  struct Size {
+    int w, h, d;
+  };
+  std::vector<Size> sizes;
+  for (auto& t : b.sizes) {
+    Size z{};
+    if (std::sscanf(t.c_str(), "%dx%d/%d", &z.w, &z.h, &z.d) != 3 || z.w < 16 || z.h < 1 || z.d < 1)
+      throw Error("invalid option --sizes: expected WxH/D, got " + t);
+    sizes.push_back(z);
+  }
+  nlohmann::json j;
+  j["device"] = ctx.features().name;
+#ifdef PX_HAVE_OPENCV
+  j["opencv"] = bench::opencv_version();
+  const char* modes[] = {"SGBM", "HH", "3WAY", "BM"};
+#endif
+  if (!b.json)
+    std::printf("%-14s %-26s %10s %10s %16s\n", "size", "method", "ms", "MDE/s", "speed ours/peer");
+  for (const Size& s : sizes) {
+    ImageU8 L, R;
+    synth_pair(s.w, s.h, 20, L, R);
+    double mde = double(s.w) * s.h * s.d / 1e6;
+    nlohmann::json row{{"width", s.w}, {"height", s.h}, {"ndisp", s.d}};
+    stereo::Options o;
+    o.max_disp = s.d;
+    o.paths = 8;
+    ImageU16 L16 = stereo::widen(L), R16 = stereo::widen(R);
+    matcher.run_raw(L16, R16, 8, o);  // warm-up: pipelines, buffers
+    std::vector<double> gpu, wall;
+    for (int i = 0; i < b.reps; ++i) {
+      Timer t;
+      stereo::Result r = matcher.match(L16, R16, 8, o);
+      wall.push_back(t.ms());
+      gpu.push_back(r.gpu_ms);
+    }
+    std::sort(gpu.begin(), gpu.end());
+    std::sort(wall.begin(), wall.end());
+    double ours_gpu = gpu[gpu.size() / 2], ours_wall = wall[wall.size() / 2];
+    row["ours_sgm8"] = {{"gpu_ms", ours_gpu}, {"wall_ms", ours_wall}, {"mde_s", mde / ours_wall * 1e3},
+                        {"gpu_mde_s", mde / ours_gpu * 1e3}};
+    for (auto& [k, v] : matcher.last_timings()) row["ours_sgm8"]["stages_ms"][k] = v;
+    std::string sz = strf("%dx%d/%d", s.w, s.h, s.d);
+    stereo::Options ob = o;
+    ob.method = stereo::Method::bm;
+    ob.census_w = 7;
+    ob.census_h = 7;
+    matcher.run_raw(L16, R16, 8, ob);
+    std::vector<double> bw;
+    for (int i = 0; i < b.reps; ++i) {
+      Timer t;
+      matcher.match(L16, R16, 8, ob);
+      bw.push_back(t.ms());
+    }
+    std::sort(bw.begin(), bw.end());
+    double ours_bm = bw[bw.size() / 2];
+    row["ours_bm"] = {{"wall_ms", ours_bm}, {"mde_s", mde / ours_bm * 1e3}, {"gpu_ms", matcher.last_gpu_ms()}};
+    if (!b.json) {
+      std::printf("%-14s %-26s %10.1f %10.1f\n", sz.c_str(), "ours SGM-8 census (wall)", ours_wall,
+                  mde / ours_wall * 1e3);
+      std::printf("%-14s %-26s %10.1f %10.1f\n", "", "ours SGM-8 census (GPU)", ours_gpu, mde / ours_gpu * 1e3);
+      std::printf("%-14s %-26s %10.1f %10.1f\n", "", "ours BM census 7x7 (wall)", ours_bm, mde / ours_bm * 1e3);
+    }
+#ifdef PX_HAVE_OPENCV
+    for (const char* mode : modes) {
+      if (b.no_peer) break;
+      double ms = bench::opencv_stereo(L, R, s.d, mode, 2, b.reps, nullptr);
+      double ratio = ms / (std::string(mode) == "BM" ? ours_bm : ours_wall);
+      row[std::string("opencv_") + mode] = {{"ms", ms}, {"mde_s", mde / ms * 1e3}, {"ours_over_peer", ratio}};
+      if (!b.json)
+        std::printf("%-14s %-26s %10.1f %10.1f %9.2fx\n", "", (std::string("OpenCV ") + mode + " (2 thr)").c_str(),
+                    ms, mde / ms * 1e3, ratio);
+    }
+#endif
+    j["sizes"].push_back(row);
+    log::info("bench stereo: %s done", sz.c_str());
+  }
+  // Accuracy on Middlebury 2003 (when the data is there).
+  std::string dir = b.data;
+  if (!b.no_accuracy && !dir.empty() && std::filesystem::exists(dir + "/teddy/im2.png")) {
+    if (!b.json) std::printf("\nAccuracy, Middlebury 2003, max-disp 64 (bad-2.0 %%: all pixels, invalid = bad | valid only)\n");
+    for (const char* scene : {"teddy", "cones"}) {
+      std::string p = dir + "/" + scene;
+      View L = load_view(p + "/im2.png"), R = load_view(p + "/im6.png");
+      ImageF gt = load_gt(p + "/disp2.pgm", 4);
+      stereo::Options o;
+      o.max_disp = 64;
+      stereo::Result r = matcher.match(L.im, R.im, L.bits, o);
+      auto report = [&](const std::string& name, const ImageF& d) {
+        stereo::Eval e = stereo::evaluate(d, gt);
+        j["accuracy"][scene][name] = {{"all", stats_json(e.all)}, {"valid", stats_json(e.valid)}};
+        if (!b.json)
+          std::printf("%-6s %-24s bad0.5 %6.2f bad1 %6.2f bad2 %6.2f bad4 %6.2f invalid %6.2f | valid: bad1 %6.2f "
+                      "bad2 %6.2f\n",
+                      scene, name.c_str(), 100 * e.all.bad[0], 100 * e.all.bad[1], 100 * e.all.bad[2],
+                      100 * e.all.bad[3], 100 * e.all.invalid, 100 * e.valid.bad[1], 100 * e.valid.bad[2]);
+      };
+      report("ours (default, dense)", r.disparity);
+      stereo::Options o2 = o;
+      o2.fill = false;
+      report("ours (no fill)", matcher.match(L.im, R.im, L.bits, o2).disparity);
+      stereo::Options o3 = o2;
+      o3.method = stereo::Method::bm;
+      report("ours BM 9x7 (no fill)", matcher.match(L.im, R.im, L.bits, o3).disparity);
+#ifdef PX_HAVE_OPENCV
+      ImageU8 lg = gray_of(L.colour), rg = gray_of(R.colour);
+      for (const char* mode : {"SGBM", "HH", "3WAY", "BM"}) {
+        ImageF d;
+        bench::opencv_stereo(lg, rg, 64, mode, 2, 1, &d);
+        report(std::string("OpenCV ") + mode, d);
+      }
+#endif
+    }
+  }
+  if (b.json) std::printf("%s\n", j.dump(2).c_str());
+}
+
+}  // namespace
+
+void add_stereo(Families& f) {
+  // Another module (calibration: `stereo rectify`) may have created the family.
+  CLI::App* st = nullptr;
+  for (CLI::App* a : f.app.get_subcommands([](CLI::App* x) { return x->get_name() == "stereo"; })) st = a;
+  if (!st) {
+    st = f.app.add_subcommand("stereo", "Dense stereo: matching, evaluation");
+    st->require_subcommand(1);
+  }
+  {
+    auto m = std::make_shared<MatchOpts>();
+    auto* c = st->add_subcommand("match", "Disparity of a rectified pair (GPU SGM or block matching)");
+    c->add_option("--left", m->left, "Left image (8/16-bit, gray or colour)")->required();
+    c->add_option("--right", m->right, "Right image")->required();
+    c->add_option("--out", m->out, "Output folder")->required();
+    c->add_option("--max-disp", m->o.max_disp, "Disparities searched are min-disp .. max-disp-1")->required();
+    c->add_option("--min-disp", m->o.min_disp, "Smallest disparity (default 0)");
+    c->add_option("--method", m->method, "sgm (default) or bm");
+    c->add_option("--paths", m->o.paths, "SGM paths: 4, 8 (default) or 16");
+    c->add_option("--cost", m->cost, "census (default) or bt");
+    c->add_option("--census", m->census, "Census window: 5x5, 7x7 or 9x7 (default)");
+    c->add_option("--p1", m->o.p1, "SGM P1 (default: 10 census, 8 bt)");
+    c->add_option("--p2", m->o.p2, "SGM P2 (default: 120 census, 64 bt)");
+    c->add_flag("--no-subpixel", m->no_subpixel, "Integer disparities");
+    c->add_option("--lr-check", m->o.lr_check, "Left-right check threshold in px (default 1; negative = off)");
+    c->add_option("--uniqueness", m->o.uniqueness, "Uniqueness ratio in percent (default 5; 0 = off)");
+    c->add_option("--median", m->o.median, "Median filter size 0, 3 (default) or 5");
+    c->add_option("--speckle-size", m->o.speckle_size, "Remove components smaller than this (default 200; 0 = off)");
+    c->add_option("--speckle-diff", m->o.speckle_diff, "Max disparity step inside a component (default 1)");
+    c->add_option("--bm-texture", m->o.bm_texture, "BM: minimum summed |x-gradient| over the window (0 = off)");
+    c->add_option("--bm-window", m->o.bm_window, "BM: texture window size (odd, default 9)");
+    c->add_flag("--fill", m->fill, "Fill invalid pixels (the default)");
+    c->add_flag("--no-fill", m->no_fill, "Leave invalid pixels NaN");
+    c->add_option("--calib", m->calib, "Middlebury calib.txt (or calibration JSON): also depth.exr and points.ply");
+    c->add_flag("--json", m->json, "Machine-readable summary on stdout");
+    c->callback([m] { run_match(*m); });
+  }
+  {
+    auto e = std::make_shared<EvalOpts>();
+    auto* c = st->add_subcommand("eval", "Disparity error against ground truth");
+    c->add_option("--disp", e->disp, "Disparity PFM (NaN = invalid)")->required();
+    c->add_option("--gt", e->gt, "Ground truth: PFM, or PNG/PGM divided by --gt-scale (0 = unknown)")->required();
+    c->add_option("--gt-scale", e->gt_scale, "Divide PNG/PGM ground truth by this (Middlebury 2003: 4)");
+    c->add_option("--mask", e->mask, "Evaluate only where this image is non-zero");
+    c->add_flag("--json", e->json, "Machine-readable output on stdout");
+    c->callback([e] { run_eval(*e); });
+  }
+  {
+    auto b = std::make_shared<BenchOpts>();
+#ifdef PX_DATA_DIR_DEFAULT
+    b->data = PX_DATA_DIR_DEFAULT;
+#endif
+    auto* c = f.bench.add_subcommand("stereo", "SGM/BM MDE/s against OpenCV StereoSGBM/StereoBM, plus accuracy");
+    c->add_flag("--json", b->json, "Machine-readable output on stdout");
+    c->add_option("--reps", b->reps, "Repetitions (median)")->check(CLI::Range(1, 50));
+    c->add_option("--sizes", b->sizes, "Cases as WxH/D (default 640x480/64 1242x375/128 1280x720/128)");
+    c->add_flag("--no-peer", b->no_peer, "Skip OpenCV");
+    c->add_flag("--no-accuracy", b->no_accuracy, "Skip the Middlebury accuracy table");
+    c->add_option("--middlebury", b->data, "Middlebury 2003 folder with teddy/ and cones/ for the accuracy table");
+    c->callback([b] { run_bench(*b); });
+  }
+}
+
+}  // namespace px::cli

@@ -72,7 +72,7 @@ ImageU16 widen(const ImageU8& im) {
 
 struct Matcher::Impl {
   gpu::Context& ctx;
-  gpu::Buffer img[2], gray[2], feat[2], cost, sum, disp, disp_r, conf;
+  gpu::Buffer img[2], grayp[2], gray[2], feat[2], cost, sum, disp, disp_r, conf;
   explicit Impl(gpu::Context& c) : ctx(c) {}
 };
 
@@ -121,11 +121,13 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
     throw Error(strf("stereo: %ux%u with %d disparities needs a %.0f MB cost volume, over the device limit", W, H,
                      D, sum_bytes / 1e6));
 
+  const uint32_t stride = (W + 2 * PX_STEREO_PAD + 3) & ~3u;
   const ImageU16* ims[2] = {&left, &right};
   for (int i = 0; i < 2; ++i) {
     ensure(ctx, I.img[i], npix * C * 4);
     ensure(ctx, I.gray[i], npix * 4);
-    ensure(ctx, I.feat[i], npix * 8);
+    ensure(ctx, I.grayp[i], uint64_t(stride) * H * 4);
+    ensure(ctx, I.feat[i], npix * 8 + 16);  // + one pixel pair for the cost kernel's uvec4 reads
     std::vector<uint32_t> v(npix * C);
     for (uint32_t y = 0; y < H; ++y)
       for (uint32_t x = 0; x < W * C; ++x) v[size_t(y) * W * C + x] = ims[i]->row(y)[x];
@@ -139,26 +141,35 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   ensure(ctx, I.conf, npix * 4);
 
   const uint32_t cost = o.cost == Cost::census ? PX_STEREO_COST_CENSUS : PX_STEREO_COST_BT;
-  const gpu::Kernel& kprep = ctx.kernel({"stereo/prep", 0, sizeof(StereoPrepPush), {}});
+  const gpu::Kernel& kgray = ctx.kernel({"stereo/gray", 0, sizeof(StereoPrepPush), {}});
+  const gpu::Kernel& kprep =
+      ctx.kernel({"stereo/prep", 0, sizeof(StereoPrepPush),
+                  {{PX_SPEC_STEREO_CW, uint32_t(o.census_w)}, {PX_SPEC_STEREO_CH, uint32_t(o.census_h)},
+                   {PX_SPEC_STEREO_COST, cost}}});
   const gpu::Kernel& ksgm = ctx.kernel(
       {"stereo/sgm", 0, sizeof(StereoSgmPush),
        {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost}}, sh.sg});
-  const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {}});
+  const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {{PX_SPEC_STEREO_COST, cost}}});
   const gpu::Kernel& kwta =
       ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}}});
 
   gpu::Stream s(ctx);
   s.stage("costs");
-  for (int i = 0; i < 2; ++i) {
-    StereoPrepPush p{I.img[i].address(), I.gray[i].address(), I.feat[i].address(), W, H, C,
-                     uint32_t(bits == 16 ? 8 : 0), uint32_t(o.census_w), uint32_t(o.census_h), cost,
-                     uint32_t(o.bt_cap)};
-    s.dispatch(kprep, gpu::grid_1d(ctx, (npix + PX_STEREO_PREP_WG - 1) / PX_STEREO_PREP_WG), {}, p);
+  {
+    StereoPrepPush p{I.img[0].address(),  I.img[1].address(),  I.grayp[0].address(), I.grayp[1].address(),
+                     I.gray[0].address(), I.gray[1].address(), I.feat[0].address(),  I.feat[1].address(),
+                     W, H, C, uint32_t(bits == 16 ? 8 : 0), stride, uint32_t(o.bt_cap)};
+    gpu::Groups g1 = gpu::grid_1d(ctx, (uint64_t(stride) * H + PX_STEREO_PREP_WG - 1) / PX_STEREO_PREP_WG);
+    g1.z = 2;  // both images
+    s.dispatch(kgray, g1, {}, p);
+    gpu::Groups g2 = gpu::grid_1d(ctx, (uint64_t((W + 3) / 4) * H + PX_STEREO_PREP_WG - 1) / PX_STEREO_PREP_WG);
+    g2.z = 2;
+    s.dispatch(kprep, g2, {}, p);
   }
   {
     StereoCostPush p{I.feat[0].address(), I.feat[1].address(), I.cost.address(), W, H, uint32_t(D), sh.dp,
                      o.min_disp, uint32_t(o.cost_max()), cost, 0};
-    uint64_t n = npix * sh.dp / 4;
+    uint64_t n = npix * sh.dp / 8;
     s.dispatch(kcost, gpu::grid_1d(ctx, (n + PX_STEREO_COST_WG - 1) / PX_STEREO_COST_WG), {}, p);
   }
   s.stage("sgm");

@@ -8,11 +8,12 @@
 // Invalid disparities are NaN in every float output.
 //
 // Memory on the device for W x H with D disparities and subgroup size SG:
-//   Dp = SG * KD, KD = ceil(D / SG) rounded up to even   (padded range)
-//   sum volume       2 * W * H * Dp bytes   (the only per-disparity buffer)
+//   Dp = SG * KD, KD = ceil(D / SG) rounded up to a multiple of 8 (padded range)
+//   cost volume      1 * W * H * Dp bytes   (uint8, computed once)
+//   sum volume       2 * W * H * Dp bytes   (uint16, all paths add into it; SGM only)
 //   per image        4 * W*H*C (input) + 4 * W*H (gray) + 8 * W*H (features)
 //   outputs          12 * W * H (disparity, right disparity, confidence)
-// e.g. 1280x720, D = 128, SG = 8: 236 MB + 46 MB. No per-path volume.
+// e.g. 1280x720, D = 128, SG = 8: 354 MB (volumes) + 36 MB. No per-path volume.
 #include <cstdint>
 #include <memory>
 #include <string>

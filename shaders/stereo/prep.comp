@@ -1,33 +1,34 @@
 #version 460
-// Per-pixel matching features for one image: intensity on the 8-bit scale
-// (for the adaptive P2 and BT) and either a census descriptor (up to 9x7 = 62
-// bits, border pixels replicated) or packed Birchfield-Tomasi terms on the
-// intensity and its clipped x-Sobel (like OpenCV SGBM's prefilter).
-// One invocation per pixel.
+// Pass 2 of the features, per 4 horizontally adjacent pixels: a census
+// descriptor (up to 9x7 = 62 bits, border pixels replicated, bit order row
+// by row skipping the centre, bit set where neighbour < centre) or packed
+// Birchfield-Tomasi terms on the 8-bit intensity and its clipped x-Sobel
+// (like OpenCV SGBM's prefilter). Census reads each window row as 3 aligned
+// uvec4 of the padded gray: 21 loads for 4 pixels instead of 63 per pixel.
+// gl_WorkGroupID.z picks the image.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "stereo/stereo_interface.h"
 
 layout(local_size_x = PX_STEREO_PREP_WG) in;
+layout(constant_id = PX_SPEC_STEREO_CW) const int CW = 9;
+layout(constant_id = PX_SPEC_STEREO_CH) const int CH = 7;
+layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
 layout(push_constant) uniform Push { StereoPrepPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
-// Full-precision gray value at a clamped pixel.
-uint gray_full(int x, int y) {
+uint g8(PxU32 G, int x, int y) {
   x = clamp(x, 0, int(pc.width) - 1);
   y = clamp(y, 0, int(pc.height) - 1);
-  PxU32 im = PxU32(pc.image);
-  uint i = (uint(y) * pc.width + uint(x)) * pc.channels;
-  if (pc.channels < 3) return im.v[i];
-  // ITU-R 601 luma with integer weights: exact on every device.
-  return (im.v[i] * 299u + im.v[i + 1] * 587u + im.v[i + 2] * 114u + 500u) / 1000u;
+  return G.v[uint(y) * pc.stride + uint(x + PX_STEREO_PAD)] >> pc.shift;
 }
-uint gray8(int x, int y) { return gray_full(x, y) >> pc.shift; }
 
-uint sobel(int x, int y) {
+uint sobel(PxU32 G, int x, int y) {
   int cap = int(pc.bt_cap);
-  int g = int(gray8(x + 1, y - 1)) - int(gray8(x - 1, y - 1)) + 2 * (int(gray8(x + 1, y)) - int(gray8(x - 1, y))) +
-          int(gray8(x + 1, y + 1)) - int(gray8(x - 1, y + 1));
+  int g = int(g8(G, x + 1, y - 1)) - int(g8(G, x - 1, y - 1)) + 2 * (int(g8(G, x + 1, y)) - int(g8(G, x - 1, y))) +
+          int(g8(G, x + 1, y + 1)) - int(g8(G, x - 1, y + 1));
   return uint(clamp(g, -cap, cap) + cap);
 }
 
@@ -38,27 +39,42 @@ uint pack_bt(uint c, uint l, uint r) {
 }
 
 void main() {
+  uint gw = (pc.width + 3u) / 4u;
   uint i = px_group_index() * PX_STEREO_PREP_WG + gl_LocalInvocationID.x;
-  if (i >= pc.width * pc.height) return;
-  int x = int(i % pc.width), y = int(i / pc.width);
-  PxU32(pc.gray).v[i] = gray8(x, y);
-  uvec2 f = uvec2(0);
-  if (pc.cost == PX_STEREO_COST_CENSUS) {
-    uint c = gray_full(x, y);
-    int rw = int(pc.census_w) / 2, rh = int(pc.census_h) / 2;
+  if (i >= gw * pc.height) return;
+  bool right = gl_WorkGroupID.z != 0u;
+  PxU32 G = PxU32(right ? pc.grayp_r : pc.grayp_l);
+  PxUVec2 F = PxUVec2(right ? pc.feat_r : pc.feat_l);
+  int y = int(i / gw), x0 = int(i % gw) * 4;
+  uvec2 f[4];
+  if (COST == PX_STEREO_COST_CENSUS) {
+    PxUVec4 G4 = PxUVec4(right ? pc.grayp_r : pc.grayp_l);
+    // Padded columns x0 .. x0+11 hold image columns x0-4 .. x0+7.
+    uint rowc = (uint(y) * pc.stride + uint(x0)) >> 2;
+    uvec4 c4 = G4.v[rowc + 1u];  // centres: image columns x0 .. x0+3
+    [[unroll]] for (int j = 0; j < 4; ++j) f[j] = uvec2(0);
     uint bit = 0;
-    for (int v = -rh; v <= rh; ++v)
-      for (int u = -rw; u <= rw; ++u) {
+    [[unroll]] for (int v = -CH / 2; v <= CH / 2; ++v) {
+      uint r = (uint(clamp(y + v, 0, int(pc.height) - 1)) * pc.stride + uint(x0)) >> 2;
+      uvec4 a = G4.v[r], b = G4.v[r + 1u], c = G4.v[r + 2u];
+      uint row[12] = uint[12](a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w, c.x, c.y, c.z, c.w);
+      [[unroll]] for (int u = -CW / 2; u <= CW / 2; ++u) {
         if (u == 0 && v == 0) continue;
-        if (gray_full(x + u, y + v) < c) {
-          if (bit < 32) f.x |= 1u << bit;
-          else f.y |= 1u << (bit - 32);
+        [[unroll]] for (int j = 0; j < 4; ++j) {
+          uint s = row[j + u + PX_STEREO_PAD] < c4[j] ? 1u : 0u;
+          if (bit < 32u) f[j].x |= s << bit;
+          else f[j].y |= s << (bit - 32u);
         }
         ++bit;
       }
+    }
   } else {
-    f.x = pack_bt(gray8(x, y), gray8(x - 1, y), gray8(x + 1, y));
-    f.y = pack_bt(sobel(x, y), sobel(x - 1, y), sobel(x + 1, y));
+    [[unroll]] for (int j = 0; j < 4; ++j) {
+      int x = x0 + j;
+      f[j].x = pack_bt(g8(G, x, y), g8(G, x - 1, y), g8(G, x + 1, y));
+      f[j].y = pack_bt(sobel(G, x, y), sobel(G, x - 1, y), sobel(G, x + 1, y));
+    }
   }
-  PxUVec2(pc.feat).v[i] = f;
+  [[unroll]] for (int j = 0; j < 4; ++j)
+    if (x0 + j < int(pc.width)) F.v[uint(y) * pc.width + uint(x0 + j)] = f[j];
 }

@@ -6,7 +6,8 @@
 // Data layout (all row-major, y then x):
 //   image   [H*W*C] one uint per sample (8- or 16-bit values), interleaved
 //   gray    [H*W]   uint intensity on an 8-bit scale (16-bit input >> 8)
-//   feat    [H*W]   uvec2: census bits (census costs) or packed BT terms:
+//   grayp   [H*stride] full-precision gray, padded (see StereoPrepPush)
+//   feat    [H*W+2] uvec2: census bits (census costs) or packed BT terms:
 //                   .x = I | Imin<<8 | Imax<<16, .y = G | Gmin<<8 | Gmax<<16
 //                   (I intensity, G clipped x-Sobel + cap, min/max over the
 //                   half-pixel neighbourhood, Birchfield-Tomasi)
@@ -47,24 +48,33 @@
 #define PX_SPEC_STEREO_SG 0    // sgm/bm: local_size_x = subgroup size (workgroup = one subgroup)
 #define PX_SPEC_STEREO_KD 1    // sgm/bm: disparities per lane (multiple of 8); Dp = SG * KD
 #define PX_SPEC_STEREO_COST 2  // PX_STEREO_COST_*
+#define PX_SPEC_STEREO_CW 4    // prep: census window width (5, 7, 9)
+#define PX_SPEC_STEREO_CH 5    // prep: census window height (5, 7)
 #define PX_SPEC_STEREO_VOL8 3  // wta: 1 = read the uint8 cost volume (BM), 0 = uint16 sums
 
-// Out-of-image matches (x - d < 0) cost this much (census: bits, BT: max).
+// Features in two passes, both images per dispatch (gl_WorkGroupID.z):
+// stereo/gray writes the padded full-precision gray `grayp` ([H*stride],
+// PX_STEREO_PAD replicated columns each side, stride a multiple of 4) and the
+// 8-bit gray; stereo/prep reads grayp and writes `feat`.
+#define PX_STEREO_PAD 4
 struct StereoPrepPush {
-  PX_ADDR image;   // [H*W*C] uint samples
-  PX_ADDR gray;    // [H*W] out
-  PX_ADDR feat;    // [H*W] uvec2 out
+  PX_ADDR image_l;  // [H*W*C] uint samples
+  PX_ADDR image_r;
+  PX_ADDR grayp_l;  // [H*stride] full-precision gray, padded
+  PX_ADDR grayp_r;
+  PX_ADDR gray_l;   // [H*W] 8-bit scale
+  PX_ADDR gray_r;
+  PX_ADDR feat_l;   // [H*W] uvec2
+  PX_ADDR feat_r;
   PX_UINT width;
   PX_UINT height;
   PX_UINT channels;
   PX_UINT shift;    // 0 for 8-bit, 8 for 16-bit input (to the 8-bit scale)
-  PX_UINT census_w; // census window (odd), e.g. 9
-  PX_UINT census_h; // e.g. 7
-  PX_UINT cost;     // PX_STEREO_COST_*
+  PX_UINT stride;   // padded gray row, multiple of 4, >= width + 2 * PX_STEREO_PAD
   PX_UINT bt_cap;   // Sobel clip (OpenCV preFilterCap), e.g. 15
 };
 
-// One invocation per (pixel, 4 disparities): writes one cost word.
+// One invocation per (pixel, 8 disparities): writes one uvec2 of costs.
 struct StereoCostPush {
   PX_ADDR feat_l;  // [H*W] uvec2
   PX_ADDR feat_r;
@@ -75,7 +85,7 @@ struct StereoCostPush {
   PX_UINT dpad;
   PX_INT min_disp;
   PX_UINT out_cost;
-  PX_UINT cost_kind;  // PX_STEREO_COST_*
+  PX_UINT cost_kind;  // unused (the spec constant PX_SPEC_STEREO_COST decides)
   PX_UINT pad;
 };
 
@@ -117,7 +127,7 @@ struct StereoWtaPush {
 };
 
 #ifdef __cplusplus
-static_assert(sizeof(StereoPrepPush) == 56 && offsetof(StereoPrepPush, width) == 24);
+static_assert(sizeof(StereoPrepPush) == 88 && offsetof(StereoPrepPush, width) == 64);
 static_assert(sizeof(StereoCostPush) == 56 && offsetof(StereoCostPush, width) == 24);
 static_assert(sizeof(StereoSgmPush) == 80 && offsetof(StereoSgmPush, width) == 32 &&
               offsetof(StereoSgmPush, adaptive) == 76);

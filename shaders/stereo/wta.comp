@@ -7,6 +7,7 @@
 // (min over d of S(x + d, d)) for the left-right check done after.
 // Invalid disparities are NaN.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "stereo/stereo_interface.h"
 
@@ -15,6 +16,7 @@ layout(push_constant) uniform Push { StereoWtaPush pc; };
 // 0: uint16 SGM sums; 1: the uint8 cost volume itself (block matching).
 layout(constant_id = PX_SPEC_STEREO_VOL8) const uint VOL8 = 0;
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer PxI32 { int v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 const uint BIG = 0xffffffffu;
 
@@ -29,17 +31,40 @@ void main() {
   if (pix >= pc.width * pc.height) return;
   PxU32 sum = PxU32(pc.sum);
   uint D = pc.ndisp;
-  uint best = BIG, bi = 0;
-  for (uint k = 0; k < D; ++k) {
-    uint v = S(sum, pix, k);
-    if (v < best) {
-      best = v;
-      bi = k;
+  uint best = BIG, bi = 0, second = BIG;
+  if (VOL8 == 0u) {
+    // uint16 sums: 8 disparities per uvec4 load (lavapipe pays per load
+    // instruction); Dp is a multiple of 8 and rows are 16-byte aligned.
+    PxUVec4 s4 = PxUVec4(pc.sum);
+    uint base = (pix * pc.dpad) >> 3;
+    for (uint c = 0; c < (D + 7u) / 8u; ++c) {
+      uvec4 w = s4.v[base + c];
+      [[unroll]] for (uint j = 0; j < 8u; ++j) {
+        uint k = c * 8u + j, v = (w[j >> 1] >> (16u * (j & 1u))) & 0xffffu;
+        if (k < D && v < best) {
+          best = v;
+          bi = k;
+        }
+      }
     }
+    for (uint c = 0; c < (D + 7u) / 8u; ++c) {
+      uvec4 w = s4.v[base + c];
+      [[unroll]] for (uint j = 0; j < 8u; ++j) {
+        uint k = c * 8u + j, v = (w[j >> 1] >> (16u * (j & 1u))) & 0xffffu;
+        if (k < D && (k + 1u < bi || k > bi + 1u)) second = min(second, v);
+      }
+    }
+  } else {
+    for (uint k = 0; k < D; ++k) {
+      uint v = S(sum, pix, k);
+      if (v < best) {
+        best = v;
+        bi = k;
+      }
+    }
+    for (uint k = 0; k < D; ++k)
+      if (k + 1u < bi || k > bi + 1u) second = min(second, S(sum, pix, k));
   }
-  uint second = BIG;
-  for (uint k = 0; k < D; ++k)
-    if (k + 1u < bi || k > bi + 1u) second = min(second, S(sum, pix, k));
   float d = float(int(bi) + pc.min_disp);
   if (pc.subpixel != 0u && bi > 0u && bi + 1u < D) {
     int a = int(S(sum, pix, bi - 1u)), b = int(S(sum, pix, bi + 1u));

@@ -97,13 +97,19 @@ void ensure(gpu::Context& ctx, gpu::Buffer& b, uint64_t bytes) {
 
 struct Shape {
   uint32_t sg, kd, dp;
+  bool lines;  // lane-per-line SGM kernel (sgm_lines), else lanes over disparities (sgm)
 };
-Shape shape(gpu::Context& ctx, int D) {
+Shape shape(gpu::Context& ctx, int D, int kernel) {
   uint32_t sg = ctx.features().subgroup_size;
   if (sg < 4 || sg > 128 || (sg & (sg - 1))) throw Error(strf("stereo: subgroup size %u unsupported", sg));
+  uint32_t dl = (uint32_t(D) + 15u) & ~15u;
+  // Lane-per-line wins on lavapipe (memory instructions are scalar loops) for
+  // small ranges; on GPUs with wide subgroups, lanes over disparities.
+  bool lines = kernel == 2 || (kernel == 0 && dl <= 128 && ctx.features().is_lavapipe);
+  if (lines) return {sg, dl, dl, true};
   uint32_t kd = (uint32_t(D) + sg - 1) / sg;
   kd = (kd + 7u) & ~7u;  // per lane: whole uvec2 cost and uvec4 sum accesses
-  return {sg, kd, sg * kd};
+  return {sg, kd, sg * kd, false};
 }
 }  // namespace
 
@@ -114,7 +120,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   auto& I = *impl_;
   const uint32_t W = left.width(), H = left.height(), C = left.channels();
   const int D = o.ndisp();
-  const Shape sh = shape(ctx, D);
+  const Shape sh = shape(ctx, D, o.sgm_kernel);
   const uint64_t npix = uint64_t(W) * H;
   const uint64_t sum_bytes = npix * sh.dp * 2;
   if (npix * sh.dp >= (1ull << 32) || sum_bytes > ctx.features().max_allocation)
@@ -125,7 +131,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   const ImageU16* ims[2] = {&left, &right};
   for (int i = 0; i < 2; ++i) {
     ensure(ctx, I.img[i], npix * C * 4);
-    ensure(ctx, I.gray[i], npix * 4);
+    ensure(ctx, I.gray[i], (npix + 1) * 4);
     ensure(ctx, I.grayp[i], uint64_t(stride) * H * 4);
     ensure(ctx, I.feat[i], npix * 8 + 16);  // + one pixel pair for the cost kernel's uvec4 reads
     std::vector<uint32_t> v(npix * C);
@@ -134,8 +140,9 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
     I.img[i].upload(v);
   }
   const bool bm = o.method == Method::bm;
-  if (!bm) ensure(ctx, I.sum, sum_bytes);
-  ensure(ctx, I.cost, npix * sh.dp);
+  // + one dummy pixel for sgm_lines' finished lanes
+  if (!bm) ensure(ctx, I.sum, sum_bytes + sh.dp * 2);
+  ensure(ctx, I.cost, (npix + 1) * sh.dp);
   ensure(ctx, I.disp, npix * 4);
   ensure(ctx, I.disp_r, npix * 4);
   ensure(ctx, I.conf, npix * 4);
@@ -146,9 +153,12 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
       ctx.kernel({"stereo/prep", 0, sizeof(StereoPrepPush),
                   {{PX_SPEC_STEREO_CW, uint32_t(o.census_w)}, {PX_SPEC_STEREO_CH, uint32_t(o.census_h)},
                    {PX_SPEC_STEREO_COST, cost}}});
-  const gpu::Kernel& ksgm = ctx.kernel(
-      {"stereo/sgm", 0, sizeof(StereoSgmPush),
-       {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost}}, sh.sg});
+  const gpu::Kernel& ksgm =
+      sh.lines ? ctx.kernel({"stereo/sgm_lines", 0, sizeof(StereoSgmPush),
+                             {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}}, sh.sg})
+               : ctx.kernel({"stereo/sgm", 0, sizeof(StereoSgmPush),
+                             {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost}},
+                             sh.sg});
   const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {{PX_SPEC_STEREO_COST, cost}}});
   const gpu::Kernel& kwta =
       ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}}});
@@ -180,7 +190,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
     StereoSgmPush p{I.cost.address(), 0, I.gray[0].address(), I.sum.address(), W, H,
                     uint32_t(D), o.min_disp, dx, dy, lines, uint32_t(o.p1_value()), uint32_t(o.p2_value()),
                     first ? 1u : 0u, uint32_t(o.cost_max()), o.adaptive_p2 ? 1u : 0u};
-    s.dispatch(ksgm, gpu::grid_1d(ctx, lines), {}, p);
+    s.dispatch(ksgm, gpu::grid_1d(ctx, sh.lines ? (lines + sh.sg - 1) / sh.sg : lines), {}, p);
     first = false;
   }
   s.stage("wta");

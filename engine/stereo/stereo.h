@@ -53,6 +53,8 @@ struct Options {
   int bm_window = 9;        // texture window, odd, 3..21
   int bm_texture = 0;       // minimum summed |x-gradient| over bm_window^2; 0 = off
 
+  int sgm_kernel = 0;       // 0 auto, 1 lanes over disparities (sgm), 2 lane per line (sgm_lines)
+
   int ndisp() const { return max_disp - min_disp; }
   int cost_max() const;      // largest per-pixel matching cost
   int p1_value() const;

@@ -105,7 +105,7 @@ Shape shape(gpu::Context& ctx, int D, int kernel) {
   uint32_t dl = (uint32_t(D) + 15u) & ~15u;
   // Lane-per-line wins on lavapipe (memory instructions are scalar loops) for
   // small ranges; on GPUs with wide subgroups, lanes over disparities.
-  bool lines = kernel == 2 || (kernel == 0 && dl <= 128 && ctx.features().is_lavapipe);
+  bool lines = kernel == 2 || (kernel == 0 && dl <= 64 && ctx.features().is_lavapipe);
   if (lines) return {sg, dl, dl, true};
   uint32_t kd = (uint32_t(D) + sg - 1) / sg;
   kd = (kd + 7u) & ~7u;  // per lane: whole uvec2 cost and uvec4 sum accesses

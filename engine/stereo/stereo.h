@@ -8,12 +8,14 @@
 // Invalid disparities are NaN in every float output.
 //
 // Memory on the device for W x H with D disparities and subgroup size SG:
-//   Dp = SG * KD, KD = ceil(D / SG) rounded up to a multiple of 8 (padded range)
+//   Dp = padded range: lane-per-line kernel (lavapipe, Dp <= 64): D rounded
+//   up to 16; lanes-over-disparities kernel: SG * KD, KD = ceil(D / SG)
+//   rounded up to a multiple of 8
 //   cost volume      1 * W * H * Dp bytes   (uint8, computed once)
 //   sum volume       2 * W * H * Dp bytes   (uint16, all paths add into it; SGM only)
 //   per image        4 * W*H*C (input) + 4 * W*H (gray) + 8 * W*H (features)
 //   outputs          12 * W * H (disparity, right disparity, confidence)
-// e.g. 1280x720, D = 128, SG = 8: 354 MB (volumes) + 36 MB. No per-path volume.
+// e.g. 1280x720, D = 128 (Dp 128): 354 MB (volumes) + 36 MB. No per-path volume.
 #include <cstdint>
 #include <memory>
 #include <string>

@@ -5,8 +5,8 @@
 // disparities in registers. No cross-lane traffic at all, and wide memory
 // access: costs as uvec4 (16 disparities), sums as uvec4 (8). On lavapipe,
 // where every memory instruction is a scalar loop over the lanes, this needs
-// fewer instructions per disparity than lanes-over-disparities. Used when the
-// padded range DP is small (<= 128); lanes whose line has ended (or that
+// fewer instructions per disparity than lanes-over-disparities. Picked on lavapipe
+// when the padded range DP <= 64 (at 128 it measured no faster); lanes whose line has ended (or that
 // have no line) read and write a dummy pixel at index W*H.
 //
 // Bindings: none; push block StereoSgmPush (device addresses).

@@ -121,6 +121,7 @@ TEST_CASE("GPU SGM matches the CPU reference exactly", "[stereo]") {
     for (size_t p = 0; p < wta.pixels(); ++p) wdiff += int(r2.disp.data()[p]) != wta.data()[p];
     CHECK(wdiff == 0);
   }
+  CHECK(ctx.validation_errors() == 0);
 }
 
 TEST_CASE("SGM recovers synthetic planes", "[stereo]") {

@@ -2,4 +2,8 @@
 add_subdirectory(core)
 add_subdirectory(gpu)
 add_subdirectory(io)
+add_subdirectory(learn)
+add_subdirectory(geometry)
+add_subdirectory(calib)
+add_subdirectory(active)
 add_subdirectory(stereo)

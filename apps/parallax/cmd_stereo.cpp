@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "calib/calib_io.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/log.h"
@@ -323,9 +324,33 @@ void run_bench(const BenchOpts& b) {
   if (b.json) std::printf("%s\n", j.dump(2).c_str());
 }
 
+// The calibration module's JSON/YAML files, converted to the rectified-pair
+// parameters stereo needs (the images given to `stereo match` must already be
+// rectified with this calibration, e.g. by `stereo rectify`).
+stereo::Calib calib_from_json(const std::string& path) {
+  calib::StereoCalib c = calib::load_stereo_calib(path);
+  const auto& r = c.rect;
+  if (r.vertical) fail(path, "rect: vertically stacked cameras are not supported by stereo match");
+  double f = r.P1(0, 0);
+  if (!(f > 0) || r.P2(0, 0) != f) fail(path, "rect.P1/P2: no valid rectified projection");
+  stereo::Calib o;
+  o.cam0 = {f, 0, r.P1(0, 2), 0, r.P1(1, 1), r.P1(1, 2), 0, 0, 1};
+  o.cam1 = {f, 0, r.P2(0, 2), 0, r.P2(1, 1), r.P2(1, 2), 0, 0, 1};
+  o.baseline = std::abs(r.P2(0, 3) / f);  // P2(0,3) = f * Tx, Tx = -baseline
+  o.doffs = r.P2(0, 2) - r.P1(0, 2);
+  o.width = r.width;
+  o.height = r.height;
+  if (!(o.baseline > 0)) fail(path, "rect.P2: zero baseline");
+  if (r.P2(0, 3) > 0)
+    log::warn("%s: the calibration's right camera lies left of its left camera (Tx > 0): disparities "
+              "x_left - x_right are negative for this pair; pass the images swapped", path.c_str());
+  return o;
+}
+
 }  // namespace
 
 void add_stereo(Families& f) {
+  stereo::set_json_calib_reader(calib_from_json);
   // Another module (calibration: `stereo rectify`) may have created the family.
   CLI::App* st = nullptr;
   for (CLI::App* a : f.app.get_subcommands([](CLI::App* x) { return x->get_name() == "stereo"; })) st = a;

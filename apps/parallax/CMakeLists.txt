@@ -1,7 +1,7 @@
 add_executable(parallax main.cpp cmd_info.cpp cmd_gpu_bench.cpp cmd_demo.cpp cmd_eval.cpp cmd_calib.cpp
-               cmd_active.cpp cmd_scene.cpp cmd_points.cpp)
-target_link_libraries(parallax PRIVATE px_gpu px_io px_learn px_calib px_active px_scene px_points CLI11::CLI11
-                      nlohmann_json::nlohmann_json)
+               cmd_active.cpp cmd_scene.cpp cmd_points.cpp cmd_stereo.cpp)
+target_link_libraries(parallax PRIVATE px_gpu px_io px_learn px_calib px_active px_scene px_points px_stereo
+                      CLI11::CLI11 nlohmann_json::nlohmann_json)
 # The binary sits at the top of the build tree, where the README runs it.
 set_target_properties(parallax PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 # `parallax bench points` lives in bench/ (its peer, Open3D, is found at run time).
@@ -9,3 +9,6 @@ if(PX_BUILD_BENCH)
   target_link_libraries(parallax PRIVATE px_bench_points)
   target_compile_definitions(parallax PRIVATE PX_BENCH_POINTS=1)
 endif()
+# Default Middlebury folder for `parallax bench stereo` (the shared data beside the project).
+get_filename_component(PX_MIDDLEBURY ${CMAKE_SOURCE_DIR}/../shared/data/stereo/middlebury2003 ABSOLUTE)
+target_compile_definitions(parallax PRIVATE PX_DATA_DIR_DEFAULT="${PX_MIDDLEBURY}")

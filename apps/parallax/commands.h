@@ -31,5 +31,6 @@ void add_scene(Families& f);
 void add_points(Families& f);  // points ... and bench points
 // The point-cloud stage of `parallax demo`; writes into `out`.
 void demo_points(const std::filesystem::path& out);
+void add_stereo(Families& f);  // stereo match|eval, bench stereo (cmd_stereo.cpp)
 
 }  // namespace px::cli

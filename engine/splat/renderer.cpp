@@ -1,0 +1,284 @@
+#include "splat/renderer.h"
+
+#include <bit>
+#include <cmath>
+#include <cstring>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "gpu/context.h"
+#include "splat/splat_interface.h"
+
+namespace px::splat {
+
+std::array<float, 3> Camera::center() const {
+  return {-(R[0] * t[0] + R[3] * t[1] + R[6] * t[2]), -(R[1] * t[0] + R[4] * t[1] + R[7] * t[2]),
+          -(R[2] * t[0] + R[5] * t[1] + R[8] * t[2])};
+}
+
+Camera Camera::from_c2w_opengl(const float m[16], float fx, float fy, float cx, float cy, int w, int h) {
+  // c2w rows: [R | C]; OpenGL -> OpenCV flips camera y and z: R_cv = R_gl * diag(1, -1, -1).
+  Camera c;
+  float Rcw[9];
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) Rcw[r * 3 + k] = m[r * 4 + k] * (k == 0 ? 1.f : -1.f);
+  float C[3] = {m[3], m[7], m[11]};
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) c.R[r * 3 + k] = Rcw[k * 3 + r];  // transpose
+  for (int r = 0; r < 3; ++r) c.t[r] = -(c.R[r * 3] * C[0] + c.R[r * 3 + 1] * C[1] + c.R[r * 3 + 2] * C[2]);
+  c.fx = fx, c.fy = fy, c.cx = cx, c.cy = cy, c.width = w, c.height = h;
+  return c;
+}
+
+Camera Camera::look_at(const std::array<float, 3>& eye, const std::array<float, 3>& target,
+                       const std::array<float, 3>& up, float fx, int w, int h) {
+  auto sub = [](auto a, auto b) { return std::array<float, 3>{a[0] - b[0], a[1] - b[1], a[2] - b[2]}; };
+  auto cross = [](auto a, auto b) {
+    return std::array<float, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+  };
+  auto norm = [](std::array<float, 3> a) {
+    float l = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    return std::array<float, 3>{a[0] / l, a[1] / l, a[2] / l};
+  };
+  auto z = norm(sub(target, eye));        // forward
+  auto x = norm(cross(z, up));             // right (y down = -up)
+  auto y = cross(z, x);
+  Camera c;
+  for (int k = 0; k < 3; ++k) c.R[k] = x[k], c.R[3 + k] = y[k], c.R[6 + k] = z[k];
+  for (int r = 0; r < 3; ++r) c.t[r] = -(c.R[r * 3] * eye[0] + c.R[r * 3 + 1] * eye[1] + c.R[r * 3 + 2] * eye[2]);
+  c.fx = c.fy = fx, c.cx = w * 0.5f, c.cy = h * 0.5f, c.width = w, c.height = h;
+  return c;
+}
+
+Renderer::Renderer(gpu::Context& ctx) : ctx_(ctx), prim_(ctx), sort_(ctx) {
+  if (ctx.features().subgroup_size < 8)
+    throw Error(strf("splat: subgroup size %u < 8 unsupported", ctx.features().subgroup_size));
+  frame_ = gpu::Buffer(ctx, sizeof(SplatFrame), gpu::Memory::upload);
+}
+
+void Renderer::set_model(const Model& m) {
+  m.check();
+  n_ = m.size();
+  degree_ = m.sh_degree;
+  K_ = m.coeffs();
+  auto flat = m.flatten();
+  uint64_t nf = std::max<uint64_t>(flat.size(), 1);
+  params_ = gpu::Buffer(ctx_, nf * 4);
+  grads_ = gpu::Buffer(ctx_, nf * 4);
+  if (!flat.empty()) params_.upload(flat);
+  uint64_t n1 = std::max<uint64_t>(n_, 1);
+  proj_ = gpu::Buffer(ctx_, n1 * 48);
+  counts_ = gpu::Buffer(ctx_, n1 * 4);
+  offsets_ = gpu::Buffer(ctx_, n1 * 4);
+  densify_ = gpu::Buffer(ctx_, n1 * 8);
+  g2d_ = gpu::Buffer(ctx_, n1 * 4 * PX_SPLAT_G2D);
+  gpu::Stream s(ctx_);
+  s.fill(densify_, 0);
+  s.fill(grads_, 0);
+  s.submit_and_wait();
+}
+
+Model Renderer::download_model() const {
+  Model m;
+  m.sh_degree = degree_;
+  m.resize(n_);
+  if (n_) m.unflatten(params_.download<float>(m.param_floats()));
+  return m;
+}
+
+uint32_t Renderer::key_bits() const {
+  uint32_t tiles = uint32_t(((cam_.width + 15) / 16) * ((cam_.height + 15) / 16));
+  return 32 + std::max(1u, uint32_t(std::bit_width(tiles)));
+}
+
+void Renderer::write_frame() {
+  SplatFrame f{};
+  uint64_t N = n_;
+  f.means = params_.address();
+  f.scales = params_.address(N * 3 * 4);
+  f.quats = params_.address(N * 6 * 4);
+  f.opacities = params_.address(N * 10 * 4);
+  f.sh = params_.address(N * 11 * 4);
+  f.g_means = grads_.address();
+  f.g_scales = grads_.address(N * 3 * 4);
+  f.g_quats = grads_.address(N * 6 * 4);
+  f.g_opacities = grads_.address(N * 10 * 4);
+  f.g_sh = grads_.address(N * 11 * 4);
+  f.proj = proj_.address();
+  f.counts = counts_.address();
+  f.offsets = offsets_.address();
+  f.keys = keys_.valid() ? keys_.address() : 0;
+  f.vals = vals_.valid() ? vals_.address() : 0;
+  f.isect_gid = gid_.valid() ? gid_.address() : 0;
+  f.ranges = ranges_.address();
+  f.out_color = out_color_.address();
+  f.out_depth = out_depth_.address();
+  f.out_last = out_last_.address();
+  f.grad_image = grad_image_.address();
+  f.g2d = g2d_.address();
+  f.g2d_isect = g2d_isect_.valid() ? g2d_isect_.address() : 0;
+  f.densify = densify_.address();
+  f.target = target_.address();
+  f.loss_parts = loss_parts_.address();
+  std::memcpy(f.rot, cam_.R.data(), 36);
+  std::memcpy(f.trans, cam_.t.data(), 12);
+  auto c = cam_.center();
+  std::memcpy(f.campos, c.data(), 12);
+  f.fx = cam_.fx, f.fy = cam_.fy, f.cx = cam_.cx, f.cy = cam_.cy;
+  f.lim_x = 1.3f * 0.5f * float(cam_.width) / cam_.fx;
+  f.lim_y = 1.3f * 0.5f * float(cam_.height) / cam_.fy;
+  std::memcpy(f.bg, opt_.background.data(), 12);
+  f.l1_weight = 0;
+  f.n = uint32_t(n_);
+  f.width = uint32_t(cam_.width), f.height = uint32_t(cam_.height);
+  f.tiles_x = (f.width + PX_SPLAT_TILE - 1) / PX_SPLAT_TILE;
+  f.tiles_y = (f.height + PX_SPLAT_TILE - 1) / PX_SPLAT_TILE;
+  f.sh_degree = std::min(opt_.sh_degree, degree_);
+  f.sh_coeffs = K_;
+  f.flags = (opt_.antialiased ? PX_SPLAT_ANTIALIASED : 0u) | (opt_.deterministic ? PX_SPLAT_DETERMINISTIC : 0u);
+  f.n_isect = uint32_t(m_);
+  frame_.write(&f, sizeof f);
+}
+
+uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
+  if (cam.width <= 0 || cam.height <= 0 || cam.width > 16384 || cam.height > 16384)
+    throw Error(strf("splat: image size %dx%d out of range", cam.width, cam.height));
+  if (n_ > (1u << 30)) throw Error("splat: more than 2^30 Gaussians");
+  cam_ = cam;
+  opt_ = o;
+  uint64_t P = pixels();
+  uint32_t tiles = ((cam.width + 15) / 16) * ((cam.height + 15) / 16);
+  gpu::Stream s(ctx_);
+  gpu::ensure_size(s, out_color_, P * 16);
+  gpu::ensure_size(s, out_depth_, P * 4);
+  gpu::ensure_size(s, out_last_, P * 4);
+  gpu::ensure_size(s, grad_image_, P * 16);
+  gpu::ensure_size(s, target_, P * 16);
+  gpu::ensure_size(s, loss_parts_, ((P + PX_SPLAT_WG - 1) / PX_SPLAT_WG) * 4);
+  gpu::ensure_size(s, ranges_, uint64_t(tiles) * 8);
+  m_ = 0;
+  write_frame();
+  if (n_ == 0) return 0;
+  SplatPush push{frame_.address(), uint32_t(n_), 0};
+  s.stage("projection");
+  s.dispatch(ctx_.kernel({"splat/project_fwd", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+  prim_.scan(s, counts_, offsets_, n_, gpu::Scalar::u32, true);
+  s.submit_and_wait();
+  uint32_t total = 0;
+  offsets_.read(&total, 4, (n_ - 1) * 4);
+  m_ = total;
+  uint64_t M = std::max<uint64_t>(m_, 1);
+  if (!keys_.valid() || keys_.size() < M * 8) {
+    uint64_t cap = M + M / 4 + 1024;
+    keys_ = gpu::Buffer(ctx_, cap * 8);
+    vals_ = gpu::Buffer(ctx_, cap * 4);
+    gid_ = gpu::Buffer(ctx_, cap * 4);
+  }
+  if (opt_.deterministic && (!g2d_isect_.valid() || g2d_isect_.size() < M * 4 * PX_SPLAT_G2D))
+    g2d_isect_ = gpu::Buffer(ctx_, (M + M / 4 + 1024) * 4 * PX_SPLAT_G2D);
+  write_frame();
+  return m_;
+}
+
+void Renderer::record_forward(gpu::Stream& s) {
+  SplatPush push{frame_.address(), uint32_t(n_), 0};
+  s.fill(ranges_, 0);
+  uint32_t tiles = uint32_t(ranges_.size() / 8);
+  if (m_ > 0) {
+    s.stage("binning");
+    s.dispatch(ctx_.kernel({"splat/emit_keys", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+    s.stage("sort");
+    sort_.sort(s, keys_, &vals_, m_, true, key_bits());
+    push.n = uint32_t(m_);
+    s.dispatch(ctx_.kernel({"splat/tile_ranges", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (m_ + 255) / 256), {},
+               push);
+  }
+  s.stage("blend");
+  push.n = tiles;
+  s.dispatch(ctx_.kernel({"splat/rasterize_fwd", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, tiles), {}, push);
+}
+
+void Renderer::record_l1(gpu::Stream& s, float weight) {
+  SplatFrame* f = nullptr;
+  (void)f;
+  // l1_weight lives in the frame: patch that one float.
+  frame_.write(&weight, 4, offsetof(SplatFrame, l1_weight));
+  SplatPush push{frame_.address(), pixels(), 0};
+  s.stage("loss");
+  s.dispatch(ctx_.kernel({"splat/loss_l1", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (pixels() + 255) / 256), {},
+             push);
+}
+
+void Renderer::record_backward(gpu::Stream& s) {
+  if (n_ == 0) return;
+  uint32_t tiles = uint32_t(ranges_.size() / 8);
+  SplatPush push{frame_.address(), tiles, 0};
+  s.stage("backward");
+  if (m_ > 0) {
+    if (opt_.deterministic) s.fill(g2d_isect_, 0, 0, m_ * 4 * PX_SPLAT_G2D);
+    else s.fill(g2d_, 0);
+    bool native = ctx_.features().float_atomic_add && !opt_.force_cas && !opt_.deterministic;
+    s.dispatch(ctx_.kernel({native ? "splat/rasterize_bwd" : "splat/rasterize_bwd_cas", 0, sizeof(SplatPush)}),
+               gpu::grid_1d(ctx_, tiles), {}, push);
+  }
+  push.n = uint32_t(n_);
+  s.dispatch(ctx_.kernel({"splat/project_bwd", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+}
+
+RenderImages Renderer::download_images() const {
+  RenderImages r;
+  r.color = ImageF(cam_.width, cam_.height, 4);
+  r.depth = ImageF(cam_.width, cam_.height, 1);
+  out_color_.read(r.color.data(), uint64_t(pixels()) * 16);
+  out_depth_.read(r.depth.data(), uint64_t(pixels()) * 4);
+  return r;
+}
+
+RenderImages Renderer::render(const Camera& cam, const RenderOptions& o) {
+  prepare(cam, o);
+  gpu::Stream s(ctx_);
+  record_forward(s);
+  s.submit_and_wait();
+  return download_images();
+}
+
+void Renderer::forward_backward(const Camera& cam, const RenderOptions& o, const ImageF& dl) {
+  prepare(cam, o);
+  if (dl.width() != cam.width || dl.height() != cam.height || dl.channels() < 3)
+    throw Error("splat: gradient image must be W x H x (3|4)");
+  std::vector<float> g(size_t(pixels()) * 4, 0.f);
+  for (int y = 0; y < dl.height(); ++y)
+    for (int x = 0; x < dl.width(); ++x)
+      for (int c = 0; c < 3; ++c) g[(size_t(y) * cam.width + x) * 4 + c] = dl.at(x, y, c);
+  grad_image_.upload(g);
+  gpu::Stream s(ctx_);
+  record_forward(s);
+  record_backward(s);
+  s.submit_and_wait();
+}
+
+std::vector<float> Renderer::gradients() const {
+  return grads_.download<float>(n_ * (11 + 3 * size_t(K_)));
+}
+std::vector<float> Renderer::projected() const { return proj_.download<float>(n_ * 12); }
+std::vector<uint32_t> Renderer::tiles_touched() const { return counts_.download<uint32_t>(n_); }
+std::vector<uint64_t> Renderer::sorted_keys() const { return keys_.download<uint64_t>(m_); }
+std::vector<uint32_t> Renderer::sorted_gaussians() const {
+  auto v = vals_.download<uint32_t>(m_);
+  auto g = gid_.download<uint32_t>(m_);
+  std::vector<uint32_t> out(m_);
+  for (uint64_t i = 0; i < m_; ++i) out[i] = g[v[i]];
+  return out;
+}
+std::vector<uint32_t> Renderer::tile_ranges() const { return ranges_.download<uint32_t>(ranges_.size() / 4); }
+
+uint64_t Renderer::bytes_allocated() const {
+  uint64_t b = 0;
+  for (const gpu::Buffer* x : {&frame_, &params_, &grads_, &proj_, &counts_, &offsets_, &densify_, &g2d_, &keys_,
+                               &vals_, &gid_, &g2d_isect_, &ranges_, &out_color_, &out_depth_, &out_last_,
+                               &grad_image_, &target_, &loss_parts_})
+    b += x->valid() ? x->size() : 0;
+  return b;
+}
+
+}  // namespace px::splat

@@ -1,0 +1,112 @@
+#pragma once
+// The GPU rasterizer: projection, binning (scan + radix sort of tile << 32 |
+// depth keys, only the tile bits needed), per-tile ranges, front-to-back
+// blending, and the backward pass to every parameter.
+//
+// One view per call. A step is two submits: (1) projection + scan of tiles
+// touched, whose total sizes the intersection buffers; (2) everything else
+// (binning, sort, blend, and for training loss, backward and Adam).
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "core/image.h"
+#include "gpu/buffer.h"
+#include "gpu/primitives.h"
+#include "gpu/radix_sort.h"
+#include "gpu/stream.h"
+#include "splat/model.h"
+
+namespace px::splat {
+
+// Pinhole camera, world -> camera in OpenCV axes (x right, y down, z forward).
+struct Camera {
+  std::array<float, 9> R = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major
+  std::array<float, 3> t = {0, 0, 0};
+  float fx = 100, fy = 100, cx = 50, cy = 50;
+  int width = 100, height = 100;
+  std::array<float, 3> center() const;  // -R^T t
+  // From a camera-to-world matrix in OpenGL axes (NeRF / Blender: y up, z back).
+  static Camera from_c2w_opengl(const float c2w[16], float fx, float fy, float cx, float cy, int w, int h);
+  // Looking from `eye` at `target` with `up` (world).
+  static Camera look_at(const std::array<float, 3>& eye, const std::array<float, 3>& target,
+                        const std::array<float, 3>& up, float fx, int w, int h);
+};
+
+struct RenderOptions {
+  std::array<float, 3> background = {0, 0, 0};
+  uint32_t sh_degree = 3;     // active degree (<= model degree)
+  bool antialiased = false;   // Mip-Splatting opacity compensation
+  bool deterministic = false; // bit-identical backward (no atomics)
+  bool force_cas = false;     // use the compare-and-swap kernel even with float atomics
+};
+
+struct RenderImages {
+  ImageF color;  // W x H x 4: rgb (background composited), alpha
+  ImageF depth;  // W x H x 1: sum of w z
+};
+
+class Renderer {
+ public:
+  explicit Renderer(gpu::Context& ctx);
+
+  // Uploads a model; resets gradient and densification buffers.
+  void set_model(const Model& m);
+  Model download_model() const;
+  size_t size() const { return n_; }
+  uint32_t sh_degree() const { return degree_; }
+
+  // Submit 1: projection and scan; returns the number of intersections.
+  uint64_t prepare(const Camera& cam, const RenderOptions& o);
+  // Records binning, sort, ranges and blending into `s` (after prepare()).
+  void record_forward(gpu::Stream& s);
+  // Records the backward pass from grad_image() into the param gradients.
+  void record_backward(gpu::Stream& s);
+  // Records the L1 loss against target() into grad_image() (weight w per element).
+  void record_l1(gpu::Stream& s, float weight);
+
+  // Convenience: prepare + forward, one view, results downloaded.
+  RenderImages render(const Camera& cam, const RenderOptions& o);
+  // Convenience: forward + backward for a given dL/d(rgb) image (W x H x 3 or 4).
+  void forward_backward(const Camera& cam, const RenderOptions& o, const ImageF& dl_drgb);
+
+  // Gradients in the flat params layout (Model::flatten order).
+  std::vector<float> gradients() const;
+  // Projected data [N][12] and tiles touched [N] of the last prepare().
+  std::vector<float> projected() const;
+  std::vector<uint32_t> tiles_touched() const;
+  // Sorted keys [M] (tile << 32 | depth bits) and Gaussian of each sorted key.
+  std::vector<uint64_t> sorted_keys() const;
+  std::vector<uint32_t> sorted_gaussians() const;
+  std::vector<uint32_t> tile_ranges() const;
+  uint64_t intersections() const { return m_; }
+  uint32_t key_bits() const;
+
+  gpu::Buffer& params() { return params_; }
+  gpu::Buffer& grads() { return grads_; }
+  gpu::Buffer& target() { return target_; }
+  gpu::Buffer& densify() { return densify_; }
+  gpu::Buffer& loss_parts() { return loss_parts_; }
+  const gpu::Buffer& out_color() const { return out_color_; }
+  uint32_t pixels() const { return uint32_t(cam_.width) * uint32_t(cam_.height); }
+  const Camera& camera() const { return cam_; }
+  RenderImages download_images() const;
+  // Bytes of GPU memory per Gaussian (params, grads, projection, per-view scratch) and in total.
+  uint64_t bytes_allocated() const;
+
+ private:
+  void write_frame();
+  gpu::Context& ctx_;
+  gpu::Primitives prim_;
+  gpu::RadixSort sort_;
+  size_t n_ = 0;
+  uint32_t degree_ = 0, K_ = 1;
+  uint64_t m_ = 0;
+  Camera cam_;
+  RenderOptions opt_;
+  gpu::Buffer frame_, params_, grads_, proj_, counts_, offsets_, densify_, g2d_;
+  gpu::Buffer keys_, vals_, gid_, g2d_isect_, ranges_;
+  gpu::Buffer out_color_, out_depth_, out_last_, grad_image_, target_, loss_parts_;
+};
+
+}  // namespace px::splat

@@ -1,0 +1,36 @@
+#version 460
+// Binning, one thread per Gaussian: one key per tile touched, written at the
+// Gaussian's slot range from the scan of counts.
+//   in : proj [N][12], counts [N], offsets [N] inclusive scan
+//   out: keys [M][2] (depth bits, tile), vals [M] = pre-sort index, isect_gid [M]
+#extension GL_GOOGLE_include_directive : require
+#include "common/px.glsl"
+#include "splat/splat_interface.h"
+#include "splat/splat_common.glsl"
+
+layout(local_size_x = PX_SPLAT_WG) in;
+layout(push_constant) uniform Push { SplatPush pc; };
+
+void main() {
+  uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
+  if (g >= pc.n) return;
+  SplatFrame F = PxSplatFrame(pc.frame).f;
+  uint cnt = PxU32(F.counts).v[g];
+  if (cnt == 0u) return;
+  uint o = PxU32(F.offsets).v[g] - cnt;
+  PxF32 proj = PxF32(F.proj);
+  vec2 m = vec2(proj.v[12 * g], proj.v[12 * g + 1]);
+  uint depth = floatBitsToUint(proj.v[12 * g + 2]);  // > 0: bits order like values
+  ivec2 lo, hi;
+  tile_rect(F, m, proj.v[12 * g + 7], lo, hi);
+  PxU32 keys = PxU32(F.keys), vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
+  for (int y = lo.y; y < hi.y; ++y)
+    for (int x = lo.x; x < hi.x; ++x) {
+      if (o >= F.n_isect) return;  // never with a correct count; guards memory
+      keys.v[2 * o] = depth;
+      keys.v[2 * o + 1] = uint(y) * F.tiles_x + uint(x);
+      vals.v[o] = o;
+      gid.v[o] = g;
+      ++o;
+    }
+}

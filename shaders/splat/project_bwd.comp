@@ -1,0 +1,154 @@
+#version 460
+// Backward of project_fwd, one thread per Gaussian: from the 2D gradients
+// (mean2d, conic, opacity, rgb) to every parameter, recomputing the forward.
+// Also accumulates the densification statistic |dL/d mean2d| in NDC units.
+//   in : params, proj, counts, offsets, g2d [N][9] (atomic mode) or
+//        g2d_isect [M][9] (deterministic mode, summed in slot order)
+//   out: g_means [N][3], g_scales [N][3], g_quats [N][4], g_opacities [N],
+//        g_sh [N][K][3] (overwritten); densify [N][2] (accumulated)
+#extension GL_GOOGLE_include_directive : require
+#include "common/px.glsl"
+#include "splat/splat_interface.h"
+#include "splat/splat_common.glsl"
+
+layout(local_size_x = PX_SPLAT_WG) in;
+layout(push_constant) uniform Push { SplatPush pc; };
+
+void st3(uvec2 a, uint i, vec3 v) { PxF32 b = PxF32(a); b.v[3 * i] = v.x; b.v[3 * i + 1] = v.y; b.v[3 * i + 2] = v.z; }
+
+void main() {
+  uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
+  if (g >= pc.n) return;
+  SplatFrame F = PxSplatFrame(pc.frame).f;
+  uint K = F.sh_coeffs;
+  uint cnt = PxU32(F.counts).v[g];
+  PxF32 gq = PxF32(F.g_quats);
+  if (cnt == 0u) {
+    st3(F.g_means, g, vec3(0.));
+    st3(F.g_scales, g, vec3(0.));
+    for (uint k = 0; k < 4u; ++k) gq.v[4 * g + k] = 0.;
+    PxF32(F.g_opacities).v[g] = 0.;
+    for (uint k = 0; k < K; ++k) st3(F.g_sh, g * K + k, vec3(0.));
+    return;
+  }
+  float d2[PX_SPLAT_G2D];
+  if ((F.flags & PX_SPLAT_DETERMINISTIC) != 0u) {
+    uint o = PxU32(F.offsets).v[g] - cnt;
+    PxF32 gi = PxF32(F.g2d_isect);
+    for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = 0.;
+    for (uint s = 0; s < cnt; ++s)
+      for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] += gi.v[(o + s) * PX_SPLAT_G2D + k];
+  } else {
+    PxF32 gb = PxF32(F.g2d);
+    for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = gb.v[g * PX_SPLAT_G2D + k];
+  }
+  vec2 dm = vec2(d2[0], d2[1]);
+  float dA = d2[2], dB = d2[3], dC = d2[4], dop = d2[5];
+  vec3 dcol = vec3(d2[6], d2[7], d2[8]);
+
+  // Forward, again.
+  vec3 p = ld3(F.means, g);
+  mat3 W = cam_rot(F);
+  vec3 t = W * p + vec3(F.trans[0], F.trans[1], F.trans[2]);
+  vec3 ls = ld3(F.scales, g);
+  vec3 s = exp(ls);
+  vec4 q = ld4(F.quats, g);
+  float qn = length(q);
+  vec4 qh = q / qn;
+  mat3 R = quat_rot(qh);
+  mat3 M = R * mat3(s.x, 0., 0., 0., s.y, 0., 0., 0., s.z);
+  mat3 S3 = M * transpose(M);
+  float iz = 1. / t.z, iz2 = iz * iz;
+  float rx = t.x * iz, ry = t.y * iz;
+  bool clx = rx < -F.lim_x || rx > F.lim_x, cly = ry < -F.lim_y || ry > F.lim_y;
+  float tx = clamp(rx, -F.lim_x, F.lim_x) * t.z;
+  float ty = clamp(ry, -F.lim_y, F.lim_y) * t.z;
+  mat3 J = transpose(mat3(F.fx * iz, 0., -F.fx * tx * iz2, 0., F.fy * iz, -F.fy * ty * iz2, 0., 0., 0.));
+  mat3 T = J * W;
+  mat3 S2 = T * S3 * transpose(T);
+  float a = S2[0][0], b = S2[1][0], c = S2[1][1];
+  float det0 = a * c - b * b;
+  float a2 = a + PX_SPLAT_LOWPASS, c2 = c + PX_SPLAT_LOWPASS;
+  float det = a2 * c2 - b * b;
+  bool aa = (F.flags & PX_SPLAT_ANTIALIASED) != 0u;
+  float ratio = det0 / det;
+  float comp = aa ? sqrt(max(ratio, 0.)) : 1.;
+
+  // Colour -> SH and view direction.
+  vec3 campos = vec3(F.campos[0], F.campos[1], F.campos[2]);
+  vec3 dv = p - campos;
+  float dl = length(dv);
+  vec3 dir = dv / dl;
+  float bs[16];
+  vec3 bg16[16];
+  sh_basis(dir, F.sh_degree, bs);
+  sh_basis_grad(dir, F.sh_degree, bg16);
+  uint nk = min((F.sh_degree + 1u) * (F.sh_degree + 1u), K);
+  vec3 col = vec3(0.5);
+  for (uint k = 0; k < nk; ++k) col += bs[k] * ld3(F.sh, g * K + k);
+  vec3 dc = vec3(col.x > 0. ? dcol.x : 0., col.y > 0. ? dcol.y : 0., col.z > 0. ? dcol.z : 0.);
+  vec3 ddir = vec3(0.);
+  for (uint k = 0; k < K; ++k) {
+    if (k < nk) {
+      vec3 coef = ld3(F.sh, g * K + k);
+      st3(F.g_sh, g * K + k, bs[k] * dc);
+      ddir += dot(coef, dc) * bg16[k];
+    } else st3(F.g_sh, g * K + k, vec3(0.));
+  }
+  vec3 dp = (ddir - dir * dot(dir, ddir)) / dl;
+
+  // Opacity.
+  float sig = 1. / (1. + exp(-PxF32(F.opacities).v[g]));
+  PxF32(F.g_opacities).v[g] = dop * comp * sig * (1. - sig);
+  float dcomp = dop * sig;
+
+  // Conic -> 2D covariance (with the low-pass), plus the compensation term.
+  mat2 Q = mat2(c2 / det, -b / det, -b / det, a2 / det);
+  mat2 GQ = mat2(dA, 0.5 * dB, 0.5 * dB, dC);
+  mat2 GS = -(Q * GQ * Q);
+  float da = GS[0][0], dcc = GS[1][1], db = GS[0][1] + GS[1][0];
+  if (aa && ratio > 0. && comp > 0.) {
+    float h = 0.5 / comp / (det * det);
+    da += dcomp * h * (c * det - det0 * c2);
+    dcc += dcomp * h * (a * det - det0 * a2);
+    db += dcomp * h * (-2. * b * (det - det0));
+  }
+  mat3 G = mat3(da, 0.5 * db, 0., 0.5 * db, dcc, 0., 0., 0., 0.);
+  mat3 dT = 2. * G * T * S3;
+  mat3 dS3 = transpose(T) * G * T;
+  mat3 dJ = dT * transpose(W);
+  float dJ00 = dJ[0][0], dJ02 = dJ[2][0], dJ11 = dJ[1][1], dJ12 = dJ[2][1];
+  vec3 dt = vec3(0.);
+  float dtx = dJ02 * (-F.fx * iz2), dty = dJ12 * (-F.fy * iz2);
+  dt.z += dJ00 * (-F.fx * iz2) + dJ02 * (2. * F.fx * tx * iz2 * iz) + dJ11 * (-F.fy * iz2) +
+          dJ12 * (2. * F.fy * ty * iz2 * iz);
+  if (clx) dt.z += dtx * tx * iz; else dt.x += dtx;
+  if (cly) dt.z += dty * ty * iz; else dt.y += dty;
+  dt.x += dm.x * F.fx * iz;
+  dt.y += dm.y * F.fy * iz;
+  dt.z += -(dm.x * F.fx * t.x + dm.y * F.fy * t.y) * iz2;
+  dp += transpose(W) * dt;
+  st3(F.g_means, g, dp);
+
+  // 3D covariance -> scale and rotation.
+  mat3 dM = 2. * dS3 * M;
+  vec3 dsv = vec3(dot(dM[0], R[0]), dot(dM[1], R[1]), dot(dM[2], R[2]));
+  st3(F.g_scales, g, dsv * s);
+  mat3 dR = mat3(dM[0] * s.x, dM[1] * s.y, dM[2] * s.z);
+  // G_rc = dR[c][r]
+  float G00 = dR[0][0], G01 = dR[1][0], G02 = dR[2][0];
+  float G10 = dR[0][1], G11 = dR[1][1], G12 = dR[2][1];
+  float G20 = dR[0][2], G21 = dR[1][2], G22 = dR[2][2];
+  float w = qh.x, x = qh.y, y = qh.z, z = qh.w;
+  vec4 dqh;
+  dqh.x = 2. * (-z * G01 + y * G02 + z * G10 - x * G12 - y * G20 + x * G21);
+  dqh.y = 2. * (y * G01 + z * G02 + y * G10 - 2. * x * G11 - w * G12 + z * G20 + w * G21 - 2. * x * G22);
+  dqh.z = 2. * (-2. * y * G00 + x * G01 + w * G02 + x * G10 + z * G12 - w * G20 + z * G21 - 2. * y * G22);
+  dqh.w = 2. * (-2. * z * G00 - w * G01 + x * G02 + w * G10 - 2. * z * G11 + y * G12 + x * G20 + y * G21);
+  vec4 dq = (dqh - qh * dot(qh, dqh)) / qn;
+  for (uint k = 0; k < 4u; ++k) gq.v[4 * g + k] = dq[k];
+
+  PxF32 dens = PxF32(F.densify);
+  dens.v[2 * g] += length(dm * vec2(0.5 * float(F.width), 0.5 * float(F.height)));
+  dens.v[2 * g + 1] += 1.;
+}

@@ -1,0 +1,82 @@
+#version 460
+// Projection, one thread per Gaussian: frustum cull, EWA 2D covariance with
+// the 0.3 low-pass (and Mip-Splatting opacity compensation when
+// antialiased), SH colour for this view, tiles touched.
+//   in : means [N][3], scales [N][3], quats [N][4], opacities [N], sh [N][K][3]
+//   out: proj [N][12] (x y depth opacity | conic a b c radius | r g b 0)
+//        counts [N] tiles touched, 0 when culled
+#extension GL_GOOGLE_include_directive : require
+#include "common/px.glsl"
+#include "splat/splat_interface.h"
+#include "splat/splat_common.glsl"
+
+layout(local_size_x = PX_SPLAT_WG) in;
+layout(push_constant) uniform Push { SplatPush pc; };
+
+void main() {
+  uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
+  if (g >= pc.n) return;
+  SplatFrame F = PxSplatFrame(pc.frame).f;
+  PxF32 proj = PxF32(F.proj);
+  PxU32 counts = PxU32(F.counts);
+  for (uint k = 0; k < 12u; ++k) proj.v[12 * g + k] = 0.;
+  counts.v[g] = 0u;
+
+  vec3 p = ld3(F.means, g);
+  mat3 W = cam_rot(F);
+  vec3 t = W * p + vec3(F.trans[0], F.trans[1], F.trans[2]);
+  if (!(t.z > PX_SPLAT_NEAR)) return;
+
+  vec3 s = exp(ld3(F.scales, g));
+  vec4 q = ld4(F.quats, g);
+  float qn = length(q);
+  if (!(qn > 0.)) return;
+  mat3 M = quat_rot(q / qn) * mat3(s.x, 0., 0., 0., s.y, 0., 0., 0., s.z);
+  mat3 S3 = M * transpose(M);
+
+  float iz = 1. / t.z;
+  float tx = clamp(t.x * iz, -F.lim_x, F.lim_x) * t.z;
+  float ty = clamp(t.y * iz, -F.lim_y, F.lim_y) * t.z;
+  // J (2x3) as the first two rows of a mat3 (third row zero).
+  mat3 J = transpose(mat3(F.fx * iz, 0., -F.fx * tx * iz * iz, 0., F.fy * iz, -F.fy * ty * iz * iz, 0., 0., 0.));
+  mat3 T = J * W;
+  mat3 S2 = T * S3 * transpose(T);
+  float a = S2[0][0], b = S2[1][0], c = S2[1][1];
+  float det0 = a * c - b * b;
+  a += PX_SPLAT_LOWPASS;
+  c += PX_SPLAT_LOWPASS;
+  float det = a * c - b * b;
+  if (!(det > 0.)) return;
+  float comp = (F.flags & PX_SPLAT_ANTIALIASED) != 0u ? sqrt(max(det0 / det, 0.)) : 1.;
+  float mid = 0.5 * (a + c);
+  float lam = mid + sqrt(max(0.1, mid * mid - det));
+  float radius = ceil(3. * sqrt(lam));
+  vec2 m = vec2(F.fx * t.x * iz + F.cx, F.fy * t.y * iz + F.cy);
+  ivec2 lo, hi;
+  tile_rect(F, m, radius, lo, hi);
+  uint cnt = uint((hi.x - lo.x) * (hi.y - lo.y));
+  if (cnt == 0u) return;
+
+  float op = comp / (1. + exp(-PxF32(F.opacities).v[g]));
+  vec3 dir = normalize(p - vec3(F.campos[0], F.campos[1], F.campos[2]));
+  float bs[16];
+  sh_basis(dir, F.sh_degree, bs);
+  vec3 col = vec3(0.5);
+  uint K = F.sh_coeffs;
+  uint nk = min((F.sh_degree + 1u) * (F.sh_degree + 1u), K);
+  for (uint k = 0; k < nk; ++k) col += bs[k] * ld3(F.sh, g * K + k);
+  col = max(col, vec3(0.));
+
+  proj.v[12 * g + 0] = m.x;
+  proj.v[12 * g + 1] = m.y;
+  proj.v[12 * g + 2] = t.z;
+  proj.v[12 * g + 3] = op;
+  proj.v[12 * g + 4] = c / det;
+  proj.v[12 * g + 5] = -b / det;
+  proj.v[12 * g + 6] = a / det;
+  proj.v[12 * g + 7] = radius;
+  proj.v[12 * g + 8] = col.x;
+  proj.v[12 * g + 9] = col.y;
+  proj.v[12 * g + 10] = col.z;
+  counts.v[g] = cnt;
+}

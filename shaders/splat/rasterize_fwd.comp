@@ -1,0 +1,88 @@
+#version 460
+// Front-to-back blending, one workgroup per 16x16 tile, Gaussians staged in
+// shared memory 256 at a time. Alpha is clamped to 0.99, alphas below 1/255
+// are skipped and a pixel stops once its transmittance would drop below 1e-4
+// (the reference's rules).
+//   in : ranges [T][2], vals [M], isect_gid [M], proj [N][12]
+//   out: out_color [P][4] (rgb + T_final * bg, alpha = 1 - T_final),
+//        out_depth [P] (sum of w z), out_last [P] (sorted index past the last contributor)
+#extension GL_GOOGLE_include_directive : require
+#include "common/px.glsl"
+#include "splat/splat_interface.h"
+#include "splat/splat_common.glsl"
+
+layout(local_size_x = PX_SPLAT_TILE_PIXELS) in;
+layout(push_constant) uniform Push { SplatPush pc; };
+
+shared vec4 s_a[PX_SPLAT_TILE_PIXELS];  // x y depth opacity
+shared vec4 s_b[PX_SPLAT_TILE_PIXELS];  // conic a b c, -
+shared vec4 s_c[PX_SPLAT_TILE_PIXELS];  // rgb, -
+shared uint s_done;
+
+void main() {
+  uint tile = px_group_index();
+  if (tile >= pc.n) return;
+  SplatFrame F = PxSplatFrame(pc.frame).f;
+  uint lid = gl_LocalInvocationID.x;
+  uint tx = tile % F.tiles_x, ty = tile / F.tiles_x;
+  uvec2 pix = uvec2(tx * PX_SPLAT_TILE + lid % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + lid / PX_SPLAT_TILE);
+  bool inside = pix.x < F.width && pix.y < F.height;
+  vec2 pf = vec2(pix) + 0.5;
+  PxU32 ranges = PxU32(F.ranges);
+  uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
+  PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
+  PxF32 proj = PxF32(F.proj);
+
+  float T = 1.;
+  vec3 C = vec3(0.);
+  float D = 0.;
+  uint last = start;
+  bool done = !inside;
+  if (lid == 0u) s_done = 0u;
+  barrier();
+  if (done) atomicAdd(s_done, 1u);
+  for (uint base = start; base < end; base += PX_SPLAT_TILE_PIXELS) {
+    barrier();
+    if (s_done == PX_SPLAT_TILE_PIXELS) break;
+    uint i = base + lid;
+    if (i < end) {
+      uint g = gid.v[vals.v[i]];
+      s_a[lid] = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
+      s_b[lid] = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
+      s_c[lid] = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+    }
+    barrier();
+    uint cnt = min(PX_SPLAT_TILE_PIXELS, end - base);
+    for (uint j = 0; j < cnt && !done; ++j) {
+      vec4 A = s_a[j];
+      vec3 Q = s_b[j].xyz;
+      vec2 d = A.xy - pf;
+      float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
+      if (power > 0.) continue;
+      float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));
+      if (alpha < PX_SPLAT_ALPHA_MIN) continue;
+      float nT = T * (1. - alpha);
+      if (nT < PX_SPLAT_T_MIN) {
+        done = true;
+        atomicAdd(s_done, 1u);
+        break;
+      }
+      float w = alpha * T;
+      C += w * s_c[j].xyz;
+      D += w * A.z;
+      T = nT;
+      last = base + j + 1u;
+    }
+  }
+  if (!inside) return;
+  uint p = pix.y * F.width + pix.x;
+  vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
+  PxF32 oc = PxF32(F.out_color);
+  vec3 o = C + T * bg;
+  oc.v[4 * p] = o.x;
+  oc.v[4 * p + 1] = o.y;
+  oc.v[4 * p + 2] = o.z;
+  oc.v[4 * p + 3] = 1. - T;
+  PxF32(F.out_depth).v[p] = D;
+  PxU32(F.out_last).v[p] = last;
+}

@@ -1,0 +1,112 @@
+// engine/splat: 3D Gaussian splatting. Shared by GLSL and C++.
+//
+// Every per-Gaussian and per-intersection array is reached by device address
+// (PX_ADDR) so scenes may exceed maxStorageBufferRange (128 MiB on lavapipe).
+// The addresses and the camera of one view live in a small SplatFrame buffer
+// (host-written, one per view); kernels get its address in a 16-byte push.
+//
+// Shapes (N Gaussians, K = (sh_degree_max + 1)^2 SH coefficients, M
+// tile/Gaussian intersections, P = width * height pixels, T tiles):
+//   params   one float buffer, segments back to back:
+//            means [N][3] | log_scales [N][3] | quats [N][4] (w x y z) |
+//            opacity logits [N] | sh [N][K][3] (coefficient-major, rgb inner)
+//   grads    same layout as params
+// Binding numbers are not used: every kernel is push-constant + addresses.
+#ifndef PX_SPLAT_INTERFACE_H
+#define PX_SPLAT_INTERFACE_H
+#include "common/interface.h"
+
+#define PX_SPLAT_TILE 16                       // tile edge in pixels
+#define PX_SPLAT_TILE_PIXELS (PX_SPLAT_TILE * PX_SPLAT_TILE)
+#define PX_SPLAT_WG 256                        // per-Gaussian / per-item kernels
+#define PX_SPLAT_BWD_BATCH 16                  // Gaussians per backward reduction round
+#define PX_SPLAT_MAX_SUBGROUPS 32              // 256 threads / subgroup >= 8
+#define PX_SPLAT_G2D 9                         // per-Gaussian 2D grads: mean2d xy, conic abc, opacity, rgb
+#define PX_SPLAT_MAX_SH 16                     // degree 3
+
+// Flags in SplatFrame.flags.
+#define PX_SPLAT_ANTIALIASED 1u   // Mip-Splatting opacity compensation
+#define PX_SPLAT_DETERMINISTIC 2u // backward: per-intersection partials, fixed-order gather
+
+// Blending constants (the reference rasterizer's).
+#define PX_SPLAT_ALPHA_MAX 0.99
+#define PX_SPLAT_ALPHA_MIN (1.0 / 255.0)
+#define PX_SPLAT_T_MIN 0.0001
+#define PX_SPLAT_LOWPASS 0.3
+#define PX_SPLAT_NEAR 0.01
+
+struct SplatFrame {
+  // Model (all float).
+  PX_ADDR means;      // [N][3]
+  PX_ADDR scales;     // [N][3] log-scales
+  PX_ADDR quats;      // [N][4] w x y z, not necessarily normalised
+  PX_ADDR opacities;  // [N] logits
+  PX_ADDR sh;         // [N][K][3]
+  PX_ADDR g_means;    // gradients, same shapes
+  PX_ADDR g_scales;
+  PX_ADDR g_quats;
+  PX_ADDR g_opacities;
+  PX_ADDR g_sh;
+  // Projection.
+  PX_ADDR proj;       // [N][12] float: x y depth opacity | conic a b c radius | r g b pad
+  PX_ADDR counts;     // [N] uint tiles touched (0 = culled)
+  PX_ADDR offsets;    // [N] uint inclusive scan of counts
+  // Binning.
+  PX_ADDR keys;       // [M][2] uint: (depth bits, tile) = key64 tile << 32 | depth
+  PX_ADDR vals;       // [M] uint pre-sort intersection index
+  PX_ADDR isect_gid;  // [M] uint Gaussian of a pre-sort intersection
+  PX_ADDR ranges;     // [T][2] uint [start, end) into the sorted keys
+  // Images.
+  PX_ADDR out_color;  // [P][4] float rgb (background composited) + alpha
+  PX_ADDR out_depth;  // [P] float expected depth (sum w z, not normalised)
+  PX_ADDR out_last;   // [P] uint sorted index one past the last contributor
+  PX_ADDR grad_image; // [P][4] float dL/d(rgb), alpha ignored
+  PX_ADDR g2d;        // [N][9] float 2D grads (atomic mode)
+  PX_ADDR g2d_isect;  // [M][9] float per-intersection partials (deterministic mode)
+  PX_ADDR densify;    // [N][2] float: sum of |dL/dmean2d| (NDC), views seen
+  PX_ADDR target;     // [P][4] float ground-truth rgb(a) for the loss
+  PX_ADDR loss_parts; // [ceil(P / PX_SPLAT_WG)] float per-workgroup L1 sums
+  // Camera: world -> camera (OpenCV: x right, y down, z forward).
+  PX_FLOAT rot[9];    // row-major R
+  PX_FLOAT trans[3];  // t: p_cam = R p + t
+  PX_FLOAT campos[3]; // camera centre in world
+  PX_FLOAT fx, fy, cx, cy;
+  PX_FLOAT lim_x, lim_y;  // 1.3 * tan(half fov): Jacobian clamp
+  PX_FLOAT bg[3];
+  PX_FLOAT l1_weight;     // loss: gradient weight of L1 (1 / (3 P) scaled)
+  PX_UINT n;              // Gaussians
+  PX_UINT width, height, tiles_x, tiles_y;
+  PX_UINT sh_degree;      // active degree, <= sh_degree_max
+  PX_UINT sh_coeffs;      // K stored per Gaussian
+  PX_UINT flags;
+  PX_UINT n_isect;        // M (after the count pass)
+};
+
+struct SplatPush {
+  PX_ADDR frame;  // SplatFrame
+  PX_UINT n;      // items this dispatch covers
+  PX_UINT pad;
+};
+
+// Adam over one flat parameter buffer with up to 6 segments, each with its own lr.
+struct SplatAdamPush {
+  PX_ADDR params;  // [n]
+  PX_ADDR grads;   // [n]
+  PX_ADDR m;       // [n]
+  PX_ADDR v;       // [n]
+  PX_UINT n;
+  PX_FLOAT beta1, beta2, eps;
+  PX_FLOAT bc1, bc2;   // 1 - beta^t
+  PX_UINT seg_end[6];  // segment i covers [seg_end[i-1], seg_end[i])
+  PX_FLOAT lr[6];
+};
+
+#ifdef __cplusplus
+static_assert(offsetof(SplatFrame, rot) == 26 * 8);
+static_assert(offsetof(SplatFrame, n) == 26 * 8 + 25 * 4);
+static_assert(sizeof(SplatFrame) == 26 * 8 + 34 * 4);
+static_assert(sizeof(SplatPush) == 16);
+static_assert(sizeof(SplatAdamPush) == 32 + 24 + 48 && sizeof(SplatAdamPush) <= 128);
+static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG);
+#endif
+#endif

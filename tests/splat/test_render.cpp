@@ -1,0 +1,270 @@
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <set>
+
+#include "cpu_reference.h"
+#include "gpu/context.h"
+#include "scenes.h"
+#include "splat/renderer.h"
+
+using namespace px;
+using namespace px::splat;
+
+namespace {
+
+double max_abs_diff(const ImageF& a, const ref::Image4& b) {
+  double m = 0;
+  for (int y = 0; y < a.height(); ++y)
+    for (int x = 0; x < a.width(); ++x)
+      for (int c = 0; c < 4; ++c) m = std::max(m, std::abs(double(a.at(x, y, c)) - b.rgba[(size_t(y) * b.w + x) * 4 + c]));
+  return m;
+}
+
+Camera turned_camera() {
+  // Rotated 20 degrees about y and shifted: exercises R and t.
+  Camera c = sc::test_camera(83, 61);
+  float a = 0.35f;
+  c.R = {std::cos(a), 0, -std::sin(a), 0, 1, 0, std::sin(a), 0, std::cos(a)};
+  c.t = {0.3f, -0.1f, 0.4f};
+  return c;
+}
+
+}  // namespace
+
+TEST_CASE("splat forward matches the CPU reference on small random scenes", "[splat][forward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  struct Case {
+    size_t n;
+    uint32_t deg;
+    bool aa;
+    Camera cam;
+    std::array<float, 3> bg;
+  };
+  std::vector<Case> cases = {{1, 0, false, sc::test_camera(), {0, 0, 0}},
+                             {7, 1, false, sc::test_camera(16, 16), {1, 1, 1}},
+                             {60, 3, false, sc::test_camera(), {0.2f, 0.5f, 0.9f}},
+                             {200, 2, true, turned_camera(), {1, 1, 1}},
+                             {300, 3, true, sc::test_camera(33, 17), {0, 0, 0}}};
+  uint32_t seed = 1;
+  for (auto& c : cases) {
+    INFO("n = " << c.n << " degree = " << c.deg << " aa = " << c.aa << " size " << c.cam.width << "x" << c.cam.height);
+    Model m = sc::random_scene(c.n, c.deg, seed++);
+    r.set_model(m);
+    RenderOptions o;
+    o.sh_degree = c.deg;
+    o.antialiased = c.aa;
+    o.background = c.bg;
+    RenderImages im = r.render(c.cam, o);
+    auto ref = ref::render(sc::to_double(m.flatten()), m.size(), int(m.coeffs()), c.cam, o);
+    CHECK(max_abs_diff(im.color, ref) < 2e-3);
+    double dmax = 0;
+    for (size_t i = 0; i < ref.depth.size(); ++i)
+      dmax = std::max(dmax, std::abs(double(im.depth.data()[i]) - ref.depth[i]) / (1 + ref.depth[i]));
+    CHECK(dmax < 2e-3);
+    // Something was drawn: the scene is not trivially empty.
+    double cov = 0;
+    for (size_t i = 0; i < ref.depth.size(); ++i) cov += ref.rgba[i * 4 + 3];
+    CHECK(cov > 0.5);
+  }
+}
+
+TEST_CASE("splat binning: each overlapping Gaussian once per tile, in depth order", "[splat][binning]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  Model m = sc::random_scene(500, 0, 77, -2.8f, -1.2f);
+  Camera cam = sc::test_camera(100, 70);
+  r.set_model(m);
+  RenderOptions o;
+  o.sh_degree = 0;
+  r.render(cam, o);
+  auto proj = r.projected();
+  auto counts = r.tiles_touched();
+  auto keys = r.sorted_keys();
+  auto gs = r.sorted_gaussians();
+  auto ranges = r.tile_ranges();
+  int tiles_x = (cam.width + 15) / 16, tiles_y = (cam.height + 15) / 16;
+  REQUIRE(keys.size() == r.intersections());
+  uint64_t total = 0;
+  for (auto c : counts) total += c;
+  REQUIRE(total == keys.size());
+  REQUIRE(r.key_bits() == 32 + 6);  // 35 tiles need 6 tile bits
+  size_t checked = 0;
+  for (int t = 0; t < tiles_x * tiles_y; ++t) {
+    int tx = t % tiles_x, ty = t / tiles_x;
+    std::multiset<uint32_t> want, got;
+    for (size_t g = 0; g < m.size(); ++g) {
+      if (!counts[g]) continue;
+      float x = proj[g * 12], y = proj[g * 12 + 1], rad = proj[g * 12 + 7];
+      int x0 = std::clamp(int(std::floor((x - rad) / 16.f)), 0, tiles_x), x1 = std::clamp(int(std::ceil((x + rad) / 16.f)), 0, tiles_x);
+      int y0 = std::clamp(int(std::floor((y - rad) / 16.f)), 0, tiles_y), y1 = std::clamp(int(std::ceil((y + rad) / 16.f)), 0, tiles_y);
+      if (tx >= x0 && tx < x1 && ty >= y0 && ty < y1) want.insert(uint32_t(g));
+    }
+    uint32_t b = ranges[2 * t], e = ranges[2 * t + 1];
+    REQUIRE(b <= e);
+    float prev = -1;
+    for (uint32_t i = b; i < e; ++i) {
+      REQUIRE((keys[i] >> 32) == uint64_t(t));
+      float d;
+      uint32_t lo = uint32_t(keys[i]);
+      std::memcpy(&d, &lo, 4);
+      REQUIRE(d == proj[gs[i] * 12 + 2]);
+      REQUIRE(d >= prev);
+      prev = d;
+      got.insert(gs[i]);
+    }
+    REQUIRE(got == want);
+    for (auto g : got) REQUIRE(got.count(g) == 1);
+    checked += got.size();
+  }
+  CHECK(checked == keys.size());
+  CHECK(checked > 500);  // the scene really overlaps several tiles per Gaussian
+}
+
+TEST_CASE("splat invariance: Gaussians outside the view change nothing", "[splat][forward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  Model m = sc::random_scene(80, 3, 4);
+  Camera cam = sc::test_camera();
+  RenderOptions o;
+  r.set_model(m);
+  RenderImages a = r.render(cam, o);
+  Model m2 = m;
+  Model extra = sc::random_scene(3, 3, 99);
+  extra.means[2] = -3.f;                            // behind the camera
+  extra.means[3] = 40.f, extra.means[5] = 3.f;      // far right of the frustum
+  extra.means[7] = -30.f, extra.means[8] = 2.f;     // far above
+  for (size_t i = 0; i < 3; ++i) m2.push_from(extra, i);
+  r.set_model(m2);
+  RenderImages b = r.render(cam, o);
+  auto counts = r.tiles_touched();
+  CHECK(counts[80] == 0);
+  CHECK(counts[81] == 0);
+  CHECK(counts[82] == 0);
+  REQUIRE(a.color.storage() == b.color.storage());
+  REQUIRE(a.depth.storage() == b.depth.storage());
+}
+
+namespace {
+// Random weights: loss = sum w * rgb.
+ImageF random_weights(const Camera& cam, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> U(-1.f, 1.f);
+  ImageF w(cam.width, cam.height, 3);
+  for (auto& v : w.storage()) v = U(rng);
+  return w;
+}
+double weighted_loss(const ref::Image4& im, const ImageF& w) {
+  double s = 0;
+  for (int y = 0; y < im.h; ++y)
+    for (int x = 0; x < im.w; ++x)
+      for (int c = 0; c < 3; ++c) s += w.at(x, y, c) * im.rgba[(size_t(y) * im.w + x) * 4 + c];
+  return s;
+}
+}  // namespace
+
+TEST_CASE("splat backward matches finite differences for every parameter group", "[splat][backward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  struct Case {
+    uint32_t deg;
+    bool aa;
+    std::array<float, 3> bg;
+    bool det;
+  };
+  for (Case c : {Case{3, false, {0.3f, 0.6f, 0.9f}, false}, Case{2, true, {0, 0, 0}, true}}) {
+    INFO("degree " << c.deg << " aa " << c.aa << " deterministic " << c.det);
+    Model m = sc::random_scene(12, c.deg, 21 + c.deg, -2.3f, -1.6f);
+    Camera cam = sc::test_camera(48, 40);
+    RenderOptions o;
+    o.sh_degree = c.deg;
+    o.antialiased = c.aa;
+    o.background = c.bg;
+    o.deterministic = c.det;
+    ImageF w = random_weights(cam, 5);
+    r.set_model(m);
+    r.forward_backward(cam, o, w);
+    auto grad = r.gradients();
+    auto P = sc::to_double(m.flatten());
+    const size_t N = m.size(), K = m.coeffs();
+    struct Group {
+      const char* name;
+      size_t begin, end;
+    };
+    std::vector<Group> groups = {{"means", 0, 3 * N},           {"log_scales", 3 * N, 6 * N},
+                                 {"quats", 6 * N, 10 * N},      {"opacity", 10 * N, 11 * N},
+                                 {"sh_dc", 11 * N, 11 * N + 3}, {"sh", 11 * N, 11 * N + 3 * K * N}};
+    const double l0 = weighted_loss(ref::render(P, N, int(K), cam, o), w);
+    for (auto& gr : groups) {
+      double scale = 0;
+      std::vector<double> fd(gr.end - gr.begin), kink(gr.end - gr.begin);
+      for (size_t i = gr.begin; i < gr.end; ++i) {
+        const double eps = 1e-5;
+        auto Pp = P, Pm = P;
+        Pp[i] += eps;
+        Pm[i] -= eps;
+        double lp = weighted_loss(ref::render(Pp, N, int(K), cam, o), w);
+        double lm = weighted_loss(ref::render(Pm, N, int(K), cam, o), w);
+        fd[i - gr.begin] = (lp - lm) / (2 * eps);
+        // One-sided differences disagree where a pixel crosses a hard
+        // threshold (1/255 skip, T stop, tile rectangle): no gradient exists there.
+        kink[i - gr.begin] = std::abs((lp - l0) - (l0 - lm)) / eps;
+        scale = std::max(scale, std::abs(fd[i - gr.begin]));
+      }
+      INFO("group " << gr.name << " scale " << scale);
+      REQUIRE(scale > 1e-3);  // the group has gradient to check
+      size_t bad = 0, kinks = 0;
+      double worst = 0;
+      for (size_t i = gr.begin; i < gr.end; ++i) {
+        double e = std::abs(grad[i] - fd[i - gr.begin]);
+        double tol = 2e-3 * scale + 1e-2 * std::abs(fd[i - gr.begin]);
+        if (kink[i - gr.begin] > tol) {
+          ++kinks;
+          continue;
+        }
+        worst = std::max(worst, e / scale);
+        if (e > tol) {
+          ++bad;
+          UNSCOPED_INFO(gr.name << "[" << i - gr.begin << "] gpu " << grad[i] << " fd " << fd[i - gr.begin]);
+        }
+      }
+      INFO("worst relative error " << worst << ", " << kinks << " elements at a discontinuity skipped");
+      CHECK(bad == 0);
+      CHECK(kinks * 20 <= (gr.end - gr.begin) + 20);  // at most 5% (+1) skipped
+    }
+  }
+}
+
+TEST_CASE("splat deterministic backward gives bit-identical reruns; all modes agree", "[splat][backward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  Model m = sc::random_scene(400, 3, 8);
+  Camera cam = sc::test_camera(96, 64);
+  ImageF w = random_weights(cam, 2);
+  r.set_model(m);
+  RenderOptions o;
+  o.deterministic = true;
+  r.forward_backward(cam, o, w);
+  auto g1 = r.gradients();
+  r.forward_backward(cam, o, w);
+  auto g2 = r.gradients();
+  REQUIRE(std::memcmp(g1.data(), g2.data(), g1.size() * 4) == 0);
+  o.deterministic = false;
+  o.force_cas = true;
+  r.forward_backward(cam, o, w);
+  auto g3 = r.gradients();
+  o.force_cas = false;
+  r.forward_backward(cam, o, w);
+  auto g4 = r.gradients();
+  double scale = 0;
+  for (float v : g1) scale = std::max(scale, double(std::abs(v)));
+  REQUIRE(scale > 0);
+  for (size_t i = 0; i < g1.size(); ++i) {
+    REQUIRE(std::abs(g3[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
+    REQUIRE(std::abs(g4[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
+  }
+}

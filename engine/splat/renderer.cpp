@@ -154,7 +154,7 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
   gpu::ensure_size(s, out_last_, P * 4);
   gpu::ensure_size(s, grad_image_, P * 16);
   gpu::ensure_size(s, target_, P * 16);
-  gpu::ensure_size(s, loss_parts_, ((P + PX_SPLAT_WG - 1) / PX_SPLAT_WG) * 4);
+  gpu::ensure_size(s, loss_parts_, ((P + PX_SPLAT_WG - 1) / PX_SPLAT_WG) * 8);
   gpu::ensure_size(s, ranges_, uint64_t(tiles) * 8);
   m_ = 0;
   write_frame();
@@ -199,8 +199,6 @@ void Renderer::record_forward(gpu::Stream& s) {
 }
 
 void Renderer::record_l1(gpu::Stream& s, float weight) {
-  SplatFrame* f = nullptr;
-  (void)f;
   // l1_weight lives in the frame: patch that one float.
   frame_.write(&weight, 4, offsetof(SplatFrame, l1_weight));
   SplatPush push{frame_.address(), pixels(), 0};

@@ -65,7 +65,7 @@ struct SplatFrame {
   PX_ADDR g2d_isect;  // [M][9] float per-intersection partials (deterministic mode)
   PX_ADDR densify;    // [N][2] float: sum of |dL/dmean2d| (NDC), views seen
   PX_ADDR target;     // [P][4] float ground-truth rgb(a) for the loss
-  PX_ADDR loss_parts; // [ceil(P / PX_SPLAT_WG)] float per-workgroup L1 sums
+  PX_ADDR loss_parts; // [ceil(P / PX_SPLAT_WG)][2] float per-workgroup sums of |d| and d^2
   // Camera: world -> camera (OpenCV: x right, y down, z forward).
   PX_FLOAT rot[9];    // row-major R
   PX_FLOAT trans[3];  // t: p_cam = R p + t

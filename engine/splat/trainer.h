@@ -1,0 +1,100 @@
+#pragma once
+// Training a Gaussian model from posed images on the GPU.
+//
+// Per iteration: one view; submit 1 projects and counts intersections; submit
+// 2 bins, sorts, blends, evaluates the L1 loss, runs the backward pass and
+// one fused Adam dispatch over every parameter group. Densification (clone,
+// split, prune, opacity reset) runs on the host every `densify_every` steps,
+// carrying Adam's moments with the Gaussians.
+#include <array>
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "gpu/buffer.h"
+#include "splat/model.h"
+#include "splat/renderer.h"
+
+namespace px::gpu {
+class Context;
+}
+
+namespace px::splat {
+
+struct View {
+  std::string name;
+  Camera cam;
+  ImageF rgb;  // W x H x 3, background composited
+};
+
+struct Dataset {
+  std::vector<View> train, test;
+  std::array<float, 3> background = {0, 0, 0};
+  float extent = 1;  // 1.1 x the largest camera distance from their centroid (the reference's)
+};
+
+// NeRF-synthetic / instant-ngp transforms_{train,val|test}.json (OpenGL
+// camera-to-world, camera_angle_x or fl_x/fl_y/cx/cy). RGBA images are
+// composited over the background; `scale` resizes (area filter).
+Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test = true);
+// Area / bilinear resize of an image by `scale`.
+ImageF resize(const ImageF& im, int w, int h);
+
+struct TrainOptions {
+  uint32_t iters = 7000;
+  uint32_t sh_degree = 3;
+  uint32_t sh_every = 1000;         // raise the active degree every N steps
+  uint32_t init_points = 100000;    // random initialisation in the init box
+  float init_box = 1.3f;            // half edge of the random init cube (NeRF-synthetic)
+  uint64_t max_gaussians = 0;       // 0 = no budget
+  // Learning rates (the reference's); position is scaled by the scene extent.
+  float lr_pos = 1.6e-4f, lr_pos_final = 1.6e-6f;
+  float lr_dc = 2.5e-3f, lr_rest = 2.5e-3f / 20.f, lr_opacity = 0.05f, lr_scale = 5e-3f, lr_rot = 1e-3f;
+  // Densification schedule (the reference's).
+  uint32_t densify_from = 500, densify_until = 15000, densify_every = 100, opacity_reset_every = 3000;
+  float densify_grad = 2e-4f, percent_dense = 0.01f, prune_opacity = 0.005f;
+  bool antialiased = false, deterministic = false;
+  uint32_t seed = 0;
+  void check() const;
+};
+
+struct StepStats {
+  double loss = 0;   // mean L1
+  double psnr = 0;   // of this step's training view
+  size_t gaussians = 0;
+};
+
+class Trainer {
+ public:
+  Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt, const Model* init = nullptr);
+  StepStats step();
+  uint32_t iteration() const { return it_; }
+  Model model() const { return r_.download_model(); }
+  Renderer& renderer() { return r_; }
+  // Renders a view with the current model (active SH degree) as W x H x 3.
+  ImageF render(const Camera& cam);
+  // Mean PSNR / SSIM over views.
+  std::pair<double, double> evaluate(const std::vector<View>& views);
+  uint32_t active_sh() const { return active_sh_; }
+
+ private:
+  void densify();
+  gpu::Context& ctx_;
+  const Dataset& data_;
+  TrainOptions opt_;
+  Renderer r_;
+  gpu::Buffer m_, v_;
+  uint32_t it_ = 0, active_sh_ = 0;
+  std::mt19937 rng_;
+  std::vector<uint32_t> order_;
+  size_t order_pos_ = 0;
+};
+
+// Trains briefly on a dataset folder (transforms_*.json), renders the first
+// held-out view, writes `<out>/demo_splat.png` (rendered | ground truth) and
+// returns its PSNR.
+double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint32_t iters = 300);
+
+}  // namespace px::splat

@@ -1,0 +1,102 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "core/timer.h"
+#include "gpu/context.h"
+#include "learn/metrics.h"
+#include "scenes.h"
+#include "splat/trainer.h"
+
+using namespace px;
+using namespace px::splat;
+
+namespace {
+// A ground-truth scene of coloured blobs, seen from a ring of cameras.
+Dataset synthetic_dataset(gpu::Context& ctx, int views, int size) {
+  Model gt;
+  gt.sh_degree = 0;
+  std::mt19937 rng(3);
+  auto U = [&](float a, float b) { return std::uniform_real_distribution<float>(a, b)(rng); };
+  gt.resize(40);
+  for (size_t i = 0; i < gt.size(); ++i) {
+    for (int a = 0; a < 3; ++a) gt.means[i * 3 + a] = U(-0.5f, 0.5f), gt.scales[i * 3 + a] = U(-2.6f, -1.8f);
+    for (int a = 0; a < 4; ++a) gt.quats[i * 4 + a] = U(-1, 1);
+    gt.opacities[i] = U(0.5f, 3.f);
+    for (int c = 0; c < 3; ++c) gt.sh[i * 3 + c] = U(-1.5f, 1.5f);
+  }
+  Renderer r(ctx);
+  r.set_model(gt);
+  Dataset d;
+  d.background = {1, 1, 1};
+  RenderOptions o;
+  o.background = d.background;
+  o.sh_degree = 0;
+  for (int k = 0; k < views + 2; ++k) {
+    float a = 6.2831853f * (k + (k >= views ? 0.5f : 0.f)) / views;
+    float el = 0.4f * std::sin(3.f * a);
+    std::array<float, 3> eye = {3.f * std::cos(a) * std::cos(el), 3.f * std::sin(el), 3.f * std::sin(a) * std::cos(el)};
+    View v;
+    v.cam = Camera::look_at(eye, {0, 0, 0}, {0, 1, 0}, float(size), size, size);
+    RenderImages im = r.render(v.cam, o);
+    v.rgb = ImageF(size, size, 3);
+    for (size_t i = 0; i < v.rgb.pixels(); ++i)
+      for (int c = 0; c < 3; ++c) v.rgb.data()[i * 3 + c] = im.color.data()[i * 4 + c];
+    (k < views ? d.train : d.test).push_back(std::move(v));
+  }
+  d.extent = 1.1f * 3.f;
+  return d;
+}
+}  // namespace
+
+TEST_CASE("splat training recovers a small synthetic scene", "[splat][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = synthetic_dataset(ctx, 16, 64);
+  TrainOptions o;
+  o.iters = 300;
+  o.sh_degree = 1;
+  o.sh_every = 150;
+  o.init_points = 400;
+  o.init_box = 0.7f;
+  o.densify_from = 100;
+  o.densify_every = 100;
+  o.densify_until = 250;
+  o.opacity_reset_every = 0;
+  o.max_gaussians = 3000;
+  Trainer t(ctx, d, o);
+  auto [p0, s0] = t.evaluate(d.test);
+  Timer timer;
+  StepStats st;
+  for (uint32_t i = 0; i < o.iters; ++i) st = t.step();
+  double secs = timer.ms() / 1000;
+  auto [p1, s1] = t.evaluate(d.test);
+  INFO("held-out PSNR " << p0 << " -> " << p1 << " dB, SSIM " << s0 << " -> " << s1 << ", " << st.gaussians
+                        << " Gaussians, " << secs << " s");
+  CHECK(p1 > 25.0);  // 41 dB after 600 iterations when this was written
+  CHECK(p1 > p0 + 10.0);
+  CHECK(s1 > 0.9);
+  CHECK(st.gaussians > 400);   // densification grew the model
+  CHECK(st.gaussians <= 3000); // within the budget
+  CHECK(t.active_sh() == 1);
+}
+
+TEST_CASE("splat deterministic training reruns bit-identically", "[splat][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = synthetic_dataset(ctx, 4, 32);
+  TrainOptions o;
+  o.iters = 20;
+  o.sh_degree = 0;
+  o.init_points = 200;
+  o.init_box = 0.7f;
+  o.densify_from = 10;
+  o.densify_every = 10;
+  o.deterministic = true;
+  auto run = [&] {
+    Trainer t(ctx, d, o);
+    for (uint32_t i = 0; i < o.iters; ++i) t.step();
+    return t.model().flatten();
+  };
+  auto a = run(), b = run();
+  REQUIRE(a.size() == b.size());
+  REQUIRE(std::memcmp(a.data(), b.data(), a.size() * 4) == 0);
+}

@@ -23,5 +23,6 @@ void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
 void add_eval(Families& f);
+void add_splat(Families& f);
 
 }  // namespace px::cli

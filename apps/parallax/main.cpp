@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   px::cli::add_info(f);
   px::cli::add_gpu_bench(f);
   px::cli::add_eval(f);
+  px::cli::add_splat(f);
   px::cli::add_demo(f);
   try {
     app.parse(argc, argv);

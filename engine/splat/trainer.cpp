@@ -99,6 +99,50 @@ std::vector<View> load_split(const std::filesystem::path& dir, const std::string
 }
 }  // namespace
 
+std::vector<View> load_cameras(const std::string& json_path, int width, int height) {
+  std::filesystem::path path(json_path);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_text(path));
+  } catch (const nlohmann::json::exception& e) {
+    fail(path.string(), std::string("not valid JSON: ") + e.what());
+  }
+  if (!j.contains("frames") || !j["frames"].is_array()) fail(path.string(), "frames: missing or not an array");
+  int W = j.value("w", 0), H = j.value("h", 0);
+  std::vector<View> out;
+  for (size_t i = 0; i < j["frames"].size(); ++i) {
+    const auto& f = j["frames"][i];
+    std::string where = path.string() + ": frames[" + std::to_string(i) + "]";
+    if (!f.contains("transform_matrix") || f["transform_matrix"].size() != 4) fail(where, "transform_matrix: missing or not 4x4");
+    std::string fp = f.value("file_path", "view_" + std::to_string(i));
+    if (W <= 0 || H <= 0) {
+      auto dir = path.parent_path();
+      std::filesystem::path img = dir / fp;
+      if (!std::filesystem::exists(img)) img = dir / (fp + ".png");
+      if (!std::filesystem::exists(img)) fail(where, "w/h missing and image '" + fp + "' not found: pass --width/--height");
+      ImageU8 im = io::read_image_u8(img.string());
+      W = im.width(), H = im.height();
+    }
+    float m[16];
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) m[r * 4 + c] = f["transform_matrix"][r][c].get<float>();
+    float fx, fy, cx = W * 0.5f, cy = H * 0.5f;
+    if (j.contains("fl_x")) {
+      fx = j["fl_x"].get<float>();
+      fy = j.contains("fl_y") ? j["fl_y"].get<float>() : fx;
+      cx = j.value("cx", cx), cy = j.value("cy", cy);
+    } else if (j.contains("camera_angle_x")) fx = fy = 0.5f * W / std::tan(0.5f * j["camera_angle_x"].get<float>());
+    else fail(path.string(), "camera_angle_x or fl_x: missing");
+    int w = width > 0 ? width : W, h = height > 0 ? height : H;
+    float sx = float(w) / W, sy = float(h) / H;
+    View v;
+    v.name = std::filesystem::path(fp).filename().string();
+    v.cam = Camera::from_c2w_opengl(m, fx * sx, fy * sy, cx * sx, cy * sy, w, h);
+    out.push_back(std::move(v));
+  }
+  return out;
+}
+
 Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test) {
   if (!(scale > 0 && scale <= 1)) throw Error("invalid option --scale: must be in (0, 1]");
   Dataset d;
@@ -166,6 +210,11 @@ Trainer::Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt
   s.fill(v_, 0);
   s.submit_and_wait();
   order_.resize(data.train.size());
+}
+
+void Trainer::set_iteration(uint32_t it) {
+  it_ = it;
+  active_sh_ = opt_.sh_every ? std::min(opt_.sh_degree, it / opt_.sh_every) : 0;
 }
 
 StepStats Trainer::step() {

@@ -39,6 +39,9 @@ struct Dataset {
 // camera-to-world, camera_angle_x or fl_x/fl_y/cx/cy). RGBA images are
 // composited over the background; `scale` resizes (area filter).
 Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test = true);
+// Cameras only (no images) from a transforms.json; sizes from w/h, the
+// first image, or width/height when given (> 0, intrinsics scaled to it).
+std::vector<View> load_cameras(const std::string& json_path, int width = 0, int height = 0);
 // Area / bilinear resize of an image by `scale`.
 ImageF resize(const ImageF& im, int w, int h);
 
@@ -71,6 +74,8 @@ class Trainer {
   Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt, const Model* init = nullptr);
   StepStats step();
   uint32_t iteration() const { return it_; }
+  // Resuming: continue the schedules (lr, SH degree) from iteration `it`.
+  void set_iteration(uint32_t it);
   Model model() const { return r_.download_model(); }
   Renderer& renderer() { return r_; }
   // Renders a view with the current model (active SH degree) as W x H x 3.

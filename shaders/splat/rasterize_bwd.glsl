@@ -12,6 +12,7 @@
 //        dL/d mean2d xy, dL/d conic a b c, dL/d opacity, dL/d rgb
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
@@ -20,9 +21,6 @@ layout(local_size_x = PX_SPLAT_TILE_PIXELS) in;
 layout(push_constant) uniform Push { SplatPush pc; };
 
 #define B PX_SPLAT_BWD_BATCH
-shared vec4 s_a[B];  // x y depth opacity
-shared vec4 s_b[B];  // conic a b c, -
-shared vec4 s_c[B];  // rgb, -
 shared uint s_p[B];  // pre-sort intersection index
 shared uint s_g[B];  // Gaussian
 shared float s_part[PX_SPLAT_MAX_SUBGROUPS][B][PX_SPLAT_G2D];
@@ -73,55 +71,62 @@ void main() {
     uint cnt = hi - lo;
     barrier();
     if (lid < cnt) {
-      uint i = hi - 1u - lid;
-      uint pi = vals.v[i];
-      uint g = gid.v[pi];
+      uint pi = vals.v[hi - 1u - lid];
       s_p[lid] = pi;
-      s_g[lid] = g;
-      s_a[lid] = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
-      s_b[lid] = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
-      s_c[lid] = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+      s_g[lid] = gid.v[pi];
     }
-    barrier();
-    for (uint j = 0; j < cnt; ++j) {
-      uint i = hi - 1u - j;
-      float gr[PX_SPLAT_G2D];
-      for (int k = 0; k < PX_SPLAT_G2D; ++k) gr[k] = 0.;
-      if (inside && i < last) {
-        vec4 A = s_a[j];
-        vec3 Q = s_b[j].xyz;
-        vec2 d = A.xy - pf;
-        float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
-        float G = exp(power);
-        float raw = A.w * G;
-        float alpha = min(PX_SPLAT_ALPHA_MAX, raw);
-        if (power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN) {
-          T = T / (1. - alpha);
-          vec3 c = s_c[j].xyz;
-          float w = alpha * T;
-          gr[6] = w * dpix.x;
-          gr[7] = w * dpix.y;
-          gr[8] = w * dpix.z;
-          accum = last_alpha * last_color + (1. - last_alpha) * accum;
-          last_color = c;
-          float dalpha = dot(c - accum, dpix) * T;
-          last_alpha = alpha;
-          dalpha += (-T_final / (1. - alpha)) * bg_dot;
-          if (raw < PX_SPLAT_ALPHA_MAX) {
-            float dG = A.w * dalpha;
-            float dpow = G * dG;
-            gr[0] = dpow * (-Q.x * d.x - Q.y * d.y);
-            gr[1] = dpow * (-Q.z * d.y - Q.y * d.x);
-            gr[2] = dpow * (-0.5 * d.x * d.x);
-            gr[3] = dpow * (-d.x * d.y);
-            gr[4] = dpow * (-0.5 * d.y * d.y);
-            gr[5] = G * dalpha;
+    // Gaussian data reaches the lanes by subgroupShuffle, a chunk of SG at a time.
+    uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
+    for (uint c0 = 0; c0 < cnt; c0 += SG) {
+      vec4 la = vec4(0.), lb = vec4(0.), lc = vec4(0.);
+      if (c0 + lane < cnt) {
+        uint g = gid.v[vals.v[hi - 1u - c0 - lane]];
+        la = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
+        lb = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
+        lc = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+      }
+      uint cc = min(SG, cnt - c0);
+      for (uint jj = 0; jj < cc; ++jj) {
+        uint j = c0 + jj;
+        vec4 A = subgroupShuffle(la, jj);
+        vec3 Q = subgroupShuffle(lb.xyz, jj);
+        vec3 c = subgroupShuffle(lc.xyz, jj);
+        uint i = hi - 1u - j;
+        vec4 g0 = vec4(0.), g1 = vec4(0.);  // mean xy, conic a b | conic c, opacity, r g
+        float g2 = 0.;                      // b
+        if (inside && i < last) {
+          vec2 d = A.xy - pf;
+          float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
+          float G = exp(power);
+          float raw = A.w * G;
+          float alpha = min(PX_SPLAT_ALPHA_MAX, raw);
+          if (power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN) {
+            T = T / (1. - alpha);
+            float w = alpha * T;
+            g1.zw = w * dpix.xy;
+            g2 = w * dpix.z;
+            accum = last_alpha * last_color + (1. - last_alpha) * accum;
+            last_color = c;
+            float dalpha = dot(c - accum, dpix) * T;
+            last_alpha = alpha;
+            dalpha += (-T_final / (1. - alpha)) * bg_dot;
+            if (raw < PX_SPLAT_ALPHA_MAX) {
+              float dG = A.w * dalpha;
+              float dpow = G * dG;
+              g0 = dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);
+              g1.x = dpow * (-0.5 * d.y * d.y);
+              g1.y = G * dalpha;
+            }
           }
         }
-      }
-      for (int k = 0; k < PX_SPLAT_G2D; ++k) {
-        float v = subgroupAdd(gr[k]);
-        if (subgroupElect()) s_part[sg][j][k] = v;
+        g0 = subgroupAdd(g0);
+        g1 = subgroupAdd(g1);
+        g2 = subgroupAdd(g2);
+        if (subgroupElect()) {
+          s_part[sg][j][0] = g0.x; s_part[sg][j][1] = g0.y; s_part[sg][j][2] = g0.z;
+          s_part[sg][j][3] = g0.w; s_part[sg][j][4] = g1.x; s_part[sg][j][5] = g1.y;
+          s_part[sg][j][6] = g1.z; s_part[sg][j][7] = g1.w; s_part[sg][j][8] = g2;
+        }
       }
     }
     barrier();

@@ -1,6 +1,5 @@
 #version 460
-// Front-to-back blending, one workgroup per 16x16 tile, Gaussians staged in
-// shared memory 256 at a time. Alpha is clamped to 0.99, alphas below 1/255
+// Front-to-back blending, one workgroup per 16x16 tile. Alpha is clamped to 0.99, alphas below 1/255
 // are skipped and a pixel stops once its transmittance would drop below 1e-4
 // (the reference's rules).
 //   in : ranges [T][2], vals [M], isect_gid [M], proj [N][12]
@@ -11,14 +10,16 @@
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
 
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
+#extension GL_KHR_shader_subgroup_vote : require
+
 layout(local_size_x = PX_SPLAT_TILE_PIXELS) in;
 layout(push_constant) uniform Push { SplatPush pc; };
 
-shared vec4 s_a[PX_SPLAT_TILE_PIXELS];  // x y depth opacity
-shared vec4 s_b[PX_SPLAT_TILE_PIXELS];  // conic a b c, -
-shared vec4 s_c[PX_SPLAT_TILE_PIXELS];  // rgb, -
-shared uint s_done;
-
+// No shared memory and no barriers: each subgroup walks the tile's list on its
+// own, lane l loading Gaussian base + l and subgroupShuffle handing it to the
+// other lanes (lavapipe's shared-memory loads are gathers; shuffles are cheap).
 void main() {
   uint tile = px_group_index();
   if (tile >= pc.n) return;
@@ -32,30 +33,29 @@ void main() {
   uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
   PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   PxF32 proj = PxF32(F.proj);
+  uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
 
   float T = 1.;
   vec3 C = vec3(0.);
   float D = 0.;
   uint last = start;
   bool done = !inside;
-  if (lid == 0u) s_done = 0u;
-  barrier();
-  if (done) atomicAdd(s_done, 1u);
-  for (uint base = start; base < end; base += PX_SPLAT_TILE_PIXELS) {
-    barrier();
-    if (s_done == PX_SPLAT_TILE_PIXELS) break;
-    uint i = base + lid;
+  for (uint base = start; base < end; base += SG) {
+    if (subgroupAll(done)) break;
+    uint i = base + lane;
+    vec4 a = vec4(0.), b = vec4(0.), c = vec4(0.);
     if (i < end) {
       uint g = gid.v[vals.v[i]];
-      s_a[lid] = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
-      s_b[lid] = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
-      s_c[lid] = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+      a = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
+      b = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
+      c = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
     }
-    barrier();
-    uint cnt = min(PX_SPLAT_TILE_PIXELS, end - base);
-    for (uint j = 0; j < cnt && !done; ++j) {
-      vec4 A = s_a[j];
-      vec3 Q = s_b[j].xyz;
+    uint cnt = min(SG, end - base);
+    for (uint j = 0; j < cnt; ++j) {
+      vec4 A = subgroupShuffle(a, j);
+      vec3 Q = subgroupShuffle(b.xyz, j);
+      vec3 col = subgroupShuffle(c.xyz, j);
+      if (done) continue;
       vec2 d = A.xy - pf;
       float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
       if (power > 0.) continue;
@@ -64,11 +64,10 @@ void main() {
       float nT = T * (1. - alpha);
       if (nT < PX_SPLAT_T_MIN) {
         done = true;
-        atomicAdd(s_done, 1u);
-        break;
+        continue;
       }
       float w = alpha * T;
-      C += w * s_c[j].xyz;
+      C += w * col;
       D += w * A.z;
       T = nT;
       last = base + j + 1u;

@@ -1,0 +1,327 @@
+// `parallax splat train|render|orbit` and `parallax bench splat`: 3D Gaussian
+// splatting on the GPU (engine/splat).
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+
+#include "commands.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "core/timer.h"
+#include "gpu/context.h"
+#include "io/image_io.h"
+#include "learn/metrics.h"
+#include "splat/model.h"
+#include "splat/renderer.h"
+#include "splat/trainer.h"
+
+namespace px::cli {
+namespace fs = std::filesystem;
+namespace {
+
+void write_json(const fs::path& p, const nlohmann::json& j) {
+  write_atomic(p, [&](const fs::path& tmp) {
+    std::ofstream f(tmp);
+    f << j.dump(2) << "\n";
+    if (!f) fail(tmp.string(), "write failed");
+  });
+}
+
+ImageF to_rgb8ready(const ImageF& color4) {
+  ImageF rgb(color4.width(), color4.height(), 3);
+  for (size_t i = 0; i < rgb.pixels(); ++i)
+    for (int c = 0; c < 3; ++c) rgb.data()[i * 3 + c] = std::clamp(color4.data()[i * 4 + c], 0.f, 1.f);
+  return rgb;
+}
+
+void add_train(CLI::App& splat) {
+  auto* cmd = splat.add_subcommand("train", "Train Gaussians from posed images (transforms.json)");
+  struct Opts {
+    std::string data, out, resume;
+    splat::TrainOptions t;
+    float scale = 1;
+    bool white = false, eval = false, json = false;
+    uint32_t checkpoint_every = 0, start_iter = 0;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--data", o->data, "Dataset folder with transforms_train.json (and _val/_test)")->required();
+  cmd->add_option("--out", o->out, "Output folder")->required();
+  cmd->add_option("--iters", o->t.iters, "Iterations (default 7000)");
+  cmd->add_option("--sh-degree", o->t.sh_degree, "Maximum SH degree 0-3 (default 3)");
+  cmd->add_option("--scale", o->scale, "Image downscale factor in (0, 1] (default 1)");
+  cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
+  cmd->add_option("--max-gaussians", o->t.max_gaussians, "Budget: densification never exceeds N Gaussians");
+  cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
+  cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
+  cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
+  cmd->add_flag("--deterministic", o->t.deterministic, "Bit-identical reruns (no float atomics)");
+  cmd->add_option("--seed", o->t.seed, "Random seed");
+  cmd->add_option("--checkpoint-every", o->checkpoint_every, "Write checkpoint.ply every N iterations");
+  cmd->add_option("--resume", o->resume, "Start from a PLY (e.g. a checkpoint)");
+  cmd->add_option("--start-iter", o->start_iter, "With --resume: iteration to continue schedules from");
+  cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
+  cmd->callback([o] {
+    o->t.check();
+    fs::create_directories(o->out);
+    splat::Dataset d = splat::load_transforms(o->data, o->scale, o->white, true);
+    splat::Model init;
+    const splat::Model* initp = nullptr;
+    uint32_t start = 0;
+    if (!o->resume.empty()) {
+      init = splat::read_ply(o->resume);
+      initp = &init;
+      start = o->start_iter;
+      if (fs::exists(fs::path(o->resume).parent_path() / "checkpoint.json") && !start) {
+        auto j = nlohmann::json::parse(read_text(fs::path(o->resume).parent_path() / "checkpoint.json"));
+        start = j.value("iteration", 0u);
+      }
+    }
+    gpu::Context& ctx = gpu::default_context();
+    splat::Trainer t(ctx, d, o->t, initp);
+    if (start) t.set_iteration(start);
+    nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
+                          {"sh_degree", o->t.sh_degree}, {"scale", o->scale},
+                          {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians},
+                          {"init_points", o->t.init_points}, {"antialiased", o->t.antialiased},
+                          {"deterministic", o->t.deterministic}, {"seed", o->t.seed},
+                          {"device", ctx.features().name}, {"train_views", d.train.size()},
+                          {"extent", d.extent}};
+    write_json(fs::path(o->out) / "config.json", cfg);
+    Progress bar("splat train", o->t.iters, "it");
+    Timer timer;
+    splat::StepStats st;
+    double loss_ema = 0, psnr_ema = 0;
+    for (uint32_t i = start; i < o->t.iters; ++i) {
+      st = t.step();
+      loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
+      psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
+      double its = (i + 1 - start) / std::max(1e-9, timer.seconds());
+      bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu %.1f it/s", loss_ema, psnr_ema, st.gaussians, its));
+      if (o->checkpoint_every && (i + 1) % o->checkpoint_every == 0) {
+        splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());
+        write_json(fs::path(o->out) / "checkpoint.json", {{"iteration", i + 1}});
+      }
+    }
+    double secs = timer.seconds();
+    bar.finish();
+    splat::write_ply((fs::path(o->out) / "point_cloud.ply").string(), t.model());
+    nlohmann::json m = {{"iterations", o->t.iters},
+                        {"gaussians", st.gaussians},
+                        {"seconds", secs},
+                        {"ms_per_iteration", 1e3 * secs / std::max(1u, o->t.iters - start)},
+                        {"train_loss", loss_ema},
+                        {"train_psnr", psnr_ema}};
+    if (o->eval) {
+      if (d.test.empty()) fail(o->data, "--eval: no transforms_val.json or transforms_test.json");
+      auto [p, s] = t.evaluate(d.test);
+      m["val"] = {{"psnr", p}, {"ssim", s}, {"views", d.test.size()}};
+    }
+    write_json(fs::path(o->out) / "metrics.json", m);
+    if (o->json) std::printf("%s\n", m.dump(2).c_str());
+    else {
+      std::printf("trained %u iterations in %.1f s (%.1f ms/it), %zu Gaussians\n", o->t.iters - start, secs,
+                  1e3 * secs / std::max(1u, o->t.iters - start), st.gaussians);
+      if (o->eval) std::printf("val: PSNR %.3f dB  SSIM %.4f\n", m["val"]["psnr"].get<double>(), m["val"]["ssim"].get<double>());
+    }
+  });
+}
+
+void render_views(const splat::Model& model, const std::vector<splat::View>& views, const std::string& out,
+                  bool white, bool antialiased) {
+  fs::create_directories(out);
+  splat::Renderer r(gpu::default_context());
+  r.set_model(model);
+  splat::RenderOptions ro;
+  ro.background = white ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
+  ro.sh_degree = model.sh_degree;
+  ro.antialiased = antialiased;
+  Progress bar("splat render", views.size(), "views");
+  for (size_t i = 0; i < views.size(); ++i) {
+    splat::RenderImages im = r.render(views[i].cam, ro);
+    std::string name = fs::path(views[i].name).stem().string();
+    io::write_image((fs::path(out) / (name + ".png")).string(), to_rgb8ready(im.color));
+    bar.update(i + 1);
+  }
+  bar.finish();
+}
+
+void add_render(CLI::App& splat) {
+  auto* cmd = splat.add_subcommand("render", "Render a splat PLY from the cameras of a transforms.json");
+  struct Opts {
+    std::string model, cameras, out;
+    int width = 0, height = 0;
+    bool white = false, aa = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
+  cmd->add_option("--cameras", o->cameras, "transforms_*.json")->required();
+  cmd->add_option("--out", o->out, "Output folder of PNGs")->required();
+  cmd->add_option("--width", o->width, "Output width (intrinsics scaled)");
+  cmd->add_option("--height", o->height, "Output height (intrinsics scaled)");
+  cmd->add_flag("--white-bg", o->white, "White background");
+  cmd->add_flag("--antialiased", o->aa, "Mip-Splatting opacity compensation");
+  cmd->callback([o] {
+    splat::Model m = splat::read_ply(o->model);
+    auto views = splat::load_cameras(o->cameras, o->width, o->height);
+    render_views(m, views, o->out, o->white, o->aa);
+    std::printf("rendered %zu views to %s\n", views.size(), o->out.c_str());
+  });
+}
+
+void add_orbit(CLI::App& splat) {
+  auto* cmd = splat.add_subcommand("orbit", "Render a turntable path around a splat PLY");
+  struct Opts {
+    std::string model, out, up = "z";
+    int frames = 60, width = 400, height = 400;
+    float radius = 0, elevation = 30, fov = 40;
+    bool white = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
+  cmd->add_option("--out", o->out, "Output folder of PNGs")->required();
+  cmd->add_option("--frames", o->frames, "Frames (default 60)");
+  cmd->add_option("--width", o->width, "Width (default 400)");
+  cmd->add_option("--height", o->height, "Height (default 400)");
+  cmd->add_option("--radius", o->radius, "Orbit radius (default: 2.5 x the model's robust half-size)");
+  cmd->add_option("--elevation", o->elevation, "Degrees above the horizon (default 30)");
+  cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 40)");
+  cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
+  cmd->add_flag("--white-bg", o->white, "White background");
+  cmd->callback([o] {
+    check_option(o->frames >= 1, "--frames", "must be >= 1");
+    check_option(o->width >= 1 && o->height >= 1, "--width/--height", "must be >= 1");
+    splat::Model m = splat::read_ply(o->model);
+    if (m.size() == 0) fail(o->model, "no Gaussians");
+    // Robust centre and size: per-axis median and 90th percentile distance.
+    std::array<float, 3> c{};
+    for (int a = 0; a < 3; ++a) {
+      std::vector<float> v(m.size());
+      for (size_t i = 0; i < m.size(); ++i) v[i] = m.means[i * 3 + a];
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      c[a] = v[v.size() / 2];
+    }
+    std::vector<float> d(m.size());
+    for (size_t i = 0; i < m.size(); ++i)
+      d[i] = std::hypot(m.means[i * 3] - c[0], m.means[i * 3 + 1] - c[1], m.means[i * 3 + 2] - c[2]);
+    std::nth_element(d.begin(), d.begin() + d.size() * 9 / 10, d.end());
+    float rad = o->radius > 0 ? o->radius : 2.5f * std::max(1e-3f, d[d.size() * 9 / 10]);
+    float fx = 0.5f * o->width / std::tan(0.5f * o->fov * 3.14159265f / 180.f);
+    std::vector<splat::View> views;
+    float el = o->elevation * 3.14159265f / 180.f;
+    for (int k = 0; k < o->frames; ++k) {
+      float a = 6.2831853f * k / o->frames;
+      std::array<float, 3> eye, up;
+      if (o->up == "z") {
+        eye = {c[0] + rad * std::cos(el) * std::cos(a), c[1] + rad * std::cos(el) * std::sin(a), c[2] + rad * std::sin(el)};
+        up = {0, 0, 1};
+      } else {
+        eye = {c[0] + rad * std::cos(el) * std::cos(a), c[1] + rad * std::sin(el), c[2] + rad * std::cos(el) * std::sin(a)};
+        up = {0, 1, 0};
+      }
+      splat::View v;
+      v.name = strf("frame_%04d", k);
+      v.cam = splat::Camera::look_at(eye, c, up, fx, o->width, o->height);
+      v.cam.cy = o->height * 0.5f;
+      v.cam.fy = fx;
+      views.push_back(std::move(v));
+    }
+    render_views(m, views, o->out, o->white, false);
+    std::printf("rendered %d orbit frames to %s\n", o->frames, o->out.c_str());
+  });
+}
+
+// ---------------------------------------------------------------- bench
+
+void add_bench(CLI::App& bench) {
+  auto* cmd = bench.add_subcommand("splat", "Splat forward and forward+backward at 100k/1M/3M Gaussians");
+  struct Opts {
+    bool json = false, quick = false;
+    int reps = 3;
+    uint64_t n = 0;
+    bool small = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
+  cmd->add_flag("--quick", o->quick, "Only 100k Gaussians (both resolutions)");
+  cmd->add_option("--reps", o->reps, "Repetitions per case (median, default 3)");
+  cmd->add_option("--n", o->n, "Only this many Gaussians");
+  cmd->add_flag("--small", o->small, "Only 400x400");
+  cmd->callback([o] {
+    gpu::Context& ctx = gpu::default_context();
+    std::vector<uint64_t> ns = o->quick ? std::vector<uint64_t>{100000} : std::vector<uint64_t>{100000, 1000000, 3000000};
+    if (o->n) ns = {o->n};
+    std::vector<std::pair<int, int>> res = {{400, 400}, {1920, 1080}};
+    if (o->small) res.resize(1);
+    nlohmann::json rows = nlohmann::json::array();
+    for (uint64_t n : ns) {
+      // Random Gaussians in a cube seen whole by the camera, SH degree 3.
+      splat::Model m = splat::random_model(n, {-1, -1, -1, 1, 1, 1}, 3, 1);
+      splat::Renderer r(ctx);
+      r.set_model(m);
+      for (auto [w, h] : res) {
+        splat::Camera cam = splat::Camera::look_at({0, 0, -4}, {0, 0, 0}, {0, -1, 0}, 0.9f * w, w, h);
+        splat::RenderOptions ro;
+        std::vector<float> gimg(size_t(w) * h * 4, 1e-3f);
+        auto run = [&](bool bwd, std::map<std::string, double>& phase) {
+          Timer t;
+          Timer tp;
+          r.prepare(cam, ro);
+          double proj = tp.ms();
+          gpu::Stream s(ctx);
+          r.record_forward(s);
+          if (bwd) r.record_backward(s);
+          s.submit_and_wait();
+          phase["projection"] = proj;
+          for (auto& [k, v] : s.timings()) phase[k] = v;
+          return t.ms();
+        };
+        std::map<std::string, double> pf, pb;
+        std::vector<double> tf, tb;
+        run(false, pf);  // warm-up
+        for (int i = 0; i < o->reps; ++i) tf.push_back(run(false, pf));
+        for (int i = 0; i < o->reps; ++i) tb.push_back(run(true, pb));
+        std::sort(tf.begin(), tf.end());
+        std::sort(tb.begin(), tb.end());
+        nlohmann::json row = {{"gaussians", n},
+                              {"width", w},
+                              {"height", h},
+                              {"intersections", r.intersections()},
+                              {"forward_ms", tf[tf.size() / 2]},
+                              {"forward_backward_ms", tb[tb.size() / 2]},
+                              {"phases_ms", pb},
+                              {"bytes_per_gaussian", double(r.bytes_allocated()) / double(n)}};
+        rows.push_back(row);
+        if (!o->json)
+          std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f)  %.0f B/gaussian\n",
+                      (unsigned long long)n, w, h, (unsigned long long)r.intersections(), tf[tf.size() / 2],
+                      tb[tb.size() / 2], pb["projection"], pb["sort"], pb["blend"], pb["backward"],
+                      double(r.bytes_allocated()) / double(n));
+      }
+    }
+    if (o->json) {
+      nlohmann::json j = {{"device", ctx.features().name}, {"rows", rows}};
+      std::printf("%s\n", j.dump(2).c_str());
+    }
+  });
+}
+
+}  // namespace
+
+void add_splat(Families& f) {
+  auto* splat = f.app.add_subcommand("splat", "3D Gaussian splatting: train, render, orbit");
+  splat->require_subcommand(1);
+  add_train(*splat);
+  add_render(*splat);
+  add_orbit(*splat);
+  add_bench(f.bench);
+}
+
+}  // namespace px::cli

@@ -12,15 +12,18 @@
 //        dL/d mean2d xy, dL/d conic a b c, dL/d opacity, dL/d rgb
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_basic : require
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_shuffle : require
+#extension GL_KHR_shader_subgroup_vote : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
 
-layout(local_size_x = PX_SPLAT_TILE_PIXELS) in;
+layout(local_size_x = PX_SPLAT_RASTER_WG) in;
 layout(push_constant) uniform Push { SplatPush pc; };
 
 #define B PX_SPLAT_BWD_BATCH
+#define PPT PX_SPLAT_PPT
 shared uint s_p[B];  // pre-sort intersection index
 shared uint s_g[B];  // Gaussian
 shared float s_part[PX_SPLAT_MAX_SUBGROUPS][B][PX_SPLAT_G2D];
@@ -34,36 +37,47 @@ void main() {
   SplatFrame F = PxSplatFrame(pc.frame).f;
   uint lid = gl_LocalInvocationID.x;
   uint tx = tile % F.tiles_x, ty = tile / F.tiles_x;
-  uvec2 pix = uvec2(tx * PX_SPLAT_TILE + lid % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + lid / PX_SPLAT_TILE);
-  bool inside = pix.x < F.width && pix.y < F.height;
-  vec2 pf = vec2(pix) + 0.5;
   PxU32 ranges = PxU32(F.ranges);
   uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
   PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   PxF32 proj = PxF32(F.proj);
   bool det_mode = (F.flags & PX_SPLAT_DETERMINISTIC) != 0u;
-
-  uint p = inside ? pix.y * F.width + pix.x : 0u;
-  uint last = inside ? PxU32(F.out_last).v[p] : start;
-  float T = inside ? 1. - PxF32(F.out_color).v[4 * p + 3] : 1.;
-  float T_final = T;
-  vec3 dpix = vec3(0.);
-  if (inside) {
-    PxF32 gi = PxF32(F.grad_image);
-    dpix = vec3(gi.v[4 * p], gi.v[4 * p + 1], gi.v[4 * p + 2]);
-  }
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
-  float bg_dot = dot(bg, dpix);
-  vec3 accum = vec3(0.);
-  vec3 last_color = vec3(0.);
-  float last_alpha = 0.;
 
+  // Per-pixel state, PPT pixels per thread (rows 16 / PPT apart).
+  vec2 pf[PPT];
+  bool inside[PPT];
+  uint last[PPT];
+  float T[PPT], T_final[PPT], bg_dot[PPT], last_alpha[PPT];
+  vec3 dpix[PPT], accum[PPT], last_color[PPT];
+  uint my_max = start;
+  [[unroll]] for (int k = 0; k < PPT; ++k) {
+    uint q = lid + uint(k) * PX_SPLAT_RASTER_WG;
+    uvec2 pix = uvec2(tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE);
+    inside[k] = pix.x < F.width && pix.y < F.height;
+    pf[k] = vec2(pix) + 0.5;
+    uint p = inside[k] ? pix.y * F.width + pix.x : 0u;
+    last[k] = inside[k] ? PxU32(F.out_last).v[p] : start;
+    T[k] = inside[k] ? 1. - PxF32(F.out_color).v[4 * p + 3] : 1.;
+    T_final[k] = T[k];
+    dpix[k] = vec3(0.);
+    if (inside[k]) {
+      PxF32 gi = PxF32(F.grad_image);
+      dpix[k] = vec3(gi.v[4 * p], gi.v[4 * p + 1], gi.v[4 * p + 2]);
+    }
+    bg_dot[k] = dot(bg, dpix[k]);
+    accum[k] = vec3(0.);
+    last_color[k] = vec3(0.);
+    last_alpha[k] = 0.;
+    my_max = max(my_max, last[k]);
+  }
   if (lid == 0u) s_maxlast = start;
   barrier();
-  if (inside) atomicMax(s_maxlast, last);
+  atomicMax(s_maxlast, my_max);
   barrier();
   uint hi_end = s_maxlast;
   uint sg = gl_SubgroupID;
+  uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
 
   // Rounds from the back: indices [lo, hi) processed in decreasing order.
   for (uint hi = hi_end; hi > start;) {
@@ -76,7 +90,6 @@ void main() {
       s_g[lid] = gid.v[pi];
     }
     // Gaussian data reaches the lanes by subgroupShuffle, a chunk of SG at a time.
-    uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
     for (uint c0 = 0; c0 < cnt; c0 += SG) {
       vec4 la = vec4(0.), lb = vec4(0.), lc = vec4(0.);
       if (c0 + lane < cnt) {
@@ -94,34 +107,37 @@ void main() {
         uint i = hi - 1u - j;
         vec4 g0 = vec4(0.), g1 = vec4(0.);  // mean xy, conic a b | conic c, opacity, r g
         float g2 = 0.;                      // b
-        if (inside && i < last) {
-          vec2 d = A.xy - pf;
+        bool hit = false;
+        [[unroll]] for (int k = 0; k < PPT; ++k) {
+          if (!(inside[k] && i < last[k])) continue;
+          vec2 d = A.xy - pf[k];
           float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
           float G = exp(power);
           float raw = A.w * G;
           float alpha = min(PX_SPLAT_ALPHA_MAX, raw);
-          if (power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN) {
-            T = T / (1. - alpha);
-            float w = alpha * T;
-            g1.zw = w * dpix.xy;
-            g2 = w * dpix.z;
-            accum = last_alpha * last_color + (1. - last_alpha) * accum;
-            last_color = c;
-            float dalpha = dot(c - accum, dpix) * T;
-            last_alpha = alpha;
-            dalpha += (-T_final / (1. - alpha)) * bg_dot;
-            if (raw < PX_SPLAT_ALPHA_MAX) {
-              float dG = A.w * dalpha;
-              float dpow = G * dG;
-              g0 = dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);
-              g1.x = dpow * (-0.5 * d.y * d.y);
-              g1.y = G * dalpha;
-            }
+          if (power > 0. || alpha < PX_SPLAT_ALPHA_MIN) continue;
+          hit = true;
+          T[k] = T[k] / (1. - alpha);
+          float w = alpha * T[k];
+          g1.zw += w * dpix[k].xy;
+          g2 += w * dpix[k].z;
+          accum[k] = last_alpha[k] * last_color[k] + (1. - last_alpha[k]) * accum[k];
+          last_color[k] = c;
+          float dalpha = dot(c - accum[k], dpix[k]) * T[k];
+          last_alpha[k] = alpha;
+          dalpha += (-T_final[k] / (1. - alpha)) * bg_dot[k];
+          if (raw < PX_SPLAT_ALPHA_MAX) {
+            float dpow = G * A.w * dalpha;
+            g0 += dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);
+            g1.x += dpow * (-0.5 * d.y * d.y);
+            g1.y += G * dalpha;
           }
         }
-        g0 = subgroupAdd(g0);
-        g1 = subgroupAdd(g1);
-        g2 = subgroupAdd(g2);
+        if (subgroupAny(hit)) {
+          g0 = subgroupAdd(g0);
+          g1 = subgroupAdd(g1);
+          g2 = subgroupAdd(g2);
+        }
         if (subgroupElect()) {
           s_part[sg][j][0] = g0.x; s_part[sg][j][1] = g0.y; s_part[sg][j][2] = g0.z;
           s_part[sg][j][3] = g0.w; s_part[sg][j][4] = g1.x; s_part[sg][j][5] = g1.y;
@@ -130,8 +146,8 @@ void main() {
       }
     }
     barrier();
-    if (lid < cnt * PX_SPLAT_G2D) {
-      uint j = lid / PX_SPLAT_G2D, k = lid % PX_SPLAT_G2D;
+    for (uint t = lid; t < cnt * PX_SPLAT_G2D; t += PX_SPLAT_RASTER_WG) {
+      uint j = t / PX_SPLAT_G2D, k = t % PX_SPLAT_G2D;
       float v = 0.;
       for (uint s = 0; s < gl_NumSubgroups; ++s) v += s_part[s][j][k];
       if (det_mode) PxF32(F.g2d_isect).v[s_p[j] * PX_SPLAT_G2D + k] = v;

@@ -1,7 +1,11 @@
 #version 460
-// Front-to-back blending, one workgroup per 16x16 tile. Alpha is clamped to 0.99, alphas below 1/255
-// are skipped and a pixel stops once its transmittance would drop below 1e-4
+// Front-to-back blending, one workgroup per 16x16 tile, PX_SPLAT_PPT pixels per
+// thread (rows 16 / PPT apart). Alpha is clamped to 0.99, alphas below 1/255 are
+// skipped and a pixel stops once its transmittance would drop below 1e-4
 // (the reference's rules).
+// No shared memory and no barriers: each subgroup walks the tile's list on its
+// own, lane l loading Gaussian base + l and subgroupShuffle handing it to the
+// other lanes (lavapipe's shared-memory loads are gathers; shuffles are cheap).
 //   in : ranges [T][2], vals [M], isect_gid [M], proj [N][12]
 //   out: out_color [P][4] (rgb + T_final * bg, alpha = 1 - T_final),
 //        out_depth [P] (sum of w z), out_last [P] (sorted index past the last contributor)
@@ -9,39 +13,46 @@
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
-
 #extension GL_KHR_shader_subgroup_basic : require
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_shuffle : require
 #extension GL_KHR_shader_subgroup_vote : require
 
-layout(local_size_x = PX_SPLAT_TILE_PIXELS) in;
+layout(local_size_x = PX_SPLAT_RASTER_WG) in;
 layout(push_constant) uniform Push { SplatPush pc; };
 
-// No shared memory and no barriers: each subgroup walks the tile's list on its
-// own, lane l loading Gaussian base + l and subgroupShuffle handing it to the
-// other lanes (lavapipe's shared-memory loads are gathers; shuffles are cheap).
 void main() {
   uint tile = px_group_index();
   if (tile >= pc.n) return;
   SplatFrame F = PxSplatFrame(pc.frame).f;
   uint lid = gl_LocalInvocationID.x;
   uint tx = tile % F.tiles_x, ty = tile / F.tiles_x;
-  uvec2 pix = uvec2(tx * PX_SPLAT_TILE + lid % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + lid / PX_SPLAT_TILE);
-  bool inside = pix.x < F.width && pix.y < F.height;
-  vec2 pf = vec2(pix) + 0.5;
   PxU32 ranges = PxU32(F.ranges);
   uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
   PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   PxF32 proj = PxF32(F.proj);
   uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
 
-  float T = 1.;
-  vec3 C = vec3(0.);
-  float D = 0.;
-  uint last = start;
-  bool done = !inside;
+  vec2 pf[PX_SPLAT_PPT];
+  bool inside[PX_SPLAT_PPT], done[PX_SPLAT_PPT];
+  float T[PX_SPLAT_PPT], D[PX_SPLAT_PPT];
+  vec3 C[PX_SPLAT_PPT];
+  uint last[PX_SPLAT_PPT];
+  bool all_done = true;
+  [[unroll]] for (int k = 0; k < PX_SPLAT_PPT; ++k) {
+    uint q = lid + uint(k) * PX_SPLAT_RASTER_WG;
+    uvec2 pix = uvec2(tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE);
+    inside[k] = pix.x < F.width && pix.y < F.height;
+    pf[k] = vec2(pix) + 0.5;
+    done[k] = !inside[k];
+    all_done = all_done && done[k];
+    T[k] = 1.;
+    D[k] = 0.;
+    C[k] = vec3(0.);
+    last[k] = start;
+  }
   for (uint base = start; base < end; base += SG) {
-    if (subgroupAll(done)) break;
+    if (subgroupAll(all_done)) break;
     uint i = base + lane;
     vec4 a = vec4(0.), b = vec4(0.), c = vec4(0.);
     if (i < end) {
@@ -55,33 +66,41 @@ void main() {
       vec4 A = subgroupShuffle(a, j);
       vec3 Q = subgroupShuffle(b.xyz, j);
       vec3 col = subgroupShuffle(c.xyz, j);
-      if (done) continue;
-      vec2 d = A.xy - pf;
-      float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
-      if (power > 0.) continue;
-      float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));
-      if (alpha < PX_SPLAT_ALPHA_MIN) continue;
-      float nT = T * (1. - alpha);
-      if (nT < PX_SPLAT_T_MIN) {
-        done = true;
-        continue;
+      if (all_done) continue;
+      all_done = true;
+      [[unroll]] for (int k = 0; k < PX_SPLAT_PPT; ++k) {
+        if (!done[k]) {
+          vec2 d = A.xy - pf[k];
+          float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
+          float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));
+          if (power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN) {
+            float nT = T[k] * (1. - alpha);
+            if (nT < PX_SPLAT_T_MIN) done[k] = true;
+            else {
+              float w = alpha * T[k];
+              C[k] += w * col;
+              D[k] += w * A.z;
+              T[k] = nT;
+              last[k] = base + j + 1u;
+            }
+          }
+        }
+        all_done = all_done && done[k];
       }
-      float w = alpha * T;
-      C += w * col;
-      D += w * A.z;
-      T = nT;
-      last = base + j + 1u;
     }
   }
-  if (!inside) return;
-  uint p = pix.y * F.width + pix.x;
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
   PxF32 oc = PxF32(F.out_color);
-  vec3 o = C + T * bg;
-  oc.v[4 * p] = o.x;
-  oc.v[4 * p + 1] = o.y;
-  oc.v[4 * p + 2] = o.z;
-  oc.v[4 * p + 3] = 1. - T;
-  PxF32(F.out_depth).v[p] = D;
-  PxU32(F.out_last).v[p] = last;
+  [[unroll]] for (int k = 0; k < PX_SPLAT_PPT; ++k) {
+    if (!inside[k]) continue;
+    uint q = lid + uint(k) * PX_SPLAT_RASTER_WG;
+    uint p = (ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE) * F.width + tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE;
+    vec3 o = C[k] + T[k] * bg;
+    oc.v[4 * p] = o.x;
+    oc.v[4 * p + 1] = o.y;
+    oc.v[4 * p + 2] = o.z;
+    oc.v[4 * p + 3] = 1. - T[k];
+    PxF32(F.out_depth).v[p] = D[k];
+    PxU32(F.out_last).v[p] = last[k];
+  }
 }

@@ -62,6 +62,7 @@ void add_train(CLI::App& splat) {
   cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
   cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
   cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
+  cmd->add_option("--ssim-weight", o->t.ssim_weight, "D-SSIM weight in the loss (default 0.2)");
   cmd->add_flag("--deterministic", o->t.deterministic, "Bit-identical reruns (no float atomics)");
   cmd->add_option("--seed", o->t.seed, "Random seed");
   cmd->add_option("--checkpoint-every", o->checkpoint_every, "Write checkpoint.ply every N iterations");
@@ -92,6 +93,7 @@ void add_train(CLI::App& splat) {
                           {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians},
                           {"init_points", o->t.init_points}, {"antialiased", o->t.antialiased},
                           {"deterministic", o->t.deterministic}, {"seed", o->t.seed},
+                          {"ssim_weight", o->t.ssim_weight},
                           {"device", ctx.features().name}, {"train_views", d.train.size()},
                           {"extent", d.extent}};
     write_json(fs::path(o->out) / "config.json", cfg);

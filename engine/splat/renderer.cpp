@@ -207,6 +207,35 @@ void Renderer::record_l1(gpu::Stream& s, float weight) {
              push);
 }
 
+void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, const gpu::Buffer& target,
+                  gpu::Buffer& grad, gpu::Buffer& tmp, gpu::Buffer& mom, gpu::Buffer& parts, uint32_t w, uint32_t h,
+                  float weight) {
+  uint64_t P = uint64_t(w) * h;
+  pred.check_range(0, P * 16);
+  target.check_range(0, P * 16);
+  grad.check_range(0, P * 16);
+  tmp.check_range(0, P * 60);
+  mom.check_range(0, P * 60);
+  parts.check_range(0, P * 4);
+  const gpu::Kernel& k = ctx.kernel({"splat/loss_ssim", 0, sizeof(SplatSsimPush)});
+  SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
+                     parts.address(), w, h, 0, weight};
+  for (uint32_t pass = 0; pass < 5; ++pass) {
+    push.pass = pass;
+    s.dispatch(k, gpu::grid_1d(ctx, (P + PX_SPLAT_WG - 1) / PX_SPLAT_WG), {}, push);
+  }
+}
+
+void Renderer::record_dssim(gpu::Stream& s, float weight) {
+  uint64_t P = pixels();
+  gpu::ensure_size(s, ssim_tmp_, P * 60);
+  gpu::ensure_size(s, ssim_mom_, P * 60);
+  gpu::ensure_size(s, ssim_parts_, P * 4);
+  s.stage("loss");
+  splat::record_dssim(ctx_, s, out_color_, target_, grad_image_, ssim_tmp_, ssim_mom_, ssim_parts_, cam_.width,
+                      cam_.height, weight);
+}
+
 void Renderer::record_backward(gpu::Stream& s) {
   if (n_ == 0) return;
   uint32_t tiles = uint32_t(ranges_.size() / 8);

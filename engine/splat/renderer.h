@@ -46,6 +46,13 @@ struct RenderImages {
   ImageF depth;  // W x H x 1: sum of w z
 };
 
+// Records the D-SSIM gradient (11x11 Gaussian window, zero padding) of
+// weight * (1 - mean SSIM) into grad [P][4] (added); parts [P] receives the
+// per-pixel sum of SSIM over rgb. pred/target [P][4]; tmp/mom >= P * 15 floats.
+void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, const gpu::Buffer& target,
+                  gpu::Buffer& grad, gpu::Buffer& tmp, gpu::Buffer& mom, gpu::Buffer& parts, uint32_t width,
+                  uint32_t height, float weight);
+
 class Renderer {
  public:
   explicit Renderer(gpu::Context& ctx);
@@ -64,6 +71,9 @@ class Renderer {
   void record_backward(gpu::Stream& s);
   // Records the L1 loss against target() into grad_image() (weight w per element).
   void record_l1(gpu::Stream& s, float weight);
+  // Adds weight * D-SSIM's gradient to grad_image() (after record_l1); ssim_parts() gets per-pixel SSIM sums.
+  void record_dssim(gpu::Stream& s, float weight);
+  gpu::Buffer& ssim_parts() { return ssim_parts_; }
 
   // Convenience: prepare + forward, one view, results downloaded.
   RenderImages render(const Camera& cam, const RenderOptions& o);
@@ -107,6 +117,7 @@ class Renderer {
   gpu::Buffer frame_, params_, grads_, proj_, counts_, offsets_, densify_, g2d_;
   gpu::Buffer keys_, vals_, gid_, g2d_isect_, ranges_;
   gpu::Buffer out_color_, out_depth_, out_last_, grad_image_, target_, loss_parts_;
+  gpu::Buffer ssim_tmp_, ssim_mom_, ssim_parts_;
 };
 
 }  // namespace px::splat

@@ -177,6 +177,7 @@ void TrainOptions::check() const {
   check_option(init_points >= 1, "--init-points", "must be >= 1");
   check_option(max_gaussians == 0 || max_gaussians >= init_points, "--max-gaussians", "must be 0 or >= the initial count");
   check_option(densify_every >= 1, "densify_every", "must be >= 1");
+  check_option(ssim_weight >= 0 && ssim_weight <= 1, "--ssim-weight", "must be in [0, 1]");
 }
 
 Trainer::Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt, const Model* init)
@@ -246,7 +247,9 @@ StepStats Trainer::step() {
   }
   gpu::Stream s(ctx_);
   r_.record_forward(s);
-  r_.record_l1(s, 1.f / (3.f * float(P)));
+  const float lam = opt_.ssim_weight;
+  r_.record_l1(s, (1.f - lam) / (3.f * float(P)));
+  if (lam > 0) r_.record_dssim(s, lam);
   r_.record_backward(s);
 
   // Fused Adam over all groups; position lr decays log-linearly (the reference's schedule).
@@ -277,7 +280,13 @@ StepStats Trainer::step() {
   auto parts = r_.loss_parts().download<float>(((P + 255) / 256) * 2);
   double l1 = 0, se = 0;
   for (size_t i = 0; i < parts.size(); i += 2) l1 += parts[i], se += parts[i + 1];
-  st.loss = l1 / (3.0 * P);
+  st.loss = (1 - lam) * l1 / (3.0 * P);
+  if (lam > 0) {
+    auto sp = r_.ssim_parts().download<float>(P);
+    double ss = 0;
+    for (float x : sp) ss += x;
+    st.loss += lam * (1 - ss / (3.0 * P));
+  }
   double mse = se / (3.0 * P);
   st.psnr = mse > 0 ? -10 * std::log10(mse) : 99;
 

@@ -58,13 +58,14 @@ struct TrainOptions {
   // Densification schedule (the reference's).
   uint32_t densify_from = 500, densify_until = 15000, densify_every = 100, opacity_reset_every = 3000;
   float densify_grad = 2e-4f, percent_dense = 0.01f, prune_opacity = 0.005f;
+  float ssim_weight = 0.2f;         // loss = (1 - w) L1 + w D-SSIM
   bool antialiased = false, deterministic = false;
   uint32_t seed = 0;
   void check() const;
 };
 
 struct StepStats {
-  double loss = 0;   // mean L1
+  double loss = 0;   // (1 - w) L1 + w D-SSIM
   double psnr = 0;   // of this step's training view
   size_t gaussians = 0;
 };

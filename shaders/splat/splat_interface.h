@@ -103,7 +103,26 @@ struct SplatAdamPush {
   PX_FLOAT lr[6];
 };
 
+// D-SSIM loss (11x11 Gaussian window, sigma 1.5, zero padding, the
+// reference's), five per-pixel passes over images [P][4] (rgb used):
+//   0 horizontal blur of x, y, x^2, y^2, xy      pred, target -> tmp [P][15]
+//   1 vertical blur -> moments                   tmp -> mom [P][15]
+//   2 SSIM map and its partials A, B, C          mom -> tmp [P][9]; parts [P] (sum over rgb of S)
+//   3 horizontal blur of A, B, C                 tmp -> mom [P][9]
+//   4 vertical blur, combine, add to grad        mom, pred, target -> grad [P][4] (+=)
+struct SplatSsimPush {
+  PX_ADDR pred;    // [P][4]
+  PX_ADDR target;  // [P][4]
+  PX_ADDR tmp;     // [P][15]
+  PX_ADDR mom;     // [P][15]
+  PX_ADDR grad;    // [P][4]
+  PX_ADDR parts;   // [P] float
+  PX_UINT width, height, pass;
+  PX_FLOAT weight;  // loss = weight * (1 - mean SSIM over P pixels and 3 channels)
+};
+
 #ifdef __cplusplus
+static_assert(sizeof(SplatSsimPush) == 64);
 static_assert(offsetof(SplatFrame, rot) == 26 * 8);
 static_assert(offsetof(SplatFrame, n) == 26 * 8 + 25 * 4);
 static_assert(sizeof(SplatFrame) == 26 * 8 + 34 * 4);

@@ -44,28 +44,26 @@ void main() {
   bool det_mode = (F.flags & PX_SPLAT_DETERMINISTIC) != 0u;
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
 
-  // Per-pixel state, PPT pixels per thread (rows 16 / PPT apart).
-  vec2 pf[PPT];
-  bool inside[PPT];
+  // Per-pixel state, PPT pixels per thread (rows 16 / PPT apart); kept small
+  // so it stays in registers: a pixel outside the image has last = start.
+  const uint ROWS = PX_SPLAT_TILE / PPT;
+  vec2 pf0 = vec2(tx * PX_SPLAT_TILE + lid % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + lid / PX_SPLAT_TILE) + 0.5;
   uint last[PPT];
-  float T[PPT], T_final[PPT], bg_dot[PPT], last_alpha[PPT];
+  float T[PPT], tb[PPT], last_alpha[PPT];  // tb = T_final * dot(bg, dL/dpixel)
   vec3 dpix[PPT], accum[PPT], last_color[PPT];
   uint my_max = start;
   [[unroll]] for (int k = 0; k < PPT; ++k) {
-    uint q = lid + uint(k) * PX_SPLAT_RASTER_WG;
-    uvec2 pix = uvec2(tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE);
-    inside[k] = pix.x < F.width && pix.y < F.height;
-    pf[k] = vec2(pix) + 0.5;
-    uint p = inside[k] ? pix.y * F.width + pix.x : 0u;
-    last[k] = inside[k] ? PxU32(F.out_last).v[p] : start;
-    T[k] = inside[k] ? 1. - PxF32(F.out_color).v[4 * p + 3] : 1.;
-    T_final[k] = T[k];
+    uvec2 pix = uvec2(pf0 + vec2(0., float(uint(k) * ROWS)));
+    bool inside = pix.x < F.width && pix.y < F.height;
+    uint p = inside ? pix.y * F.width + pix.x : 0u;
+    last[k] = inside ? PxU32(F.out_last).v[p] : start;
+    T[k] = inside ? 1. - PxF32(F.out_color).v[4 * p + 3] : 1.;
     dpix[k] = vec3(0.);
-    if (inside[k]) {
+    if (inside) {
       PxF32 gi = PxF32(F.grad_image);
       dpix[k] = vec3(gi.v[4 * p], gi.v[4 * p + 1], gi.v[4 * p + 2]);
     }
-    bg_dot[k] = dot(bg, dpix[k]);
+    tb[k] = T[k] * dot(bg, dpix[k]);
     accum[k] = vec3(0.);
     last_color[k] = vec3(0.);
     last_alpha[k] = 0.;
@@ -109,8 +107,8 @@ void main() {
         float g2 = 0.;                      // b
         bool hit = false;
         [[unroll]] for (int k = 0; k < PPT; ++k) {
-          if (!(inside[k] && i < last[k])) continue;
-          vec2 d = A.xy - pf[k];
+          if (i >= last[k]) continue;
+          vec2 d = A.xy - (pf0 + vec2(0., float(uint(k) * ROWS)));
           float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
           float G = exp(power);
           float raw = A.w * G;
@@ -125,7 +123,7 @@ void main() {
           last_color[k] = c;
           float dalpha = dot(c - accum[k], dpix[k]) * T[k];
           last_alpha[k] = alpha;
-          dalpha += (-T_final[k] / (1. - alpha)) * bg_dot[k];
+          dalpha -= tb[k] / (1. - alpha);
           if (raw < PX_SPLAT_ALPHA_MAX) {
             float dpow = G * A.w * dalpha;
             g0 += dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);

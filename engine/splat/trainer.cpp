@@ -407,12 +407,13 @@ std::pair<double, double> Trainer::evaluate(const std::vector<View>& views) {
 }
 
 double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint32_t iters) {
-  Dataset d = load_transforms(dataset_dir, 1.f, true);
+  // Half resolution and 10k Gaussians keep it to minutes on lavapipe.
+  Dataset d = load_transforms(dataset_dir, 0.5f, true);
   if (d.test.empty()) fail(dataset_dir, "no val/test split for the held-out view");
   d.test.resize(1);
   TrainOptions o;
   o.iters = iters;
-  o.init_points = 20000;
+  o.init_points = 10000;
   o.densify_every = 100;
   o.densify_from = std::min(o.densify_from, iters / 2);
   Trainer t(gpu::default_context(), d, o);

@@ -268,3 +268,32 @@ TEST_CASE("splat deterministic backward gives bit-identical reruns; all modes ag
     REQUIRE(std::abs(g4[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
   }
 }
+
+TEST_CASE("splat renders an empty model as the background, and a fully culled one too", "[splat][forward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  Model empty;
+  empty.sh_degree = 0;
+  r.set_model(empty);
+  RenderOptions o;
+  o.background = {0.25f, 0.5f, 1.f};
+  Camera cam = sc::test_camera(20, 17);
+  RenderImages a = r.render(cam, o);
+  REQUIRE(r.intersections() == 0);
+  for (int y = 0; y < 17; ++y)
+    for (int x = 0; x < 20; ++x) {
+      REQUIRE(a.color.at(x, y, 0) == 0.25f);
+      REQUIRE(a.color.at(x, y, 2) == 1.f);
+      REQUIRE(a.color.at(x, y, 3) == 0.f);
+    }
+  Model behind = sc::random_scene(5, 0, 3);
+  for (size_t i = 0; i < 5; ++i) behind.means[i * 3 + 2] = -behind.means[i * 3 + 2];
+  r.set_model(behind);
+  RenderImages b = r.render(cam, o);
+  REQUIRE(r.intersections() == 0);
+  REQUIRE(b.color.storage() == a.color.storage());
+  // Backward on it: all gradients zero, no crash.
+  ImageF w(20, 17, 3, 1.f);
+  r.forward_backward(cam, o, w);
+  for (float g : r.gradients()) REQUIRE(g == 0.f);
+}

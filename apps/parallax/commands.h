@@ -32,5 +32,6 @@ void add_points(Families& f);  // points ... and bench points
 // The point-cloud stage of `parallax demo`; writes into `out`.
 void demo_points(const std::filesystem::path& out);
 void add_stereo(Families& f);  // stereo match|eval, bench stereo (cmd_stereo.cpp)
+void add_splat(Families& f);
 
 }  // namespace px::cli

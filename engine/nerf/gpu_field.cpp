@@ -1,0 +1,442 @@
+#include "nerf/gpu_field.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "core/timer.h"
+
+namespace px::nerf {
+using gpu::Bind;
+using gpu::Buffer;
+using gpu::Stream;
+
+void TrainOptions::check() const {
+  check_option(target_samples >= 256 && target_samples <= (1u << 22), "target_samples", "must be in [256, 2^22]");
+  check_option(initial_rays >= 1 && initial_rays <= max_rays, "initial_rays", "must be in [1, max_rays]");
+  check_option(max_rays >= 1 && max_rays <= (1u << 22), "max_rays", "must be in [1, 2^22]");
+  check_option(lr > 0 && lr < 1, "lr", "must be in (0, 1)");
+  check_option(beta1 >= 0 && beta1 < 1 && beta2 >= 0 && beta2 < 1, "beta1/beta2", "must be in [0, 1)");
+  check_option(eps > 0, "eps", "must be > 0");
+  check_option(loss == 0 || loss == 1, "loss", "must be 0 (L2) or 1 (Huber)");
+  check_option(occ_interval >= 1, "occ_interval", "must be >= 1");
+  check_option(occ_decay > 0 && occ_decay < 1, "occ_decay", "must be in (0, 1)");
+  check_option(max_steps_per_ray >= 1 && max_steps_per_ray <= 4096, "max_steps_per_ray", "must be in [1, 4096]");
+  check_option(decay_interval >= 1, "decay_interval", "must be >= 1");
+}
+
+namespace {
+constexpr uint32_t kActWidth[10] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN,
+                                    PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
+uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
+}  // namespace
+
+struct GpuField::Bufs {
+  Buffer grid, params, m, v, grad_grid, grad_mlp, partials, layers, acts_table;
+  Buffer acts[10];
+  Buffer samples, raw, d_raw, rays, counts, total, loss;
+  Buffer cams, pixels, rcam;
+  Buffer occ_density, occ_bits, occ_samples, occ_values, occ_mean;
+  uint32_t cap = 0, rays_cap = 0;
+  bool acts_ok = false;
+};
+
+GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx), model_(model), b_(new Bufs) {
+  auto& b = *b_;
+  if (model_.params.size() != grid_floats(model_.grid) + PX_NERF_MLP_PARAMS) throw Error("GpuField: model params do not match its grid");
+  uint64_t pbytes = model_.params.size() * 4;
+  if (pbytes > ctx.features().max_storage_buffer_range)
+    throw Error("GpuField: parameters exceed the device's storage-buffer range; lower log2_table");
+  b.grid = Buffer(ctx, sizeof(NerfGrid));
+  b.params = Buffer(ctx, pbytes);
+  b.m = Buffer(ctx, pbytes);
+  b.v = Buffer(ctx, pbytes);
+  b.grad_grid = Buffer(ctx, uint64_t(grid_floats(model_.grid)) * 8);
+  b.grad_mlp = Buffer(ctx, PX_NERF_MLP_PARAMS * 4);
+  b.partials = Buffer(ctx, uint64_t(PX_NERF_WGRAD_CHUNKS) * PX_NERF_MLP_PARAMS * 4);
+  b.layers = Buffer(ctx, 5 * sizeof(WgradLayer));
+  b.acts_table = Buffer(ctx, sizeof(NerfActs));
+  b.total = Buffer(ctx, 16);
+  uint64_t cells = model_.occ_density.size();
+  b.occ_density = Buffer(ctx, cells * 4);
+  b.occ_bits = Buffer(ctx, cells / 8);
+  b.occ_mean = Buffer(ctx, 16);
+  b.rcam = Buffer(ctx, sizeof(NerfCamera));
+  upload_model();
+  {
+    Stream s(ctx);
+    s.fill(b.m, 0);
+    s.fill(b.v, 0);
+    s.submit_and_wait();
+  }
+  mode_ = ctx.features().float_atomic_add ? GradMode::atomic : GradMode::cas;
+}
+
+GpuField::~GpuField() = default;
+
+void GpuField::upload_model() {
+  auto& b = *b_;
+  b.grid.write(&model_.grid, sizeof(NerfGrid));
+  b.params.upload(model_.params);
+  b.occ_density.upload(model_.occ_density);
+  b.occ_bits.upload(model_.occ_bits);
+  // A model that has been through an occupancy update uses its bits.
+  occ_valid_ = model_.step >= opt_.occ_interval;
+}
+
+const Model& GpuField::sync() {
+  auto& b = *b_;
+  b.params.read(model_.params.data(), model_.params.size() * 4);
+  b.occ_density.read(model_.occ_density.data(), model_.occ_density.size() * 4);
+  b.occ_bits.read(model_.occ_bits.data(), model_.occ_bits.size() * 4);
+  if (!occ_valid_) std::fill(model_.occ_bits.begin(), model_.occ_bits.end(), 0xffffffffu);
+  return model_;
+}
+
+void GpuField::ensure_capacity(uint32_t cap, uint32_t rays) {
+  auto& b = *b_;
+  if (cap > b.cap) {
+    b.samples = Buffer(ctx_, uint64_t(cap) * 32);
+    b.raw = Buffer(ctx_, uint64_t(cap) * 16);
+    b.d_raw = Buffer(ctx_, uint64_t(cap) * 16);
+    for (auto& a : b.acts) a = Buffer();
+    b.acts_ok = false;
+    b.cap = cap;
+  }
+  if (rays > b.rays_cap) {
+    b.rays = Buffer(ctx_, uint64_t(rays) * 16);
+    b.counts = Buffer(ctx_, uint64_t(rays) * 4);
+    b.loss = Buffer(ctx_, uint64_t(rays) * 16);
+    b.rays_cap = rays;
+  }
+}
+
+void GpuField::record_field(Stream& s, uint64_t samples, uint64_t out, uint64_t count, uint32_t n, bool save,
+                            bool density_only) {
+  auto& b = *b_;
+  if (save && !b.acts_ok) {
+    NerfActs t{};
+    uint64_t* slot = &t.enc;
+    for (int k = 0; k < 10; ++k) {
+      b.acts[k] = Buffer(ctx_, uint64_t(b.cap) * kActWidth[k] * 4);
+      slot[k] = b.acts[k].address();
+    }
+    b.acts_table.write(&t, sizeof t);
+    const uint32_t outs[5] = {PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
+    const uint32_t ins[5] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN};
+    const int delta[5] = {5, 6, 7, 8, 9}, act[5] = {0, 1, 2, 3, 4};
+    const uint32_t off[5] = {PX_NERF_WD1, PX_NERF_WD2, PX_NERF_WC1, PX_NERF_WC2, PX_NERF_WC3};
+    WgradLayer L[5];
+    for (int k = 0; k < 5; ++k) L[k] = {slot[delta[k]], slot[act[k]], outs[k], ins[k], off[k], 0};
+    b.layers.write(L, sizeof L);
+    b.acts_ok = true;
+  }
+  const auto& k = ctx_.kernel({"nerf/field_fwd", 2, sizeof(FieldPush),
+                               {{PX_NERF_SPEC_SAVE, save ? 1u : 0u}, {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u}}});
+  FieldPush p{samples, out, save ? b.acts_table.address() : 0, count, n, b.cap, grid_floats(model_.grid), 0};
+  s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)), {Bind(b.grid), Bind(b.params)}, p);
+}
+
+void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode) {
+  auto& b = *b_;
+  static const char* names[3] = {"nerf/field_bwd", "nerf/field_bwd_atomic", "nerf/field_bwd_det"};
+  const auto& kb = ctx_.kernel({names[int(mode)], 2, sizeof(FieldBwdPush)});
+  FieldBwdPush p{b.samples.address(), b.d_raw.address(), b.acts_table.address(), b.grad_grid.address(),
+                 b.total.address(), cap, grid_floats(model_.grid)};
+  s.dispatch(kb, gpu::grid_1d(ctx_, div_up(cap, PX_NERF_FIELD_WG)), {Bind(b.grid), Bind(b.params)}, p);
+  const auto& kw = ctx_.kernel({"nerf/wgrad", 0, sizeof(WgradPush)});
+  WgradPush w{b.layers.address(), b.partials.address(), b.grad_mlp.address(), b.total.address(), 0, 1.f};
+  s.dispatch(kw, gpu::Groups{div_up(16 * 16, PX_NERF_WGRAD_WG), PX_NERF_WGRAD_CHUNKS, 5}, {}, w);
+  w.pass = 1;
+  s.dispatch(kw, gpu::grid_1d(ctx_, div_up(PX_NERF_MLP_PARAMS, PX_NERF_WGRAD_WG)), {}, w);
+}
+
+void GpuField::record_adam(Stream& s, uint32_t step) {
+  auto& b = *b_;
+  bool det = mode_ == GradMode::fixed;
+  const auto& k = ctx_.kernel({"nerf/adam", 0, sizeof(AdamPush), {{PX_NERF_SPEC_DET, det ? 1u : 0u}}});
+  float lr = opt_.lr;
+  if (step >= opt_.decay_start) lr *= std::pow(opt_.decay_base, float((step - opt_.decay_start) / opt_.decay_interval));
+  AdamPush p{b.params.address(), b.grad_grid.address(), b.grad_mlp.address(), b.m.address(), b.v.address(),
+             uint32_t(model_.params.size()), grid_floats(model_.grid), step, 0,
+             lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2};
+  s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size(), PX_NERF_ADAM_WG)), {}, p);
+}
+
+void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel,
+                            uint32_t n_cams, const Buffer& cams, uint32_t cap, bool use_occ) {
+  auto& b = *b_;
+  const Config& c = model_.config;
+  MarchPush p{cams.address(), use_occ ? b.occ_bits.address() : 0, b.rays.address(), b.samples.address(),
+              b.counts.address(), b.total.address(), n_rays, n_cams, seed, cap,
+              c.occ_res, c.cascades(), opt_.max_steps_per_ray, first_pixel,
+              c.cone_angle, c.min_step(), 0.f, c.aabb_scale};
+  gpu::Groups g = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
+  s.dispatch(ctx_.kernel({"nerf/march", 0, sizeof(MarchPush), {{PX_NERF_SPEC_PASS, 0}, {PX_NERF_SPEC_TRAIN, train}}}),
+             g, {}, p);
+  prim_.scan(s, b.counts, b.counts, n_rays, gpu::Scalar::u32, true);
+  s.dispatch(ctx_.kernel({"nerf/march", 0, sizeof(MarchPush), {{PX_NERF_SPEC_PASS, 1}, {PX_NERF_SPEC_TRAIN, train}}}),
+             g, {}, p);
+}
+
+void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
+  auto& b = *b_;
+  const Config& c = model_.config;
+  uint32_t cells = uint32_t(model_.occ_density.size());
+  if (b.occ_samples.size() < uint64_t(cells) * 32) {
+    b.occ_samples = Buffer(ctx_, uint64_t(cells) * 32);
+    b.occ_values = Buffer(ctx_, uint64_t(cells) * 4);
+  }
+  OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
+            b.occ_mean.address(), c.occ_res, c.cascades(), seed, 1, opt_.occ_decay, c.min_step(),
+            opt_.occ_threshold, 0};
+  auto k = [&](uint32_t pass) -> const gpu::Kernel& {
+    return ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, pass}}});
+  };
+  if (use_field) {
+    s.dispatch(k(0), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
+    record_field(s, b.occ_samples.address(), b.occ_values.address(), 0, cells, false, true);
+  }
+  s.dispatch(k(1), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
+  prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
+  s.dispatch(k(2), gpu::grid_1d(ctx_, div_up(cells / 32, PX_NERF_OCC_WG)), {}, p);
+}
+
+void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed) {
+  auto& b = *b_;
+  const Config& c = model_.config;
+  uint32_t cells = uint32_t(model_.occ_density.size());
+  if (b.occ_samples.size() < uint64_t(cells) * 32) {
+    b.occ_samples = Buffer(ctx_, uint64_t(cells) * 32);
+    b.occ_values = Buffer(ctx_, uint64_t(cells) * 4);
+  }
+  {
+    Stream s(ctx_);
+    OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
+              b.occ_mean.address(), c.occ_res, c.cascades(), seed, 1, opt_.occ_decay, c.min_step(),
+              opt_.occ_threshold, 0};
+    s.dispatch(ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, 0}}}),
+               gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
+    s.submit_and_wait();
+  }
+  auto smp = b.occ_samples.download<float>(uint64_t(cells) * 8);
+  std::vector<float> vals(cells);
+  for (uint32_t i = 0; i < cells; ++i) vals[i] = density_at({smp[8 * i], smp[8 * i + 1], smp[8 * i + 2]});
+  b.occ_values.upload(vals);
+  Stream s(ctx_);
+  record_occupancy(s, seed, false);
+  s.submit_and_wait();
+  occ_valid_ = true;
+  sync();
+}
+
+void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
+  opt.check();
+  if (data.pixels.empty() || data.cameras.empty()) throw Error("nerf: dataset has no images");
+  opt_ = opt;
+  auto& b = *b_;
+  if (opt.deterministic) {
+    if (!ctx_.features().int64_atomics)
+      throw Error("nerf: deterministic mode needs shaderBufferInt64Atomics, which this device lacks");
+    mode_ = GradMode::fixed;
+  } else {
+    mode_ = ctx_.features().float_atomic_add ? GradMode::atomic : GradMode::cas;
+  }
+  b.cams = Buffer(ctx_, data.cameras.size() * sizeof(NerfCamera));
+  b.cams.write(data.cameras.data(), data.cameras.size() * sizeof(NerfCamera));
+  b.pixels = Buffer(ctx_, data.pixels.size() * 4);
+  b.pixels.upload(data.pixels);
+  n_cameras_ = uint32_t(data.cameras.size());
+  has_alpha_ = data.has_alpha;
+  n_rays_ = opt.initial_rays;
+  uint32_t cap = opt.target_samples + opt.target_samples / 4;
+  ensure_capacity(cap, opt.max_rays);
+  occ_valid_ = model_.step >= opt_.occ_interval;
+}
+
+StepStats GpuField::step() {
+  auto& b = *b_;
+  if (!n_cameras_) throw Error("nerf: step() before set_data()");
+  Timer t;
+  uint32_t step = ++model_.step;
+  uint32_t n_rays = n_rays_, cap = b.cap;
+  uint32_t seed = model_.config.seed * 7919u + step;
+  Stream s(ctx_);
+  s.fill(b.grad_grid, 0);
+  record_march(s, true, n_rays, seed, 0, n_cameras_, b.cams, cap, occ_valid_);
+  record_field(s, b.samples.address(), b.raw.address(), b.total.address(), cap, true, false);
+  CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), b.pixels.address(),
+                   b.loss.address(), n_rays, seed, 1.f / float(n_rays), uint32_t(opt_.loss),
+                   opt_.bg[0], opt_.bg[1], opt_.bg[2], (has_alpha_ && opt_.random_bg) ? 1u : 0u};
+  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}),
+             gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.cams)}, cp);
+  record_backward(s, cap, mode_);
+  record_adam(s, step);
+  bool occ_now = step % opt_.occ_interval == 0;
+  if (occ_now) record_occupancy(s, seed, true);
+  s.submit_and_wait();
+  if (occ_now) occ_valid_ = true;
+  StepStats st;
+  st.rays = n_rays;
+  uint32_t total = b.total.download<uint32_t>(1)[0];
+  uint32_t wanted = b.counts.download<uint32_t>(1, n_rays - 1)[0];
+  st.samples = total;
+  auto loss = b.loss.download<float>(n_rays);
+  double l = 0;
+  for (float x : loss) l += x;
+  st.loss = float(l / n_rays);
+  // Adaptive ray count towards the sample target.
+  double per_ray = std::max(1.0, double(wanted) / n_rays);
+  n_rays_ = uint32_t(std::clamp(double(opt_.target_samples) / per_ray, 64.0, double(opt_.max_rays)));
+  n_rays_ = std::max(64u, n_rays_ / 64 * 64);
+  st.ms = t.ms();
+  return st;
+}
+
+ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth) {
+  auto& b = *b_;
+  const uint32_t W = cam.width, H = cam.height, npix = W * H;
+  if (!W || !H) throw Error("nerf render: camera has no size");
+  const uint32_t chunk = 16384;
+  ensure_capacity(std::max<uint32_t>(b.cap, 1u << 21), chunk);
+  b.rcam.write(&cam, sizeof cam);
+  ImageF img(int(W), int(H), 3);
+  if (depth) *depth = ImageF(int(W), int(H), 1);
+  Buffer out(ctx_, uint64_t(chunk) * 16);
+  for (uint32_t first = 0; first < npix;) {
+    uint32_t n = std::min(chunk, npix - first);
+    for (;;) {
+      Stream s(ctx_);
+      record_march(s, false, n, 0, first, 1, b.rcam, b.cap, occ_valid_);
+      s.submit_and_wait();
+      uint32_t total = b.counts.download<uint32_t>(1, n - 1)[0];
+      if (total <= b.cap || n == 1) break;
+      n = std::max(1u, n / 2);
+    }
+    Stream s(ctx_);
+    record_field(s, b.samples.address(), b.raw.address(), b.total.address(), b.cap, false, false);
+    CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), 0, 0, out.address(), n, 0, 1.f, 0,
+                     bg[0], bg[1], bg[2], 0};
+    s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}}),
+               gpu::grid_1d(ctx_, div_up(n, PX_NERF_RAY_WG)), {Bind(b.rcam)}, cp);
+    s.submit_and_wait();
+    auto o = out.download<float>(uint64_t(n) * 4);
+    for (uint32_t i = 0; i < n; ++i) {
+      uint32_t pix = first + i, x = pix % W, y = pix / W;
+      for (int k = 0; k < 3; ++k) img.at(int(x), int(y), k) = o[4 * i + k];
+      if (depth) depth->at(int(x), int(y)) = o[4 * i + 3];
+    }
+    first += n;
+  }
+  return img;
+}
+
+std::vector<float> GpuField::density(const std::vector<Vec3>& pts) {
+  auto& b = *b_;
+  std::vector<float> out(pts.size());
+  const uint32_t chunk = 1u << 20;
+  ensure_capacity(std::max(b.cap, chunk), 1);
+  Buffer vals(ctx_, uint64_t(chunk) * 4);
+  std::vector<float> smp(size_t(chunk) * 8);
+  for (size_t first = 0; first < pts.size(); first += chunk) {
+    uint32_t n = uint32_t(std::min<size_t>(chunk, pts.size() - first));
+    for (uint32_t i = 0; i < n; ++i) {
+      const Vec3& p = pts[first + i];
+      float* q = &smp[8 * size_t(i)];
+      q[0] = p[0], q[1] = p[1], q[2] = p[2], q[3] = 0, q[4] = 0, q[5] = 0, q[6] = 1, q[7] = 0;
+    }
+    b.samples.write(smp.data(), uint64_t(n) * 32);
+    Stream s(ctx_);
+    record_field(s, b.samples.address(), vals.address(), 0, n, false, true);
+    s.submit_and_wait();
+    vals.read(out.data() + first, uint64_t(n) * 4);
+  }
+  return out;
+}
+
+std::vector<float> GpuField::forward(const std::vector<std::array<float, 8>>& samples) {
+  auto& b = *b_;
+  uint32_t n = uint32_t(samples.size());
+  ensure_capacity(std::max<uint32_t>(n, 64), 64);
+  b.samples.write(samples.data(), uint64_t(n) * 32);
+  b.total.write(&n, 4);
+  Stream s(ctx_);
+  record_field(s, b.samples.address(), b.raw.address(), b.total.address(), b.cap, true, false);
+  s.submit_and_wait();
+  return b.raw.download<float>(uint64_t(n) * 4);
+}
+
+std::vector<float> GpuField::backward(const std::vector<std::array<float, 8>>& samples,
+                                      const std::vector<std::array<float, 4>>& d_raw, GradMode mode) {
+  auto& b = *b_;
+  uint32_t n = uint32_t(samples.size());
+  if (mode == GradMode::fixed && !ctx_.features().int64_atomics) throw Error("device lacks int64 atomics");
+  if (mode == GradMode::atomic && !ctx_.features().float_atomic_add) throw Error("device lacks float atomics");
+  ensure_capacity(std::max<uint32_t>(n, 64), 64);
+  b.samples.write(samples.data(), uint64_t(n) * 32);
+  b.d_raw.write(d_raw.data(), uint64_t(n) * 16);
+  b.total.write(&n, 4);
+  Stream s(ctx_);
+  s.fill(b.grad_grid, 0);
+  record_field(s, b.samples.address(), b.raw.address(), b.total.address(), b.cap, true, false);
+  record_backward(s, b.cap, mode);
+  s.submit_and_wait();
+  uint32_t gf = grid_floats(model_.grid);
+  std::vector<float> g(gf + PX_NERF_MLP_PARAMS);
+  if (mode == GradMode::fixed) {
+    auto q = b.grad_grid.download<int64_t>(gf);
+    for (uint32_t i = 0; i < gf; ++i) g[i] = float(double(q[i]) / PX_NERF_FIXED_SCALE);
+  } else {
+    b.grad_grid.read(g.data(), uint64_t(gf) * 4);
+  }
+  b.grad_mlp.read(g.data() + gf, PX_NERF_MLP_PARAMS * 4);
+  return g;
+}
+
+std::vector<float> GpuField::activations(int k, uint32_t n) const {
+  if (k < 0 || k >= 10 || !b_->acts_ok) throw Error("activations: none recorded");
+  return b_->acts[k].download<float>(uint64_t(n) * kActWidth[k]);
+}
+
+std::vector<float> GpuField::composite_train(const std::vector<std::vector<RaySample>>& rays,
+                                             const std::vector<Vec3>& gt, const Vec3& bg, std::vector<float>& loss) {
+  auto& b = *b_;
+  uint32_t n_rays = uint32_t(rays.size()), total = 0;
+  for (auto& r : rays) total += uint32_t(r.size());
+  ensure_capacity(std::max<uint32_t>(total, 64), std::max<uint32_t>(n_rays, 64));
+  std::vector<uint32_t> info;
+  std::vector<float> smp, raw;
+  std::vector<uint32_t> pix;
+  uint32_t off = 0;
+  for (uint32_t r = 0; r < n_rays; ++r) {
+    info.insert(info.end(), {off, uint32_t(rays[r].size()), 0u, r});
+    for (const RaySample& s : rays[r]) {
+      smp.insert(smp.end(), {0.5f, 0.5f, 0.5f, s.dt, 0.f, 0.f, 1.f, s.t});
+      raw.insert(raw.end(), s.raw.begin(), s.raw.end());
+    }
+    off += uint32_t(rays[r].size());
+    auto q = [](float v) { return uint8_t(std::lround(std::clamp(v, 0.f, 1.f) * 255.f)); };
+    pix.push_back(pack_rgba(q(gt[r][0]), q(gt[r][1]), q(gt[r][2]), 255));
+  }
+  NerfCamera cam{};
+  cam.width = n_rays;
+  cam.height = 1;
+  b.rcam.write(&cam, sizeof cam);
+  Buffer pixels(ctx_, pix.size() * 4);
+  pixels.upload(pix);
+  b.rays.write(info.data(), info.size() * 4);
+  b.samples.write(smp.data(), smp.size() * 4);
+  b.raw.write(raw.data(), raw.size() * 4);
+  CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), pixels.address(),
+                   b.loss.address(), n_rays, 0, 1.f, 0, bg[0], bg[1], bg[2], 0};
+  Stream s(ctx_);
+  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}),
+             gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.rcam)}, cp);
+  s.submit_and_wait();
+  loss = b.loss.download<float>(n_rays);
+  return b.d_raw.download<float>(uint64_t(total) * 4);
+}
+
+}  // namespace px::nerf

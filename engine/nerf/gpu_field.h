@@ -1,0 +1,106 @@
+#pragma once
+// The NeRF on the GPU: parameters, Adam state and occupancy grid in device
+// buffers; one training step is one gpu::Stream and one submit:
+//   march (count) -> scan -> march (write, compacted) -> field_fwd (+acts)
+//   -> composite (loss, dL/draw) -> field_bwd (deltas, grid atomics)
+//   -> wgrad (split-K, fixed order) -> adam [-> occupancy update every 16 steps]
+#include <array>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "gpu/buffer.h"
+#include "gpu/context.h"
+#include "gpu/primitives.h"
+#include "gpu/stream.h"
+#include "nerf/dataset.h"
+#include "nerf/nerf.h"
+
+namespace px::nerf {
+
+enum class GradMode { cas = 0, atomic = 1, fixed = 2 };
+
+struct TrainOptions {
+  uint32_t target_samples = 1u << 18;  // per batch (compacted samples)
+  uint32_t initial_rays = 4096;
+  uint32_t max_rays = 1u << 18;
+  float lr = 1e-2f, beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f, l2 = 1e-6f;
+  uint32_t decay_start = 20000, decay_interval = 10000;
+  float decay_base = 0.33f;
+  int loss = 0;            // 0 L2, 1 Huber
+  bool random_bg = true;   // for RGBA data
+  std::array<float, 3> bg = {1, 1, 1};
+  bool deterministic = false;
+  uint32_t occ_warmup = 256, occ_interval = 16;
+  float occ_decay = 0.95f, occ_threshold = 0.01f;
+  uint32_t max_steps_per_ray = 1024;
+  void check() const;
+};
+
+struct StepStats {
+  float loss = 0;
+  uint32_t rays = 0, samples = 0;
+  double ms = 0;
+};
+
+class GpuField {
+ public:
+  GpuField(gpu::Context& ctx, const Model& model);
+  ~GpuField();
+
+  const Model& model() const { return model_; }
+  // Copies parameters and occupancy back into model() and returns it.
+  const Model& sync();
+
+  // Training.
+  void set_data(const Dataset& data, const TrainOptions& opt);
+  StepStats step();
+  uint32_t steps() const { return model_.step; }
+  GradMode grad_mode() const { return mode_; }
+
+  // Rendering: rgb (3 channels) and optional expected depth (grid units / scale).
+  ImageF render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth = nullptr);
+  // Density sigma at grid-space points.
+  std::vector<float> density(const std::vector<Vec3>& pts);
+
+  // Kernel-level entry points for the tests. Samples are (pos, dt, dir, t).
+  std::vector<float> forward(const std::vector<std::array<float, 8>>& samples);
+  // Full-layout gradient of sum_s <d_raw[s], raw[s]>; fixed-point mode if `mode` says so.
+  std::vector<float> backward(const std::vector<std::array<float, 8>>& samples,
+                              const std::vector<std::array<float, 4>>& d_raw, GradMode mode);
+  // Runs the occupancy passes once with CPU-provided densities at the cell
+  // samples: `density_at` maps grid-space points to sigma.
+  void occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed);
+  void upload_model();
+  // Activation rows k (0 enc, 1 hd, 2 cin, 3 hc1, 4 hc2, 5.. deltas) of the last forward.
+  std::vector<float> activations(int k, uint32_t n) const;
+  // Training-mode compositing of given rays: per ray its samples (dt, t) and raw
+  // values, against gt colours, background bg, L2 loss with grad_scale 1.
+  // Returns dL/draw per sample (4 floats each) and fills per-ray loss.
+  std::vector<float> composite_train(const std::vector<std::vector<RaySample>>& rays,
+                                     const std::vector<Vec3>& gt, const Vec3& bg, std::vector<float>& loss);
+
+ private:
+  struct Bufs;
+  void ensure_capacity(uint32_t cap, uint32_t rays);
+  void record_field(gpu::Stream& s, uint64_t samples, uint64_t out, uint64_t count, uint32_t n, bool save,
+                    bool density_only);
+  void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode);
+  void record_adam(gpu::Stream& s, uint32_t step);
+  void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
+  void record_march(gpu::Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel, uint32_t n_cams,
+                    const gpu::Buffer& cams, uint32_t cap, bool use_occ);
+
+  gpu::Context& ctx_;
+  gpu::Primitives prim_;
+  Model model_;
+  TrainOptions opt_;
+  GradMode mode_ = GradMode::cas;
+  std::unique_ptr<Bufs> b_;
+  uint32_t n_rays_ = 0, n_cameras_ = 0;
+  bool has_alpha_ = false, occ_valid_ = false;
+};
+
+}  // namespace px::nerf

@@ -1,0 +1,187 @@
+// engine/nerf: hash-grid NeRF (Instant-NGP style). Shared by GLSL and C++.
+//
+// Coordinates: the scene lives in the unit cube [0,1]^3 ("grid space") scaled
+// by aabb_scale around its centre 0.5: the AABB is 0.5 +- aabb_scale / 2, and
+// the hash encoding sees (p - aabb_min) / aabb_scale in [0,1]^3.
+//
+// Parameters: one float array `params` = [hash grid | MLP weights]. The grid
+// part is level-major, each level `level_size[l]` entries of F = 2 floats; the
+// MLP part holds five bias-free row-major matrices W[out][in]:
+//   Wd1 64x32 (encoding -> density hidden, ReLU)
+//   Wd2 16x64 (-> density features; feature 0 is log density, sigma = exp)
+//   Wc1 64x32 (colour input [density features 16 | SH deg-4 of dir 16], ReLU)
+//   Wc2 64x64 (ReLU)
+//   Wc3  4x64 (-> rgb + one unused padding row, sigmoid)
+#ifndef PX_NERF_INTERFACE_H
+#define PX_NERF_INTERFACE_H
+#include "common/interface.h"
+
+#define PX_NERF_LEVELS 16
+#define PX_NERF_FEATURES 2
+#define PX_NERF_ENC (PX_NERF_LEVELS * PX_NERF_FEATURES)  // 32
+#define PX_NERF_HIDDEN 64
+#define PX_NERF_DOUT 16
+#define PX_NERF_SH 16
+#define PX_NERF_CIN (PX_NERF_DOUT + PX_NERF_SH)  // 32
+#define PX_NERF_COUT 4                           // rgb + padding
+
+// Offsets of the five matrices inside the MLP part (floats).
+#define PX_NERF_WD1 0
+#define PX_NERF_WD2 (PX_NERF_WD1 + PX_NERF_HIDDEN * PX_NERF_ENC)
+#define PX_NERF_WC1 (PX_NERF_WD2 + PX_NERF_DOUT * PX_NERF_HIDDEN)
+#define PX_NERF_WC2 (PX_NERF_WC1 + PX_NERF_HIDDEN * PX_NERF_CIN)
+#define PX_NERF_WC3 (PX_NERF_WC2 + PX_NERF_HIDDEN * PX_NERF_HIDDEN)
+#define PX_NERF_MLP_PARAMS (PX_NERF_WC3 + PX_NERF_COUT * PX_NERF_HIDDEN)  // 9472
+
+// Workgroup sizes.
+#define PX_NERF_FIELD_WG 64
+#define PX_NERF_RAY_WG 64
+#define PX_NERF_WGRAD_WG 64
+#define PX_NERF_ADAM_WG 256
+#define PX_NERF_OCC_WG 256
+#define PX_NERF_WGRAD_CHUNKS 32  // split-K partial sums per layer, summed in fixed order
+#define PX_NERF_MAX_CASCADES 8
+
+// Specialization constant ids.
+#define PX_NERF_SPEC_SAVE 0     // field_fwd: 1 = store activations for backward
+#define PX_NERF_SPEC_PASS 1     // march: 0 = count samples per ray, 1 = write them
+                                // occ_update: 0 = sample positions, 1 = EMA, 2 = bits
+#define PX_NERF_SPEC_TRAIN 2    // march/composite: 1 = training rays (random pixels), 0 = camera rays
+#define PX_NERF_SPEC_DET 3      // adam: 1 = grid gradients are int64 fixed point
+#define PX_NERF_SPEC_DENSITY 4  // field_fwd: 1 = density only (occupancy update)
+
+// Fixed-point scale of deterministic hash-grid gradients (int64 atomics).
+#define PX_NERF_FIXED_SCALE 4294967296.0
+
+// Hash encoding geometry (per level); read by every kernel that encodes.
+struct NerfGrid {
+  PX_FLOAT scale[PX_NERF_LEVELS];       // Nmin * b^l - 1
+  PX_UINT offset[PX_NERF_LEVELS];       // first entry of level l (entries of F floats)
+  PX_UINT res[PX_NERF_LEVELS];          // vertices per axis = ceil(scale) + 2
+  PX_UINT dense[PX_NERF_LEVELS];        // 1: index = x + y*res + z*res^2; 0: hashed
+  PX_UINT size[PX_NERF_LEVELS];         // entries in level l (hashed: power of two)
+  PX_FLOAT aabb_scale;
+  PX_UINT n_entries;                    // total entries (params = 2 * n_entries + MLP)
+  PX_UINT pad0, pad1;
+};
+
+// Cameras: pinhole with optional radial/tangential distortion; c2w rows in grid space.
+struct NerfCamera {
+  PX_FLOAT c2w[12];  // 3x4 row-major, camera axes x right, y up, -z forward (OpenGL)
+  PX_FLOAT fx, fy, cx, cy;
+  PX_FLOAT k1, k2, p1, p2;
+  PX_UINT width, height, image_offset, pad;  // image_offset: first pixel in `pixels`
+};
+
+// Field evaluation. Samples: [n] 2 x vec4 = (pos.xyz grid space, dt), (dir.xyz, t).
+// Bindings of the field kernels: 0 = NerfGrid (readonly), 1 = params [n_params] float.
+struct FieldPush {
+  PX_ADDR samples;  // [n][2] vec4
+  PX_ADDR dst;      // [n] vec4 raw (log density, rgb logits); density mode: [n] float density
+  PX_ADDR acts;     // SAVE: [5][cap][...] activations, see NerfActs
+  PX_ADDR count;    // [1] uint: n (read on device), or 0 to use n below
+  PX_UINT n;        // capacity / count when `count` is 0
+  PX_UINT cap;      // row capacity of the activation arrays
+  PX_UINT grid_floats;  // offset of the MLP part in params
+  PX_UINT pad;
+};
+
+// Activations and deltas, each [cap][width] float (row per sample):
+//   enc 32, hd 64, cin 32, hc1 64, hc2 64 | d_hd 64, d_dout 16, d_hc1 64, d_hc2 64, d_out 4
+struct NerfActs {
+  PX_ADDR enc, hd, cin, hc1, hc2;
+  PX_ADDR d_hd, d_dout, d_hc1, d_hc2, d_out;
+};
+
+// Backward through MLP and grid.
+// Gradient accumulation is chosen at compile time: field_bwd (float CAS loop),
+// field_bwd_atomic (float atomics), field_bwd_det (int64 fixed point).
+struct FieldBwdPush {
+  PX_ADDR samples;  // [n][2] vec4
+  PX_ADDR d_raw;    // [n] vec4 dL/d(log density, rgb logits)
+  PX_ADDR acts;     // NerfActs (device address of the struct)
+  PX_ADDR grid_grad;  // [2 * n_entries] float, or int64 fixed point (DET)
+  PX_ADDR count;    // [1] uint sample count
+  PX_UINT cap;
+  PX_UINT grid_floats;
+};
+
+// Weight gradients: layer table (5 entries) then partials [CHUNKS][MLP_PARAMS].
+struct WgradLayer {
+  PX_ADDR delta;  // [cap][outs]
+  PX_ADDR act;    // [cap][ins]
+  PX_UINT outs, ins, w_offset, pad;
+};
+struct WgradPush {
+  PX_ADDR layers;    // [5] WgradLayer
+  PX_ADDR partials;  // [CHUNKS][MLP_PARAMS] float
+  PX_ADDR grad;      // [MLP_PARAMS] float (reduce pass output)
+  PX_ADDR count;     // [1] uint sample count
+  PX_UINT pass;      // 0 partial sums, 1 sum partials into grad
+  PX_FLOAT scale;    // multiplies the summed gradient
+};
+
+// Ray marching. Training rays pick (image, pixel) from a PCG hash of (seed, ray).
+// rays: [n_rays] uvec4 (sample offset, sample count, camera, pixel)
+struct MarchPush {
+  PX_ADDR cameras;   // [n_cameras] NerfCamera
+  PX_ADDR occ_bits;  // [cascades * res^3 / 32] uint occupancy bits, or 0 = all occupied
+  PX_ADDR rays;      // [n_rays] uvec4
+  PX_ADDR samples;   // [cap] 2 x vec4
+  PX_ADDR counts;    // [n_rays] uint: pass 0 writes counts, scanned in place (inclusive)
+  PX_ADDR total;     // [1] uint: samples written, written by pass 1's last ray
+  PX_UINT n_rays, n_cameras, seed, cap;
+  PX_UINT occ_res, cascades, max_steps, first_pixel;  // camera rays: pixel = first_pixel + ray
+  PX_FLOAT cone_angle, min_step, near, aabb_scale;
+};
+
+// Compositing. Training: loss and dL/draw per sample; render: colour + depth.
+struct CompositePush {
+  PX_ADDR rays;     // [n_rays] uvec4
+  PX_ADDR samples;  // [cap] 2 x vec4
+  PX_ADDR raw;      // [cap] vec4
+  PX_ADDR d_raw;    // [cap] vec4 (train)
+  PX_ADDR pixels;   // train: [all pixels] uint RGBA8; render: unused
+  PX_ADDR dst;      // train: [n_rays] float loss; render: [n_rays] vec4 (rgb, depth)
+  PX_UINT n_rays, seed;
+  PX_FLOAT grad_scale;  // dL/dC multiplier (1 / n_rays for a mean loss)
+  PX_UINT loss;         // 0 L2, 1 Huber (delta 0.1)
+  PX_FLOAT bg_r, bg_g, bg_b;
+  PX_UINT random_bg;    // 1: random background per ray (RGBA data)
+};
+
+// Occupancy grid: density per cell, EMA, and bits.
+struct OccPush {
+  PX_ADDR density;   // [cascades * res^3] float optical thickness (EMA)
+  PX_ADDR bits;      // [cascades * res^3 / 32] uint
+  PX_ADDR samples;   // [cascades * res^3] 2 x vec4 positions to evaluate
+  PX_ADDR values;    // [cascades * res^3] float sampled density
+  PX_ADDR mean;      // [1] float sum of density (reduce output)
+  PX_UINT res, cascades, seed, all;  // all: 1 = every cell, else about 1/4 of them
+  PX_FLOAT decay, min_step, threshold, pad;
+};
+
+// Adam over [n] params; grid part [0, grid_floats) may be int64 fixed point.
+struct AdamPush {
+  PX_ADDR params, grad_grid, grad_mlp, m, v;
+  PX_UINT n, grid_floats, step, pad;
+  PX_FLOAT lr, beta1, beta2, eps;
+  PX_FLOAT grid_scale;  // multiplies the grid gradient
+  PX_FLOAT l2;          // weight decay on MLP weights
+};
+
+#ifdef __cplusplus
+static_assert(sizeof(NerfGrid) == 16 * 4 * 5 + 16);
+static_assert(sizeof(NerfCamera) == 96);
+static_assert(sizeof(FieldPush) == 48 && offsetof(FieldPush, n) == 32);
+static_assert(sizeof(NerfActs) == 80);
+static_assert(sizeof(FieldBwdPush) == 48 && offsetof(FieldBwdPush, cap) == 40);
+static_assert(sizeof(WgradLayer) == 32);
+static_assert(sizeof(WgradPush) == 40);
+static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
+static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
+static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
+static_assert(sizeof(AdamPush) == 80 && offsetof(AdamPush, n) == 40);
+static_assert(PX_NERF_MLP_PARAMS == 9472);
+#endif
+#endif

@@ -1,0 +1,366 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <random>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/timer.h"
+#include "gpu/context.h"
+#include "nerf/gpu_field.h"
+#include "nerf/nerf.h"
+#include "nerf/synthetic.h"
+#include "test_util.h"
+
+using namespace px;
+using namespace px::nerf;
+
+namespace {
+
+// A small model: T = 2^14 so levels 0-1 are dense and 2-15 hashed.
+Config small_config() {
+  Config c;
+  c.log2_table = 14;
+  c.occ_res = 32;
+  return c;
+}
+
+// Grid features of order 1 so the encoding is far from zero.
+Model test_model(uint32_t seed = 3) {
+  Model m = Model::create(small_config());
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  for (uint32_t i = 0; i < m.mlp_offset(); ++i) m.params[i] = u(rng);
+  return m;
+}
+
+std::vector<std::array<float, 8>> test_samples(const Model& m, uint32_t n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<std::array<float, 8>> s;
+  for (uint32_t i = 0; i < n; ++i) {
+    float p[3] = {u(rng), u(rng), u(rng)};
+    // Every third point sits exactly on a cell border of some level; a few on the cube's faces.
+    if (i % 3 == 1) {
+      int l = int(i % PX_NERF_LEVELS);
+      for (float& x : p) x = (std::floor(x * m.grid.scale[l]) + 0.5f) / m.grid.scale[l];
+    }
+    if (i % 17 == 5) p[i % 3] = (i % 2) ? 1.f : 0.f;
+    float d[3] = {u(rng) - 0.5f, u(rng) - 0.5f, u(rng) - 0.5f};
+    float n2 = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    s.push_back({std::clamp(p[0], 0.f, 1.f), std::clamp(p[1], 0.f, 1.f), std::clamp(p[2], 0.f, 1.f), 0.01f,
+                 d[0] / n2, d[1] / n2, d[2] / n2, 0.5f});
+  }
+  return s;
+}
+
+double max_abs(const std::vector<float>& v) {
+  double m = 0;
+  for (float x : v) m = std::max(m, double(std::abs(x)));
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("grid layout: dense coarse levels, hashed fine levels, Nmax = 2048 * aabb_scale", "[nerf]") {
+  Config c;  // defaults: T = 2^19
+  NerfGrid g = make_grid(c);
+  REQUIRE(g.scale[0] == Approx(15.f));
+  REQUIRE(g.scale[15] == Approx(2047.f).epsilon(1e-4));
+  int dense = 0;
+  for (int l = 0; l < 16; ++l) {
+    dense += g.dense[l];
+    if (g.dense[l]) REQUIRE(uint64_t(g.res[l]) * g.res[l] * g.res[l] <= (1u << 19));
+    else REQUIRE(g.size[l] == (1u << 19));
+    if (l) REQUIRE(g.offset[l] == g.offset[l - 1] + g.size[l - 1]);
+  }
+  REQUIRE(dense >= 3);
+  REQUIRE(g.dense[15] == 0);
+  c.aabb_scale = 4;
+  REQUIRE(make_grid(c).scale[15] == Approx(8191.f).epsilon(1e-4));
+  c.aabb_scale = 3;
+  REQUIRE_THROWS_AS(make_grid(c), Error);
+}
+
+TEST_CASE("hash encoding and field forward match the CPU reference", "[nerf]") {
+  gpu::Context& ctx = gpu::default_context();
+  Model m = test_model();
+  GpuField f(ctx, m);
+  for (uint32_t n : {1u, 7u, 1023u}) {
+    INFO("n = " << n);
+    auto s = test_samples(m, n, n);
+    auto raw = f.forward(s);
+    auto enc = f.activations(0, n);
+    double max_err_enc = 0, max_err_raw = 0;
+    for (uint32_t i = 0; i < n; ++i) {
+      Vec3 p{s[i][0], s[i][1], s[i][2]}, d{s[i][4], s[i][5], s[i][6]};
+      FieldEval e = field_forward(m, p, d);
+      for (int k = 0; k < PX_NERF_ENC; ++k) max_err_enc = std::max(max_err_enc, double(std::abs(e.enc[k] - enc[i * 32 + k])));
+      for (int k = 0; k < 4; ++k) max_err_raw = std::max(max_err_raw, double(std::abs(e.raw[k] - raw[i * 4 + k])) / (1 + std::abs(e.raw[k])));
+    }
+    REQUIRE(max_err_enc < 1e-5);
+    REQUIRE(max_err_raw < 1e-4);
+  }
+}
+
+TEST_CASE("CPU reference gradients match finite differences", "[nerf]") {
+  Model m = test_model(5);
+  auto s = test_samples(m, 4, 11);
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  std::vector<std::array<float, 4>> dr(s.size());
+  for (auto& d : dr) d = {u(rng), u(rng), u(rng), u(rng)};
+  auto loss = [&](const Model& mm) {
+    double l = 0;
+    for (size_t i = 0; i < s.size(); ++i) {
+      FieldEval e = field_forward(mm, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]});
+      for (int k = 0; k < 4; ++k) l += double(dr[i][k]) * e.raw[k];
+    }
+    return l;
+  };
+  std::vector<float> g(m.params.size(), 0.f);
+  for (size_t i = 0; i < s.size(); ++i) field_backward(m, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]}, dr[i], g);
+  // Probe the largest-gradient entries of each matrix and of the grid.
+  const uint32_t mo = m.mlp_offset();
+  const uint32_t ranges[6][2] = {{0, mo}, {mo + PX_NERF_WD1, mo + PX_NERF_WD2}, {mo + PX_NERF_WD2, mo + PX_NERF_WC1},
+                                 {mo + PX_NERF_WC1, mo + PX_NERF_WC2}, {mo + PX_NERF_WC2, mo + PX_NERF_WC3},
+                                 {mo + PX_NERF_WC3, mo + PX_NERF_MLP_PARAMS}};
+  for (auto& r : ranges) {
+    std::vector<uint32_t> idx;
+    for (uint32_t i = r[0]; i < r[1]; ++i) if (g[i] != 0.f) idx.push_back(i);
+    REQUIRE(!idx.empty());
+    std::partial_sort(idx.begin(), idx.begin() + std::min<size_t>(4, idx.size()), idx.end(),
+                      [&](uint32_t a, uint32_t b) { return std::abs(g[a]) > std::abs(g[b]); });
+    for (size_t j = 0; j < std::min<size_t>(4, idx.size()); ++j) {
+      uint32_t i = idx[j];
+      Model mp = m, mn = m;
+      const float h = 1e-2f * std::max(1e-2f, std::abs(m.params[i]));
+      mp.params[i] += h;
+      mn.params[i] -= h;
+      double fd = (loss(mp) - loss(mn)) / (double(mp.params[i]) - mn.params[i]);
+      INFO("param " << i << " analytic " << g[i] << " fd " << fd);
+      REQUIRE(std::abs(fd - g[i]) <= 2e-2 * std::abs(g[i]) + 1e-4);
+    }
+  }
+}
+
+TEST_CASE("GPU backward (grid atomics and weight gradients) matches the CPU reference", "[nerf]") {
+  gpu::Context& ctx = gpu::default_context();
+  Model m = test_model(7);
+  GpuField f(ctx, m);
+  const uint32_t n = 333;
+  auto s = test_samples(m, n, 99);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  std::vector<std::array<float, 4>> dr(n);
+  for (auto& d : dr) d = {u(rng), u(rng), u(rng), u(rng)};
+  std::vector<float> ref(m.params.size(), 0.f);
+  for (uint32_t i = 0; i < n; ++i) field_backward(m, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]}, dr[i], ref);
+  double scale = max_abs(ref);
+  REQUIRE(scale > 0);
+  std::vector<GradMode> modes = {GradMode::cas};
+  if (ctx.features().float_atomic_add) modes.push_back(GradMode::atomic);
+  if (ctx.features().int64_atomics) modes.push_back(GradMode::fixed);
+  for (GradMode mode : modes) {
+    INFO("mode " << int(mode));
+    auto g = f.backward(s, dr, mode);
+    double err_grid = 0, err_mlp = 0, mlp_scale = 0;
+    for (uint32_t i = 0; i < m.mlp_offset(); ++i) err_grid = std::max(err_grid, double(std::abs(g[i] - ref[i])));
+    for (uint32_t i = m.mlp_offset(); i < g.size(); ++i) {
+      err_mlp = std::max(err_mlp, double(std::abs(g[i] - ref[i])));
+      mlp_scale = std::max(mlp_scale, double(std::abs(ref[i])));
+    }
+    REQUIRE(err_grid <= 1e-4 * scale);
+    REQUIRE(err_mlp <= 1e-4 * mlp_scale);
+  }
+  if (ctx.features().int64_atomics) {
+    auto a = f.backward(s, dr, GradMode::fixed), b = f.backward(s, dr, GradMode::fixed);
+    REQUIRE(std::memcmp(a.data(), b.data(), a.size() * 4) == 0);
+  }
+}
+
+TEST_CASE("volume rendering gradients match finite differences, CPU and GPU", "[nerf]") {
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  std::vector<std::vector<RaySample>> rays;
+  std::vector<Vec3> gt;
+  for (int r = 0; r < 9; ++r) {
+    std::vector<RaySample> s;
+    int n = r == 0 ? 1 : 3 + r * 7;
+    float t = 0.2f;
+    for (int i = 0; i < n; ++i) {
+      float dt = 0.01f + 0.02f * (u(rng) + 1);
+      // Ray 8 is dense enough to stop early (transmittance < 1e-4).
+      s.push_back({{r == 8 ? 6.f + u(rng) : 2.f * u(rng) + 1.f, 2 * u(rng), 2 * u(rng), 2 * u(rng)}, dt, t});
+      t += dt;
+    }
+    rays.push_back(s);
+    gt.push_back({0.5f + 0.4f * u(rng), 0.5f + 0.4f * u(rng), 0.5f + 0.4f * u(rng)});
+  }
+  Vec3 bg{0.9f, 0.2f, 0.6f};
+  REQUIRE(composite(rays[8], bg).used < rays[8].size());
+  // CPU against finite differences of the L2 loss sum_c (C - gt)^2 / 3.
+  auto loss = [&](const std::vector<RaySample>& s, const Vec3& g) {
+    Composite c = composite(s, bg);
+    double l = 0;
+    for (int k = 0; k < 3; ++k) l += double(c.rgb[k] - g[k]) * (c.rgb[k] - g[k]) / 3.0;
+    return l;
+  };
+  std::vector<std::vector<std::array<float, 4>>> ref;
+  for (size_t r = 0; r < rays.size(); ++r) {
+    Composite c = composite(rays[r], bg);
+    Vec3 dC;
+    for (int k = 0; k < 3; ++k) dC[k] = 2.f * (c.rgb[k] - gt[r][k]) / 3.f;
+    ref.push_back(composite_backward(rays[r], bg, dC));
+    for (size_t i = 0; i < std::min<size_t>(rays[r].size(), 6); ++i)
+      for (int k = 0; k < 4; ++k) {
+        if (i >= c.used) continue;
+        auto sp = rays[r], sn = rays[r];
+        float h = 1e-2f;
+        sp[i].raw[k] += h;
+        sn[i].raw[k] -= h;
+        double fd = (loss(sp, gt[r]) - loss(sn, gt[r])) / (2 * h);
+        INFO("ray " << r << " sample " << i << " channel " << k);
+        REQUIRE(std::abs(fd - ref[r][i][k]) <= 2e-2 * std::abs(fd) + 1e-4);
+      }
+  }
+  // GPU composite against the CPU reference (gt is quantised to 8 bits on the GPU).
+  std::vector<Vec3> gtq = gt;
+  for (auto& g : gtq)
+    for (float& v : g) v = std::round(v * 255.f) / 255.f;
+  for (size_t r = 0; r < rays.size(); ++r) {
+    Composite c = composite(rays[r], bg);
+    Vec3 dC;
+    for (int k = 0; k < 3; ++k) dC[k] = 2.f * (c.rgb[k] - gtq[r][k]) / 3.f;
+    ref[r] = composite_backward(rays[r], bg, dC);
+  }
+  gpu::Context& ctx = gpu::default_context();
+  GpuField f(ctx, Model::create(small_config()));
+  std::vector<float> gl;
+  auto g = f.composite_train(rays, gtq, bg, gl);
+  size_t o = 0;
+  for (size_t r = 0; r < rays.size(); ++r) {
+    REQUIRE(gl[r] == Approx(loss(rays[r], gtq[r])).margin(1e-6).epsilon(1e-4));
+    for (size_t i = 0; i < rays[r].size(); ++i, ++o)
+      for (int k = 0; k < 4; ++k) REQUIRE(g[4 * o + k] == Approx(ref[r][i][k]).margin(1e-6).epsilon(1e-3));
+  }
+}
+
+TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "[nerf]") {
+  gpu::Context& ctx = gpu::default_context();
+  Config c = small_config();
+  c.aabb_scale = 2;  // two cascades
+  Model m = Model::create(c);
+  GpuField f(ctx, m);
+  const uint32_t R = c.occ_res;
+  auto density = [](const Vec3& p) { return sphere_scene_inside(p) ? 50.f : 0.f; };
+  for (uint32_t it = 0; it < 12; ++it) {
+    // Later updates see an empty scene part of the time: EMA must keep occupied cells.
+    bool empty_pass = it >= 4 && it % 2 == 1;
+    f.occupancy_update_with(empty_pass ? std::function<float(const Vec3&)>([](const Vec3&) { return 0.f; }) : density, it + 1);
+    const Model& mm = f.model();
+    uint32_t pruned_inside = 0, kept_far = 0, inside = 0;
+    double sum = 0;
+    for (float v : mm.occ_density) sum += v;
+    float thr = std::min(0.01f, float(sum / mm.occ_density.size()));
+    for (uint32_t casc = 0; casc < c.cascades(); ++casc)
+      for (uint32_t z = 0; z < R; ++z)
+        for (uint32_t y = 0; y < R; ++y)
+          for (uint32_t x = 0; x < R; ++x) {
+            uint32_t idx = casc * R * R * R + x + y * R + z * R * R;
+            bool bit = (mm.occ_bits[idx >> 5] >> (idx & 31)) & 1;
+            REQUIRE(bit == (mm.occ_density[idx] > thr));
+            float side = float(1u << casc);
+            // Cell fully inside a sphere: all corners inside.
+            bool all_in = true, far = true;
+            for (int k = 0; k < 8; ++k) {
+              Vec3 p = {((x + (k & 1)) / float(R) - 0.5f) * side + 0.5f, ((y + ((k >> 1) & 1)) / float(R) - 0.5f) * side + 0.5f,
+                        ((z + ((k >> 2) & 1)) / float(R) - 0.5f) * side + 0.5f};
+              all_in = all_in && sphere_scene_inside(p);
+              far = far && !sphere_scene_inside(p, 2.f * side / R);
+            }
+            if (all_in) {
+              ++inside;
+              pruned_inside += !bit;
+            }
+            kept_far += far && bit;
+          }
+    INFO("update " << it);
+    REQUIRE(inside > 100);
+    REQUIRE(pruned_inside == 0);
+    REQUIRE(kept_far == 0);  // empty space is pruned (the test could fail)
+  }
+}
+
+TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]") {
+  Model m = test_model(9);
+  m.step = 77;
+  m.occ_bits[3] = 0x12345678u;
+  auto dir = test::scratch("nerf-model");
+  auto path = dir / "m.pxnerf";
+  m.save(path);
+  Model r = Model::load(path);
+  REQUIRE(r.step == 77);
+  REQUIRE(r.config.log2_table == m.config.log2_table);
+  REQUIRE(r.params == m.params);
+  REQUIRE(r.occ_density == m.occ_density);
+  REQUIRE(r.occ_bits == m.occ_bits);
+  std::vector<uint8_t> bytes = read_file(path);
+  auto write = [&](const std::vector<uint8_t>& b) {
+    std::ofstream(dir / "bad.pxnerf", std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+    return dir / "bad.pxnerf";
+  };
+  REQUIRE_THROWS_AS(Model::load(write(std::vector<uint8_t>(bytes.begin(), bytes.begin() + 40))), Error);
+  REQUIRE_THROWS_AS(Model::load(write(std::vector<uint8_t>(bytes.begin(), bytes.end() - 4))), Error);
+  auto bad = bytes;
+  bad[0] = 'X';
+  REQUIRE_THROWS_WITH(Model::load(write(bad)), Catch::Contains("magic"));
+  bad = bytes;
+  bad[8] = 9;
+  REQUIRE_THROWS_WITH(Model::load(write(bad)), Catch::Contains("version"));
+  bad = bytes;
+  bad[bytes.size() / 2] ^= 0x40;
+  REQUIRE_THROWS_WITH(Model::load(write(bad)), Catch::Contains("checksum"));
+  REQUIRE_THROWS_AS(Model::load(dir / "missing.pxnerf"), Error);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-identical", "[nerf][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = make_sphere_scene(24, 32);
+  TrainOptions o;
+  o.target_samples = 1u << 13;
+  o.initial_rays = 512;
+  o.max_rays = 4096;
+  o.deterministic = ctx.features().int64_atomics;
+  Config c = small_config();
+  Timer t;
+  GpuField f(ctx, Model::create(c));
+  f.set_data(d, o);
+  StepStats st;
+  const int steps = 150;
+  for (int i = 0; i < steps; ++i) st = f.step();
+  double secs = t.seconds();
+  NerfCamera held = look_at_camera({0.5f + 0.9f, 0.5f - 0.6f, 0.5f + 0.5f}, 32, 32, 0.9f);
+  ImageF gt = render_sphere_scene(held, {1, 1, 1});
+  ImageF im = f.render(held, {1, 1, 1});
+  double p = psnr(im, gt);
+  WARN("synthetic fit: " << steps << " steps in " << secs << " s, last loss " << st.loss << ", " << st.rays
+                         << " rays, " << st.samples << " samples, held-out PSNR " << p << " dB");
+  REQUIRE(st.samples > 0);
+  REQUIRE(p > 22.0);
+  if (o.deterministic) {
+    GpuField g(ctx, Model::create(c));
+    g.set_data(d, o);
+    for (int i = 0; i < 20; ++i) g.step();
+    GpuField h(ctx, Model::create(c));
+    h.set_data(d, o);
+    for (int i = 0; i < 20; ++i) h.step();
+    const Model& a = g.sync();
+    const Model& b = h.sync();
+    REQUIRE(std::memcmp(a.params.data(), b.params.data(), a.params.size() * 4) == 0);
+    REQUIRE(a.occ_bits == b.occ_bits);
+  }
+}

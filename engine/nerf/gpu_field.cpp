@@ -34,7 +34,7 @@ uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
 }  // namespace
 
 struct GpuField::Bufs {
-  Buffer grid, params, m, v, grad_grid, grad_mlp, partials, layers, acts_table;
+  Buffer grid, params, m, v, grad_grid, grad_mlp, partials;
   Buffer acts[10];
   Buffer samples, raw, d_raw, rays, counts, total, loss;
   Buffer cams, pixels, rcam;
@@ -56,8 +56,6 @@ GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx
   b.grad_grid = Buffer(ctx, uint64_t(grid_floats(model_.grid)) * 8);
   b.grad_mlp = Buffer(ctx, PX_NERF_MLP_PARAMS * 4);
   b.partials = Buffer(ctx, uint64_t(PX_NERF_WGRAD_CHUNKS) * PX_NERF_MLP_PARAMS * 4);
-  b.layers = Buffer(ctx, 5 * sizeof(WgradLayer));
-  b.acts_table = Buffer(ctx, sizeof(NerfActs));
   b.total = Buffer(ctx, 16);
   uint64_t cells = model_.occ_density.size();
   b.occ_density = Buffer(ctx, cells * 4);
@@ -113,44 +111,51 @@ void GpuField::ensure_capacity(uint32_t cap, uint32_t rays) {
   }
 }
 
-void GpuField::record_field(Stream& s, uint64_t samples, uint64_t out, uint64_t count, uint32_t n, bool save,
+void GpuField::record_field(Stream& s, Bind samples, Bind out, uint64_t count, uint32_t n, bool save,
                             bool density_only) {
   auto& b = *b_;
   if (save && !b.acts_ok) {
-    NerfActs t{};
-    uint64_t* slot = &t.enc;
     for (int k = 0; k < 10; ++k) {
-      b.acts[k] = Buffer(ctx_, uint64_t(b.cap) * kActWidth[k] * 4);
-      slot[k] = b.acts[k].address();
+      uint64_t bytes = uint64_t(b.cap) * kActWidth[k] * 4;
+      if (bytes > ctx_.features().max_storage_buffer_range)
+        throw Error("nerf: sample capacity exceeds the storage-buffer range; lower target_samples");
+      b.acts[k] = Buffer(ctx_, bytes);
     }
-    b.acts_table.write(&t, sizeof t);
-    const uint32_t outs[5] = {PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
-    const uint32_t ins[5] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN};
-    const int delta[5] = {5, 6, 7, 8, 9}, act[5] = {0, 1, 2, 3, 4};
-    const uint32_t off[5] = {PX_NERF_WD1, PX_NERF_WD2, PX_NERF_WC1, PX_NERF_WC2, PX_NERF_WC3};
-    WgradLayer L[5];
-    for (int k = 0; k < 5; ++k) L[k] = {slot[delta[k]], slot[act[k]], outs[k], ins[k], off[k], 0};
-    b.layers.write(L, sizeof L);
     b.acts_ok = true;
   }
-  const auto& k = ctx_.kernel({"nerf/field_fwd", 2, sizeof(FieldPush),
+  const auto& k = ctx_.kernel({"nerf/field_fwd", PX_NERF_FWD_BINDINGS, sizeof(FieldPush),
                                {{PX_NERF_SPEC_SAVE, save ? 1u : 0u}, {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u}}});
-  FieldPush p{samples, out, save ? b.acts_table.address() : 0, count, n, b.cap, grid_floats(model_.grid), 0};
-  s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)), {Bind(b.grid), Bind(b.params)}, p);
+  FieldPush p{count, n, grid_floats(model_.grid)};
+  auto act = [&](int i) { return save ? Bind(b.acts[i]) : out; };
+  s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)),
+             {Bind(b.grid), Bind(b.params), samples, out, act(0), act(1), act(2), act(3), act(4)}, p);
 }
 
-void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode) {
+void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stages) {
   auto& b = *b_;
+  if (stages) s.stage("field_bwd");
   static const char* names[3] = {"nerf/field_bwd", "nerf/field_bwd_atomic", "nerf/field_bwd_det"};
-  const auto& kb = ctx_.kernel({names[int(mode)], 2, sizeof(FieldBwdPush)});
-  FieldBwdPush p{b.samples.address(), b.d_raw.address(), b.acts_table.address(), b.grad_grid.address(),
-                 b.total.address(), cap, grid_floats(model_.grid)};
-  s.dispatch(kb, gpu::grid_1d(ctx_, div_up(cap, PX_NERF_FIELD_WG)), {Bind(b.grid), Bind(b.params)}, p);
-  const auto& kw = ctx_.kernel({"nerf/wgrad", 0, sizeof(WgradPush)});
-  WgradPush w{b.layers.address(), b.partials.address(), b.grad_mlp.address(), b.total.address(), 0, 1.f};
-  s.dispatch(kw, gpu::Groups{div_up(16 * 16, PX_NERF_WGRAD_WG), PX_NERF_WGRAD_CHUNKS, 5}, {}, w);
-  w.pass = 1;
-  s.dispatch(kw, gpu::grid_1d(ctx_, div_up(PX_NERF_MLP_PARAMS, PX_NERF_WGRAD_WG)), {}, w);
+  const auto& kb = ctx_.kernel({names[int(mode)], PX_NERF_BWD_BINDINGS, sizeof(FieldBwdPush)});
+  FieldBwdPush p{b.grad_grid.address(), b.total.address(), cap, grid_floats(model_.grid)};
+  auto& A = b.acts;
+  s.dispatch(kb, gpu::grid_1d(ctx_, div_up(cap, PX_NERF_FIELD_WG)),
+             {Bind(b.grid), Bind(b.params), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]),
+              Bind(A[5]), Bind(A[6]), Bind(A[7]), Bind(A[8]), Bind(A[9])},
+             p);
+  if (stages) s.stage("wgrad");
+  const auto& kw = ctx_.kernel({"nerf/wgrad", 3, sizeof(WgradPush)});
+  const uint32_t outs[5] = {PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
+  const uint32_t ins[5] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN};
+  const int delta[5] = {5, 6, 7, 8, 9}, act[5] = {0, 1, 2, 3, 4};
+  const uint32_t off[5] = {PX_NERF_WD1, PX_NERF_WD2, PX_NERF_WC1, PX_NERF_WC2, PX_NERF_WC3};
+  for (int l = 0; l < 5; ++l) {
+    WgradPush w{0, 0, b.total.address(), outs[l], ins[l], off[l], 0, 1.f, 0};
+    s.dispatch(kw, gpu::Groups{div_up(outs[l] * ins[l] / 16, PX_NERF_WGRAD_WG), PX_NERF_WGRAD_CHUNKS, 1},
+               {Bind(A[delta[l]]), Bind(A[act[l]]), Bind(b.partials)}, w);
+  }
+  WgradPush w{b.partials.address(), b.grad_mlp.address(), b.total.address(), 0, 0, 0, 1, 1.f, 0};
+  s.dispatch(kw, gpu::grid_1d(ctx_, div_up(PX_NERF_MLP_PARAMS / 4, PX_NERF_WGRAD_WG)),
+             {Bind(A[5]), Bind(A[0]), Bind(b.partials)}, w);
 }
 
 void GpuField::record_adam(Stream& s, uint32_t step) {
@@ -197,7 +202,11 @@ void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
   };
   if (use_field) {
     s.dispatch(k(0), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
-    record_field(s, b.occ_samples.address(), b.occ_values.address(), 0, cells, false, true);
+    // One dispatch per cascade keeps each binding under maxStorageBufferRange.
+    uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res;
+    for (uint32_t k = 0; k < c.cascades(); ++k)
+      record_field(s, Bind(b.occ_samples, k * per * 32, per * 32), Bind(b.occ_values, k * per * 4, per * 4), 0,
+                   uint32_t(per), false, true);
   }
   s.dispatch(k(1), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
   prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
@@ -264,19 +273,28 @@ StepStats GpuField::step() {
   uint32_t n_rays = n_rays_, cap = b.cap;
   uint32_t seed = model_.config.seed * 7919u + step;
   Stream s(ctx_);
+  s.stage("clear");
   s.fill(b.grad_grid, 0);
+  s.stage("march");
   record_march(s, true, n_rays, seed, 0, n_cameras_, b.cams, cap, occ_valid_);
-  record_field(s, b.samples.address(), b.raw.address(), b.total.address(), cap, true, false);
+  s.stage("field_fwd");
+  record_field(s, b.samples, b.raw, b.total.address(), cap, true, false);
+  s.stage("composite");
   CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), b.pixels.address(),
                    b.loss.address(), n_rays, seed, 1.f / float(n_rays), uint32_t(opt_.loss),
                    opt_.bg[0], opt_.bg[1], opt_.bg[2], (has_alpha_ && opt_.random_bg) ? 1u : 0u};
   s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}),
              gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.cams)}, cp);
-  record_backward(s, cap, mode_);
+  record_backward(s, cap, mode_, true);
+  s.stage("adam");
   record_adam(s, step);
   bool occ_now = step % opt_.occ_interval == 0;
-  if (occ_now) record_occupancy(s, seed, true);
+  if (occ_now) {
+    s.stage("occupancy");
+    record_occupancy(s, seed, true);
+  }
   s.submit_and_wait();
+  timings_ = s.timings();
   if (occ_now) occ_valid_ = true;
   StepStats st;
   st.rays = n_rays;
@@ -316,7 +334,7 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
       n = std::max(1u, n / 2);
     }
     Stream s(ctx_);
-    record_field(s, b.samples.address(), b.raw.address(), b.total.address(), b.cap, false, false);
+    record_field(s, b.samples, b.raw, b.total.address(), b.cap, false, false);
     CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), 0, 0, out.address(), n, 0, 1.f, 0,
                      bg[0], bg[1], bg[2], 0};
     s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}}),
@@ -349,7 +367,7 @@ std::vector<float> GpuField::density(const std::vector<Vec3>& pts) {
     }
     b.samples.write(smp.data(), uint64_t(n) * 32);
     Stream s(ctx_);
-    record_field(s, b.samples.address(), vals.address(), 0, n, false, true);
+    record_field(s, b.samples, vals, 0, n, false, true);
     s.submit_and_wait();
     vals.read(out.data() + first, uint64_t(n) * 4);
   }
@@ -363,7 +381,7 @@ std::vector<float> GpuField::forward(const std::vector<std::array<float, 8>>& sa
   b.samples.write(samples.data(), uint64_t(n) * 32);
   b.total.write(&n, 4);
   Stream s(ctx_);
-  record_field(s, b.samples.address(), b.raw.address(), b.total.address(), b.cap, true, false);
+  record_field(s, b.samples, b.raw, b.total.address(), b.cap, true, false);
   s.submit_and_wait();
   return b.raw.download<float>(uint64_t(n) * 4);
 }
@@ -380,8 +398,8 @@ std::vector<float> GpuField::backward(const std::vector<std::array<float, 8>>& s
   b.total.write(&n, 4);
   Stream s(ctx_);
   s.fill(b.grad_grid, 0);
-  record_field(s, b.samples.address(), b.raw.address(), b.total.address(), b.cap, true, false);
-  record_backward(s, b.cap, mode);
+  record_field(s, b.samples, b.raw, b.total.address(), b.cap, true, false);
+  record_backward(s, b.cap, mode, false);
   s.submit_and_wait();
   uint32_t gf = grid_floats(model_.grid);
   std::vector<float> g(gf + PX_NERF_MLP_PARAMS);

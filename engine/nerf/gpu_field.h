@@ -59,6 +59,8 @@ class GpuField {
   StepStats step();
   uint32_t steps() const { return model_.step; }
   GradMode grad_mode() const { return mode_; }
+  // GPU milliseconds per stage of the last step.
+  const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }
 
   // Rendering: rgb (3 channels) and optional expected depth (grid units / scale).
   ImageF render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth = nullptr);
@@ -85,9 +87,9 @@ class GpuField {
  private:
   struct Bufs;
   void ensure_capacity(uint32_t cap, uint32_t rays);
-  void record_field(gpu::Stream& s, uint64_t samples, uint64_t out, uint64_t count, uint32_t n, bool save,
+  void record_field(gpu::Stream& s, gpu::Bind samples, gpu::Bind out, uint64_t count, uint32_t n, bool save,
                     bool density_only);
-  void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode);
+  void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
   void record_march(gpu::Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel, uint32_t n_cams,
@@ -99,6 +101,7 @@ class GpuField {
   TrainOptions opt_;
   GradMode mode_ = GradMode::cas;
   std::unique_ptr<Bufs> b_;
+  std::vector<std::pair<std::string, double>> timings_;
   uint32_t n_rays_ = 0, n_cameras_ = 0;
   bool has_alpha_ = false, occ_valid_ = false;
 };

@@ -1,9 +1,8 @@
 // Field backward (included by field_bwd*.comp with PX_GRAD_MODE set):
 // per sample, deltas through the colour and density MLPs (stored for the
 // weight-gradient pass), then the encoding gradient scattered into the grid.
-//   samples  [n] 2 x vec4          d_raw [n] vec4 dL/d(log density, rgb logits)
-//   acts     NerfActs rows (enc/hd/cin/hc1/hc2 in, d_* out)
-//   grid_grad [2 * n_entries] float (modes 0, 1) or int64 (mode 2)
+// Bindings and shapes: nerf_interface.h (FieldBwdPush);
+//   grid_grad [2 * n_entries] float (modes 0, 1) or int64 (mode 2), by address.
 // PX_GRAD_MODE: 0 float CAS loop, 1 float atomicAdd, 2 int64 fixed point.
 #include "common/px.glsl"
 #include "nerf/nerf_interface.h"
@@ -11,6 +10,15 @@
 
 layout(local_size_x = PX_NERF_FIELD_WG) in;
 layout(push_constant) uniform Push { FieldBwdPush pc; };
+layout(binding = 3, std430) readonly buffer DrawB { vec4 d_raw[]; };
+layout(binding = 4, std430) readonly buffer HdB { vec4 a_hd[]; };
+layout(binding = 5, std430) readonly buffer Hc1B { vec4 a_hc1[]; };
+layout(binding = 6, std430) readonly buffer Hc2B { vec4 a_hc2[]; };
+layout(binding = 7, std430) writeonly buffer DHdB { vec4 o_hd[]; };
+layout(binding = 8, std430) writeonly buffer DDoutB { vec4 o_dout[]; };
+layout(binding = 9, std430) writeonly buffer DHc1B { vec4 o_hc1[]; };
+layout(binding = 10, std430) writeonly buffer DHc2B { vec4 o_hc2[]; };
+layout(binding = 11, std430) writeonly buffer DOutB { vec4 o_out[]; };
 
 PX_MATVEC_T(px_mvt_16_1, 16, 1)    // d(64) from d_out(4)
 PX_MATVEC_T(px_mvt_16_16, 16, 16)  // d(64) from d(64)
@@ -39,52 +47,46 @@ void grad_add(uint idx, float g) {
 }
 
 void mask(inout vec4 d[16], vec4 act[16]) {
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) d[k] = mix(vec4(0.0), d[k], greaterThan(act[k], vec4(0.0)));
+  [[unroll]] for (uint k = 0; k < 16; ++k) d[k] = mix(vec4(0.0), d[k], greaterThan(act[k], vec4(0.0)));
 }
 
 void main() {
   uint i = px_group_index() * PX_NERF_FIELD_WG + gl_LocalInvocationID.x;
   uint n = min(PxU32(pc.count).v[0], pc.cap);
   if (i >= n) return;
-  NerfActs a = NerfActsRef(pc.acts).a;
   uint wb = pc.grid_floats / 4;
-  vec4 dr = PxVec4(pc.d_raw).v[i];
+  vec4 dr = d_raw[i];
 
   vec4 d_out[1] = vec4[1](vec4(dr.yzw, 0.0));
-  PxVec4(a.d_out).v[i] = d_out[0];
+  o_out[i] = d_out[0];
   vec4 act[16];
-  PxVec4 hc2 = PxVec4(a.hc2), hc1 = PxVec4(a.hc1), hd = PxVec4(a.hd);
   vec4 d64[16];
   px_mvt_16_1(wb + PX_NERF_WC3 / 4, d_out, d64);
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) act[k] = hc2.v[i * 16 + k];
+  [[unroll]] for (uint k = 0; k < 16; ++k) act[k] = a_hc2[i * 16 + k];
   mask(d64, act);
-  PxVec4 o2 = PxVec4(a.d_hc2);
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) o2.v[i * 16 + k] = d64[k];
+  [[unroll]] for (uint k = 0; k < 16; ++k) o_hc2[i * 16 + k] = d64[k];
 
   vec4 d64b[16];
   px_mvt_16_16(wb + PX_NERF_WC2 / 4, d64, d64b);
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) act[k] = hc1.v[i * 16 + k];
+  [[unroll]] for (uint k = 0; k < 16; ++k) act[k] = a_hc1[i * 16 + k];
   mask(d64b, act);
-  PxVec4 o1 = PxVec4(a.d_hc1);
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) o1.v[i * 16 + k] = d64b[k];
+  [[unroll]] for (uint k = 0; k < 16; ++k) o_hc1[i * 16 + k] = d64b[k];
 
   vec4 d32[8];
   px_mvt_8_16(wb + PX_NERF_WC1 / 4, d64b, d32);
   vec4 d_dout[4] = vec4[4](d32[0], d32[1], d32[2], d32[3]);
   d_dout[0].x += dr.x;
-  PxVec4 od = PxVec4(a.d_dout);
-  [[dont_unroll]] for (uint k = 0; k < 4; ++k) od.v[i * 4 + k] = d_dout[k];
+  [[unroll]] for (uint k = 0; k < 4; ++k) o_dout[i * 4 + k] = d_dout[k];
 
   px_mvt_16_4(wb + PX_NERF_WD2 / 4, d_dout, d64);
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) act[k] = hd.v[i * 16 + k];
+  [[unroll]] for (uint k = 0; k < 16; ++k) act[k] = a_hd[i * 16 + k];
   mask(d64, act);
-  PxVec4 oh = PxVec4(a.d_hd);
-  [[dont_unroll]] for (uint k = 0; k < 16; ++k) oh.v[i * 16 + k] = d64[k];
+  [[unroll]] for (uint k = 0; k < 16; ++k) o_hd[i * 16 + k] = d64[k];
 
   vec4 d_enc[8];
   px_mvt_8_16(wb + PX_NERF_WD1 / 4, d64, d_enc);
 
-  vec3 x = px_grid_coord(PxVec4(pc.samples).v[2 * i].xyz);
+  vec3 x = px_grid_coord(smp[2 * i].xyz);
   [[dont_unroll]] for (uint l = 0; l < PX_NERF_LEVELS; ++l) {
     vec4 q = d_enc[l >> 1];
     vec2 g = (l & 1u) == 0u ? q.xy : q.zw;

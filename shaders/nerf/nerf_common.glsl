@@ -81,7 +81,7 @@ void px_sh4(vec3 d, out vec4 sh[4]) {
       vec4 acc;                                                                \
       [[unroll]] for (uint r = 0; r < 4; ++r) {                                \
         vec4 s = vec4(0.0);                                                    \
-        [[dont_unroll]] for (uint k = 0; k < IN4; ++k) s += P4[w4 + (o4 * 4 + r) * IN4 + k] * x[k]; \
+        [[unroll]] for (uint k = 0; k < IN4; ++k) s += P4[w4 + (o4 * 4 + r) * IN4 + k] * x[k]; \
         acc[r] = (s.x + s.y) + (s.z + s.w);                                    \
       }                                                                        \
       y[o4] = acc;                                                             \
@@ -90,11 +90,11 @@ void px_sh4(vec3 d, out vec4 sh[4]) {
 // y = W^T d
 #define PX_MATVEC_T(NAME, IN4, OUT4)                                           \
   void NAME(uint w4, vec4 d[OUT4], out vec4 y[IN4]) {                          \
-    [[dont_unroll]] for (uint k = 0; k < IN4; ++k) y[k] = vec4(0.0);                \
+    [[unroll]] for (uint k = 0; k < IN4; ++k) y[k] = vec4(0.0);                \
     [[dont_unroll]] for (uint o4 = 0; o4 < OUT4; ++o4) {                            \
       [[unroll]] for (uint r = 0; r < 4; ++r) {                                \
         float dv = d[o4][r];                                                   \
-        [[dont_unroll]] for (uint k = 0; k < IN4; ++k) y[k] += P4[w4 + (o4 * 4 + r) * IN4 + k] * dv; \
+        [[unroll]] for (uint k = 0; k < IN4; ++k) y[k] += P4[w4 + (o4 * 4 + r) * IN4 + k] * dv; \
       }                                                                        \
     }                                                                          \
   }
@@ -104,5 +104,4 @@ PX_MATVEC(px_mv_16_4, 16, 4)    // 64 -> 16
 PX_MATVEC(px_mv_16_16, 16, 16)  // 64 -> 64
 PX_MATVEC(px_mv_16_1, 16, 1)    // 64 -> 4
 
-// Sample layout helpers.
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer NerfActsRef { NerfActs a; };
+layout(binding = 2, std430) readonly buffer SamplesB { vec4 smp[]; };  // [cap] 2 x vec4

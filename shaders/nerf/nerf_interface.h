@@ -74,51 +74,45 @@ struct NerfCamera {
 };
 
 // Field evaluation. Samples: [n] 2 x vec4 = (pos.xyz grid space, dt), (dir.xyz, t).
-// Bindings of the field kernels: 0 = NerfGrid (readonly), 1 = params [n_params] float.
+// Per-sample arrays reach the field kernels as storage-buffer bindings (on
+// lavapipe SSBO loads are far cheaper than buffer-reference loads); each
+// array stays under maxStorageBufferRange (cap <= 2^19 rows of 64 floats).
+// field_fwd bindings: 0 NerfGrid, 1 params [n_params] float, 2 samples [cap] 2 x vec4
+//   (pos grid space, dt), (dir, t), 3 out [cap] 4 floats raw (log density, rgb
+//   logits) or [cap] float sigma (DENSITY), 4..8 SAVE rows enc [cap][32],
+//   hd [cap][64], cin [cap][32], hc1 [cap][64], hc2 [cap][64].
+#define PX_NERF_FWD_BINDINGS 9
 struct FieldPush {
-  PX_ADDR samples;  // [n][2] vec4
-  PX_ADDR dst;      // [n] vec4 raw (log density, rgb logits); density mode: [n] float density
-  PX_ADDR acts;     // SAVE: [5][cap][...] activations, see NerfActs
   PX_ADDR count;    // [1] uint: n (read on device), or 0 to use n below
   PX_UINT n;        // capacity / count when `count` is 0
-  PX_UINT cap;      // row capacity of the activation arrays
   PX_UINT grid_floats;  // offset of the MLP part in params
-  PX_UINT pad;
 };
 
-// Activations and deltas, each [cap][width] float (row per sample):
-//   enc 32, hd 64, cin 32, hc1 64, hc2 64 | d_hd 64, d_dout 16, d_hc1 64, d_hc2 64, d_out 4
-struct NerfActs {
-  PX_ADDR enc, hd, cin, hc1, hc2;
-  PX_ADDR d_hd, d_dout, d_hc1, d_hc2, d_out;
-};
-
-// Backward through MLP and grid.
+// field_bwd bindings: 0 NerfGrid, 1 params, 2 samples, 3 d_raw [cap] vec4
+//   dL/d(log density, rgb logits), 4 hd, 5 hc1, 6 hc2 (as above),
+//   7 d_hd [cap][64], 8 d_dout [cap][16], 9 d_hc1 [cap][64], 10 d_hc2 [cap][64], 11 d_out [cap][4].
 // Gradient accumulation is chosen at compile time: field_bwd (float CAS loop),
 // field_bwd_atomic (float atomics), field_bwd_det (int64 fixed point).
+#define PX_NERF_BWD_BINDINGS 12
 struct FieldBwdPush {
-  PX_ADDR samples;  // [n][2] vec4
-  PX_ADDR d_raw;    // [n] vec4 dL/d(log density, rgb logits)
-  PX_ADDR acts;     // NerfActs (device address of the struct)
   PX_ADDR grid_grad;  // [2 * n_entries] float, or int64 fixed point (DET)
-  PX_ADDR count;    // [1] uint sample count
+  PX_ADDR count;      // [1] uint sample count
   PX_UINT cap;
   PX_UINT grid_floats;
 };
 
-// Weight gradients: layer table (5 entries) then partials [CHUNKS][MLP_PARAMS].
-struct WgradLayer {
-  PX_ADDR delta;  // [cap][outs]
-  PX_ADDR act;    // [cap][ins]
-  PX_UINT outs, ins, w_offset, pad;
-};
+// Weight gradients of one layer, dW = sum_s delta[s] (x) act[s], split-K.
+// pass 0 bindings: 0 delta [cap][outs], 1 act [cap][ins], 2 partials [CHUNKS][MLP_PARAMS];
+//   group (x: 4x4 tiles, y: chunk of samples).
+// pass 1: grad [MLP_PARAMS] = scale * sum over chunks in fixed order (bindings unused).
 struct WgradPush {
-  PX_ADDR layers;    // [5] WgradLayer
-  PX_ADDR partials;  // [CHUNKS][MLP_PARAMS] float
-  PX_ADDR grad;      // [MLP_PARAMS] float (reduce pass output)
+  PX_ADDR partials;  // [CHUNKS][MLP_PARAMS] float (pass 1)
+  PX_ADDR grad;      // [MLP_PARAMS] float (pass 1 output)
   PX_ADDR count;     // [1] uint sample count
+  PX_UINT outs, ins, w_offset;
   PX_UINT pass;      // 0 partial sums, 1 sum partials into grad
   PX_FLOAT scale;    // multiplies the summed gradient
+  PX_UINT pad;
 };
 
 // Ray marching. Training rays pick (image, pixel) from a PCG hash of (seed, ray).
@@ -173,11 +167,9 @@ struct AdamPush {
 #ifdef __cplusplus
 static_assert(sizeof(NerfGrid) == 16 * 4 * 5 + 16);
 static_assert(sizeof(NerfCamera) == 96);
-static_assert(sizeof(FieldPush) == 48 && offsetof(FieldPush, n) == 32);
-static_assert(sizeof(NerfActs) == 80);
-static_assert(sizeof(FieldBwdPush) == 48 && offsetof(FieldBwdPush, cap) == 40);
-static_assert(sizeof(WgradLayer) == 32);
-static_assert(sizeof(WgradPush) == 40);
+static_assert(sizeof(FieldPush) == 16);
+static_assert(sizeof(FieldBwdPush) == 24);
+static_assert(sizeof(WgradPush) == 48);
 static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);

@@ -364,3 +364,20 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
     REQUIRE(a.occ_bits == b.occ_bits);
   }
 }
+
+TEST_CASE("profile one training step", "[.profile]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = make_sphere_scene(8, 32);
+  TrainOptions o;
+  o.target_samples = 1u << 13;
+  o.initial_rays = 512;
+  GpuField f(ctx, Model::create(small_config()));
+  f.set_data(d, o);
+  for (int i = 0; i < 18; ++i) {
+    Timer t;
+    StepStats st = f.step();
+    std::string line;
+    for (auto& [k, v] : f.timings()) line += k + " " + std::to_string(v) + " ";
+    WARN("step " << i << " wall " << t.ms() << " ms, rays " << st.rays << " samples " << st.samples << ": " << line);
+  }
+}

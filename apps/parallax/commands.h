@@ -22,5 +22,6 @@ struct Families {
 void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
+void add_nerf(Families& f);
 
 }  // namespace px::cli

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   px::cli::add_info(f);
   px::cli::add_gpu_bench(f);
   px::cli::add_demo(f);
+  px::cli::add_nerf(f);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -164,7 +164,16 @@ struct AdamPush {
   PX_FLOAT l2;          // weight decay on MLP weights
 };
 
+// Peak-FMA microkernel (bench): 64 threads per group, 8 vec4 chains each.
+struct FmaPush {
+  PX_ADDR dst;  // [threads] float
+  PX_UINT iters;
+  PX_FLOAT mul, add;
+  PX_UINT pad;
+};
+
 #ifdef __cplusplus
+static_assert(sizeof(FmaPush) == 24);
 static_assert(sizeof(NerfGrid) == 16 * 4 * 5 + 16);
 static_assert(sizeof(NerfCamera) == 96);
 static_assert(sizeof(FieldPush) == 16);

@@ -1,0 +1,241 @@
+// `parallax nerf train|render|mesh` and `parallax bench nerf`.
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "commands.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "core/timer.h"
+#include "gpu/context.h"
+#include "io/image_io.h"
+#include "nerf/dataset.h"
+#include "nerf/gpu_field.h"
+#include "nerf/synthetic.h"
+#include "nerf/tools.h"
+
+namespace px::cli {
+namespace fs = std::filesystem;
+using namespace px::nerf;
+
+namespace {
+
+ImageU8 to_u8(const ImageF& im) {
+  ImageU8 u(im.width(), im.height(), 3);
+  for (int y = 0; y < im.height(); ++y)
+    for (int x = 0; x < im.width(); ++x)
+      for (int k = 0; k < 3; ++k) u.at(x, y, k) = uint8_t(std::lround(std::clamp(im.at(x, y, k), 0.f, 1.f) * 255.f));
+  return u;
+}
+
+ImageF ground_truth(const Dataset& d, size_t i, const std::array<float, 3>& bg) {
+  const NerfCamera& c = d.cameras[i];
+  ImageF gt(int(c.width), int(c.height), 3);
+  for (uint32_t y = 0; y < c.height; ++y)
+    for (uint32_t x = 0; x < c.width; ++x) {
+      uint32_t w = d.pixels[c.image_offset + y * c.width + x];
+      float a = float(w >> 24) / 255.f;
+      for (int k = 0; k < 3; ++k) gt.at(int(x), int(y), k) = float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a);
+    }
+  return gt;
+}
+
+void write_json(const fs::path& p, const nlohmann::json& j) {
+  write_atomic(p, [&](const fs::path& tmp) { std::ofstream(tmp) << j.dump(2) << "\n"; });
+}
+
+struct TrainArgs {
+  std::string data, out, split = "train";
+  int steps = 1000, downscale = 1, eval_images = 10;
+  uint32_t target = 1u << 18, log2_table = 19;
+  bool eval = false, deterministic = false, huber = false, json = false;
+};
+
+void train(const TrainArgs& a) {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = load_dataset(a.data, a.split, true, a.downscale);
+  Config c;
+  c.aabb_scale = d.aabb_scale;
+  c.log2_table = a.log2_table;
+  if (c.aabb_scale > 1) c.cone_angle = 1.f / 256.f;
+  TrainOptions o;
+  o.target_samples = a.target;
+  o.deterministic = a.deterministic;
+  o.loss = a.huber ? 1 : 0;
+  GpuField f(ctx, Model::create(c));
+  f.set_data(d, o);
+  fs::create_directories(a.out);
+  Progress prog("nerf train", uint64_t(a.steps), "step");
+  Timer t;
+  double rays = 0, samples = 0, loss_ema = 0;
+  StepStats st;
+  for (int i = 0; i < a.steps; ++i) {
+    st = f.step();
+    rays += st.rays;
+    samples += st.samples;
+    loss_ema = i == 0 ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
+    double secs = t.seconds();
+    prog.update(uint64_t(i + 1), strf("loss %.5f psnr %.2f rays/s %.0f samples/s %.0f", loss_ema,
+                                      o.loss == 0 ? -10 * std::log10(std::max(loss_ema, 1e-10)) : 0.0,
+                                      rays / secs, samples / secs));
+  }
+  double wall = t.seconds();
+  prog.finish();
+  const Model& m = f.sync();
+  m.save(fs::path(a.out) / "model.pxnerf");
+  nlohmann::json j;
+  j["steps"] = a.steps;
+  j["wall_s"] = wall;
+  j["loss"] = loss_ema;
+  j["train_psnr_from_loss"] = -10 * std::log10(std::max(loss_ema, 1e-10));
+  j["rays_per_s"] = rays / wall;
+  j["samples_per_s"] = samples / wall;
+  j["samples_per_step"] = samples / std::max(1, a.steps);
+  j["device"] = ctx.features().name;
+  j["deterministic"] = a.deterministic;
+  if (a.eval) {
+    std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
+    Dataset v = load_dataset(a.data, split, true, a.downscale);
+    std::array<float, 3> bg = {1, 1, 1};
+    fs::create_directories(fs::path(a.out) / split);
+    double sum = 0;
+    size_t n = std::min<size_t>(v.cameras.size(), size_t(a.eval_images));
+    nlohmann::json per = nlohmann::json::array();
+    for (size_t i = 0; i < n; ++i) {
+      ImageF im = f.render(v.cameras[i], bg);
+      double p = psnr(im, ground_truth(v, i, bg));
+      sum += p;
+      per.push_back(p);
+      io::write_png((fs::path(a.out) / split / strf("%03zu.png", i)).string(), to_u8(im));
+    }
+    j["eval_split"] = split;
+    j["eval_images"] = n;
+    j["eval_psnr"] = n ? sum / n : 0.0;
+    j["eval_psnr_per_image"] = per;
+    std::fprintf(stderr, "eval: %zu %s images, mean PSNR %.2f dB (white background)\n", n, split.c_str(), n ? sum / n : 0.0);
+  }
+  write_json(fs::path(a.out) / "metrics.json", j);
+  if (a.json) std::printf("%s\n", j.dump().c_str());
+  else std::printf("trained %d steps in %.1f s; model %s\n", a.steps, wall, (fs::path(a.out) / "model.pxnerf").c_str());
+}
+
+}  // namespace
+
+void add_nerf(Families& fam) {
+  auto* nerf = fam.app.add_subcommand("nerf", "Hash-grid NeRF: train, render, mesh");
+  nerf->require_subcommand(1);
+
+  auto ta = std::make_shared<TrainArgs>();
+  auto* tr = nerf->add_subcommand("train", "Train a NeRF on a transforms.json dataset");
+  tr->add_option("--data", ta->data, "Dataset folder (transforms_train.json or transforms.json)")->required();
+  tr->add_option("--out", ta->out, "Output folder (model.pxnerf, metrics.json)")->required();
+  tr->add_option("--steps", ta->steps, "Training steps (default 1000)")->check(CLI::Range(1, 1000000));
+  tr->add_option("--split", ta->split, "Training split (default train)");
+  tr->add_option("--downscale", ta->downscale, "Shrink images by this factor")->check(CLI::Range(1, 16));
+  tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")->check(CLI::Range(256, 1 << 22));
+  tr->add_option("--log2-table", ta->log2_table, "log2 of hash-table entries per level (default 19)")->check(CLI::Range(10, 22));
+  tr->add_option("--eval-images", ta->eval_images, "With --eval: how many val images (default 10)");
+  tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
+  tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
+  tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
+  tr->add_flag("--json", ta->json, "Print metrics as JSON on stdout");
+  tr->callback([ta] { train(*ta); });
+
+  struct RenderArgs {
+    std::string model, cameras, out;
+    int width = 0, height = 0;
+    bool depth = false;
+  };
+  auto ra = std::make_shared<RenderArgs>();
+  auto* rd = nerf->add_subcommand("render", "Render a trained model from the cameras of a transforms file");
+  rd->add_option("--model", ra->model, "model.pxnerf")->required();
+  rd->add_option("--cameras", ra->cameras, "transforms_X.json")->required();
+  rd->add_option("--out", ra->out, "Output folder for PNGs")->required();
+  rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
+  rd->add_option("--height", ra->height, "Height (default: the camera's)")->check(CLI::Range(1, 16384));
+  rd->add_flag("--depth", ra->depth, "Also write depth_NNN.exr (world units along the ray)");
+  rd->callback([ra] {
+    Model m = Model::load(ra->model);
+    Dataset d = load_cameras(ra->cameras, ra->width, ra->height);
+    GpuField f(gpu::default_context(), m);
+    fs::create_directories(ra->out);
+    Progress prog("nerf render", d.cameras.size(), "image");
+    for (size_t i = 0; i < d.cameras.size(); ++i) {
+      ImageF depth;
+      ImageF im = f.render(d.cameras[i], {1, 1, 1}, ra->depth ? &depth : nullptr);
+      io::write_png((fs::path(ra->out) / strf("%03zu.png", i)).string(), to_u8(im));
+      if (ra->depth) {
+        for (size_t k = 0; k < depth.size(); ++k) depth.data()[k] /= d.scale;
+        io::write_exr((fs::path(ra->out) / strf("depth_%03zu.exr", i)).string(), depth);
+      }
+      prog.update(i + 1);
+    }
+    prog.finish();
+    std::printf("rendered %zu images into %s\n", d.cameras.size(), ra->out.c_str());
+  });
+
+  struct MeshArgs {
+    std::string model, out;
+    uint32_t res = 256;
+    float threshold = 2.5f, scale = 0.33f, offset = 0.5f;
+  };
+  auto ma = std::make_shared<MeshArgs>();
+  auto* me = nerf->add_subcommand("mesh", "Extract a coloured mesh (marching tetrahedra on density) as PLY");
+  me->add_option("--model", ma->model, "model.pxnerf")->required();
+  me->add_option("--out", ma->out, "mesh.ply")->required();
+  me->add_option("--res", ma->res, "Grid resolution per axis (default 256)")->check(CLI::Range(2, 1024));
+  me->add_option("--threshold", ma->threshold, "Density threshold (default 2.5)");
+  me->add_option("--scale", ma->scale, "Dataset scale, to map back to world units (default 0.33)");
+  me->callback([ma] {
+    Model m = Model::load(ma->model);
+    GpuField f(gpu::default_context(), m);
+    Mesh mesh = extract_mesh(f, ma->res, ma->threshold);
+    float off[3] = {ma->offset, ma->offset, ma->offset};
+    write_ply(ma->out, mesh, ma->scale, off);
+    std::printf("mesh: %zu vertices, %zu triangles -> %s\n", mesh.vertices.size(), mesh.triangles.size(), ma->out.c_str());
+  });
+
+  struct BenchArgs {
+    bool json = false;
+    uint32_t target = 1u << 16;
+    int steps = 8;
+  };
+  auto ba = std::make_shared<BenchArgs>();
+  auto* be = fam.bench.add_subcommand("nerf", "NeRF training samples/s, rendering rays/s, MLP GFLOP/s vs peak FMA");
+  be->add_flag("--json", ba->json, "JSON on stdout");
+  be->add_option("--target-samples", ba->target, "Samples per step (default 2^16)")->check(CLI::Range(1024, 1 << 20));
+  be->add_option("--steps", ba->steps, "Timed steps (default 8)")->check(CLI::Range(1, 1000));
+  be->callback([ba] {
+    BenchResult r = run_bench(gpu::default_context(), ba->target, ba->steps);
+    nlohmann::json j;
+    j["device"] = r.device;
+    j["samples_per_step"] = r.samples_per_step;
+    j["step_ms"] = r.step_ms;
+    j["train_samples_per_s"] = r.train_samples_per_s;
+    j["train_rays_per_s"] = r.train_rays_per_s;
+    j["render_rays_per_s"] = r.render_rays_per_s;
+    j["mlp_gflops_forward"] = r.mlp_gflops_fwd;
+    j["mlp_gflops_backward"] = r.mlp_gflops_bwd;
+    j["peak_fma_gflops"] = r.peak_gflops;
+    j["limit"] = r.limit;
+    for (auto& [k, v] : r.stage_ms) j["stage_ms"][k] = v;
+    if (ba->json) {
+      std::printf("%s\n", j.dump().c_str());
+      return;
+    }
+    std::printf("nerf bench on %s (%u samples/step, %u steps)\n", r.device.c_str(), r.samples_per_step, r.steps);
+    std::printf("  training   %.0f samples/s, %.0f rays/s, %.1f ms/step\n", r.train_samples_per_s, r.train_rays_per_s, r.step_ms);
+    std::printf("  rendering  %.0f rays/s (128x128 view)\n", r.render_rays_per_s);
+    std::printf("  MLP        forward %.2f GFLOP/s, backward %.2f GFLOP/s; peak FMA microkernel %.1f GFLOP/s (ratio %.3f)\n",
+                r.mlp_gflops_fwd, r.mlp_gflops_bwd, r.peak_gflops, r.mlp_gflops_fwd / std::max(1e-9, r.peak_gflops));
+    for (auto& [k, v] : r.stage_ms) std::printf("  stage %-10s %.2f ms\n", k.c_str(), v);
+    std::printf("  limit: %s\n", r.limit.c_str());
+  });
+}
+
+}  // namespace px::cli

@@ -1,0 +1,43 @@
+#pragma once
+// Higher-level NeRF tools on top of GpuField: mesh extraction, the demo
+// stage and the benchmark.
+#include <array>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "nerf/gpu_field.h"
+
+namespace px::nerf {
+
+struct Mesh {
+  std::vector<std::array<float, 3>> vertices;  // grid space
+  std::vector<std::array<uint8_t, 3>> colors;
+  std::vector<std::array<uint32_t, 3>> triangles;
+};
+// Marching tetrahedra (6 per cube) on sigma sampled at res^3 points over the
+// AABB; vertex colours from the colour MLP looking along -normal.
+Mesh extract_mesh(GpuField& f, uint32_t res, float threshold);
+// Binary little-endian PLY with vertex colours; vertices mapped back to
+// world space by (p - offset) / scale.
+void write_ply(const std::filesystem::path& path, const Mesh& m, float scale, const float offset[3]);
+
+// Demo stage: trains briefly (on dataset_dir, or the analytic two-sphere
+// scene when it is empty), renders one held-out view into out_dir and
+// returns its PSNR.
+double run_demo(const std::string& dataset_dir, const std::filesystem::path& out_dir, int steps = 200);
+
+struct BenchResult {
+  double train_samples_per_s = 0, train_rays_per_s = 0, step_ms = 0;
+  double render_rays_per_s = 0;
+  double mlp_gflops_fwd = 0, mlp_gflops_bwd = 0, peak_gflops = 0;
+  double hash_ms_share = 0;
+  uint32_t samples_per_step = 0, steps = 0;
+  std::vector<std::pair<std::string, double>> stage_ms;
+  std::string device, limit;
+};
+BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps);
+// Peak FMA throughput of this device (GFLOP/s) from a register-only microkernel.
+double peak_fma_gflops(gpu::Context& ctx);
+
+}  // namespace px::nerf

@@ -22,6 +22,7 @@ struct Families {
 void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
+void add_eval(Families& f);
 void add_nerf(Families& f);
 
 }  // namespace px::cli

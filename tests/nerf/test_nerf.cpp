@@ -352,12 +352,13 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   REQUIRE(st.samples > 0);
   REQUIRE(p > 22.0);
   if (o.deterministic) {
+    o.occ_interval = 4;  // the reruns cover occupancy updates too
     GpuField g(ctx, Model::create(c));
     g.set_data(d, o);
-    for (int i = 0; i < 20; ++i) g.step();
+    for (int i = 0; i < 10; ++i) g.step();
     GpuField h(ctx, Model::create(c));
     h.set_data(d, o);
-    for (int i = 0; i < 20; ++i) h.step();
+    for (int i = 0; i < 10; ++i) h.step();
     const Model& a = g.sync();
     const Model& b = h.sync();
     REQUIRE(std::memcmp(a.params.data(), b.params.data(), a.params.size() * 4) == 0);

@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/log.h"
 #include "io/image_io.h"
 
 namespace px::nerf {
@@ -125,6 +126,23 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
   if (!fs::exists(json_path)) fail(dir, "transforms_" + split + ".json / transforms.json: not found");
   Dataset d = parse(json_path, 0, 0, downscale);
   fs::path base = json_path.parent_path();
+  // Frames whose image file is missing are skipped (instant-ngp's fox lists
+  // 67 frames for 50 photos), with a warning.
+  {
+    std::vector<NerfCamera> cams;
+    std::vector<std::string> files;
+    for (size_t i = 0; i < d.cameras.size(); ++i) {
+      if (!fs::exists(image_path(base, d.files[i]))) continue;
+      cams.push_back(d.cameras[i]);
+      files.push_back(d.files[i]);
+    }
+    if (cams.size() != d.cameras.size())
+      log::warn("%s: %zu of %zu frames have no image file; skipped", json_path.c_str(), d.cameras.size() - cams.size(),
+                d.cameras.size());
+    if (cams.empty()) fail(json_path.string(), "frames: no frame has an existing image file");
+    d.cameras = std::move(cams);
+    d.files = std::move(files);
+  }
   uint32_t offset = 0;
   for (size_t i = 0; i < d.cameras.size(); ++i) {
     NerfCamera& c = d.cameras[i];

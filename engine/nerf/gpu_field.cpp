@@ -318,7 +318,8 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
   const uint32_t W = cam.width, H = cam.height, npix = W * H;
   if (!W || !H) throw Error("nerf render: camera has no size");
   const uint32_t chunk = 16384;
-  ensure_capacity(std::max<uint32_t>(b.cap, 1u << 21), chunk);
+  // 2^19 rows keep every per-sample array inside one binding (128 MiB).
+  ensure_capacity(std::max<uint32_t>(b.cap, 1u << 19), chunk);
   b.rcam.write(&cam, sizeof cam);
   ImageF img(int(W), int(H), 3);
   if (depth) *depth = ImageF(int(W), int(H), 1);
@@ -354,7 +355,7 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
 std::vector<float> GpuField::density(const std::vector<Vec3>& pts) {
   auto& b = *b_;
   std::vector<float> out(pts.size());
-  const uint32_t chunk = 1u << 20;
+  const uint32_t chunk = 1u << 19;
   ensure_capacity(std::max(b.cap, chunk), 1);
   Buffer vals(ctx_, uint64_t(chunk) * 4);
   std::vector<float> smp(size_t(chunk) * 8);

@@ -31,7 +31,7 @@ TEST_CASE("lego-400 val split loads with focal from camera_angle_x and alpha", "
 
 TEST_CASE("fox transforms.json: intrinsics, distortion and aabb_scale", "[nerf][dataset]") {
   Dataset d = load_dataset(test::data("nerf/fox"), "", false, 1);
-  REQUIRE(d.cameras.size() == 50);
+  REQUIRE(d.cameras.size() == 50);  // 67 frames listed, 50 images present
   REQUIRE(d.aabb_scale == 4.f);
   const NerfCamera& c = d.cameras[0];
   REQUIRE(c.width == 1080);

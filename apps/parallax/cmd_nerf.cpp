@@ -137,7 +137,7 @@ void add_nerf(Families& fam) {
   tr->add_option("--steps", ta->steps, "Training steps (default 1000)")->check(CLI::Range(1, 1000000));
   tr->add_option("--split", ta->split, "Training split (default train)");
   tr->add_option("--downscale", ta->downscale, "Shrink images by this factor")->check(CLI::Range(1, 16));
-  tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")->check(CLI::Range(256, 1 << 22));
+  tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")->check(CLI::Range(256, 419430));
   tr->add_option("--log2-table", ta->log2_table, "log2 of hash-table entries per level (default 19)")->check(CLI::Range(10, 22));
   tr->add_option("--eval-images", ta->eval_images, "With --eval: how many val images (default 10)");
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
@@ -208,7 +208,7 @@ void add_nerf(Families& fam) {
   auto ba = std::make_shared<BenchArgs>();
   auto* be = fam.bench.add_subcommand("nerf", "NeRF training samples/s, rendering rays/s, MLP GFLOP/s vs peak FMA");
   be->add_flag("--json", ba->json, "JSON on stdout");
-  be->add_option("--target-samples", ba->target, "Samples per step (default 2^16)")->check(CLI::Range(1024, 1 << 20));
+  be->add_option("--target-samples", ba->target, "Samples per step (default 2^16)")->check(CLI::Range(1024, 419430));
   be->add_option("--steps", ba->steps, "Timed steps (default 8)")->check(CLI::Range(1, 1000));
   be->callback([ba] {
     BenchResult r = run_bench(gpu::default_context(), ba->target, ba->steps);

@@ -14,7 +14,8 @@ using gpu::Buffer;
 using gpu::Stream;
 
 void TrainOptions::check() const {
-  check_option(target_samples >= 256 && target_samples <= (1u << 22), "target_samples", "must be in [256, 2^22]");
+  check_option(target_samples >= 256 && target_samples <= 419430, "target_samples",
+               "must be in [256, 419430] (1.25x capacity within one 128 MiB binding)");
   check_option(initial_rays >= 1 && initial_rays <= max_rays, "initial_rays", "must be in [1, max_rays]");
   check_option(max_rays >= 1 && max_rays <= (1u << 22), "max_rays", "must be in [1, 2^22]");
   check_option(lr > 0 && lr < 1, "lr", "must be in (0, 1)");

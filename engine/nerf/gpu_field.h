@@ -23,7 +23,7 @@ namespace px::nerf {
 enum class GradMode { cas = 0, atomic = 1, fixed = 2 };
 
 struct TrainOptions {
-  uint32_t target_samples = 1u << 18;  // per batch (compacted samples)
+  uint32_t target_samples = 1u << 18;  // per batch (compacted samples); capacity 1.25x must fit 2^19 rows
   uint32_t initial_rays = 4096;
   uint32_t max_rays = 1u << 18;
   float lr = 1e-2f, beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f, l2 = 1e-6f;
@@ -33,7 +33,9 @@ struct TrainOptions {
   bool random_bg = true;   // for RGBA data
   std::array<float, 3> bg = {1, 1, 1};
   bool deterministic = false;
-  uint32_t occ_warmup = 256, occ_interval = 16;
+  // Occupancy: updated every occ_interval steps from the start (no per-step
+  // warm-up phase as in instant-ngp's first 256 steps); bits used after the first update.
+  uint32_t occ_interval = 16;
   float occ_decay = 0.95f, occ_threshold = 0.01f;
   uint32_t max_steps_per_ray = 1024;
   void check() const;

@@ -33,5 +33,6 @@ void add_points(Families& f);  // points ... and bench points
 void demo_points(const std::filesystem::path& out);
 void add_stereo(Families& f);  // stereo match|eval, bench stereo (cmd_stereo.cpp)
 void add_splat(Families& f);
+void add_nerf(Families& f);
 
 }  // namespace px::cli

@@ -1,6 +1,7 @@
 // `parallax demo [--out DIR]`: the main job, one stage per module, on the
 // default scene shipped in scenes/. Each stage prints one result line.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -11,8 +12,12 @@
 #include "core/timer.h"
 #include "gpu/context.h"
 #include "gpu/radix_sort.h"
+#include "io/image_io.h"
+#include "nerf/tools.h"
 #include "scene/dataset.h"
 #include "scene/scene.h"
+#include "splat/trainer.h"
+#include "stereo/demo.h"
 
 namespace px::cli {
 namespace {
@@ -65,6 +70,38 @@ void stage_scene(Demo& d) {
               s.name.c_str(), mv.views, mv.width, mv.height, s.triangle_count(), st.max_disparity, t.seconds());
 }
 
+// SGM on the rendered stereo pair, scored against its exact disparity.
+void stage_stereo(Demo& d) {
+  const auto dir = d.out / "scene" / "stereo";
+  ImageU8 left = io::read_image_u8((dir / "left.png").string());
+  ImageU8 right = io::read_image_u8((dir / "right.png").string());
+  ImageF gt = io::read_pfm((dir / "disp_left.pfm").string());
+  for (size_t i = 0; i < gt.size(); ++i)  // background is +inf: unknown here
+    if (!std::isfinite(gt.data()[i])) gt.data()[i] = NAN;
+  stereo::Calib calib = stereo::read_middlebury_calib((dir / "calib.txt").string());
+  auto r = stereo::run_demo(*d.ctx, left, right, gt, &calib, (d.out / "stereo").string());
+  std::printf("[stereo]  SGM 8 paths on %dx%d: bad-2.0 %.2f %% (invalid counted as bad), %zu points, %.0f ms; "
+              "disparity.png and points.ply in %s\n",
+              left.width(), left.height(), 100 * r.bad2, r.points, r.ms, (d.out / "stereo").c_str());
+}
+
+// Brief splat training on the default scene's views; a held-out view is
+// rendered beside its ground truth.
+void stage_splat(Demo& d) {
+  Timer t;
+  double psnr = splat::run_demo((d.out / "scene" / "views").string(), (d.out / "splat").string(), 150);
+  std::printf("[splat]   150 iterations on the default scene: held-out PSNR %.2f dB in %.1f s; %s\n", psnr,
+              t.seconds(), (d.out / "splat" / "demo_splat.png").c_str());
+}
+
+// Brief hash-grid NeRF training on the same views.
+void stage_nerf(Demo& d) {
+  Timer t;
+  double psnr = nerf::run_demo((d.out / "scene" / "views").string(), d.out / "nerf", 20);
+  std::printf("[nerf]    20 steps on the default scene: held-out PSNR %.2f dB in %.1f s; outputs in %s\n", psnr,
+              t.seconds(), (d.out / "nerf").c_str());
+}
+
 }  // namespace
 
 void add_demo(Families& fam) {
@@ -77,8 +114,11 @@ void add_demo(Families& fam) {
     const std::vector<std::pair<const char*, std::function<void(Demo&)>>> stages = {
         {"scene", stage_scene},
         {"gpu", stage_gpu},
+        {"stereo", stage_stereo},
         {"active", [](Demo& d) { demo_active(d.out.string()); }},
         {"points", [](Demo& d) { demo_points(d.out); }},
+        {"splat", stage_splat},
+        {"nerf", stage_nerf},
     };
     Timer total;
     for (auto& [name, fn] : stages) {

@@ -1,5 +1,9 @@
 #include "splat/trainer.h"
 
+#include <optional>
+
+#include "io/cameras.h"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -416,7 +420,20 @@ double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint
   o.init_points = 10000;
   o.densify_every = 100;
   o.densify_from = std::min(o.densify_from, iters / 2);
-  Trainer t(gpu::default_context(), d, o);
+  // Start from the dataset's sparse COLMAP points when it has them, as on real data.
+  std::optional<Model> init;
+  const auto sparse = std::filesystem::path(dataset_dir) / "sparse" / "0";
+  if (std::filesystem::exists(sparse / "points3D.txt")) {
+    io::CameraSet cs = io::read_colmap_text(sparse.string());
+    std::vector<float> xyz, rgb;
+    for (const auto& p : cs.points)
+      for (int k = 0; k < 3; ++k) {
+        xyz.push_back(float(p.xyz[k]));
+        rgb.push_back(p.rgb[k] / 255.f);
+      }
+    if (!cs.points.empty()) init = model_from_points(xyz, rgb, o.sh_degree);
+  }
+  Trainer t(gpu::default_context(), d, o, init ? &*init : nullptr);
   for (uint32_t i = 0; i < iters; ++i) t.step();
   ImageF im = t.render(d.test[0].cam);
   double psnr = learn::psnr(im, d.test[0].rgb);

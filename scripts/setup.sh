@@ -5,7 +5,7 @@ PKGS=(
   build-essential cmake ninja-build pkg-config
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers
   libglm-dev libeigen3-dev libtinygltf-dev libopenexr-dev libstb-dev catch2
-  libcli11-dev nlohmann-json3-dev libnanoflann-dev liblzf-dev
+  libcli11-dev nlohmann-json3-dev libnanoflann-dev liblzf-dev libexpat1-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

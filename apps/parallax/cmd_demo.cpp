@@ -27,7 +27,7 @@ struct Demo {
   gpu::Context* ctx;
 };
 
-// Stage 0: the device and a checked GPU sort, so a broken driver shows first.
+// The device and a checked GPU sort: a broken driver shows here, not in a later stage.
 void stage_gpu(Demo& d) {
   gpu::Context& ctx = *d.ctx;
   const uint64_t n = 1u << 20;
@@ -57,7 +57,7 @@ void stage_gpu(Demo& d) {
               ctx.features().name.c_str(), (unsigned long long)n, ms, n / ms / 1e3);
 }
 
-// Stage 1: the default scene (embedded scenes/tabletop.json) as a multi-view
+// First stage: the default scene (embedded scenes/tabletop.json) as a multi-view
 // dataset and a stereo pair in DIR/scene/; later stages read them.
 void stage_scene(Demo& d) {
   scene::Scene s = scene::load_scene_or_shipped("tabletop");

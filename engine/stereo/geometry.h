@@ -36,8 +36,9 @@ ImageF disparity_to_depth(const ImageF& disp, double f, double baseline, double 
 ImageF reproject(const ImageF& disp, const std::array<double, 16>& Q);
 // Binary little-endian PLY: float x y z, uchar red green blue; points with a
 // NaN coordinate are dropped. `colour` (1 or 3 channels, 8-bit) may be empty.
-// Returns the number of points written. (Local writer; dedupe with engine/io
-// once it has a PLY writer.)
+// Returns the number of points written. Kept beside io::write_ply because it
+// streams straight from the XYZ image as float (io writes double positions
+// from a PointCloud, twice the size for a dense depth map).
 size_t write_ply_points(const std::string& path, const ImageF& xyz, const ImageU8& colour);
 
 // Evaluation over ground-truth-valid pixels (GT NaN or <= 0 = unknown; mask

@@ -161,7 +161,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
                              sh.sg});
   const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {{PX_SPEC_STEREO_COST, cost}}});
   const gpu::Kernel& kwta =
-      ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}}});
+      ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}, {PX_SPEC_STEREO_KD, sh.dp}}});
 
   gpu::Stream s(ctx);
   s.stage("costs");
@@ -179,7 +179,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   {
     StereoCostPush p{I.feat[0].address(), I.feat[1].address(), I.cost.address(), W, H, uint32_t(D), sh.dp,
                      o.min_disp, uint32_t(o.cost_max()), cost, 0};
-    uint64_t n = npix * sh.dp / 8;
+    uint64_t n = uint64_t(H) * ((W + PX_STEREO_COST_RUN - 1) / PX_STEREO_COST_RUN) * (sh.dp / 16);
     s.dispatch(kcost, gpu::grid_1d(ctx, (n + PX_STEREO_COST_WG - 1) / PX_STEREO_COST_WG), {}, p);
   }
   s.stage("sgm");
@@ -194,6 +194,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
     first = false;
   }
   s.stage("wta");
+  s.fill(I.disp_r, 0xffffffffu);
   StereoWtaPush wp{bm ? I.cost.address() : I.sum.address(), I.disp.address(), I.disp_r.address(), I.conf.address(), W, H, uint32_t(D),
                    sh.dp, o.min_disp, uint32_t(o.uniqueness), o.subpixel ? 1u : 0u, 0};
   s.dispatch(kwta, gpu::grid_1d(ctx, (npix + PX_STEREO_WTA_WG - 1) / PX_STEREO_WTA_WG), {}, wp);
@@ -208,6 +209,10 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   I.disp.read(r.disp.data(), npix * 4);
   I.conf.read(r.conf.data(), npix * 4);
   I.disp_r.read(r.disp_r.data(), npix * 4);
+  for (uint64_t i = 0; i < npix; ++i) {  // wta.comp's offers: S1 << 10 | index, all ones for none
+    int32_t& v = r.disp_r.data()[i];
+    v = uint32_t(v) == 0xffffffffu ? PX_STEREO_NO_DISP : int32_t(uint32_t(v) & 1023u) + o.min_disp;
+  }
   if (want_sum && !bm) {
     auto words = I.sum.download<uint32_t>(npix * sh.dp / 2);
     r.sum.resize(npix * D);

@@ -55,7 +55,16 @@ struct RadixPush {
   PX_UINT pad;
 };
 
+// gpu/mem_probe: n elements; the addresses of the same buffers as bindings 0, 1.
+struct GpuMemProbePush {
+  PX_ADDR addr4;  // [n] uvec4
+  PX_ADDR addr1;  // [n] uint
+  PX_UINT n;
+  PX_UINT pad;
+};
+
 #ifdef __cplusplus
+static_assert(sizeof(GpuMemProbePush) == 24);
 static_assert(sizeof(ReducePush) == 24 && offsetof(ReducePush, n) == 16);
 static_assert(sizeof(ScanPush) == 32 && offsetof(ScanPush, n) == 24);
 static_assert(sizeof(RadixPush) == 64 && offsetof(RadixPush, n) == 40);

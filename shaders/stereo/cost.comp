@@ -1,11 +1,14 @@
 #version 460
-// Matching-cost volume: one invocation per pixel and 8 consecutive
-// disparities, one uvec2 of eight uint8 costs. Census: Hamming distance of
-// the descriptors; BT: Birchfield-Tomasi on the clipped x-Sobel plus BT on
-// the intensity / 4 (OpenCV SGBM's pixel cost). Matches outside the right
-// image, and padded disparities, cost out_cost. The 8 right pixels are read
-// as 5 aligned uvec4 (pixel pairs) and picked by parity, branch-free: on
-// lavapipe each load instruction is the cost.
+// Matching-cost volume. One invocation walks a run of PX_STEREO_COST_RUN
+// pixels along a row for 16 consecutive disparities, keeping the 16 right
+// features it needs in registers: stepping one pixel right shifts the window
+// by one and loads one new right feature. On lavapipe every 32-bit word a
+// shader loads or stores costs ~15 instructions per lane, while registers are
+// nearly free, so this moves 8 words per 16 costs instead of 48.
+// Census: Hamming distance of the descriptors; BT: Birchfield-Tomasi on the
+// clipped x-Sobel plus BT on the intensity / 4 (OpenCV SGBM's pixel cost).
+// Matches outside the right image, and padded disparities, cost out_cost.
+// Past the row end a run writes the dummy pixel W*H (branch-free).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
@@ -26,32 +29,41 @@ uint bt(uint a, uint b) {
   return uint(min(c0, c1));
 }
 
-uvec2 pick(uvec4 P[5], uint o) { return (o & 1u) == 0u ? P[o >> 1].xy : P[o >> 1].zw; }
+uint cost(uvec2 fl, uvec2 fr) {
+  if (COST == PX_STEREO_COST_CENSUS) return bitCount(fl.x ^ fr.x) + bitCount(fl.y ^ fr.y);
+  return bt(fl.y, fr.y) + (bt(fl.x, fr.x) >> 2);
+}
 
 void main() {
   uint i = px_group_index() * PX_STEREO_COST_WG + gl_LocalInvocationID.x;
-  uint groups = pc.dpad >> 3;
-  uint npix = pc.width * pc.height;
-  if (i >= npix * groups) return;
-  uint pix = i / groups, k0 = (i % groups) * 8u;
-  int W = int(pc.width), x = int(pix % pc.width);
-  uvec2 fl = PxUVec2(pc.feat_l).v[pix];
-  PxUVec4 F4 = PxUVec4(pc.feat_r);
-  // Right pixels x - min_disp - k0 - j, j = 7..0, are 8 consecutive pixels
-  // starting at global index gb; pair pb holds pixels 2pb, 2pb+1.
-  int gb = int(pix) - pc.min_disp - int(k0) - 7;
-  int pb = gb >> 1, par = gb - 2 * pb;
-  uvec4 P[5];
-  [[unroll]] for (int t = 0; t < 5; ++t) P[t] = F4.v[clamp(pb + t, 0, int(npix / 2u))];
-  uvec2 w = uvec2(0);
-  [[unroll]] for (uint j = 0; j < 8u; ++j) {
-    uvec2 fr = par == 0 ? pick(P, 7u - j) : pick(P, 8u - j);
-    uint c;
-    if (COST == PX_STEREO_COST_CENSUS) c = bitCount(fl.x ^ fr.x) + bitCount(fl.y ^ fr.y);
-    else c = bt(fl.y, fr.y) + (bt(fl.x, fr.x) >> 2);
-    int xr = x - pc.min_disp - int(k0 + j);
-    if (xr < 0 || xr >= W || k0 + j >= pc.ndisp) c = pc.out_cost;
-    w[j >> 2] |= c << (8u * (j & 3u));
+  const int W = int(pc.width);
+  uint groups = pc.dpad >> 4, runs = (pc.width + PX_STEREO_COST_RUN - 1u) / PX_STEREO_COST_RUN;
+  if (i >= pc.height * runs * groups) return;
+  uint g = i % groups, rr = i / groups;
+  uint y = rr / runs, x0 = (rr % runs) * PX_STEREO_COST_RUN;
+  uint k0 = g * 16u, row = y * pc.width;
+  PxUVec2 FL = PxUVec2(pc.feat_l), FR = PxUVec2(pc.feat_r);
+  PxUVec4 C = PxUVec4(pc.cost);
+  // win[j]: right feature of disparity k0 + j at the current pixel x, i.e.
+  // of right pixel x - min_disp - k0 - j (clamped into the row; such
+  // matches are out of range and cost out_cost anyway).
+  uvec2 win[16];
+  int xr0 = int(x0) - pc.min_disp - int(k0);
+  [[unroll]] for (int j = 0; j < 16; ++j) win[j] = FR.v[row + uint(clamp(xr0 - j, 0, W - 1))];
+  for (uint s = 0; s < PX_STEREO_COST_RUN; ++s) {
+    int x = int(x0 + s);
+    if (s > 0u) {
+      [[unroll]] for (int j = 15; j > 0; --j) win[j] = win[j - 1];
+      win[0] = FR.v[row + uint(clamp(x - pc.min_disp - int(k0), 0, W - 1))];
+    }
+    uvec2 fl = FL.v[row + uint(min(x, W - 1))];
+    uvec4 w = uvec4(0);
+    [[unroll]] for (uint j = 0; j < 16u; ++j) {
+      int xr = x - pc.min_disp - int(k0 + j);
+      uint c = (xr < 0 || xr >= W || k0 + j >= pc.ndisp) ? pc.out_cost : cost(fl, win[j]);
+      w[j >> 2] |= c << (8u * (j & 3u));
+    }
+    uint pix = x < W ? row + uint(x) : pc.width * pc.height;
+    C.v[(pix * pc.dpad + k0) >> 4] = w;
   }
-  PxUVec2(pc.cost).v[i] = w;
 }

@@ -11,7 +11,8 @@
 //                   .x = I | Imin<<8 | Imax<<16, .y = G | Gmin<<8 | Gmax<<16
 //                   (I intensity, G clipped x-Sobel + cap, min/max over the
 //                   half-pixel neighbourhood, Birchfield-Tomasi)
-//   cost    [H*W*Dp] uint8 matching cost, four disparities per uint word
+//   cost    [(H*W+1)*Dp] uint8 matching cost, four disparities per uint word
+//                   (+ a dummy pixel W*H that finished lanes write)
 //                   (computed once by stereo/cost: on lavapipe every 32-bit
 //                   load is the cost, so paths read 1/4 word per disparity
 //                   instead of the 2-word features of both views)
@@ -43,6 +44,7 @@
 #define PX_STEREO_PREP_WG 64
 #define PX_STEREO_WTA_WG 64
 #define PX_STEREO_COST_WG 64
+#define PX_STEREO_COST_RUN 32  // pixels per cost invocation (a run along the row)
 
 // Specialization constant ids.
 #define PX_SPEC_STEREO_SG 0    // sgm/bm: local_size_x = subgroup size (workgroup = one subgroup)
@@ -74,7 +76,8 @@ struct StereoPrepPush {
   PX_UINT bt_cap;   // Sobel clip (OpenCV preFilterCap), e.g. 15
 };
 
-// One invocation per (pixel, 8 disparities): writes one uvec2 of costs.
+// One invocation per (run of PX_STEREO_COST_RUN pixels, 16 disparities):
+// one uvec4 of 16 uint8 costs per pixel. Dp is a multiple of 16.
 struct StereoCostPush {
   PX_ADDR feat_l;  // [H*W] uvec2
   PX_ADDR feat_r;

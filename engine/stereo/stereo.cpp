@@ -105,7 +105,7 @@ Shape shape(gpu::Context& ctx, int D, int kernel) {
   uint32_t dl = (uint32_t(D) + 15u) & ~15u;
   // Lane-per-line wins on lavapipe (memory instructions are scalar loops) for
   // small ranges; on GPUs with wide subgroups, lanes over disparities.
-  bool lines = kernel == 2 || (kernel == 0 && dl <= 64 && ctx.features().is_lavapipe);
+  bool lines = kernel == 2 || (kernel == 0 && dl <= 256 && ctx.features().is_lavapipe);
   if (lines) return {sg, dl, dl, true};
   uint32_t kd = (uint32_t(D) + sg - 1) / sg;
   kd = (kd + 7u) & ~7u;  // per lane: whole uvec2 cost and uvec4 sum accesses
@@ -153,12 +153,20 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
       ctx.kernel({"stereo/prep", 0, sizeof(StereoPrepPush),
                   {{PX_SPEC_STEREO_CW, uint32_t(o.census_w)}, {PX_SPEC_STEREO_CH, uint32_t(o.census_h)},
                    {PX_SPEC_STEREO_COST, cost}}});
-  const gpu::Kernel& ksgm =
-      sh.lines ? ctx.kernel({"stereo/sgm_lines", 0, sizeof(StereoSgmPush),
-                             {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}}, sh.sg})
-               : ctx.kernel({"stereo/sgm", 0, sizeof(StereoSgmPush),
-                             {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost}},
-                             sh.sg});
+  // One pipeline per (first, last) role of a dispatch; sgm_lines fuses the
+  // WTA into the last one unless the caller wants the sum volume.
+  const bool fuse = sh.lines && !want_sum;
+  auto ksgm = [&](bool first, bool last) -> const gpu::Kernel& {
+    if (sh.lines)
+      return ctx.kernel({"stereo/sgm_lines", 0, sizeof(StereoSgmPush),
+                         {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_FIRST, first},
+                          {PX_SPEC_STEREO_LAST, last && fuse}},
+                         sh.sg});
+    return ctx.kernel({"stereo/sgm", 0, sizeof(StereoSgmPush),
+                       {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost},
+                        {PX_SPEC_STEREO_FIRST, first}},
+                       sh.sg});
+  };
   const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {{PX_SPEC_STEREO_COST, cost}}});
   const gpu::Kernel& kwta =
       ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}, {PX_SPEC_STEREO_KD, sh.dp}}});
@@ -183,21 +191,25 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
     s.dispatch(kcost, gpu::grid_1d(ctx, (n + PX_STEREO_COST_WG - 1) / PX_STEREO_COST_WG), {}, p);
   }
   s.stage("sgm");
-  bool first = true;
-  for (auto [dx, dy] : path_directions(bm ? 0 : o.paths)) {
+  s.fill(I.disp_r, 0xffffffffu);  // right-view offers (stereo/wta_select.glsl)
+  const auto dirs = path_directions(bm ? 0 : o.paths);
+  for (size_t i = 0; i < dirs.size(); ++i) {
+    auto [dx, dy] = dirs[i];
     int adx = std::abs(dx), ady = std::abs(dy);
     uint32_t lines = H * std::min<uint32_t>(adx, W) + (W > uint32_t(adx) ? (W - adx) * std::min<uint32_t>(ady, H) : 0);
-    StereoSgmPush p{I.cost.address(), 0, I.gray[0].address(), I.sum.address(), W, H,
-                    uint32_t(D), o.min_disp, dx, dy, lines, uint32_t(o.p1_value()), uint32_t(o.p2_value()),
-                    first ? 1u : 0u, uint32_t(o.cost_max()), o.adaptive_p2 ? 1u : 0u};
-    s.dispatch(ksgm, gpu::grid_1d(ctx, sh.lines ? (lines + sh.sg - 1) / sh.sg : lines), {}, p);
-    first = false;
+    StereoSgmPush p{I.cost.address(), I.gray[0].address(), I.sum.address(), I.disp.address(), I.conf.address(),
+                    I.disp_r.address(), W, H, uint32_t(D), o.min_disp, dx, dy, lines, uint32_t(o.p1_value()),
+                    uint32_t(o.p2_value()), uint32_t(o.cost_max()), o.adaptive_p2 ? 1u : 0u, uint32_t(o.uniqueness),
+                    o.subpixel ? 1u : 0u, 0};
+    s.dispatch(ksgm(i == 0, i + 1 == dirs.size()), gpu::grid_1d(ctx, sh.lines ? (lines + sh.sg - 1) / sh.sg : lines),
+               {}, p);
   }
-  s.stage("wta");
-  s.fill(I.disp_r, 0xffffffffu);
-  StereoWtaPush wp{bm ? I.cost.address() : I.sum.address(), I.disp.address(), I.disp_r.address(), I.conf.address(), W, H, uint32_t(D),
-                   sh.dp, o.min_disp, uint32_t(o.uniqueness), o.subpixel ? 1u : 0u, 0};
-  s.dispatch(kwta, gpu::grid_1d(ctx, (npix + PX_STEREO_WTA_WG - 1) / PX_STEREO_WTA_WG), {}, wp);
+  if (bm || !fuse) {
+    s.stage("wta");
+    StereoWtaPush wp{bm ? I.cost.address() : I.sum.address(), I.disp.address(), I.disp_r.address(), I.conf.address(),
+                     W, H, uint32_t(D), sh.dp, o.min_disp, uint32_t(o.uniqueness), o.subpixel ? 1u : 0u, 0};
+    s.dispatch(kwta, gpu::grid_1d(ctx, (npix + PX_STEREO_WTA_WG - 1) / PX_STEREO_WTA_WG), {}, wp);
+  }
   s.submit_and_wait();
   gpu_ms_ = s.total_ms();
   timings_ = s.timings();

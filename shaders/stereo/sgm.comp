@@ -22,6 +22,7 @@
 layout(local_size_x_id = PX_SPEC_STEREO_SG) in;
 layout(constant_id = PX_SPEC_STEREO_KD) const uint KD = 8;
 layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
+layout(constant_id = PX_SPEC_STEREO_FIRST) const bool FIRST = false;
 layout(push_constant) uniform Push { StereoSgmPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
@@ -66,8 +67,8 @@ void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
       mn = min(mn, Lc[k]);
     }
     minp = subgroupMin(mn);
-    // Read-modify-write, unconditional (no divergent stores), 4 words at a
-    // time: on lavapipe the number of load/store instructions is the cost.
+    // Read-modify-write (store only in the first sweep: `init` is a
+    // constant), unconditional (no divergent stores), 4 words at a time.
     uint base = (pix * Dp + lane * KD) >> 3;
     [[unroll]] for (uint k = 0; k < KD; k += 8) {
       uvec4 w;
@@ -76,8 +77,7 @@ void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
         w[j] = (kk < pc.ndisp ? Lc[k + 2u * j] : 0u) | ((kk + 1u < pc.ndisp ? Lc[k + 2u * j + 1u] : 0u) << 16);
       }
       uint idx = base + (k >> 3);
-      uvec4 old = sum4.v[idx];
-      sum4.v[idx] = (init ? uvec4(0) : old) + w;
+      sum4.v[idx] = init ? w : sum4.v[idx] + w;
     }
     [[unroll]] for (uint k = 0; k < KD; ++k) Lp[k] = Lc[k];
   }
@@ -110,6 +110,6 @@ void main() {
     x0 = dx > 0 ? adx + xi : xi;
   }
   int n = min(steps(x0, dx, W), steps(y0, dy, H));
-  sweep(x0, y0, dx, dy, n, pc.init != 0u);
+  sweep(x0, y0, dx, dy, n, FIRST);
   sweep(x0 + (n - 1) * dx, y0 + (n - 1) * dy, -dx, -dy, n, false);
 }

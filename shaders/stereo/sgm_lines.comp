@@ -3,11 +3,14 @@
 // sgm.comp): a workgroup is one subgroup of SG lanes and SG adjacent lines;
 // each lane sweeps its own line forward then backward with all DP
 // disparities in registers. No cross-lane traffic at all, and wide memory
-// access: costs as uvec4 (16 disparities), sums as uvec4 (8). On lavapipe,
-// where every memory instruction is a scalar loop over the lanes, this needs
-// fewer instructions per disparity than lanes-over-disparities. Picked on lavapipe
-// when the padded range DP <= 64 (at 128 it measured no faster); lanes whose line has ended (or that
-// have no line) read and write a dummy pixel at index W*H.
+// access: costs as uvec4 (16 disparities), sums as uvec4 (8). Lanes whose
+// line has ended (or that have no line) read and write a dummy pixel at
+// index W*H.
+// The first dispatch's forward sweep stores without reading the sums; the
+// last dispatch's backward sweep adds its L to the sums in registers and
+// runs the winner-takes-all there (stereo/wta_select.glsl) instead of
+// storing: on lavapipe each 32-bit word moved costs ~15 instructions per
+// lane, and this saves a whole volume write plus the WTA's read.
 //
 // Bindings: none; push block StereoSgmPush (device addresses).
 #extension GL_GOOGLE_include_directive : require
@@ -16,15 +19,23 @@
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "stereo/stereo_interface.h"
+#include "stereo/wta_select.glsl"
 
 layout(local_size_x_id = PX_SPEC_STEREO_SG) in;
 layout(constant_id = PX_SPEC_STEREO_KD) const uint DP = 64;  // padded disparities, multiple of 16
+layout(constant_id = PX_SPEC_STEREO_FIRST) const bool FIRST = false;
+layout(constant_id = PX_SPEC_STEREO_LAST) const bool LAST = false;
 layout(push_constant) uniform Push { StereoSgmPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 const uint BIG = 1u << 24;
+const uint RMW = 0u, STORE = 1u, SELECT = 2u;  // what a sweep does with the sums
 
-void sweep(int x0, int y0, int sx, int sy, int n, int nmax, bool init) {
+// uint16 k of a packed uvec4 array (a macro: spec-constant-sized arrays
+// passed to functions make invalid SPIR-V after specialization).
+#define HALF16(t, k) ((t[(k) / 8u][((k) >> 1) & 3u] >> (16u * ((k) & 1u))) & 0xffffu)
+
+void sweep(int x0, int y0, int sx, int sy, int n, int nmax, uint mode) {
   const int W = int(pc.width);
   const uint dummy = pc.width * pc.height;
   PxU32 gray = PxU32(pc.gray_l);
@@ -54,14 +65,22 @@ void sweep(int x0, int y0, int sx, int sy, int n, int nmax, bool init) {
     }
     minp = mn;
     uint sbase = (pix * DP) >> 3;
+    uvec4 tot[DP / 8u];
     [[unroll]] for (uint q = 0; q < DP / 8u; ++q) {
       uvec4 w;
       [[unroll]] for (uint j = 0; j < 4u; ++j) {
         uint k = q * 8u + 2u * j;
         w[j] = (k < pc.ndisp ? L[k] : 0u) | ((k + 1u < pc.ndisp ? L[k + 1u] : 0u) << 16);
       }
-      uvec4 o = sum4.v[sbase + q];
-      sum4.v[sbase + q] = (init ? uvec4(0) : o) + w;
+      if (mode == STORE) sum4.v[sbase + q] = w;
+      else if (mode == RMW) sum4.v[sbase + q] = sum4.v[sbase + q] + w;
+      else tot[q] = sum4.v[sbase + q] + w;
+    }
+    if (mode == SELECT) {
+      Wta t = wta_init();
+      [[unroll]] for (uint k = 0; k < DP; ++k) wta_best(t, k, HALF16(tot, k), pc.ndisp);
+      [[unroll]] for (uint k = 0; k < DP; ++k) wta_second(t, k, HALF16(tot, k), pc.ndisp);
+      if (s < n) wta_write(t, pix, pc.width, pc.ndisp, pc.min_disp, pc.uniqueness, pc.subpixel, pc.disp, pc.conf, pc.disp_r);
     }
   }
 }
@@ -93,6 +112,6 @@ void main() {
     n = min(steps(x0, dx, W), steps(y0, dy, H));
   }
   int nmax = subgroupMax(n);
-  sweep(x0, y0, dx, dy, n, nmax, pc.init != 0u);
-  sweep(x0 + max(n - 1, 0) * dx, y0 + max(n - 1, 0) * dy, -dx, -dy, n, nmax, false);
+  sweep(x0, y0, dx, dy, n, nmax, FIRST ? STORE : RMW);
+  sweep(x0 + max(n - 1, 0) * dx, y0 + max(n - 1, 0) * dy, -dx, -dy, n, nmax, LAST ? SELECT : RMW);
 }

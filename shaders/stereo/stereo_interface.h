@@ -48,11 +48,13 @@
 
 // Specialization constant ids.
 #define PX_SPEC_STEREO_SG 0    // sgm/bm: local_size_x = subgroup size (workgroup = one subgroup)
-#define PX_SPEC_STEREO_KD 1    // sgm/bm: disparities per lane (multiple of 8); Dp = SG * KD
+#define PX_SPEC_STEREO_KD 1    // sgm: disparities per lane (multiple of 8), Dp = SG * KD; sgm_lines, wta: Dp
 #define PX_SPEC_STEREO_COST 2  // PX_STEREO_COST_*
 #define PX_SPEC_STEREO_CW 4    // prep: census window width (5, 7, 9)
 #define PX_SPEC_STEREO_CH 5    // prep: census window height (5, 7)
 #define PX_SPEC_STEREO_VOL8 3  // wta: 1 = read the uint8 cost volume (BM), 0 = uint16 sums
+#define PX_SPEC_STEREO_FIRST 6 // sgm: 1 = first dispatch (forward sweep writes sum, no read)
+#define PX_SPEC_STEREO_LAST 7  // sgm_lines: 1 = last dispatch (backward sweep ends in the WTA)
 
 // Features in two passes, both images per dispatch (gl_WorkGroupID.z):
 // stereo/gray writes the padded full-precision gray `grayp` ([H*stride],
@@ -94,12 +96,18 @@ struct StereoCostPush {
 
 // One dispatch aggregates the two opposite paths +r and -r: a workgroup is a
 // line of pixels along r, sweeping forward then backward; lanes hold the
-// disparities. No per-path volume: both add into `sum`.
+// disparities. No per-path volume: both add into `sum`. The first dispatch
+// (spec PX_SPEC_STEREO_FIRST) stores its forward sweep without reading `sum`;
+// in sgm_lines the last one (PX_SPEC_STEREO_LAST) runs the winner-takes-all
+// on the final sums in registers instead of storing them (disp, conf, disp_r
+// and the two WTA fields as in StereoWtaPush).
 struct StereoSgmPush {
-  PX_ADDR cost;    // [H*W*Dp/4] uint8 costs
-  PX_ADDR unused;  // retired: right features (costs are precomputed now)
-  PX_ADDR gray_l;  // [H*W] for the adaptive P2
-  PX_ADDR sum;     // [H*W*Dp/2] uint words (2 x uint16)
+  PX_ADDR cost;    // [(H*W+1)*Dp/4] uint8 costs
+  PX_ADDR gray_l;  // [H*W+1] for the adaptive P2
+  PX_ADDR sum;     // [(H*W+1)*Dp/2] uint words (2 x uint16)
+  PX_ADDR disp;    // fused WTA outputs, [H*W]
+  PX_ADDR conf;
+  PX_ADDR disp_r;
   PX_UINT width;
   PX_UINT height;
   PX_UINT ndisp;    // D (disparities min_disp .. min_disp+D-1)
@@ -109,9 +117,11 @@ struct StereoSgmPush {
   PX_UINT lines;    // number of lines (workgroups)
   PX_UINT p1;
   PX_UINT p2;
-  PX_UINT init;     // 1: this dispatch writes sum instead of adding
   PX_UINT out_cost; // cost of a match outside the right image
   PX_UINT adaptive; // 1: P2' = max(P1, P2 / (|dI| + 1))
+  PX_UINT uniqueness;
+  PX_UINT subpixel;
+  PX_UINT pad;
 };
 
 struct StereoWtaPush {
@@ -132,8 +142,8 @@ struct StereoWtaPush {
 #ifdef __cplusplus
 static_assert(sizeof(StereoPrepPush) == 88 && offsetof(StereoPrepPush, width) == 64);
 static_assert(sizeof(StereoCostPush) == 56 && offsetof(StereoCostPush, width) == 24);
-static_assert(sizeof(StereoSgmPush) == 80 && offsetof(StereoSgmPush, width) == 32 &&
-              offsetof(StereoSgmPush, adaptive) == 76);
+static_assert(sizeof(StereoSgmPush) == 104 && offsetof(StereoSgmPush, width) == 48 &&
+              offsetof(StereoSgmPush, adaptive) == 88);
 static_assert(sizeof(StereoWtaPush) == 64 && offsetof(StereoWtaPush, width) == 32 &&
               offsetof(StereoWtaPush, pad) == 60);
 #endif

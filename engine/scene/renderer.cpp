@@ -67,7 +67,7 @@ Renderer::Renderer(gpu::Context& ctx, const Scene& sc) : ctx_(ctx), scene_(sc) {
         texels.push_back(uint32_t(p[0]) | uint32_t(p[1]) << 8 | uint32_t(p[2]) << 16 | uint32_t(p[3]) << 24);
       }
   }
-  std::vector<float> env(4 * (3 + 2 * PX_SCENE_MAX_LIGHTS), 0.f);
+  std::vector<float> env(4 * (4 + 2 * PX_SCENE_MAX_LIGHTS), 0.f);
   env[0] = sc.ambient.x(), env[1] = sc.ambient.y(), env[2] = sc.ambient.z();
   env[4] = sc.background.color.x(), env[5] = sc.background.color.y(), env[6] = sc.background.color.z();
   env[7] = float(int(sc.background.type));
@@ -84,9 +84,30 @@ Renderer::Renderer(gpu::Context& ctx, const Scene& sc) : ctx_(ctx), scene_(sc) {
   tex_info_ = upload(ctx, info);
   texels_ = upload(ctx, texels);
   env_ = upload(ctx, env);
+  set_projector(sc.projector);
 }
 
 Renderer::~Renderer() = default;
+
+void Renderer::set_projector(const std::optional<Projector>& p) {
+  projector_ = p;
+  pattern_ = gpu::Buffer(ctx_, 16);
+  std::vector<float> color(4, 0.f);
+  if (p) {
+    const io::Intrinsics& k = p->intrinsics;
+    if (k.width < 1 || k.height < 1 || k.fx <= 0 || k.fy <= 0) throw Error("projector: intrinsics: empty or invalid");
+    if (k.dist.any()) throw Error("projector: intrinsics: the projector is distortion-free");
+    if (!p->pattern.empty()) {
+      if (p->pattern.channels() != 1 || p->pattern.width() != k.width || p->pattern.height() != k.height)
+        throw Error(strf("projector: pattern: expected %dx%d x 1 channel, got %dx%d x %d", k.width, k.height,
+                         p->pattern.width(), p->pattern.height(), p->pattern.channels()));
+      pattern_ = gpu::Buffer(ctx_, p->pattern.size() * 4);
+      pattern_.upload(std::span<const float>(p->pattern.data(), p->pattern.size()));
+    }
+    color = {p->color.x(), p->color.y(), p->color.z(), 0.f};
+  }
+  env_.upload(color, 4 * (3 + 2 * PX_SCENE_MAX_LIGHTS));
+}
 
 std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vector<Eigen::Matrix4d>& c2w, int ss) {
   if (ss <= 0) ss = scene_.supersample | 1;
@@ -120,6 +141,22 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
   }
   base.size[0] = uint32_t(w), base.size[1] = uint32_t(h), base.size[2] = rw, base.size[3] = rh;
 
+  // The projector's view: a pinhole rastered at its pattern pixels.
+  ViewParams proj{};
+  uint64_t np = 1;
+  if (projector_) {
+    const io::Intrinsics& pk = projector_->intrinsics;
+    for (float* q : {proj.k, proj.rk})
+      q[0] = float(pk.fx), q[1] = float(pk.fy), q[2] = float(pk.cx), q[3] = float(pk.cy);
+    proj.misc[1] = kZNear;
+    proj.size[0] = proj.size[2] = uint32_t(pk.width), proj.size[1] = proj.size[3] = uint32_t(pk.height);
+    proj.opts[0] = 1, proj.opts[2] = projector_->pattern.empty() ? 0u : 1u;
+    put_rows(proj.c2w, projector_->c2w);
+    put_rows(proj.w2c, projector_->c2w.inverse());
+    np = uint64_t(pk.width) * pk.height;
+  }
+  gpu::Buffer pzbuf(ctx_, np * 4), pidbuf(ctx_, np * 4);
+
   const gpu::Kernel& kr = ctx_.kernel({"scene/raster", 0, sizeof(RasterPush), {}});
   const gpu::Kernel& ks = ctx_.kernel({"scene/resolve", 0, sizeof(ResolvePush), {}});
   const uint64_t npx = uint64_t(w) * h, nr = uint64_t(rw) * rh;
@@ -132,7 +169,8 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
       put_rows(vps[i].c2w, c2w[first + i]);
       put_rows(vps[i].w2c, c2w[first + i].inverse());
     }
-    gpu::Buffer views(ctx_, n * sizeof(ViewParams));
+    if (projector_) vps.push_back(proj);
+    gpu::Buffer views(ctx_, vps.size() * sizeof(ViewParams));
     views.upload(vps);
     gpu::Buffer zbuf(ctx_, nr * 4), idbuf(ctx_, nr * 4);
     gpu::Buffer color(ctx_, n * npx * 16, gpu::Memory::device), geom(ctx_, n * npx * 16), inst(ctx_, n * npx * 4);
@@ -140,6 +178,16 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
     gpu::Groups rg = gpu::grid_1d(ctx_, (ntris_ + PX_SCENE_RASTER_WG - 1) / PX_SCENE_RASTER_WG);
     gpu::Groups sg{uint32_t((w + PX_SCENE_RESOLVE_WG - 1) / PX_SCENE_RESOLVE_WG),
                    uint32_t((h + PX_SCENE_RESOLVE_WG - 1) / PX_SCENE_RESOLVE_WG), 1};
+    if (projector_) {  // its triangle ids, for shadows
+      s.stage("raster");
+      s.fill(pzbuf, 0x7f800000u);
+      s.fill(pidbuf, PX_SCENE_NO_TRI);
+      RasterPush rp{verts_.address(), tris_.address(), views.address(), pzbuf.address(), pidbuf.address(),
+                    uint32_t(ntris_), uint32_t(n), 0, 0};
+      s.dispatch(kr, rg, {}, rp);
+      rp.pass = 1;
+      s.dispatch(kr, rg, {}, rp);
+    }
     for (size_t i = 0; i < n; ++i) {
       s.stage("raster");
       s.fill(zbuf, 0x7f800000u);
@@ -153,7 +201,8 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
       ResolvePush sp{verts_.address(), tris_.address(), views.address(), zbuf.address(), idbuf.address(),
                      materials_.address(), tex_info_.address(), texels_.address(), env_.address(),
                      color.address(i * npx * 16), geom.address(i * npx * 16), inst.address(i * npx * 4),
-                     uint32_t(i), 0};
+                     pidbuf.address(), pattern_.address(), uint32_t(i),
+                     projector_ ? uint32_t(n) : PX_SCENE_NO_PROJECTOR};
       s.dispatch(ks, sg, {}, sp);
     }
     s.submit_and_wait();

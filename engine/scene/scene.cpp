@@ -289,6 +289,37 @@ io::Intrinsics parse_intrinsics(const Ctx& c, const json& j, const std::string& 
   return k;
 }
 
+Projector parse_projector(const Ctx& c, const json& j) {
+  const std::string p = "projector.";
+  c.check_keys(j, p, {"position", "target", "camera", "pattern", "color", "intensity"});
+  Projector pr;
+  const Eigen::Vector3d eye = c.vec3(c.req(j, p, "position"), p + "position");
+  const Eigen::Vector3d target = c.vec3(c.req(j, p, "target"), p + "target");
+  if ((target - eye).norm() == 0) c.bad(p + "target", "must differ from position");
+  pr.c2w = look_at(eye, target);
+  pr.intrinsics = parse_intrinsics(c, j.contains("camera") ? j["camera"] : json::object(), p + "camera.");
+  if (pr.intrinsics.dist.any()) c.bad(p + "camera.distortion", "the projector is distortion-free");
+  pr.color = c.color(j, p, "color", pr.color) * float(c.num(j, p, "intensity", 1.0));
+  if (j.contains("pattern")) {
+    const fs::path fp = fs::path(c.base) / c.req_str(j, p, "pattern");
+    if (!fs::is_regular_file(fp)) c.bad(p + "pattern", "image '" + fp.string() + "' not found");
+    const ImageF im = io::read_image_f(fp.string());
+    if (im.width() != pr.intrinsics.width || im.height() != pr.intrinsics.height)
+      c.bad(p + "pattern", strf("image is %dx%d, the projector camera %dx%d", im.width(), im.height(),
+                                pr.intrinsics.width, pr.intrinsics.height));
+    // Grey: the mean of the colour channels (alpha ignored).
+    const int nc = std::min(3, im.channels());
+    pr.pattern = ImageF(im.width(), im.height(), 1);
+    for (int y = 0; y < im.height(); ++y)
+      for (int x = 0; x < im.width(); ++x) {
+        float v = 0;
+        for (int ch = 0; ch < nc; ++ch) v += im.at(x, y, ch);
+        pr.pattern.at(x, y) = v / nc;
+      }
+  }
+  return pr;
+}
+
 }  // namespace
 
 Scene parse_scene(const std::string& text, const std::string& source, const std::string& base_dir) {
@@ -301,7 +332,7 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   }
   c.check_keys(j, "",
                {"name", "description", "materials", "objects", "lights", "ambient", "background", "camera", "views",
-                "stereo", "supersample"});
+                "stereo", "supersample", "projector"});
   Scene sc;
   sc.source = source;
   sc.name = c.str(j, "", "name", fs::path(source).stem().string());
@@ -429,6 +460,7 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   sc.intrinsics = parse_intrinsics(c, j.contains("camera") ? j["camera"] : json::object(), "camera.");
   sc.views = parse_rig(c, j.contains("views") ? j["views"] : json::object(), "views.", false);
   if (j.contains("stereo")) sc.stereo = parse_rig(c, j["stereo"], "stereo.", true);
+  if (j.contains("projector")) sc.projector = parse_projector(c, j["projector"]);
   return sc;
 }
 

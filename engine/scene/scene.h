@@ -1,7 +1,8 @@
 #pragma once
 // The synthetic scene model: triangle meshes in world space (+Z up, metres),
-// materials, Lambert lights, a background and camera rigs. Parsed from the
-// scene JSON documented in docs/formats.md ("Scenes and datasets").
+// materials, Lambert lights, an optional pattern projector, a background and
+// camera rigs. Parsed from the scene JSON documented in docs/formats.md
+// ("Scenes and datasets").
 #include <Eigen/Core>
 #include <optional>
 #include <string>
@@ -44,6 +45,17 @@ struct Light {
   Eigen::Vector3f color{1, 1, 1};       // colour * intensity
 };
 
+// A pinhole projector (distortion-free): a surface point it sees directly gets
+// albedo * color * pattern(projector pixel) * cos(angle to the projector); a
+// point hidden from it (shadow) gets nothing. No distance falloff, so the
+// pattern's contrast does not depend on range.
+struct Projector {
+  Eigen::Matrix4d c2w = Eigen::Matrix4d::Identity();  // projector-to-world, OpenCV axes
+  io::Intrinsics intrinsics;         // pattern pixels (centres at integer + 0.5)
+  ImageF pattern;                    // 1 channel, 0..1, intrinsics' size; empty = uniform white
+  Eigen::Vector3f color{1, 1, 1};    // colour * intensity
+};
+
 enum class BackgroundType { color, transparent, gradient };
 struct Background {
   BackgroundType type = BackgroundType::color;
@@ -73,6 +85,7 @@ struct Scene {
   std::vector<Object> objects;
   std::vector<Light> lights;
   Eigen::Vector3f ambient{0.3f, 0.3f, 0.3f};
+  std::optional<Projector> projector;
   Background background;
   io::Intrinsics intrinsics;  // the camera (all views share it)
   Rig views;                  // multi-view rig (`scene render`)

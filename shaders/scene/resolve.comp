@@ -1,8 +1,8 @@
 #version 460
 // Resolve: one invocation per output pixel. Colour averages the ss x ss
-// raster samples (Lambert: ambient + directional lights, no shadows); depth,
-// normal and instance come from the centre sample only (ss is odd), so they
-// are exact, never blended.
+// raster samples (Lambert: ambient + directional lights without shadows, plus
+// the projector with shadows); depth, normal and instance come from the
+// centre sample only (ss is odd), so they are exact, never blended.
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "scene/scene_interface.h"
@@ -95,6 +95,56 @@ vec3 albedo(uint mat, vec2 uv) {
   return clamp(c, 0.0, 1.0);
 }
 
+// The nearest triangle hit by camera-space ray d (d.z = 1) among those of
+// the 3x3 raster samples of ib around rp; z = its depth (1e30: none). Used
+// where a ray is not a raster sample ray: distorted views, projector shadows.
+uint nearest_hit(View vp, PxU32 ib, uvec2 rp, vec3 d, out float bz) {
+  PxVec4 verts = PxVec4(pc.verts);
+  uint best = PX_SCENE_NO_TRI;
+  bz = 1e30;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      ivec2 q = ivec2(rp) + ivec2(dx, dy);
+      if (q.x < 0 || q.y < 0 || q.x >= int(vp.size.z) || q.y >= int(vp.size.w)) continue;
+      uint tri = ib.v[uint(q.y) * vp.size.z + uint(q.x)];
+      if (tri == PX_SCENE_NO_TRI || tri == best) continue;
+      uvec4 t = SceneTris(pc.tris).v[tri];
+      vec3 h = intersect(d, xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.x].xyz), xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.y].xyz),
+                         xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.z].xyz), false);
+      if (h.x >= vp.misc.y && h.x < bz) bz = h.x, best = tri;
+    }
+  return best;
+}
+
+// Light from the projector reaching world point p with normal n: none outside
+// its image, facing away, or when a nearer surface lies on its ray (shadow).
+vec3 projector_light(vec3 p, vec3 n) {
+  if (pc.projector == PX_SCENE_NO_PROJECTOR) return vec3(0.0);
+  View pv = load_view(pc.views, pc.projector);
+  vec3 q = xf(pv.w0, pv.w1, pv.w2, p);
+  if (q.z < pv.misc.y) return vec3(0.0);
+  vec3 d = vec3(q.xy / q.z, 1.0);
+  vec2 uv = d.xy * pv.k.xy + pv.k.zw;
+  if (uv.x < 0.0 || uv.y < 0.0 || uv.x >= float(pv.size.x) || uv.y >= float(pv.size.y)) return vec3(0.0);
+  float c = dot(n, normalize(vec3(pv.c0.w, pv.c1.w, pv.c2.w) - p));
+  if (c <= 0.0) return vec3(0.0);
+  float t;
+  nearest_hit(pv, PxU32(pc.pidbuf), uvec2(uv), d, t);
+  // p's own triangle answers t = q.z up to rounding; anything clearly nearer shadows it.
+  if (t < q.z * (1.0 - 1e-4)) return vec3(0.0);
+  float pat = 1.0;
+  if (pv.opts.z != 0u) {  // bilinear between pattern pixel centres, clamped at the border
+    ivec2 sz = ivec2(pv.size.xy);
+    vec2 f = uv - 0.5, f0 = floor(f), r = f - f0;
+    ivec2 a = clamp(ivec2(f0), ivec2(0), sz - 1), b = clamp(ivec2(f0) + 1, ivec2(0), sz - 1);
+    PxF32 pt = PxF32(pc.pattern);
+    float p00 = pt.v[a.y * sz.x + a.x], p10 = pt.v[a.y * sz.x + b.x];
+    float p01 = pt.v[b.y * sz.x + a.x], p11 = pt.v[b.y * sz.x + b.x];
+    pat = mix(mix(p00, p10, r.x), mix(p01, p11, r.x), r.y);
+  }
+  return c * pat * PxVec4(pc.env).v[11].rgb;
+}
+
 struct Hit {
   vec3 n;
   vec3 color;
@@ -124,29 +174,9 @@ Hit shade(View vp, uint tri, vec3 d, vec3 wd) {
   vec3 light = env.v[0].rgb;
   uint nl = uint(env.v[2].w);
   for (uint i = 0; i < nl; ++i) light += max(dot(n, -env.v[3 + 2 * i].xyz), 0.0) * env.v[4 + 2 * i].rgb;
+  light += projector_light(xf(vp.c0, vp.c1, vp.c2, d * h.x), n);
   r.color = albedo(t.w >> 16, uv) * light;
   return r;
-}
-
-// Distorted views: the exact pixel ray is not a raster sample ray, so the
-// nearest triangle hit by it among the 3x3 raster samples around it wins.
-uint nearest_hit(View vp, uvec2 rp, vec3 d) {
-  PxU32 ib = PxU32(pc.idbuf);
-  PxVec4 verts = PxVec4(pc.verts);
-  uint best = PX_SCENE_NO_TRI;
-  float bz = 1e30;
-  for (int dy = -1; dy <= 1; ++dy)
-    for (int dx = -1; dx <= 1; ++dx) {
-      ivec2 q = ivec2(rp) + ivec2(dx, dy);
-      if (q.x < 0 || q.y < 0 || q.x >= int(vp.size.z) || q.y >= int(vp.size.w)) continue;
-      uint tri = ib.v[uint(q.y) * vp.size.z + uint(q.x)];
-      if (tri == PX_SCENE_NO_TRI || tri == best) continue;
-      uvec4 t = SceneTris(pc.tris).v[tri];
-      vec3 h = intersect(d, xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.x].xyz), xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.y].xyz),
-                         xf(vp.w0, vp.w1, vp.w2, verts.v[2 * t.z].xyz), false);
-      if (h.x >= vp.misc.y && h.x < bz) bz = h.x, best = tri;
-    }
-  return best;
 }
 
 vec3 background(vec3 wd) {
@@ -189,7 +219,10 @@ void main() {
       }
       vec3 wd = vec3(dot(vp.c0.xyz, d), dot(vp.c1.xyz, d), dot(vp.c2.xyz, d));
       uint tri = ib.v[rp.y * rw + rp.x];
-      if (distorted) tri = nearest_hit(vp, rp, d);
+      if (distorted) {
+        float z;
+        tri = nearest_hit(vp, ib, rp, d, z);
+      }
       bool centre = i == ss / 2u && j == ss / 2u;
       if (tri == PX_SCENE_NO_TRI) {
         acc += transparent ? vec4(0.0) : vec4(background(wd), 1.0);

@@ -5,6 +5,8 @@
 // (positive floats order like uints); raster pass 1 writes the smallest
 // triangle id whose z equals it; resolve shades each output pixel from its
 // ss x ss raster samples and writes the exact ground truth of the centre one.
+// With a projector, each batch first rasters the projector's view (pass 0 and
+// 1 into its own zbuf/idbuf); resolve reads its triangle ids for shadows.
 // All buffers are device addresses (no bindings).
 #ifndef PX_SCENE_INTERFACE_H
 #define PX_SCENE_INTERFACE_H
@@ -14,6 +16,7 @@
 #define PX_SCENE_RESOLVE_WG 8   // resolve workgroup is 8 x 8 output pixels
 #define PX_SCENE_MAX_LIGHTS 4
 #define PX_SCENE_NO_TRI 0xffffffffu
+#define PX_SCENE_NO_PROJECTOR 0xffffffffu
 
 // Material types (scene::MaterialType).
 #define PX_MAT_CONSTANT 0
@@ -33,8 +36,10 @@
 //   tris      [ntris] uvec4: (i0, i1, i2, material << 16 | instance)
 //   materials [nmat] 4 x vec4: (r, g, b, _), (r2, g2, b2, _), (scale, detail, _, _), uvec4 (type, texture, _, _)
 //   tex_info  [ntex] uvec4: (first texel, width, height, _); texels: [..] uint RGBA8
-//   env       vec4 ambient, vec4 (bg rgb, type), vec4 (bg2 rgb, nlights), 4 x (vec4 dir, vec4 colour)
-//   views     [nviews] ViewParams
+//   env       vec4 ambient, vec4 (bg rgb, type), vec4 (bg2 rgb, nlights), 4 x (vec4 dir, vec4 colour),
+//             vec4 projector colour
+//   views     [nviews] ViewParams (+ the projector's: opts.z = 1 when it has a pattern)
+//   pattern   [pw * ph] float; pidbuf [pw * ph] uint: the projector's triangle ids
 //   zbuf, idbuf [rw * rh] uint; color [w * h] vec4; geom [w * h] vec4 (normal, z); inst [w * h] uint
 
 // One view. Rows of 3x4 matrices; the raster camera is a pinhole sampled at
@@ -42,12 +47,12 @@
 struct ViewParams {
   PX_FLOAT w2c[12];   // world -> camera (OpenCV), row-major 3x4
   PX_FLOAT c2w[12];   // camera -> world
-  PX_FLOAT k[4];      // fx fy cx cy, output pixels
+  PX_FLOAT k[4];      // fx fy cx cy, output pixels (centres at integer + 0.5)
   PX_FLOAT dist[4];   // k1 k2 p1 p2
   PX_FLOAT rk[4];     // raster fx fy cx cy, raster pixels
   PX_FLOAT misc[4];   // k3, znear, _, _
   PX_UINT size[4];    // output w, h, raster w, h
-  PX_UINT opts[4];    // ss, distorted, _, _
+  PX_UINT opts[4];    // ss, distorted, has pattern (projector), _
 };
 
 struct RasterPush {
@@ -75,13 +80,15 @@ struct ResolvePush {
   PX_ADDR color;
   PX_ADDR geom;
   PX_ADDR inst;
+  PX_ADDR pidbuf;
+  PX_ADDR pattern;
   PX_UINT view;
-  PX_UINT pad;
+  PX_UINT projector;  // its index in views, or PX_SCENE_NO_PROJECTOR
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(ViewParams) == 192);
 static_assert(sizeof(RasterPush) == 56 && offsetof(RasterPush, ntris) == 40);
-static_assert(sizeof(ResolvePush) == 104 && offsetof(ResolvePush, view) == 96);
+static_assert(sizeof(ResolvePush) == 120 && offsetof(ResolvePush, view) == 112);
 #endif
 #endif

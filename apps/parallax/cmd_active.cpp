@@ -2,10 +2,12 @@
 // and time-of-flight depth (docs/active.md).
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <numeric>
+#include <optional>
 #include <random>
 
 #include "active/decode_gpu.h"
@@ -16,7 +18,11 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
+#include "core/timer.h"
 #include "io/image_io.h"
+#include "scene/renderer.h"
+#include "scene/scene.h"
+#include "stereo/geometry.h"
 
 namespace px::cli {
 namespace {
@@ -134,23 +140,24 @@ void add_active(Families& fam) {
       o.gray_bits = int(gray.size());
       for (const auto& p : gray) caps.push_back(read_gray(p.string()));
     }
-    const active::Decoded d = active::decode_gpu(gpu::default_context(), caps, o);
+    std::optional<active::ProjectorCamera> pc;
+    if (!rig->empty()) {
+      const calib::StereoCalib c = calib::load_stereo_calib(*rig);
+      if (c.left.width != caps[0].width() || c.left.height != caps[0].height())
+        fail(*rig, "left.width/height: differ from the captures' size");
+      pc = active::ProjectorCamera{c.left, c.right.k, c.R, c.T};
+    }
+    const active::SlResult r = active::decode_gpu(gpu::default_context(), caps, o, {pc ? &*pc : nullptr});
+    const active::Decoded& d = r.phase;
     std::filesystem::create_directories(*dout);
     Written w;
     write_pair(w, *dout, "wrapped", d.wrapped);
     write_pair(w, *dout, "unwrapped", d.unwrapped);
     write_pair(w, *dout, "modulation", d.modulation);
+    if (pc) write_pair(w, *dout, "depth", r.depth);
     size_t valid = 0;
     for (size_t i = 0; i < d.unwrapped.size(); ++i) valid += std::isfinite(d.unwrapped.data()[i]);
-    json info = {{"steps", o.steps}, {"gray_bits", o.gray_bits}, {"valid_pixels", valid}};
-    if (!rig->empty()) {
-      const calib::StereoCalib c = calib::load_stereo_calib(*rig);
-      if (c.left.width != d.wrapped.width() || c.left.height != d.wrapped.height())
-        fail(*rig, "left.width/height: differ from the captures' size");
-      active::ProjectorCamera pc{c.left, c.right.k, c.R, c.T};
-      write_pair(w, *dout, "depth", active::depth_from_phase(d.unwrapped, o.period, pc));
-    }
-    finish(w, *djson, info);
+    finish(w, *djson, {{"steps", o.steps}, {"gray_bits", o.gray_bits}, {"valid_pixels", valid}});
   });
 
   auto* tof = fam.app.add_subcommand("tof", "Time of flight");
@@ -176,25 +183,21 @@ void add_active(Families& fam) {
       for (const auto& p : ps) q.push_back(read_gray(p));
       return q;
     };
-    gpu::Context& ctx = gpu::default_context();
-    active::ToFFrame a = active::demodulate4_gpu(ctx, load4(*q1), *f1 * 1e6);
-    ImageF depth = a.depth;
-    json info = {{"range_m", active::unambiguous_range(*f1 * 1e6)}};
+    active::ToFDepthOptions o;
+    o.f1 = *f1 * 1e6, o.min_amplitude = *amin, o.flying = *flying;
+    json info = {{"range_m", active::unambiguous_range(o.f1)}};
     if (!q2->empty()) {
       check_option(*f2 > 0, "--freq2", "needed with --images2 (MHz)");
-      const active::ToFFrame b = active::demodulate4_gpu(ctx, load4(*q2), *f2 * 1e6);
-      active::DualFreqOptions o{*f1 * 1e6, *f2 * 1e6, 0};
-      depth = active::unwrap_dual(a.depth, b.depth, o);
-      const long g = std::gcd(std::lround(*f1 * 1e3), std::lround(*f2 * 1e3));
-      info["range_m"] = active::unambiguous_range(g * 1e3);
+      o.f2 = *f2 * 1e6;
+      info["range_m"] = active::DualFreqOptions{o.f1, o.f2, 0}.range();
     }
-    if (*amin > 0) active::mask_low_amplitude(depth, a.amplitude, *amin);
-    if (*flying) info["flying_removed"] = active::filter_flying_pixels(depth);
+    const active::ToFDepth r = active::tof_depth_gpu(gpu::default_context(), load4(*q1), load4(*q2), o);
+    if (*flying) info["flying_removed"] = r.flying_removed;
     std::filesystem::create_directories(*tout);
     Written w;
-    write_pair(w, *tout, "depth", depth);
-    write_pair(w, *tout, "amplitude", a.amplitude);
-    write_pair(w, *tout, "phase", a.phase);
+    write_pair(w, *tout, "depth", r.depth);
+    write_pair(w, *tout, "amplitude", r.first.amplitude);
+    write_pair(w, *tout, "phase", r.first.phase);
     finish(w, *tjson, info);
   });
 }
@@ -203,81 +206,104 @@ void add_active(Families& fam) {
 
 namespace px::cli {
 
-// Demo stage: a camera-projector rig (projector 0.2 m to the right, turned
-// back towards the scene) views a tilted plane with a bump. The generated
-// patterns are projected by bilinear sampling at each pixel's exact projector
-// position, with albedo, ambient light and noise (sigma 0.01); the decoded
-// depth is compared with the truth.
+// Demo stage: the default scene (tabletop) seen by its stereo rig's left
+// camera, lit by a projector 0.25 m to the camera's right aimed at the same
+// target. The scene renderer projects each phase and Gray pattern (with
+// shadows); the captures get noise sigma 0.005, are decoded and triangulated
+// on the GPU in one dispatch, and compared with the renderer's exact depth.
 void demo_active(const std::string& out_dir) {
-  using geometry::Vec2;
-  using geometry::Vec3;
-  const int w = 320, h = 240;
-  active::ProjectorCamera rig;
-  rig.camera.width = w, rig.camera.height = h;
-  rig.camera.k = {300, 300, 159.5, 119.5};
-  rig.camera.d.c = {-0.05, 0.01, 0, 0, 0, 0, 0, 0};
-  rig.projector = {400, 400, 255.5, 191.5};
-  rig.R = geometry::rodrigues(Vec3(0.0, 0.15, 0.0));
-  rig.T = Vec3(-0.2, 0.0, 0.02);
+  Timer timer;
+  gpu::Context& ctx = gpu::default_context();
+  scene::Scene sc = scene::load_scene_or_shipped("tabletop");
+  // Fringe contrast: dim ambient light and no directional lights (they would
+  // only add to every capture's offset A).
+  sc.ambient = Eigen::Vector3f::Constant(0.1f);
+  sc.lights.clear();
+  const io::Intrinsics k = sc.intrinsics;
+  const Eigen::Matrix4d cam = scene::rig_poses(*sc.stereo)[0];
   active::PatternOptions po;
-  po.width = 512, po.height = 384, po.period = 16;
+  po.width = 640, po.height = 480, po.period = 16;
+  scene::Projector pr;
+  pr.intrinsics = io::Intrinsics::from_fov(po.width, po.height, 50 * M_PI / 180);
+  pr.c2w = scene::look_at(cam.block<3, 1>(0, 3) + 0.25 * cam.block<3, 1>(0, 0), sc.stereo->target);
   const auto patterns = active::make_patterns(po);
-  ImageF truth(w, h, 1), u(w, h, 1), v(w, h, 1);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const Vec2 n = rig.camera.unproject(Vec2(x, y));
-      const double z = 1.0 + 0.3 * n.x() + 0.15 * std::exp(-(n.x() * n.x() + n.y() * n.y()) / 0.03);
-      const Vec3 p = rig.R * Vec3(n.x() * z, n.y() * z, z) + rig.T;
-      truth.at(x, y) = float(z);
-      u.at(x, y) = float(rig.projector.fx * p.x() / p.z() + rig.projector.cx);
-      v.at(x, y) = float(rig.projector.fy * p.y() / p.z() + rig.projector.cy);
-    }
+
+  scene::Renderer renderer(ctx, sc);
   std::mt19937 rng(5);
-  std::normal_distribution<float> noise(0, 0.01f);
+  std::normal_distribution<float> noise(0, 0.005f);
   std::vector<ImageF> caps;
+  ImageF truth;
   for (const ImageF& pat : patterns) {
-    ImageF c(w, h, 1);
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        const float px = std::clamp(u.at(x, y), 0.f, po.width - 1.001f), py = std::clamp(v.at(x, y), 0.f, po.height - 1.001f);
-        const int x0 = int(px), y0 = int(py);
-        const float fx = px - x0, fy = py - y0;
-        const float s = (1 - fy) * ((1 - fx) * pat.at(x0, y0) + fx * pat.at(x0 + 1, y0)) +
-                        fy * ((1 - fx) * pat.at(x0, y0 + 1) + fx * pat.at(x0 + 1, y0 + 1));
-        const float albedo = 0.6f + 0.3f * std::sin(0.04f * x) * std::cos(0.05f * y);
-        c.at(x, y) = 0.05f + albedo * s + noise(rng);
-      }
+    pr.pattern = pat;
+    renderer.set_projector(pr);
+    scene::ViewImages v = std::move(renderer.render(k, {cam}, 1)[0]);
+    ImageF c(k.width, k.height, 1);
+    for (int y = 0; y < k.height; ++y)
+      for (int x = 0; x < k.width; ++x)
+        c.at(x, y) = (v.color.at(x, y, 0) + v.color.at(x, y, 1) + v.color.at(x, y, 2)) / 3 + noise(rng);
     caps.push_back(std::move(c));
+    truth = std::move(v.depth);
   }
-  const active::Decoded d = active::decode_gpu(gpu::default_context(), caps, {po.steps, po.period, po.gray_bits(), 0.05f});
-  const ImageF depth = active::depth_from_phase(d.unwrapped, po.period, rig);
-  ImageF err(w, h, 1);
-  double e2 = 0, worst = 0;
-  int n = 0, jumps = 0;
+  const double render_s = timer.seconds();
+
+  // The renderer puts pixel centres at integer + 0.5, the triangulation (OpenCV) at integers.
+  active::ProjectorCamera rig;
+  rig.camera.width = k.width, rig.camera.height = k.height;
+  rig.camera.k = {k.fx, k.fy, k.cx - 0.5, k.cy - 0.5};
+  rig.projector = {pr.intrinsics.fx, pr.intrinsics.fy, pr.intrinsics.cx - 0.5, pr.intrinsics.cy - 0.5};
+  const Eigen::Matrix4d cam_to_proj = pr.c2w.inverse() * cam;
+  rig.R = cam_to_proj.topLeftCorner<3, 3>();
+  rig.T = cam_to_proj.topRightCorner<3, 1>();
+  Timer tdec;
+  const active::SlResult r =
+      active::decode_gpu(ctx, caps, {po.steps, po.period, po.gray_bits(), 0.02f}, {&rig});
+  const double decode_ms = tdec.ms();
+
+  const int w = k.width, h = k.height;
+  ImageF err(w, h, 1, NAN);
+  std::vector<double> abs_err;
+  int surface = 0, jumps = 0;
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
-      const double e = depth.at(x, y) - truth.at(x, y);
-      err.at(x, y) = float(std::abs(e));
-      if (!std::isfinite(e)) continue;
-      e2 += e * e, worst = std::max(worst, std::abs(e)), ++n;
-      jumps += std::abs(active::phase_to_column(d.unwrapped.at(x, y), po.period) - u.at(x, y)) > po.period / 2;
+      const double z = truth.at(x, y), zd = r.depth.at(x, y);
+      if (z <= 0) continue;  // background
+      ++surface;
+      if (!std::isfinite(zd)) continue;
+      const double e = std::abs(zd - z);
+      err.at(x, y) = float(e);
+      abs_err.push_back(e);
+      // A 2 pi error moves the column by a period: compare with the true one.
+      const geometry::Vec2 n = rig.camera.unproject(geometry::Vec2(x, y));
+      const geometry::Vec3 q = rig.R * geometry::Vec3(n.x() * z, n.y() * z, z) + rig.T;
+      const double col = rig.projector.fx * q.x() / q.z() + rig.projector.cx;
+      jumps += std::abs(active::phase_to_column(r.phase.unwrapped.at(x, y), po.period) - col) > po.period / 2;
     }
+  std::sort(abs_err.begin(), abs_err.end());
+  const double median = abs_err.empty() ? NAN : abs_err[abs_err.size() / 2];
+  const double mean = abs_err.empty() ? NAN : std::accumulate(abs_err.begin(), abs_err.end(), 0.0) / abs_err.size();
+
   const std::string dir = out_dir + "/active";
   std::filesystem::create_directories(dir);
   Written wr;
-  write_pair(wr, dir, "wrapped", d.wrapped);
-  write_pair(wr, dir, "unwrapped", d.unwrapped);
-  write_pair(wr, dir, "modulation", d.modulation);
-  write_pair(wr, dir, "depth", depth);
-  write_pair(wr, dir, "depth_error", err);
-  for (int k : {0, po.steps + 2}) {
-    ImageF c = caps[k];
-    for (size_t i = 0; i < c.size(); ++i) c.data()[i] = std::clamp(c.data()[i], 0.f, 1.f);
-    io::write_image(dir + strf("/capture_%02d.png", k), c);
+  write_pair(wr, dir, "wrapped", r.phase.wrapped);
+  write_pair(wr, dir, "unwrapped", r.phase.unwrapped);
+  io::write_exr(dir + "/depth.exr", r.depth);
+  float zlo = INFINITY, zhi = 0;
+  for (size_t i = 0; i < truth.size(); ++i)
+    if (truth.data()[i] > 0) zlo = std::min(zlo, truth.data()[i]), zhi = std::max(zhi, truth.data()[i]);
+  io::write_png(dir + "/depth.png", stereo::colorize(r.depth, zlo, zhi));
+  io::write_png(dir + "/depth_true.png", stereo::colorize(truth, zlo, zhi));
+  io::write_png(dir + "/depth_error.png", stereo::colorize(err, 0, 0.02f));  // 0 .. 2 cm
+  for (int i : {0, po.steps + 3}) {
+    ImageF c = caps[size_t(i)];
+    for (size_t j = 0; j < c.size(); ++j) c.data()[j] = std::clamp(c.data()[j], 0.f, 1.f);
+    io::write_image(dir + strf("/capture_%02d.png", i), c);
   }
-  std::printf("[active]  phase shift N=%d + %d Gray bits, %dx%d: depth RMS %.2f mm, max %.2f mm, %d of %d pixels "
-              "with a 2pi error\n",
-              po.steps, po.gray_bits(), w, h, 1e3 * std::sqrt(e2 / std::max(n, 1)), 1e3 * worst, jumps, n);
+  std::printf("[active]  %s, projector 0.25 m beside the camera, N=%d + %d Gray bits, %dx%d, noise 0.005: depth "
+              "abs error median %.2f mm, mean %.2f mm, %.1f %% of surface pixels valid, %d with a 2pi error; "
+              "render %.1f s, GPU decode + triangulation %.0f ms\n",
+              sc.name.c_str(), po.steps, po.gray_bits(), w, h, 1e3 * median, 1e3 * mean,
+              100.0 * abs_err.size() / std::max(surface, 1), jumps, render_s, decode_ms);
 }
 
 }  // namespace px::cli

@@ -10,61 +10,152 @@
 namespace px::active {
 namespace {
 
-// Images stacked capture-major into one float array.
-std::vector<float> stack(const std::vector<ImageF>& ims, const char* what) {
-  std::vector<float> v;
-  v.reserve(ims.size() * ims[0].pixels());
-  for (size_t i = 0; i < ims.size(); ++i) {
+void check_images(const std::vector<ImageF>& ims, const char* what) {
+  for (size_t i = 0; i < ims.size(); ++i)
     if (ims[i].channels() != 1 || ims[i].width() != ims[0].width() || ims[i].height() != ims[0].height())
       throw Error(strf("%s: image %zu: expected 1 channel and the size of image 0", what, i));
-    for (int y = 0; y < ims[i].height(); ++y) v.insert(v.end(), ims[i].row(y), ims[i].row(y) + ims[i].width());
+}
+
+// A buffer bound whole to a kernel: refuse what one binding cannot cover.
+gpu::Buffer binding(gpu::Context& ctx, uint64_t bytes, const char* what) {
+  const uint64_t lim = ctx.features().max_storage_buffer_range;
+  if (bytes > lim)
+    throw Error(strf("%s: %.0f MiB of images exceed the GPU's storage-buffer range (%.0f MiB); use smaller images",
+                     what, bytes / 1048576.0, lim / 1048576.0));
+  return gpu::Buffer(ctx, std::max<uint64_t>(bytes, 16));
+}
+
+// Images interleaved pixel-major: a pixel's values adjacent.
+std::vector<float> interleave(const std::vector<ImageF>& ims, size_t first, size_t count) {
+  const size_t n = ims[0].pixels();
+  std::vector<float> v(n * count);
+  for (size_t k = 0; k < count; ++k) {
+    const float* src = ims[first + k].data();
+    for (size_t i = 0; i < n; ++i) v[i * count + k] = src[i];
   }
   return v;
 }
 
-ImageF unstack(const gpu::Buffer& b, int w, int h) {
-  const auto v = b.download<float>(size_t(w) * h);
+ImageF channel(const std::vector<float>& v, int stride, int c, int w, int h) {
   ImageF im(w, h, 1);
-  for (int y = 0; y < h; ++y) std::copy(v.begin() + size_t(y) * w, v.begin() + size_t(y + 1) * w, im.row(y));
+  for (size_t i = 0; i < im.size(); ++i) im.data()[i] = v[i * stride + c];
   return im;
 }
 
+gpu::Groups groups(gpu::Context& ctx, uint32_t n) { return gpu::grid_1d(ctx, (n + PX_ACTIVE_WG - 1) / PX_ACTIVE_WG); }
+
 }  // namespace
 
-Decoded decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o) {
+SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o, const SlGeometry& geo) {
   o.check();
   if (int(cap.size()) != o.steps + o.gray_bits)
     throw Error(strf("sl decode: expected %d captures (%d phase + %d Gray), got %zu", o.steps + o.gray_bits,
                      o.steps, o.gray_bits, cap.size()));
-  const auto all = stack(cap, "sl decode");
+  check_images(cap, "sl decode");
   const int w = cap[0].width(), h = cap[0].height();
   const uint32_t n = uint32_t(cap[0].pixels());
-  gpu::Buffer bc(ctx, all.size() * 4), bw(ctx, n * 4), bu(ctx, n * 4), bm(ctx, n * 4), bo(ctx, n * 4);
-  bc.upload(all);
-  const auto& k = ctx.kernel({"active/sl_decode", 0, sizeof(SlDecodePush)});
+  std::vector<float> prm(PX_SL_PARAMS, 0.f);
+  uint32_t flags = 0;
+  if (geo.rig) {
+    const ProjectorCamera& r = *geo.rig;
+    if (r.camera.width != w || r.camera.height != h)
+      throw Error(strf("sl decode: rig camera is %dx%d, the captures %dx%d", r.camera.width, r.camera.height, w, h));
+    const double cam[4] = {r.camera.k.fx, r.camera.k.fy, r.camera.k.cx, r.camera.k.cy};
+    for (int i = 0; i < 4; ++i) prm[PX_SL_CAM + i] = float(cam[i]);
+    for (int i = 0; i < 8; ++i) prm[PX_SL_DIST + i] = float(r.camera.d.c[size_t(i)]);
+    for (int i = 0; i < 9; ++i) prm[PX_SL_R + i] = float(r.R(i / 3, i % 3));
+    for (int i = 0; i < 3; ++i) prm[PX_SL_T + i] = float(r.T(i));
+    prm[PX_SL_PROJ] = float(r.projector.fx), prm[PX_SL_PROJ + 1] = float(r.projector.cx);
+    flags |= PX_SL_DEPTH;
+  }
+  if (geo.reference) {
+    if (geo.reference->width() != w || geo.reference->height() != h || geo.reference->channels() != 1)
+      throw Error("sl height: object and reference phase maps differ in size");
+    check_option(geo.plane.L > 0 && geo.plane.f0 > 0 && geo.plane.d != 0, "reference plane",
+                 "needs L > 0, f0 > 0, d != 0");
+    prm[PX_SL_PLANE] = float(geo.plane.L), prm[PX_SL_PLANE + 1] = float(geo.plane.d);
+    prm[PX_SL_PLANE + 2] = float(geo.plane.f0);
+    flags |= PX_SL_HEIGHT;
+  }
+  const size_t K = cap.size();
+  gpu::Buffer bc = binding(ctx, uint64_t(n) * K * 4, "sl decode"), bp = binding(ctx, uint64_t(n) * 16, "sl decode");
+  gpu::Buffer br = binding(ctx, geo.reference ? uint64_t(n) * 4 : 0, "sl decode");
+  gpu::Buffer bg = binding(ctx, flags ? uint64_t(n) * 8 : 0, "sl decode"), bprm(ctx, prm.size() * 4);
+  bc.upload(interleave(cap, 0, K));
+  if (geo.reference) br.upload(std::span<const float>(geo.reference->data(), n));
+  bprm.upload(prm);
+  const auto& k = ctx.kernel({"active/sl_decode", 5, sizeof(SlDecodePush)});
   gpu::Stream s(ctx);
-  s.dispatch(k, gpu::grid_1d(ctx, (n + PX_ACTIVE_WG - 1) / PX_ACTIVE_WG), {},
-             SlDecodePush{bc.address(), bw.address(), bu.address(), bm.address(), bo.address(), n,
-                          uint32_t(o.steps), uint32_t(o.gray_bits), o.min_modulation});
+  s.dispatch(k, groups(ctx, n), {gpu::Bind(bc), gpu::Bind(bp), gpu::Bind(br), gpu::Bind(bg), gpu::Bind(bprm)},
+             SlDecodePush{n, uint32_t(w), uint32_t(o.steps), uint32_t(o.gray_bits), o.min_modulation,
+                          float(o.period), flags, 0});
   s.submit_and_wait();
-  return {unstack(bw, w, h), unstack(bu, w, h), unstack(bm, w, h), unstack(bo, w, h)};
+  const auto ph = bp.download<float>(size_t(n) * 4);
+  SlResult res{{channel(ph, 4, 0, w, h), channel(ph, 4, 1, w, h), channel(ph, 4, 2, w, h), channel(ph, 4, 3, w, h)},
+               {}, {}};
+  if (flags) {
+    const auto g = bg.download<float>(size_t(n) * 2);
+    if (geo.rig) res.depth = channel(g, 2, 0, w, h);
+    if (geo.reference) res.height = channel(g, 2, 1, w, h);
+  }
+  return res;
+}
+
+Decoded decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o) {
+  return decode_gpu(ctx, cap, o, SlGeometry{}).phase;
+}
+
+ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const std::vector<ImageF>& q2,
+                       const ToFDepthOptions& o) {
+  o.check();
+  const bool dual = o.f2 > 0;
+  std::vector<ImageF> all = q1;
+  if (dual) all.insert(all.end(), q2.begin(), q2.end());
+  if (q1.size() != 4 || (dual && q2.size() != 4))
+    throw Error(strf("tof decode: expected 4 phase images (0/90/180/270) per frequency, got %zu and %zu", q1.size(),
+                     q2.size()));
+  check_images(all, "tof decode");
+  const int w = all[0].width(), h = all[0].height();
+  const uint32_t n = uint32_t(all[0].pixels());
+  const uint32_t freqs = dual ? 2 : 1;
+  gpu::Buffer bq = binding(ctx, uint64_t(n) * 16 * freqs, "tof decode");
+  gpu::Buffer bf = binding(ctx, uint64_t(n) * 16, "tof decode"), bd = binding(ctx, uint64_t(n) * 4, "tof decode");
+  bq.upload(interleave(q1, 0, 4));
+  if (dual) bq.upload(interleave(q2, 0, 4), size_t(n) * 4);
+  const TofDecodePush push{n,
+                           freqs,
+                           float(kLightSpeed / (4 * M_PI * o.f1)),
+                           float(dual ? kLightSpeed / (4 * M_PI * o.f2) : 0),
+                           float(unambiguous_range(o.f1)),
+                           float(dual ? unambiguous_range(o.f2) : 0),
+                           float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
+                           o.min_amplitude};
+  gpu::Stream s(ctx);
+  s.dispatch(ctx.kernel({"active/tof_decode", 3, sizeof(TofDecodePush)}), groups(ctx, n),
+             {gpu::Bind(bq), gpu::Bind(bf), gpu::Bind(bd)}, push);
+  gpu::Buffer out, count;
+  if (o.flying) {
+    out = binding(ctx, uint64_t(n) * 4, "tof decode");
+    count = gpu::Buffer(ctx, 16);
+    s.fill(count, 0);
+    s.dispatch(ctx.kernel({"active/tof_flying", 3, sizeof(TofFlyingPush)}), groups(ctx, n),
+               {gpu::Bind(bd), gpu::Bind(out), gpu::Bind(count)},
+               TofFlyingPush{uint32_t(w), uint32_t(h), o.flying_abs, o.flying_rel});
+  }
+  s.submit_and_wait();
+  const auto f = bf.download<float>(size_t(n) * 4);
+  ToFDepth r{{channel(f, 4, 0, w, h), channel(f, 4, 1, w, h), channel(f, 4, 2, w, h), channel(f, 4, 3, w, h)},
+             channel((o.flying ? out : bd).download<float>(n), 1, 0, w, h), 0};
+  if (o.flying) r.flying_removed = int(count.download<uint32_t>(1)[0]);
+  return r;
 }
 
 ToFFrame demodulate4_gpu(gpu::Context& ctx, const std::vector<ImageF>& q, double f) {
   if (q.size() != 4) throw Error(strf("tof decode: expected 4 phase images (0/90/180/270), got %zu", q.size()));
   check_option(f > 0, "freq", "must be positive");
-  const auto all = stack(q, "tof decode");
-  const int w = q[0].width(), h = q[0].height();
-  const uint32_t n = uint32_t(q[0].pixels());
-  gpu::Buffer bq(ctx, all.size() * 4), bp(ctx, n * 4), ba(ctx, n * 4), bo(ctx, n * 4), bd(ctx, n * 4);
-  bq.upload(all);
-  const auto& k = ctx.kernel({"active/tof_decode", 0, sizeof(TofDecodePush)});
-  gpu::Stream s(ctx);
-  s.dispatch(k, gpu::grid_1d(ctx, (n + PX_ACTIVE_WG - 1) / PX_ACTIVE_WG), {},
-             TofDecodePush{bq.address(), bp.address(), ba.address(), bo.address(), bd.address(), n,
-                           float(kLightSpeed / (4 * M_PI * f))});
-  s.submit_and_wait();
-  return {unstack(bp, w, h), unstack(ba, w, h), unstack(bo, w, h), unstack(bd, w, h)};
+  ToFDepthOptions o;
+  o.f1 = f;
+  return tof_depth_gpu(ctx, q, {}, o).first;
 }
 
 }  // namespace px::active

@@ -41,15 +41,17 @@ void DualFreqOptions::check() const {
   check_option(max_range >= 0, "max_range", "must be >= 0");
 }
 
+double DualFreqOptions::range() const {
+  if (max_range > 0) return max_range;
+  const long g = std::gcd(std::lround(f1 / 1e3), std::lround(f2 / 1e3));
+  return unambiguous_range(g * 1e3);
+}
+
 ImageF unwrap_dual(const ImageF& d1, const ImageF& d2, const DualFreqOptions& o) {
   o.check();
   if (d1.width() != d2.width() || d1.height() != d2.height()) throw Error("tof unwrap: depth maps differ in size");
   const double r1 = unambiguous_range(o.f1), r2 = unambiguous_range(o.f2);
-  double range = o.max_range;
-  if (range == 0) {
-    const long g = std::gcd(std::lround(o.f1 / 1e3), std::lround(o.f2 / 1e3));
-    range = unambiguous_range(g * 1e3);
-  }
+  const double range = o.range();
   const int n1max = int(std::ceil(range / r1));
   ImageF out(d1.width(), d1.height(), 1, kNaN);
   for (int y = 0; y < d1.height(); ++y)
@@ -104,6 +106,24 @@ int filter_flying_pixels(ImageF& depth, float abs_m, float rel) {
       }
     }
   return removed;
+}
+
+void ToFDepthOptions::check() const {
+  check_option(f1 > 0, "freq", "must be positive");
+  check_option(f2 >= 0 && f2 != f1, "freq2", "must be positive and differ from freq (or 0: one frequency)");
+  check_option(max_range >= 0, "max_range", "must be >= 0");
+  check_option(min_amplitude >= 0, "min_amplitude", "must be >= 0");
+  check_option(flying_abs >= 0 && flying_rel >= 0, "flying", "thresholds must be >= 0");
+}
+
+ToFDepth tof_depth(const std::vector<ImageF>& q1, const std::vector<ImageF>& q2, const ToFDepthOptions& o) {
+  o.check();
+  ToFDepth r{demodulate4(q1, o.f1), {}, 0};
+  r.depth = r.first.depth;
+  if (o.f2 > 0) r.depth = unwrap_dual(r.depth, demodulate4(q2, o.f2).depth, {o.f1, o.f2, o.max_range});
+  if (o.min_amplitude > 0) mask_low_amplitude(r.depth, r.first.amplitude, o.min_amplitude);
+  if (o.flying) r.flying_removed = filter_flying_pixels(r.depth, o.flying_abs, o.flying_rel);
+  return r;
 }
 
 DToFResult dtof_depth(const Histogram& h, double min_signal) {

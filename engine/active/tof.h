@@ -31,6 +31,7 @@ struct DualFreqOptions {
   double f1 = 0, f2 = 0;   // Hz
   double max_range = 0;    // metres; 0 = c / (2 gcd(f1, f2)) (frequencies rounded to 1 kHz)
   void check() const;
+  double range() const;    // max_range, or the gcd rule when 0
 };
 
 // Unwraps two wrapped depth maps of the same scene; NaN where either is NaN.
@@ -45,6 +46,24 @@ void mask_low_amplitude(ImageF& depth, const ImageF& amplitude, float min_amplit
 // side of a clean edge keep one close neighbour on every axis and survive.
 // Returns the number of pixels removed.
 int filter_flying_pixels(ImageF& depth, float abs_m = 0.05f, float rel = 0.02f);
+
+// The whole per-pixel iToF chain: demodulate one or two frequencies, unwrap,
+// mask low amplitude (the first frequency's), remove flying pixels.
+struct ToFDepthOptions {
+  double f1 = 0, f2 = 0;       // Hz; f2 = 0: one frequency, no unwrapping
+  double max_range = 0;        // two frequencies: as DualFreqOptions
+  float min_amplitude = 0;     // 0: no mask
+  bool flying = false;
+  float flying_abs = 0.05f, flying_rel = 0.02f;
+  void check() const;
+};
+struct ToFDepth {
+  ToFFrame first;        // the first frequency's demodulation
+  ImageF depth;          // metres, NaN where masked or removed
+  int flying_removed = 0;
+};
+// CPU reference for tof_depth_gpu (decode_gpu.h); q2 empty with one frequency.
+ToFDepth tof_depth(const std::vector<ImageF>& q1, const std::vector<ImageF>& q2, const ToFDepthOptions& opt);
 
 struct Histogram {
   std::vector<double> counts;

@@ -73,3 +73,88 @@ TEST_CASE("tof decode: GPU matches CPU", "[gpu]") {
   }
   CHECK_THROWS_AS(demodulate4_gpu(ctx, {ImageF(2, 2, 1)}, 60e6), Error);
 }
+
+TEST_CASE("sl decode: fused GPU depth and height match the CPU references", "[gpu]") {
+  gpu::Context& ctx = gpu::default_context();
+  const double period = 16;
+  const int steps = 4, bits = 8;
+  for (auto [w, h] : {std::pair{1, 1}, {7, 1}, {33, 31}, {257, 255}}) {
+    ProjectorCamera rig;
+    rig.camera.width = w, rig.camera.height = h;
+    rig.camera.k = {0.8 * w + 1, 0.8 * w + 1, 0.5 * (w - 1), 0.5 * (h - 1)};
+    rig.camera.d.c = {-0.05, 0.01, 0.001, -0.001, 0, 0, 0, 0};
+    rig.projector = {400, 400, 255.5, 191.5};
+    rig.R = geometry::rodrigues(geometry::Vec3(0.01, 0.15, 0.005));
+    rig.T = geometry::Vec3(-0.2, 0.01, 0.02);
+    // A tilted plane at about 1 m; captures of its exact projector columns.
+    std::vector<ImageF> cap(steps + bits, ImageF(w, h, 1));
+    ImageF ref(w, h, 1);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const geometry::Vec2 n = rig.camera.unproject(geometry::Vec2(x, y));
+        const double z = 1 + 0.2 * n.x();
+        const geometry::Vec3 q = rig.R * geometry::Vec3(n.x() * z, n.y() * z, z) + rig.T;
+        const double col = rig.projector.fx * q.x() / q.z() + rig.projector.cx;
+        for (int k = 0; k < steps; ++k)
+          cap[k].at(x, y) = float(0.5 + 0.4 * std::cos(2 * M_PI * col / period + 2 * M_PI * k / steps));
+        const unsigned hh = unsigned(std::floor(2 * col / period));
+        for (int b = 0; b < bits; ++b) cap[steps + b].at(x, y) = ((hh ^ (hh >> 1)) >> (bits - 1 - b)) & 1u ? 0.9f : 0.1f;
+        ref.at(x, y) = float(2 * M_PI * (col - 3 - 0.01 * x) / period);
+      }
+    const ReferencePlane plane{1.0, 0.2, 12.5};
+    const SlResult g = decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane});
+    const ImageF cd = depth_from_phase(g.phase.unwrapped, period, rig);
+    const ImageF ch = height_from_phase(g.phase.unwrapped, ref, plane);
+    INFO(w << "x" << h);
+    for (size_t i = 0; i < cd.size(); ++i) {
+      REQUIRE(std::isnan(g.depth.data()[i]) == std::isnan(cd.data()[i]));
+      REQUIRE(std::isfinite(cd.data()[i]));
+      REQUIRE(std::abs(g.depth.data()[i] - cd.data()[i]) < 1e-5 * cd.data()[i]);
+      REQUIRE(std::isfinite(ch.data()[i]));
+      REQUIRE(std::abs(g.height.data()[i] - ch.data()[i]) < 1e-5 * std::abs(ch.data()[i]) + 1e-6);
+    }
+    // Without geometry the fused outputs stay empty and the phase is the same.
+    const Decoded plain = decode_gpu(ctx, cap, {steps, period, bits, 0.05f});
+    CHECK(std::memcmp(plain.unwrapped.data(), g.phase.unwrapped.data(), cd.size() * sizeof(float)) == 0);
+  }
+}
+
+TEST_CASE("tof depth: fused GPU chain matches the CPU references", "[gpu]") {
+  gpu::Context& ctx = gpu::default_context();
+  std::mt19937 rng(4);
+  std::normal_distribution<double> noise(0, 0.002);
+  const double f1 = 100e6, f2 = 80e6;
+  for (auto [w, h] : {std::pair{1, 1}, {7, 3}, {37, 23}, {257, 255}}) {
+    // Two planes (0.4 and 6.9 m, past the single-frequency range) split by a
+    // step edge with mixed pixels on it, some at low amplitude.
+    std::vector<ImageF> q1(4, ImageF(w, h, 1)), q2(4, ImageF(w, h, 1));
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        double z = x < w / 2 ? 0.4 + 0.001 * y : 6.9 - 0.002 * x;
+        if (x == w / 2) z = 3.5;  // flying pixel between the two
+        const double amp = (x + y) % 11 == 0 ? 0.01 : 0.3;
+        for (int k = 0; k < 4; ++k) {
+          q1[k].at(x, y) = float(0.5 + amp * std::cos(4 * M_PI * f1 * z / kLightSpeed - k * M_PI / 2) + noise(rng));
+          q2[k].at(x, y) = float(0.5 + amp * std::cos(4 * M_PI * f2 * z / kLightSpeed - k * M_PI / 2) + noise(rng));
+        }
+      }
+    ToFDepthOptions o;
+    o.f1 = f1, o.f2 = f2, o.min_amplitude = 0.05f, o.flying = true;
+    const ToFDepth c = tof_depth(q1, q2, o), g = tof_depth_gpu(ctx, q1, q2, o);
+    INFO(w << "x" << h);
+    CHECK(g.flying_removed == c.flying_removed);
+    for (size_t i = 0; i < c.depth.size(); ++i) {
+      REQUIRE(std::isnan(g.depth.data()[i]) == std::isnan(c.depth.data()[i]));
+      if (!std::isnan(c.depth.data()[i])) REQUIRE(std::abs(g.depth.data()[i] - c.depth.data()[i]) < 1e-4);
+      REQUIRE(g.first.amplitude.data()[i] == Approx(c.first.amplitude.data()[i]).margin(1e-5));
+    }
+    if (w > 2) CHECK(c.flying_removed > 0);  // the mixed column
+    // One frequency, no mask or filter: the wrapped depth.
+    o.f2 = 0, o.min_amplitude = 0, o.flying = false;
+    const ToFDepth one = tof_depth_gpu(ctx, q1, {}, o);
+    CHECK(std::memcmp(one.depth.data(), one.first.depth.data(), c.depth.size() * sizeof(float)) == 0);
+  }
+  ToFDepthOptions bad;
+  bad.f1 = 100e6, bad.f2 = 80e6;
+  CHECK_THROWS_AS(tof_depth_gpu(ctx, std::vector<ImageF>(4, ImageF(2, 2, 1)), {}, bad), Error);
+}

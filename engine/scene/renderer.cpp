@@ -90,8 +90,7 @@ Renderer::Renderer(gpu::Context& ctx, const Scene& sc) : ctx_(ctx), scene_(sc) {
 Renderer::~Renderer() = default;
 
 void Renderer::set_projector(const std::optional<Projector>& p) {
-  projector_ = p;
-  pattern_ = gpu::Buffer(ctx_, 16);
+  gpu::Buffer pattern(ctx_, 16);
   std::vector<float> color(4, 0.f);
   if (p) {
     const io::Intrinsics& k = p->intrinsics;
@@ -101,12 +100,14 @@ void Renderer::set_projector(const std::optional<Projector>& p) {
       if (p->pattern.channels() != 1 || p->pattern.width() != k.width || p->pattern.height() != k.height)
         throw Error(strf("projector: pattern: expected %dx%d x 1 channel, got %dx%d x %d", k.width, k.height,
                          p->pattern.width(), p->pattern.height(), p->pattern.channels()));
-      pattern_ = gpu::Buffer(ctx_, p->pattern.size() * 4);
-      pattern_.upload(std::span<const float>(p->pattern.data(), p->pattern.size()));
+      pattern = gpu::Buffer(ctx_, p->pattern.size() * 4);
+      pattern.upload(std::span<const float>(p->pattern.data(), p->pattern.size()));
     }
     color = {p->color.x(), p->color.y(), p->color.z(), 0.f};
   }
   env_.upload(color, 4 * (3 + 2 * PX_SCENE_MAX_LIGHTS));
+  pattern_ = std::move(pattern);  // only once valid, so a refused projector changes nothing
+  projector_ = p;
 }
 
 std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vector<Eigen::Matrix4d>& c2w, int ss) {

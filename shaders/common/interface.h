@@ -9,10 +9,12 @@
 #include <cstdint>
 #define PX_ADDR uint64_t
 #define PX_UINT uint32_t
+#define PX_INT int32_t
 #define PX_FLOAT float
 #else
 #define PX_ADDR uvec2
 #define PX_UINT uint
+#define PX_INT int
 #define PX_FLOAT float
 #endif
 #endif

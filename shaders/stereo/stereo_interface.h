@@ -12,26 +12,19 @@
 //                   (I intensity, G clipped x-Sobel + cap, min/max over the
 //                   half-pixel neighbourhood, Birchfield-Tomasi)
 //   cost    [(H*W+1)*Dp] uint8 matching cost, four disparities per uint word
-//                   (+ a dummy pixel W*H that finished lanes write)
-//                   (computed once by stereo/cost: on lavapipe every 32-bit
-//                   load is the cost, so paths read 1/4 word per disparity
-//                   instead of the 2-word features of both views)
+//                   (+ a dummy pixel W*H that finished lanes write);
+//                   computed once by stereo/cost: on lavapipe every 32-bit
+//                   word moved is the cost, so paths read 1/4 word per
+//                   disparity instead of the 2-word features of both views
 //   sum     [H*W*Dp] uint16 aggregated cost, two disparities per uint word,
 //                   disparity index k = d - min_disp, Dp = padded range
 //   disp    [H*W]   float WTA disparity (subpixel), NaN where invalid
-//   disp_r  [H*W]   int right-view integer disparity (LR check), PX_STEREO_NO_DISP none
+//   disp_r  [H*W]   uint right-view winner offers, S1 << 10 | k (wta_select.glsl),
+//                   all ones for none; the host decodes them for the LR check
 //   conf    [H*W]   float confidence in [0,1]
 #ifndef PX_STEREO_INTERFACE_H
 #define PX_STEREO_INTERFACE_H
 #include "common/interface.h"
-// Signed push field (not in common/interface.h yet; dedupe when it is).
-#ifndef PX_INT
-#ifdef __cplusplus
-#define PX_INT int32_t
-#else
-#define PX_INT int
-#endif
-#endif
 
 // Cost kinds (PX_SPEC_STEREO_COST).
 #define PX_STEREO_COST_CENSUS 0

@@ -51,8 +51,9 @@ Camera Camera::look_at(const std::array<float, 3>& eye, const std::array<float, 
 }
 
 Renderer::Renderer(gpu::Context& ctx) : ctx_(ctx), prim_(ctx), sort_(ctx) {
-  if (ctx.features().subgroup_size < 8)
-    throw Error(strf("splat: subgroup size %u < 8 unsupported", ctx.features().subgroup_size));
+  uint32_t sg = ctx.features().subgroup_size;
+  if (sg < 8 || sg > PX_SPLAT_TILE_PIXELS || PX_SPLAT_TILE_PIXELS % sg != 0)
+    throw Error(strf("splat: subgroup size %u unsupported (8 to 256, dividing 256)", sg));
   frame_ = gpu::Buffer(ctx, sizeof(SplatFrame), gpu::Memory::upload);
 }
 
@@ -195,7 +196,7 @@ void Renderer::record_forward(gpu::Stream& s) {
   }
   s.stage("blend");
   push.n = tiles;
-  s.dispatch(ctx_.kernel({"splat/rasterize_fwd", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, tiles), {}, push);
+  s.dispatch(raster_kernel("splat/rasterize_fwd"), gpu::grid_1d(ctx_, tiles), {}, push);
 }
 
 void Renderer::record_l1(gpu::Stream& s, float weight) {
@@ -236,6 +237,12 @@ void Renderer::record_dssim(gpu::Stream& s, float weight) {
                       cam_.height, weight);
 }
 
+// Blending kernels: one workgroup = one full subgroup per tile.
+const gpu::Kernel& Renderer::raster_kernel(const char* name) const {
+  uint32_t sg = ctx_.features().subgroup_size;
+  return ctx_.kernel({name, 0, sizeof(SplatPush), {{PX_SPEC_SPLAT_WG, sg}}, sg});
+}
+
 void Renderer::record_backward(gpu::Stream& s) {
   if (n_ == 0) return;
   uint32_t tiles = uint32_t(ranges_.size() / 8);
@@ -245,7 +252,7 @@ void Renderer::record_backward(gpu::Stream& s) {
     if (opt_.deterministic) s.fill(g2d_isect_, 0, 0, m_ * 4 * PX_SPLAT_G2D);
     else s.fill(g2d_, 0);
     bool native = ctx_.features().float_atomic_add && !opt_.force_cas && !opt_.deterministic;
-    s.dispatch(ctx_.kernel({native ? "splat/rasterize_bwd" : "splat/rasterize_bwd_cas", 0, sizeof(SplatPush)}),
+    s.dispatch(raster_kernel(native ? "splat/rasterize_bwd" : "splat/rasterize_bwd_cas"),
                gpu::grid_1d(ctx_, tiles), {}, push);
   }
   push.n = uint32_t(n_);

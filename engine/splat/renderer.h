@@ -105,6 +105,7 @@ class Renderer {
   uint64_t bytes_allocated() const;
 
  private:
+  const gpu::Kernel& raster_kernel(const char* name) const;
   void write_frame();
   gpu::Context& ctx_;
   gpu::Primitives prim_;

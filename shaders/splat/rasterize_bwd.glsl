@@ -1,12 +1,15 @@
-// Backward of rasterize_fwd, one workgroup per tile, walking each pixel's
-// Gaussians back to front from its last contributor. Gradients are reduced
-// over the tile before they leave it: subgroupAdd, then a fixed-order sum
-// of the subgroup partials in shared memory, PX_SPLAT_BWD_BATCH Gaussians per
-// round. Then, per (Gaussian, tile):
+// Backward of rasterize_fwd, one workgroup of exactly one subgroup per tile
+// (WG = subgroup size, PPT = 256 / WG pixels per lane, as the forward pass),
+// walking each pixel's Gaussians back to front from its last contributor.
+// Gaussian data reaches the lanes by subgroupShuffle; a Gaussian's gradient is
+// summed over the tile by subgroupAdd and leaves it from one lane:
 //   atomic mode        one global add per component (float atomics, or a
 //                      compare-and-swap loop: rasterize_bwd_cas)
 //   deterministic mode a plain store into the intersection's own slot; the
 //                      projection backward sums the slots in a fixed order.
+// One subgroup per tile, no shared memory and no barriers: on lavapipe each
+// subgroup pays the reductions and shuffles of every (Gaussian, tile) pair,
+// so fewer, fuller subgroups are what makes this fast.
 //   in : ranges, vals, isect_gid, proj, out_color (alpha), out_last, grad_image [P][4]
 //   out: g2d [N][9] (atomic) or g2d_isect [M][9] (deterministic):
 //        dL/d mean2d xy, dL/d conic a b c, dL/d opacity, dL/d rgb
@@ -19,15 +22,10 @@
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
 
-layout(local_size_x = PX_SPLAT_RASTER_WG) in;
+layout(local_size_x_id = PX_SPEC_SPLAT_WG) in;
+layout(constant_id = PX_SPEC_SPLAT_WG) const uint WG = 32;  // = the subgroup size
+const uint PPT = PX_SPLAT_TILE_PIXELS / WG;
 layout(push_constant) uniform Push { SplatPush pc; };
-
-#define B PX_SPLAT_BWD_BATCH
-#define PPT PX_SPLAT_PPT
-shared uint s_p[B];  // pre-sort intersection index
-shared uint s_g[B];  // Gaussian
-shared float s_part[PX_SPLAT_MAX_SUBGROUPS][B][PX_SPLAT_G2D];
-shared uint s_maxlast;
 
 void global_add(PxF32 buf, uint i, float v);
 
@@ -44,16 +42,17 @@ void main() {
   bool det_mode = (F.flags & PX_SPLAT_DETERMINISTIC) != 0u;
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
 
-  // Per-pixel state, PPT pixels per thread (rows 16 / PPT apart); kept small
-  // so it stays in registers: a pixel outside the image has last = start.
-  const uint ROWS = PX_SPLAT_TILE / PPT;
-  vec2 pf0 = vec2(tx * PX_SPLAT_TILE + lid % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + lid / PX_SPLAT_TILE) + 0.5;
+  // Per-pixel state, PPT pixels per thread (pixel lid + k * WG of the tile,
+  // as in the forward pass): a pixel outside the image has last = start.
+  vec2 pf[PPT];
   uint last[PPT];
   float T[PPT], tb[PPT], last_alpha[PPT];  // tb = T_final * dot(bg, dL/dpixel)
   vec3 dpix[PPT], accum[PPT], last_color[PPT];
   uint my_max = start;
   [[unroll]] for (int k = 0; k < PPT; ++k) {
-    uvec2 pix = uvec2(pf0 + vec2(0., float(uint(k) * ROWS)));
+    uint q = lid + uint(k) * WG;
+    uvec2 pix = uvec2(tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE);
+    pf[k] = vec2(pix) + 0.5;
     bool inside = pix.x < F.width && pix.y < F.height;
     uint p = inside ? pix.y * F.width + pix.x : 0u;
     last[k] = inside ? PxU32(F.out_last).v[p] : start;
@@ -69,88 +68,67 @@ void main() {
     last_alpha[k] = 0.;
     my_max = max(my_max, last[k]);
   }
-  if (lid == 0u) s_maxlast = start;
-  barrier();
-  atomicMax(s_maxlast, my_max);
-  barrier();
-  uint hi_end = s_maxlast;
-  uint sg = gl_SubgroupID;
-  uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
+  uint lane = gl_SubgroupInvocationID;
+  uint hi_end = subgroupMax(my_max);
 
-  // Rounds from the back: indices [lo, hi) processed in decreasing order.
-  for (uint hi = hi_end; hi > start;) {
-    uint lo = hi - min(B, hi - start);
-    uint cnt = hi - lo;
-    barrier();
-    if (lid < cnt) {
-      uint pi = vals.v[hi - 1u - lid];
-      s_p[lid] = pi;
-      s_g[lid] = gid.v[pi];
+  // Chunks of WG Gaussians from the back: lane l loads Gaussian hi - 1 - l.
+  for (uint hi = hi_end; hi > start; hi -= min(WG, hi - start)) {
+    uint cnt = min(WG, hi - start);
+    vec4 la = vec4(0.), lb = vec4(0.), lc = vec4(0.);
+    uint my_p = 0u, my_g = 0u;
+    if (lane < cnt) {
+      my_p = vals.v[hi - 1u - lane];
+      my_g = gid.v[my_p];
+      uint g = my_g;
+      la = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
+      lb = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
+      lc = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
     }
-    // Gaussian data reaches the lanes by subgroupShuffle, a chunk of SG at a time.
-    for (uint c0 = 0; c0 < cnt; c0 += SG) {
-      vec4 la = vec4(0.), lb = vec4(0.), lc = vec4(0.);
-      if (c0 + lane < cnt) {
-        uint g = gid.v[vals.v[hi - 1u - c0 - lane]];
-        la = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
-        lb = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
-        lc = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+    for (uint j = 0; j < cnt; ++j) {
+      vec4 A = subgroupShuffle(la, j);
+      vec3 Q = subgroupShuffle(lb.xyz, j);
+      vec3 c = subgroupShuffle(lc.xyz, j);
+      uint i = hi - 1u - j;
+      vec4 g0 = vec4(0.), g1 = vec4(0.);  // mean xy, conic a b | conic c, opacity, r g
+      float g2 = 0.;                      // b
+      bool hit = false;
+      [[unroll]] for (int k = 0; k < PPT; ++k) {
+        if (i >= last[k]) continue;
+        vec2 d = A.xy - pf[k];
+        float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
+        float G = exp(power);
+        float raw = A.w * G;
+        float alpha = min(PX_SPLAT_ALPHA_MAX, raw);
+        if (power > 0. || alpha < PX_SPLAT_ALPHA_MIN) continue;
+        hit = true;
+        T[k] = T[k] / (1. - alpha);
+        float w = alpha * T[k];
+        g1.zw += w * dpix[k].xy;
+        g2 += w * dpix[k].z;
+        accum[k] = last_alpha[k] * last_color[k] + (1. - last_alpha[k]) * accum[k];
+        last_color[k] = c;
+        float dalpha = dot(c - accum[k], dpix[k]) * T[k];
+        last_alpha[k] = alpha;
+        dalpha -= tb[k] / (1. - alpha);
+        if (raw < PX_SPLAT_ALPHA_MAX) {
+          float dpow = G * A.w * dalpha;
+          g0 += dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);
+          g1.x += dpow * (-0.5 * d.y * d.y);
+          g1.y += G * dalpha;
+        }
       }
-      uint cc = min(SG, cnt - c0);
-      for (uint jj = 0; jj < cc; ++jj) {
-        uint j = c0 + jj;
-        vec4 A = subgroupShuffle(la, jj);
-        vec3 Q = subgroupShuffle(lb.xyz, jj);
-        vec3 c = subgroupShuffle(lc.xyz, jj);
-        uint i = hi - 1u - j;
-        vec4 g0 = vec4(0.), g1 = vec4(0.);  // mean xy, conic a b | conic c, opacity, r g
-        float g2 = 0.;                      // b
-        bool hit = false;
-        [[unroll]] for (int k = 0; k < PPT; ++k) {
-          if (i >= last[k]) continue;
-          vec2 d = A.xy - (pf0 + vec2(0., float(uint(k) * ROWS)));
-          float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
-          float G = exp(power);
-          float raw = A.w * G;
-          float alpha = min(PX_SPLAT_ALPHA_MAX, raw);
-          if (power > 0. || alpha < PX_SPLAT_ALPHA_MIN) continue;
-          hit = true;
-          T[k] = T[k] / (1. - alpha);
-          float w = alpha * T[k];
-          g1.zw += w * dpix[k].xy;
-          g2 += w * dpix[k].z;
-          accum[k] = last_alpha[k] * last_color[k] + (1. - last_alpha[k]) * accum[k];
-          last_color[k] = c;
-          float dalpha = dot(c - accum[k], dpix[k]) * T[k];
-          last_alpha[k] = alpha;
-          dalpha -= tb[k] / (1. - alpha);
-          if (raw < PX_SPLAT_ALPHA_MAX) {
-            float dpow = G * A.w * dalpha;
-            g0 += dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);
-            g1.x += dpow * (-0.5 * d.y * d.y);
-            g1.y += G * dalpha;
-          }
-        }
-        if (subgroupAny(hit)) {
-          g0 = subgroupAdd(g0);
-          g1 = subgroupAdd(g1);
-          g2 = subgroupAdd(g2);
-        }
-        if (subgroupElect()) {
-          s_part[sg][j][0] = g0.x; s_part[sg][j][1] = g0.y; s_part[sg][j][2] = g0.z;
-          s_part[sg][j][3] = g0.w; s_part[sg][j][4] = g1.x; s_part[sg][j][5] = g1.y;
-          s_part[sg][j][6] = g1.z; s_part[sg][j][7] = g1.w; s_part[sg][j][8] = g2;
+      if (!subgroupAny(hit)) continue;  // slots stay zero (det mode clears them)
+      g0 = subgroupAdd(g0);
+      g1 = subgroupAdd(g1);
+      g2 = subgroupAdd(g2);
+      uint pj = subgroupShuffle(my_p, j), gj = subgroupShuffle(my_g, j);
+      if (subgroupElect()) {
+        float v[PX_SPLAT_G2D] = float[](g0.x, g0.y, g0.z, g0.w, g1.x, g1.y, g1.z, g1.w, g2);
+        [[unroll]] for (uint k = 0; k < PX_SPLAT_G2D; ++k) {
+          if (det_mode) PxF32(F.g2d_isect).v[pj * PX_SPLAT_G2D + k] = v[k];
+          else if (v[k] != 0.) global_add(PxF32(F.g2d), gj * PX_SPLAT_G2D + k, v[k]);
         }
       }
     }
-    barrier();
-    for (uint t = lid; t < cnt * PX_SPLAT_G2D; t += PX_SPLAT_RASTER_WG) {
-      uint j = t / PX_SPLAT_G2D, k = t % PX_SPLAT_G2D;
-      float v = 0.;
-      for (uint s = 0; s < gl_NumSubgroups; ++s) v += s_part[s][j][k];
-      if (det_mode) PxF32(F.g2d_isect).v[s_p[j] * PX_SPLAT_G2D + k] = v;
-      else if (v != 0.) global_add(PxF32(F.g2d), s_g[j] * PX_SPLAT_G2D + k, v);
-    }
-    hi = lo;
   }
 }

@@ -1,11 +1,12 @@
 #version 460
-// Front-to-back blending, one workgroup per 16x16 tile, PX_SPLAT_PPT pixels per
-// thread (rows 16 / PPT apart). Alpha is clamped to 0.99, alphas below 1/255 are
+// Front-to-back blending, one workgroup of exactly one subgroup per 16x16
+// tile, PPT = 256 / WG pixels per lane (pixel lid + k * WG). Alpha is clamped to 0.99, alphas below 1/255 are
 // skipped and a pixel stops once its transmittance would drop below 1e-4
 // (the reference's rules).
-// No shared memory and no barriers: each subgroup walks the tile's list on its
-// own, lane l loading Gaussian base + l and subgroupShuffle handing it to the
-// other lanes (lavapipe's shared-memory loads are gathers; shuffles are cheap).
+// No shared memory and no barriers: the subgroup walks the tile's list, lane l
+// loading Gaussian base + l and subgroupShuffle handing it to the other lanes.
+// On lavapipe every subgroup pays the shuffles of every (Gaussian, tile)
+// pair, so one subgroup per tile is the fastest split.
 //   in : ranges [T][2], vals [M], isect_gid [M], proj [N][12]
 //   out: out_color [P][4] (rgb + T_final * bg, alpha = 1 - T_final),
 //        out_depth [P] (sum of w z), out_last [P] (sorted index past the last contributor)
@@ -18,7 +19,9 @@
 #extension GL_KHR_shader_subgroup_shuffle : require
 #extension GL_KHR_shader_subgroup_vote : require
 
-layout(local_size_x = PX_SPLAT_RASTER_WG) in;
+layout(local_size_x_id = PX_SPEC_SPLAT_WG) in;
+layout(constant_id = PX_SPEC_SPLAT_WG) const uint WG = 32;  // = the subgroup size
+const uint PPT = PX_SPLAT_TILE_PIXELS / WG;
 layout(push_constant) uniform Push { SplatPush pc; };
 
 void main() {
@@ -33,14 +36,14 @@ void main() {
   PxF32 proj = PxF32(F.proj);
   uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
 
-  vec2 pf[PX_SPLAT_PPT];
-  bool inside[PX_SPLAT_PPT], done[PX_SPLAT_PPT];
-  float T[PX_SPLAT_PPT], D[PX_SPLAT_PPT];
-  vec3 C[PX_SPLAT_PPT];
-  uint last[PX_SPLAT_PPT];
+  vec2 pf[PPT];
+  bool inside[PPT], done[PPT];
+  float T[PPT], D[PPT];
+  vec3 C[PPT];
+  uint last[PPT];
   bool all_done = true;
-  [[unroll]] for (int k = 0; k < PX_SPLAT_PPT; ++k) {
-    uint q = lid + uint(k) * PX_SPLAT_RASTER_WG;
+  [[unroll]] for (int k = 0; k < PPT; ++k) {
+    uint q = lid + uint(k) * WG;
     uvec2 pix = uvec2(tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE, ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE);
     inside[k] = pix.x < F.width && pix.y < F.height;
     pf[k] = vec2(pix) + 0.5;
@@ -68,7 +71,7 @@ void main() {
       vec3 col = subgroupShuffle(c.xyz, j);
       if (all_done) continue;
       all_done = true;
-      [[unroll]] for (int k = 0; k < PX_SPLAT_PPT; ++k) {
+      [[unroll]] for (int k = 0; k < PPT; ++k) {
         if (!done[k]) {
           vec2 d = A.xy - pf[k];
           float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
@@ -91,9 +94,9 @@ void main() {
   }
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
   PxF32 oc = PxF32(F.out_color);
-  [[unroll]] for (int k = 0; k < PX_SPLAT_PPT; ++k) {
+  [[unroll]] for (int k = 0; k < PPT; ++k) {
     if (!inside[k]) continue;
-    uint q = lid + uint(k) * PX_SPLAT_RASTER_WG;
+    uint q = lid + uint(k) * WG;
     uint p = (ty * PX_SPLAT_TILE + q / PX_SPLAT_TILE) * F.width + tx * PX_SPLAT_TILE + q % PX_SPLAT_TILE;
     vec3 o = C[k] + T[k] * bg;
     oc.v[4 * p] = o.x;

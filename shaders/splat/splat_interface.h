@@ -19,10 +19,10 @@
 #define PX_SPLAT_TILE 16                       // tile edge in pixels
 #define PX_SPLAT_TILE_PIXELS (PX_SPLAT_TILE * PX_SPLAT_TILE)
 #define PX_SPLAT_WG 256                        // per-Gaussian / per-item kernels
-#define PX_SPLAT_BWD_BATCH 16                  // Gaussians per backward reduction round
-#define PX_SPLAT_PPT 8                         // blending: pixels per thread
-#define PX_SPLAT_RASTER_WG (PX_SPLAT_TILE_PIXELS / PX_SPLAT_PPT)  // 32 threads per tile
-#define PX_SPLAT_MAX_SUBGROUPS 4               // 32 threads / subgroup >= 8
+// Blending (rasterize_fwd/bwd): a tile's workgroup is exactly one subgroup,
+// its size in spec constant PX_SPEC_SPLAT_WG (8 to 256, dividing 256), and
+// each lane blends 256 / WG pixels.
+#define PX_SPEC_SPLAT_WG 0
 #define PX_SPLAT_G2D 9                         // per-Gaussian 2D grads: mean2d xy, conic abc, opacity, rgb
 #define PX_SPLAT_MAX_SH 16                     // degree 3
 
@@ -128,6 +128,6 @@ static_assert(offsetof(SplatFrame, n) == 26 * 8 + 25 * 4);
 static_assert(sizeof(SplatFrame) == 26 * 8 + 34 * 4);
 static_assert(sizeof(SplatPush) == 16);
 static_assert(sizeof(SplatAdamPush) == 32 + 24 + 48 && sizeof(SplatAdamPush) <= 128);
-static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG && PX_SPLAT_TILE_PIXELS % PX_SPLAT_PPT == 0);
+static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG);
 #endif
 #endif

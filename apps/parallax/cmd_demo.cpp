@@ -107,8 +107,12 @@ void stage_nerf(Demo& d) {
 void add_demo(Families& fam) {
   auto* cmd = fam.app.add_subcommand("demo", "Run every module's stage on the default scene");
   auto out = std::make_shared<std::string>("demo-out");
+  auto only = std::make_shared<std::vector<std::string>>();
   cmd->add_option("--out", *out, "Output folder (default demo-out)");
-  cmd->callback([out] {
+  cmd->add_option("--only", *only,
+                  "Run only these stages (scene gpu stereo active points splat nerf); later stages read the "
+                  "scene stage's outputs from --out");
+  cmd->callback([out, only] {
     Demo d{*out, &gpu::default_context()};
     std::filesystem::create_directories(d.out);
     const std::vector<std::pair<const char*, std::function<void(Demo&)>>> stages = {
@@ -120,8 +124,12 @@ void add_demo(Families& fam) {
         {"splat", stage_splat},
         {"nerf", stage_nerf},
     };
+    for (const std::string& o : *only)
+      if (std::none_of(stages.begin(), stages.end(), [&](auto& st) { return o == st.first; }))
+        throw Error(strf("--only: unknown stage '%s'", o.c_str()));
     Timer total;
     for (auto& [name, fn] : stages) {
+      if (!only->empty() && std::find(only->begin(), only->end(), name) == only->end()) continue;
       Timer t;
       fn(d);
       log::debug("demo stage %s: %.1f s", name, t.seconds());

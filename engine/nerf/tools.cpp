@@ -169,13 +169,20 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
     Dataset val = load_dataset(dataset_dir, "val", true);
     c.aabb_scale = train.aabb_scale;
     o.target_samples = 1u << 16;
-    held = val.cameras[0];
+    // The held-out view at half resolution against the 2x2 box-filtered
+    // ground truth: after a few steps the occupancy grid has pruned little,
+    // so rendering is the stage's main cost.
+    const NerfCamera& v = val.cameras[0];
+    held = v;
+    held.width = v.width / 2, held.height = v.height / 2;
+    held.fx = v.fx / 2, held.fy = v.fy / 2, held.cx = v.cx / 2, held.cy = v.cy / 2;
     gt = ImageF(int(held.width), int(held.height), 3);
-    for (uint32_t y = 0; y < held.height; ++y)
-      for (uint32_t x = 0; x < held.width; ++x) {
-        uint32_t w = val.pixels[held.image_offset + y * held.width + x];
+    for (uint32_t y = 0; y < 2 * held.height; ++y)
+      for (uint32_t x = 0; x < 2 * held.width; ++x) {
+        uint32_t w = val.pixels[v.image_offset + y * v.width + x];
         float a = float(w >> 24) / 255.f;
-        for (int k = 0; k < 3; ++k) gt.at(int(x), int(y), k) = float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a);
+        for (int k = 0; k < 3; ++k)
+          gt.at(int(x / 2), int(y / 2), k) += 0.25f * (float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a));
       }
   }
   GpuField f(ctx, Model::create(c));

@@ -23,7 +23,7 @@ find_package(OpenEXR REQUIRED)
 find_package(TinyGLTF REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
-find_package(EXPAT REQUIRED)
+find_package(tinyxml2 REQUIRED)
 
 include(PxShaders)
 add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)

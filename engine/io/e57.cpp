@@ -5,7 +5,7 @@
 // CRCs into a logical buffer and translate. Point data is a
 // CompressedVector: packets of per-field bytestreams, bit-packed integers
 // (LSB first, ceil(log2(max-min+1)) bits) and raw IEEE floats.
-#include <expat.h>
+#include <tinyxml2.h>
 
 #include <Eigen/Geometry>
 
@@ -61,38 +61,26 @@ struct Node {
   }
 };
 
+// E57 names may carry a namespace prefix ("e57:x"); the reader matches local names.
+std::unique_ptr<Node> to_node(const tinyxml2::XMLElement& e) {
+  auto node = std::make_unique<Node>();
+  std::string nm = e.Name();
+  auto colon = nm.find(':');
+  node->name = colon == std::string::npos ? nm : nm.substr(colon + 1);
+  for (const tinyxml2::XMLAttribute* a = e.FirstAttribute(); a; a = a->Next()) node->attr[a->Name()] = a->Value();
+  for (const tinyxml2::XMLNode* c = e.FirstChild(); c; c = c->NextSibling()) {
+    if (const tinyxml2::XMLText* t = c->ToText()) node->text += t->Value();
+    else if (const tinyxml2::XMLElement* k = c->ToElement()) node->kids.push_back(to_node(*k));
+  }
+  return node;
+}
+
 std::unique_ptr<Node> parse_xml(const std::string& path, const char* p, size_t n) {
-  struct State {
-    std::unique_ptr<Node> root;
-    std::vector<Node*> stack;
-  } st;
-  XML_Parser xp = XML_ParserCreate(nullptr);
-  XML_SetUserData(xp, &st);
-  XML_SetElementHandler(
-      xp,
-      [](void* u, const XML_Char* name, const XML_Char** atts) {
-        auto* s = static_cast<State*>(u);
-        auto node = std::make_unique<Node>();
-        std::string nm = name;
-        auto colon = nm.find(':');
-        node->name = colon == std::string::npos ? nm : nm.substr(colon + 1);
-        for (int i = 0; atts[i]; i += 2) node->attr[atts[i]] = atts[i + 1];
-        Node* raw = node.get();
-        if (s->stack.empty()) s->root = std::move(node);
-        else s->stack.back()->kids.push_back(std::move(node));
-        s->stack.push_back(raw);
-      },
-      [](void* u, const XML_Char*) { static_cast<State*>(u)->stack.pop_back(); });
-  XML_SetCharacterDataHandler(xp, [](void* u, const XML_Char* s, int len) {
-    auto* st = static_cast<State*>(u);
-    if (!st->stack.empty()) st->stack.back()->text.append(s, size_t(len));
-  });
-  bool ok = XML_Parse(xp, p, int(n), 1) == XML_STATUS_OK;
-  std::string err = ok ? "" : strf("%s at line %lu", XML_ErrorString(XML_GetErrorCode(xp)), (unsigned long)XML_GetCurrentLineNumber(xp));
-  XML_ParserFree(xp);
-  if (!ok) fail(path, "xml: " + err);
-  if (!st.root) fail(path, "xml: no root element");
-  return std::move(st.root);
+  tinyxml2::XMLDocument doc;
+  if (doc.Parse(p, n) != tinyxml2::XML_SUCCESS) fail(path, strf("xml: %s at line %d", doc.ErrorName(), doc.ErrorLineNum()));
+  const tinyxml2::XMLElement* root = doc.RootElement();
+  if (!root) fail(path, "xml: no root element");
+  return to_node(*root);
 }
 
 double num(const std::string& path, const Node* n, const char* what, double dflt) {

@@ -380,3 +380,10 @@ TEST_CASE("Corrupted bytes give a cloud or px::Error, never a crash or a huge al
   }
   REQUIRE(errors > runs / 10);  // the corruption is noticed, and nothing else escaped
 }
+
+TEST_CASE("E57 with malformed XML names the file and the XML error", "[io][e57]") {
+  auto dir = test::scratch("e57x");
+  auto p = dir / "x.e57";
+  write_bytes(p, make_e57("<cartesianX type=\"Float\"><cartesianY type=\"Float\"/>", "", {}, 0));  // cartesianX never closed
+  REQUIRE_THROWS_WITH(io::read_e57(p.string()), Catch::Contains("x.e57") && Catch::Contains("xml: ") && Catch::Contains("line"));
+}

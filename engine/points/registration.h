@@ -61,19 +61,24 @@ RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, co
 // Plane-regularised covariances, one per point.
 std::vector<Eigen::Matrix3d> estimate_covariances(const std::vector<Eigen::Vector3d>& pts, const KdTree& tree, int k, double eps);
 
-// NDT (Biber & Strasser; Magnusson's score as implemented by PCL): the
+// NDT (Biber & Strasser; Magnusson's formulation as PCL implements it): the
 // target is summarised by per-voxel Gaussians (>= 6 points, covariance
 // eigenvalues clamped to 1% of the largest); the score mixes each Gaussian
-// with a uniform outlier term (outlier ratio 0.55, PCL's d1/d2). We take
-// Newton steps in se(3) with a backtracking line search where PCL uses
-// Euler angles and More-Thuente; each transformed point scores against its
-// voxel and the 6 face neighbours (PCL's DIRECT7). fitness/inlier_rmse are
-// reported as for ICP with max_dist = resolution.
+// with a uniform outlier term (PCL's d1/d2 from outlier_ratio and
+// resolution). Each iteration takes the Newton step of the full Hessian
+// (with the second-order point term), normalised, and runs More-Thuente's
+// line search from its length, capped at step_size, with minimum step
+// transformation_epsilon / 2; iteration stops when a step is shorter than
+// transformation_epsilon or after max_iterations. Departures from PCL: the
+// pose is perturbed in se(3) (rotation vector about the world origin, plus
+// translation) rather than Euler angles. Each transformed point scores
+// against its voxel and the 6 face neighbours (PCL's DIRECT7).
+// fitness/inlier_rmse are reported as for ICP with max_dist = resolution.
 struct NdtOptions {
   double resolution = 1.0;
   int max_iterations = 35;
-  double step_size = 0.1;           // PCL's maximum step length
-  double transformation_epsilon = 1e-4;
+  double step_size = 0.1;  // longest line-search step (PCL setStepSize)
+  double transformation_epsilon = 1e-4;  // PCL's tutorial uses 0.01
   double outlier_ratio = 0.55;
   void check() const;
 };

@@ -80,6 +80,26 @@ TEST_CASE("Lidar pair: local registration meets the issue's accuracy", "[points]
   check("ndt", points::ndt(L.s, L.t, I, points::NdtOptions{}), 0.25, 0.015);
 }
 
+TEST_CASE("Lidar pair: NDT's More-Thuente line search converges from identity and from an offset start", "[points][dataset]") {
+  const Lidar& L = lidar();
+  // Resolution 1.0, step 0.1, 35 iterations as PCL's tutorial; its epsilon
+  // 0.01 stops 1.3 deg short from the offset start, so the default 1e-4.
+  points::NdtOptions o;
+  Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+  off.block<3, 3>(0, 0) = Eigen::AngleAxisd(4 * M_PI / 180, Eigen::Vector3d(0.2, -0.3, 1).normalized()).toRotationMatrix();
+  off.block<3, 1>(0, 3) = Eigen::Vector3d(0.5, -0.4, 0.1);
+  for (const Eigen::Matrix4d& init : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), Eigen::Matrix4d(off * L.gt)}) {
+    auto r = points::ndt(L.s, L.t, init, o);
+    auto [rot, tr] = points::pose_error(r.T, L.gt);
+    auto [rot0, tr0] = points::pose_error(init, L.gt);
+    INFO("start " << rot0 << " deg, " << tr0 * 100 << " cm -> " << rot << " deg, " << tr * 100 << " cm in " << r.iterations << " iterations");
+    REQUIRE(r.converged);
+    REQUIRE(r.iterations < o.max_iterations);
+    REQUIRE(rot <= 0.3);
+    REQUIRE(tr <= 0.02);
+  }
+}
+
 TEST_CASE("Lidar pair: FPFH + RANSAC from a 60 deg / 5.8 m perturbation", "[points][dataset]") {
   const Lidar& L = lidar();
   Eigen::Matrix4d P = Eigen::Matrix4d::Identity();

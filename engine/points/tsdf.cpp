@@ -178,7 +178,41 @@ TsdfVolume::TsdfVolume(const TsdfOptions& o) : impl_(std::make_unique<Impl>()) {
   impl_->trunc = o.trunc > 0 ? o.trunc : 4 * o.voxel;
 }
 TsdfVolume::~TsdfVolume() = default;
+TsdfVolume::TsdfVolume(TsdfVolume&&) noexcept = default;
+TsdfVolume& TsdfVolume::operator=(TsdfVolume&&) noexcept = default;
 size_t TsdfVolume::block_count() const { return impl_->blocks.size(); }
+const TsdfOptions& TsdfVolume::options() const { return impl_->o; }
+
+void TsdfVolume::set_block(const Eigen::Vector3i& key, std::span<const float> tsdf, std::span<const float> weight, std::span<const float> rgb) {
+  constexpr size_t N = B * B * B;
+  if (tsdf.size() != N || weight.size() != N || (!rgb.empty() && rgb.size() != 3 * N)) throw Error("tsdf: set_block: expected 512 voxels (and 3 x 512 colours)");
+  auto& b = impl_->blocks[{key.x(), key.y(), key.z()}];
+  if (!b) b = std::make_unique<Block>();
+  std::copy(tsdf.begin(), tsdf.end(), b->tsdf);
+  std::copy(weight.begin(), weight.end(), b->w);
+  if (!rgb.empty()) {
+    impl_->colored = true;
+    for (size_t i = 0; i < N; ++i)
+      for (size_t c = 0; c < 3; ++c) b->rgb[i][c] = rgb[c * N + i];
+  }
+}
+
+std::vector<Eigen::Vector3i> TsdfVolume::block_keys() const {
+  std::vector<Key> keys;
+  for (auto& [k, b] : impl_->blocks) keys.push_back(k);
+  std::sort(keys.begin(), keys.end());
+  std::vector<Eigen::Vector3i> out;
+  for (auto& k : keys) out.emplace_back(k.x, k.y, k.z);
+  return out;
+}
+
+bool TsdfVolume::voxel(const Eigen::Vector3i& g, float& tsdf, float& weight, Eigen::Vector3f& rgb) const {
+  const float* c = nullptr;
+  tsdf = 1, weight = 0, rgb.setZero();
+  bool ok = impl_->voxel(g.x(), g.y(), g.z(), tsdf, weight, c);
+  if (c) rgb = {c[0], c[1], c[2]};
+  return ok;
+}
 
 void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
   Impl& m = *impl_;

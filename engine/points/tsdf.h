@@ -1,10 +1,14 @@
 #pragma once
 // TSDF fusion of posed depth maps into hashed 8^3 voxel blocks (Curless &
 // Levoy 1996; block hashing as Niessner et al. 2013 / Open3D's
-// ScalableTSDFVolume), and mesh extraction. Runs on CPU threads; the GPU
-// path is not written yet (see docs/architecture.md, "Point clouds").
+// ScalableTSDFVolume), and mesh extraction, on CPU threads. The GPU volume
+// (tsdf_gpu.h) integrates the same way and hands its blocks to this class
+// for extraction.
 #include <Eigen/Core>
+#include <array>
 #include <memory>
+#include <span>
+#include <vector>
 
 #include "core/image.h"
 #include "io/point_cloud.h"
@@ -26,8 +30,8 @@ class TsdfVolume {
  public:
   explicit TsdfVolume(const TsdfOptions& o);
   ~TsdfVolume();
-  TsdfVolume(const TsdfVolume&) = delete;
-  TsdfVolume& operator=(const TsdfVolume&) = delete;
+  TsdfVolume(TsdfVolume&&) noexcept;
+  TsdfVolume& operator=(TsdfVolume&&) noexcept;
 
   // depth: 1 channel, z-depth in metres along the camera's +z (OpenCV axes:
   // x right, y down); 0 or non-finite = no measurement. color: optional
@@ -44,6 +48,16 @@ class TsdfVolume {
   io::PointCloud extract_mesh() const;
 
   size_t block_count() const;
+  const TsdfOptions& options() const;
+
+  // Block access (8^3 voxels, voxel i = x + 8 * (y + 8 * z); block (bx, by,
+  // bz) holds voxels [8 * b, 8 * b + 8) per axis, voxel g centred at
+  // (g + 0.5) * voxel). set_block replaces or adds a block; rgb, when not
+  // empty, is 3 planes of 512 and marks the volume coloured.
+  void set_block(const Eigen::Vector3i& key, std::span<const float> tsdf, std::span<const float> weight, std::span<const float> rgb);
+  std::vector<Eigen::Vector3i> block_keys() const;  // sorted by z, y, x
+  // Voxel g's values; false (and weight 0) when unobserved.
+  bool voxel(const Eigen::Vector3i& g, float& tsdf, float& weight, Eigen::Vector3f& rgb) const;
 
  private:
   struct Impl;

@@ -1,4 +1,4 @@
-// `parallax points info|convert|filter|normals|register|fuse` and
+// `parallax points info|convert|filter|normals|register|keypoints|fuse` and
 // `parallax bench points`: point-cloud files and algorithms from the shell.
 #include <nlohmann/json.hpp>
 
@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -20,6 +21,9 @@
 #include "points/normals.h"
 #include "points/registration.h"
 #include "points/tsdf.h"
+#include "points/tsdf_gpu.h"
+#include "gpu/context.h"
+#include "io/cameras.h"
 #include "core/fs.h"
 #include "io/image_io.h"
 #ifdef PX_BENCH_POINTS
@@ -311,55 +315,43 @@ void add_register(CLI::App& pts) {
 }
 
 
-// transforms.json (NeRF / instant-ngp): intrinsics from fl_x/fl_y/cx/cy or
-// camera_angle_x, and OpenGL camera-to-world matrices (x right, y up, z
-// back), converted here to OpenCV axes.
-struct Frame {
-  std::string stem;
-  Eigen::Matrix4d cam_to_world;
-};
-std::vector<Frame> read_frames(const std::string& path, int w, int h, points::Intrinsics& K) {
-  json j;
-  try {
-    j = json::parse(read_text(path));
-  } catch (const json::exception& e) {
-    fail(path, std::string("json: ") + e.what());
-  }
-  auto num = [&](const json& o, const char* k) -> double {
-    if (!o.contains(k) || !o[k].is_number()) fail(path, std::string(k) + ": missing or not a number");
-    return o[k].get<double>();
-  };
-  if (j.contains("fl_x")) {
-    K.fx = num(j, "fl_x");
-    K.fy = j.contains("fl_y") ? num(j, "fl_y") : K.fx;
-    double sx = j.contains("w") ? w / num(j, "w") : 1.0, sy = j.contains("h") ? h / num(j, "h") : 1.0;  // depth maps may be resized
-    K.fx *= sx, K.fy *= sy;
-    K.cx = (j.contains("cx") ? num(j, "cx") * sx : 0.5 * w) - 0.5;
-    K.cy = (j.contains("cy") ? num(j, "cy") * sy : 0.5 * h) - 0.5;
-  } else {
-    double a = num(j, "camera_angle_x");
-    K.fx = K.fy = 0.5 * w / std::tan(0.5 * a);
-    K.cx = 0.5 * w - 0.5, K.cy = 0.5 * h - 0.5;
-  }
-  if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty()) fail(path, "frames: missing or empty");
-  std::vector<Frame> out;
-  for (auto& f : j["frames"]) {
-    if (!f.contains("transform_matrix") || f["transform_matrix"].size() != 4) fail(path, "frames: transform_matrix: expected 4x4");
-    Eigen::Matrix4d T;
-    for (int r = 0; r < 4; ++r) {
-      if (f["transform_matrix"][r].size() != 4) fail(path, "frames: transform_matrix: expected 4x4");
-      for (int c = 0; c < 4; ++c) T(r, c) = f["transform_matrix"][r][c].get<double>();
-    }
-    Eigen::Matrix4d flip = Eigen::Vector4d(1, -1, -1, 1).asDiagonal();
-    std::string fp = f.value("file_path", "");
-    out.push_back({std::filesystem::path(fp).stem().string(), T * flip});
-  }
-  return out;
+void add_keypoints(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("keypoints", "ISS keypoints (Zhong 2009, Open3D's detector and defaults)");
+  struct O { std::string in, out, encoding; double salient = 0, nms = 0, g21 = 0.975, g32 = 0.975; int min_nb = 5; bool json = false; };
+  auto o = std::make_shared<O>();
+  cmd->add_option("IN", o->in, "Input cloud")->required();
+  cmd->add_option("OUT", o->out, "Output cloud: the keypoints with their attributes")->required();
+  cmd->add_option("--salient-radius", o->salient, "Scatter-matrix radius (default 6x the model resolution, as Open3D)");
+  cmd->add_option("--non-max-radius", o->nms, "Non-maximum suppression radius (default 6x the model resolution)");
+  cmd->add_option("--gamma21", o->g21, "Keep points with l2/l1 below this (default 0.975)");
+  cmd->add_option("--gamma32", o->g32, "Keep points with l3/l2 below this (default 0.975)");
+  cmd->add_option("--min-neighbors", o->min_nb, "Fewest neighbours within the salient radius (default 5)");
+  cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
+  cmd->add_flag("--json", o->json, "Counts, radii and time on stdout");
+  cmd->callback([o] {
+    check_option(o->salient >= 0, "--salient-radius", "must be non-negative (0 = 6x the model resolution)");
+    check_option(o->nms >= 0, "--non-max-radius", "must be non-negative (0 = 6x the model resolution)");
+    check_option(o->g21 > 0 && o->g32 > 0, "--gamma21/--gamma32", "must be positive");
+    check_option(o->min_nb >= 1, "--min-neighbors", "must be at least 1");
+    io::PointCloud pc = io::read_points(o->in).finite();
+    Timer t;
+    double res = o->salient > 0 && o->nms > 0 ? 0 : points::model_resolution(pc);
+    double r = o->salient > 0 ? o->salient : 6 * res, nms = o->nms > 0 ? o->nms : 6 * res;
+    if (!(r > 0 && nms > 0)) throw Error(o->in + ": too few distinct points to derive the ISS radii; give --salient-radius and --non-max-radius");
+    auto idx = points::iss_keypoints(pc, r, nms, o->g21, o->g32, o->min_nb);
+    double ms = t.ms();
+    io::PointCloud kp = pc.select(idx);
+    write_cloud(o->out, kp, o->encoding);
+    log::info("ISS: %zu of %zu points (salient %.4g, non-max %.4g) in %.1f ms -> %s", kp.size(), pc.size(), r, nms, ms, o->out.c_str());
+    if (o->json)
+      std::printf("%s\n", json{{"out", o->out}, {"points", pc.size()}, {"keypoints", kp.size()}, {"salient_radius", r}, {"non_max_radius", nms}, {"ms", ms}}
+                              .dump(2).c_str());
+  });
 }
 
 void add_fuse(CLI::App& pts) {
   auto* cmd = pts.add_subcommand("fuse", "TSDF-fuse posed depth maps and extract a coloured mesh (PLY)");
-  struct O { std::string depth, color, cameras, out; double voxel = 0.01, trunc = 0, max_depth = 10, scale = 1; };
+  struct O { std::string depth, color, cameras, out, device = "cpu"; double voxel = 0.01, trunc = 0, max_depth = 10, scale = 1; };
   auto o = std::make_shared<O>();
   cmd->add_option("--depth", o->depth, "Depth maps, a glob such as 'DIR/*.exr' (z-depth; 0 = none)")->required();
   cmd->add_option("--cameras", o->cameras, "transforms.json with intrinsics and camera-to-world poses")->required();
@@ -369,8 +361,10 @@ void add_fuse(CLI::App& pts) {
   cmd->add_option("--max-depth", o->max_depth, "Ignore depth beyond this (default 10)");
   cmd->add_option("--depth-scale", o->scale, "Multiply stored depth by this to get scene units");
   cmd->add_option("--out", o->out, "Output mesh (.ply)")->required();
+  cmd->add_option("--device", o->device, "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
   cmd->callback([o] {
     if (io::points_format_of(o->out) != "ply") throw Error("invalid option --out: meshes are written as .ply");
+    if (o->device != "cpu" && o->device != "gpu") throw Error("invalid option --device: '" + o->device + "' is not cpu or gpu");
     auto depths = glob_paths(o->depth);
     std::vector<std::filesystem::path> colors;
     if (!o->color.empty()) {
@@ -378,21 +372,41 @@ void add_fuse(CLI::App& pts) {
       if (colors.size() != depths.size()) throw Error(strf("--color matches %zu files but --depth %zu", colors.size(), depths.size()));
     }
     ImageF first = io::read_image_f(depths[0].string());
-    points::Intrinsics K;
-    auto frames = read_frames(o->cameras, first.width(), first.height(), K);
+    io::CameraSet cams = io::read_transforms_json(o->cameras);
+    if (cams.views.empty()) fail(o->cameras, "frames: empty");
     // A depth file belongs to the frame whose file_path stem it starts with; else by order.
-    auto frame_of = [&](size_t i) -> const Frame& {
+    auto view_of = [&](size_t i) -> const io::CameraView& {
       std::string st = depths[i].stem().string();
-      const Frame* best = nullptr;
-      for (auto& f : frames)
-        if (!f.stem.empty() && st.rfind(f.stem, 0) == 0 && (!best || f.stem.size() > best->stem.size())) best = &f;
+      const io::CameraView* best = nullptr;
+      size_t best_len = 0;
+      for (auto& v : cams.views) {
+        std::string vs = std::filesystem::path(v.name).stem().string();
+        if (!vs.empty() && st.rfind(vs, 0) == 0 && vs.size() > best_len) best = &v, best_len = vs.size();
+      }
       if (best) return *best;
-      if (frames.size() != depths.size()) throw Error(o->cameras + ": cannot match " + depths[i].string() + " to a frame by name, and the counts differ");
-      return frames[i];
+      if (cams.views.size() != depths.size())
+        throw Error(o->cameras + ": cannot match " + depths[i].string() + " to a frame by name, and the counts differ");
+      return cams.views[i];
     };
+    // io::Intrinsics put pixel centres at +0.5, the TSDF at integers; depth
+    // maps may be stored at another resolution than the images.
+    auto intrinsics = [&](const io::CameraView& v, const ImageF& d) {
+      const io::Intrinsics& k = cams.of(v);
+      double sx = double(d.width()) / k.width, sy = double(d.height()) / k.height;
+      return points::Intrinsics{k.fx * sx, k.fy * sy, k.cx * sx - 0.5, k.cy * sy - 0.5};
+    };
+    for (auto& k : cams.intrinsics)
+      if (k.dist.any()) {
+        log::warn("fuse: %s has lens distortion; depth maps are treated as pinhole (undistort them first)", o->cameras.c_str());
+        break;
+      }
     points::TsdfOptions to;
     to.voxel = o->voxel, to.trunc = o->trunc, to.max_depth = o->max_depth;
-    points::TsdfVolume vol(to);
+    std::optional<points::TsdfVolume> cpu;
+    std::optional<points::TsdfVolumeGpu> gpu;
+    if (o->device == "gpu") gpu.emplace(gpu::default_context(), to);
+    else cpu.emplace(to);
+    Timer t;
     Progress bar("fuse", depths.size(), "frames");
     for (size_t i = 0; i < depths.size(); ++i) {
       ImageF d = i == 0 ? first : io::read_image_f(depths[i].string());
@@ -402,11 +416,15 @@ void add_fuse(CLI::App& pts) {
           for (int x = 0; x < d.width(); ++x) d.at(x, y) *= float(o->scale);
       ImageF c;
       if (!colors.empty()) c = io::read_image_f(colors[i].string());
-      vol.integrate(d, colors.empty() ? nullptr : &c, K, frame_of(i).cam_to_world);
-      bar.update(i + 1, strf("%zu blocks", vol.block_count()));
+      const io::CameraView& v = view_of(i);
+      if (gpu) gpu->integrate(d, colors.empty() ? nullptr : &c, intrinsics(v, d), v.c2w);
+      else cpu->integrate(d, colors.empty() ? nullptr : &c, intrinsics(v, d), v.c2w);
+      bar.update(i + 1, strf("%zu blocks", gpu ? gpu->block_count() : cpu->block_count()));
     }
     bar.finish();
-    io::PointCloud mesh = vol.extract_mesh();
+    double fuse_ms = t.ms();
+    io::PointCloud mesh = gpu ? gpu->extract_mesh() : cpu->extract_mesh();
+    log::info("fuse (%s): %zu frames in %.0f ms, extraction %.0f ms", o->device.c_str(), depths.size(), fuse_ms, t.ms() - fuse_ms);
     if (mesh.triangles.empty()) log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
     io::write_ply(o->out, mesh);
     log::info("mesh: %zu vertices, %zu triangles -> %s", mesh.size(), mesh.triangles.size(), o->out.c_str());
@@ -500,6 +518,7 @@ void add_points(Families& fam) {
   add_filter(*pts);
   add_normals(*pts);
   add_register(*pts);
+  add_keypoints(*pts);
   add_fuse(*pts);
 #ifdef PX_BENCH_POINTS
   add_bench(fam);

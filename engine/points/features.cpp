@@ -303,4 +303,23 @@ std::vector<size_t> iss_keypoints(const io::PointCloud& pc, double r, double nms
   return out;
 }
 
+double model_resolution(const io::PointCloud& pc) {
+  size_t n = pc.size();
+  if (n < 2) return 0;
+  KdTree tree(pc.positions);
+  int nc = chunk_count(n, 1024);
+  std::vector<double> sums(size_t(nc), 0.0);
+  parallel_chunks(n, [&](size_t b, size_t e, int c) {
+    std::vector<uint32_t> idx;
+    std::vector<double> d2;
+    for (size_t i = b; i < e; ++i) {
+      int m = tree.knn(pc.positions[i], 2, idx, d2);
+      sums[size_t(c)] += std::sqrt(d2[size_t(m - 1)]);  // [0] is the point itself
+    }
+  }, 1024);
+  double s = 0;
+  for (double v : sums) s += v;
+  return s / double(n);
+}
+
 }  // namespace px::points

@@ -1,5 +1,5 @@
 #pragma once
-// FPFH descriptors and RANSAC global registration on feature matches.
+// FPFH descriptors, RANSAC global registration on feature matches, ISS keypoints.
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
@@ -42,8 +42,13 @@ RegistrationResult ransac_registration(const io::PointCloud& src, const io::Poin
 // ISS keypoints (Zhong 2009, as Open3D): points whose scatter matrix over
 // radius r has eigenvalues l1 >= l2 >= l3 with l2/l1 < gamma21 and
 // l3/l2 < gamma32, at least min_neighbours neighbours, and the largest l3
-// within non-max radius nms_r. Returns indices, ascending.
+// within non-max radius nms_r. Returns indices, ascending. Open3D's
+// defaults for r and nms_r (when given as 0) are 6 * model_resolution(pc).
 std::vector<size_t> iss_keypoints(const io::PointCloud& pc, double r, double nms_r, double gamma21 = 0.975, double gamma32 = 0.975,
                                   int min_neighbours = 5);
+
+// Mean distance from each point to its nearest other point (Open3D's
+// ComputeModelResolution); 0 for fewer than 2 points.
+double model_resolution(const io::PointCloud& pc);
 
 }  // namespace px::points

@@ -32,4 +32,36 @@ bad "--method" points register "$T/a.ply" "$T/a.ply" --method nope
 bad "--orient" points normals "$T/a.ply" "$T/c.ply" --orient sideways
 head -c 300 "$D/las/simple.las" > "$T/cut.las"
 bad "truncated" points info "$T/cut.las"
+# ISS keypoints: Open3D's defaults (radii 6x the model resolution) and given radii.
+"$P" -q points keypoints "$D/pcl/bun0.pcd" "$T/k.ply" --json > "$T/k.json" || fail keypoints
+python3 - "$T/k.json" <<'PY' || fail "keypoints json"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["points"] == 397 and 0 < j["keypoints"] < 397, j
+assert abs(j["salient_radius"] - j["non_max_radius"]) < 1e-12 and j["salient_radius"] > 0, j
+PY
+"$P" points info "$T/k.ply" --json | python3 -c 'import json,sys; j=json.load(sys.stdin); k=json.load(open(sys.argv[1])); assert j["points"] == k["keypoints"], (j, k)' "$T/k.json" || fail "keypoints output"
+"$P" -q points keypoints "$D/pcl/bun0.pcd" "$T/k2.pcd" --salient-radius 0.01 --non-max-radius 0.008 --gamma21 0.9 --gamma32 0.9 --min-neighbors 4 --json > "$T/k2.json" || fail "keypoints radii"
+grep -q '"salient_radius": 0.01' "$T/k2.json" || fail "keypoints radius option"
+bad "--salient-radius" points keypoints "$D/pcl/bun0.pcd" "$T/k3.ply" --salient-radius -1
+[ ! -e "$T/k3.ply" ] || fail "bad keypoints left an output"
+bad "--min-neighbors" points keypoints "$D/pcl/bun0.pcd" "$T/k3.ply" --min-neighbors 0
+# TSDF fusion of a rendered scene on both devices; the meshes agree in size.
+"$P" -q scene render tabletop --out "$T/tt" --views 6 --width 96 --height 72 --split 100/0/0 --points 100 > /dev/null || fail "scene render"
+for dev in cpu gpu; do
+  "$P" -q points fuse --depth "$T/tt/train/r_*_depth.exr" --color "$T/tt/train/r_???.png" --cameras "$T/tt/transforms_train.json" \
+    --voxel 0.02 --device $dev --out "$T/mesh_$dev.ply" || fail "fuse $dev"
+done
+python3 - "$P" "$T" <<'PY' || fail "fuse meshes"
+import json, subprocess, sys
+n = {}
+for dev in ("cpu", "gpu"):
+    j = json.loads(subprocess.check_output([sys.argv[1], "points", "info", f"{sys.argv[2]}/mesh_{dev}.ply", "--json"]))
+    assert j["colors"] and j["triangles"] > 500, j
+    n[dev] = j["triangles"]
+assert abs(n["cpu"] - n["gpu"]) <= 0.01 * n["cpu"], n
+PY
+bad "--device" points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --device tpu --out "$T/m.ply"
+bad "--color matches" points fuse --depth "$T/tt/train/r_*_depth.exr" --color "$T/tt/train/r_000.png" --cameras "$T/tt/transforms_train.json" --out "$T/m.ply"
+[ ! -e "$T/m.ply" ] || fail "bad fuse left an output"
 echo "points CLI: ok"

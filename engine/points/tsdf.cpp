@@ -226,16 +226,21 @@ void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intri
   double bs = B * m.o.voxel, tr = m.trunc;
   // Blocks within trunc of any measured point.
   std::unordered_set<Key, KeyHash> touched;
-  for (int y = 0; y < depth.height(); ++y)
+  for (int y = 0; y < depth.height(); ++y) {
+    // Neighbouring pixels mostly share a box: insert only when it changes.
+    Eigen::Vector3i plo(1, 1, 1), phi(0, 0, 0);
     for (int x = 0; x < depth.width(); ++x) {
       double d = depth.at(x, y);
       if (!(d > 0) || d > m.o.max_depth) continue;
       Eigen::Vector3d p = R * Eigen::Vector3d((x - K.cx) * d / K.fx, (y - K.cy) * d / K.fy, d) + t;
       Eigen::Vector3i lo = ((p.array() - tr) / bs).floor().cast<int>(), hi = ((p.array() + tr) / bs).floor().cast<int>();
+      if (lo == plo && hi == phi) continue;
+      plo = lo, phi = hi;
       for (int bz = lo.z(); bz <= hi.z(); ++bz)
         for (int by = lo.y(); by <= hi.y(); ++by)
           for (int bx = lo.x(); bx <= hi.x(); ++bx) touched.insert({bx, by, bz});
     }
+  }
   std::vector<std::pair<Key, Block*>> work;
   for (const Key& k : touched) {
     auto& b = m.blocks[k];
@@ -244,26 +249,33 @@ void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intri
   }
   Eigen::Matrix3d Rt = R.transpose();
   Eigen::Vector3d tc = -Rt * t;
+  // Voxel centres along x step by a constant in camera space.
+  const Eigen::Vector3d step = Rt.col(0) * m.o.voxel;
   parallel_for(work.size(), [&](size_t wi) {
     auto [k, b] = work[wi];
-    for (int i = 0; i < B * B * B; ++i) {
-      int lx = i % B, ly = (i / B) % B, lz = i / (B * B);
-      Eigen::Vector3d pw((k.x * B + lx + 0.5) * m.o.voxel, (k.y * B + ly + 0.5) * m.o.voxel, (k.z * B + lz + 0.5) * m.o.voxel);
-      Eigen::Vector3d pc = Rt * pw + tc;
-      if (pc.z() <= 0) continue;
-      int u = int(std::lround(K.fx * pc.x() / pc.z() + K.cx)), v = int(std::lround(K.fy * pc.y() / pc.z() + K.cy));
-      if (u < 0 || v < 0 || u >= depth.width() || v >= depth.height()) continue;
-      double d = depth.at(u, v);
-      if (!(d > 0) || d > m.o.max_depth) continue;
-      double sdf = d - pc.z();
-      if (sdf < -tr) continue;
-      float ts = float(std::min(1.0, sdf / tr));
-      float w = b->w[i];
-      b->tsdf[i] = (b->tsdf[i] * w + ts) / (w + 1);
-      if (color)
-        for (int c = 0; c < 3; ++c) b->rgb[i][c] = (b->rgb[i][c] * w + color->at(u, v, c)) / (w + 1);
-      b->w[i] = w + 1;
-    }
+    for (int lz = 0; lz < B; ++lz)
+      for (int ly = 0; ly < B; ++ly) {
+        Eigen::Vector3d row = Rt * Eigen::Vector3d((k.x * B + 0.5) * m.o.voxel, (k.y * B + ly + 0.5) * m.o.voxel, (k.z * B + lz + 0.5) * m.o.voxel) + tc;
+        for (int lx = 0; lx < B; ++lx) {
+          Eigen::Vector3d pc = row + double(lx) * step;
+          if (pc.z() <= 0) continue;
+          // Nearest pixel, halves rounded up (lround for the pixels inside).
+          double uf = K.fx * pc.x() / pc.z() + K.cx, vf = K.fy * pc.y() / pc.z() + K.cy;
+          if (!(uf > -0.5 && vf > -0.5 && uf < depth.width() - 0.5 && vf < depth.height() - 0.5)) continue;
+          int u = int(std::floor(uf + 0.5)), v = int(std::floor(vf + 0.5));
+          double d = depth.at(u, v);
+          if (!(d > 0) || d > m.o.max_depth) continue;
+          double sdf = d - pc.z();
+          if (sdf < -tr) continue;
+          int i = lx + B * (ly + B * lz);
+          float ts = float(std::min(1.0, sdf / tr));
+          float w = b->w[i];
+          b->tsdf[i] = (b->tsdf[i] * w + ts) / (w + 1);
+          if (color)
+            for (int c = 0; c < 3; ++c) b->rgb[i][c] = (b->rgb[i][c] * w + color->at(u, v, c)) / (w + 1);
+          b->w[i] = w + 1;
+        }
+      }
   }, 4);
 }
 

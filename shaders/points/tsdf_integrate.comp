@@ -31,7 +31,7 @@ void main() {
   vec3 q = vec3(dot(vec3(pc.r[0], pc.r[1], pc.r[2]), pw) + pc.r[3], dot(vec3(pc.r[4], pc.r[5], pc.r[6]), pw) + pc.r[7],
                 dot(vec3(pc.r[8], pc.r[9], pc.r[10]), pw) + pc.r[11]);
   float uf = pc.fx * q.x / q.z + pc.cx, vf = pc.fy * q.y / q.z + pc.cy;
-  // Rounds half away from zero like the CPU's lround; negative pixels are outside.
+  // Nearest pixel, halves rounded up, as the CPU volume.
   float ur = floor(uf + 0.5), vr = floor(vf + 0.5);
   bool ok = q.z > 0.0 && uf > -0.5 && vf > -0.5 && ur < float(pc.width) && vr < float(pc.height);
   uint p = ok ? uint(vr) * pc.width + uint(ur) : 0u;

@@ -69,7 +69,6 @@ TsdfVolumeGpu::TsdfVolumeGpu(gpu::Context& ctx, const TsdfOptions& o) : impl_(st
 }
 TsdfVolumeGpu::~TsdfVolumeGpu() = default;
 size_t TsdfVolumeGpu::block_count() const { return impl_->blocks; }
-size_t TsdfVolumeGpu::max_blocks() const { return impl_->max_blocks; }
 
 void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
   Impl& m = *impl_;

@@ -29,7 +29,6 @@ class TsdfVolumeGpu {
   // As TsdfVolume::integrate: two submits (allocate, then integrate).
   void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world);
   size_t block_count() const;
-  size_t max_blocks() const;
   // The blocks as a CPU volume (same keys and voxel values).
   TsdfVolume download() const;
   io::PointCloud extract_mesh() const { return download().extract_mesh(); }

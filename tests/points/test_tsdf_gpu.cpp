@@ -123,6 +123,7 @@ TEST_CASE("GPU TSDF matches the CPU volume and fuses onto the true surface", "[p
   REQUIRE(mean < 0.15 * o.voxel);
   REQUIRE(err[err.size() * 99 / 100] < 0.6 * o.voxel);
   REQUIRE(err.back() < 1.5 * o.voxel);
+  CHECK(ctx.validation_errors() == 0);
 }
 
 TEST_CASE("GPU TSDF reruns are bit-identical while the voxel planes grow", "[points][tsdf][gpu]") {
@@ -156,6 +157,7 @@ TEST_CASE("GPU TSDF reruns are bit-identical while the voxel planes grow", "[poi
       ++total;
     }
   REQUIRE(same == total);
+  CHECK(ctx.validation_errors() == 0);
 }
 
 TEST_CASE("GPU TSDF refuses blocks beyond its key range", "[points][tsdf][gpu]") {

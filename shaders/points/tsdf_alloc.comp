@@ -81,11 +81,14 @@ void main() {
   if (all(lessThanEqual(un, ivec3(PX_TSDF_UNION))) && un.x * un.y * un.z <= PX_TSDF_UNION * PX_TSDF_UNION) {
     uint rank = subgroupBallotExclusiveBitCount(subgroupBallot(true)), count = subgroupBallotBitCount(subgroupBallot(true));
     uint nu = uint(un.x * un.y * un.z);
+    uvec2 need = uvec2(0u);  // bit k: some lane's box holds union block k
     for (uint k = 0u; k < nu; ++k) {
       ivec3 c = ulo + ivec3(k % uint(un.x), (k / uint(un.x)) % uint(un.y), k / uint(un.x * un.y));
-      bool need = subgroupAny(all(greaterThanEqual(c, lo)) && all(lessThanEqual(c, hi)));
-      if (need && k % count == rank) insert_block(c);
+      if (subgroupAny(all(greaterThanEqual(c, lo)) && all(lessThanEqual(c, hi)))) need[k / 32u] |= 1u << (k % 32u);
     }
+    // Then the lanes insert side by side, lane r taking blocks r, r + count, ...
+    for (uint k = rank; k < nu; k += count)
+      if ((need[k / 32u] & (1u << (k % 32u))) != 0u) insert_block(ulo + ivec3(k % uint(un.x), (k / uint(un.x)) % uint(un.y), k / uint(un.x * un.y)));
     return;
   }
   // A depth edge inside the subgroup: each pixel its own box.

@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <optional>
@@ -431,58 +432,98 @@ void add_fuse(CLI::App& pts) {
   });
 }
 
-// Demo stage: two scans of a synthetic room (floor, two walls, a box) taken
-// with different samplings and noise, the second from a pose perturbed by 8 deg and
-// 0.4 m; GICP recovers it. Uses the default scene's views once engine/scene
-// exists.
-io::PointCloud demo_room(uint32_t seed, size_t n) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
+// Exact surface samples of one rendered view: every `step`-th pixel's depth
+// (camera z, 0 = background) back-projected into world space, with colour.
+io::PointCloud view_cloud(const ImageF& depth, const ImageF& color, const io::Intrinsics& k, const Eigen::Matrix4d& c2w,
+                          int step) {
   io::PointCloud pc;
-  for (size_t i = 0; i < n; ++i) {
-    double a = u(rng) * 6, b = u(rng) * 4;
-    switch (i % 5) {
-      case 0: pc.positions.push_back({a, b, 0}); break;
-      case 1: pc.positions.push_back({a, 0, b * 0.7}); break;
-      case 2: pc.positions.push_back({0, b, a * 0.45}); break;
-      case 3: pc.positions.push_back({2 + u(rng), 1.5 + 0.8 * u(rng), 1.0}); break;
-      default: pc.positions.push_back({2 + u(rng), 1.5, u(rng)}); break;
+  for (int y = 0; y < depth.height(); y += step)
+    for (int x = 0; x < depth.width(); x += step) {
+      double z = depth.at(x, y);
+      if (!(z > 0)) continue;
+      Eigen::Vector4d X((x + 0.5 - k.cx) / k.fx * z, (y + 0.5 - k.cy) / k.fy * z, z, 1);
+      pc.positions.push_back((c2w * X).head<3>());
+      pc.colors.push_back({color.at(x, y, 0), color.at(x, y, 1), color.at(x, y, 2)});
     }
-  }
-  pc.width = uint32_t(n);
+  pc.width = uint32_t(pc.positions.size());
   return pc;
 }
 
 }  // namespace
 
+// Demo stage on the default scene's training views (written by the scene
+// stage): TSDF fusion of their depth maps into a coloured mesh, scored
+// against the exact surface, and GICP between two views' clouds from a start
+// perturbed by 5 deg / 10 cm, scored against the known poses.
 void demo_points(const std::filesystem::path& out) {
-  Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();
-  truth.block<3, 3>(0, 0) = Eigen::AngleAxisd(8 * M_PI / 180, Eigen::Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
-  truth.block<3, 1>(0, 3) = Eigen::Vector3d(0.3, -0.2, 0.15).normalized() * 0.4;
-  io::PointCloud tgt = demo_room(1, 40000), src = demo_room(2, 40000);
-  // 5 mm range noise, as a depth sensor would add.
-  std::mt19937 rng(3);
-  std::normal_distribution<double> noise(0, 0.005);
-  for (auto* pc : {&tgt, &src})
-    for (auto& p : pc->positions) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
-  Eigen::Matrix4d inv = truth.inverse();
-  for (auto& p : src.positions) p = inv.block<3, 3>(0, 0) * p + inv.block<3, 1>(0, 3);
-  io::write_ply((out / "points-source.ply").string(), src);
-  io::write_ply((out / "points-target.ply").string(), tgt);
+  const std::filesystem::path dir = out / "scene" / "views", pd = out / "points";
+  std::filesystem::create_directories(pd);
+  io::CameraSet cams = io::read_transforms_json((dir / "transforms_train.json").string());
   Timer t;
-  io::PointCloud s = points::voxel_downsample(src, 0.05), g = points::voxel_downsample(tgt, 0.05);
-  auto nb = points::Neighbourhood::Hybrid(0.2, 20);
+  points::TsdfOptions to;
+  to.voxel = 0.01;
+  points::TsdfVolume vol(to);
+  // The registration pair: the two views with the closest camera centres.
+  size_t pa = 0, pb = 1;
+  for (size_t i = 0; i < cams.views.size(); ++i)
+    for (size_t j = i + 1; j < cams.views.size(); ++j) {
+      auto c = [&](size_t k) { return cams.views[k].c2w.block<3, 1>(0, 3); };
+      if ((c(i) - c(j)).norm() < (c(pa) - c(pb)).norm()) pa = i, pb = j;
+    }
+  io::PointCloud truth, views[2];
+  for (size_t i = 0; i < cams.views.size(); ++i) {
+    const io::CameraView& v = cams.views[i];
+    const std::string base = (std::filesystem::path(cams.root) / v.name).string();
+    ImageF depth = io::read_image_f(base + "_depth.exr"), color = io::read_image_f(base + ".png");
+    const io::Intrinsics& k = cams.of(v);
+    vol.integrate(depth, &color, points::Intrinsics{k.fx, k.fy, k.cx - 0.5, k.cy - 0.5}, v.c2w);
+    io::PointCloud c = view_cloud(depth, color, k, v.c2w, 1);
+    if (i == pa || i == pb) views[i == pb] = c;
+    truth.positions.insert(truth.positions.end(), c.positions.begin(), c.positions.end());
+  }
+  io::PointCloud mesh = vol.extract_mesh();
+  double fuse_ms = t.ms();
+  io::write_ply((pd / "mesh.ply").string(), mesh);
+  points::KdTree tree(truth.positions);
+  std::vector<double> err;
+  for (const auto& p : mesh.positions) {
+    uint32_t idx;
+    double d2;
+    if (tree.nearest(p, idx, d2)) err.push_back(std::sqrt(d2));
+  }
+  if (err.empty()) throw std::runtime_error("demo: TSDF fusion produced no surface");
+  std::sort(err.begin(), err.end());
+  double median = err[err.size() / 2], p95 = err[err.size() * 95 / 100];
+  std::printf("[points]  TSDF fusion of %zu depth maps (1 cm voxels): %zu vertices, %zu triangles, distance to the "
+              "true surface median %.2f mm, 95%% %.2f mm, %.0f ms\n",
+              cams.views.size(), mesh.size(), mesh.triangles.size(), median * 1e3, p95 * 1e3, fuse_ms);
+  if (median > to.voxel) throw std::runtime_error(strf("demo: fused mesh is %.1f mm from the surface", median * 1e3));
+
+  // The pair's clouds in world coordinates; the source moved by the inverse
+  // of a known transform, which GICP must recover.
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T.block<3, 3>(0, 0) = Eigen::AngleAxisd(5 * M_PI / 180, Eigen::Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
+  T.block<3, 1>(0, 3) = Eigen::Vector3d(0.3, -0.2, 0.15).normalized() * 0.1;
+  io::PointCloud src = views[1], tgt = views[0];
+  const Eigen::Matrix4d inv = T.inverse();
+  for (auto& p : src.positions) p = inv.block<3, 3>(0, 0) * p + inv.block<3, 1>(0, 3);
+  io::write_ply((pd / "source.ply").string(), src);
+  io::write_ply((pd / "target.ply").string(), tgt);
+  t = Timer();
+  io::PointCloud s = points::voxel_downsample(src, 0.02), g = points::voxel_downsample(tgt, 0.02);
+  auto nb = points::Neighbourhood::Hybrid(0.08, 20);
   points::estimate_normals(s, nb);
   points::estimate_normals(g, nb);
   points::IcpOptions o;
-  o.max_dist = 0.5;
-  o.max_iterations = 50;
+  o.max_dist = 0.2;
+  o.max_iterations = 60;
   auto r = points::gicp(s, g, Eigen::Matrix4d::Identity(), o);
-  auto [rot, tr] = points::pose_error(r.T, truth);
-  points::write_matrix4((out / "points-T.txt").string(), r.T);
+  auto [rot, tr] = points::pose_error(r.T, T);
+  points::write_matrix4((pd / "T.txt").string(), r.T);
+  std::printf("[points]  GICP of views %zu and %zu from a 5 deg / 10 cm start: error %.4f deg, %.3f cm, fitness %.3f, "
+              "%zu+%zu points, %.0f ms\n",
+              pb, pa, rot, tr * 100, r.fitness, s.size(), g.size(), t.ms());
   if (rot > 0.5 || tr > 0.02) throw std::runtime_error(strf("demo: GICP missed the known pose (%.2f deg, %.1f cm)", rot, tr * 100));
-  std::printf("[points]  GICP from an 8 deg / 40 cm start (5 mm noise): error %.4f deg, %.3f cm, fitness %.3f, %zu+%zu points, %.0f ms\n", rot, tr * 100,
-              r.fitness, s.size(), g.size(), t.ms());
 }
 
 namespace {

@@ -76,7 +76,10 @@ struct Matcher::Impl {
   explicit Impl(gpu::Context& c) : ctx(c) {}
 };
 
-Matcher::Matcher(gpu::Context& ctx) : impl_(std::make_unique<Impl>(ctx)) {}
+Matcher::Matcher(gpu::Context& ctx) : impl_(std::make_unique<Impl>(ctx)) {
+  // The kernels move 8 and 16 bytes as 64-bit components (common/px_wide.glsl).
+  if (!ctx.features().int64) throw Error("stereo: the device lacks shaderInt64, which the stereo kernels need");
+}
 Matcher::~Matcher() = default;
 
 namespace {

@@ -12,13 +12,12 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
+#include "common/px_wide.glsl"
 #include "stereo/stereo_interface.h"
 
 layout(local_size_x = PX_STEREO_COST_WG) in;
 layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
 layout(push_constant) uniform Push { StereoCostPush pc; };
-layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 uint bt(uint a, uint b) {
   // a, b: value | min << 8 | max << 16
@@ -42,21 +41,21 @@ void main() {
   uint g = i % groups, rr = i / groups;
   uint y = rr / runs, x0 = (rr % runs) * PX_STEREO_COST_RUN;
   uint k0 = g * 16u, row = y * pc.width;
-  PxUVec2 FL = PxUVec2(pc.feat_l), FR = PxUVec2(pc.feat_r);
-  PxUVec4 C = PxUVec4(pc.cost);
+  PxU64 FL = PxU64(pc.feat_l), FR = PxU64(pc.feat_r);
+  PxU64x2 C = PxU64x2(pc.cost);
   // win[j]: right feature of disparity k0 + j at the current pixel x, i.e.
   // of right pixel x - min_disp - k0 - j (clamped into the row; such
   // matches are out of range and cost out_cost anyway).
   uvec2 win[16];
   int xr0 = int(x0) - pc.min_disp - int(k0);
-  [[unroll]] for (int j = 0; j < 16; ++j) win[j] = FR.v[row + uint(clamp(xr0 - j, 0, W - 1))];
+  [[unroll]] for (int j = 0; j < 16; ++j) win[j] = px_ld8(FR, row + uint(clamp(xr0 - j, 0, W - 1)));
   for (uint s = 0; s < PX_STEREO_COST_RUN; ++s) {
     int x = int(x0 + s);
     if (s > 0u) {
       [[unroll]] for (int j = 15; j > 0; --j) win[j] = win[j - 1];
-      win[0] = FR.v[row + uint(clamp(x - pc.min_disp - int(k0), 0, W - 1))];
+      win[0] = px_ld8(FR, row + uint(clamp(x - pc.min_disp - int(k0), 0, W - 1)));
     }
-    uvec2 fl = FL.v[row + uint(min(x, W - 1))];
+    uvec2 fl = px_ld8(FL, row + uint(min(x, W - 1)));
     uvec4 w = uvec4(0);
     [[unroll]] for (uint j = 0; j < 16u; ++j) {
       int xr = x - pc.min_disp - int(k0 + j);
@@ -64,6 +63,6 @@ void main() {
       w[j >> 2] |= c << (8u * (j & 3u));
     }
     uint pix = x < W ? row + uint(x) : pc.width * pc.height;
-    C.v[(pix * pc.dpad + k0) >> 4] = w;
+    px_st16(C, (pix * pc.dpad + k0) >> 4, w);
   }
 }

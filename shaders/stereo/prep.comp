@@ -9,6 +9,7 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
+#include "common/px_wide.glsl"
 #include "stereo/stereo_interface.h"
 
 layout(local_size_x = PX_STEREO_PREP_WG) in;
@@ -16,8 +17,6 @@ layout(constant_id = PX_SPEC_STEREO_CW) const int CW = 9;
 layout(constant_id = PX_SPEC_STEREO_CH) const int CH = 7;
 layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
 layout(push_constant) uniform Push { StereoPrepPush pc; };
-layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 uint g8(PxU32 G, int x, int y) {
   x = clamp(x, 0, int(pc.width) - 1);
@@ -44,19 +43,19 @@ void main() {
   if (i >= gw * pc.height) return;
   bool right = gl_WorkGroupID.z != 0u;
   PxU32 G = PxU32(right ? pc.grayp_r : pc.grayp_l);
-  PxUVec2 F = PxUVec2(right ? pc.feat_r : pc.feat_l);
+  PxU64 F = PxU64(right ? pc.feat_r : pc.feat_l);
   int y = int(i / gw), x0 = int(i % gw) * 4;
   uvec2 f[4];
   if (COST == PX_STEREO_COST_CENSUS) {
-    PxUVec4 G4 = PxUVec4(right ? pc.grayp_r : pc.grayp_l);
+    PxU64x2 G4 = PxU64x2(right ? pc.grayp_r : pc.grayp_l);
     // Padded columns x0 .. x0+11 hold image columns x0-4 .. x0+7.
     uint rowc = (uint(y) * pc.stride + uint(x0)) >> 2;
-    uvec4 c4 = G4.v[rowc + 1u];  // centres: image columns x0 .. x0+3
+    uvec4 c4 = px_ld16(G4, rowc + 1u);  // centres: image columns x0 .. x0+3
     [[unroll]] for (int j = 0; j < 4; ++j) f[j] = uvec2(0);
     uint bit = 0;
     [[unroll]] for (int v = -CH / 2; v <= CH / 2; ++v) {
       uint r = (uint(clamp(y + v, 0, int(pc.height) - 1)) * pc.stride + uint(x0)) >> 2;
-      uvec4 a = G4.v[r], b = G4.v[r + 1u], c = G4.v[r + 2u];
+      uvec4 a = px_ld16(G4, r), b = px_ld16(G4, r + 1u), c = px_ld16(G4, r + 2u);
       uint row[12] = uint[12](a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w, c.x, c.y, c.z, c.w);
       [[unroll]] for (int u = -CW / 2; u <= CW / 2; ++u) {
         if (u == 0 && v == 0) continue;
@@ -76,5 +75,5 @@ void main() {
     }
   }
   [[unroll]] for (int j = 0; j < 4; ++j)
-    if (x0 + j < int(pc.width)) F.v[uint(y) * pc.width + uint(x0 + j)] = f[j];
+    if (x0 + j < int(pc.width)) px_st8(F, uint(y) * pc.width + uint(x0 + j), f[j]);
 }

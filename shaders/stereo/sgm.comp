@@ -17,6 +17,7 @@
 #extension GL_KHR_shader_subgroup_shuffle_relative : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
+#include "common/px_wide.glsl"
 #include "stereo/stereo_interface.h"
 
 layout(local_size_x_id = PX_SPEC_STEREO_SG) in;
@@ -24,8 +25,6 @@ layout(constant_id = PX_SPEC_STEREO_KD) const uint KD = 8;
 layout(constant_id = PX_SPEC_STEREO_COST) const uint COST = PX_STEREO_COST_CENSUS;
 layout(constant_id = PX_SPEC_STEREO_FIRST) const bool FIRST = false;
 layout(push_constant) uniform Push { StereoSgmPush pc; };
-layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxUVec2 { uvec2 v[]; };
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 const uint BIG = 1u << 24;
 
@@ -35,8 +34,8 @@ void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
   const int W = int(pc.width);
   const uint Dp = SG * KD;
   PxU32 gray = PxU32(pc.gray_l);
-  PxUVec4 sum4 = PxUVec4(pc.sum);
-  PxUVec2 cost2 = PxUVec2(pc.cost);
+  PxU64x2 sum4 = PxU64x2(pc.sum);
+  PxU64 cost2 = PxU64(pc.cost);
   uint Lp[KD], Lc[KD];
   [[unroll]] for (uint k = 0; k < KD; ++k) Lp[k] = BIG;
   uint minp = 0, prevI = 0;
@@ -58,7 +57,7 @@ void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
       // Branch-free on purpose: llvmpipe turns loads under divergent control
       // flow into per-lane loops.
       uint kk = lane * KD + k;
-      if ((k & 7u) == 0u) cw = cost2.v[cbase + (k >> 3)];
+      if ((k & 7u) == 0u) cw = px_ld8(cost2, cbase + (k >> 3));
       uint c = (cw[(k >> 2) & 1u] >> (8u * (k & 3u))) & 255u;
       uint lm = k == 0u ? left : Lp[k - 1];
       uint rp = k == KD - 1u ? right : Lp[k + 1];
@@ -77,7 +76,7 @@ void sweep(int x0, int y0, int sx, int sy, int n, bool init) {
         w[j] = (kk < pc.ndisp ? Lc[k + 2u * j] : 0u) | ((kk + 1u < pc.ndisp ? Lc[k + 2u * j + 1u] : 0u) << 16);
       }
       uint idx = base + (k >> 3);
-      sum4.v[idx] = init ? w : sum4.v[idx] + w;
+      px_st16(sum4, idx, init ? w : px_ld16(sum4, idx) + w);
     }
     [[unroll]] for (uint k = 0; k < KD; ++k) Lp[k] = Lc[k];
   }

@@ -3,7 +3,8 @@
 // sgm.comp): a workgroup is one subgroup of SG lanes and SG adjacent lines;
 // each lane sweeps its own line forward then backward with all DP
 // disparities in registers. No cross-lane traffic at all, and wide memory
-// access: costs as uvec4 (16 disparities), sums as uvec4 (8). Lanes whose
+// access: costs as 16 bytes (16 disparities), sums as 16 bytes (8), each
+// moved as two 64-bit components (common/px_wide.glsl). Lanes whose
 // line has ended (or that have no line) read and write a dummy pixel at
 // index W*H.
 // The first dispatch's forward sweep stores without reading the sums; the
@@ -18,6 +19,7 @@
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
+#include "common/px_wide.glsl"
 #include "stereo/stereo_interface.h"
 #include "stereo/wta_select.glsl"
 
@@ -26,7 +28,7 @@ layout(constant_id = PX_SPEC_STEREO_KD) const uint DP = 64;  // padded dispariti
 layout(constant_id = PX_SPEC_STEREO_FIRST) const bool FIRST = false;
 layout(constant_id = PX_SPEC_STEREO_LAST) const bool LAST = false;
 layout(push_constant) uniform Push { StereoSgmPush pc; };
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
+
 
 const uint BIG = 1u << 24;
 const uint RMW = 0u, STORE = 1u, SELECT = 2u;  // what a sweep does with the sums
@@ -39,7 +41,7 @@ void sweep(int x0, int y0, int sx, int sy, int n, int nmax, uint mode) {
   const int W = int(pc.width);
   const uint dummy = pc.width * pc.height;
   PxU32 gray = PxU32(pc.gray_l);
-  PxUVec4 cost4 = PxUVec4(pc.cost), sum4 = PxUVec4(pc.sum);
+  PxU64x2 cost4 = PxU64x2(pc.cost), sum4 = PxU64x2(pc.sum);
   uint L[DP];
   [[unroll]] for (uint k = 0; k < DP; ++k) L[k] = BIG;
   uint minp = 0, prevI = 0;
@@ -54,7 +56,7 @@ void sweep(int x0, int y0, int sx, int sy, int n, int nmax, uint mode) {
     uvec4 cw = uvec4(0);
     uint prev = BIG, mn = BIG;
     [[unroll]] for (uint k = 0; k < DP; ++k) {
-      if ((k & 15u) == 0u) cw = cost4.v[cbase + (k >> 4)];
+      if ((k & 15u) == 0u) cw = px_ld16(cost4, cbase + (k >> 4));
       uint c = (cw[(k >> 2) & 3u] >> (8u * (k & 3u))) & 255u;
       uint old = L[k];
       uint rp = k + 1u < DP ? L[k + 1u] : BIG;
@@ -72,9 +74,9 @@ void sweep(int x0, int y0, int sx, int sy, int n, int nmax, uint mode) {
         uint k = q * 8u + 2u * j;
         w[j] = (k < pc.ndisp ? L[k] : 0u) | ((k + 1u < pc.ndisp ? L[k + 1u] : 0u) << 16);
       }
-      if (mode == STORE) sum4.v[sbase + q] = w;
-      else if (mode == RMW) sum4.v[sbase + q] = sum4.v[sbase + q] + w;
-      else tot[q] = sum4.v[sbase + q] + w;
+      if (mode == STORE) px_st16(sum4, sbase + q, w);
+      else if (mode == RMW) px_st16(sum4, sbase + q, px_ld16(sum4, sbase + q) + w);
+      else tot[q] = px_ld16(sum4, sbase + q) + w;
     }
     if (mode == SELECT) {
       Wta t = wta_init();

@@ -9,6 +9,7 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
+#include "common/px_wide.glsl"
 #include "stereo/stereo_interface.h"
 #include "stereo/wta_select.glsl"
 
@@ -17,7 +18,6 @@ layout(push_constant) uniform Push { StereoWtaPush pc; };
 // 0: uint16 SGM sums; 1: the uint8 cost volume itself (block matching).
 layout(constant_id = PX_SPEC_STEREO_VOL8) const uint VOL8 = 0;
 layout(constant_id = PX_SPEC_STEREO_KD) const uint DP = 64;  // padded disparities (pc.dpad), multiple of 16
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxUVec4 { uvec4 v[]; };
 
 const uint PER = VOL8 != 0u ? 16u : 8u;  // costs per uvec4
 const uint NW = DP / PER;
@@ -31,9 +31,9 @@ const uint NW = DP / PER;
 void main() {
   uint pix = px_group_index() * PX_STEREO_WTA_WG + gl_LocalInvocationID.x;
   if (pix >= pc.width * pc.height) return;
-  PxUVec4 s4 = PxUVec4(pc.sum);
+  PxU64x2 s4 = PxU64x2(pc.sum);
   uvec4 w[NW];
-  [[unroll]] for (uint c = 0; c < NW; ++c) w[c] = s4.v[pix * NW + c];
+  [[unroll]] for (uint c = 0; c < NW; ++c) w[c] = px_ld16(s4, pix * NW + c);
   Wta t = wta_init();
   [[unroll]] for (uint k = 0; k < DP; ++k) wta_best(t, k, COST_AT(w, k), pc.ndisp);
   [[unroll]] for (uint k = 0; k < DP; ++k) wta_second(t, k, COST_AT(w, k), pc.ndisp);

@@ -20,7 +20,7 @@ TEST_CASE("Middlebury 2003 accuracy does not regress", "[stereo][dataset]") {
     const char* name;
     double max_bad2, max_bad1;
   };
-  for (Scene sc : {Scene{"teddy", 0.090, 0.145}, Scene{"cones", 0.100, 0.120}}) {
+  for (Scene sc : {Scene{"teddy", 0.080, 0.135}, Scene{"cones", 0.090, 0.105}}) {
     std::string dir = test::data(std::string("stereo/middlebury2003/") + sc.name);
     ImageU8 L = io::read_image_u8(dir + "/im2.png"), R = io::read_image_u8(dir + "/im6.png");
     ImageU8 g = io::read_image_u8(dir + "/disp2.pgm", 1);

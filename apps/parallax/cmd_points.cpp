@@ -362,10 +362,11 @@ void add_fuse(CLI::App& pts) {
   cmd->add_option("--max-depth", o->max_depth, "Ignore depth beyond this (default 10)");
   cmd->add_option("--depth-scale", o->scale, "Multiply stored depth by this to get scene units");
   cmd->add_option("--out", o->out, "Output mesh (.ply)")->required();
-  cmd->add_option("--device", o->device, "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
+  // Not --device: that global option picks the Vulkan device.
+  cmd->add_option("--backend", o->device, "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
   cmd->callback([o] {
     if (io::points_format_of(o->out) != "ply") throw Error("invalid option --out: meshes are written as .ply");
-    if (o->device != "cpu" && o->device != "gpu") throw Error("invalid option --device: '" + o->device + "' is not cpu or gpu");
+    if (o->device != "cpu" && o->device != "gpu") throw Error("invalid option --backend: '" + o->device + "' is not cpu or gpu");
     auto depths = glob_paths(o->depth);
     std::vector<std::filesystem::path> colors;
     if (!o->color.empty()) {

@@ -50,7 +50,7 @@ bad "--min-neighbors" points keypoints "$D/pcl/bun0.pcd" "$T/k3.ply" --min-neigh
 "$P" -q scene render tabletop --out "$T/tt" --views 6 --width 96 --height 72 --split 100/0/0 --points 100 > /dev/null || fail "scene render"
 for dev in cpu gpu; do
   "$P" -q points fuse --depth "$T/tt/train/r_*_depth.exr" --color "$T/tt/train/r_???.png" --cameras "$T/tt/transforms_train.json" \
-    --voxel 0.02 --device $dev --out "$T/mesh_$dev.ply" || fail "fuse $dev"
+    --voxel 0.02 --backend $dev --out "$T/mesh_$dev.ply" || fail "fuse $dev"
 done
 python3 - "$P" "$T" <<'PY' || fail "fuse meshes"
 import json, subprocess, sys
@@ -61,7 +61,7 @@ for dev in ("cpu", "gpu"):
     n[dev] = j["triangles"]
 assert abs(n["cpu"] - n["gpu"]) <= 0.01 * n["cpu"], n
 PY
-bad "--device" points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --device tpu --out "$T/m.ply"
+bad "--backend" points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --backend tpu --out "$T/m.ply"
 bad "--color matches" points fuse --depth "$T/tt/train/r_*_depth.exr" --color "$T/tt/train/r_000.png" --cameras "$T/tt/transforms_train.json" --out "$T/m.ply"
 [ ! -e "$T/m.ply" ] || fail "bad fuse left an output"
 echo "points CLI: ok"

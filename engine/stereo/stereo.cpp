@@ -304,18 +304,23 @@ void lr_check(ImageF& disp, const Image<int32_t>& disp_r, float thresh) {
 
 void median_filter(ImageF& disp, int k) {
   if (k <= 1) return;
+  if (k > 5) throw Error(strf("stereo: median window %d; 3 or 5 supported", k));
   const int W = disp.width(), H = disp.height(), r = k / 2;
   ImageF out = disp;
-  std::vector<float> v;
+  float v[25];  // k <= 5: the valid window values, kept sorted by insertion
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
       if (std::isnan(disp.at(x, y))) continue;
-      v.clear();
+      int n = 0;
       for (int j = std::max(0, y - r); j <= std::min(H - 1, y + r); ++j)
-        for (int i = std::max(0, x - r); i <= std::min(W - 1, x + r); ++i)
-          if (!std::isnan(disp.at(i, j))) v.push_back(disp.at(i, j));
-      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-      out.at(x, y) = v[v.size() / 2];
+        for (int i = std::max(0, x - r); i <= std::min(W - 1, x + r); ++i) {
+          float e = disp.at(i, j);
+          if (std::isnan(e)) continue;
+          int q = n++;
+          for (; q > 0 && v[q - 1] > e; --q) v[q] = v[q - 1];
+          v[q] = e;
+        }
+      out.at(x, y) = v[n / 2];
     }
   disp = std::move(out);
 }

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "core/log.h"
 #include "gpu/context.h"
 #include "learn/learn_interface.h"
 
@@ -25,22 +26,45 @@ Adam::Adam(gpu::Context& ctx, uint64_t n, AdamOptions opt)
 }
 
 void Adam::step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool zero_grads, float lr) {
+  const AdamSegment all{n_, lr >= 0 ? lr : opt_.lr};
+  step_segments(s, params, grads, std::span<const AdamSegment>(&all, 1), zero_grads);
+}
+
+void Adam::step_segments(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, std::span<const AdamSegment> segs,
+                         bool zero_grads) {
+  if (segs.empty() || segs.size() > PX_ADAM_SEGMENTS || segs.back().end != n_ || n_ >= (1ull << 32))
+    throw Error(strf("adam: %zu segments ending at %llu for %llu parameters (1..%d segments, the last ending at "
+                     "the size, < 2^32)",
+                     segs.size(), (unsigned long long)(segs.empty() ? 0 : segs.back().end), (unsigned long long)n_,
+                     PX_ADAM_SEGMENTS));
   params.check_range(0, n_ * 4);
   grads.check_range(0, n_ * 4);
   ++t_;
+  AdamPush p{};
+  p.params = params.address();
+  p.grads = grads.address();
+  p.m = m_.address();
+  p.v = v_.address();
+  p.n = uint32_t(n_);
+  p.beta1 = opt_.beta1;
+  p.beta2 = opt_.beta2;
+  p.eps = opt_.eps;
+  p.bias1 = float(1.0 - std::pow(double(opt_.beta1), double(t_)));
+  p.bias2 = float(1.0 - std::pow(double(opt_.beta2), double(t_)));
+  p.zero_grads = zero_grads ? 1u : 0u;
+  p.segments = uint32_t(segs.size());
+  p.head_seg = PX_ADAM_SEGMENTS;
+  for (size_t k = 0; k < segs.size(); ++k) {
+    if (k > 0 && segs[k].end < segs[k - 1].end) throw Error("adam: segment ends must increase");
+    p.seg_end[k] = uint32_t(segs[k].end);
+    p.lr[k] = segs[k].lr;
+    if (segs[k].period > 0) {
+      if (p.head_seg != PX_ADAM_SEGMENTS) throw Error("adam: at most one segment with a period");
+      p.head_seg = uint32_t(k), p.period = segs[k].period, p.head = segs[k].head, p.head_lr = segs[k].head_lr;
+    }
+  }
+  if (n_ == 0) return;
   const gpu::Kernel& k = ctx_.kernel({"learn/adam", 0, sizeof(AdamPush)});
-  AdamPush p{params.address(),
-             grads.address(),
-             m_.address(),
-             v_.address(),
-             uint32_t(n_),
-             lr >= 0 ? lr : opt_.lr,
-             opt_.beta1,
-             opt_.beta2,
-             opt_.eps,
-             float(1.0 - std::pow(double(opt_.beta1), double(t_))),
-             float(1.0 - std::pow(double(opt_.beta2), double(t_))),
-             zero_grads ? 1u : 0u};
   s.dispatch(k, gpu::grid_1d(ctx_, (n_ + PX_ADAM_WG - 1) / PX_ADAM_WG), {}, p);
 }
 
@@ -55,6 +79,20 @@ void Adam::resize(gpu::Stream& s, uint64_t n) {
   s.retire(std::move(v_));
   m_ = std::move(m);
   v_ = std::move(v);
+  n_ = n;
+}
+
+void Adam::reset(uint64_t n, std::span<const float> m, std::span<const float> v) {
+  if ((!m.empty() && m.size() != n) || (!v.empty() && v.size() != n))
+    throw Error(strf("adam: reset to %llu parameters with %zu / %zu moments", (unsigned long long)n, m.size(), v.size()));
+  m_ = gpu::Buffer(ctx_, std::max<uint64_t>(n, 1) * 4);
+  v_ = gpu::Buffer(ctx_, std::max<uint64_t>(n, 1) * 4);
+  gpu::Stream s(ctx_);
+  if (m.empty()) s.fill(m_, 0);
+  else m_.upload(m);
+  if (v.empty()) s.fill(v_, 0);
+  else v_.upload(v);
+  s.submit_and_wait();
   n_ = n;
 }
 

@@ -2,6 +2,7 @@
 // Adam on the GPU for one parameter group (a float buffer and its gradient).
 // The moments live here; step() records one fused dispatch into a stream.
 #include <cstdint>
+#include <span>
 
 #include "gpu/buffer.h"
 #include "gpu/stream.h"
@@ -16,6 +17,16 @@ struct AdamOptions {
   void check() const;
 };
 
+// A run of parameters [previous segment's end, end) with its own rate. With
+// period > 0 the first `head` floats of every `period` in the run use head_lr
+// (3DGS: the SH DC coefficients of each Gaussian against the rest).
+struct AdamSegment {
+  uint64_t end = 0;
+  float lr = 0;
+  uint32_t period = 0, head = 0;
+  float head_lr = 0;
+};
+
 class Adam {
  public:
   Adam(gpu::Context& ctx, uint64_t n, AdamOptions opt = {});
@@ -23,8 +34,17 @@ class Adam {
   // One step on params[0..n) using grads[0..n); zeroes grads when asked.
   // `lr` overrides the options' rate for schedules (< 0 keeps it).
   void step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool zero_grads = true, float lr = -1.f);
+  // The same with a rate per segment (at most PX_ADAM_SEGMENTS = 6, ends
+  // increasing, the last = size(); at most one segment with a period).
+  // (Its own name: a C array would otherwise convert to the bool above.)
+  void step_segments(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, std::span<const AdamSegment> segments,
+                     bool zero_grads = true);
   // Resizes the moments (new entries start at zero; kept entries keep theirs).
   void resize(gpu::Stream& s, uint64_t n);
+  // New size with the moments given (empty: zero); the step count goes on,
+  // as in the 3DGS reference's densification. For callers that reorder
+  // parameters.
+  void reset(uint64_t n, std::span<const float> m = {}, std::span<const float> v = {});
   uint64_t size() const { return n_; }
   uint64_t steps() const { return t_; }
   AdamOptions& options() { return opt_; }

@@ -185,7 +185,7 @@ void TrainOptions::check() const {
 }
 
 Trainer::Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt, const Model* init)
-    : ctx_(ctx), data_(data), opt_(opt), r_(ctx), rng_(opt.seed) {
+    : ctx_(ctx), data_(data), opt_(opt), r_(ctx), adam_(ctx, 1, {0.f, 0.9f, 0.999f, 1e-15f}), rng_(opt.seed) {
   opt_.check();
   if (data.train.empty()) throw Error("splat train: no training views");
   Model m;
@@ -207,13 +207,7 @@ Trainer::Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt
     m = random_model(opt.init_points, {-b, -b, -b, b, b, b}, opt.sh_degree, opt.seed + 1);
   }
   r_.set_model(m);
-  uint64_t nf = std::max<uint64_t>(m.param_floats(), 1);
-  m_ = gpu::Buffer(ctx, nf * 4);
-  v_ = gpu::Buffer(ctx, nf * 4);
-  gpu::Stream s(ctx);
-  s.fill(m_, 0);
-  s.fill(v_, 0);
-  s.submit_and_wait();
+  adam_.reset(m.param_floats());
   order_.resize(data.train.size());
 }
 
@@ -256,27 +250,21 @@ StepStats Trainer::step() {
   if (lam > 0) r_.record_dssim(s, lam);
   r_.record_backward(s);
 
-  // Fused Adam over all groups; position lr decays log-linearly (the reference's schedule).
+  // One Adam dispatch over all groups (learn::Adam segments); position lr
+  // decays log-linearly (the reference's schedule).
   const uint64_t N = r_.size();
   const uint32_t K = sh_coeffs(r_.sh_degree());
   double tfrac = std::min(1.0, double(it_) / double(std::max(1u, opt_.iters)));
   float lr_pos = float(std::exp(std::log(opt_.lr_pos) * (1 - tfrac) + std::log(opt_.lr_pos_final) * tfrac)) * data_.extent;
-  SplatAdamPush ap{};
-  ap.params = r_.params().address();
-  ap.grads = r_.grads().address();
-  ap.m = m_.address();
-  ap.v = v_.address();
-  ap.n = uint32_t(N * (11 + 3 * K));
-  ap.beta1 = 0.9f, ap.beta2 = 0.999f, ap.eps = 1e-15f;
-  ap.bc1 = float(1 - std::pow(0.9, it_));
-  ap.bc2 = float(1 - std::pow(0.999, it_));
-  uint32_t ends[6] = {uint32_t(3 * N), uint32_t(6 * N), uint32_t(10 * N), uint32_t(11 * N), ap.n, 3 * K};
-  float lrs[6] = {lr_pos, opt_.lr_scale, opt_.lr_rot, opt_.lr_opacity, opt_.lr_dc, opt_.lr_rest};
-  std::copy(ends, ends + 6, ap.seg_end);
-  std::copy(lrs, lrs + 6, ap.lr);
+  const uint64_t n = N * (11 + 3 * K);
+  const learn::AdamSegment segs[] = {{3 * N, lr_pos},
+                                     {6 * N, opt_.lr_scale},
+                                     {10 * N, opt_.lr_rot},
+                                     {11 * N, opt_.lr_opacity},
+                                     {n, opt_.lr_rest, 3 * K, 3, opt_.lr_dc}};  // per Gaussian: DC, then the rest
   if (N > 0) {
     s.stage("adam");
-    s.dispatch(ctx_.kernel({"splat/adam", 0, sizeof(SplatAdamPush)}), gpu::grid_1d(ctx_, (ap.n + 255) / 256), {}, ap);
+    adam_.step_segments(s, r_.params(), r_.grads(), segs, false);
   }
   s.submit_and_wait();
 
@@ -304,8 +292,8 @@ void Trainer::densify() {
   Model p = r_.download_model();
   const size_t N = p.size();
   Model mm = p, vv = p;  // moments in the same layout
-  mm.unflatten(m_.download<float>(p.param_floats()));
-  vv.unflatten(v_.download<float>(p.param_floats()));
+  mm.unflatten(adam_.first_moment().download<float>(p.param_floats()));
+  vv.unflatten(adam_.second_moment().download<float>(p.param_floats()));
   auto dens = r_.densify().download<float>(N * 2);
   const bool grow = it_ >= opt_.densify_from && it_ <= opt_.densify_until && it_ % opt_.densify_every == 0;
   const bool reset = opt_.opacity_reset_every && it_ % opt_.opacity_reset_every == 0;
@@ -378,13 +366,7 @@ void Trainer::densify() {
     }
   }
   r_.set_model(np);  // also clears the densification statistics
-  uint64_t nf = std::max<uint64_t>(np.param_floats(), 1);
-  m_ = gpu::Buffer(ctx_, nf * 4);
-  v_ = gpu::Buffer(ctx_, nf * 4);
-  if (np.size()) {
-    m_.upload(nm.flatten());
-    v_.upload(nv.flatten());
-  }
+  adam_.reset(np.param_floats(), nm.flatten(), nv.flatten());
   log::debug("splat densify at %u: %zu -> %zu Gaussians", it_, N, np.size());
 }
 

@@ -15,6 +15,7 @@
 #include "core/image.h"
 #include "gpu/buffer.h"
 #include "splat/model.h"
+#include "learn/adam.h"
 #include "splat/renderer.h"
 
 namespace px::gpu {
@@ -91,7 +92,7 @@ class Trainer {
   const Dataset& data_;
   TrainOptions opt_;
   Renderer r_;
-  gpu::Buffer m_, v_;
+  learn::Adam adam_;
   uint32_t it_ = 0, active_sh_ = 0;
   std::mt19937 rng_;
   std::vector<uint32_t> order_;

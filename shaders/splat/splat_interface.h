@@ -90,19 +90,6 @@ struct SplatPush {
   PX_UINT pad;
 };
 
-// Adam over one flat parameter buffer with up to 6 segments, each with its own lr.
-struct SplatAdamPush {
-  PX_ADDR params;  // [n]
-  PX_ADDR grads;   // [n]
-  PX_ADDR m;       // [n]
-  PX_ADDR v;       // [n]
-  PX_UINT n;
-  PX_FLOAT beta1, beta2, eps;
-  PX_FLOAT bc1, bc2;   // 1 - beta^t
-  PX_UINT seg_end[6];  // segment i covers [seg_end[i-1], seg_end[i])
-  PX_FLOAT lr[6];
-};
-
 // D-SSIM loss (11x11 Gaussian window, sigma 1.5, zero padding, the
 // reference's), five per-pixel passes over images [P][4] (rgb used):
 //   0 horizontal blur of x, y, x^2, y^2, xy      pred, target -> tmp [P][15]
@@ -127,7 +114,6 @@ static_assert(offsetof(SplatFrame, rot) == 26 * 8);
 static_assert(offsetof(SplatFrame, n) == 26 * 8 + 25 * 4);
 static_assert(sizeof(SplatFrame) == 26 * 8 + 34 * 4);
 static_assert(sizeof(SplatPush) == 16);
-static_assert(sizeof(SplatAdamPush) == 32 + 24 + 48 && sizeof(SplatAdamPush) <= 128);
 static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG);
 #endif
 #endif

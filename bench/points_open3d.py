@@ -5,10 +5,11 @@ issue's settings (0.25 m voxels, hybrid normals r=1.0/20, ICP max distance
 Prints one JSON object: step -> {ms, rot_deg, trans_m, points}."""
 import json
 import sys
-import time
 
 import numpy as np
 import open3d as o3d
+
+from peer_timing import best_ms
 
 reg = o3d.pipelines.registration
 
@@ -17,15 +18,6 @@ def err(T, gt):
     d = np.linalg.inv(gt) @ T
     c = np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1)
     return float(np.degrees(np.arccos(c))), float(np.linalg.norm(T[:3, 3] - gt[:3, 3]))
-
-
-def best_ms(f, reps):
-    best, out = 1e30, None
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        out = f()
-        best = min(best, (time.perf_counter() - t0) * 1e3)
-    return best, out
 
 
 def perturbation():

@@ -5,10 +5,11 @@ fused with Open3D's ScalableTSDFVolume (its default 16^3 units) and meshed.
 Prints one JSON object: step -> {ms, ...}."""
 import json
 import sys
-import time
 
 import numpy as np
 import open3d as o3d
+
+from peer_timing import best_ms
 
 d, reps = sys.argv[1], int(sys.argv[2])
 m = json.load(open(f"{d}/meta.json"))
@@ -32,15 +33,6 @@ def fuse():
     return v
 
 
-def best_ms(f):
-    best, out = 1e30, None
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        out = f()
-        best = min(best, (time.perf_counter() - t0) * 1e3)
-    return best, out
-
-
-ms, vol = best_ms(fuse)
-mms, mesh = best_ms(vol.extract_triangle_mesh)
+ms, vol = best_ms(fuse, reps)
+mms, mesh = best_ms(vol.extract_triangle_mesh, reps)
 print(json.dumps({"tsdf": {"ms": ms, "frames": len(frames)}, "tsdf_mesh": {"ms": mms, "triangles": len(mesh.triangles)}}))

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "commands.h"
+#include "learn/metrics.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -108,7 +109,7 @@ void train(const TrainArgs& a) {
     nlohmann::json per = nlohmann::json::array();
     for (size_t i = 0; i < n; ++i) {
       ImageF im = f.render(v.cameras[i], bg);
-      double p = psnr(im, ground_truth(v, i, bg));
+      double p = learn::psnr(im, ground_truth(v, i, bg));
       sum += p;
       per.push_back(p);
       io::write_png((fs::path(a.out) / split / strf("%03zu.png", i)).string(), to_u8(im));

@@ -67,7 +67,8 @@ bool sphere_scene_inside(const std::array<float, 3>& p, float margin) {
 }
 
 ImageF render_sphere_scene(const NerfCamera& cam, const std::array<float, 3>& bg) {
-  ImageF im(int(cam.width), int(cam.height), 4);
+  const bool straight = bg[0] < 0;
+  ImageF im(int(cam.width), int(cam.height), straight ? 4 : 3);
   const int ss = 2;  // 2x2 supersampling for antialiased edges
   for (uint32_t py = 0; py < cam.height; ++py)
     for (uint32_t px = 0; px < cam.width; ++px) {
@@ -101,9 +102,9 @@ ImageF render_sphere_scene(const NerfCamera& cam, const std::array<float, 3>& bg
       float a = acc[3] / (ss * ss);
       for (int k = 0; k < 3; ++k) {
         float c = acc[3] > 0 ? acc[k] / acc[3] : 0.f;
-        im.at(int(px), int(py), k) = bg[0] < 0 ? c : c * a + bg[k] * (1 - a);
+        im.at(int(px), int(py), k) = straight ? c : c * a + bg[k] * (1 - a);
       }
-      im.at(int(px), int(py), 3) = a;
+      if (straight) im.at(int(px), int(py), 3) = a;
     }
   return im;
 }
@@ -135,20 +136,6 @@ Dataset make_sphere_scene(int n_views, int size, uint32_t seed) {
     d.files.push_back("synthetic_" + std::to_string(i));
   }
   return d;
-}
-
-double psnr(const ImageF& a, const ImageF& b) {
-  double se = 0;
-  size_t n = 0;
-  for (int y = 0; y < a.height(); ++y)
-    for (int x = 0; x < a.width(); ++x)
-      for (int k = 0; k < 3; ++k) {
-        double e = double(std::clamp(a.at(x, y, k), 0.f, 1.f)) - std::clamp(b.at(x, y, k), 0.f, 1.f);
-        se += e * e;
-        ++n;
-      }
-  double mse = se / double(std::max<size_t>(n, 1));
-  return mse <= 1e-12 ? 120.0 : -10.0 * std::log10(mse);
 }
 
 }  // namespace px::nerf

@@ -12,6 +12,7 @@
 #include "core/log.h"
 #include "core/timer.h"
 #include "io/image_io.h"
+#include "learn/metrics.h"
 #include "nerf/synthetic.h"
 
 namespace px::nerf {
@@ -197,7 +198,7 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
     return u;
   }());
   f.sync().save(out_dir / "nerf.pxnerf");
-  return psnr(im, gt);
+  return learn::psnr(im, gt);
 }
 
 double peak_fma_gflops(gpu::Context& ctx) {

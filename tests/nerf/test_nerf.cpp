@@ -6,6 +6,7 @@
 #include <random>
 
 #include "core/error.h"
+#include "learn/metrics.h"
 #include "core/fs.h"
 #include "core/timer.h"
 #include "gpu/context.h"
@@ -346,7 +347,7 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   NerfCamera held = look_at_camera({0.5f + 0.9f, 0.5f - 0.6f, 0.5f + 0.5f}, 32, 32, 0.9f);
   ImageF gt = render_sphere_scene(held, {1, 1, 1});
   ImageF im = f.render(held, {1, 1, 1});
-  double p = psnr(im, gt);
+  double p = learn::psnr(im, gt);
   WARN("synthetic fit: " << steps << " steps in " << secs << " s, last loss " << st.loss << ", " << st.rays
                          << " rays, " << st.samples << " samples, held-out PSNR " << p << " dB");
   REQUIRE(st.samples > 0);

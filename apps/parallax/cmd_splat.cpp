@@ -88,6 +88,11 @@ void add_train(CLI::App& splat) {
     gpu::Context& ctx = gpu::default_context();
     splat::Trainer t(ctx, d, o->t, initp);
     if (start) t.set_iteration(start);
+    // Adam's state saved beside a checkpoint: resume with the moments too.
+    if (!o->resume.empty()) {
+      fs::path st = fs::path(o->resume).parent_path() / "checkpoint_adam.bin";
+      if (fs::path(o->resume).filename() == "checkpoint.ply" && fs::exists(st)) t.load_optimizer(st.string());
+    }
     nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
                           {"sh_degree", o->t.sh_degree}, {"scale", o->scale},
                           {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians},
@@ -109,6 +114,7 @@ void add_train(CLI::App& splat) {
       bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu %.1f it/s", loss_ema, psnr_ema, st.gaussians, its));
       if (o->checkpoint_every && (i + 1) % o->checkpoint_every == 0) {
         splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());
+        t.save_optimizer((fs::path(o->out) / "checkpoint_adam.bin").string());
         write_json(fs::path(o->out) / "checkpoint.json", {{"iteration", i + 1}});
       }
     }

@@ -45,11 +45,15 @@ class Adam {
   // as in the 3DGS reference's densification. For callers that reorder
   // parameters.
   void reset(uint64_t n, std::span<const float> m = {}, std::span<const float> v = {});
+  // The bias-correction step count (resuming from a checkpoint).
+  void set_steps(uint64_t t) { t_ = t; }
   uint64_t size() const { return n_; }
   uint64_t steps() const { return t_; }
   AdamOptions& options() { return opt_; }
   gpu::Buffer& first_moment() { return m_; }
   gpu::Buffer& second_moment() { return v_; }
+  const gpu::Buffer& first_moment() const { return m_; }
+  const gpu::Buffer& second_moment() const { return v_; }
 
  private:
   gpu::Context& ctx_;

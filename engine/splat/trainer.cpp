@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <fstream>
 #include <filesystem>
 #include <numeric>
 
@@ -368,6 +370,42 @@ void Trainer::densify() {
   r_.set_model(np);  // also clears the densification statistics
   adam_.reset(np.param_floats(), nm.flatten(), nv.flatten());
   log::debug("splat densify at %u: %zu -> %zu Gaussians", it_, N, np.size());
+}
+
+namespace {
+constexpr char kAdamMagic[8] = {'P', 'X', 'A', 'D', 'A', 'M', '0', '1'};
+}
+
+void Trainer::save_optimizer(const std::string& path) const {
+  const uint64_t n = adam_.size(), t = adam_.steps();
+  auto m = adam_.first_moment().download<float>(n);
+  auto v = adam_.second_moment().download<float>(n);
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp, std::ios::binary);
+    f.write(kAdamMagic, 8);
+    f.write(reinterpret_cast<const char*>(&n), 8);
+    f.write(reinterpret_cast<const char*>(&t), 8);
+    f.write(reinterpret_cast<const char*>(m.data()), std::streamsize(n * 4));
+    f.write(reinterpret_cast<const char*>(v.data()), std::streamsize(n * 4));
+    if (!f) fail(path, "write failed");
+  });
+}
+
+void Trainer::load_optimizer(const std::string& path) {
+  const std::vector<uint8_t> b = read_file(path);
+  if (b.size() < 24 || std::memcmp(b.data(), kAdamMagic, 8) != 0) fail(path, "magic: not a Parallax Adam state (PXADAM01)");
+  uint64_t n, t;
+  std::memcpy(&n, b.data() + 8, 8);
+  std::memcpy(&t, b.data() + 16, 8);
+  if (n != adam_.size())
+    fail(path, strf("n: %llu parameters, the model has %llu (another model's state?)", (unsigned long long)n,
+                    (unsigned long long)adam_.size()));
+  if (b.size() != 24 + 8 * n) fail(path, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)(24 + 8 * n)));
+  std::vector<float> m(n), v(n);
+  std::memcpy(m.data(), b.data() + 24, n * 4);
+  std::memcpy(v.data(), b.data() + 24 + 4 * n, n * 4);
+  adam_.reset(n, m, v);
+  adam_.set_steps(t);
 }
 
 ImageF Trainer::render(const Camera& cam) {

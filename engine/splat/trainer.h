@@ -79,6 +79,11 @@ class Trainer {
   // Resuming: continue the schedules (lr, SH degree) from iteration `it`.
   void set_iteration(uint32_t it);
   Model model() const { return r_.download_model(); }
+  // Adam's moments and step count, for checkpoints (docs/formats.md, "Splat
+  // optimizer state"); they match model()'s Gaussians in order. load throws
+  // px::Error naming the file for a bad file or a Gaussian count that differs.
+  void save_optimizer(const std::string& path) const;
+  void load_optimizer(const std::string& path);
   Renderer& renderer() { return r_; }
   // Renders a view with the current model (active SH degree) as W x H x 3.
   ImageF render(const Camera& cam);

@@ -1,7 +1,10 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 
+#include "core/fs.h"
 #include "core/timer.h"
 #include "gpu/context.h"
 #include "learn/metrics.h"
@@ -99,4 +102,45 @@ TEST_CASE("splat deterministic training reruns bit-identically", "[splat][train]
   auto a = run(), b = run();
   REQUIRE(a.size() == b.size());
   REQUIRE(std::memcmp(a.data(), b.data(), a.size() * 4) == 0);
+}
+
+TEST_CASE("splat checkpoint: the Adam state round-trips; bad files are refused", "[splat][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = synthetic_dataset(ctx, 4, 32);
+  TrainOptions o;
+  o.iters = 20;
+  o.sh_degree = 0;
+  o.init_points = 200;
+  o.init_box = 0.7f;
+  o.densify_from = 10;
+  o.densify_every = 10;
+  const std::string dir = (std::filesystem::temp_directory_path() / "px_splat_resume").string();
+  std::filesystem::create_directories(dir);
+  const std::string state = dir + "/checkpoint_adam.bin", again = dir + "/again.bin";
+
+  Trainer first(ctx, d, o);
+  for (int i = 0; i < 20; ++i) first.step();  // densifies at 10: moments follow their Gaussians
+  first.save_optimizer(state);
+  Model m = first.model();
+  Trainer resumed(ctx, d, o, &m);
+  resumed.set_iteration(20);
+  resumed.load_optimizer(state);
+  resumed.save_optimizer(again);
+  std::vector<uint8_t> a = read_file(state), b = read_file(again);
+  REQUIRE(a.size() == 24 + 8 * m.param_floats());
+  CHECK(a == b);
+  // The moments are not all zero: there is something to keep.
+  size_t nonzero = 0;
+  for (size_t i = 24; i + 4 <= a.size(); i += 4) nonzero += a[i] | a[i + 1] | a[i + 2] | a[i + 3];
+  CHECK(nonzero > m.param_floats() / 2);
+  resumed.step();
+
+  // Bad files name the file: truncated, and another model's state.
+  std::ofstream(dir + "/short.bin", std::ios::binary).write(reinterpret_cast<const char*>(a.data()), 100);
+  REQUIRE_THROWS_WITH(resumed.load_optimizer(dir + "/short.bin"), Catch::Contains("short.bin"));
+  TrainOptions o2 = o;
+  o2.init_points = 100;
+  Trainer other(ctx, d, o2);
+  REQUIRE_THROWS_WITH(other.load_optimizer(state), Catch::Contains("n:"));
+  std::filesystem::remove_all(dir);
 }

@@ -390,6 +390,11 @@ CameraSet read_colmap(const std::string& dir) {
   fail(dir, "cameras.txt: no COLMAP model (cameras.txt or cameras.bin) in this folder");
 }
 
+std::string colmap_model_dir(const std::string& dataset_dir) {
+  fs::path s0 = fs::path(dataset_dir) / "sparse" / "0";
+  return (fs::is_directory(s0) ? s0 : fs::path(dataset_dir) / "sparse").string();
+}
+
 // ---------------------------------------------------------------- writers
 
 void write_transforms_json(const std::string& path, const CameraSet& set, const std::vector<int>& idx) {

@@ -79,6 +79,8 @@ CameraSet read_transforms_json(const std::vector<std::string>& paths);
 // cameras.bin + images.bin (+ points3D.bin). Camera models: SIMPLE_PINHOLE,
 // PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV. root is left empty.
 CameraSet read_colmap(const std::string& dir);
+// The model folder of a COLMAP dataset: DIR/sparse/0 when it exists, else DIR/sparse.
+std::string colmap_model_dir(const std::string& dataset_dir);
 CameraSet read_colmap_text(const std::string& dir);
 CameraSet read_colmap_binary(const std::string& dir);
 

@@ -43,7 +43,7 @@ ImageF to_rgb8ready(const ImageF& color4) {
 }
 
 void add_train(CLI::App& splat) {
-  auto* cmd = splat.add_subcommand("train", "Train Gaussians from posed images (transforms.json)");
+  auto* cmd = splat.add_subcommand("train", "Train Gaussians from posed images (transforms.json or COLMAP)");
   struct Opts {
     std::string data, out, resume;
     splat::TrainOptions t;
@@ -52,7 +52,7 @@ void add_train(CLI::App& splat) {
     uint32_t checkpoint_every = 0, start_iter = 0;
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("--data", o->data, "Dataset folder with transforms_train.json (and _val/_test)")->required();
+  cmd->add_option("--data", o->data, "Dataset folder: transforms_train.json (and _val/_test), or COLMAP sparse/0 + images/")->required();
   cmd->add_option("--out", o->out, "Output folder")->required();
   cmd->add_option("--iters", o->t.iters, "Iterations (default 7000)");
   cmd->add_option("--sh-degree", o->t.sh_degree, "Maximum SH degree 0-3 (default 3)");
@@ -72,11 +72,15 @@ void add_train(CLI::App& splat) {
   cmd->callback([o] {
     o->t.check();
     fs::create_directories(o->out);
-    splat::Dataset d = splat::load_transforms(o->data, o->scale, o->white, true);
+    splat::Dataset d = splat::load_dataset(o->data, o->scale, o->white, true);
     splat::Model init;
     const splat::Model* initp = nullptr;
     uint32_t start = 0;
-    if (!o->resume.empty()) {
+    if (o->resume.empty() && !d.points_xyz.empty()) {
+      // COLMAP data: start from its sparse points, as the reference does.
+      init = splat::model_from_points(d.points_xyz, d.points_rgb, o->t.sh_degree);
+      initp = &init;
+    } else if (!o->resume.empty()) {
       init = splat::read_ply(o->resume);
       initp = &init;
       start = o->start_iter;

@@ -2,4 +2,4 @@ px_add_shaders(splat project_fwd.comp emit_keys.comp tile_ranges.comp rasterize_
                rasterize_bwd_cas.comp project_bwd.comp loss_l1.comp loss_ssim.comp adam.comp)
 
 add_library(px_splat STATIC model.cpp renderer.cpp trainer.cpp)
-target_link_libraries(px_splat PUBLIC px_gpu px_io px_learn PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(px_splat PUBLIC px_gpu px_io px_learn PRIVATE px_geometry)

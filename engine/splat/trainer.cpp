@@ -1,20 +1,17 @@
 #include "splat/trainer.h"
 
-#include <optional>
-
-#include "io/cameras.h"
-
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <numeric>
+#include <optional>
 
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
+#include "geometry/camera.h"
 #include "gpu/context.h"
+#include "io/cameras.h"
 #include "io/image_io.h"
 #include "learn/metrics.h"
 #include "splat/splat_interface.h"
@@ -48,117 +45,101 @@ ImageF resize(const ImageF& im, int w, int h) {
 }
 
 namespace {
-std::vector<View> load_split(const std::filesystem::path& dir, const std::string& file, float scale,
-                             const std::array<float, 3>& bg) {
-  auto path = dir / file;
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(read_text(path));
-  } catch (const nlohmann::json::exception& e) {
-    fail(path.string(), std::string("not valid JSON: ") + e.what());
-  }
-  if (!j.contains("frames") || !j["frames"].is_array()) fail(path.string(), "frames: missing or not an array");
-  std::vector<View> views;
-  for (size_t i = 0; i < j["frames"].size(); ++i) {
-    const auto& f = j["frames"][i];
-    std::string where = path.string() + ": frames[" + std::to_string(i) + "]";
-    if (!f.contains("file_path")) fail(where, "file_path: missing");
-    if (!f.contains("transform_matrix") || f["transform_matrix"].size() != 4) fail(where, "transform_matrix: missing or not 4x4");
-    std::string fp = f["file_path"].get<std::string>();
-    std::filesystem::path img = dir / fp;
-    if (!std::filesystem::exists(img)) img = dir / (fp + ".png");
-    if (!std::filesystem::exists(img)) fail(where, "file_path: image '" + fp + "' not found");
-    ImageF im = io::read_image_f(img.string());
-    float m[16];
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) m[r * 4 + c] = f["transform_matrix"][r][c].get<float>();
-    int W = im.width(), H = im.height();
-    float fx, fy, cx = W * 0.5f, cy = H * 0.5f;
-    if (j.contains("fl_x")) {
-      fx = j["fl_x"].get<float>();
-      fy = j.contains("fl_y") ? j["fl_y"].get<float>() : fx;
-      if (j.contains("cx")) cx = j["cx"].get<float>();
-      if (j.contains("cy")) cy = j["cy"].get<float>();
-    } else if (j.contains("camera_angle_x")) {
-      fx = fy = 0.5f * W / std::tan(0.5f * j["camera_angle_x"].get<float>());
-    } else fail(path.string(), "camera_angle_x or fl_x: missing");
-    int w = std::max(1, int(std::lround(W * scale))), h = std::max(1, int(std::lround(H * scale)));
-    float sx = float(w) / W, sy = float(h) / H;
-    View v;
-    v.name = std::filesystem::path(fp).filename().string();
-    v.cam = Camera::from_c2w_opengl(m, fx * sx, fy * sy, cx * sx, cy * sy, w, h);
-    ImageF rgb(W, H, 3);
-    for (int y = 0; y < H; ++y)
-      for (int x = 0; x < W; ++x) {
-        float a = im.channels() == 4 ? im.at(x, y, 3) : 1.f;
-        for (int c = 0; c < 3; ++c) {
-          float col = im.at(x, y, std::min(c, im.channels() - 1));
-          rgb.at(x, y, c) = col * a + bg[c] * (1 - a);
-        }
-      }
-    v.rgb = resize(rgb, w, h);
-    views.push_back(std::move(v));
-  }
-  return views;
-}
-}  // namespace
+namespace fs = std::filesystem;
 
-std::vector<View> load_cameras(const std::string& json_path, int width, int height) {
-  std::filesystem::path path(json_path);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(read_text(path));
-  } catch (const nlohmann::json::exception& e) {
-    fail(path.string(), std::string("not valid JSON: ") + e.what());
-  }
-  if (!j.contains("frames") || !j["frames"].is_array()) fail(path.string(), "frames: missing or not an array");
-  int W = j.value("w", 0), H = j.value("h", 0);
-  std::vector<View> out;
-  for (size_t i = 0; i < j["frames"].size(); ++i) {
-    const auto& f = j["frames"][i];
-    std::string where = path.string() + ": frames[" + std::to_string(i) + "]";
-    if (!f.contains("transform_matrix") || f["transform_matrix"].size() != 4) fail(where, "transform_matrix: missing or not 4x4");
-    std::string fp = f.value("file_path", "view_" + std::to_string(i));
-    if (W <= 0 || H <= 0) {
-      auto dir = path.parent_path();
-      std::filesystem::path img = dir / fp;
-      if (!std::filesystem::exists(img)) img = dir / (fp + ".png");
-      if (!std::filesystem::exists(img)) fail(where, "w/h missing and image '" + fp + "' not found: pass --width/--height");
-      ImageU8 im = io::read_image_u8(img.string());
-      W = im.width(), H = im.height();
+// The image of a view: NAME, NAME.png or NAME.jpg under the first root that has it.
+fs::path find_image(const std::vector<fs::path>& roots, const std::string& name, const std::string& where) {
+  for (const auto& r : roots)
+    for (const char* ext : {"", ".png", ".jpg"})
+      if (fs::is_regular_file(r / (name + ext))) return r / (name + ext);
+  fail(where, "image '" + name + "' not found");
+}
+
+// Resamples a distorted image onto the pinhole camera with the same fx, fy,
+// cx, cy (bilinear); pixels whose source falls outside get alpha 0, so they
+// composite to the background.
+ImageF undistort(const ImageF& im, const io::Intrinsics& k) {
+  geometry::Distortion d;
+  d.c = {k.dist.k1, k.dist.k2, k.dist.p1, k.dist.p2, k.dist.k3, 0, 0, 0};
+  int W = im.width(), H = im.height(), C = im.channels();
+  ImageF out(W, H, 4);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      // Pixel centres at integer + 0.5 (io/cameras.h).
+      geometry::Vec2 xd = d.distort({(x + 0.5 - k.cx) / k.fx, (y + 0.5 - k.cy) / k.fy});
+      double u = xd.x() * k.fx + k.cx - 0.5, v = xd.y() * k.fy + k.cy - 0.5;
+      if (!(u >= -0.5 && v >= -0.5 && u <= W - 0.5 && v <= H - 0.5)) continue;  // out stays 0 (alpha 0)
+      u = std::clamp(u, 0.0, W - 1.0), v = std::clamp(v, 0.0, H - 1.0);
+      int x0 = std::min(int(u), std::max(W - 2, 0)), y0 = std::min(int(v), std::max(H - 2, 0));
+      int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
+      double fu = u - x0, fv = v - y0;
+      auto sample = [&](int c) {
+        auto at = [&](int xx, int yy) { return double(im.at(xx, yy, std::min(c, C - 1))); };
+        return float((1 - fv) * ((1 - fu) * at(x0, y0) + fu * at(x1, y0)) + fv * ((1 - fu) * at(x0, y1) + fu * at(x1, y1)));
+      };
+      for (int c = 0; c < 3; ++c) out.at(x, y, c) = sample(c);
+      out.at(x, y, 3) = C == 4 ? sample(3) : 1.f;
     }
-    float m[16];
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) m[r * 4 + c] = f["transform_matrix"][r][c].get<float>();
-    float fx, fy, cx = W * 0.5f, cy = H * 0.5f;
-    if (j.contains("fl_x")) {
-      fx = j["fl_x"].get<float>();
-      fy = j.contains("fl_y") ? j["fl_y"].get<float>() : fx;
-      cx = j.value("cx", cx), cy = j.value("cy", cy);
-    } else if (j.contains("camera_angle_x")) fx = fy = 0.5f * W / std::tan(0.5f * j["camera_angle_x"].get<float>());
-    else fail(path.string(), "camera_angle_x or fl_x: missing");
-    int w = width > 0 ? width : W, h = height > 0 ? height : H;
-    float sx = float(w) / W, sy = float(h) / H;
-    View v;
-    v.name = std::filesystem::path(fp).filename().string();
-    v.cam = Camera::from_c2w_opengl(m, fx * sx, fy * sy, cx * sx, cy * sy, w, h);
-    out.push_back(std::move(v));
-  }
   return out;
 }
 
-Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test) {
+// A splat camera from a shared-loader view: OpenCV c2w, intrinsics scaled to w x h.
+Camera to_camera(const io::CameraView& v, const io::Intrinsics& k, int w, int h) {
+  Eigen::Matrix4d gl = io::opencv_to_opengl(v.c2w);
+  float m[16];
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) m[r * 4 + c] = float(gl(r, c));
+  double sx = double(w) / k.width, sy = double(h) / k.height;
+  return Camera::from_c2w_opengl(m, float(k.fx * sx), float(k.fy * sy), float(k.cx * sx), float(k.cy * sy), w, h);
+}
+
+// Loads, undistorts, composites over `bg` and resizes one view's image.
+View load_view(const io::CameraSet& set, const io::CameraView& cv, const std::vector<fs::path>& roots,
+               const std::string& where, float scale, const std::array<float, 3>& bg) {
+  ImageF im = io::read_image_f(find_image(roots, cv.name, where).string());
+  io::Intrinsics k = set.of(cv);
+  int W = im.width(), H = im.height();
+  if (W != k.width || H != k.height) {
+    // The file's w/h describe another resolution of the same image.
+    double sx = double(W) / k.width, sy = double(H) / k.height;
+    k.fx *= sx, k.cx *= sx, k.fy *= sy, k.cy *= sy;
+    k.width = W, k.height = H;
+  }
+  if (k.dist.any()) im = undistort(im, k);
+  int w = std::max(1, int(std::lround(W * scale))), h = std::max(1, int(std::lround(H * scale)));
+  View v;
+  v.name = fs::path(cv.name).filename().string();
+  v.cam = to_camera(cv, k, w, h);
+  ImageF rgb(W, H, 3);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      float a = im.channels() == 4 ? im.at(x, y, 3) : 1.f;
+      for (int c = 0; c < 3; ++c) {
+        float col = im.at(x, y, std::min(c, im.channels() - 1));
+        rgb.at(x, y, c) = col * a + bg[c] * (1 - a);
+      }
+    }
+  v.rgb = resize(rgb, w, h);
+  return v;
+}
+
+std::vector<View> load_split(const fs::path& dir, const std::string& file, float scale, const std::array<float, 3>& bg) {
+  std::string path = (dir / file).string();
+  io::CameraSet set = io::read_transforms_json(path);
+  std::vector<View> views;
+  for (size_t i = 0; i < set.views.size(); ++i)
+    views.push_back(load_view(set, set.views[i], {dir}, strf("%s: frames[%zu].file_path", path.c_str(), i), scale, bg));
+  return views;
+}
+
+Dataset start(float scale, bool white_bg) {
   if (!(scale > 0 && scale <= 1)) throw Error("invalid option --scale: must be in (0, 1]");
   Dataset d;
   d.background = white_bg ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
-  std::filesystem::path p(dir);
-  if (!std::filesystem::exists(p / "transforms_train.json")) fail(dir, "transforms_train.json: missing");
-  d.train = load_split(p, "transforms_train.json", scale, d.background);
-  if (load_test) {
-    if (std::filesystem::exists(p / "transforms_val.json")) d.test = load_split(p, "transforms_val.json", scale, d.background);
-    else if (std::filesystem::exists(p / "transforms_test.json"))
-      d.test = load_split(p, "transforms_test.json", scale, d.background);
-  }
+  return d;
+}
+
+void set_extent(Dataset& d) {
   std::array<double, 3> c = {0, 0, 0};
   for (auto& v : d.train) {
     auto e = v.cam.center();
@@ -170,7 +151,65 @@ Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool
     r = std::max(r, std::sqrt((e[0] - c[0]) * (e[0] - c[0]) + (e[1] - c[1]) * (e[1] - c[1]) + (e[2] - c[2]) * (e[2] - c[2])));
   }
   d.extent = float(1.1 * std::max(r, 1e-3));
+}
+}  // namespace
+
+std::vector<View> load_cameras(const std::string& json_path, int width, int height) {
+  io::CameraSet set = io::read_transforms_json(json_path);
+  std::vector<View> out;
+  for (const auto& cv : set.views) {
+    const io::Intrinsics& k = set.of(cv);
+    View v;
+    v.name = fs::path(cv.name).filename().string();
+    // Pinhole even when the file has distortion: training undistorts to the same fx, fy, cx, cy.
+    v.cam = to_camera(cv, k, width > 0 ? width : k.width, height > 0 ? height : k.height);
+    out.push_back(std::move(v));
+  }
+  return out;
+}
+
+Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test) {
+  Dataset d = start(scale, white_bg);
+  fs::path p(dir);
+  if (!fs::exists(p / "transforms_train.json")) fail(dir, "transforms_train.json: missing");
+  d.train = load_split(p, "transforms_train.json", scale, d.background);
+  if (load_test) {
+    if (fs::exists(p / "transforms_val.json")) d.test = load_split(p, "transforms_val.json", scale, d.background);
+    else if (fs::exists(p / "transforms_test.json"))
+      d.test = load_split(p, "transforms_test.json", scale, d.background);
+  }
+  set_extent(d);
   return d;
+}
+
+Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool load_test) {
+  Dataset d = start(scale, white_bg);
+  std::string model = io::colmap_model_dir(dir);
+  io::CameraSet set = io::read_colmap(model);
+  if (set.views.empty()) fail(model, "images: no images in the model");
+  // The reference's --eval: sorted by name, every 8th (from the first) is test.
+  std::vector<io::CameraView> views = set.views;
+  std::sort(views.begin(), views.end(), [](auto& a, auto& b) { return a.name < b.name; });
+  std::vector<fs::path> roots = {fs::path(dir) / "images", fs::path(dir)};
+  for (size_t i = 0; i < views.size(); ++i) {
+    View v = load_view(set, views[i], roots, strf("%s: images: %s", model.c_str(), views[i].name.c_str()), scale,
+                       d.background);
+    (load_test && i % 8 == 0 ? d.test : d.train).push_back(std::move(v));
+  }
+  if (d.train.empty()) fail(model, "images: too few images for a train split");
+  for (const auto& p : set.points)
+    for (int k = 0; k < 3; ++k) {
+      d.points_xyz.push_back(float(p.xyz[k]));
+      d.points_rgb.push_back(p.rgb[k] / 255.f);
+    }
+  set_extent(d);
+  return d;
+}
+
+Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool load_test) {
+  if (fs::exists(fs::path(dir) / "transforms_train.json")) return load_transforms(dir, scale, white_bg, load_test);
+  if (fs::is_directory(fs::path(dir) / "sparse")) return load_colmap(dir, scale, white_bg, load_test);
+  fail(dir, "transforms_train.json: missing (and no COLMAP sparse/0 or sparse)");
 }
 
 // ---------------------------------------------------------------- training

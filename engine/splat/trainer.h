@@ -33,14 +33,24 @@ struct Dataset {
   std::vector<View> train, test;
   std::array<float, 3> background = {0, 0, 0};
   float extent = 1;  // 1.1 x the largest camera distance from their centroid (the reference's)
+  std::vector<float> points_xyz, points_rgb;  // COLMAP points3D (load_colmap only), for the initial model
 };
 
-// NeRF-synthetic / instant-ngp transforms_{train,val|test}.json (OpenGL
-// camera-to-world, camera_angle_x or fl_x/fl_y/cx/cy). RGBA images are
-// composited over the background; `scale` resizes (area filter).
+// All loaders read cameras through io/cameras.h. RGBA images are composited
+// over the background; `scale` resizes (area filter). Distorted cameras
+// (instant-ngp k1..p2, COLMAP OPENCV/RADIAL) are undistorted on load to the
+// pinhole with the same fx, fy, cx, cy; pixels with no source take the background.
+//
+// NeRF-synthetic / instant-ngp transforms_{train,val|test}.json.
 Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test = true);
+// COLMAP model in DIR/sparse/0 (or DIR/sparse), images by name under
+// DIR/images (or DIR). With load_test, every 8th image by name (from the
+// first) is held out as test, as the reference's --eval.
+Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool load_test = true);
+// load_transforms when DIR has transforms_train.json, else load_colmap.
+Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool load_test = true);
 // Cameras only (no images) from a transforms.json; sizes from w/h, the
-// first image, or width/height when given (> 0, intrinsics scaled to it).
+// image, or width/height when given (> 0, intrinsics scaled to it).
 std::vector<View> load_cameras(const std::string& json_path, int width = 0, int height = 0);
 // Area / bilinear resize of an image by `scale`.
 ImageF resize(const ImageF& im, int w, int h);

@@ -66,5 +66,5 @@ px_add_test(stereo_dataset SOURCES stereo/test_stereo_dataset.cpp LIBS px_stereo
 px_add_test(splat SOURCES splat/test_model.cpp splat/test_render.cpp splat/test_train.cpp splat/test_loss.cpp
             splat/test_loaders.cpp LIBS px_splat)
 px_add_test(splat_dataset SOURCES splat/test_lego.cpp LIBS px_splat DATASET)
-px_add_test(nerf SOURCES nerf/test_nerf.cpp LIBS px_nerf)
+px_add_test(nerf SOURCES nerf/test_nerf.cpp nerf/test_nerf_loaders.cpp LIBS px_nerf)
 px_add_test(nerf_dataset SOURCES nerf/test_nerf_dataset.cpp LIBS px_nerf DATASET)

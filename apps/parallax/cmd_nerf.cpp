@@ -131,8 +131,8 @@ void add_nerf(Families& fam) {
   nerf->require_subcommand(1);
 
   auto ta = std::make_shared<TrainArgs>();
-  auto* tr = nerf->add_subcommand("train", "Train a NeRF on a transforms.json dataset");
-  tr->add_option("--data", ta->data, "Dataset folder (transforms_train.json or transforms.json)")->required();
+  auto* tr = nerf->add_subcommand("train", "Train a NeRF on a transforms.json or COLMAP dataset");
+  tr->add_option("--data", ta->data, "Dataset folder (transforms_train.json, transforms.json, or COLMAP sparse/0 + images/)")->required();
   tr->add_option("--out", ta->out, "Output folder (model.pxnerf, metrics.json)")->required();
   tr->add_option("--steps", ta->steps, "Training steps (default 1000)")->check(CLI::Range(1, 1000000));
   tr->add_option("--split", ta->split, "Training split (default train)");

@@ -1,108 +1,59 @@
 #include "nerf/dataset.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
+#include "io/cameras.h"
 #include "io/image_io.h"
 
 namespace px::nerf {
 namespace fs = std::filesystem;
-using nlohmann::json;
 
 namespace {
 
-float num(const json& j, const char* key, const std::string& where, float def, bool required = false) {
-  auto it = j.find(key);
-  if (it == j.end()) {
-    if (required) fail(where, std::string(key) + ": missing");
-    return def;
-  }
-  if (!it->is_number()) fail(where, std::string(key) + ": not a number");
-  return it->get<float>();
-}
-
-Dataset parse(const fs::path& path, int width, int height, int downscale) {
-  const std::string where = path.string();
-  json j;
-  try {
-    j = json::parse(read_text(path));
-  } catch (const json::exception& e) {
-    fail(where, std::string("JSON: ") + e.what());
-  }
+// Cameras of a shared-loader set in grid space (p' = p * scale + offset,
+// OpenGL camera axes), with the instant-ngp defaults when the file gives none.
+Dataset from_set(const io::CameraSet& set, const std::string& where) {
   Dataset d;
-  d.aabb_scale = num(j, "aabb_scale", where, 1.f);
+  if (set.aabb_scale != 0) d.aabb_scale = float(set.aabb_scale);
   {
     float l = std::log2(d.aabb_scale);
     if (d.aabb_scale < 1 || l != std::floor(l) || d.aabb_scale > 128) fail(where, "aabb_scale: must be a power of two in [1, 128]");
   }
-  d.scale = num(j, "scale", where, 0.33f);
-  if (auto it = j.find("offset"); it != j.end()) {
-    if (!it->is_array() || it->size() != 3) fail(where, "offset: must be [x, y, z]");
-    for (int k = 0; k < 3; ++k) d.offset[k] = (*it)[k].get<float>();
-  }
-  if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty()) fail(where, "frames: missing or empty");
-  for (size_t fi = 0; fi < j["frames"].size(); ++fi) {
-    const json& f = j["frames"][fi];
-    std::string fw = where + ": frames[" + std::to_string(fi) + "]";
-    if (!f.contains("file_path") || !f["file_path"].is_string()) fail(fw, "file_path: missing");
-    if (!f.contains("transform_matrix") || !f["transform_matrix"].is_array() || f["transform_matrix"].size() < 3)
-      fail(fw, "transform_matrix: missing or not 4x4");
+  if (set.has_scale) d.scale = float(set.scale);
+  if (set.has_offset)
+    for (int k = 0; k < 3; ++k) d.offset[k] = float(set.offset[k]);
+  if (set.views.empty()) fail(where, "frames: missing or empty");
+  for (const io::CameraView& v : set.views) {
+    const io::Intrinsics& k = set.of(v);
+    // The ray generator models k1, k2, p1, p2 only.
+    if (k.dist.k3 != 0) fail(where, strf("%s: k3: not supported by the NeRF camera (k1, k2, p1, p2 only)", v.name.c_str()));
+    Eigen::Matrix4d gl = io::opencv_to_opengl(v.c2w);
     NerfCamera c{};
-    const json& M = f["transform_matrix"];
     for (int r = 0; r < 3; ++r) {
-      if (!M[r].is_array() || M[r].size() != 4) fail(fw, "transform_matrix: not 4x4");
-      for (int k = 0; k < 4; ++k) c.c2w[r * 4 + k] = M[r][k].get<float>();
+      for (int j = 0; j < 4; ++j) c.c2w[r * 4 + j] = float(gl(r, j));
       c.c2w[r * 4 + 3] = c.c2w[r * 4 + 3] * d.scale + d.offset[r];
     }
-    // Intrinsics: per frame or global.
-    auto get = [&](const char* k, float def) { return f.contains(k) ? num(f, k, fw, def) : num(j, k, where, def); };
-    float w = get("w", 0), h = get("h", 0);
-    d.files.push_back(f["file_path"].get<std::string>());
-    c.width = uint32_t(w);
-    c.height = uint32_t(h);
-    c.fx = get("fl_x", 0);
-    c.fy = get("fl_y", 0);
-    c.cx = get("cx", w * 0.5f);
-    c.cy = get("cy", h * 0.5f);
-    c.k1 = get("k1", 0);
-    c.k2 = get("k2", 0);
-    c.p1 = get("p1", 0);
-    c.p2 = get("p2", 0);
-    if (c.fx == 0) {
-      float ax = get("camera_angle_x", 0);
-      if (ax <= 0 || ax >= 3.14f) fail(where, "camera_angle_x: missing or out of range (and no fl_x)");
-      c.fx = -1.f - ax;  // resolved once the width is known (negative marks "from angle")
-    }
+    c.width = uint32_t(k.width), c.height = uint32_t(k.height);
+    c.fx = float(k.fx), c.fy = float(k.fy), c.cx = float(k.cx), c.cy = float(k.cy);
+    c.k1 = float(k.dist.k1), c.k2 = float(k.dist.k2), c.p1 = float(k.dist.p1), c.p2 = float(k.dist.p2);
     d.cameras.push_back(c);
+    d.files.push_back(v.name);
   }
-  (void)width;
-  (void)height;
-  (void)downscale;
   return d;
 }
 
+// Scales the intrinsics to a w x h image (downscale, or the actual size).
 void finish_intrinsics(NerfCamera& c, uint32_t w, uint32_t h) {
-  if (c.width == 0 || c.height == 0) {
-    c.cx = w * 0.5f;
-    c.cy = h * 0.5f;
-  } else if (c.width != w || c.height != h) {
+  if (c.width != w || c.height != h) {
     float sx = float(w) / c.width, sy = float(h) / c.height;
-    c.cx *= sx;
-    c.cy *= sy;
-    if (c.fx > 0) {
-      c.fx *= sx;
-      c.fy *= sy;
-    }
+    c.cx *= sx, c.fx *= sx;
+    c.cy *= sy, c.fy *= sy;
   }
-  if (c.fx < 0) {
-    float ax = -c.fx - 1.f;
-    c.fx = 0.5f * w / std::tan(0.5f * ax);
-  }
-  if (c.fy <= 0) c.fy = c.fx;
   c.width = w;
   c.height = h;
 }
@@ -123,9 +74,27 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
   if (downscale < 1) fail(dir, "downscale: must be >= 1");
   fs::path json_path = fs::path(dir) / ("transforms_" + split + ".json");
   if (split.empty() || !fs::exists(json_path)) json_path = fs::path(dir) / "transforms.json";
-  if (!fs::exists(json_path)) fail(dir, "transforms_" + split + ".json / transforms.json: not found");
-  Dataset d = parse(json_path, 0, 0, downscale);
-  fs::path base = json_path.parent_path();
+  Dataset d;
+  fs::path base;
+  if (fs::exists(json_path)) {
+    d = from_set(io::read_transforms_json(json_path.string()), json_path.string());
+    base = json_path.parent_path();
+  } else if (fs::is_directory(fs::path(dir) / "sparse")) {
+    std::string model = io::colmap_model_dir(dir);
+    io::CameraSet set = io::read_colmap(model);
+    // Splits as splat's (the 3DGS reference's --eval): sorted by name, every
+    // 8th from the first is val/test, the rest train; no split = all.
+    std::sort(set.views.begin(), set.views.end(), [](auto& a, auto& b) { return a.name < b.name; });
+    std::vector<io::CameraView> keep;
+    for (size_t i = 0; i < set.views.size(); ++i)
+      if (split.empty() || (split == "train") == (i % 8 != 0)) keep.push_back(set.views[i]);
+    set.views = keep;
+    d = from_set(set, model);
+    base = fs::is_directory(fs::path(dir) / "images") ? fs::path(dir) / "images" : fs::path(dir);
+    json_path = model;
+  } else {
+    fail(dir, "transforms_" + split + ".json / transforms.json: not found (and no COLMAP sparse/0 or sparse)");
+  }
   // Frames whose image file is missing are skipped (instant-ngp's fox lists
   // 67 frames for 50 photos), with a warning.
   {
@@ -149,7 +118,6 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
     fs::path ip = image_path(base, d.files[i]);
     d.files[i] = ip.string();
     if (!load_images) {
-      if (c.width == 0) fail(json_path.string(), "w/h: needed when images are not loaded");
       finish_intrinsics(c, c.width / downscale, c.height / downscale);
       continue;
     }
@@ -178,21 +146,9 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
 }
 
 Dataset load_cameras(const std::string& json_path, int width, int height) {
-  Dataset d = parse(json_path, width, height, 1);
-  fs::path base = fs::path(json_path).parent_path();
-  for (size_t i = 0; i < d.cameras.size(); ++i) {
-    NerfCamera& c = d.cameras[i];
-    uint32_t w = width > 0 ? uint32_t(width) : c.width, h = height > 0 ? uint32_t(height) : c.height;
-    if (w == 0 || h == 0) {
-      // NeRF-synthetic files carry no size: take it from the image when present.
-      fs::path ip = image_path(base, d.files[i]);
-      if (!fs::exists(ip)) fail(json_path, "w/h: missing; pass --width/--height");
-      ImageU8 im = io::read_image_u8(ip.string());
-      w = w ? w : uint32_t(im.width());
-      h = h ? h : uint32_t(im.height());
-    }
-    finish_intrinsics(c, w, h);
-  }
+  Dataset d = from_set(io::read_transforms_json(json_path), json_path);
+  for (NerfCamera& c : d.cameras)
+    finish_intrinsics(c, width > 0 ? uint32_t(width) : c.width, height > 0 ? uint32_t(height) : c.height);
   return d;
 }
 

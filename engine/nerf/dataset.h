@@ -1,8 +1,10 @@
 #pragma once
-// NeRF datasets: NeRF-synthetic and instant-ngp transforms.json (fl_x/fl_y,
-// cx/cy, w/h, k1/k2/p1/p2 distortion, aabb_scale, scale, offset), with cameras
-// mapped to grid space (p' = p * scale + offset; OpenGL camera axes kept).
-// Interim loader inside px_nerf until the shared engine/io/cameras lands.
+// NeRF datasets through the shared camera loaders (io/cameras.h):
+// NeRF-synthetic and instant-ngp transforms.json (fl_x/fl_y, cx/cy, w/h,
+// k1/k2/p1/p2 distortion, aabb_scale, scale, offset) or a COLMAP model, with
+// cameras mapped to grid space (p' = p * scale + offset, instant-ngp's
+// defaults 0.33 and 0.5 when absent; OpenGL camera axes). Distortion stays on
+// the camera: the ray generator models it.
 #include <string>
 #include <vector>
 
@@ -22,7 +24,10 @@ struct Dataset {
 };
 
 // Reads DIR/transforms_<split>.json, or DIR/transforms.json when split is "" or
-// that file is absent. `downscale` (1, 2, 4, ...) shrinks images and intrinsics.
+// that file is absent; else a COLMAP model in DIR/sparse/0 (or DIR/sparse),
+// images by name under DIR/images (or DIR), sorted by name with every 8th
+// (from the first) as "val"/"test", the rest "train", all for "" (as splat).
+// `downscale` (1, 2, 4, ...) shrinks images and intrinsics.
 Dataset load_dataset(const std::string& dir, const std::string& split, bool load_images = true, int downscale = 1);
 // Only the cameras of a transforms file (for `nerf render`), sized w x h if non-zero.
 Dataset load_cameras(const std::string& json_path, int width = 0, int height = 0);

@@ -139,6 +139,14 @@ Dataset start(float scale, bool white_bg) {
   return d;
 }
 
+void add_points(const io::CameraSet& set, Dataset& d) {
+  for (const auto& p : set.points)
+    for (int k = 0; k < 3; ++k) {
+      d.points_xyz.push_back(float(p.xyz[k]));
+      d.points_rgb.push_back(p.rgb[k] / 255.f);
+    }
+}
+
 void set_extent(Dataset& d) {
   std::array<double, 3> c = {0, 0, 0};
   for (auto& v : d.train) {
@@ -197,11 +205,7 @@ Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool loa
     (load_test && i % 8 == 0 ? d.test : d.train).push_back(std::move(v));
   }
   if (d.train.empty()) fail(model, "images: too few images for a train split");
-  for (const auto& p : set.points)
-    for (int k = 0; k < 3; ++k) {
-      d.points_xyz.push_back(float(p.xyz[k]));
-      d.points_rgb.push_back(p.rgb[k] / 255.f);
-    }
+  add_points(set, d);
   set_extent(d);
   return d;
 }
@@ -451,7 +455,7 @@ std::pair<double, double> Trainer::evaluate(const std::vector<View>& views) {
 
 double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint32_t iters) {
   // Half resolution and 10k Gaussians keep it to minutes on lavapipe.
-  Dataset d = load_transforms(dataset_dir, 0.5f, true);
+  Dataset d = load_dataset(dataset_dir, 0.5f, true);
   if (d.test.empty()) fail(dataset_dir, "no val/test split for the held-out view");
   d.test.resize(1);
   TrainOptions o;
@@ -460,18 +464,11 @@ double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint
   o.densify_every = 100;
   o.densify_from = std::min(o.densify_from, iters / 2);
   // Start from the dataset's sparse COLMAP points when it has them, as on real data.
+  const fs::path model = io::colmap_model_dir(dataset_dir);
+  if (d.points_xyz.empty() && (fs::exists(model / "points3D.txt") || fs::exists(model / "points3D.bin")))
+    add_points(io::read_colmap(model.string()), d);
   std::optional<Model> init;
-  const auto sparse = std::filesystem::path(dataset_dir) / "sparse" / "0";
-  if (std::filesystem::exists(sparse / "points3D.txt")) {
-    io::CameraSet cs = io::read_colmap_text(sparse.string());
-    std::vector<float> xyz, rgb;
-    for (const auto& p : cs.points)
-      for (int k = 0; k < 3; ++k) {
-        xyz.push_back(float(p.xyz[k]));
-        rgb.push_back(p.rgb[k] / 255.f);
-      }
-    if (!cs.points.empty()) init = model_from_points(xyz, rgb, o.sh_degree);
-  }
+  if (!d.points_xyz.empty()) init = model_from_points(d.points_xyz, d.points_rgb, o.sh_degree);
   Trainer t(gpu::default_context(), d, o, init ? &*init : nullptr);
   for (uint32_t i = 0; i < iters; ++i) t.step();
   ImageF im = t.render(d.test[0].cam);

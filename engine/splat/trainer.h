@@ -108,8 +108,8 @@ class Trainer {
   size_t order_pos_ = 0;
 };
 
-// Trains briefly on a dataset folder (transforms_*.json) at half resolution,
-// from its sparse/0 COLMAP points when present, else 10k random Gaussians
+// Trains briefly on a dataset folder (load_dataset) at half resolution,
+// from its COLMAP points when present, else 10k random Gaussians
 // (white background), renders the first held-out
 // view, writes `<out>/demo_splat.png` (rendered | ground truth) and returns
 // its PSNR. About 1 s per iteration on a loaded 2-core lavapipe.

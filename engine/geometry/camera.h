@@ -21,7 +21,11 @@ using Mat3 = Eigen::Matrix3d;
 // OpenCV order: k1 k2 p1 p2 k3 k4 k5 k6. k4-k6 (the rational denominator) are
 // zero for the plain 5-coefficient model.
 struct Distortion {
-  std::array<double, 8> c{};
+  std::array<double, 8> c{};  // OpenCV order: k1 k2 p1 p2 k3 k4 k5 k6
+  // The five-coefficient model of COLMAP OPENCV / instant-ngp / io::Distortion.
+  static Distortion opencv(double k1, double k2, double p1, double p2, double k3 = 0) {
+    return Distortion{{k1, k2, p1, p2, k3, 0, 0, 0}};
+  }
   bool rational() const { return c[5] != 0 || c[6] != 0 || c[7] != 0; }
   bool is_zero() const;
   // Normalised undistorted -> normalised distorted.

@@ -1,33 +1,21 @@
 #pragma once
-// OpenCV radial-tangential distortion on normalised image coordinates.
-// TODO(dedupe): engine/geometry (branch calib) owns the project's distortion
-// model; replace these with it once merged. Mirrors shaders/scene/scene_common.glsl.
+// The scene cameras' lens model is engine/geometry's (OpenCV's
+// radial-tangential); these adapt io::Distortion to it. The renderer's GPU
+// side mirrors distort() in shaders/scene/scene_common.glsl.
 #include <Eigen/Core>
 
+#include "geometry/camera.h"
 #include "io/cameras.h"
 
 namespace px::scene {
 
-inline Eigen::Vector2d distort(const Eigen::Vector2d& x, const io::Distortion& d) {
-  double r2 = x.squaredNorm();
-  double radial = 1 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3));
-  double xy = x.x() * x.y();
-  return {x.x() * radial + 2 * d.p1 * xy + d.p2 * (r2 + 2 * x.x() * x.x()),
-          x.y() * radial + d.p1 * (r2 + 2 * x.y() * x.y()) + 2 * d.p2 * xy};
+inline geometry::Distortion lens(const io::Distortion& d) {
+  return geometry::Distortion::opencv(d.k1, d.k2, d.p1, d.p2, d.k3);
 }
 
-// Fixed-point inverse (OpenCV undistortPoints), 20 iterations.
-inline Eigen::Vector2d undistort(const Eigen::Vector2d& xd, const io::Distortion& d) {
-  Eigen::Vector2d x = xd;
-  for (int i = 0; i < 20; ++i) {
-    double r2 = x.squaredNorm();
-    double radial = 1 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3));
-    double xy = x.x() * x.y();
-    Eigen::Vector2d tang(2 * d.p1 * xy + d.p2 * (r2 + 2 * x.x() * x.x()), d.p1 * (r2 + 2 * x.y() * x.y()) + 2 * d.p2 * xy);
-    x = (xd - tang) / radial;
-  }
-  return x;
-}
+// Normalised undistorted -> distorted, and its inverse.
+inline Eigen::Vector2d distort(const Eigen::Vector2d& x, const io::Distortion& d) { return lens(d).distort(x); }
+inline Eigen::Vector2d undistort(const Eigen::Vector2d& xd, const io::Distortion& d) { return lens(d).undistort(xd); }
 
 // Pixel of a camera-space point (z > 0), with distortion.
 inline Eigen::Vector2d project(const io::Intrinsics& k, const Eigen::Vector3d& pc) {

@@ -61,8 +61,7 @@ fs::path find_image(const std::vector<fs::path>& roots, const std::string& name,
 // cx, cy (bilinear); pixels whose source falls outside get alpha 0, so they
 // composite to the background.
 ImageF undistort(const ImageF& im, const io::Intrinsics& k) {
-  geometry::Distortion d;
-  d.c = {k.dist.k1, k.dist.k2, k.dist.p1, k.dist.p2, k.dist.k3, 0, 0, 0};
+  const auto d = geometry::Distortion::opencv(k.dist.k1, k.dist.k2, k.dist.p1, k.dist.p2, k.dist.k3);
   int W = im.width(), H = im.height(), C = im.channels();
   ImageF out(W, H, 4);
   for (int y = 0; y < H; ++y)

@@ -187,14 +187,20 @@ void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t see
              g, {}, p);
 }
 
-void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
+// One sample point (32 B) and one value per occupancy cell.
+void GpuField::ensure_occ_scratch(uint32_t cells) {
   auto& b = *b_;
-  const Config& c = model_.config;
-  uint32_t cells = uint32_t(model_.occ_density.size());
   if (b.occ_samples.size() < uint64_t(cells) * 32) {
     b.occ_samples = Buffer(ctx_, uint64_t(cells) * 32);
     b.occ_values = Buffer(ctx_, uint64_t(cells) * 4);
   }
+}
+
+void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
+  auto& b = *b_;
+  const Config& c = model_.config;
+  uint32_t cells = uint32_t(model_.occ_density.size());
+  ensure_occ_scratch(cells);
   OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
             b.occ_mean.address(), c.occ_res, c.cascades(), seed, 1, opt_.occ_decay, c.min_step(),
             opt_.occ_threshold, 0};
@@ -218,10 +224,7 @@ void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& de
   auto& b = *b_;
   const Config& c = model_.config;
   uint32_t cells = uint32_t(model_.occ_density.size());
-  if (b.occ_samples.size() < uint64_t(cells) * 32) {
-    b.occ_samples = Buffer(ctx_, uint64_t(cells) * 32);
-    b.occ_values = Buffer(ctx_, uint64_t(cells) * 4);
-  }
+  ensure_occ_scratch(cells);
   {
     Stream s(ctx_);
     OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),

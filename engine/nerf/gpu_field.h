@@ -94,6 +94,7 @@ class GpuField {
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
+  void ensure_occ_scratch(uint32_t cells);
   void record_march(gpu::Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel, uint32_t n_cams,
                     const gpu::Buffer& cams, uint32_t cap, bool use_occ);
 

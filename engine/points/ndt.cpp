@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "points/parallel.h"
 #include "points/registration.h"
+#include "points/se3.h"
 
 namespace px::points {
 namespace {
@@ -61,19 +62,7 @@ Grid build(const std::vector<Eigen::Vector3d>& pts, double res) {
   return g;
 }
 
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-Eigen::Matrix4d exp_se3(const Vector6d& x) {
-  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
-  double th = x.head<3>().norm();
-  if (th > 1e-12) T.block<3, 3>(0, 0) = Eigen::AngleAxisd(th, x.head<3>() / th).toRotationMatrix();
-  T.block<3, 1>(0, 3) = x.tail<3>();
-  return T;
-}
+using detail::skew;
 
 // Trial step of More & Thuente (1994), section 4, from the best point so
 // far (al, fl, gl), the other interval end (au, fu, gu) and the last trial
@@ -247,14 +236,14 @@ RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, con
     // (w, v - a w x v): the translation of T(a) is rotated by the perturbation.
     auto phi = [&](double a, const Vector6d& dir, double& dphi) {
       Vector6d ga = Vector6d::Zero();
-      double fa = evaluate(exp_se3(a * dir) * r.T, &ga, nullptr);
+      double fa = evaluate(detail::se3_exp(a * dir) * r.T, &ga, nullptr);
       Vector6d da = dir;
       da.tail<3>() -= a * dir.head<3>().cross(dir.tail<3>());
       dphi = ga.dot(da);
       return fa;
     };
     double a = more_thuente(phi, d, F, g.dot(d), len, o.step_size, o.transformation_epsilon / 2);
-    r.T = exp_se3(a * d) * r.T;
+    r.T = detail::se3_exp(a * d) * r.T;
     if (it > 0 && a < o.transformation_epsilon) {
       r.converged = true;
       break;

@@ -5,16 +5,7 @@ set -u
 P=$1
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
-fail() { echo "FAIL: $*"; exit 1; }
-# Bad input exits 2 with exactly one error line ("parallax: ..."), the last
-# line on stderr (a finished progress bar may precede it without -q).
-bad() {
-  "$P" "$@" >"$T/out" 2>"$T/err"
-  rc=$?
-  [ $rc -eq 2 ] || fail "'$*' exited $rc, expected 2"
-  [ "$(grep -c '^parallax: ' "$T/err")" -eq 1 ] || fail "'$*': expected one error line: $(cat "$T/err")"
-  tail -n 1 "$T/err" | grep -q '^parallax: ' || fail "'$*': the error is not the last line: $(cat "$T/err")"
-}
+. "$(dirname "$0")/cli_lib.sh"
 "$P" -q sl patterns --width 96 --height 8 --period 12 --out "$T/pat" --json >"$T/p.json" || fail "sl patterns"
 python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['steps']==4 and j['gray_bits']==4 and len(j['files'])==8" "$T/p.json" || fail "sl patterns --json"
 "$P" -q sl decode --phase "$T/pat/phase_*.png" --gray "$T/pat/gray_*.png" --period 12 --out "$T/dec" --json >"$T/d.json" || fail "sl decode"

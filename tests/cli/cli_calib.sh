@@ -7,16 +7,7 @@ D=${PX_DATA:-$2}/stereo/calib-chessboard  # $PX_DATA overrides, as in the C++ te
 [ -d "$D" ] || { echo "SKIP: $D is absent"; exit 77; }
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
-fail() { echo "FAIL: $*"; exit 1; }
-# Bad input exits 2 with exactly one error line ("parallax: ..."), the last
-# line on stderr (a finished progress bar may precede it without -q).
-bad() {
-  "$P" "$@" >"$T/out" 2>"$T/err"
-  rc=$?
-  [ $rc -eq 2 ] || fail "'$*' exited $rc, expected 2"
-  [ "$(grep -c '^parallax: ' "$T/err")" -eq 1 ] || fail "'$*': expected one error line: $(cat "$T/err")"
-  tail -n 1 "$T/err" | grep -q '^parallax: ' || fail "'$*': the error is not the last line: $(cat "$T/err")"
-}
+. "$(dirname "$0")/cli_lib.sh"
 "$P" -q calib mono --images "$D/left*.jpg" --board 9x6 --square 1 --out "$T/mono.json" --json >"$T/m.json" || fail "calib mono"
 python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['rms']<0.1575 and len(j['views'])>=24, j['rms']" "$T/m.json" || fail "calib mono --json"
 "$P" -q calib stereo --left "$D/left*.jpg" --right "$D/right*.jpg" --board 9x6 --out "$T/st.json" --json >"$T/s.json" || fail "calib stereo"

@@ -22,7 +22,7 @@ void main() {
   vec2 m = vec2(proj.v[12 * g], proj.v[12 * g + 1]);
   uint depth = floatBitsToUint(proj.v[12 * g + 2]);  // > 0: bits order like values
   ivec2 lo, hi;
-  tile_rect(F, m, proj.v[12 * g + 7], lo, hi);
+  tile_rect(F, m, vec2(proj.v[12 * g + 7], proj.v[12 * g + 11]), lo, hi);
   PxU32 keys = PxU32(F.keys), vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   for (int y = lo.y; y < hi.y; ++y)
     for (int x = lo.x; x < hi.x; ++x) {

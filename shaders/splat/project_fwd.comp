@@ -3,7 +3,7 @@
 // the 0.3 low-pass (and Mip-Splatting opacity compensation when
 // antialiased), SH colour for this view, tiles touched.
 //   in : means [N][3], scales [N][3], quats [N][4], opacities [N], sh [N][K][3]
-//   out: proj [N][12] (x y depth opacity | conic a b c radius | r g b 0)
+//   out: proj [N][12] (x y depth opacity | conic a b c rx | r g b ry)
 //        counts [N] tiles touched, 0 when culled
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
@@ -50,14 +50,14 @@ void main() {
   float comp = (F.flags & PX_SPLAT_ANTIALIASED) != 0u ? sqrt(max(det0 / det, 0.)) : 1.;
   float mid = 0.5 * (a + c);
   float lam = mid + sqrt(max(0.1, mid * mid - det));
-  float radius = ceil(3. * sqrt(lam));
+  float op = comp / (1. + exp(-PxF32(F.opacities).v[g]));
+  vec2 r = splat_extent(op, a, c, lam);
   vec2 m = vec2(F.fx * t.x * iz + F.cx, F.fy * t.y * iz + F.cy);
   ivec2 lo, hi;
-  tile_rect(F, m, radius, lo, hi);
+  tile_rect(F, m, r, lo, hi);
   uint cnt = uint((hi.x - lo.x) * (hi.y - lo.y));
   if (cnt == 0u) return;
 
-  float op = comp / (1. + exp(-PxF32(F.opacities).v[g]));
   vec3 dir = normalize(p - vec3(F.campos[0], F.campos[1], F.campos[2]));
   float bs[16];
   sh_basis(dir, F.sh_degree, bs);
@@ -74,9 +74,10 @@ void main() {
   proj.v[12 * g + 4] = c / det;
   proj.v[12 * g + 5] = -b / det;
   proj.v[12 * g + 6] = a / det;
-  proj.v[12 * g + 7] = radius;
+  proj.v[12 * g + 7] = r.x;
   proj.v[12 * g + 8] = col.x;
   proj.v[12 * g + 9] = col.y;
   proj.v[12 * g + 10] = col.z;
+  proj.v[12 * g + 11] = r.y;
   counts.v[g] = cnt;
 }

@@ -89,38 +89,45 @@ void main() {
       vec3 Q = subgroupShuffle(lb.xyz, j);
       vec3 c = subgroupShuffle(lc.xyz, j);
       uint i = hi - 1u - j;
-      vec4 g0 = vec4(0.), g1 = vec4(0.);  // mean xy, conic a b | conic c, opacity, r g
-      float g2 = 0.;                      // b
+      // Sums over the tile's pixels, in factored form (constants per Gaussian
+      // are applied once after the reduction): g0 = sum dpw * (u, v, dx^2, dx dy),
+      // g1 = (sum dpw dy^2, sum dpw, sum w dL/dr, sum w dL/dg), g2 = sum w dL/db,
+      // with dpw = G dL/dalpha where alpha is not clamped.
+      vec4 g0 = vec4(0.), g1 = vec4(0.);
+      float g2 = 0.;
       bool hit = false;
+      float hx = -0.5 * Q.x, hz = -0.5 * Q.z;
       [[unroll]] for (int k = 0; k < PPT; ++k) {
-        if (i >= last[k]) continue;
         vec2 d = A.xy - pf[k];
-        float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
+        float power = d.x * (hx * d.x - Q.y * d.y) + hz * d.y * d.y;
         float G = exp(power);
         float raw = A.w * G;
-        float alpha = min(PX_SPLAT_ALPHA_MAX, raw);
-        if (power > 0. || alpha < PX_SPLAT_ALPHA_MIN) continue;
-        hit = true;
-        T[k] = T[k] / (1. - alpha);
+        // A pixel the Gaussian does not reach gets alpha 0: T, w and the
+        // colour fold below are then no-ops, so only dpw needs the mask.
+        bool ok = i < last[k] && power <= 0. && raw >= PX_SPLAT_ALPHA_MIN;
+        hit = hit || ok;
+        float alpha = ok ? min(PX_SPLAT_ALPHA_MAX, raw) : 0.;
+        float ia = 1. / (1. - alpha);
+        T[k] *= ia;
         float w = alpha * T[k];
         g1.zw += w * dpix[k].xy;
         g2 += w * dpix[k].z;
-        accum[k] = last_alpha[k] * last_color[k] + (1. - last_alpha[k]) * accum[k];
+        accum[k] += last_alpha[k] * (last_color[k] - accum[k]);
         last_color[k] = c;
-        float dalpha = dot(c - accum[k], dpix[k]) * T[k];
         last_alpha[k] = alpha;
-        dalpha -= tb[k] / (1. - alpha);
-        if (raw < PX_SPLAT_ALPHA_MAX) {
-          float dpow = G * A.w * dalpha;
-          g0 += dpow * vec4(-Q.x * d.x - Q.y * d.y, -Q.z * d.y - Q.y * d.x, -0.5 * d.x * d.x, -d.x * d.y);
-          g1.x += dpow * (-0.5 * d.y * d.y);
-          g1.y += G * dalpha;
-        }
+        float dalpha = dot(c - accum[k], dpix[k]) * T[k] - tb[k] * ia;
+        float dpw = ok && raw < PX_SPLAT_ALPHA_MAX ? G * dalpha : 0.;
+        float ex = dpw * d.x, ey = dpw * d.y;
+        g0 += vec4(dpw * (Q.x * d.x + Q.y * d.y), dpw * (Q.z * d.y + Q.y * d.x), ex * d.x, ex * d.y);
+        g1.x += ey * d.y;
+        g1.y += dpw;
       }
       if (!subgroupAny(hit)) continue;  // slots stay zero (det mode clears them)
       g0 = subgroupAdd(g0);
       g1 = subgroupAdd(g1);
       g2 = subgroupAdd(g2);
+      g0 *= A.w * vec4(-1., -1., -0.5, -1.);
+      g1.x *= -0.5 * A.w;
       uint pj = subgroupShuffle(my_p, j), gj = subgroupShuffle(my_g, j);
       if (subgroupElect()) {
         float v[PX_SPLAT_G2D] = float[](g0.x, g0.y, g0.z, g0.w, g1.x, g1.y, g1.z, g1.w, g2);

@@ -66,8 +66,19 @@ void sh_basis_grad(vec3 d, uint deg, out vec3 g[16]) {
   g[15] = SH_C3[6] * vec3(3. * xx - 3. * yy, -6. * x * y, 0.);
 }
 
-// Tiles [lo, hi) covered by a splat at pixel position m with radius r.
-void tile_rect(in SplatFrame F, vec2 m, float r, out ivec2 lo, out ivec2 hi) {
+// Half extents in pixels of the box outside which alpha = op G < 1/255, so
+// no pixel there blends: G >= 1/(255 op) <=> d^T S^-1 d <= 2 ln(255 op), whose
+// box is sqrt(tau S_xx) by sqrt(tau S_yy). Capped by the reference's 3-sigma
+// circle; (0, 0) when op < 1/255. Fewer tiles than the circle alone, and the
+// same image. a, c: the 2D covariance diagonal; lam its largest eigenvalue.
+vec2 splat_extent(float op, float a, float c, float lam) {
+  float tau = 2. * log(255. * op);
+  if (!(tau > 0.)) return vec2(0.);
+  return min(vec2(ceil(3. * sqrt(lam))), ceil(sqrt(tau * vec2(a, c))));
+}
+
+// Tiles [lo, hi) covered by a splat at pixel position m with half extents r.
+void tile_rect(in SplatFrame F, vec2 m, vec2 r, out ivec2 lo, out ivec2 hi) {
   ivec2 tiles = ivec2(F.tiles_x, F.tiles_y);
   lo = clamp(ivec2(floor((m - r) / float(PX_SPLAT_TILE))), ivec2(0), tiles);
   hi = clamp(ivec2(ceil((m + r) / float(PX_SPLAT_TILE))), ivec2(0), tiles);

@@ -50,7 +50,7 @@ struct SplatFrame {
   PX_ADDR g_opacities;
   PX_ADDR g_sh;
   // Projection.
-  PX_ADDR proj;       // [N][12] float: x y depth opacity | conic a b c radius | r g b pad
+  PX_ADDR proj;       // [N][12] float: x y depth opacity | conic a b c rx | r g b ry (rx, ry: splat_extent)
   PX_ADDR counts;     // [N] uint tiles touched (0 = culled)
   PX_ADDR offsets;    // [N] uint inclusive scan of counts
   // Binning.

@@ -16,7 +16,7 @@ namespace px::splat::ref {
 
 struct Proj {
   bool visible = false;
-  double x, y, depth, op, A, B, C, radius;
+  double x, y, depth, op, A, B, C, rx, ry;
   double rgb[3];
   int lo[2], hi[2];
 };
@@ -95,18 +95,22 @@ inline std::vector<Proj> project(const std::vector<double>& P, size_t N, int K, 
     double comp = o.antialiased ? std::sqrt(std::max(det0 / det, 0.0)) : 1.0;
     double mid = 0.5 * (a + cc2);
     double lam = mid + std::sqrt(std::max(0.1, mid * mid - det));
-    // The radius is a discrete choice: taken in float like the kernel so rectangles agree.
-    p.radius = std::ceil(3.0 * std::sqrt(float(lam)));
+    p.op = comp / (1 + std::exp(-opac[g]));
+    // The extents are a discrete choice (splat_extent): taken in float like
+    // the kernel so rectangles agree. Outside them alpha < 1/255.
+    float tau = 2.f * std::log(255.f * float(p.op));
+    float r3 = std::ceil(3.f * std::sqrt(float(lam)));
+    p.rx = tau > 0 ? std::min(r3, std::ceil(std::sqrt(tau * float(a)))) : 0;
+    p.ry = tau > 0 ? std::min(r3, std::ceil(std::sqrt(tau * float(cc2)))) : 0;
     p.x = cam.fx * c[0] * iz + cam.cx;
     p.y = cam.fy * c[1] * iz + cam.cy;
-    p.lo[0] = std::clamp(int(std::floor(float((p.x - p.radius) / 16))), 0, tiles_x);
-    p.lo[1] = std::clamp(int(std::floor(float((p.y - p.radius) / 16))), 0, tiles_y);
-    p.hi[0] = std::max(p.lo[0], std::clamp(int(std::ceil(float((p.x + p.radius) / 16))), 0, tiles_x));
-    p.hi[1] = std::max(p.lo[1], std::clamp(int(std::ceil(float((p.y + p.radius) / 16))), 0, tiles_y));
+    p.lo[0] = std::clamp(int(std::floor(float((p.x - p.rx) / 16))), 0, tiles_x);
+    p.lo[1] = std::clamp(int(std::floor(float((p.y - p.ry) / 16))), 0, tiles_y);
+    p.hi[0] = std::max(p.lo[0], std::clamp(int(std::ceil(float((p.x + p.rx) / 16))), 0, tiles_x));
+    p.hi[1] = std::max(p.lo[1], std::clamp(int(std::ceil(float((p.y + p.ry) / 16))), 0, tiles_y));
     if ((p.hi[0] - p.lo[0]) * (p.hi[1] - p.lo[1]) == 0) continue;
     p.visible = true;
     p.depth = c[2];
-    p.op = comp / (1 + std::exp(-opac[g]));
     p.A = cc2 / det, p.B = -b / det, p.C = a / det;
     double d[3] = {m[0] - cc[0], m[1] - cc[1], m[2] - cc[2]};
     double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);

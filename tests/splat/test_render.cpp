@@ -99,9 +99,9 @@ TEST_CASE("splat binning: each overlapping Gaussian once per tile, in depth orde
     std::multiset<uint32_t> want, got;
     for (size_t g = 0; g < m.size(); ++g) {
       if (!counts[g]) continue;
-      float x = proj[g * 12], y = proj[g * 12 + 1], rad = proj[g * 12 + 7];
-      int x0 = std::clamp(int(std::floor((x - rad) / 16.f)), 0, tiles_x), x1 = std::clamp(int(std::ceil((x + rad) / 16.f)), 0, tiles_x);
-      int y0 = std::clamp(int(std::floor((y - rad) / 16.f)), 0, tiles_y), y1 = std::clamp(int(std::ceil((y + rad) / 16.f)), 0, tiles_y);
+      float x = proj[g * 12], y = proj[g * 12 + 1], rx = proj[g * 12 + 7], ry = proj[g * 12 + 11];
+      int x0 = std::clamp(int(std::floor((x - rx) / 16.f)), 0, tiles_x), x1 = std::clamp(int(std::ceil((x + rx) / 16.f)), 0, tiles_x);
+      int y0 = std::clamp(int(std::floor((y - ry) / 16.f)), 0, tiles_y), y1 = std::clamp(int(std::ceil((y + ry) / 16.f)), 0, tiles_y);
       if (tx >= x0 && tx < x1 && ty >= y0 && ty < y1) want.insert(uint32_t(g));
     }
     uint32_t b = ranges[2 * t], e = ranges[2 * t + 1];

@@ -109,9 +109,12 @@ void add_train(CLI::App& splat) {
     Progress bar("splat train", o->t.iters, "it");
     Timer timer;
     splat::StepStats st;
-    double loss_ema = 0, psnr_ema = 0;
+    double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
+    std::map<std::string, double> stage_sum;  // GPU ms per stage, summed over steps
     for (uint32_t i = start; i < o->t.iters; ++i) {
       st = t.step();
+      for (auto& [k, v] : st.stage_ms) stage_sum[k] += v;
+      isect_sum += double(st.intersections);
       loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
       psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
       double its = (i + 1 - start) / std::max(1e-9, timer.seconds());
@@ -125,7 +128,12 @@ void add_train(CLI::App& splat) {
     double secs = timer.seconds();
     bar.finish();
     splat::write_ply((fs::path(o->out) / "point_cloud.ply").string(), t.model());
+    const double steps = std::max(1u, o->t.iters - start);
+    nlohmann::json stages = nlohmann::json::object();
+    for (auto& [k, v] : stage_sum) stages[k] = v / steps;
     nlohmann::json m = {{"iterations", o->t.iters},
+                        {"stage_ms_per_iteration", stages},
+                        {"intersections_per_iteration", isect_sum / steps},
                         {"gaussians", st.gaussians},
                         {"seconds", secs},
                         {"ms_per_iteration", 1e3 * secs / std::max(1u, o->t.iters - start)},
@@ -141,6 +149,9 @@ void add_train(CLI::App& splat) {
     else {
       std::printf("trained %u iterations in %.1f s (%.1f ms/it), %zu Gaussians\n", o->t.iters - start, secs,
                   1e3 * secs / std::max(1u, o->t.iters - start), st.gaussians);
+      std::string ph;
+      for (auto& [k, v] : stage_sum) ph += strf(" %s %.1f", k.c_str(), v / steps);
+      std::printf("GPU ms per iteration:%s; %.0f intersections\n", ph.c_str(), isect_sum / steps);
       if (o->eval) std::printf("val: PSNR %.3f dB  SSIM %.4f\n", m["val"]["psnr"].get<double>(), m["val"]["ssim"].get<double>());
     }
   });

@@ -218,12 +218,13 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
   tmp.check_range(0, P * 60);
   mom.check_range(0, P * 60);
   parts.check_range(0, P * 4);
-  const gpu::Kernel& k = ctx.kernel({"splat/loss_ssim", 0, sizeof(SplatSsimPush)});
   SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
                      parts.address(), w, h, 0, weight};
+  auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
   for (uint32_t pass = 0; pass < 5; ++pass) {
-    push.pass = pass;
-    s.dispatch(k, gpu::grid_1d(ctx, (P + PX_SPLAT_WG - 1) / PX_SPLAT_WG), {}, push);
+    uint64_t threads = pass == 2 ? P : pass == 1 || pass == 4 ? runs(h, w) : runs(w, h);
+    s.dispatch(ctx.kernel({"splat/loss_ssim", 0, sizeof(SplatSsimPush), {{PX_SPEC_SSIM_PASS, pass}}}),
+               gpu::grid_1d(ctx, (threads + PX_SPLAT_WG - 1) / PX_SPLAT_WG), {}, push);
   }
 }
 

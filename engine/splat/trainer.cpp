@@ -313,6 +313,8 @@ StepStats Trainer::step() {
   s.submit_and_wait();
 
   StepStats st;
+  st.stage_ms = s.timings();
+  st.intersections = r_.intersections();
   auto parts = r_.loss_parts().download<float>(((P + 255) / 256) * 2);
   double l1 = 0, se = 0;
   for (size_t i = 0; i < parts.size(); i += 2) l1 += parts[i], se += parts[i + 1];

@@ -79,6 +79,8 @@ struct StepStats {
   double loss = 0;   // (1 - w) L1 + w D-SSIM
   double psnr = 0;   // of this step's training view
   size_t gaussians = 0;
+  size_t intersections = 0;
+  std::vector<std::pair<std::string, double>> stage_ms;  // GPU time per stage of this step
 };
 
 class Trainer {

@@ -1,87 +1,128 @@
 #version 460
-// D-SSIM loss gradient, one thread per pixel, pass chosen by the push (see
-// SplatSsimPush in splat_interface.h). With S = SSIM(mu_x, mu_y, s_xx, s_xy)
-// per pixel and channel, dL/dx = G*(A) + 2 x G*(B) + y G*(C), where
-// B = dS/ds_xx, C = dS/ds_xy, A = dS/dmu_x - 2 mu_x B - mu_y C (G* = the
-// Gaussian blur, symmetric, zero padding), all scaled by -weight / (3 P).
+// D-SSIM loss gradient, pass chosen by spec constant (see SplatSsimPush in
+// splat_interface.h). With S = SSIM(mu_x, mu_y, s_xx, s_xy) per pixel and
+// channel, dL/dx = G*(A) + 2 x G*(B) + y G*(C), where B = dS/ds_xx,
+// C = dS/ds_xy, A = dS/dmu_x - 2 mu_x B - mu_y C (G* = the Gaussian blur,
+// symmetric, zero padding), all scaled by -weight / (3 P).
+// The blur passes (0, 1, 3, 4) give each thread a run of RUN pixels along the
+// blur axis and slide the 11-tap window over RUN + 10 values held in
+// registers: each input word is loaded about 1.6 times instead of 11, and
+// loads are what costs on lavapipe. Pass 2 is one thread per pixel.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 
 layout(local_size_x = PX_SPLAT_WG) in;
 layout(push_constant) uniform Push { SplatSsimPush pc; };
+layout(constant_id = PX_SPEC_SSIM_PASS) const uint PASS = 0;
 
 const float GW[11] = float[11](0.0010283801, 0.0075987581, 0.0360007721, 0.1093606895, 0.2130055377, 0.2660117249,
                                0.2130055377, 0.1093606895, 0.0360007721, 0.0075987581, 0.0010283801);
+const int R = 5;
+const int RUN = PX_SPLAT_SSIM_RUN;
+const int SPAN = RUN + 2 * R;
+
+void pointwise(uint p) {
+  PxF32 tmp = PxF32(pc.tmp), mom = PxF32(pc.mom);
+  const float C1 = 0.0001, C2 = 0.0009;
+  float scale = -pc.weight / (3. * float(pc.width * pc.height));
+  float ssum = 0.;
+  [[unroll]] for (uint c = 0; c < 3; ++c) {
+    float mx = mom.v[15 * p + 5 * c], my = mom.v[15 * p + 5 * c + 1];
+    float sxx = mom.v[15 * p + 5 * c + 2] - mx * mx, syy = mom.v[15 * p + 5 * c + 3] - my * my;
+    float sxy = mom.v[15 * p + 5 * c + 4] - mx * my;
+    float N1 = 2. * mx * my + C1, N2 = 2. * sxy + C2, D1 = mx * mx + my * my + C1, D2 = sxx + syy + C2;
+    float S = N1 * N2 / (D1 * D2);
+    ssum += S;
+    float dmx = 2. * my * N2 / (D1 * D2) - S * 2. * mx / D1;
+    float B = -S / D2;
+    float Cc = 2. * N1 / (D1 * D2);
+    float A = dmx - 2. * mx * B - my * Cc;
+    tmp.v[15 * p + 3 * c] = scale * A;
+    tmp.v[15 * p + 3 * c + 1] = scale * B;
+    tmp.v[15 * p + 3 * c + 2] = scale * Cc;
+  }
+  PxF32(pc.parts).v[p] = ssum;
+}
 
 void main() {
-  uint p = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
   uint W = pc.width, H = pc.height;
-  if (p >= W * H) return;
-  int x = int(p % W), y = int(p / W);
+  uint id = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
+  if (PASS == 2u) {
+    if (id < W * H) pointwise(id);
+    return;
+  }
+  // Horizontal passes (0, 3) walk rows, vertical ones (1, 4) columns;
+  // neighbouring threads take neighbouring lines of the vertical passes.
+  const bool vert = PASS == 1u || PASS == 4u;
+  uint len = vert ? H : W, lines = vert ? W : H;
+  uint segs = (len + RUN - 1) / RUN;
+  if (id >= lines * segs) return;
+  uint line = vert ? id % lines : id / segs, seg = vert ? id / lines : id % segs;
+  int s0 = int(seg) * RUN - R;  // axis position of window slot 0
+  uint q[SPAN];                  // pixel of each slot
+  bool in_[SPAN];
+  float wt[SPAN];                // 1 inside the image, 0 for the zero padding
+  [[unroll]] for (int i = 0; i < SPAN; ++i) {
+    int pos = s0 + i;
+    in_[i] = pos >= 0 && pos < int(len);
+    wt[i] = in_[i] ? 1. : 0.;
+    uint pc_ = uint(clamp(pos, 0, int(len) - 1));  // loads stay unconditional: masked loads cost more
+    q[i] = vert ? pc_ * W + line : line * W + pc_;
+  }
   PxF32 pred = PxF32(pc.pred), tgt = PxF32(pc.target), tmp = PxF32(pc.tmp), mom = PxF32(pc.mom);
-  if (pc.pass == 0u) {
-    float acc[15];
-    for (int k = 0; k < 15; ++k) acc[k] = 0.;
-    for (int t = -5; t <= 5; ++t) {
-      int xx = x + t;
-      if (xx < 0 || xx >= int(W)) continue;
-      uint q = uint(y) * W + uint(xx);
-      for (int c = 0; c < 3; ++c) {
-        float a = pred.v[4 * q + c], b = tgt.v[4 * q + c], g = GW[t + 5];
-        acc[5 * c] += g * a;
-        acc[5 * c + 1] += g * b;
-        acc[5 * c + 2] += g * a * a;
-        acc[5 * c + 3] += g * b * b;
-        acc[5 * c + 4] += g * a * b;
+  if (PASS == 0u) {
+    [[unroll]] for (uint c = 0; c < 3; ++c) {
+      float a[SPAN], b[SPAN];
+      [[unroll]] for (int i = 0; i < SPAN; ++i) {
+        a[i] = wt[i] * pred.v[4 * q[i] + c];
+        b[i] = wt[i] * tgt.v[4 * q[i] + c];
+      }
+      [[unroll]] for (int o = 0; o < RUN; ++o) {
+        float m[5] = float[5](0., 0., 0., 0., 0.);
+        [[unroll]] for (int t = 0; t <= 2 * R; ++t) {
+          float x = a[o + t], y = b[o + t], g = GW[t];
+          m[0] += g * x;
+          m[1] += g * y;
+          m[2] += g * x * x;
+          m[3] += g * y * y;
+          m[4] += g * x * y;
+        }
+        if (in_[o + R])
+          [[unroll]] for (uint k = 0; k < 5; ++k) tmp.v[15 * q[o + R] + 5 * c + k] = m[k];
       }
     }
-    for (int k = 0; k < 15; ++k) tmp.v[15 * p + k] = acc[k];
-  } else if (pc.pass == 1u || pc.pass == 3u) {
-    bool vert = pc.pass == 1u;
-    uint n = vert ? 15u : 9u;
-    float acc[15];
-    for (int k = 0; k < 15; ++k) acc[k] = 0.;
-    for (int t = -5; t <= 5; ++t) {
-      int xx = vert ? x : x + t, yy = vert ? y + t : y;
-      if (xx < 0 || xx >= int(W) || yy < 0 || yy >= int(H)) continue;
-      uint q = uint(yy) * W + uint(xx);
-      for (uint k = 0; k < n; ++k) acc[k] += GW[t + 5] * tmp.v[15 * q + k];
+  } else if (PASS == 1u || PASS == 3u) {
+    const uint n = PASS == 1u ? 15u : 9u;
+    [[unroll]] for (uint k = 0; k < n; ++k) {
+      float v[SPAN];
+      [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * tmp.v[15 * q[i] + k];
+      [[unroll]] for (int o = 0; o < RUN; ++o) {
+        float acc = 0.;
+        [[unroll]] for (int t = 0; t <= 2 * R; ++t) acc += GW[t] * v[o + t];
+        if (in_[o + R]) mom.v[15 * q[o + R] + k] = acc;
+      }
     }
-    for (uint k = 0; k < n; ++k) mom.v[15 * p + k] = acc[k];
-  } else if (pc.pass == 2u) {
-    const float C1 = 0.0001, C2 = 0.0009;
-    float scale = -pc.weight / (3. * float(W * H));
-    float ssum = 0.;
-    for (int c = 0; c < 3; ++c) {
-      float mx = mom.v[15 * p + 5 * c], my = mom.v[15 * p + 5 * c + 1];
-      float sxx = mom.v[15 * p + 5 * c + 2] - mx * mx, syy = mom.v[15 * p + 5 * c + 3] - my * my;
-      float sxy = mom.v[15 * p + 5 * c + 4] - mx * my;
-      float N1 = 2. * mx * my + C1, N2 = 2. * sxy + C2, D1 = mx * mx + my * my + C1, D2 = sxx + syy + C2;
-      float S = N1 * N2 / (D1 * D2);
-      ssum += S;
-      float dmx = 2. * my * N2 / (D1 * D2) - S * 2. * mx / D1;
-      float B = -S / D2;
-      float Cc = 2. * N1 / (D1 * D2);
-      float A = dmx - 2. * mx * B - my * Cc;
-      tmp.v[15 * p + 3 * c] = scale * A;
-      tmp.v[15 * p + 3 * c + 1] = scale * B;
-      tmp.v[15 * p + 3 * c + 2] = scale * Cc;
-    }
-    PxF32(pc.parts).v[p] = ssum;
   } else {
-    float acc[9];
-    for (int k = 0; k < 9; ++k) acc[k] = 0.;
-    for (int t = -5; t <= 5; ++t) {
-      int yy = y + t;
-      if (yy < 0 || yy >= int(H)) continue;
-      uint q = uint(yy) * W + uint(x);
-      for (int k = 0; k < 9; ++k) acc[k] += GW[t + 5] * mom.v[15 * q + k];
-    }
     PxF32 grad = PxF32(pc.grad);
-    for (int c = 0; c < 3; ++c) {
-      float a = pred.v[4 * p + c], b = tgt.v[4 * p + c];
-      grad.v[4 * p + c] += acc[3 * c] + 2. * a * acc[3 * c + 1] + b * acc[3 * c + 2];
+    [[unroll]] for (uint c = 0; c < 3; ++c) {
+      float acc[RUN][3];
+      [[unroll]] for (uint k = 0; k < 3; ++k) {
+        float v[SPAN];
+        [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * mom.v[15 * q[i] + 3 * c + k];
+        [[unroll]] for (int o = 0; o < RUN; ++o) {
+          float s = 0.;
+          [[unroll]] for (int t = 0; t <= 2 * R; ++t) s += GW[t] * v[o + t];
+          acc[o][k] = s;
+        }
+      }
+      [[unroll]] for (int o = 0; o < RUN; ++o) {
+        if (!in_[o + R]) continue;
+        uint p = q[o + R];
+        float a = pred.v[4 * p + c], b = tgt.v[4 * p + c];
+        grad.v[4 * p + c] += acc[o][0] + 2. * a * acc[o][1] + b * acc[o][2];
+      }
     }
   }
 }

@@ -91,7 +91,9 @@ struct SplatPush {
 };
 
 // D-SSIM loss (11x11 Gaussian window, sigma 1.5, zero padding, the
-// reference's), five per-pixel passes over images [P][4] (rgb used):
+// reference's), five per-pixel passes over images [P][4] (rgb used), the pass
+// in spec constant PX_SPEC_SSIM_PASS (a runtime switch would run every pass's
+// code on lavapipe, which predicates branches instead of taking them):
 //   0 horizontal blur of x, y, x^2, y^2, xy      pred, target -> tmp [P][15]
 //   1 vertical blur -> moments                   tmp -> mom [P][15]
 //   2 SSIM map and its partials A, B, C          mom -> tmp [P][9]; parts [P] (sum over rgb of S)
@@ -104,9 +106,11 @@ struct SplatSsimPush {
   PX_ADDR mom;     // [P][15]
   PX_ADDR grad;    // [P][4]
   PX_ADDR parts;   // [P] float
-  PX_UINT width, height, pass;
+  PX_UINT width, height, pad;
   PX_FLOAT weight;  // loss = weight * (1 - mean SSIM over P pixels and 3 channels)
 };
+#define PX_SPEC_SSIM_PASS 0
+#define PX_SPLAT_SSIM_RUN 8   // pixels per thread along the blur axis
 
 #ifdef __cplusplus
 static_assert(sizeof(SplatSsimPush) == 64);

@@ -323,10 +323,10 @@ void add_bench(CLI::App& bench) {
                               {"bytes_per_gaussian", double(r.bytes_allocated()) / double(n)}};
         rows.push_back(row);
         if (!o->json)
-          std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f)  %.0f B/gaussian\n",
+          std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f + project_bwd %.1f)  %.0f B/gaussian\n",
                       (unsigned long long)n, w, h, (unsigned long long)r.intersections(), tf[tf.size() / 2],
                       tb[tb.size() / 2], pb["projection"], pb["sort"], pb["blend"], pb["backward"],
-                      double(r.bytes_allocated()) / double(n));
+                      pb["project_bwd"], double(r.bytes_allocated()) / double(n));
       }
     }
     if (o->json) {

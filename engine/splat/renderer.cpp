@@ -241,7 +241,7 @@ void Renderer::record_dssim(gpu::Stream& s, float weight) {
 // Blending kernels: one workgroup = one full subgroup per tile.
 const gpu::Kernel& Renderer::raster_kernel(const char* name) const {
   uint32_t sg = ctx_.features().subgroup_size;
-  return ctx_.kernel({name, 0, sizeof(SplatPush), {{PX_SPEC_SPLAT_WG, sg}}, sg});
+  return ctx_.kernel({name, 0, sizeof(SplatPush), {{PX_SPEC_SPLAT_WG, sg}, {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u}}, sg});
 }
 
 void Renderer::record_backward(gpu::Stream& s) {
@@ -257,7 +257,10 @@ void Renderer::record_backward(gpu::Stream& s) {
                gpu::grid_1d(ctx_, tiles), {}, push);
   }
   push.n = uint32_t(n_);
-  s.dispatch(ctx_.kernel({"splat/project_bwd", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+  s.stage("project_bwd");
+  s.dispatch(ctx_.kernel({"splat/project_bwd", 0, sizeof(SplatPush),
+                          {{PX_SPEC_SPLAT_K, K_}, {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u}}}),
+             gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
 }
 
 RenderImages Renderer::download_images() const {

@@ -7,6 +7,7 @@
 //   out: g_means [N][3], g_scales [N][3], g_quats [N][4], g_opacities [N],
 //        g_sh [N][K][3] (overwritten); densify [N][2] (accumulated)
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
@@ -14,25 +15,25 @@
 layout(local_size_x = PX_SPLAT_WG) in;
 layout(push_constant) uniform Push { SplatPush pc; };
 
+// K (coefficients stored per Gaussian) and the gradient mode are spec
+// constants: lavapipe predicates branches rather than taking them, so runtime
+// switches would pay for both sides, and a runtime K would keep the
+// coefficients out of registers.
+layout(constant_id = PX_SPEC_SPLAT_K) const uint K = 16;
+layout(constant_id = PX_SPEC_SPLAT_DET) const uint DET = 0;
+
 void st3(uvec2 a, uint i, vec3 v) { PxF32 b = PxF32(a); b.v[3 * i] = v.x; b.v[3 * i + 1] = v.y; b.v[3 * i + 2] = v.z; }
 
 void main() {
   uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
   if (g >= pc.n) return;
   SplatFrame F = PxSplatFrame(pc.frame).f;
-  uint K = F.sh_coeffs;
   uint cnt = PxU32(F.counts).v[g];
-  PxF32 gq = PxF32(F.g_quats);
-  if (cnt == 0u) {
-    st3(F.g_means, g, vec3(0.));
-    st3(F.g_scales, g, vec3(0.));
-    for (uint k = 0; k < 4u; ++k) gq.v[4 * g + k] = 0.;
-    PxF32(F.g_opacities).v[g] = 0.;
-    for (uint k = 0; k < K; ++k) st3(F.g_sh, g * K + k, vec3(0.));
-    return;
-  }
+  // A culled Gaussian (cnt = 0) runs the same code and stores zeros: on
+  // lavapipe an early-out branch would cost as much as the work it skips.
+  bool vis = cnt > 0u;
   float d2[PX_SPLAT_G2D];
-  if ((F.flags & PX_SPLAT_DETERMINISTIC) != 0u) {
+  if (DET != 0u) {
     uint o = PxU32(F.offsets).v[g] - cnt;
     PxF32 gi = PxF32(F.g2d_isect);
     for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = 0.;
@@ -40,7 +41,7 @@ void main() {
       for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] += gi.v[(o + s) * PX_SPLAT_G2D + k];
   } else {
     PxF32 gb = PxF32(F.g2d);
-    for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = gb.v[g * PX_SPLAT_G2D + k];
+    for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = vis ? gb.v[g * PX_SPLAT_G2D + k] : 0.;
   }
   vec2 dm = vec2(d2[0], d2[1]);
   float dA = d2[2], dB = d2[3], dC = d2[4], dop = d2[5];
@@ -81,25 +82,25 @@ void main() {
   vec3 dir = dv / dl;
   float bs[16];
   vec3 bg16[16];
-  sh_basis(dir, F.sh_degree, bs);
+  sh_basis(dir, F.sh_degree, bs);  // zero past the active degree
   sh_basis_grad(dir, F.sh_degree, bg16);
-  uint nk = min((F.sh_degree + 1u) * (F.sh_degree + 1u), K);
+  vec3 coef[K];
   vec3 col = vec3(0.5);
-  for (uint k = 0; k < nk; ++k) col += bs[k] * ld3(F.sh, g * K + k);
+  [[unroll]] for (uint k = 0; k < K; ++k) {
+    coef[k] = ld3(F.sh, g * K + k);
+    col += bs[k] * coef[k];
+  }
   vec3 dc = vec3(col.x > 0. ? dcol.x : 0., col.y > 0. ? dcol.y : 0., col.z > 0. ? dcol.z : 0.);
   vec3 ddir = vec3(0.);
-  for (uint k = 0; k < K; ++k) {
-    if (k < nk) {
-      vec3 coef = ld3(F.sh, g * K + k);
-      st3(F.g_sh, g * K + k, bs[k] * dc);
-      ddir += dot(coef, dc) * bg16[k];
-    } else st3(F.g_sh, g * K + k, vec3(0.));
+  [[unroll]] for (uint k = 0; k < K; ++k) {
+    st3(F.g_sh, g * K + k, vis ? bs[k] * dc : vec3(0.));
+    ddir += dot(coef[k], dc) * bg16[k];
   }
   vec3 dp = (ddir - dir * dot(dir, ddir)) / dl;
 
   // Opacity.
   float sig = 1. / (1. + exp(-PxF32(F.opacities).v[g]));
-  PxF32(F.g_opacities).v[g] = dop * comp * sig * (1. - sig);
+  PxF32(F.g_opacities).v[g] = vis ? dop * comp * sig * (1. - sig) : 0.;
   float dcomp = dop * sig;
 
   // Conic -> 2D covariance (with the low-pass), plus the compensation term.
@@ -128,12 +129,12 @@ void main() {
   dt.y += dm.y * F.fy * iz;
   dt.z += -(dm.x * F.fx * t.x + dm.y * F.fy * t.y) * iz2;
   dp += transpose(W) * dt;
-  st3(F.g_means, g, dp);
+  st3(F.g_means, g, vis ? dp : vec3(0.));
 
   // 3D covariance -> scale and rotation.
   mat3 dM = 2. * dS3 * M;
   vec3 dsv = vec3(dot(dM[0], R[0]), dot(dM[1], R[1]), dot(dM[2], R[2]));
-  st3(F.g_scales, g, dsv * s);
+  st3(F.g_scales, g, vis ? dsv * s : vec3(0.));
   mat3 dR = mat3(dM[0] * s.x, dM[1] * s.y, dM[2] * s.z);
   // G_rc = dR[c][r]
   float G00 = dR[0][0], G01 = dR[1][0], G02 = dR[2][0];
@@ -146,9 +147,10 @@ void main() {
   dqh.z = 2. * (-2. * y * G00 + x * G01 + w * G02 + x * G10 + z * G12 - w * G20 + z * G21 - 2. * y * G22);
   dqh.w = 2. * (-2. * z * G00 - w * G01 + x * G02 + w * G10 - 2. * z * G11 + y * G12 + x * G20 + y * G21);
   vec4 dq = (dqh - qh * dot(qh, dqh)) / qn;
-  for (uint k = 0; k < 4u; ++k) gq.v[4 * g + k] = dq[k];
+  PxF32 gq = PxF32(F.g_quats);
+  for (uint k = 0; k < 4u; ++k) gq.v[4 * g + k] = vis ? dq[k] : 0.;
 
   PxF32 dens = PxF32(F.densify);
-  dens.v[2 * g] += length(dm * vec2(0.5 * float(F.width), 0.5 * float(F.height)));
-  dens.v[2 * g + 1] += 1.;
+  dens.v[2 * g] += vis ? length(dm * vec2(0.5 * float(F.width), 0.5 * float(F.height))) : 0.;
+  dens.v[2 * g + 1] += vis ? 1. : 0.;
 }

@@ -24,6 +24,7 @@
 
 layout(local_size_x_id = PX_SPEC_SPLAT_WG) in;
 layout(constant_id = PX_SPEC_SPLAT_WG) const uint WG = 32;  // = the subgroup size
+layout(constant_id = PX_SPEC_SPLAT_DET) const uint DET = 0;  // a spec constant: lavapipe would run both branches
 const uint PPT = PX_SPLAT_TILE_PIXELS / WG;
 layout(push_constant) uniform Push { SplatPush pc; };
 
@@ -39,7 +40,6 @@ void main() {
   uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
   PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   PxF32 proj = PxF32(F.proj);
-  bool det_mode = (F.flags & PX_SPLAT_DETERMINISTIC) != 0u;
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
 
   // Per-pixel state, PPT pixels per thread (pixel lid + k * WG of the tile,
@@ -132,7 +132,7 @@ void main() {
       if (subgroupElect()) {
         float v[PX_SPLAT_G2D] = float[](g0.x, g0.y, g0.z, g0.w, g1.x, g1.y, g1.z, g1.w, g2);
         [[unroll]] for (uint k = 0; k < PX_SPLAT_G2D; ++k) {
-          if (det_mode) PxF32(F.g2d_isect).v[pj * PX_SPLAT_G2D + k] = v[k];
+          if (DET != 0u) PxF32(F.g2d_isect).v[pj * PX_SPLAT_G2D + k] = v[k];
           else if (v[k] != 0.) global_add(PxF32(F.g2d), gj * PX_SPLAT_G2D + k, v[k]);
         }
       }

@@ -23,6 +23,8 @@
 // its size in spec constant PX_SPEC_SPLAT_WG (8 to 256, dividing 256), and
 // each lane blends 256 / WG pixels.
 #define PX_SPEC_SPLAT_WG 0
+#define PX_SPEC_SPLAT_K 1      // project_bwd: SH coefficients stored per Gaussian
+#define PX_SPEC_SPLAT_DET 2    // project_bwd, rasterize_bwd: 1 = deterministic mode
 #define PX_SPLAT_G2D 9                         // per-Gaussian 2D grads: mean2d xy, conic abc, opacity, rgb
 #define PX_SPLAT_MAX_SH 16                     // degree 3
 

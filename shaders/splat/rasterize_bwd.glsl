@@ -2,9 +2,9 @@
 // (WG = subgroup size, PPT = 256 / WG pixels per lane, as the forward pass),
 // walking each pixel's Gaussians back to front from its last contributor.
 // Gaussian data reaches the lanes by subgroupShuffle; a Gaussian's gradient is
-// summed over the tile by subgroupAdd and leaves it from one lane:
+// summed over the tile by subgroupAdd and leaves it from lanes 0-8:
 //   atomic mode        one global add per component (float atomics, or a
-//                      compare-and-swap loop: rasterize_bwd_cas)
+//                      compare-and-swap loop: rasterize_bwd_cas), lane k adding component k
 //   deterministic mode a plain store into the intersection's own slot; the
 //                      projection backward sums the slots in a fixed order.
 // One subgroup per tile, no shared memory and no barriers: on lavapipe each
@@ -129,11 +129,16 @@ void main() {
       g0 *= A.w * vec4(-1., -1., -0.5, -1.);
       g1.x *= -0.5 * A.w;
       uint pj = subgroupShuffle(my_p, j), gj = subgroupShuffle(my_g, j);
-      if (subgroupElect()) {
-        float v[PX_SPLAT_G2D] = float[](g0.x, g0.y, g0.z, g0.w, g1.x, g1.y, g1.z, g1.w, g2);
-        [[unroll]] for (uint k = 0; k < PX_SPLAT_G2D; ++k) {
-          if (DET != 0u) PxF32(F.g2d_isect).v[pj * PX_SPLAT_G2D + k] = v[k];
-          else if (v[k] != 0.) global_add(PxF32(F.g2d), gj * PX_SPLAT_G2D + k, v[k]);
+      // Component k leaves from lane k: one vector atomic (or store) covers
+      // up to a subgroup of components, where one lane writing all nine
+      // would pay nine (on lavapipe each is a loop over the lanes).
+      for (uint k0 = 0; k0 < PX_SPLAT_G2D; k0 += WG) {
+        uint k = k0 + lane;
+        float v = k == 0u ? g0.x : k == 1u ? g0.y : k == 2u ? g0.z : k == 3u ? g0.w : k == 4u ? g1.x
+                : k == 5u ? g1.y : k == 6u ? g1.z : k == 7u ? g1.w : g2;
+        if (k < PX_SPLAT_G2D) {
+          if (DET != 0u) PxF32(F.g2d_isect).v[pj * PX_SPLAT_G2D + k] = v;
+          else if (v != 0.) global_add(PxF32(F.g2d), gj * PX_SPLAT_G2D + k, v);
         }
       }
     }

@@ -1,5 +1,6 @@
 #version 460
-// Binning, one thread per Gaussian: one key per tile touched, written at the
+// Binning, one thread per Gaussian: one key per tile touched (the tiles of
+// its rectangle that tile_hits, as project_fwd counted them), written at the
 // Gaussian's slot range from the scan of counts.
 //   in : proj [N][12], counts [N], offsets [N] inclusive scan
 //   out: keys [M][2] (depth bits, tile), vals [M] = pre-sort index, isect_gid [M]
@@ -23,9 +24,13 @@ void main() {
   uint depth = floatBitsToUint(proj.v[12 * g + 2]);  // > 0: bits order like values
   ivec2 lo, hi;
   tile_rect(F, m, vec2(proj.v[12 * g + 7], proj.v[12 * g + 11]), lo, hi);
+  bool exact = uint((hi.x - lo.x) * (hi.y - lo.y)) <= PX_SPLAT_EXACT_TILES;  // as project_fwd counted
+  vec3 Q = vec3(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6]);
+  float tau = splat_tau(proj.v[12 * g + 3]);
   PxU32 keys = PxU32(F.keys), vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   for (int y = lo.y; y < hi.y; ++y)
     for (int x = lo.x; x < hi.x; ++x) {
+      if (exact && !tile_hits(m, Q, tau, ivec2(x, y))) continue;
       if (o >= F.n_isect) return;  // never with a correct count; guards memory
       keys.v[2 * o] = depth;
       keys.v[2 * o + 1] = uint(y) * F.tiles_x + uint(x);

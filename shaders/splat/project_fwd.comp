@@ -4,7 +4,8 @@
 // antialiased), SH colour for this view, tiles touched.
 //   in : means [N][3], scales [N][3], quats [N][4], opacities [N], sh [N][K][3]
 //   out: proj [N][12] (x y depth opacity | conic a b c rx | r g b ry)
-//        counts [N] tiles touched, 0 when culled
+//        counts [N] tiles touched (those tile_hits, for rectangles up to
+//        PX_SPLAT_EXACT_TILES), 0 when culled
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
@@ -57,6 +58,14 @@ void main() {
   tile_rect(F, m, r, lo, hi);
   uint cnt = uint((hi.x - lo.x) * (hi.y - lo.y));
   if (cnt == 0u) return;
+  vec3 Q = vec3(c / det, -b / det, a / det);
+  if (cnt <= PX_SPLAT_EXACT_TILES) {  // only the tiles the ellipse reaches (emit_keys applies the same test)
+    float tau = splat_tau(op);
+    cnt = 0u;
+    for (int y = lo.y; y < hi.y; ++y)
+      for (int x = lo.x; x < hi.x; ++x) cnt += tile_hits(m, Q, tau, ivec2(x, y)) ? 1u : 0u;
+    if (cnt == 0u) return;
+  }
 
   vec3 dir = normalize(p - vec3(F.campos[0], F.campos[1], F.campos[2]));
   float bs[16];
@@ -71,9 +80,9 @@ void main() {
   proj.v[12 * g + 1] = m.y;
   proj.v[12 * g + 2] = t.z;
   proj.v[12 * g + 3] = op;
-  proj.v[12 * g + 4] = c / det;
-  proj.v[12 * g + 5] = -b / det;
-  proj.v[12 * g + 6] = a / det;
+  proj.v[12 * g + 4] = Q.x;
+  proj.v[12 * g + 5] = Q.y;
+  proj.v[12 * g + 6] = Q.z;
   proj.v[12 * g + 7] = r.x;
   proj.v[12 * g + 8] = col.x;
   proj.v[12 * g + 9] = col.y;

@@ -71,10 +71,30 @@ void sh_basis_grad(vec3 d, uint deg, out vec3 g[16]) {
 // box is sqrt(tau S_xx) by sqrt(tau S_yy). Capped by the reference's 3-sigma
 // circle; (0, 0) when op < 1/255. Fewer tiles than the circle alone, and the
 // same image. a, c: the 2D covariance diagonal; lam its largest eigenvalue.
+float splat_tau(float op) { return 2. * log(255. * op); }
 vec2 splat_extent(float op, float a, float c, float lam) {
-  float tau = 2. * log(255. * op);
+  float tau = splat_tau(op);
   if (!(tau > 0.)) return vec2(0.);
   return min(vec2(ceil(3. * sqrt(lam))), ceil(sqrt(tau * vec2(a, c))));
+}
+
+// Whether the ellipse d^T Q d <= tau around m (Q = conic (A, B, C), d in
+// pixels) holds a pixel centre of tile t, i.e. whether the splat can blend
+// there. Q is positive definite, so unless m is inside the tile's rectangle of
+// pixel centres the minimum of the form lies on an edge, at the clamped
+// stationary point of that edge.
+bool tile_hits(vec2 m, vec3 Q, float tau, ivec2 t) {
+  vec2 lo = vec2(t) * float(PX_SPLAT_TILE) + 0.5 - m, hi = lo + float(PX_SPLAT_TILE - 1);
+  if (all(lessThanEqual(lo, vec2(0.))) && all(greaterThanEqual(hi, vec2(0.)))) return true;
+  float best = 3.4e38;
+  for (int e = 0; e < 2; ++e) {
+    float x = e == 0 ? lo.x : hi.x, y = clamp(-Q.y * x / Q.z, lo.y, hi.y);
+    best = min(best, Q.x * x * x + 2. * Q.y * x * y + Q.z * y * y);
+    y = e == 0 ? lo.y : hi.y;
+    x = clamp(-Q.y * y / Q.x, lo.x, hi.x);
+    best = min(best, Q.x * x * x + 2. * Q.y * x * y + Q.z * y * y);
+  }
+  return best <= tau + PX_SPLAT_TAU_MARGIN;
 }
 
 // Tiles [lo, hi) covered by a splat at pixel position m with half extents r.

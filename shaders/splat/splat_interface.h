@@ -38,6 +38,10 @@
 #define PX_SPLAT_T_MIN 0.0001
 #define PX_SPLAT_LOWPASS 0.3
 #define PX_SPLAT_NEAR 0.01
+// Binning: rectangles of more tiles than this skip the exact tile test (its
+// per-tile loop would dominate projection); slack on the test's threshold.
+#define PX_SPLAT_EXACT_TILES 256u
+#define PX_SPLAT_TAU_MARGIN 1e-3
 
 struct SplatFrame {
   // Model (all float).

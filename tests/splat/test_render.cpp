@@ -73,7 +73,7 @@ TEST_CASE("splat forward matches the CPU reference on small random scenes", "[sp
   }
 }
 
-TEST_CASE("splat binning: each overlapping Gaussian once per tile, in depth order", "[splat][binning]") {
+TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in depth order", "[splat][binning]") {
   gpu::Context& ctx = gpu::default_context();
   Renderer r(ctx);
   Model m = sc::random_scene(500, 0, 77, -2.8f, -1.2f);
@@ -93,16 +93,34 @@ TEST_CASE("splat binning: each overlapping Gaussian once per tile, in depth orde
   for (auto c : counts) total += c;
   REQUIRE(total == keys.size());
   REQUIRE(r.key_bits() == 32 + 6);  // 35 tiles need 6 tile bits
-  size_t checked = 0;
+  // Wanted: the tiles of a Gaussian's rectangle whose pixel centres the
+  // ellipse d^T Q d <= 2 ln(255 op) reaches (tile_hits). The minimum of the
+  // form over the tile is found here by brute force over its 256 pixel
+  // centres, in double; cases within 1e-2 of the threshold may go either way.
+  auto tile_min = [&](size_t g, int tx, int ty) {
+    double x = proj[g * 12], y = proj[g * 12 + 1], A = proj[g * 12 + 4], B = proj[g * 12 + 5], C = proj[g * 12 + 6];
+    double best = 1e300;
+    for (int py = 0; py < 16; ++py)
+      for (int px = 0; px < 16; ++px) {
+        double dx = tx * 16 + px + 0.5 - x, dy = ty * 16 + py + 0.5 - y;
+        best = std::min(best, A * dx * dx + 2 * B * dx * dy + C * dy * dy);
+      }
+    return best;
+  };
+  size_t checked = 0, dropped = 0;
   for (int t = 0; t < tiles_x * tiles_y; ++t) {
     int tx = t % tiles_x, ty = t / tiles_x;
-    std::multiset<uint32_t> want, got;
+    std::multiset<uint32_t> want, maybe, got;
     for (size_t g = 0; g < m.size(); ++g) {
       if (!counts[g]) continue;
       float x = proj[g * 12], y = proj[g * 12 + 1], rx = proj[g * 12 + 7], ry = proj[g * 12 + 11];
       int x0 = std::clamp(int(std::floor((x - rx) / 16.f)), 0, tiles_x), x1 = std::clamp(int(std::ceil((x + rx) / 16.f)), 0, tiles_x);
       int y0 = std::clamp(int(std::floor((y - ry) / 16.f)), 0, tiles_y), y1 = std::clamp(int(std::ceil((y + ry) / 16.f)), 0, tiles_y);
-      if (tx >= x0 && tx < x1 && ty >= y0 && ty < y1) want.insert(uint32_t(g));
+      if (!(tx >= x0 && tx < x1 && ty >= y0 && ty < y1)) continue;
+      double tau = 2 * std::log(255.0 * proj[g * 12 + 3]), q = tile_min(g, tx, ty);
+      if (q <= tau - 1e-2) want.insert(uint32_t(g));
+      else if (q <= tau + 1e-2) maybe.insert(uint32_t(g));
+      else ++dropped;
     }
     uint32_t b = ranges[2 * t], e = ranges[2 * t + 1];
     REQUIRE(b <= e);
@@ -117,12 +135,13 @@ TEST_CASE("splat binning: each overlapping Gaussian once per tile, in depth orde
       prev = d;
       got.insert(gs[i]);
     }
-    REQUIRE(got == want);
-    for (auto g : got) REQUIRE(got.count(g) == 1);
+    for (auto g : want) REQUIRE(got.count(g) == 1);
+    for (auto g : got) REQUIRE((want.count(g) + maybe.count(g)) == 1);
     checked += got.size();
   }
   CHECK(checked == keys.size());
   CHECK(checked > 500);  // the scene really overlaps several tiles per Gaussian
+  CHECK(dropped > 50);   // and the exact test leaves out rectangle corners
 }
 
 TEST_CASE("splat invariance: Gaussians outside the view change nothing", "[splat][forward]") {

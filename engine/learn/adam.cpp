@@ -39,33 +39,33 @@ void Adam::step_segments(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads
                      PX_ADAM_SEGMENTS));
   params.check_range(0, n_ * 4);
   grads.check_range(0, n_ * 4);
+  for (size_t k = 1; k < segs.size(); ++k)
+    if (segs[k].end < segs[k - 1].end) throw Error("adam: segment ends must increase");
+  for (const AdamSegment& g : segs)
+    if (g.period >= (1u << 16) || g.head > g.period)
+      throw Error(strf("adam: segment period %u (head %u) must be < 65536 and >= head", g.period, g.head));
   ++t_;
   AdamPush p{};
   p.params = params.address();
   p.grads = grads.address();
   p.m = m_.address();
   p.v = v_.address();
-  p.n = uint32_t(n_);
   p.beta1 = opt_.beta1;
   p.beta2 = opt_.beta2;
   p.eps = opt_.eps;
   p.bias1 = float(1.0 - std::pow(double(opt_.beta1), double(t_)));
   p.bias2 = float(1.0 - std::pow(double(opt_.beta2), double(t_)));
-  p.zero_grads = zero_grads ? 1u : 0u;
-  p.segments = uint32_t(segs.size());
-  p.head_seg = PX_ADAM_SEGMENTS;
-  for (size_t k = 0; k < segs.size(); ++k) {
-    if (k > 0 && segs[k].end < segs[k - 1].end) throw Error("adam: segment ends must increase");
-    p.seg_end[k] = uint32_t(segs[k].end);
-    p.lr[k] = segs[k].lr;
-    if (segs[k].period > 0) {
-      if (p.head_seg != PX_ADAM_SEGMENTS) throw Error("adam: at most one segment with a period");
-      p.head_seg = uint32_t(k), p.period = segs[k].period, p.head = segs[k].head, p.head_lr = segs[k].head_lr;
-    }
+  const gpu::Kernel& k = ctx_.kernel({"learn/adam", 0, sizeof(AdamPush), {{PX_SPEC_ADAM_ZERO, zero_grads ? 1u : 0u}}});
+  uint64_t begin = 0;
+  for (const AdamSegment& g : segs) {
+    p.begin = uint32_t(begin);
+    p.n = uint32_t(g.end - begin);
+    p.lr = g.lr;
+    p.period = g.period, p.head = g.head, p.head_lr = g.head_lr;
+    p.inv_period = g.period ? 1.f / float(g.period) : 0.f;
+    if (p.n) s.dispatch(k, gpu::grid_1d(ctx_, (p.n + PX_ADAM_WG - 1) / PX_ADAM_WG), {}, p);
+    begin = g.end;
   }
-  if (n_ == 0) return;
-  const gpu::Kernel& k = ctx_.kernel({"learn/adam", 0, sizeof(AdamPush)});
-  s.dispatch(k, gpu::grid_1d(ctx_, (n_ + PX_ADAM_WG - 1) / PX_ADAM_WG), {}, p);
 }
 
 void Adam::resize(gpu::Stream& s, uint64_t n) {

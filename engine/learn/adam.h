@@ -35,7 +35,7 @@ class Adam {
   // `lr` overrides the options' rate for schedules (< 0 keeps it).
   void step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool zero_grads = true, float lr = -1.f);
   // The same with a rate per segment (at most PX_ADAM_SEGMENTS = 6, ends
-  // increasing, the last = size(); at most one segment with a period).
+  // increasing, the last = size(); periods below 65536). One dispatch each.
   // (Its own name: a C array would otherwise convert to the bool above.)
   void step_segments(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, std::span<const AdamSegment> segments,
                      bool zero_grads = true);

@@ -5,32 +5,34 @@
 
 #define PX_ADAM_WG 256
 #define PX_ADAM_SEGMENTS 6  // learning-rate segments per step
+#define PX_SPEC_ADAM_ZERO 0 // spec constant: 1 = zero the gradient after the step
 
-// Segment s covers [seg_end[s-1], seg_end[s]) (seg_end[-1] = 0) with rate
-// lr[s]; in segment head_seg, when period > 0, the first `head` floats of
-// every `period` (counted from the segment start) use head_lr instead.
+// One dispatch per segment [begin, begin + n) with rate lr; when period > 0,
+// the first `head` floats of every `period` (counted from begin) use head_lr.
+// Uniform rates, the zeroing as a spec constant and a division-free period
+// test keep the kernel at its loads and stores (lavapipe scalarises integer
+// division and dynamically indexed push constants, and runs both sides of a
+// branch).
 struct AdamPush {
-  PX_ADDR params;  // [n] float, updated in place
-  PX_ADDR grads;   // [n] float, zeroed after the step when zero_grads != 0
-  PX_ADDR m;       // [n] float, first moment
-  PX_ADDR v;       // [n] float, second moment
-  PX_UINT n;       // = seg_end[segments - 1]
+  PX_ADDR params;  // [total] float, updated in place
+  PX_ADDR grads;   // [total] float
+  PX_ADDR m;       // [total] float, first moment
+  PX_ADDR v;       // [total] float, second moment
+  PX_UINT begin;   // first float of the segment
+  PX_UINT n;       // floats in the segment
   PX_FLOAT beta1;
   PX_FLOAT beta2;
   PX_FLOAT eps;
   PX_FLOAT bias1;  // 1 - beta1^t
   PX_FLOAT bias2;  // 1 - beta2^t
-  PX_UINT zero_grads;
-  PX_UINT segments;  // 1 .. PX_ADAM_SEGMENTS
-  PX_UINT seg_end[PX_ADAM_SEGMENTS];
-  PX_FLOAT lr[PX_ADAM_SEGMENTS];
-  PX_UINT head_seg;
+  PX_FLOAT lr;
   PX_UINT period;
   PX_UINT head;
   PX_FLOAT head_lr;
+  PX_FLOAT inv_period;  // 1 / period
 };
 
 #ifdef __cplusplus
-static_assert(sizeof(AdamPush) == 128 && offsetof(AdamPush, n) == 32 && offsetof(AdamPush, seg_end) == 64);
+static_assert(sizeof(AdamPush) == 80 && offsetof(AdamPush, begin) == 32);
 #endif
 #endif

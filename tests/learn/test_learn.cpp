@@ -83,8 +83,21 @@ TEST_CASE("Adam segments: a rate per run, and a strided head", "[learn]") {
   }
   const learn::AdamSegment bad[] = {{8, 0.1f}};
   REQUIRE_THROWS_AS(adam.step_segments(s, p, g, bad), Error);
-  const learn::AdamSegment two[] = {{4, 0.1f, 2, 1, 0.2f}, {n, 0.1f, 2, 1, 0.2f}};
-  REQUIRE_THROWS_AS(adam.step_segments(s, p, g, two), Error);
+  const learn::AdamSegment head_too_long[] = {{n, 0.1f, 2, 3, 0.2f}};
+  REQUIRE_THROWS_AS(adam.step_segments(s, p, g, head_too_long), Error);
+
+  // Two strided segments, each counted from its own start.
+  learn::Adam adam2(ctx, n, {0.f, 0.9f, 0.999f, 1e-8f});
+  p.upload(std::vector<float>(n, 0.f));
+  const learn::AdamSegment two[] = {{7, 0.1f, 3, 1, 0.2f}, {n, 0.3f, 4, 3, 0.4f}};
+  adam2.step_segments(s, p, g, two, false);
+  s.submit_and_wait();
+  got = p.download<float>(n);
+  for (uint64_t i = 0; i < n; ++i) {
+    float lr = i < 7 ? (i % 3 < 1 ? 0.2f : 0.1f) : ((i - 7) % 4 < 3 ? 0.4f : 0.3f);
+    INFO("i " << i);
+    REQUIRE(got[i] == Approx(-lr).epsilon(1e-5));
+  }
 }
 
 TEST_CASE("PSNR of known differences", "[learn]") {

@@ -59,6 +59,7 @@ void add_train(CLI::App& splat) {
   cmd->add_option("--scale", o->scale, "Image downscale factor in (0, 1] (default 1)");
   cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
   cmd->add_option("--max-gaussians", o->t.max_gaussians, "Budget: densification never exceeds N Gaussians");
+  cmd->add_flag("--mcmc", o->t.mcmc, "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
   cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
   cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
   cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
@@ -99,7 +100,7 @@ void add_train(CLI::App& splat) {
     }
     nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
                           {"sh_degree", o->t.sh_degree}, {"scale", o->scale},
-                          {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians},
+                          {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians}, {"mcmc", o->t.mcmc},
                           {"init_points", o->t.init_points}, {"antialiased", o->t.antialiased},
                           {"deterministic", o->t.deterministic}, {"seed", o->t.seed},
                           {"ssim_weight", o->t.ssim_weight},

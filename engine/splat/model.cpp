@@ -66,6 +66,15 @@ void Model::push_from(const Model& s, size_t i) {
   sh.insert(sh.end(), s.sh.begin() + i * k, s.sh.begin() + (i + 1) * k);
 }
 
+void Model::copy_from(const Model& s, size_t i, size_t j) {
+  std::copy_n(s.means.begin() + i * 3, 3, means.begin() + j * 3);
+  std::copy_n(s.scales.begin() + i * 3, 3, scales.begin() + j * 3);
+  std::copy_n(s.quats.begin() + i * 4, 4, quats.begin() + j * 4);
+  opacities[j] = s.opacities[i];
+  size_t k = s.coeffs() * 3;
+  std::copy_n(s.sh.begin() + i * k, k, sh.begin() + j * k);
+}
+
 std::array<float, 6> Model::bounds() const {
   std::array<float, 6> b = {1e30f, 1e30f, 1e30f, -1e30f, -1e30f, -1e30f};
   for (size_t i = 0; i < size(); ++i)

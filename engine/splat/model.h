@@ -35,6 +35,8 @@ struct Model {
   void unflatten(const std::vector<float>& flat);
   // Appends Gaussian i of `src` (same SH degree).
   void push_from(const Model& src, size_t i);
+  // Overwrites Gaussian j with src's Gaussian i (same SH degree; src may be *this, i != j).
+  void copy_from(const Model& src, size_t i, size_t j);
   // Axis-aligned bounds of the means.
   std::array<float, 6> bounds() const;
 };

@@ -263,6 +263,13 @@ void Renderer::record_backward(gpu::Stream& s) {
              gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
 }
 
+void Renderer::record_mcmc(gpu::Stream& s, uint32_t seed, float noise, float opacity_reg, float scale_reg) {
+  if (n_ == 0) return;
+  SplatMcmcPush push{frame_.address(), uint32_t(n_), seed, noise, opacity_reg / float(n_), scale_reg / float(3 * n_), 0};
+  s.stage("mcmc");
+  s.dispatch(ctx_.kernel({"splat/mcmc", 0, sizeof(SplatMcmcPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+}
+
 RenderImages Renderer::download_images() const {
   RenderImages r;
   r.color = ImageF(cam_.width, cam_.height, 4);

@@ -69,6 +69,10 @@ class Renderer {
   void record_forward(gpu::Stream& s);
   // Records the backward pass from grad_image() into the param gradients.
   void record_backward(gpu::Stream& s);
+  // Records the MCMC terms (SplatMcmcPush): regulariser gradients into the
+  // param gradients and covariance-shaped noise on the means. After
+  // record_backward, before the optimiser step.
+  void record_mcmc(gpu::Stream& s, uint32_t seed, float noise, float opacity_reg, float scale_reg);
   // Records the L1 loss against target() into grad_image() (weight w per element).
   void record_l1(gpu::Stream& s, float weight);
   // Adds weight * D-SSIM's gradient to grad_image() (after record_l1); ssim_parts() gets per-pixel SSIM sums.

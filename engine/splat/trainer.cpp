@@ -226,6 +226,8 @@ void TrainOptions::check() const {
   check_option(max_gaussians == 0 || max_gaussians >= init_points, "--max-gaussians", "must be 0 or >= the initial count");
   check_option(densify_every >= 1, "densify_every", "must be >= 1");
   check_option(ssim_weight >= 0 && ssim_weight <= 1, "--ssim-weight", "must be in [0, 1]");
+  check_option(!mcmc || max_gaussians > 0, "--mcmc", "needs --max-gaussians (the cap it grows to)");
+  check_option(mcmc_grow >= 1, "mcmc_grow", "must be >= 1");
 }
 
 Trainer::Trainer(gpu::Context& ctx, const Dataset& data, const TrainOptions& opt, const Model* init)
@@ -306,6 +308,10 @@ StepStats Trainer::step() {
                                      {10 * N, opt_.lr_rot},
                                      {11 * N, opt_.lr_opacity},
                                      {n, opt_.lr_rest, 3 * K, 3, opt_.lr_dc}};  // per Gaussian: DC, then the rest
+  if (opt_.mcmc) {
+    uint32_t seed = uint32_t(it_) * 0x9E3779B9u ^ opt_.seed;
+    r_.record_mcmc(s, seed, lr_pos * opt_.mcmc_noise_lr, opt_.mcmc_opacity_reg, opt_.mcmc_scale_reg);
+  }
   if (N > 0) {
     s.stage("adam");
     adam_.step_segments(s, r_.params(), r_.grads(), segs, false);
@@ -328,7 +334,9 @@ StepStats Trainer::step() {
   double mse = se / (3.0 * P);
   st.psnr = mse > 0 ? -10 * std::log10(mse) : 99;
 
-  if (it_ >= opt_.densify_from && it_ <= opt_.densify_until && it_ % opt_.densify_every == 0) densify();
+  if (opt_.mcmc) {
+    if (it_ > opt_.densify_from && it_ < opt_.mcmc_until && it_ % opt_.densify_every == 0) relocate();
+  } else if (it_ >= opt_.densify_from && it_ <= opt_.densify_until && it_ % opt_.densify_every == 0) densify();
   else if (opt_.opacity_reset_every && it_ % opt_.opacity_reset_every == 0 && it_ <= opt_.densify_until) densify();
   st.gaussians = r_.size();
   return st;
@@ -414,6 +422,83 @@ void Trainer::densify() {
   r_.set_model(np);  // also clears the densification statistics
   adam_.reset(np.param_floats(), nm.flatten(), nv.flatten());
   log::debug("splat densify at %u: %zu -> %zu Gaussians", it_, N, np.size());
+}
+
+// MCMC relocation (3DGS-MCMC, eq. 9): n Gaussians sharing one source's
+// place keep its rendered contribution with opacity 1 - (1 - o)^(1/n) and
+// scales times o / sum_{i=1..n} sum_{k<i} C(i-1, k) (-1)^k o'^(k+1) / sqrt(k+1).
+namespace {
+constexpr int kMaxShare = 51;
+void share(float& logit, float* log_scale, int n) {
+  n = std::min(n, kMaxShare);
+  double o = 1 / (1 + std::exp(-double(logit)));
+  double on = std::clamp(1 - std::pow(1 - o, 1.0 / n), 0.005, 1 - 1e-7);
+  double sum = 0;
+  for (int i = 1; i <= n; ++i) {
+    double c = 1;  // C(i-1, k)
+    for (int k = 0; k < i; ++k) {
+      sum += c * ((k & 1) ? -1 : 1) * std::pow(on, k + 1) / std::sqrt(k + 1.0);
+      c = c * (i - 1 - k) / (k + 1);
+    }
+  }
+  logit = float(std::log(on / (1 - on)));
+  double f = o / sum;
+  for (int a = 0; a < 3; ++a) log_scale[a] += float(std::log(std::max(f, 1e-12)));
+}
+}  // namespace
+
+void Trainer::relocate() {
+  Model p = r_.download_model();
+  const size_t N = p.size();
+  Model mm = p, vv = p;
+  mm.unflatten(adam_.first_moment().download<float>(p.param_floats()));
+  vv.unflatten(adam_.second_moment().download<float>(p.param_floats()));
+  auto sig = [](float x) { return 1.f / (1.f + std::exp(-x)); };
+  std::vector<size_t> dead;
+  std::vector<double> w_alive(N), w_all(N);
+  for (size_t i = 0; i < N; ++i) {
+    double o = sig(p.opacities[i]);
+    bool d = o <= opt_.prune_opacity;
+    if (d) dead.push_back(i);
+    w_alive[i] = d ? 0 : o;
+    w_all[i] = o;
+  }
+  const size_t target = std::max(N, std::min<size_t>(opt_.max_gaussians, size_t(opt_.mcmc_grow * double(N))));
+  const size_t add = target - N;
+  if (dead.size() == N || (dead.empty() && add == 0)) return;
+  Model zero;
+  zero.sh_degree = p.sh_degree;
+  zero.resize(1);
+  std::fill(zero.quats.begin(), zero.quats.end(), 0.f);
+  auto reset_moments = [&](size_t i) { mm.copy_from(zero, 0, i), vv.copy_from(zero, 0, i); };
+  // Sources drawn by opacity (with replacement); each source's copies share it.
+  auto place = [&](const std::vector<double>& w, size_t count, auto&& put) {
+    std::discrete_distribution<size_t> pick(w.begin(), w.end());
+    std::vector<size_t> src(count);
+    std::vector<int> uses(N, 1);
+    for (auto& s : src) ++uses[s = pick(rng_)];
+    for (size_t i = 0; i < N; ++i)
+      if (uses[i] > 1) {
+        share(p.opacities[i], &p.scales[i * 3], uses[i]);
+        reset_moments(i);
+      }
+    for (size_t k = 0; k < count; ++k) put(k, src[k]);
+  };
+  if (!dead.empty())
+    place(w_alive, dead.size(), [&](size_t k, size_t s) {
+      p.copy_from(p, s, dead[k]);
+      reset_moments(dead[k]);
+    });
+  if (add > 0) {
+    for (size_t i = 0; i < N; ++i) w_all[i] = sig(p.opacities[i]);
+    std::vector<size_t> news;
+    place(w_all, add, [&](size_t, size_t s) { news.push_back(s); });
+    const Model src = p;  // push_from must not read the vectors it grows
+    for (size_t s : news) p.push_from(src, s), mm.push_from(zero, 0), vv.push_from(zero, 0);
+  }
+  r_.set_model(p);
+  adam_.reset(p.param_floats(), mm.flatten(), vv.flatten());
+  log::debug("splat mcmc at %u: %zu dead moved, %zu -> %zu Gaussians", it_, dead.size(), N, p.size());
 }
 
 namespace {

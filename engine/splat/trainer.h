@@ -2,10 +2,11 @@
 // Training a Gaussian model from posed images on the GPU.
 //
 // Per iteration: one view; submit 1 projects and counts intersections; submit
-// 2 bins, sorts, blends, evaluates the L1 loss, runs the backward pass and
-// one fused Adam dispatch over every parameter group. Densification (clone,
-// split, prune, opacity reset) runs on the host every `densify_every` steps,
-// carrying Adam's moments with the Gaussians.
+// 2 bins, sorts, blends, evaluates the L1 + D-SSIM loss, runs the backward
+// pass (and the MCMC terms) and one Adam dispatch per parameter group.
+// Densification (clone, split, prune, opacity reset; or MCMC relocation and
+// growth) runs on the host every `densify_every` steps, carrying Adam's
+// moments with the Gaussians.
 #include <array>
 #include <cstdint>
 #include <random>
@@ -70,6 +71,15 @@ struct TrainOptions {
   uint32_t densify_from = 500, densify_until = 15000, densify_every = 100, opacity_reset_every = 3000;
   float densify_grad = 2e-4f, percent_dense = 0.01f, prune_opacity = 0.005f;
   float ssim_weight = 0.2f;         // loss = (1 - w) L1 + w D-SSIM
+  // MCMC densification (3DGS-MCMC, Kheradmand et al. 2024) instead of
+  // clone/split/prune/reset: needs max_gaussians (the cap). Every
+  // densify_every steps in (densify_from, mcmc_until) Gaussians with opacity
+  // <= prune_opacity are moved onto live ones sampled by opacity, then the
+  // count grows by 5 % up to the cap; each step adds the regularisers and the
+  // position noise (SplatMcmcPush).
+  bool mcmc = false;
+  uint32_t mcmc_until = 25000;
+  float mcmc_noise_lr = 5e5f, mcmc_opacity_reg = 0.01f, mcmc_scale_reg = 0.01f, mcmc_grow = 1.05f;
   bool antialiased = false, deterministic = false;
   uint32_t seed = 0;
   void check() const;
@@ -105,6 +115,7 @@ class Trainer {
 
  private:
   void densify();
+  void relocate();  // MCMC
   gpu::Context& ctx_;
   const Dataset& data_;
   TrainOptions opt_;

@@ -118,7 +118,23 @@ struct SplatSsimPush {
 #define PX_SPEC_SSIM_PASS 0
 #define PX_SPLAT_SSIM_RUN 8   // pixels per thread along the blur axis
 
+// MCMC densification (3DGS-MCMC), one thread per Gaussian after the
+// backward pass and before Adam: adds the opacity and scale regularisers'
+// gradients (opacity_reg * mean sigmoid(o), scale_reg * mean exp(s)) and
+// moves each mean by noise * Sigma z, z ~ N(0, I) from a counter hash of
+// (seed, Gaussian), where noise = lr_pos * noise_lr * sigmoid(100 (1 - op - 0.995)):
+// the nearly transparent Gaussians explore, the others stay put.
+struct SplatMcmcPush {
+  PX_ADDR frame;  // SplatFrame (params and grads)
+  PX_UINT n, seed;
+  PX_FLOAT noise;        // lr_pos * noise_lr
+  PX_FLOAT opacity_reg;  // already divided by N
+  PX_FLOAT scale_reg;    // already divided by 3N
+  PX_UINT pad;
+};
+
 #ifdef __cplusplus
+static_assert(sizeof(SplatMcmcPush) == 32);
 static_assert(sizeof(SplatSsimPush) == 64);
 static_assert(offsetof(SplatFrame, rot) == 26 * 8);
 static_assert(offsetof(SplatFrame, n) == 26 * 8 + 25 * 4);

@@ -83,6 +83,60 @@ TEST_CASE("splat training recovers a small synthetic scene", "[splat][train]") {
   CHECK(t.active_sh() == 1);
 }
 
+TEST_CASE("splat MCMC densification: dead Gaussians move onto live ones; growth stops at the cap", "[splat][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = synthetic_dataset(ctx, 4, 32);
+  // 100 live Gaussians near the origin and 100 dead ones far behind the cameras.
+  Model init = random_model(200, {-0.5f, -0.5f, -0.5f, 0.5f, 0.5f, 0.5f}, 0, 5);
+  for (size_t i = 100; i < 200; ++i) {
+    init.opacities[i] = -10.f;
+    for (int a = 0; a < 3; ++a) init.means[i * 3 + a] = 50.f + float(i);
+  }
+  TrainOptions o;
+  o.iters = 1;
+  o.sh_degree = 0;
+  o.densify_from = 0;
+  o.densify_every = 1;  // relocate after the first step
+  o.init_points = 200;
+  o.max_gaussians = 205;
+  o.mcmc = true;
+  Trainer t(ctx, d, o, &init);
+  t.step();
+  Model m = t.model();
+  REQUIRE(m.size() == 205);  // 1.05 * 200 = 210, capped at 205
+  for (size_t i = 0; i < m.size(); ++i) {
+    INFO("Gaussian " << i);
+    CHECK(1 / (1 + std::exp(-m.opacities[i])) > o.prune_opacity);
+    for (int a = 0; a < 3; ++a) CHECK(std::abs(m.means[i * 3 + a]) < 1.f);  // on a live one (plus a step's noise)
+  }
+  TrainOptions bad = o;
+  bad.max_gaussians = 0;
+  REQUIRE_THROWS_AS(Trainer(ctx, d, bad), Error);
+}
+
+TEST_CASE("splat MCMC training recovers a small synthetic scene", "[splat][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = synthetic_dataset(ctx, 16, 64);
+  TrainOptions o;
+  o.iters = 300;
+  o.sh_degree = 0;
+  o.init_points = 400;
+  o.init_box = 0.7f;
+  o.densify_from = 50;
+  o.densify_every = 50;
+  o.max_gaussians = 480;
+  o.mcmc = true;
+  Trainer t(ctx, d, o);
+  auto [p0, s0] = t.evaluate(d.test);
+  StepStats st;
+  for (uint32_t i = 0; i < o.iters; ++i) st = t.step();
+  auto [p1, s1] = t.evaluate(d.test);
+  INFO("held-out PSNR " << p0 << " -> " << p1 << " dB, SSIM " << s1 << ", " << st.gaussians << " Gaussians");
+  CHECK(st.gaussians == 480);  // 400 * 1.05^k, capped
+  CHECK(p1 > 25.0);            // 34.5 dB when this was written
+  CHECK(p1 > p0 + 10.0);
+}
+
 TEST_CASE("splat deterministic training reruns bit-identically", "[splat][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = synthetic_dataset(ctx, 4, 32);

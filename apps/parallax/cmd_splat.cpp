@@ -321,13 +321,14 @@ void add_bench(CLI::App& bench) {
                               {"forward_ms", tf[tf.size() / 2]},
                               {"forward_backward_ms", tb[tb.size() / 2]},
                               {"phases_ms", pb},
+                              {"sort_mkeys_per_s", pb["sort"] > 0 ? 1e-3 * double(r.intersections()) / pb["sort"] : 0.0},
                               {"bytes_per_gaussian", double(r.bytes_allocated()) / double(n)}};
         rows.push_back(row);
         if (!o->json)
-          std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f + project_bwd %.1f)  %.0f B/gaussian\n",
+          std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f + project_bwd %.1f)  sort %.1f Mkeys/s  %.0f B/gaussian\n",
                       (unsigned long long)n, w, h, (unsigned long long)r.intersections(), tf[tf.size() / 2],
                       tb[tb.size() / 2], pb["projection"], pb["sort"], pb["blend"], pb["backward"],
-                      pb["project_bwd"], double(r.bytes_allocated()) / double(n));
+                      pb["project_bwd"], pb["sort"] > 0 ? 1e-3 * double(r.intersections()) / pb["sort"] : 0.0, double(r.bytes_allocated()) / double(n));
       }
     }
     if (o->json) {

@@ -112,6 +112,8 @@ void GpuField::ensure_capacity(uint32_t cap, uint32_t rays) {
   }
 }
 
+uint64_t GpuField::weights_address() const { return b_->params.address() + uint64_t(grid_floats(model_.grid)) * 4; }
+
 void GpuField::record_field(Stream& s, Bind samples, Bind out, uint64_t count, uint32_t n, bool save,
                             bool density_only) {
   auto& b = *b_;
@@ -126,7 +128,7 @@ void GpuField::record_field(Stream& s, Bind samples, Bind out, uint64_t count, u
   }
   const auto& k = ctx_.kernel({"nerf/field_fwd", PX_NERF_FWD_BINDINGS, sizeof(FieldPush),
                                {{PX_NERF_SPEC_SAVE, save ? 1u : 0u}, {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u}}});
-  FieldPush p{count, n, grid_floats(model_.grid)};
+  FieldPush p{count, weights_address(), n, grid_floats(model_.grid)};
   auto act = [&](int i) { return save ? Bind(b.acts[i]) : out; };
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)),
              {Bind(b.grid), Bind(b.params), samples, out, act(0), act(1), act(2), act(3), act(4)}, p);
@@ -137,25 +139,29 @@ void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stag
   if (stages) s.stage("field_bwd");
   static const char* names[3] = {"nerf/field_bwd", "nerf/field_bwd_atomic", "nerf/field_bwd_det"};
   const auto& kb = ctx_.kernel({names[int(mode)], PX_NERF_BWD_BINDINGS, sizeof(FieldBwdPush)});
-  FieldBwdPush p{b.grad_grid.address(), b.total.address(), cap, grid_floats(model_.grid)};
+  FieldBwdPush p{b.grad_grid.address(), b.total.address(), weights_address(), cap, grid_floats(model_.grid)};
   auto& A = b.acts;
   s.dispatch(kb, gpu::grid_1d(ctx_, div_up(cap, PX_NERF_FIELD_WG)),
-             {Bind(b.grid), Bind(b.params), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]),
+             {Bind(b.grid), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]),
               Bind(A[5]), Bind(A[6]), Bind(A[7]), Bind(A[8]), Bind(A[9])},
              p);
   if (stages) s.stage("wgrad");
-  const auto& kw = ctx_.kernel({"nerf/wgrad", 3, sizeof(WgradPush)});
+  // 16x16 dW tiles; the 4-output layer uses 4x16 (TILE = 1).
+  auto kw = [&](uint32_t tile) -> const gpu::Kernel& {
+    return ctx_.kernel({"nerf/wgrad", 3, sizeof(WgradPush), {{PX_NERF_SPEC_TILE, tile}}});
+  };
   const uint32_t outs[5] = {PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
   const uint32_t ins[5] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN};
   const int delta[5] = {5, 6, 7, 8, 9}, act[5] = {0, 1, 2, 3, 4};
   const uint32_t off[5] = {PX_NERF_WD1, PX_NERF_WD2, PX_NERF_WC1, PX_NERF_WC2, PX_NERF_WC3};
   for (int l = 0; l < 5; ++l) {
     WgradPush w{0, 0, b.total.address(), outs[l], ins[l], off[l], 0, 1.f, 0};
-    s.dispatch(kw, gpu::Groups{div_up(outs[l] * ins[l] / 16, PX_NERF_WGRAD_WG), PX_NERF_WGRAD_CHUNKS, 1},
+    uint32_t tile = outs[l] >= 16 ? 4 : 1;
+    s.dispatch(kw(tile), gpu::Groups{(outs[l] / (4 * tile)) * (ins[l] / 16), 1, 1},
                {Bind(A[delta[l]]), Bind(A[act[l]]), Bind(b.partials)}, w);
   }
   WgradPush w{b.partials.address(), b.grad_mlp.address(), b.total.address(), 0, 0, 0, 1, 1.f, 0};
-  s.dispatch(kw, gpu::grid_1d(ctx_, div_up(PX_NERF_MLP_PARAMS / 4, PX_NERF_WGRAD_WG)),
+  s.dispatch(kw(4), gpu::grid_1d(ctx_, div_up(PX_NERF_MLP_PARAMS / 4, PX_NERF_WGRAD_CHUNKS)),
              {Bind(A[5]), Bind(A[0]), Bind(b.partials)}, w);
 }
 

@@ -89,6 +89,7 @@ class GpuField {
  private:
   struct Bufs;
   void ensure_capacity(uint32_t cap, uint32_t rays);
+  uint64_t weights_address() const;  // the MLP part of params
   void record_field(gpu::Stream& s, gpu::Bind samples, gpu::Bind out, uint64_t count, uint32_t n, bool save,
                     bool density_only);
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);

@@ -1,11 +1,21 @@
 // Shared by the nerf kernels that evaluate the field: the hash encoding, the
-// SH direction encoding and register-blocked bias-free matrix-vector products.
-// Activations are arrays of vec4 in registers; weights are read as vec4 rows
-// from binding 1 (uniform across the subgroup, so drivers broadcast them).
+// SH direction encoding and bias-free matrix-vector products.
+//
+// Written for llvmpipe (see docs/architecture.md, NeRF): every loop here is
+// fully unrolled so that
+//  - activations are vec4 arrays indexed by constants only (a dynamically
+//    indexed local array becomes per-lane memory);
+//  - every weight and grid-geometry address is a constant plus push constants,
+//    which llvmpipe loads once per subgroup and broadcasts. That holds only
+//    outside control flow, so callers keep these loads out of ifs and loops
+//    (no early return: dead lanes compute sample 0 and skip their stores).
+// The matvec macros need `pc.weights` in the including kernel's push block.
 #extension GL_EXT_control_flow_attributes : require
 
 layout(binding = 0, std430) readonly buffer GridB { NerfGrid grid; };
-layout(binding = 1, std430) readonly buffer ParamsB { vec4 P4[]; };
+// Weight chunk k (vec4 units) from vec4 offset w4 of the MLP part, by the
+// caller's push-constant address pc.weights (see FieldPush).
+#define PX_W4(w4, k) PxVec4(pc.weights).v[(w4) + (k)]
 
 // ---- hash encoding -------------------------------------------------------
 vec3 px_grid_coord(vec3 p) {
@@ -13,50 +23,25 @@ vec3 px_grid_coord(vec3 p) {
   return clamp((p - (0.5 - 0.5 * s)) / s, 0.0, 1.0);
 }
 
-uint px_grid_index(uint l, uvec3 c) {
-  uint r = grid.res[l];
-  uint idx;
-  if (grid.dense[l] != 0u) {
-    c = min(c, uvec3(r - 1u));
-    idx = c.x + c.y * r + c.z * r * r;
-  } else {
-    idx = (c.x ^ (c.y * 2654435761u) ^ (c.z * 805459861u)) & (grid.size[l] - 1u);
-  }
-  return grid.offset[l] + idx;
-}
-
-vec2 px_grid_entry(uint e) {
-  vec4 q = P4[e >> 1];
-  return (e & 1u) == 0u ? q.xy : q.zw;
-}
-
-// Per level: corner cell and trilinear fractions.
-void px_level_cell(uint l, vec3 x, out uvec3 c, out vec3 w) {
+// One level's trilinear footprint: the 8 corner entries and their weights.
+// Branch free (dense and hashed index both computed, then selected) so the
+// level geometry loads stay uniform.
+void px_level_corners(uint l, vec3 x, out uint e[8], out float wt[8]) {
+  uint r = grid.res[l], off = grid.offset[l], mask = grid.size[l] - 1u;
+  bool dense = grid.dense[l] != 0u;
   vec3 pos = x * grid.scale[l] + 0.5;
   vec3 f = floor(pos);
-  c = uvec3(f);
-  w = pos - f;
-}
-
-void px_encode(vec3 p, out vec4 enc[8]) {
-  vec3 x = px_grid_coord(p);
-  [[dont_unroll]] for (uint l2 = 0; l2 < 8; ++l2) {
-    vec4 acc = vec4(0.0);
-    [[unroll]] for (uint h = 0; h < 2; ++h) {
-      uint l = l2 * 2 + h;
-      uvec3 c;
-      vec3 w;
-      px_level_cell(l, x, c, w);
-      vec2 f = vec2(0.0);
-      [[dont_unroll]] for (uint k = 0; k < 8; ++k) {
-        uvec3 o = uvec3(k & 1u, (k >> 1) & 1u, (k >> 2) & 1u);
-        vec3 ww = mix(1.0 - w, w, vec3(o));
-        f += (ww.x * ww.y * ww.z) * px_grid_entry(px_grid_index(l, c + o));
-      }
-      if (h == 0) acc.xy = f;
-      else acc.zw = f;
-    }
-    enc[l2] = acc;
+  uvec3 c = uvec3(f);
+  vec3 w = pos - f;
+  [[unroll]] for (uint k = 0; k < 8; ++k) {
+    uvec3 o = uvec3(k & 1u, (k >> 1) & 1u, (k >> 2) & 1u);
+    uvec3 cc = c + o;
+    uvec3 cd = min(cc, uvec3(r - 1u));
+    uint di = cd.x + cd.y * r + cd.z * r * r;
+    uint hi = (cc.x ^ (cc.y * 2654435761u) ^ (cc.z * 805459861u)) & mask;
+    e[k] = off + mix(hi, di, dense);
+    vec3 ww = mix(1.0 - w, w, vec3(o));
+    wt[k] = ww.x * ww.y * ww.z;
   }
 }
 
@@ -74,34 +59,25 @@ void px_sh4(vec3 d, out vec4 sh[4]) {
 }
 
 // ---- matrix-vector products, W[out][in] row-major at vec4 offset w4 --------
-// y = W x   (IN4, OUT4 in vec4 units)
-#define PX_MATVEC(NAME, IN4, OUT4)                                             \
-  void NAME(uint w4, vec4 x[IN4], out vec4 y[OUT4]) {                          \
-    [[dont_unroll]] for (uint o4 = 0; o4 < OUT4; ++o4) {                            \
-      vec4 acc;                                                                \
-      [[unroll]] for (uint r = 0; r < 4; ++r) {                                \
-        vec4 s = vec4(0.0);                                                    \
-        [[unroll]] for (uint k = 0; k < IN4; ++k) s += P4[w4 + (o4 * 4 + r) * IN4 + k] * x[k]; \
-        acc[r] = (s.x + s.y) + (s.z + s.w);                                    \
-      }                                                                        \
-      y[o4] = acc;                                                             \
-    }                                                                          \
+// Literal sizes (IN4, OUT4 in vec4 units), fully unrolled.
+// y = W x
+#define PX_MATVEC(NAME, IN4, OUT4)                                                \
+  void NAME(uint w4, vec4 x[IN4], out vec4 y[OUT4]) {                             \
+    [[unroll]] for (uint o4 = 0; o4 < OUT4; ++o4) {                               \
+      [[unroll]] for (uint r = 0; r < 4; ++r) {                                   \
+        vec4 s = vec4(0.0);                                                       \
+        [[unroll]] for (uint k = 0; k < IN4; ++k) s += PX_W4(w4, (o4 * 4 + r) * IN4 + k) * x[k]; \
+        y[o4][r] = (s.x + s.y) + (s.z + s.w);                                     \
+      }                                                                           \
+    }                                                                             \
   }
 // y = W^T d
-#define PX_MATVEC_T(NAME, IN4, OUT4)                                           \
-  void NAME(uint w4, vec4 d[OUT4], out vec4 y[IN4]) {                          \
-    [[unroll]] for (uint k = 0; k < IN4; ++k) y[k] = vec4(0.0);                \
-    [[dont_unroll]] for (uint o4 = 0; o4 < OUT4; ++o4) {                            \
-      [[unroll]] for (uint r = 0; r < 4; ++r) {                                \
-        float dv = d[o4][r];                                                   \
-        [[unroll]] for (uint k = 0; k < IN4; ++k) y[k] += P4[w4 + (o4 * 4 + r) * IN4 + k] * dv; \
-      }                                                                        \
-    }                                                                          \
+#define PX_MATVEC_T(NAME, IN4, OUT4)                                              \
+  void NAME(uint w4, vec4 d[OUT4], out vec4 y[IN4]) {                             \
+    [[unroll]] for (uint k = 0; k < IN4; ++k) y[k] = vec4(0.0);                   \
+    [[unroll]] for (uint o4 = 0; o4 < OUT4; ++o4) {                               \
+      [[unroll]] for (uint r = 0; r < 4; ++r) {                                   \
+        [[unroll]] for (uint k = 0; k < IN4; ++k) y[k] += PX_W4(w4, (o4 * 4 + r) * IN4 + k) * d[o4][r]; \
+      }                                                                           \
+    }                                                                             \
   }
-
-PX_MATVEC(px_mv_8_16, 8, 16)    // 32 -> 64
-PX_MATVEC(px_mv_16_4, 16, 4)    // 64 -> 16
-PX_MATVEC(px_mv_16_16, 16, 16)  // 64 -> 64
-PX_MATVEC(px_mv_16_1, 16, 1)    // 64 -> 4
-
-layout(binding = 2, std430) readonly buffer SamplesB { vec4 smp[]; };  // [cap] 2 x vec4

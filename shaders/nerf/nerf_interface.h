@@ -36,10 +36,9 @@
 // Workgroup sizes.
 #define PX_NERF_FIELD_WG 64
 #define PX_NERF_RAY_WG 64
-#define PX_NERF_WGRAD_WG 64
 #define PX_NERF_ADAM_WG 256
 #define PX_NERF_OCC_WG 256
-#define PX_NERF_WGRAD_CHUNKS 32  // split-K partial sums per layer, summed in fixed order
+#define PX_NERF_WGRAD_CHUNKS 64  // split-K partial sums per layer (one lane each), summed in fixed order
 #define PX_NERF_MAX_CASCADES 8
 
 // Specialization constant ids.
@@ -49,6 +48,7 @@
 #define PX_NERF_SPEC_TRAIN 2    // march/composite: 1 = training rays (random pixels), 0 = camera rays
 #define PX_NERF_SPEC_DET 3      // adam: 1 = grid gradients are int64 fixed point
 #define PX_NERF_SPEC_DENSITY 4  // field_fwd: 1 = density only (occupancy update)
+#define PX_NERF_SPEC_TILE 5     // wgrad: vec4 rows of outputs per tile (4, or 1 for Wc3)
 
 // Fixed-point scale of deterministic hash-grid gradients (int64 atomics).
 #define PX_NERF_FIXED_SCALE 4294967296.0
@@ -77,33 +77,38 @@ struct NerfCamera {
 // Per-sample arrays reach the field kernels as storage-buffer bindings (on
 // lavapipe SSBO loads are far cheaper than buffer-reference loads); each
 // array stays under maxStorageBufferRange (cap <= 2^19 rows of 64 floats).
-// field_fwd bindings: 0 NerfGrid, 1 params [n_params] float, 2 samples [cap] 2 x vec4
+// field_fwd bindings: 0 NerfGrid, 1 params [n_params] float (hash part), 2 samples [cap] 2 x vec4
 //   (pos grid space, dt), (dir, t), 3 out [cap] 4 floats raw (log density, rgb
 //   logits) or [cap] float sigma (DENSITY), 4..8 SAVE rows enc [cap][32],
 //   hd [cap][64], cin [cap][32], hc1 [cap][64], hc2 [cap][64].
 #define PX_NERF_FWD_BINDINGS 9
+// Weights are read by address (the MLP part of params): llvmpipe turns a load
+// from a push-constant address + constant offset into one broadcast scalar
+// load without the per-load bounds-check branches of an SSBO binding.
 struct FieldPush {
   PX_ADDR count;    // [1] uint: n (read on device), or 0 to use n below
+  PX_ADDR weights;  // [MLP_PARAMS] float: params + grid_floats
   PX_UINT n;        // capacity / count when `count` is 0
   PX_UINT grid_floats;  // offset of the MLP part in params
 };
 
-// field_bwd bindings: 0 NerfGrid, 1 params, 2 samples, 3 d_raw [cap] vec4
-//   dL/d(log density, rgb logits), 4 hd, 5 hc1, 6 hc2 (as above),
-//   7 d_hd [cap][64], 8 d_dout [cap][16], 9 d_hc1 [cap][64], 10 d_hc2 [cap][64], 11 d_out [cap][4].
+// field_bwd bindings: 0 NerfGrid, 1 samples, 2 d_raw [cap] vec4
+//   dL/d(log density, rgb logits), 3 hd, 4 hc1, 5 hc2 (as above),
+//   6 d_hd [cap][64], 7 d_dout [cap][16], 8 d_hc1 [cap][64], 9 d_hc2 [cap][64], 10 d_out [cap][4].
 // Gradient accumulation is chosen at compile time: field_bwd (float CAS loop),
 // field_bwd_atomic (float atomics), field_bwd_det (int64 fixed point).
-#define PX_NERF_BWD_BINDINGS 12
+#define PX_NERF_BWD_BINDINGS 11
 struct FieldBwdPush {
   PX_ADDR grid_grad;  // [2 * n_entries] float, or int64 fixed point (DET)
   PX_ADDR count;      // [1] uint sample count
+  PX_ADDR weights;    // [MLP_PARAMS] float: params + grid_floats
   PX_UINT cap;
   PX_UINT grid_floats;
 };
 
 // Weight gradients of one layer, dW = sum_s delta[s] (x) act[s], split-K.
 // pass 0 bindings: 0 delta [cap][outs], 1 act [cap][ins], 2 partials [CHUNKS][MLP_PARAMS];
-//   group (x: 4x4 tiles, y: chunk of samples).
+//   one group (CHUNKS lanes, lane = chunk of samples) per (4 * TILE) x 16 tile of dW.
 // pass 1: grad [MLP_PARAMS] = scale * sum over chunks in fixed order (bindings unused).
 struct WgradPush {
   PX_ADDR partials;  // [CHUNKS][MLP_PARAMS] float (pass 1)
@@ -176,8 +181,8 @@ struct FmaPush {
 static_assert(sizeof(FmaPush) == 24);
 static_assert(sizeof(NerfGrid) == 16 * 4 * 5 + 16);
 static_assert(sizeof(NerfCamera) == 96);
-static_assert(sizeof(FieldPush) == 16);
-static_assert(sizeof(FieldBwdPush) == 24);
+static_assert(sizeof(FieldPush) == 24);
+static_assert(sizeof(FieldBwdPush) == 32);
 static_assert(sizeof(WgradPush) == 48);
 static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);

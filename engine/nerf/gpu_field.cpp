@@ -35,7 +35,7 @@ uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
 }  // namespace
 
 struct GpuField::Bufs {
-  Buffer grid, params, m, v, grad_grid, grad_mlp, partials;
+  Buffer grid, params, mv, grad_grid, grad_mlp, partials;
   Buffer acts[10];
   Buffer samples, raw, d_raw, rays, counts, total, loss;
   Buffer cams, pixels, rcam;
@@ -52,8 +52,7 @@ GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx
     throw Error("GpuField: parameters exceed the device's storage-buffer range; lower log2_table");
   b.grid = Buffer(ctx, sizeof(NerfGrid));
   b.params = Buffer(ctx, pbytes);
-  b.m = Buffer(ctx, pbytes);
-  b.v = Buffer(ctx, pbytes);
+  b.mv = Buffer(ctx, pbytes * 2);
   b.grad_grid = Buffer(ctx, uint64_t(grid_floats(model_.grid)) * 8);
   b.grad_mlp = Buffer(ctx, PX_NERF_MLP_PARAMS * 4);
   b.partials = Buffer(ctx, uint64_t(PX_NERF_WGRAD_CHUNKS) * PX_NERF_MLP_PARAMS * 4);
@@ -66,8 +65,7 @@ GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx
   upload_model();
   {
     Stream s(ctx);
-    s.fill(b.m, 0);
-    s.fill(b.v, 0);
+    s.fill(b.mv, 0);
     s.submit_and_wait();
   }
   mode_ = ctx.features().float_atomic_add ? GradMode::atomic : GradMode::cas;
@@ -171,8 +169,10 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
   const auto& k = ctx_.kernel({"nerf/adam", 0, sizeof(AdamPush), {{PX_NERF_SPEC_DET, det ? 1u : 0u}}});
   float lr = opt_.lr;
   if (step >= opt_.decay_start) lr *= std::pow(opt_.decay_base, float((step - opt_.decay_start) / opt_.decay_interval));
-  AdamPush p{b.params.address(), b.grad_grid.address(), b.grad_mlp.address(), b.m.address(), b.v.address(),
-             uint32_t(model_.params.size()), grid_floats(model_.grid), step, 0,
+  AdamPush p{b.params.address(), b.grad_grid.address(), b.grad_mlp.address(), b.mv.address(),
+             uint32_t(model_.params.size()), grid_floats(model_.grid),
+             float(1.0 / (1.0 - std::pow(double(opt_.beta1), step))),
+             float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
              lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2};
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size(), PX_NERF_ADAM_WG)), {}, p);
 }

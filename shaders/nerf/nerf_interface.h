@@ -162,8 +162,10 @@ struct OccPush {
 
 // Adam over [n] params; grid part [0, grid_floats) may be int64 fixed point.
 struct AdamPush {
-  PX_ADDR params, grad_grid, grad_mlp, m, v;
-  PX_UINT n, grid_floats, step, pad;
+  PX_ADDR params, grad_grid, grad_mlp;
+  PX_ADDR mv;        // [n] vec2 (m, v): one load and one store per parameter
+  PX_UINT n, grid_floats;
+  PX_FLOAT c1, c2;   // bias corrections 1 / (1 - beta^step), from the host
   PX_FLOAT lr, beta1, beta2, eps;
   PX_FLOAT grid_scale;  // multiplies the grid gradient
   PX_FLOAT l2;          // weight decay on MLP weights
@@ -187,7 +189,7 @@ static_assert(sizeof(WgradPush) == 48);
 static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
-static_assert(sizeof(AdamPush) == 80 && offsetof(AdamPush, n) == 40);
+static_assert(sizeof(AdamPush) == 72 && offsetof(AdamPush, n) == 32);
 static_assert(PX_NERF_MLP_PARAMS == 9472);
 #endif
 #endif

@@ -264,12 +264,16 @@ BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps) {
   f.render(cam, {1, 1, 1});
   r.render_rays_per_s = 128.0 * 128.0 / t.seconds();
   r.peak_gflops = peak_fma_gflops(ctx);
-  double enc_share = 0;
-  r.hash_ms_share = enc_share;
   double frac = r.mlp_gflops_fwd / std::max(1e-9, r.peak_gflops);
+  // The two largest stages by measured share of the step.
+  auto sorted = r.stage_ms;
+  std::sort(sorted.begin(), sorted.end(), [](auto& a, auto& b) { return a.second > b.second; });
+  std::string top;
+  for (size_t i = 0; i < std::min<size_t>(2, sorted.size()); ++i)
+    top += (i ? ", " : "") + sorted[i].first + " " + std::to_string(int(100 * sorted[i].second / r.step_ms)) + "%";
   r.limit = frac > 0.5 ? "FMA throughput (MLP near the microkernel peak)"
-                       : "memory: per-sample activations and hash-table gathers (MLP at " +
-                             std::to_string(int(frac * 100)) + "% of peak FMA); dispatch overhead is small";
+                       : "memory operations (per-lane loads/stores, hash-grid gathers and atomics), not FMA: " + top +
+                             " of the step; field_fwd at " + std::to_string(int(frac * 100)) + "% of peak FMA";
   return r;
 }
 

@@ -31,7 +31,6 @@ struct BenchResult {
   double train_samples_per_s = 0, train_rays_per_s = 0, step_ms = 0;
   double render_rays_per_s = 0;
   double mlp_gflops_fwd = 0, mlp_gflops_bwd = 0, peak_gflops = 0;
-  double hash_ms_share = 0;
   uint32_t samples_per_step = 0, steps = 0;
   std::vector<std::pair<std::string, double>> stage_ms;
   std::string device, limit;

@@ -174,7 +174,7 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
              float(1.0 / (1.0 - std::pow(double(opt_.beta1), step))),
              float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
              lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2};
-  s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size(), PX_NERF_ADAM_WG)), {}, p);
+  s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size() / 4, PX_NERF_ADAM_WG)), {}, p);
 }
 
 void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel,

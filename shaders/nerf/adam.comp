@@ -15,23 +15,38 @@ layout(constant_id = PX_NERF_SPEC_DET) const uint DET = 0;
 layout(push_constant) uniform Push { AdamPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxI64 { int64_t v[]; };
 
-layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxVec2 { vec2 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxI64x2 { i64vec2 v[]; };
 
+// Four parameters per thread (n and grid_floats are multiples of 4): llvmpipe
+// runs every load/store as a loop over the lanes, masked-off lanes included,
+// so vec4 accesses cut the loops per parameter from 5 to under 2.
 void main() {
-  uint i = px_group_index() * PX_NERF_ADAM_WG + gl_LocalInvocationID.x;
-  if (i >= pc.n) return;
-  PxF32 P = PxF32(pc.params);
-  float g;
-  // The gradient first: untouched grid entries skip the other loads.
-  if (i < pc.grid_floats) {
-    g = DET != 0 ? float(PxI64(pc.grad_grid).v[i]) : PxF32(pc.grad_grid).v[i];
-    if (g == 0.0) return;
+  uint q = px_group_index() * PX_NERF_ADAM_WG + gl_LocalInvocationID.x;
+  if (4u * q >= pc.n) return;
+  bool grid_part = 4u * q < pc.grid_floats;
+  vec4 g;
+  // The gradient first: groups of four untouched grid entries skip the rest.
+  if (grid_part) {
+    if (DET != 0) {
+      PxI64x2 G = PxI64x2(pc.grad_grid);
+      g = vec4(vec2(G.v[2 * q]), vec2(G.v[2 * q + 1]));
+    } else {
+      g = PxVec4(pc.grad_grid).v[q];
+    }
+    if (g == vec4(0.0)) return;
     g *= pc.grid_scale;
   }
-  float p = P.v[i];
-  if (i >= pc.grid_floats) g = PxF32(pc.grad_mlp).v[i - pc.grid_floats] + pc.l2 * p;
-  vec2 mv = PxVec2(pc.mv).v[i];
-  mv = mix(vec2(g, g * g), mv, vec2(pc.beta1, pc.beta2));
-  PxVec2(pc.mv).v[i] = mv;
-  P.v[i] = p - pc.lr * (mv.x * pc.c1) / (sqrt(mv.y * pc.c2) + pc.eps);
+  PxVec4 P = PxVec4(pc.params), MV = PxVec4(pc.mv);
+  vec4 p = P.v[q];
+  if (!grid_part) g = PxVec4(pc.grad_mlp).v[q - pc.grid_floats / 4u] + pc.l2 * p;
+  // (m, v) interleaved: parameters 4q, 4q+1 in the first vec4, 4q+2, 4q+3 in the second.
+  vec4 a = MV.v[2 * q], b = MV.v[2 * q + 1];
+  vec4 m = vec4(a.x, a.z, b.x, b.z), v = vec4(a.y, a.w, b.y, b.w);
+  // Entries with a zero grid gradient keep their parameter and moments.
+  bvec4 touched = grid_part ? notEqual(g, vec4(0.0)) : bvec4(true);
+  m = mix(m, mix(g, m, pc.beta1), touched);
+  v = mix(v, mix(g * g, v, pc.beta2), touched);
+  MV.v[2 * q] = vec4(m.x, v.x, m.y, v.y);
+  MV.v[2 * q + 1] = vec4(m.z, v.z, m.w, v.w);
+  P.v[q] = mix(p, p - pc.lr * (m * pc.c1) / (sqrt(v * pc.c2) + pc.eps), touched);
 }

@@ -3,7 +3,8 @@
 // or int64 fixed point (DET) times grid_scale; MLP gradients are float plus
 // l2 * weight. Grid entries with a zero gradient are left untouched (their
 // moments too), as hash-table entries no sample reached.
-//   params/m/v [n] float, grad_grid [grid_floats] float|int64, grad_mlp [n - grid_floats]
+//   params [n] float, mv [n] vec2 (m, v), grad_grid [grid_floats] float|int64,
+//   grad_mlp [n - grid_floats]
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #include "common/px.glsl"
@@ -14,25 +15,38 @@ layout(constant_id = PX_NERF_SPEC_DET) const uint DET = 0;
 layout(push_constant) uniform Push { AdamPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxI64 { int64_t v[]; };
 
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxI64x2 { i64vec2 v[]; };
+
+// Four parameters per thread (n and grid_floats are multiples of 4): llvmpipe
+// runs every load/store as a loop over the lanes, masked-off lanes included,
+// so vec4 accesses cut the loops per parameter from 5 to under 2.
 void main() {
-  uint i = px_group_index() * PX_NERF_ADAM_WG + gl_LocalInvocationID.x;
-  if (i >= pc.n) return;
-  PxF32 P = PxF32(pc.params), M = PxF32(pc.m), V = PxF32(pc.v);
-  float p = P.v[i];
-  float g;
-  if (i < pc.grid_floats) {
-    g = DET != 0 ? float(PxI64(pc.grad_grid).v[i]) : PxF32(pc.grad_grid).v[i];
-    if (g == 0.0) return;
+  uint q = px_group_index() * PX_NERF_ADAM_WG + gl_LocalInvocationID.x;
+  if (4u * q >= pc.n) return;
+  bool grid_part = 4u * q < pc.grid_floats;
+  vec4 g;
+  // The gradient first: groups of four untouched grid entries skip the rest.
+  if (grid_part) {
+    if (DET != 0) {
+      PxI64x2 G = PxI64x2(pc.grad_grid);
+      g = vec4(vec2(G.v[2 * q]), vec2(G.v[2 * q + 1]));
+    } else {
+      g = PxVec4(pc.grad_grid).v[q];
+    }
+    if (g == vec4(0.0)) return;
     g *= pc.grid_scale;
-  } else {
-    g = PxF32(pc.grad_mlp).v[i - pc.grid_floats] + pc.l2 * p;
   }
-  float m = mix(g, M.v[i], pc.beta1);
-  float v = mix(g * g, V.v[i], pc.beta2);
-  M.v[i] = m;
-  V.v[i] = v;
-  float t = float(pc.step);
-  float mh = m / (1.0 - pow(pc.beta1, t));
-  float vh = v / (1.0 - pow(pc.beta2, t));
-  P.v[i] = p - pc.lr * mh / (sqrt(vh) + pc.eps);
+  PxVec4 P = PxVec4(pc.params), MV = PxVec4(pc.mv);
+  vec4 p = P.v[q];
+  if (!grid_part) g = PxVec4(pc.grad_mlp).v[q - pc.grid_floats / 4u] + pc.l2 * p;
+  // (m, v) interleaved: parameters 4q, 4q+1 in the first vec4, 4q+2, 4q+3 in the second.
+  vec4 a = MV.v[2 * q], b = MV.v[2 * q + 1];
+  vec4 m = vec4(a.x, a.z, b.x, b.z), v = vec4(a.y, a.w, b.y, b.w);
+  // Entries with a zero grid gradient keep their parameter and moments.
+  bvec4 touched = grid_part ? notEqual(g, vec4(0.0)) : bvec4(true);
+  m = mix(m, mix(g, m, pc.beta1), touched);
+  v = mix(v, mix(g * g, v, pc.beta2), touched);
+  MV.v[2 * q] = vec4(m.x, v.x, m.y, v.y);
+  MV.v[2 * q + 1] = vec4(m.z, v.z, m.w, v.w);
+  P.v[q] = mix(p, p - pc.lr * (m * pc.c1) / (sqrt(v * pc.c2) + pc.eps), touched);
 }

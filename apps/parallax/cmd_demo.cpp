@@ -89,16 +89,18 @@ void stage_stereo(Demo& d) {
 // rendered beside its ground truth.
 void stage_splat(Demo& d) {
   Timer t;
-  double psnr = splat::run_demo((d.out / "scene" / "views").string(), (d.out / "splat").string(), 150);
-  std::printf("[splat]   150 iterations on the default scene: held-out PSNR %.2f dB in %.1f s; %s\n", psnr,
+  const uint32_t iters = 500;
+  double psnr = splat::run_demo((d.out / "scene" / "views").string(), (d.out / "splat").string(), iters);
+  std::printf("[splat]   %u iterations on the default scene: held-out PSNR %.2f dB in %.1f s; %s\n", iters, psnr,
               t.seconds(), (d.out / "splat" / "demo_splat.png").c_str());
 }
 
 // Brief hash-grid NeRF training on the same views.
 void stage_nerf(Demo& d) {
   Timer t;
-  double psnr = nerf::run_demo((d.out / "scene" / "views").string(), d.out / "nerf", 20);
-  std::printf("[nerf]    20 steps on the default scene: held-out PSNR %.2f dB in %.1f s; outputs in %s\n", psnr,
+  const int steps = 20;
+  double psnr = nerf::run_demo((d.out / "scene" / "views").string(), d.out / "nerf", steps);
+  std::printf("[nerf]    %d steps on the default scene: held-out PSNR %.2f dB in %.1f s; outputs in %s\n", steps, psnr,
               t.seconds(), (d.out / "nerf").c_str());
 }
 

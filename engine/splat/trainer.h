@@ -131,7 +131,7 @@ class Trainer {
 // from its COLMAP points when present, else 10k random Gaussians
 // (white background), renders the first held-out
 // view, writes `<out>/demo_splat.png` (rendered | ground truth) and returns
-// its PSNR. About 1 s per iteration on a loaded 2-core lavapipe.
+// its PSNR. About 35 ms per iteration (160x120) on the idle 2-core lavapipe.
 double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint32_t iters = 300);
 
 }  // namespace px::splat

@@ -17,7 +17,6 @@
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_shuffle : require
-#extension GL_KHR_shader_subgroup_vote : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
@@ -95,7 +94,6 @@ void main() {
       // with dpw = G dL/dalpha where alpha is not clamped.
       vec4 g0 = vec4(0.), g1 = vec4(0.);
       float g2 = 0.;
-      bool hit = false;
       float hx = -0.5 * Q.x, hz = -0.5 * Q.z;
       [[unroll]] for (int k = 0; k < PPT; ++k) {
         vec2 d = A.xy - pf[k];
@@ -105,7 +103,6 @@ void main() {
         // A pixel the Gaussian does not reach gets alpha 0: T, w and the
         // colour fold below are then no-ops, so only dpw needs the mask.
         bool ok = i < last[k] && power <= 0. && raw >= PX_SPLAT_ALPHA_MIN;
-        hit = hit || ok;
         float alpha = ok ? min(PX_SPLAT_ALPHA_MAX, raw) : 0.;
         float ia = 1. / (1. - alpha);
         T[k] *= ia;
@@ -122,7 +119,8 @@ void main() {
         g1.x += ey * d.y;
         g1.y += dpw;
       }
-      if (!subgroupAny(hit)) continue;  // slots stay zero (det mode clears them)
+      // No "did any pixel hit" vote: on lavapipe the skipped code would run
+      // masked anyway; zero sums add nothing below.
       g0 = subgroupAdd(g0);
       g1 = subgroupAdd(g1);
       g2 = subgroupAdd(g2);

@@ -71,23 +71,24 @@ void main() {
       vec3 col = subgroupShuffle(c.xyz, j);
       if (all_done) continue;
       all_done = true;
+      // Branch-free (lavapipe predicates branches, so nested ifs only add
+      // selects): a pixel that is done, or that the Gaussian misses, takes
+      // w = 0 and keeps its state.
+      float hx = -0.5 * Q.x, hz = -0.5 * Q.z;
       [[unroll]] for (int k = 0; k < PPT; ++k) {
-        if (!done[k]) {
-          vec2 d = A.xy - pf[k];
-          float power = -0.5 * (Q.x * d.x * d.x + Q.z * d.y * d.y) - Q.y * d.x * d.y;
-          float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));
-          if (power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN) {
-            float nT = T[k] * (1. - alpha);
-            if (nT < PX_SPLAT_T_MIN) done[k] = true;
-            else {
-              float w = alpha * T[k];
-              C[k] += w * col;
-              D[k] += w * A.z;
-              T[k] = nT;
-              last[k] = base + j + 1u;
-            }
-          }
-        }
+        vec2 d = A.xy - pf[k];
+        float power = d.x * (hx * d.x - Q.y * d.y) + hz * d.y * d.y;
+        float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));
+        bool ok = !done[k] && power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN;
+        float nT = T[k] * (1. - alpha);
+        bool stop = ok && nT < PX_SPLAT_T_MIN;
+        bool take = ok && !stop;
+        float w = take ? alpha * T[k] : 0.;
+        C[k] += w * col;
+        D[k] += w * A.z;
+        T[k] = take ? nT : T[k];
+        last[k] = take ? base + j + 1u : last[k];
+        done[k] = done[k] || stop;
         all_done = all_done && done[k];
       }
     }

@@ -455,13 +455,12 @@ void Trainer::relocate() {
   vv.unflatten(adam_.second_moment().download<float>(p.param_floats()));
   auto sig = [](float x) { return 1.f / (1.f + std::exp(-x)); };
   std::vector<size_t> dead;
-  std::vector<double> w_alive(N), w_all(N);
+  std::vector<double> w_alive(N);
   for (size_t i = 0; i < N; ++i) {
     double o = sig(p.opacities[i]);
     bool d = o <= opt_.prune_opacity;
     if (d) dead.push_back(i);
     w_alive[i] = d ? 0 : o;
-    w_all[i] = o;
   }
   const size_t target = std::max(N, std::min<size_t>(opt_.max_gaussians, size_t(opt_.mcmc_grow * double(N))));
   const size_t add = target - N;
@@ -489,7 +488,8 @@ void Trainer::relocate() {
       p.copy_from(p, s, dead[k]);
       reset_moments(dead[k]);
     });
-  if (add > 0) {
+  if (add > 0) {  // growth: sources drawn from all Gaussians, after the moves
+    std::vector<double> w_all(N);
     for (size_t i = 0; i < N; ++i) w_all[i] = sig(p.opacities[i]);
     std::vector<size_t> news;
     place(w_all, add, [&](size_t, size_t s) { news.push_back(s); });

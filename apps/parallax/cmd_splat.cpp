@@ -137,7 +137,7 @@ void add_train(CLI::App& splat) {
                         {"intersections_per_iteration", isect_sum / steps},
                         {"gaussians", st.gaussians},
                         {"seconds", secs},
-                        {"ms_per_iteration", 1e3 * secs / std::max(1u, o->t.iters - start)},
+                        {"ms_per_iteration", 1e3 * secs / steps},
                         {"train_loss", loss_ema},
                         {"train_psnr", psnr_ema}};
     if (o->eval) {
@@ -149,7 +149,7 @@ void add_train(CLI::App& splat) {
     if (o->json) std::printf("%s\n", m.dump(2).c_str());
     else {
       std::printf("trained %u iterations in %.1f s (%.1f ms/it), %zu Gaussians\n", o->t.iters - start, secs,
-                  1e3 * secs / std::max(1u, o->t.iters - start), st.gaussians);
+                  1e3 * secs / steps, st.gaussians);
       std::string ph;
       for (auto& [k, v] : stage_sum) ph += strf(" %s %.1f", k.c_str(), v / steps);
       std::printf("GPU ms per iteration:%s; %.0f intersections\n", ph.c_str(), isect_sum / steps);
@@ -314,6 +314,7 @@ void add_bench(CLI::App& bench) {
         for (int i = 0; i < o->reps; ++i) tb.push_back(run(true, pb));
         std::sort(tf.begin(), tf.end());
         std::sort(tb.begin(), tb.end());
+        const double sort_mkeys = pb["sort"] > 0 ? 1e-3 * double(r.intersections()) / pb["sort"] : 0.0;
         nlohmann::json row = {{"gaussians", n},
                               {"width", w},
                               {"height", h},
@@ -321,14 +322,14 @@ void add_bench(CLI::App& bench) {
                               {"forward_ms", tf[tf.size() / 2]},
                               {"forward_backward_ms", tb[tb.size() / 2]},
                               {"phases_ms", pb},
-                              {"sort_mkeys_per_s", pb["sort"] > 0 ? 1e-3 * double(r.intersections()) / pb["sort"] : 0.0},
+                              {"sort_mkeys_per_s", sort_mkeys},
                               {"bytes_per_gaussian", double(r.bytes_allocated()) / double(n)}};
         rows.push_back(row);
         if (!o->json)
           std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f + project_bwd %.1f)  sort %.1f Mkeys/s  %.0f B/gaussian\n",
                       (unsigned long long)n, w, h, (unsigned long long)r.intersections(), tf[tf.size() / 2],
                       tb[tb.size() / 2], pb["projection"], pb["sort"], pb["blend"], pb["backward"],
-                      pb["project_bwd"], pb["sort"] > 0 ? 1e-3 * double(r.intersections()) / pb["sort"] : 0.0, double(r.bytes_allocated()) / double(n));
+                      pb["project_bwd"], sort_mkeys, double(r.bytes_allocated()) / double(n));
       }
     }
     if (o->json) {

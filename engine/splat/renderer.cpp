@@ -136,7 +136,7 @@ void Renderer::write_frame() {
   f.tiles_y = (f.height + PX_SPLAT_TILE - 1) / PX_SPLAT_TILE;
   f.sh_degree = std::min(opt_.sh_degree, degree_);
   f.sh_coeffs = K_;
-  f.flags = (opt_.antialiased ? PX_SPLAT_ANTIALIASED : 0u) | (opt_.deterministic ? PX_SPLAT_DETERMINISTIC : 0u);
+  f.flags = opt_.antialiased ? PX_SPLAT_ANTIALIASED : 0u;  // deterministic mode: spec constant PX_SPEC_SPLAT_DET
   f.n_isect = uint32_t(m_);
   frame_.write(&f, sizeof f);
 }

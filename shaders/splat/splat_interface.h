@@ -30,7 +30,6 @@
 
 // Flags in SplatFrame.flags.
 #define PX_SPLAT_ANTIALIASED 1u   // Mip-Splatting opacity compensation
-#define PX_SPLAT_DETERMINISTIC 2u // backward: per-intersection partials, fixed-order gather
 
 // Blending constants (the reference rasterizer's).
 #define PX_SPLAT_ALPHA_MAX 0.99

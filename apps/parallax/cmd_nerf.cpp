@@ -73,12 +73,13 @@ void train(const TrainArgs& a) {
   fs::create_directories(a.out);
   Progress prog("nerf train", uint64_t(a.steps), "step");
   Timer t;
-  double rays = 0, samples = 0, loss_ema = 0;
+  double rays = 0, samples = 0, marched = 0, loss_ema = 0;
   StepStats st;
   for (int i = 0; i < a.steps; ++i) {
     st = f.step();
     rays += st.rays;
     samples += st.samples;
+    marched += st.marched;
     loss_ema = i == 0 ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
     double secs = t.seconds();
     prog.update(uint64_t(i + 1), strf("loss %.5f psnr %.2f rays/s %.0f samples/s %.0f", loss_ema,
@@ -97,6 +98,7 @@ void train(const TrainArgs& a) {
   j["rays_per_s"] = rays / wall;
   j["samples_per_s"] = samples / wall;
   j["samples_per_step"] = samples / std::max(1, a.steps);
+  j["marched_samples_per_step"] = marched / std::max(1, a.steps);
   j["device"] = ctx.features().name;
   j["deterministic"] = a.deterministic;
   if (a.eval) {

@@ -38,6 +38,9 @@ struct GpuField::Bufs {
   Buffer grid, params, mv, grad_grid, grad_mlp, partials;
   Buffer acts[10];
   Buffer samples, raw, d_raw, rays, counts, total, loss;
+  // Training's marched samples before compaction (rays/counts sized like rays).
+  Buffer m_samples, m_raw, m_rays, m_counts, m_total, used;
+  uint32_t m_cap = 0;
   Buffer cams, pixels, rcam;
   Buffer occ_density, occ_bits, occ_samples, occ_values, occ_mean;
   uint32_t cap = 0, rays_cap = 0;
@@ -178,17 +181,17 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
 }
 
 void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel,
-                            uint32_t n_cams, const Buffer& cams, uint32_t cap, bool use_occ) {
+                            uint32_t n_cams, const Buffer& cams, uint32_t cap, bool use_occ, const MarchOut& out) {
   auto& b = *b_;
   const Config& c = model_.config;
-  MarchPush p{cams.address(), use_occ ? b.occ_bits.address() : 0, b.rays.address(), b.samples.address(),
-              b.counts.address(), b.total.address(), n_rays, n_cams, seed, cap,
+  MarchPush p{cams.address(), use_occ ? b.occ_bits.address() : 0, out.rays.address(), out.samples.address(),
+              out.counts.address(), out.total.address(), n_rays, n_cams, seed, cap,
               c.occ_res, c.cascades(), opt_.max_steps_per_ray, first_pixel,
               c.cone_angle, c.min_step(), 0.f, c.aabb_scale};
   gpu::Groups g = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
   s.dispatch(ctx_.kernel({"nerf/march", 0, sizeof(MarchPush), {{PX_NERF_SPEC_PASS, 0}, {PX_NERF_SPEC_TRAIN, train}}}),
              g, {}, p);
-  prim_.scan(s, b.counts, b.counts, n_rays, gpu::Scalar::u32, true);
+  prim_.scan(s, out.counts, out.counts, n_rays, gpu::Scalar::u32, true);
   s.dispatch(ctx_.kernel({"nerf/march", 0, sizeof(MarchPush), {{PX_NERF_SPEC_PASS, 1}, {PX_NERF_SPEC_TRAIN, train}}}),
              g, {}, p);
 }
@@ -272,6 +275,14 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   n_rays_ = opt.initial_rays;
   uint32_t cap = opt.target_samples + opt.target_samples / 4;
   ensure_capacity(cap, opt.max_rays);
+  // Marched samples: room for 4x the target before compaction.
+  b.m_cap = 4 * opt.target_samples;
+  b.m_samples = Buffer(ctx_, uint64_t(b.m_cap) * 32);
+  b.m_raw = Buffer(ctx_, uint64_t(b.m_cap) * 16);
+  b.m_rays = Buffer(ctx_, uint64_t(opt.max_rays) * 16);
+  b.m_counts = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
+  b.used = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
+  b.m_total = Buffer(ctx_, 16);
   occ_valid_ = model_.step >= opt_.occ_interval;
 }
 
@@ -282,19 +293,40 @@ StepStats GpuField::step() {
   uint32_t step = ++model_.step;
   uint32_t n_rays = n_rays_, cap = b.cap;
   uint32_t seed = model_.config.seed * 7919u + step;
+  // Submit 1 marches, so that the field pass over the marched samples is
+  // sized by their count (several times the trained batch early on).
+  Stream s0(ctx_);
+  s0.stage("clear");
+  s0.fill(b.grad_grid, 0);
+  s0.stage("march");
+  record_march(s0, true, n_rays, seed, 0, n_cameras_, b.cams, b.m_cap, occ_valid_,
+               {b.m_rays, b.m_samples, b.m_counts, b.m_total});
+  s0.submit_and_wait();
+  timings_ = s0.timings();
+  const uint32_t marched = b.m_counts.download<uint32_t>(1, n_rays - 1)[0];
+  const uint32_t live = std::max(1u, std::min(marched, b.m_cap));
+
   Stream s(ctx_);
-  s.stage("clear");
-  s.fill(b.grad_grid, 0);
-  s.stage("march");
-  record_march(s, true, n_rays, seed, 0, n_cameras_, b.cams, cap, occ_valid_);
+  s.stage("field_fwd");  // inference over every marched sample
+  record_field(s, b.m_samples, b.m_raw, b.m_total.address(), live, false, false);
+  s.stage("compact");
+  CompositePush cc{b.m_rays.address(), b.m_samples.address(), b.m_raw.address(), 0, 0, b.used.address(),
+                   n_rays, seed, 1.f, 0, 0.f, 0.f, 0.f, 0};
+  const gpu::Groups ray_groups = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
+  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 2}}}), ray_groups,
+             {Bind(b.cams)}, cc);
+  prim_.scan(s, b.used, b.used, n_rays, gpu::Scalar::u32, true);
+  CompactPush kp{b.m_rays.address(), b.m_samples.address(), b.used.address(), b.rays.address(),
+                 b.samples.address(), b.total.address(), n_rays, cap};
+  s.dispatch(ctx_.kernel({"nerf/compact", 0, sizeof(CompactPush)}), ray_groups, {}, kp);
   s.stage("field_fwd");
   record_field(s, b.samples, b.raw, b.total.address(), cap, true, false);
   s.stage("composite");
   CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), b.pixels.address(),
                    b.loss.address(), n_rays, seed, 1.f / float(n_rays), uint32_t(opt_.loss),
                    opt_.bg[0], opt_.bg[1], opt_.bg[2], (has_alpha_ && opt_.random_bg) ? 1u : 0u};
-  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}),
-             gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.cams)}, cp);
+  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}), ray_groups,
+             {Bind(b.cams)}, cp);
   record_backward(s, cap, mode_, true);
   s.stage("adam");
   record_adam(s, step);
@@ -304,20 +336,28 @@ StepStats GpuField::step() {
     record_occupancy(s, seed, true);
   }
   s.submit_and_wait();
-  timings_ = s.timings();
+  // Stage names repeat (field_fwd twice): sum them.
+  for (const auto& [name, ms] : s.timings()) {
+    auto it = std::find_if(timings_.begin(), timings_.end(), [&](const auto& e) { return e.first == name; });
+    if (it == timings_.end()) timings_.emplace_back(name, ms);
+    else it->second += ms;
+  }
   if (occ_now) occ_valid_ = true;
   StepStats st;
   st.rays = n_rays;
-  uint32_t total = b.total.download<uint32_t>(1)[0];
-  uint32_t wanted = b.counts.download<uint32_t>(1, n_rays - 1)[0];
-  st.samples = total;
+  st.marched = marched;
+  st.samples = b.total.download<uint32_t>(1)[0];
+  const uint32_t wanted = b.used.download<uint32_t>(1, n_rays - 1)[0];
   auto loss = b.loss.download<float>(n_rays);
   double l = 0;
   for (float x : loss) l += x;
   st.loss = float(l / n_rays);
-  // Adaptive ray count towards the sample target.
-  double per_ray = std::max(1.0, double(wanted) / n_rays);
-  n_rays_ = uint32_t(std::clamp(double(opt_.target_samples) / per_ray, 64.0, double(opt_.max_rays)));
+  // Adaptive ray count: the used samples towards the target, the marched
+  // ones within their buffer.
+  double used_per_ray = std::max(1e-3, double(wanted) / n_rays);
+  double marched_per_ray = std::max(1e-3, double(marched) / n_rays);
+  double next = std::min(double(opt_.target_samples) / used_per_ray, 0.9 * b.m_cap / marched_per_ray);
+  n_rays_ = uint32_t(std::clamp(next, 64.0, double(opt_.max_rays)));
   n_rays_ = std::max(64u, n_rays_ / 64 * 64);
   st.ms = t.ms();
   return st;
@@ -338,7 +378,7 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
     uint32_t n = std::min(chunk, npix - first);
     for (;;) {
       Stream s(ctx_);
-      record_march(s, false, n, 0, first, 1, b.rcam, b.cap, occ_valid_);
+      record_march(s, false, n, 0, first, 1, b.rcam, b.cap, occ_valid_, {b.rays, b.samples, b.counts, b.total});
       s.submit_and_wait();
       uint32_t total = b.counts.download<uint32_t>(1, n - 1)[0];
       if (total <= b.cap || n == 1) break;

@@ -1,8 +1,9 @@
 #pragma once
 // The NeRF on the GPU: parameters, Adam state and occupancy grid in device
-// buffers; one training step is one gpu::Stream and one submit:
-//   march (count) -> scan -> march (write, compacted) -> field_fwd (+acts)
-//   -> composite (loss, dL/draw) -> field_bwd (deltas, grid atomics)
+// buffers; one training step is two submits:
+//   march (count) -> scan -> march (write, empty space skipped) | field_fwd
+//   over the marched samples -> composite (count used) -> scan -> compact
+//   -> field_fwd (+acts) -> composite (loss, dL/draw) -> field_bwd (deltas, grid atomics)
 //   -> wgrad (split-K, fixed order) -> adam [-> occupancy update every 16 steps]
 #include <array>
 #include <functional>
@@ -43,7 +44,9 @@ struct TrainOptions {
 
 struct StepStats {
   float loss = 0;
-  uint32_t rays = 0, samples = 0;
+  uint32_t rays = 0;
+  uint32_t marched = 0;  // samples marched (before compaction)
+  uint32_t samples = 0;  // samples trained: the ones compositing used, <= capacity
   double ms = 0;
 };
 
@@ -96,8 +99,11 @@ class GpuField {
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
   void ensure_occ_scratch(uint32_t cells);
+  struct MarchOut {
+    const gpu::Buffer &rays, &samples, &counts, &total;
+  };
   void record_march(gpu::Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel, uint32_t n_cams,
-                    const gpu::Buffer& cams, uint32_t cap, bool use_occ);
+                    const gpu::Buffer& cams, uint32_t cap, bool use_occ, const MarchOut& out);
 
   gpu::Context& ctx_;
   gpu::Primitives prim_;

@@ -4,7 +4,7 @@
 // TRAIN: loss against the pixel and dL/draw per sample:
 //   dL/dsigma_i = dt_i <dL/dC, T_{i+1} c_i - (C - sum_{j<=i} w_j c_j)>, times sigma (d/dlog);
 //   dL/dc_i = w_i dL/dC, times c(1-c) (sigmoid); samples after the stop get 0.
-// Render: dst[r] = (rgb, expected depth t).
+// Render: dst[r] = (rgb, expected depth t). COUNT (TRAIN = 2): dst[r] = samples used.
 //   rays [n_rays] uvec4 (offset, count, camera, pixel)  samples [cap] 2 x vec4
 //   raw [cap] vec4   d_raw [cap] vec4   pixels [all] RGBA8   cameras via pixels' offsets
 //   dst: train [n_rays] float loss, render [n_rays] vec4
@@ -41,6 +41,10 @@ void main() {
     T *= 1.0 - alpha;
     used = i + 1;
     if (T < 1e-4) break;
+  }
+  if (TRAIN == 2) {
+    PxU32(pc.dst).v[r] = used;
+    return;
   }
   vec3 bg = vec3(pc.bg_r, pc.bg_g, pc.bg_b);
   if (TRAIN != 0 && pc.random_bg != 0) {

@@ -45,7 +45,8 @@
 #define PX_NERF_SPEC_SAVE 0     // field_fwd: 1 = store activations for backward
 #define PX_NERF_SPEC_PASS 1     // march: 0 = count samples per ray, 1 = write them
                                 // occ_update: 0 = sample positions, 1 = EMA, 2 = bits
-#define PX_NERF_SPEC_TRAIN 2    // march/composite: 1 = training rays (random pixels), 0 = camera rays
+#define PX_NERF_SPEC_TRAIN 2    // march/composite: 1 = training rays (random pixels), 0 = camera rays;
+                                // composite: 2 = count the samples each ray uses (compaction)
 #define PX_NERF_SPEC_DET 3      // adam: 1 = grid gradients are int64 fixed point
 #define PX_NERF_SPEC_DENSITY 4  // field_fwd: 1 = density only (occupancy update)
 #define PX_NERF_SPEC_TILE 5     // wgrad: vec4 rows of outputs per tile (4, or 1 for Wc3)
@@ -149,6 +150,20 @@ struct CompositePush {
   PX_UINT random_bg;    // 1: random background per ray (RGBA data)
 };
 
+// Sample compaction (training): instant-ngp's batch counts the samples that
+// compositing uses (up to transmittance 1e-4), not every marched one. A
+// composite pass (TRAIN = 2) writes each ray's used count, the host scans it
+// (inclusive), and compact copies the used prefix of every ray.
+struct CompactPush {
+  PX_ADDR src_rays;     // [n_rays] uvec4 marched (offset, count, camera, pixel)
+  PX_ADDR src_samples;  // [marched cap] 2 x vec4
+  PX_ADDR used;         // [n_rays] uint inclusive scan of used samples per ray
+  PX_ADDR rays;         // [n_rays] uvec4 compacted (offset, count, camera, pixel)
+  PX_ADDR samples;      // [cap] 2 x vec4
+  PX_ADDR total;        // [1] uint samples kept (<= cap)
+  PX_UINT n_rays, cap;
+};
+
 // Occupancy grid: density per cell, EMA, and bits.
 struct OccPush {
   PX_ADDR density;   // [cascades * res^3] float optical thickness (EMA)
@@ -188,6 +203,7 @@ static_assert(sizeof(FieldBwdPush) == 32);
 static_assert(sizeof(WgradPush) == 48);
 static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
+static_assert(sizeof(CompactPush) == 56);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
 static_assert(sizeof(AdamPush) == 72 && offsetof(AdamPush, n) == 32);
 static_assert(PX_NERF_MLP_PARAMS == 9472);

@@ -349,8 +349,12 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   ImageF im = f.render(held, {1, 1, 1});
   double p = learn::psnr(im, gt);
   WARN("synthetic fit: " << steps << " steps in " << secs << " s, last loss " << st.loss << ", " << st.rays
-                         << " rays, " << st.samples << " samples, held-out PSNR " << p << " dB");
-  REQUIRE(st.samples > 0);
+                         << " rays, " << st.marched << " marched, " << st.samples << " samples, held-out PSNR " << p << " dB");
+  // Compaction: rays stop in the opaque sphere, so fewer samples are trained
+  // than marched, and the ray count adapts the trained ones to the target.
+  REQUIRE(st.samples < st.marched);
+  REQUIRE(st.samples > o.target_samples / 2);
+  REQUIRE(st.samples <= o.target_samples + o.target_samples / 4);
   REQUIRE(p > 22.0);
   if (o.deterministic) {
     o.occ_interval = 4;  // the reruns cover occupancy updates too

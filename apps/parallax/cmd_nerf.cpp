@@ -82,8 +82,9 @@ void train(const TrainArgs& a) {
     marched += st.marched;
     loss_ema = i == 0 ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
     double secs = t.seconds();
-    prog.update(uint64_t(i + 1), strf("loss %.5f psnr %.2f rays/s %.0f samples/s %.0f", loss_ema,
-                                      o.loss == 0 ? -10 * std::log10(std::max(loss_ema, 1e-10)) : 0.0,
+    // PSNR from the loss only where the loss is L2.
+    std::string psnr = o.loss == 0 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
+    prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
   }
   double wall = t.seconds();

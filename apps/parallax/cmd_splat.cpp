@@ -118,8 +118,8 @@ void add_train(CLI::App& splat) {
       isect_sum += double(st.intersections);
       loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
       psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
-      double its = (i + 1 - start) / std::max(1e-9, timer.seconds());
-      bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu %.1f it/s", loss_ema, psnr_ema, st.gaussians, its));
+      // The bar shows the rate and ETA.
+      bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu", loss_ema, psnr_ema, st.gaussians));
       if (o->checkpoint_every && (i + 1) % o->checkpoint_every == 0) {
         splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());
         t.save_optimizer((fs::path(o->out) / "checkpoint_adam.bin").string());

@@ -5,8 +5,12 @@
 // (the reference's rules).
 // No shared memory and no barriers: the subgroup walks the tile's list, lane l
 // loading Gaussian base + l and subgroupShuffle handing it to the other lanes.
-// On lavapipe every subgroup pays the shuffles of every (Gaussian, tile)
-// pair, so one subgroup per tile is the fastest split.
+// The tile is cut into BANDS bands of rows; a Gaussian is handed to a band
+// only if its alpha >= 1/255 ellipse reaches the band (rect_hits, the
+// binning test) and the band still has a live pixel. lavapipe runs both sides
+// of a branch, so the skip is a loop over the ballot of the lanes that hit:
+// only a loop's exit saves work there. Skipped pairs would have blended
+// nothing, so the image is the same.
 //   in : ranges [T][2], vals [M], isect_gid [M], proj [N][12]
 //   out: out_color [P][4] (rgb + T_final * bg, alpha = 1 - T_final),
 //        out_depth [P] (sum of w z), out_last [P] (sorted index past the last contributor)
@@ -18,11 +22,59 @@
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_shuffle : require
 #extension GL_KHR_shader_subgroup_vote : require
+#extension GL_KHR_shader_subgroup_ballot : require
 
 layout(local_size_x_id = PX_SPEC_SPLAT_WG) in;
 layout(constant_id = PX_SPEC_SPLAT_WG) const uint WG = 32;  // = the subgroup size
 const uint PPT = PX_SPLAT_TILE_PIXELS / WG;
+// A band is 64 pixels (4 rows), or one pixel per lane for wider subgroups;
+// its pixels are k in [bd * PPB, (bd + 1) * PPB).
+const uint BAND_PX = WG > 64u ? WG : 64u;
+const uint BANDS = PX_SPLAT_TILE_PIXELS / BAND_PX;
+const uint PPB = BAND_PX / WG;
+const uint BAND_ROWS = BAND_PX / PX_SPLAT_TILE;
+const uint WORDS = (WG + 31u) / 32u;  // ballot words
 layout(push_constant) uniform Push { SplatPush pc; };
+
+// One band: the ballot of lanes whose Gaussian reaches it, then each of those
+// Gaussians in list order over the band's pixels. Branch-free body: a pixel
+// that is done, or that the Gaussian misses, takes w = 0 and keeps its state.
+// (A macro, not a function: the state arrays are spec-constant sized.)
+#define PX_BLEND_BAND(bd)                                                                                \
+  if (bd < BANDS) {                                                                                      \
+    bool band_done = true;                                                                               \
+    [[unroll]] for (uint kk = 0; kk < PPB; ++kk) band_done = band_done && done[bd * PPB + kk];          \
+    vec2 first = vec2(float(tx * PX_SPLAT_TILE), float(ty * PX_SPLAT_TILE + bd * BAND_ROWS)) + 0.5;      \
+    bool hit = live && rect_hits(a.xy, b.xyz, tau, first, first + vec2(PX_SPLAT_TILE - 1, BAND_ROWS - 1)); \
+    uvec4 bits = subgroupBallot(hit && !subgroupAll(band_done));                                         \
+    [[unroll]] for (uint w = 0; w < WORDS; ++w) {                                                        \
+      uint mask = bits[w];                                                                               \
+      while (mask != 0u) {                                                                               \
+        uint j = 32u * w + uint(findLSB(mask));                                                          \
+        mask &= mask - 1u;                                                                               \
+        vec4 A = subgroupShuffle(a, j);                                                                  \
+        vec3 Q = subgroupShuffle(b.xyz, j);                                                              \
+        vec3 col = subgroupShuffle(c.xyz, j);                                                            \
+        float hx = -0.5 * Q.x, hz = -0.5 * Q.z;                                                          \
+        [[unroll]] for (uint kk = 0; kk < PPB; ++kk) {                                                   \
+          uint k = bd * PPB + kk;                                                                        \
+          vec2 d = A.xy - pf[k];                                                                         \
+          float power = d.x * (hx * d.x - Q.y * d.y) + hz * d.y * d.y;                                   \
+          float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));                                       \
+          bool ok = !done[k] && power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN;                              \
+          float nT = T[k] * (1. - alpha);                                                                \
+          bool stop = ok && nT < PX_SPLAT_T_MIN;                                                         \
+          bool take = ok && !stop;                                                                       \
+          float wt = take ? alpha * T[k] : 0.;                                                           \
+          C[k] += wt * col;                                                                              \
+          D[k] += wt * A.z;                                                                              \
+          T[k] = take ? nT : T[k];                                                                       \
+          last[k] = take ? base + j + 1u : last[k];                                                      \
+          done[k] = done[k] || stop;                                                                     \
+        }                                                                                                \
+      }                                                                                                  \
+    }                                                                                                    \
+  }
 
 void main() {
   uint tile = px_group_index();
@@ -57,41 +109,21 @@ void main() {
   for (uint base = start; base < end; base += SG) {
     if (subgroupAll(all_done)) break;
     uint i = base + lane;
-    vec4 a = vec4(0.), b = vec4(0.), c = vec4(0.);
-    if (i < end) {
+    bool live = i < end;
+    vec4 a = vec4(0.), b = vec4(1., 0., 1., 0.), c = vec4(0.);
+    if (live) {
       uint g = gid.v[vals.v[i]];
       a = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
       b = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
       c = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
     }
-    uint cnt = min(SG, end - base);
-    for (uint j = 0; j < cnt; ++j) {
-      vec4 A = subgroupShuffle(a, j);
-      vec3 Q = subgroupShuffle(b.xyz, j);
-      vec3 col = subgroupShuffle(c.xyz, j);
-      if (all_done) continue;
-      all_done = true;
-      // Branch-free (lavapipe predicates branches, so nested ifs only add
-      // selects): a pixel that is done, or that the Gaussian misses, takes
-      // w = 0 and keeps its state.
-      float hx = -0.5 * Q.x, hz = -0.5 * Q.z;
-      [[unroll]] for (int k = 0; k < PPT; ++k) {
-        vec2 d = A.xy - pf[k];
-        float power = d.x * (hx * d.x - Q.y * d.y) + hz * d.y * d.y;
-        float alpha = min(PX_SPLAT_ALPHA_MAX, A.w * exp(power));
-        bool ok = !done[k] && power <= 0. && alpha >= PX_SPLAT_ALPHA_MIN;
-        float nT = T[k] * (1. - alpha);
-        bool stop = ok && nT < PX_SPLAT_T_MIN;
-        bool take = ok && !stop;
-        float w = take ? alpha * T[k] : 0.;
-        C[k] += w * col;
-        D[k] += w * A.z;
-        T[k] = take ? nT : T[k];
-        last[k] = take ? base + j + 1u : last[k];
-        done[k] = done[k] || stop;
-        all_done = all_done && done[k];
-      }
-    }
+    float tau = splat_tau(a.w);
+    PX_BLEND_BAND(0u)
+    PX_BLEND_BAND(1u)
+    PX_BLEND_BAND(2u)
+    PX_BLEND_BAND(3u)
+    all_done = true;
+    [[unroll]] for (int k = 0; k < PPT; ++k) all_done = all_done && done[k];
   }
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
   PxF32 oc = PxF32(F.out_color);

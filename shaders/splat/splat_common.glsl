@@ -79,12 +79,12 @@ vec2 splat_extent(float op, float a, float c, float lam) {
 }
 
 // Whether the ellipse d^T Q d <= tau around m (Q = conic (A, B, C), d in
-// pixels) holds a pixel centre of tile t, i.e. whether the splat can blend
-// there. Q is positive definite, so unless m is inside the tile's rectangle of
-// pixel centres the minimum of the form lies on an edge, at the clamped
-// stationary point of that edge.
-bool tile_hits(vec2 m, vec3 Q, float tau, ivec2 t) {
-  vec2 lo = vec2(t) * float(PX_SPLAT_TILE) + 0.5 - m, hi = lo + float(PX_SPLAT_TILE - 1);
+// pixels) holds a pixel centre of the rectangle of centres [first, last],
+// i.e. whether the splat can blend there. Q is positive definite, so unless m
+// is inside the rectangle the minimum of the form lies on an edge, at the
+// clamped stationary point of that edge.
+bool rect_hits(vec2 m, vec3 Q, float tau, vec2 first, vec2 last) {
+  vec2 lo = first - m, hi = last - m;
   if (all(lessThanEqual(lo, vec2(0.))) && all(greaterThanEqual(hi, vec2(0.)))) return true;
   float best = 3.4e38;
   for (int e = 0; e < 2; ++e) {
@@ -95,6 +95,10 @@ bool tile_hits(vec2 m, vec3 Q, float tau, ivec2 t) {
     best = min(best, Q.x * x * x + 2. * Q.y * x * y + Q.z * y * y);
   }
   return best <= tau + PX_SPLAT_TAU_MARGIN;
+}
+bool tile_hits(vec2 m, vec3 Q, float tau, ivec2 t) {
+  vec2 first = vec2(t) * float(PX_SPLAT_TILE) + 0.5;
+  return rect_hits(m, Q, tau, first, first + float(PX_SPLAT_TILE - 1));
 }
 
 // Tiles [lo, hi) covered by a splat at pixel position m with half extents r.

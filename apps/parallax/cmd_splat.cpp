@@ -107,7 +107,7 @@ void add_train(CLI::App& splat) {
                           {"device", ctx.features().name}, {"train_views", d.train.size()},
                           {"extent", d.extent}};
     write_json(fs::path(o->out) / "config.json", cfg);
-    Progress bar("splat train", o->t.iters, "it");
+    Progress bar("splat train", o->t.iters, "it", start);
     Timer timer;
     splat::StepStats st;
     double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
@@ -118,7 +118,6 @@ void add_train(CLI::App& splat) {
       isect_sum += double(st.intersections);
       loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
       psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
-      // The bar shows the rate and ETA.
       bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu", loss_ema, psnr_ema, st.gaussians));
       if (o->checkpoint_every && (i + 1) % o->checkpoint_every == 0) {
         splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());

@@ -8,8 +8,8 @@
 
 namespace px {
 
-Progress::Progress(std::string label, uint64_t total, std::string unit)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total),
+Progress::Progress(std::string label, uint64_t total, std::string unit, uint64_t first)
+    : label_(std::move(label)), unit_(std::move(unit)), total_(total), first_(first), done_(first),
       tty_(isatty(STDERR_FILENO)), quiet_(log::level() > log::Level::info),
       start_(std::chrono::steady_clock::now()), last_draw_(start_) {}
 
@@ -44,7 +44,7 @@ static std::string hms(double s) {
 void Progress::draw(bool final) {
   if (quiet_) return;
   double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  double rate = el > 0 ? done_ / el : 0;
+  double rate = el > 0 && done_ > first_ ? (done_ - first_) / el : 0;
   double frac = total_ ? double(done_) / total_ : 0;
   std::string eta = (rate > 0 && total_ > done_) ? hms((total_ - done_) / rate) : hms(0);
   std::string line;

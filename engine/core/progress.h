@@ -9,7 +9,8 @@ namespace px {
 
 class Progress {
  public:
-  Progress(std::string label, uint64_t total, std::string unit = "it");
+  // `first`: where a resumed job starts counting, so rate and ETA cover this run only.
+  Progress(std::string label, uint64_t total, std::string unit = "it", uint64_t first = 0);
   ~Progress();
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
@@ -21,7 +22,7 @@ class Progress {
  private:
   void draw(bool final);
   std::string label_, unit_, status_;
-  uint64_t total_, done_ = 0;
+  uint64_t total_, first_, done_;
   bool tty_, quiet_, finished_ = false;
   std::chrono::steady_clock::time_point start_, last_draw_;
 };

@@ -45,8 +45,10 @@ layout(push_constant) uniform Push { SplatPush pc; };
     bool band_done = true;                                                                               \
     [[unroll]] for (uint kk = 0; kk < PPB; ++kk) band_done = band_done && done[bd * PPB + kk];          \
     vec2 first = vec2(float(tx * PX_SPLAT_TILE), float(ty * PX_SPLAT_TILE + bd * BAND_ROWS)) + 0.5;      \
-    bool hit = live && rect_hits(a.xy, b.xyz, tau, first, first + vec2(PX_SPLAT_TILE - 1, BAND_ROWS - 1)); \
-    uvec4 bits = subgroupBallot(hit && !subgroupAll(band_done));                                         \
+    band_done = subgroupAll(band_done); /* in uniform control flow, not behind && */                     \
+    bool hit = live && !band_done &&                                                                     \
+               rect_hits(a.xy, b.xyz, tau, first, first + vec2(PX_SPLAT_TILE - 1, BAND_ROWS - 1));      \
+    uvec4 bits = subgroupBallot(hit);                                                                    \
     [[unroll]] for (uint w = 0; w < WORDS; ++w) {                                                        \
       uint mask = bits[w];                                                                               \
       while (mask != 0u) {                                                                               \

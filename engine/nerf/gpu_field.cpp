@@ -307,7 +307,7 @@ StepStats GpuField::step() {
   const uint32_t live = std::max(1u, std::min(marched, b.m_cap));
 
   Stream s(ctx_);
-  s.stage("field_fwd");  // inference over every marched sample
+  s.stage("infer");  // field_fwd over every marched sample, no activations
   record_field(s, b.m_samples, b.m_raw, b.m_total.address(), live, false, false);
   s.stage("compact");
   CompositePush cc{b.m_rays.address(), b.m_samples.address(), b.m_raw.address(), 0, 0, b.used.address(),
@@ -336,12 +336,7 @@ StepStats GpuField::step() {
     record_occupancy(s, seed, true);
   }
   s.submit_and_wait();
-  // Stage names repeat (field_fwd twice): sum them.
-  for (const auto& [name, ms] : s.timings()) {
-    auto it = std::find_if(timings_.begin(), timings_.end(), [&](const auto& e) { return e.first == name; });
-    if (it == timings_.end()) timings_.emplace_back(name, ms);
-    else it->second += ms;
-  }
+  for (const auto& t : s.timings()) timings_.push_back(t);
   if (occ_now) occ_valid_ = true;
   StepStats st;
   st.rays = n_rays;

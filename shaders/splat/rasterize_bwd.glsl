@@ -29,12 +29,7 @@ layout(local_size_x_id = PX_SPEC_SPLAT_WG) in;
 layout(constant_id = PX_SPEC_SPLAT_WG) const uint WG = 32;  // = the subgroup size
 layout(constant_id = PX_SPEC_SPLAT_DET) const uint DET = 0;  // a spec constant: lavapipe would run both branches
 const uint PPT = PX_SPLAT_TILE_PIXELS / WG;
-// Bands as in rasterize_fwd: pixels k in [bd * PPB, (bd + 1) * PPB).
-const uint BAND_PX = WG > 64u ? WG : 64u;
-const uint BANDS = PX_SPLAT_TILE_PIXELS / BAND_PX;
-const uint PPB = BAND_PX / WG;
-const uint BAND_ROWS = BAND_PX / PX_SPLAT_TILE;
-const uint WORDS = (WG + 31u) / 32u;
+#include "splat/splat_band.glsl"
 layout(push_constant) uniform Push { SplatPush pc; };
 
 void global_add(PxF32 buf, uint i, float v);
@@ -46,9 +41,7 @@ void global_add(PxF32 buf, uint i, float v);
 // alpha is not clamped. (A macro: the state arrays are spec-constant sized.)
 #define PX_BWD_BAND(bd)                                                                                  \
   if (bd < BANDS) {                                                                                      \
-    vec2 first = vec2(float(tx * PX_SPLAT_TILE), float(ty * PX_SPLAT_TILE + bd * BAND_ROWS)) + 0.5;      \
-    bool hit = mine && hi - 1u - lane < band_end[bd] &&                                                  \
-               rect_hits(la.xy, lb.xyz, tau, first, first + vec2(PX_SPLAT_TILE - 1, BAND_ROWS - 1));    \
+    bool hit = mine && hi - 1u - lane < band_end[bd] && band_hits(la.xy, lb.xyz, tau, tx, ty, bd);      \
     uvec4 bits = subgroupBallot(hit);                                                                    \
     [[unroll]] for (uint w = 0; w < WORDS; ++w) {                                                        \
       uint mask = bits[w];                                                                               \

@@ -27,13 +27,7 @@
 layout(local_size_x_id = PX_SPEC_SPLAT_WG) in;
 layout(constant_id = PX_SPEC_SPLAT_WG) const uint WG = 32;  // = the subgroup size
 const uint PPT = PX_SPLAT_TILE_PIXELS / WG;
-// A band is 64 pixels (4 rows), or one pixel per lane for wider subgroups;
-// its pixels are k in [bd * PPB, (bd + 1) * PPB).
-const uint BAND_PX = WG > 64u ? WG : 64u;
-const uint BANDS = PX_SPLAT_TILE_PIXELS / BAND_PX;
-const uint PPB = BAND_PX / WG;
-const uint BAND_ROWS = BAND_PX / PX_SPLAT_TILE;
-const uint WORDS = (WG + 31u) / 32u;  // ballot words
+#include "splat/splat_band.glsl"
 layout(push_constant) uniform Push { SplatPush pc; };
 
 // One band: the ballot of lanes whose Gaussian reaches it, then each of those
@@ -44,10 +38,8 @@ layout(push_constant) uniform Push { SplatPush pc; };
   if (bd < BANDS) {                                                                                      \
     bool band_done = true;                                                                               \
     [[unroll]] for (uint kk = 0; kk < PPB; ++kk) band_done = band_done && done[bd * PPB + kk];          \
-    vec2 first = vec2(float(tx * PX_SPLAT_TILE), float(ty * PX_SPLAT_TILE + bd * BAND_ROWS)) + 0.5;      \
     band_done = subgroupAll(band_done); /* in uniform control flow, not behind && */                     \
-    bool hit = live && !band_done &&                                                                     \
-               rect_hits(a.xy, b.xyz, tau, first, first + vec2(PX_SPLAT_TILE - 1, BAND_ROWS - 1));      \
+    bool hit = live && !band_done && band_hits(a.xy, b.xyz, tau, tx, ty, bd);                            \
     uvec4 bits = subgroupBallot(hit);                                                                    \
     [[unroll]] for (uint w = 0; w < WORDS; ++w) {                                                        \
       uint mask = bits[w];                                                                               \

@@ -51,55 +51,83 @@ void write_json(const fs::path& p, const nlohmann::json& j) {
 }
 
 struct TrainArgs {
-  std::string data, out, split = "train";
-  int steps = 1000, downscale = 1, eval_images = 10;
+  std::string data, out, split = "train", resume;
+  int steps = 1000, downscale = 1, eval_images = 10, checkpoint_every = 0;
   uint32_t target = 1u << 18, log2_table = 19;
-  bool eval = false, deterministic = false, huber = false, json = false;
+  bool eval = false, deterministic = false, huber = false, json = false, log2_given = false;
 };
 
 void train(const TrainArgs& a) {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = load_dataset(a.data, a.split, true, a.downscale);
-  Config c;
-  c.aabb_scale = d.aabb_scale;
-  c.log2_table = a.log2_table;
-  if (c.aabb_scale > 1) c.cone_angle = 1.f / 256.f;
+  Model start;
+  if (a.resume.empty()) {
+    Config c;
+    c.aabb_scale = d.aabb_scale;
+    c.log2_table = a.log2_table;
+    if (c.aabb_scale > 1) c.cone_angle = 1.f / 256.f;
+    start = Model::create(c);
+  } else {
+    start = Model::load(a.resume);
+    if (a.log2_given && a.log2_table != start.config.log2_table)
+      throw Error(strf("%s: log2_table: the model has %u, --log2-table asks for %u", a.resume.c_str(),
+                       start.config.log2_table, a.log2_table));
+    if (start.step >= uint32_t(a.steps))
+      throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to", a.resume.c_str(),
+                       start.step, a.steps));
+  }
   TrainOptions o;
   o.target_samples = a.target;
   o.deterministic = a.deterministic;
   o.loss = a.huber ? 1 : 0;
-  GpuField f(ctx, Model::create(c));
+  GpuField f(ctx, start);
   f.set_data(d, o);
+  const int first = int(start.step);
+  // Adam's moments and the ray count, where the checkpoint left them.
+  const fs::path state = fs::path(a.resume).parent_path() / "checkpoint_adam.bin";
+  const bool with_state = !a.resume.empty() && fs::exists(state);
+  if (with_state) f.load_state(state);
+  else if (!a.resume.empty()) log::warn("nerf train: no checkpoint_adam.bin beside %s: Adam restarts from zero moments", a.resume.c_str());
   fs::create_directories(a.out);
-  Progress prog("nerf train", uint64_t(a.steps), "step");
+  Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
   double rays = 0, samples = 0, marched = 0, loss_ema = 0;
   StepStats st;
-  for (int i = 0; i < a.steps; ++i) {
+  for (int i = first; i < a.steps; ++i) {
     st = f.step();
     rays += st.rays;
     samples += st.samples;
     marched += st.marched;
-    loss_ema = i == 0 ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
+    loss_ema = i == first ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
     double secs = t.seconds();
     // PSNR from the loss only where the loss is L2.
     std::string psnr = o.loss == 0 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
+    if (a.checkpoint_every && (i + 1) % a.checkpoint_every == 0 && i + 1 < a.steps) {
+      f.sync().save(fs::path(a.out) / "checkpoint.pxnerf");
+      f.save_state(fs::path(a.out) / "checkpoint_adam.bin");
+    }
   }
   double wall = t.seconds();
   prog.finish();
   const Model& m = f.sync();
   m.save(fs::path(a.out) / "model.pxnerf");
+  const int run = a.steps - first;
   nlohmann::json j;
   j["steps"] = a.steps;
-  j["wall_s"] = wall;
+  if (!a.resume.empty()) {
+    j["resumed_from"] = a.resume;
+    j["resumed_at_step"] = first;
+    j["resumed_with_adam_state"] = with_state;
+  }
+  j["wall_s"] = wall;  // of this run (steps first..steps)
   j["loss"] = loss_ema;
   j["train_psnr_from_loss"] = -10 * std::log10(std::max(loss_ema, 1e-10));
   j["rays_per_s"] = rays / wall;
   j["samples_per_s"] = samples / wall;
-  j["samples_per_step"] = samples / std::max(1, a.steps);
-  j["marched_samples_per_step"] = marched / std::max(1, a.steps);
+  j["samples_per_step"] = samples / std::max(1, run);
+  j["marched_samples_per_step"] = marched / std::max(1, run);
   j["device"] = ctx.features().name;
   j["deterministic"] = a.deterministic;
   if (a.eval) {
@@ -125,7 +153,7 @@ void train(const TrainArgs& a) {
   }
   write_json(fs::path(a.out) / "metrics.json", j);
   if (a.json) std::printf("%s\n", j.dump().c_str());
-  else std::printf("trained %d steps in %.1f s; model %s\n", a.steps, wall, (fs::path(a.out) / "model.pxnerf").c_str());
+  else std::printf("trained %d steps in %.1f s; model %s\n", run, wall, (fs::path(a.out) / "model.pxnerf").c_str());
 }
 
 }  // namespace
@@ -138,11 +166,16 @@ void add_nerf(Families& fam) {
   auto* tr = nerf->add_subcommand("train", "Train a NeRF on a transforms.json or COLMAP dataset");
   tr->add_option("--data", ta->data, "Dataset folder (transforms_train.json, transforms.json, or COLMAP sparse/0 + images/)")->required();
   tr->add_option("--out", ta->out, "Output folder (model.pxnerf, metrics.json)")->required();
-  tr->add_option("--steps", ta->steps, "Training steps (default 1000)")->check(CLI::Range(1, 1000000));
+  tr->add_option("--steps", ta->steps, "Training steps in total (default 1000)")->check(CLI::Range(1, 1000000));
   tr->add_option("--split", ta->split, "Training split (default train)");
   tr->add_option("--downscale", ta->downscale, "Shrink images by this factor")->check(CLI::Range(1, 16));
   tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")->check(CLI::Range(256, 419430));
-  tr->add_option("--log2-table", ta->log2_table, "log2 of hash-table entries per level (default 19)")->check(CLI::Range(10, 22));
+  tr->add_option("--log2-table", ta->log2_table, "log2 of hash-table entries per level (default 19)")
+      ->check(CLI::Range(10, 22))
+      ->each([ta](const std::string&) { ta->log2_given = true; });
+  tr->add_option("--checkpoint-every", ta->checkpoint_every,
+                 "Write checkpoint.pxnerf and checkpoint_adam.bin every N steps")->check(CLI::Range(1, 1000000));
+  tr->add_option("--resume", ta->resume, "Continue from a model (e.g. checkpoint.pxnerf) up to --steps in total");
   tr->add_option("--eval-images", ta->eval_images, "With --eval: how many val images (default 10)");
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");

@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 
 #include "core/error.h"
+#include "core/fs.h"
 #include "core/log.h"
 #include "core/timer.h"
 
@@ -284,6 +286,50 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   b.used = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.m_total = Buffer(ctx_, 16);
   occ_valid_ = model_.step >= opt_.occ_interval;
+}
+
+namespace {
+constexpr char kStateMagic[8] = {'P', 'X', 'N', 'A', 'D', 'A', 'M', '1'};
+constexpr size_t kStateHeader = 32;
+}  // namespace
+
+void GpuField::save_state(const std::filesystem::path& path) {
+  const uint64_t n = model_.params.size(), step = model_.step;
+  const uint32_t rays[2] = {n_rays_, 0};
+  auto mv = b_->mv.download<float>(2 * n);
+  write_atomic(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp, std::ios::binary);
+    f.write(kStateMagic, 8);
+    f.write(reinterpret_cast<const char*>(&n), 8);
+    f.write(reinterpret_cast<const char*>(&step), 8);
+    f.write(reinterpret_cast<const char*>(rays), 8);
+    f.write(reinterpret_cast<const char*>(mv.data()), std::streamsize(mv.size() * 4));
+    if (!f) fail(path.string(), "write failed");
+  });
+}
+
+void GpuField::load_state(const std::filesystem::path& path) {
+  const std::string p = path.string();
+  if (!n_cameras_) throw Error("nerf: load_state() before set_data()");
+  const std::vector<uint8_t> b = read_file(path);
+  if (b.size() < kStateHeader || std::memcmp(b.data(), kStateMagic, 8) != 0)
+    fail(p, "magic: not a Parallax NeRF optimizer state (PXNADAM1)");
+  uint64_t n, step;
+  uint32_t rays;
+  std::memcpy(&n, b.data() + 8, 8);
+  std::memcpy(&step, b.data() + 16, 8);
+  std::memcpy(&rays, b.data() + 24, 4);
+  if (n != model_.params.size())
+    fail(p, strf("n: %llu parameters, the model has %zu (another model's state?)", (unsigned long long)n,
+                 model_.params.size()));
+  if (step != model_.step)
+    fail(p, strf("step: %llu, the model is at step %u (files from different checkpoints?)", (unsigned long long)step,
+                 model_.step));
+  if (rays < 1 || rays > opt_.max_rays) fail(p, strf("n_rays: %u is outside [1, %u]", rays, opt_.max_rays));
+  if (b.size() != kStateHeader + 8 * n)
+    fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)(kStateHeader + 8 * n)));
+  b_->mv.write(b.data() + kStateHeader, 8 * n);
+  n_rays_ = rays;
 }
 
 StepStats GpuField::step() {

@@ -6,6 +6,7 @@
 //   -> field_fwd (+acts) -> composite (loss, dL/draw) -> field_bwd (deltas, grid atomics)
 //   -> wgrad (split-K, fixed order) -> adam [-> occupancy update every 16 steps]
 #include <array>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <string>
@@ -63,6 +64,12 @@ class GpuField {
   void set_data(const Dataset& data, const TrainOptions& opt);
   StepStats step();
   uint32_t steps() const { return model_.step; }
+  // Checkpoints: Adam's moments and the adaptive ray count beside a model
+  // saved from sync() (docs/formats.md, "NeRF optimizer state"). Load after
+  // set_data(), into a field built from that model; the run then continues
+  // as if it had not stopped (bit-identical in deterministic mode).
+  void save_state(const std::filesystem::path& path);
+  void load_state(const std::filesystem::path& path);
   GradMode grad_mode() const { return mode_; }
   // GPU milliseconds per stage of the last step.
   const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }

@@ -368,6 +368,28 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
     const Model& b = h.sync();
     REQUIRE(std::memcmp(a.params.data(), b.params.data(), a.params.size() * 4) == 0);
     REQUIRE(a.occ_bits == b.occ_bits);
+    // A checkpoint at step 6 (model + optimizer state), resumed in a new
+    // field, ends bit-identical to the uninterrupted run.
+    auto dir = std::filesystem::temp_directory_path() / "px_nerf_resume";
+    std::filesystem::create_directories(dir);
+    GpuField k(ctx, Model::create(c));
+    k.set_data(d, o);
+    for (int i = 0; i < 6; ++i) k.step();
+    k.sync().save(dir / "checkpoint.pxnerf");
+    k.save_state(dir / "checkpoint_adam.bin");
+    GpuField r(ctx, Model::load(dir / "checkpoint.pxnerf"));
+    r.set_data(d, o);
+    r.load_state(dir / "checkpoint_adam.bin");
+    for (int i = 0; i < 4; ++i) r.step();
+    const Model& e = r.sync();
+    REQUIRE(e.step == 10);
+    REQUIRE(std::memcmp(a.params.data(), e.params.data(), a.params.size() * 4) == 0);
+    REQUIRE(a.occ_bits == e.occ_bits);
+    // A state from another step is refused, naming the field.
+    GpuField w(ctx, Model::create(c));
+    w.set_data(d, o);
+    REQUIRE_THROWS_WITH(w.load_state(dir / "checkpoint_adam.bin"), Catch::Contains("step:"));
+    std::filesystem::remove_all(dir);
   }
 }
 

@@ -104,7 +104,7 @@ void train(const TrainArgs& a) {
     std::string psnr = o.loss == 0 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
-    if (a.checkpoint_every && (i + 1) % a.checkpoint_every == 0 && i + 1 < a.steps) {
+    if (a.checkpoint_every && ((i + 1) % a.checkpoint_every == 0 || i + 1 == a.steps)) {
       f.sync().save(fs::path(a.out) / "checkpoint.pxnerf");
       f.save_state(fs::path(a.out) / "checkpoint_adam.bin");
     }

@@ -54,6 +54,7 @@ struct TrainArgs {
   std::string data, out, split = "train", resume;
   int steps = 1000, downscale = 1, eval_images = 10, checkpoint_every = 0;
   uint32_t target = 1u << 18, log2_table = 19;
+  float ema = 0.95f;
   bool eval = false, deterministic = false, huber = false, json = false, log2_given = false;
 };
 
@@ -80,6 +81,7 @@ void train(const TrainArgs& a) {
   o.target_samples = a.target;
   o.deterministic = a.deterministic;
   o.loss = a.huber ? 1 : 0;
+  o.ema_decay = a.ema;
   GpuField f(ctx, start);
   f.set_data(d, o);
   const int first = int(start.step);
@@ -130,6 +132,7 @@ void train(const TrainArgs& a) {
   j["marched_samples_per_step"] = marched / std::max(1, run);
   j["device"] = ctx.features().name;
   j["deterministic"] = a.deterministic;
+  j["ema_decay"] = a.ema;
   if (a.eval) {
     std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
     Dataset v = load_dataset(a.data, split, true, a.downscale);
@@ -180,6 +183,8 @@ void add_nerf(Families& fam) {
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
+  tr->add_option("--ema-decay", ta->ema, "Model weights = EMA of the trained ones (default 0.95; 0 = off)")
+      ->check(CLI::Range(0.0, 0.9999));
   tr->add_flag("--json", ta->json, "Print metrics as JSON on stdout");
   tr->callback([ta] { train(*ta); });
 

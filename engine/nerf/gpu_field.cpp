@@ -28,6 +28,7 @@ void TrainOptions::check() const {
   check_option(occ_decay > 0 && occ_decay < 1, "occ_decay", "must be in (0, 1)");
   check_option(max_steps_per_ray >= 1 && max_steps_per_ray <= 4096, "max_steps_per_ray", "must be in [1, 4096]");
   check_option(decay_interval >= 1, "decay_interval", "must be >= 1");
+  check_option(ema_decay >= 0 && ema_decay < 1, "ema_decay", "must be in [0, 1)");
 }
 
 namespace {
@@ -38,6 +39,7 @@ uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
 
 struct GpuField::Bufs {
   Buffer grid, params, mv, grad_grid, grad_mlp, partials;
+  Buffer ema;  // inference weights: EMA of params (TrainOptions::ema_decay)
   Buffer acts[10];
   Buffer samples, raw, d_raw, rays, counts, total, loss;
   // Training's marched samples before compaction (rays/counts sized like rays).
@@ -57,6 +59,7 @@ GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx
     throw Error("GpuField: parameters exceed the device's storage-buffer range; lower log2_table");
   b.grid = Buffer(ctx, sizeof(NerfGrid));
   b.params = Buffer(ctx, pbytes);
+  b.ema = Buffer(ctx, pbytes);
   b.mv = Buffer(ctx, pbytes * 2);
   b.grad_grid = Buffer(ctx, uint64_t(grid_floats(model_.grid)) * 8);
   b.grad_mlp = Buffer(ctx, PX_NERF_MLP_PARAMS * 4);
@@ -82,15 +85,18 @@ void GpuField::upload_model() {
   auto& b = *b_;
   b.grid.write(&model_.grid, sizeof(NerfGrid));
   b.params.upload(model_.params);
+  b.ema.upload(model_.params);
   b.occ_density.upload(model_.occ_density);
   b.occ_bits.upload(model_.occ_bits);
   // A model that has been through an occupancy update uses its bits.
   occ_valid_ = model_.step >= opt_.occ_interval;
 }
 
+std::vector<float> GpuField::trained_params() const { return b_->params.download<float>(model_.params.size()); }
+
 const Model& GpuField::sync() {
   auto& b = *b_;
-  b.params.read(model_.params.data(), model_.params.size() * 4);
+  inference().read(model_.params.data(), model_.params.size() * 4);
   b.occ_density.read(model_.occ_density.data(), model_.occ_density.size() * 4);
   b.occ_bits.read(model_.occ_bits.data(), model_.occ_bits.size() * 4);
   if (!occ_valid_) std::fill(model_.occ_bits.begin(), model_.occ_bits.end(), 0xffffffffu);
@@ -115,10 +121,14 @@ void GpuField::ensure_capacity(uint32_t cap, uint32_t rays) {
   }
 }
 
-uint64_t GpuField::weights_address() const { return b_->params.address() + uint64_t(grid_floats(model_.grid)) * 4; }
+uint64_t GpuField::weights_address(const Buffer& params) const {
+  return params.address() + uint64_t(grid_floats(model_.grid)) * 4;
+}
 
-void GpuField::record_field(Stream& s, Bind samples, Bind out, uint64_t count, uint32_t n, bool save,
-                            bool density_only) {
+const Buffer& GpuField::inference() const { return ema_on_ ? b_->ema : b_->params; }
+
+void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind out, uint64_t count, uint32_t n,
+                            bool save, bool density_only) {
   auto& b = *b_;
   if (save && !b.acts_ok) {
     for (int k = 0; k < 10; ++k) {
@@ -131,10 +141,10 @@ void GpuField::record_field(Stream& s, Bind samples, Bind out, uint64_t count, u
   }
   const auto& k = ctx_.kernel({"nerf/field_fwd", PX_NERF_FWD_BINDINGS, sizeof(FieldPush),
                                {{PX_NERF_SPEC_SAVE, save ? 1u : 0u}, {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u}}});
-  FieldPush p{count, weights_address(), n, grid_floats(model_.grid)};
+  FieldPush p{count, weights_address(params), n, grid_floats(model_.grid)};
   auto act = [&](int i) { return save ? Bind(b.acts[i]) : out; };
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)),
-             {Bind(b.grid), Bind(b.params), samples, out, act(0), act(1), act(2), act(3), act(4)}, p);
+             {Bind(b.grid), Bind(params), samples, out, act(0), act(1), act(2), act(3), act(4)}, p);
 }
 
 void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stages) {
@@ -142,7 +152,7 @@ void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stag
   if (stages) s.stage("field_bwd");
   static const char* names[3] = {"nerf/field_bwd", "nerf/field_bwd_atomic", "nerf/field_bwd_det"};
   const auto& kb = ctx_.kernel({names[int(mode)], PX_NERF_BWD_BINDINGS, sizeof(FieldBwdPush)});
-  FieldBwdPush p{b.grad_grid.address(), b.total.address(), weights_address(), cap, grid_floats(model_.grid)};
+  FieldBwdPush p{b.grad_grid.address(), b.total.address(), weights_address(b.params), cap, grid_floats(model_.grid)};
   auto& A = b.acts;
   s.dispatch(kb, gpu::grid_1d(ctx_, div_up(cap, PX_NERF_FIELD_WG)),
              {Bind(b.grid), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]),
@@ -171,14 +181,19 @@ void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stag
 void GpuField::record_adam(Stream& s, uint32_t step) {
   auto& b = *b_;
   bool det = mode_ == GradMode::fixed;
-  const auto& k = ctx_.kernel({"nerf/adam", 0, sizeof(AdamPush), {{PX_NERF_SPEC_DET, det ? 1u : 0u}}});
+  const auto& k = ctx_.kernel(
+      {"nerf/adam", 0, sizeof(AdamPush), {{PX_NERF_SPEC_DET, det ? 1u : 0u}, {PX_NERF_SPEC_EMA, ema_on_ ? 1u : 0u}}});
+  // Debiased EMA (tiny-cuda-nn's): e_t = (e_{t-1} d (1 - d^(t-1)) + p_t (1 - d)) / (1 - d^t), so e_1 = p_1.
+  const double d = opt_.ema_decay;
   float lr = opt_.lr;
   if (step >= opt_.decay_start) lr *= std::pow(opt_.decay_base, float((step - opt_.decay_start) / opt_.decay_interval));
   AdamPush p{b.params.address(), b.grad_grid.address(), b.grad_mlp.address(), b.mv.address(),
              uint32_t(model_.params.size()), grid_floats(model_.grid),
              float(1.0 / (1.0 - std::pow(double(opt_.beta1), step))),
              float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
-             lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2};
+             lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2,
+             b.ema.address(), float(d * (1 - std::pow(d, step - 1))), float(1 - d),
+             float(1 / (1 - std::pow(d, step))), 0.f};
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size() / 4, PX_NERF_ADAM_WG)), {}, p);
 }
 
@@ -223,7 +238,7 @@ void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
     // One dispatch per cascade keeps each binding under maxStorageBufferRange.
     uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res;
     for (uint32_t k = 0; k < c.cascades(); ++k)
-      record_field(s, Bind(b.occ_samples, k * per * 32, per * 32), Bind(b.occ_values, k * per * 4, per * 4), 0,
+      record_field(s, b.params, Bind(b.occ_samples, k * per * 32, per * 32), Bind(b.occ_values, k * per * 4, per * 4), 0,
                    uint32_t(per), false, true);
   }
   s.dispatch(k(1), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
@@ -274,6 +289,7 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   b.pixels.upload(data.pixels);
   n_cameras_ = uint32_t(data.cameras.size());
   has_alpha_ = data.has_alpha;
+  ema_on_ = opt.ema_decay > 0;
   n_rays_ = opt.initial_rays;
   uint32_t cap = opt.target_samples + opt.target_samples / 4;
   ensure_capacity(cap, opt.max_rays);
@@ -297,6 +313,7 @@ void GpuField::save_state(const std::filesystem::path& path) {
   const uint64_t n = model_.params.size(), step = model_.step;
   const uint32_t rays[2] = {n_rays_, 0};
   auto mv = b_->mv.download<float>(2 * n);
+  auto params = b_->params.download<float>(n);
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f.write(kStateMagic, 8);
@@ -304,6 +321,7 @@ void GpuField::save_state(const std::filesystem::path& path) {
     f.write(reinterpret_cast<const char*>(&step), 8);
     f.write(reinterpret_cast<const char*>(rays), 8);
     f.write(reinterpret_cast<const char*>(mv.data()), std::streamsize(mv.size() * 4));
+    f.write(reinterpret_cast<const char*>(params.data()), std::streamsize(params.size() * 4));
     if (!f) fail(path.string(), "write failed");
   });
 }
@@ -326,9 +344,10 @@ void GpuField::load_state(const std::filesystem::path& path) {
     fail(p, strf("step: %llu, the model is at step %u (files from different checkpoints?)", (unsigned long long)step,
                  model_.step));
   if (rays < 1 || rays > opt_.max_rays) fail(p, strf("n_rays: %u is outside [1, %u]", rays, opt_.max_rays));
-  if (b.size() != kStateHeader + 8 * n)
-    fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)(kStateHeader + 8 * n)));
+  if (b.size() != kStateHeader + 12 * n)
+    fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)(kStateHeader + 12 * n)));
   b_->mv.write(b.data() + kStateHeader, 8 * n);
+  b_->params.write(b.data() + kStateHeader + 8 * n, 4 * n);  // the model holds the inference (EMA) weights
   n_rays_ = rays;
 }
 
@@ -354,7 +373,7 @@ StepStats GpuField::step() {
 
   Stream s(ctx_);
   s.stage("infer");  // field_fwd over every marched sample, no activations
-  record_field(s, b.m_samples, b.m_raw, b.m_total.address(), live, false, false);
+  record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, false);
   s.stage("compact");
   CompositePush cc{b.m_rays.address(), b.m_samples.address(), b.m_raw.address(), 0, 0, b.used.address(),
                    n_rays, seed, 1.f, 0, 0.f, 0.f, 0.f, 0};
@@ -366,7 +385,7 @@ StepStats GpuField::step() {
                  b.samples.address(), b.total.address(), n_rays, cap};
   s.dispatch(ctx_.kernel({"nerf/compact", 0, sizeof(CompactPush)}), ray_groups, {}, kp);
   s.stage("field_fwd");
-  record_field(s, b.samples, b.raw, b.total.address(), cap, true, false);
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), cap, true, false);
   s.stage("composite");
   CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), b.pixels.address(),
                    b.loss.address(), n_rays, seed, 1.f / float(n_rays), uint32_t(opt_.loss),
@@ -426,7 +445,7 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
       n = std::max(1u, n / 2);
     }
     Stream s(ctx_);
-    record_field(s, b.samples, b.raw, b.total.address(), b.cap, false, false);
+    record_field(s, inference(), b.samples, b.raw, b.total.address(), b.cap, false, false);
     CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), 0, 0, out.address(), n, 0, 1.f, 0,
                      bg[0], bg[1], bg[2], 0};
     s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}}),
@@ -459,7 +478,7 @@ std::vector<float> GpuField::density(const std::vector<Vec3>& pts) {
     }
     b.samples.write(smp.data(), uint64_t(n) * 32);
     Stream s(ctx_);
-    record_field(s, b.samples, vals, 0, n, false, true);
+    record_field(s, inference(), b.samples, vals, 0, n, false, true);
     s.submit_and_wait();
     vals.read(out.data() + first, uint64_t(n) * 4);
   }
@@ -473,7 +492,7 @@ std::vector<float> GpuField::forward(const std::vector<std::array<float, 8>>& sa
   b.samples.write(samples.data(), uint64_t(n) * 32);
   b.total.write(&n, 4);
   Stream s(ctx_);
-  record_field(s, b.samples, b.raw, b.total.address(), b.cap, true, false);
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), b.cap, true, false);
   s.submit_and_wait();
   return b.raw.download<float>(uint64_t(n) * 4);
 }
@@ -490,7 +509,7 @@ std::vector<float> GpuField::backward(const std::vector<std::array<float, 8>>& s
   b.total.write(&n, 4);
   Stream s(ctx_);
   s.fill(b.grad_grid, 0);
-  record_field(s, b.samples, b.raw, b.total.address(), b.cap, true, false);
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), b.cap, true, false);
   record_backward(s, b.cap, mode, false);
   s.submit_and_wait();
   uint32_t gf = grid_floats(model_.grid);

@@ -31,6 +31,9 @@ struct TrainOptions {
   float lr = 1e-2f, beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f, l2 = 1e-6f;
   uint32_t decay_start = 20000, decay_interval = 10000;
   float decay_base = 0.33f;
+  // Rendering, meshing and the saved model use an EMA of the weights
+  // (instant-ngp's Ema optimizer, decay 0.95); 0 = the trained weights.
+  float ema_decay = 0.95f;
   int loss = 0;            // 0 L2, 1 Huber
   bool random_bg = true;   // for RGBA data
   std::array<float, 3> bg = {1, 1, 1};
@@ -57,14 +60,15 @@ class GpuField {
   ~GpuField();
 
   const Model& model() const { return model_; }
-  // Copies parameters and occupancy back into model() and returns it.
+  // Copies the inference weights (the EMA while training with ema_decay > 0)
+  // and the occupancy grid back into model() and returns it.
   const Model& sync();
 
   // Training.
   void set_data(const Dataset& data, const TrainOptions& opt);
   StepStats step();
   uint32_t steps() const { return model_.step; }
-  // Checkpoints: Adam's moments and the adaptive ray count beside a model
+  // Checkpoints: Adam's moments, the trained weights and the ray count beside a model
   // saved from sync() (docs/formats.md, "NeRF optimizer state"). Load after
   // set_data(), into a field built from that model; the run then continues
   // as if it had not stopped (bit-identical in deterministic mode).
@@ -88,6 +92,8 @@ class GpuField {
   // samples: `density_at` maps grid-space points to sigma.
   void occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed);
   void upload_model();
+  // The weights being trained (sync() gives the inference weights: their EMA).
+  std::vector<float> trained_params() const;
   // Activation rows k (0 enc, 1 hd, 2 cin, 3 hc1, 4 hc2, 5.. deltas) of the last forward.
   std::vector<float> activations(int k, uint32_t n) const;
   // Training-mode compositing of given rays: per ray its samples (dt, t) and raw
@@ -99,9 +105,10 @@ class GpuField {
  private:
   struct Bufs;
   void ensure_capacity(uint32_t cap, uint32_t rays);
-  uint64_t weights_address() const;  // the MLP part of params
-  void record_field(gpu::Stream& s, gpu::Bind samples, gpu::Bind out, uint64_t count, uint32_t n, bool save,
-                    bool density_only);
+  uint64_t weights_address(const gpu::Buffer& params) const;  // the MLP part of params
+  const gpu::Buffer& inference() const;                      // weights for render/density/sync
+  void record_field(gpu::Stream& s, const gpu::Buffer& params, gpu::Bind samples, gpu::Bind out, uint64_t count,
+                    uint32_t n, bool save, bool density_only);
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
@@ -120,7 +127,7 @@ class GpuField {
   std::unique_ptr<Bufs> b_;
   std::vector<std::pair<std::string, double>> timings_;
   uint32_t n_rays_ = 0, n_cameras_ = 0;
-  bool has_alpha_ = false, occ_valid_ = false;
+  bool has_alpha_ = false, occ_valid_ = false, ema_on_ = false;
 };
 
 }  // namespace px::nerf

@@ -2,7 +2,8 @@
 // Adam over the NeRF parameters [n] = [grid | MLP]. Grid gradients are float
 // or int64 fixed point (DET) times grid_scale; MLP gradients are float plus
 // l2 * weight. Grid entries with a zero gradient are left untouched (their
-// moments too), as hash-table entries no sample reached.
+// moments too), as hash-table entries no sample reached. With EMA, the
+// inference weights ema [n] follow every parameter (AdamPush).
 //   params [n] float, mv [n] vec2 (m, v), grad_grid [grid_floats] float|int64,
 //   grad_mlp [n - grid_floats]
 #extension GL_GOOGLE_include_directive : require
@@ -12,6 +13,7 @@
 
 layout(local_size_x = PX_NERF_ADAM_WG) in;
 layout(constant_id = PX_NERF_SPEC_DET) const uint DET = 0;
+layout(constant_id = PX_NERF_SPEC_EMA) const uint EMA = 0;
 layout(push_constant) uniform Push { AdamPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxI64 { int64_t v[]; };
 
@@ -25,7 +27,8 @@ void main() {
   if (4u * q >= pc.n) return;
   bool grid_part = 4u * q < pc.grid_floats;
   vec4 g;
-  // The gradient first: groups of four untouched grid entries skip the rest.
+  // The gradient first: groups of four untouched grid entries skip the rest
+  // (all but the EMA, which follows every weight every step).
   if (grid_part) {
     if (DET != 0) {
       PxI64x2 G = PxI64x2(pc.grad_grid);
@@ -33,20 +36,27 @@ void main() {
     } else {
       g = PxVec4(pc.grad_grid).v[q];
     }
-    if (g == vec4(0.0)) return;
+    if (EMA == 0 && g == vec4(0.0)) return;
     g *= pc.grid_scale;
   }
   PxVec4 P = PxVec4(pc.params), MV = PxVec4(pc.mv);
   vec4 p = P.v[q];
   if (!grid_part) g = PxVec4(pc.grad_mlp).v[q - pc.grid_floats / 4u] + pc.l2 * p;
-  // (m, v) interleaved: parameters 4q, 4q+1 in the first vec4, 4q+2, 4q+3 in the second.
-  vec4 a = MV.v[2 * q], b = MV.v[2 * q + 1];
-  vec4 m = vec4(a.x, a.z, b.x, b.z), v = vec4(a.y, a.w, b.y, b.w);
   // Entries with a zero grid gradient keep their parameter and moments.
   bvec4 touched = grid_part ? notEqual(g, vec4(0.0)) : bvec4(true);
-  m = mix(m, mix(g, m, pc.beta1), touched);
-  v = mix(v, mix(g * g, v, pc.beta2), touched);
-  MV.v[2 * q] = vec4(m.x, v.x, m.y, v.y);
-  MV.v[2 * q + 1] = vec4(m.z, v.z, m.w, v.w);
-  P.v[q] = mix(p, p - pc.lr * (m * pc.c1) / (sqrt(v * pc.c2) + pc.eps), touched);
+  if (any(touched)) {
+    // (m, v) interleaved: parameters 4q, 4q+1 in the first vec4, 4q+2, 4q+3 in the second.
+    vec4 a = MV.v[2 * q], b = MV.v[2 * q + 1];
+    vec4 m = vec4(a.x, a.z, b.x, b.z), v = vec4(a.y, a.w, b.y, b.w);
+    m = mix(m, mix(g, m, pc.beta1), touched);
+    v = mix(v, mix(g * g, v, pc.beta2), touched);
+    MV.v[2 * q] = vec4(m.x, v.x, m.y, v.y);
+    MV.v[2 * q + 1] = vec4(m.z, v.z, m.w, v.w);
+    p = mix(p, p - pc.lr * (m * pc.c1) / (sqrt(v * pc.c2) + pc.eps), touched);
+    P.v[q] = p;
+  }
+  if (EMA != 0) {
+    PxVec4 E = PxVec4(pc.ema);
+    E.v[q] = (E.v[q] * pc.ema_a + p * pc.ema_b) * pc.ema_c;
+  }
 }

@@ -50,6 +50,7 @@
 #define PX_NERF_SPEC_DET 3      // adam: 1 = grid gradients are int64 fixed point
 #define PX_NERF_SPEC_DENSITY 4  // field_fwd: 1 = density only (occupancy update)
 #define PX_NERF_SPEC_TILE 5     // wgrad: vec4 rows of outputs per tile (4, or 1 for Wc3)
+#define PX_NERF_SPEC_EMA 6      // adam: 1 = also update the EMA of the weights
 
 // Fixed-point scale of deterministic hash-grid gradients (int64 atomics).
 #define PX_NERF_FIXED_SCALE 4294967296.0
@@ -184,6 +185,8 @@ struct AdamPush {
   PX_FLOAT lr, beta1, beta2, eps;
   PX_FLOAT grid_scale;  // multiplies the grid gradient
   PX_FLOAT l2;          // weight decay on MLP weights
+  PX_ADDR ema;          // [n] float: e = (e * ema_a + p * ema_b) * ema_c after the step (EMA)
+  PX_FLOAT ema_a, ema_b, ema_c, pad;
 };
 
 // Peak-FMA microkernel (bench): 64 threads per group, 8 vec4 chains each.
@@ -205,7 +208,7 @@ static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
 static_assert(sizeof(CompactPush) == 56);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
-static_assert(sizeof(AdamPush) == 72 && offsetof(AdamPush, n) == 32);
+static_assert(sizeof(AdamPush) == 96 && offsetof(AdamPush, ema) == 72);
 static_assert(PX_NERF_MLP_PARAMS == 9472);
 #endif
 #endif

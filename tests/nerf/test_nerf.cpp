@@ -336,6 +336,7 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   o.initial_rays = 512;
   o.max_rays = 4096;
   o.deterministic = ctx.features().int64_atomics;
+  o.ema_decay = 0;  // the threshold scores the trained weights: this early the EMA lags them (tested below)
   Config c = small_config();
   Timer t;
   GpuField f(ctx, Model::create(c));
@@ -358,6 +359,7 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   REQUIRE(p > 22.0);
   if (o.deterministic) {
     o.occ_interval = 4;  // the reruns cover occupancy updates too
+    o.ema_decay = 0.95f;  // and the EMA, so the checkpoint must carry the trained weights
     GpuField g(ctx, Model::create(c));
     g.set_data(d, o);
     for (int i = 0; i < 10; ++i) g.step();
@@ -407,5 +409,37 @@ TEST_CASE("profile one training step", "[.profile]") {
     std::string line;
     for (auto& [k, v] : f.timings()) line += k + " " + std::to_string(v) + " ";
     WARN("step " << i << " wall " << t.ms() << " ms, rays " << st.rays << " samples " << st.samples << ": " << line);
+  }
+}
+
+
+TEST_CASE("the inference weights are the debiased EMA of the trained ones", "[nerf][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = make_sphere_scene(8, 16);
+  TrainOptions o;
+  o.target_samples = 1u << 11;
+  o.initial_rays = 256;
+  o.max_rays = 1024;
+  GpuField f(ctx, Model::create(small_config()));
+  f.set_data(d, o);
+  const double dec = o.ema_decay;
+  std::vector<double> e;
+  for (int t = 1; t <= 4; ++t) {
+    f.step();
+    std::vector<float> p = f.trained_params();
+    if (e.empty()) e.assign(p.size(), 0.0);
+    const double a = dec * (1 - std::pow(dec, t - 1)), b = 1 - dec, c = 1 / (1 - std::pow(dec, t));
+    for (size_t i = 0; i < p.size(); ++i) e[i] = (e[i] * a + p[i] * b) * c;
+    const Model& m = f.sync();
+    double worst = 0, lag = 0;
+    for (size_t i = 0; i < p.size(); ++i) {
+      worst = std::max(worst, std::abs(m.params[i] - e[i]) / (1e-3 + std::abs(e[i])));
+      lag = std::max(lag, double(std::abs(m.params[i] - p[i])) / (1e-3 + std::abs(p[i])));
+    }
+    INFO("step " << t);
+    REQUIRE(worst < 1e-5);
+    // Step 1's EMA is the weights themselves (up to rounding); later ones lag them.
+    if (t == 1) REQUIRE(lag < 1e-5);
+    else REQUIRE(lag > 1e-3);
   }
 }

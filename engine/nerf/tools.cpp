@@ -154,6 +154,7 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
   std::filesystem::create_directories(out_dir);
   Config c;
   TrainOptions o;
+  o.ema_decay = 0;  // a few steps are all early training, which the EMA lags (docs/architecture.md)
   Dataset train;
   NerfCamera held;
   ImageF gt;

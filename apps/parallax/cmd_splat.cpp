@@ -97,6 +97,7 @@ void add_train(CLI::App& splat) {
     if (!o->resume.empty()) {
       fs::path st = fs::path(o->resume).parent_path() / "checkpoint_adam.bin";
       if (fs::path(o->resume).filename() == "checkpoint.ply" && fs::exists(st)) t.load_optimizer(st.string());
+      start = t.iteration();  // the state's own iteration where it has one
     }
     nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
                           {"sh_degree", o->t.sh_degree}, {"scale", o->scale},

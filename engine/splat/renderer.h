@@ -100,6 +100,7 @@ class Renderer {
   gpu::Buffer& grads() { return grads_; }
   gpu::Buffer& target() { return target_; }
   gpu::Buffer& densify() { return densify_; }
+  const gpu::Buffer& densify() const { return densify_; }
   gpu::Buffer& loss_parts() { return loss_parts_; }
   const gpu::Buffer& out_color() const { return out_color_; }
   uint32_t pixels() const { return uint32_t(cam_.width) * uint32_t(cam_.height); }

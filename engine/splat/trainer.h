@@ -101,9 +101,12 @@ class Trainer {
   // Resuming: continue the schedules (lr, SH degree) from iteration `it`.
   void set_iteration(uint32_t it);
   Model model() const { return r_.download_model(); }
-  // Adam's moments and step count, for checkpoints (docs/formats.md, "Splat
-  // optimizer state"); they match model()'s Gaussians in order. load throws
-  // px::Error naming the file for a bad file or a Gaussian count that differs.
+  // Checkpoints (docs/formats.md, "Splat optimizer state"): Adam's moments
+  // and step count, the densification statistics and the schedule (iteration,
+  // view order, RNG), matching model()'s Gaussians in order, so that a
+  // resumed run continues as the uninterrupted one would (bit-identical in
+  // deterministic mode). load throws px::Error naming the file for a bad
+  // file or a Gaussian or view count that differs.
   void save_optimizer(const std::string& path) const;
   void load_optimizer(const std::string& path);
   Renderer& renderer() { return r_; }

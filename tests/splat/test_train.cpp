@@ -181,13 +181,33 @@ TEST_CASE("splat checkpoint: the Adam state round-trips; bad files are refused",
   resumed.load_optimizer(state);
   resumed.save_optimizer(again);
   std::vector<uint8_t> a = read_file(state), b = read_file(again);
-  REQUIRE(a.size() == 24 + 8 * m.param_floats());
+  REQUIRE(a.size() > 24 + 8 * m.param_floats() + 8 * m.size());
   CHECK(a == b);
+  CHECK(resumed.iteration() == 20);
   // The moments are not all zero: there is something to keep.
   size_t nonzero = 0;
-  for (size_t i = 24; i + 4 <= a.size(); i += 4) nonzero += a[i] | a[i + 1] | a[i + 2] | a[i + 3];
+  for (size_t i = 24; i + 4 <= 24 + 8 * m.param_floats(); i += 4) nonzero += a[i] | a[i + 1] | a[i + 2] | a[i + 3];
   CHECK(nonzero > m.param_floats() / 2);
   resumed.step();
+
+  // Deterministic: stopped at 13 (densification statistics half gathered,
+  // mid-epoch of the view order) and resumed, 20 iterations end bit-identical
+  // to an uninterrupted run, through the densification at 20.
+  TrainOptions od = o;
+  od.deterministic = true;
+  Trainer straight(ctx, d, od);
+  for (int i = 0; i < 20; ++i) straight.step();
+  Trainer part(ctx, d, od);
+  for (int i = 0; i < 13; ++i) part.step();
+  part.save_optimizer(state);
+  Model pm = part.model();
+  Trainer cont(ctx, d, od, &pm);
+  cont.load_optimizer(state);
+  REQUIRE(cont.iteration() == 13);
+  for (int i = 13; i < 20; ++i) cont.step();
+  auto x = straight.model().flatten(), y = cont.model().flatten();
+  REQUIRE(x.size() == y.size());
+  REQUIRE(std::memcmp(x.data(), y.data(), x.size() * 4) == 0);
 
   // Bad files name the file: truncated, and another model's state.
   std::ofstream(dir + "/short.bin", std::ios::binary).write(reinterpret_cast<const char*>(a.data()), 100);

@@ -68,3 +68,12 @@ px_add_test(splat SOURCES splat/test_model.cpp splat/test_render.cpp splat/test_
 px_add_test(splat_dataset SOURCES splat/test_lego.cpp LIBS px_splat DATASET)
 px_add_test(nerf SOURCES nerf/test_nerf.cpp nerf/test_nerf_loaders.cpp LIBS px_nerf)
 px_add_test(nerf_dataset SOURCES nerf/test_nerf_dataset.cpp LIBS px_nerf DATASET)
+
+# The kernel tests again with subgroups of 16 (llvmpipe at 512-bit vectors;
+# 8 by default): real GPUs run 32 or 64, so subgroup code must not assume a size.
+foreach(t gpu stereo splat nerf)
+  add_test(NAME ${t}_sg16 COMMAND test_${t})
+  set_tests_properties(${t}_sg16 PROPERTIES
+    ENVIRONMENT "PX_DEVICE=lavapipe;PX_VALIDATION=1;LP_NATIVE_VECTOR_WIDTH=512;PX_EXPECT_SUBGROUP=16;PX_PIPELINE_CACHE=${CMAKE_BINARY_DIR}/test-pipeline-cache-sg16"
+    LABELS unit TIMEOUT 600)
+endforeach()

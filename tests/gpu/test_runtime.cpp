@@ -20,6 +20,9 @@ TEST_CASE("Tests run on lavapipe with its features queried", "[gpu]") {
   const Features& f = ctx.features();
   REQUIRE(f.is_lavapipe);
   REQUIRE(f.subgroup_size >= 4);
+  // The *_sg16 ctest entries rerun the kernels at llvmpipe's 512-bit width:
+  // they must really get subgroups of 16 (PX_EXPECT_SUBGROUP, tests/CMakeLists.txt).
+  if (const char* want = std::getenv("PX_EXPECT_SUBGROUP")) REQUIRE(f.subgroup_size == uint32_t(std::atoi(want)));
   REQUIRE(f.max_storage_buffer_range >= (64u << 20));
   REQUIRE(f.max_workgroup_count[0] >= 65535);
   REQUIRE(f.max_shared_memory >= 16384);

@@ -38,8 +38,10 @@ struct TrainOptions {
   bool random_bg = true;   // for RGBA data
   std::array<float, 3> bg = {1, 1, 1};
   bool deterministic = false;
-  // Occupancy: updated every occ_interval steps from the start (no per-step
-  // warm-up phase as in instant-ngp's first 256 steps); bits used after the first update.
+  // Occupancy: updated every occ_interval steps from the start, each time
+  // at one random point in every cell (instant-ngp does so in its first 256
+  // steps, then samples a quarter of the cells uniformly and a quarter among
+  // occupied ones); bits used after the first update.
   uint32_t occ_interval = 16;
   float occ_decay = 0.95f, occ_threshold = 0.01f;
   uint32_t max_steps_per_ray = 1024;

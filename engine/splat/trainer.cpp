@@ -626,6 +626,7 @@ double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint
   TrainOptions o;
   o.iters = iters;
   o.init_points = 10000;
+  o.deterministic = true;  // a stable score: float-atomic order alone moves it by 3 dB at 500 iterations
   o.densify_every = 100;
   o.densify_from = std::min(o.densify_from, iters / 2);
   // Start from the dataset's sparse COLMAP points when it has them, as on real data.

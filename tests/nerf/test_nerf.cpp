@@ -372,7 +372,7 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
     REQUIRE(a.occ_bits == b.occ_bits);
     // A checkpoint at step 6 (model + optimizer state), resumed in a new
     // field, ends bit-identical to the uninterrupted run.
-    auto dir = std::filesystem::temp_directory_path() / "px_nerf_resume";
+    auto dir = test::scratch("nerf-resume");
     std::filesystem::create_directories(dir);
     GpuField k(ctx, Model::create(c));
     k.set_data(d, o);

@@ -10,6 +10,7 @@
 #include "learn/metrics.h"
 #include "scenes.h"
 #include "splat/trainer.h"
+#include "test_util.h"
 
 using namespace px;
 using namespace px::splat;
@@ -168,7 +169,7 @@ TEST_CASE("splat checkpoint: the Adam state round-trips; bad files are refused",
   o.init_box = 0.7f;
   o.densify_from = 10;
   o.densify_every = 10;
-  const std::string dir = (std::filesystem::temp_directory_path() / "px_splat_resume").string();
+  const std::string dir = test::scratch("splat-resume").string();
   std::filesystem::create_directories(dir);
   const std::string state = dir + "/checkpoint_adam.bin", again = dir + "/again.bin";
 

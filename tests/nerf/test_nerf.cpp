@@ -328,13 +328,19 @@ TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]
   std::filesystem::remove_all(dir);
 }
 
+// Training options for the small test scenes: samples per batch and ray counts.
+static TrainOptions small_batch(uint32_t target, uint32_t initial_rays, uint32_t max_rays) {
+  TrainOptions o;
+  o.target_samples = target;
+  o.initial_rays = initial_rays;
+  o.max_rays = max_rays;
+  return o;
+}
+
 TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-identical", "[nerf][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = make_sphere_scene(24, 32);
-  TrainOptions o;
-  o.target_samples = 1u << 13;
-  o.initial_rays = 512;
-  o.max_rays = 4096;
+  TrainOptions o = small_batch(1u << 13, 512, 4096);
   o.deterministic = ctx.features().int64_atomics;
   o.ema_decay = 0;  // the threshold scores the trained weights: this early the EMA lags them (tested below)
   Config c = small_config();
@@ -398,9 +404,7 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
 TEST_CASE("profile one training step", "[.profile]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = make_sphere_scene(8, 32);
-  TrainOptions o;
-  o.target_samples = 1u << 13;
-  o.initial_rays = 512;
+  TrainOptions o = small_batch(1u << 13, 512, TrainOptions{}.max_rays);
   GpuField f(ctx, Model::create(small_config()));
   f.set_data(d, o);
   for (int i = 0; i < 18; ++i) {
@@ -416,10 +420,7 @@ TEST_CASE("profile one training step", "[.profile]") {
 TEST_CASE("the inference weights are the debiased EMA of the trained ones", "[nerf][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = make_sphere_scene(8, 16);
-  TrainOptions o;
-  o.target_samples = 1u << 11;
-  o.initial_rays = 256;
-  o.max_rays = 1024;
+  TrainOptions o = small_batch(1u << 11, 256, 1024);
   GpuField f(ctx, Model::create(small_config()));
   f.set_data(d, o);
   const double dec = o.ema_decay;

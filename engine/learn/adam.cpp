@@ -26,46 +26,26 @@ Adam::Adam(gpu::Context& ctx, uint64_t n, AdamOptions opt)
 }
 
 void Adam::step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool zero_grads, float lr) {
-  const AdamSegment all{n_, lr >= 0 ? lr : opt_.lr};
-  step_segments(s, params, grads, std::span<const AdamSegment>(&all, 1), zero_grads);
-}
-
-void Adam::step_segments(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, std::span<const AdamSegment> segs,
-                         bool zero_grads) {
-  if (segs.empty() || segs.size() > PX_ADAM_SEGMENTS || segs.back().end != n_ || n_ >= (1ull << 32))
-    throw Error(strf("adam: %zu segments ending at %llu for %llu parameters (1..%d segments, the last ending at "
-                     "the size, < 2^32)",
-                     segs.size(), (unsigned long long)(segs.empty() ? 0 : segs.back().end), (unsigned long long)n_,
-                     PX_ADAM_SEGMENTS));
+  if (n_ >= (1ull << 32)) throw Error(strf("adam: %llu parameters (at most 2^32 - 1)", (unsigned long long)n_));
   params.check_range(0, n_ * 4);
   grads.check_range(0, n_ * 4);
-  for (size_t k = 1; k < segs.size(); ++k)
-    if (segs[k].end < segs[k - 1].end) throw Error("adam: segment ends must increase");
-  for (const AdamSegment& g : segs)
-    if (g.period >= (1u << 16) || g.head > g.period)
-      throw Error(strf("adam: segment period %u (head %u) must be < 65536 and >= head", g.period, g.head));
-  ++t_;
+  const AdamStep c = next_step();
   AdamPush p{};
   p.params = params.address();
   p.grads = grads.address();
   p.m = m_.address();
   p.v = v_.address();
-  p.beta1 = opt_.beta1;
-  p.beta2 = opt_.beta2;
-  p.eps = opt_.eps;
-  p.bias1 = float(1.0 - std::pow(double(opt_.beta1), double(t_)));
-  p.bias2 = float(1.0 - std::pow(double(opt_.beta2), double(t_)));
+  p.beta1 = c.beta1, p.beta2 = c.beta2, p.eps = c.eps, p.bias1 = c.bias1, p.bias2 = c.bias2;
+  p.n = uint32_t(n_);
+  p.lr = lr >= 0 ? lr : opt_.lr;
   const gpu::Kernel& k = ctx_.kernel({"learn/adam", 0, sizeof(AdamPush), {{PX_SPEC_ADAM_ZERO, zero_grads ? 1u : 0u}}});
-  uint64_t begin = 0;
-  for (const AdamSegment& g : segs) {
-    p.begin = uint32_t(begin);
-    p.n = uint32_t(g.end - begin);
-    p.lr = g.lr;
-    p.period = g.period, p.head = g.head, p.head_lr = g.head_lr;
-    p.inv_period = g.period ? 1.f / float(g.period) : 0.f;
-    if (p.n) s.dispatch(k, gpu::grid_1d(ctx_, (p.n + PX_ADAM_WG - 1) / PX_ADAM_WG), {}, p);
-    begin = g.end;
-  }
+  if (p.n) s.dispatch(k, gpu::grid_1d(ctx_, (p.n + PX_ADAM_WG - 1) / PX_ADAM_WG), {}, p);
+}
+
+AdamStep Adam::next_step() {
+  ++t_;
+  return {opt_.beta1, opt_.beta2, opt_.eps, float(1.0 - std::pow(double(opt_.beta1), double(t_))),
+          float(1.0 - std::pow(double(opt_.beta2), double(t_)))};
 }
 
 void Adam::resize(gpu::Stream& s, uint64_t n) {

@@ -17,14 +17,10 @@ struct AdamOptions {
   void check() const;
 };
 
-// A run of parameters [previous segment's end, end) with its own rate. With
-// period > 0 the first `head` floats of every `period` in the run use head_lr
-// (3DGS: the SH DC coefficients of each Gaussian against the rest).
-struct AdamSegment {
-  uint64_t end = 0;
-  float lr = 0;
-  uint32_t period = 0, head = 0;
-  float head_lr = 0;
+// The constants of one step, for kernels that fuse the update into their
+// own pass (shaders/learn/adam.glsl): bias = 1 - beta^t.
+struct AdamStep {
+  float beta1, beta2, eps, bias1, bias2;
 };
 
 class Adam {
@@ -34,11 +30,9 @@ class Adam {
   // One step on params[0..n) using grads[0..n); zeroes grads when asked.
   // `lr` overrides the options' rate for schedules (< 0 keeps it).
   void step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool zero_grads = true, float lr = -1.f);
-  // The same with a rate per segment (at most PX_ADAM_SEGMENTS = 6, ends
-  // increasing, the last = size(); periods below 65536). One dispatch each.
-  // (Its own name: a C array would otherwise convert to the bool above.)
-  void step_segments(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, std::span<const AdamSegment> segments,
-                     bool zero_grads = true);
+  // Counts a step and returns its constants, for a fused update that reads
+  // and writes first_moment() / second_moment() itself.
+  AdamStep next_step();
   // Resizes the moments (new entries start at zero; kept entries keep theirs).
   void resize(gpu::Stream& s, uint64_t n);
   // New size with the moments given (empty: zero); the step count goes on,

@@ -65,7 +65,7 @@ void Renderer::set_model(const Model& m) {
   auto flat = m.flatten();
   uint64_t nf = std::max<uint64_t>(flat.size(), 1);
   params_ = gpu::Buffer(ctx_, nf * 4);
-  grads_ = gpu::Buffer(ctx_, nf * 4);
+  grads_ = gpu::Buffer();  // allocated by the first backward pass that writes gradients
   if (!flat.empty()) params_.upload(flat);
   uint64_t n1 = std::max<uint64_t>(n_, 1);
   proj_ = gpu::Buffer(ctx_, n1 * 48);
@@ -75,7 +75,6 @@ void Renderer::set_model(const Model& m) {
   g2d_ = gpu::Buffer(ctx_, n1 * 4 * PX_SPLAT_G2D);
   gpu::Stream s(ctx_);
   s.fill(densify_, 0);
-  s.fill(grads_, 0);
   s.submit_and_wait();
 }
 
@@ -100,11 +99,7 @@ void Renderer::write_frame() {
   f.quats = params_.address(N * 6 * 4);
   f.opacities = params_.address(N * 10 * 4);
   f.sh = params_.address(N * 11 * 4);
-  f.g_means = grads_.address();
-  f.g_scales = grads_.address(N * 3 * 4);
-  f.g_quats = grads_.address(N * 6 * 4);
-  f.g_opacities = grads_.address(N * 10 * 4);
-  f.g_sh = grads_.address(N * 11 * 4);
+  f.grads = grads_.valid() ? grads_.address() : 0;
   f.proj = proj_.address();
   f.counts = counts_.address();
   f.offsets = offsets_.address();
@@ -244,7 +239,7 @@ const gpu::Kernel& Renderer::raster_kernel(const char* name) const {
   return ctx_.kernel({name, 0, sizeof(SplatPush), {{PX_SPEC_SPLAT_WG, sg}, {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u}}, sg});
 }
 
-void Renderer::record_backward(gpu::Stream& s) {
+void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   if (n_ == 0) return;
   uint32_t tiles = uint32_t(ranges_.size() / 8);
   SplatPush push{frame_.address(), tiles, 0};
@@ -256,16 +251,39 @@ void Renderer::record_backward(gpu::Stream& s) {
     s.dispatch(raster_kernel(native ? "splat/rasterize_bwd" : "splat/rasterize_bwd_cas"),
                gpu::grid_1d(ctx_, tiles), {}, push);
   }
-  push.n = uint32_t(n_);
-  s.stage("project_bwd");
-  s.dispatch(ctx_.kernel({"splat/project_bwd", 0, sizeof(SplatPush),
-                          {{PX_SPEC_SPLAT_K, K_}, {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u}}}),
-             gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+  const bool adam = o.m && o.v;
+  if (!adam && !grads_.valid()) {
+    grads_ = gpu::Buffer(ctx_, n_ * (11 + 3 * uint64_t(K_)) * 4);
+    write_frame();  // the frame's gradient addresses
+  }
+  SplatBwdPush p{};
+  p.frame = frame_.address();
+  p.n = uint32_t(n_);
+  p.opacity_reg = o.opacity_reg / float(n_);
+  p.scale_reg = o.scale_reg / float(3 * n_);
+  if (adam) {
+    const uint64_t bytes = n_ * (11 + 3 * uint64_t(K_)) * 4;
+    o.m->check_range(0, bytes);
+    o.v->check_range(0, bytes);
+    p.m = o.m->address();
+    p.v = o.v->address();
+    p.beta1 = o.adam.beta1, p.beta2 = o.adam.beta2, p.eps = o.adam.eps, p.bias1 = o.adam.bias1, p.bias2 = o.adam.bias2;
+    p.lr_means = o.lr_means, p.lr_scales = o.lr_scales, p.lr_quats = o.lr_quats;
+    p.lr_opacities = o.lr_opacities, p.lr_dc = o.lr_dc, p.lr_rest = o.lr_rest;
+  }
+  const uint32_t ka = std::min(K_, (opt_.sh_degree + 1) * (opt_.sh_degree + 1));
+  s.stage(adam ? "project_bwd+adam" : "project_bwd");
+  s.dispatch(ctx_.kernel({"splat/project_bwd", 0, sizeof(SplatBwdPush),
+                          {{PX_SPEC_SPLAT_K, K_},
+                           {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u},
+                           {PX_SPEC_SPLAT_ADAM, adam ? 1u : 0u},
+                           {PX_SPEC_SPLAT_KA, ka}}}),
+             gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, p);
 }
 
-void Renderer::record_mcmc(gpu::Stream& s, uint32_t seed, float noise, float opacity_reg, float scale_reg) {
+void Renderer::record_mcmc(gpu::Stream& s, uint32_t seed, float noise) {
   if (n_ == 0) return;
-  SplatMcmcPush push{frame_.address(), uint32_t(n_), seed, noise, opacity_reg / float(n_), scale_reg / float(3 * n_), 0};
+  SplatMcmcPush push{frame_.address(), uint32_t(n_), seed, noise, 0};
   s.stage("mcmc");
   s.dispatch(ctx_.kernel({"splat/mcmc", 0, sizeof(SplatMcmcPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
 }
@@ -287,7 +305,8 @@ RenderImages Renderer::render(const Camera& cam, const RenderOptions& o) {
   return download_images();
 }
 
-void Renderer::forward_backward(const Camera& cam, const RenderOptions& o, const ImageF& dl) {
+void Renderer::forward_backward(const Camera& cam, const RenderOptions& o, const ImageF& dl,
+                                const BackwardOptions& bo) {
   prepare(cam, o);
   if (dl.width() != cam.width || dl.height() != cam.height || dl.channels() < 3)
     throw Error("splat: gradient image must be W x H x (3|4)");
@@ -298,11 +317,12 @@ void Renderer::forward_backward(const Camera& cam, const RenderOptions& o, const
   grad_image_.upload(g);
   gpu::Stream s(ctx_);
   record_forward(s);
-  record_backward(s);
+  record_backward(s, bo);
   s.submit_and_wait();
 }
 
 std::vector<float> Renderer::gradients() const {
+  if (!grads_.valid()) throw Error("splat: gradients() before a backward pass that writes gradients");
   return grads_.download<float>(n_ * (11 + 3 * size_t(K_)));
 }
 std::vector<float> Renderer::projected() const { return proj_.download<float>(n_ * 12); }

@@ -5,7 +5,7 @@
 //
 // One view per call. A step is two submits: (1) projection + scan of tiles
 // touched, whose total sizes the intersection buffers; (2) everything else
-// (binning, sort, blend, and for training loss, backward and Adam).
+// (binning, sort, blend, and for training loss and backward with Adam fused).
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -15,6 +15,7 @@
 #include "gpu/primitives.h"
 #include "gpu/radix_sort.h"
 #include "gpu/stream.h"
+#include "learn/adam.h"
 #include "splat/model.h"
 
 namespace px::splat {
@@ -39,6 +40,19 @@ struct RenderOptions {
   bool antialiased = false;   // Mip-Splatting opacity compensation
   bool deterministic = false; // bit-identical backward (no atomics)
   bool force_cas = false;     // use the compare-and-swap kernel even with float atomics
+};
+
+// What record_backward does besides the gradients of the image loss.
+struct BackwardOptions {
+  // MCMC regularisers: opacity_reg * mean sigmoid(o) + scale_reg * mean
+  // exp(s) join the loss.
+  float opacity_reg = 0, scale_reg = 0;
+  // With moments (the params layout), every parameter takes its Adam step in
+  // place with its group's rate, inside the backward pass; the gradients are
+  // then never written (gradients() is stale).
+  gpu::Buffer *m = nullptr, *v = nullptr;
+  learn::AdamStep adam{};
+  float lr_means = 0, lr_scales = 0, lr_quats = 0, lr_opacities = 0, lr_dc = 0, lr_rest = 0;
 };
 
 struct RenderImages {
@@ -67,12 +81,11 @@ class Renderer {
   uint64_t prepare(const Camera& cam, const RenderOptions& o);
   // Records binning, sort, ranges and blending into `s` (after prepare()).
   void record_forward(gpu::Stream& s);
-  // Records the backward pass from grad_image() into the param gradients.
-  void record_backward(gpu::Stream& s);
-  // Records the MCMC terms (SplatMcmcPush): regulariser gradients into the
-  // param gradients and covariance-shaped noise on the means. After
-  // record_backward, before the optimiser step.
-  void record_mcmc(gpu::Stream& s, uint32_t seed, float noise, float opacity_reg, float scale_reg);
+  // Records the backward pass from grad_image() into the param gradients,
+  // or into an Adam step of the params (BackwardOptions).
+  void record_backward(gpu::Stream& s, const BackwardOptions& o = {});
+  // Records the MCMC position noise (SplatMcmcPush), after the step.
+  void record_mcmc(gpu::Stream& s, uint32_t seed, float noise);
   // Records the L1 loss against target() into grad_image() (weight w per element).
   void record_l1(gpu::Stream& s, float weight);
   // Adds weight * D-SSIM's gradient to grad_image() (after record_l1); ssim_parts() gets per-pixel SSIM sums.
@@ -82,9 +95,11 @@ class Renderer {
   // Convenience: prepare + forward, one view, results downloaded.
   RenderImages render(const Camera& cam, const RenderOptions& o);
   // Convenience: forward + backward for a given dL/d(rgb) image (W x H x 3 or 4).
-  void forward_backward(const Camera& cam, const RenderOptions& o, const ImageF& dl_drgb);
+  void forward_backward(const Camera& cam, const RenderOptions& o, const ImageF& dl_drgb,
+                        const BackwardOptions& bo = {});
 
-  // Gradients in the flat params layout (Model::flatten order).
+  // Gradients in the flat params layout (Model::flatten order) of the last
+  // record_backward without an Adam step.
   std::vector<float> gradients() const;
   // Projected data [N][12] and tiles touched [N] of the last prepare().
   std::vector<float> projected() const;
@@ -97,7 +112,6 @@ class Renderer {
   uint32_t key_bits() const;
 
   gpu::Buffer& params() { return params_; }
-  gpu::Buffer& grads() { return grads_; }
   gpu::Buffer& target() { return target_; }
   gpu::Buffer& densify() { return densify_; }
   const gpu::Buffer& densify() const { return densify_; }

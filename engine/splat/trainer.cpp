@@ -295,27 +295,21 @@ StepStats Trainer::step() {
   const float lam = opt_.ssim_weight;
   r_.record_l1(s, (1.f - lam) / (3.f * float(P)));
   if (lam > 0) r_.record_dssim(s, lam);
-  r_.record_backward(s);
 
-  // One Adam dispatch over all groups (learn::Adam segments); position lr
-  // decays log-linearly (the reference's schedule).
-  const uint64_t N = r_.size();
-  const uint32_t K = sh_coeffs(r_.sh_degree());
+  // The Adam step runs inside the backward pass (BackwardOptions); position
+  // lr decays log-linearly (the reference's schedule).
   double tfrac = std::min(1.0, double(it_) / double(std::max(1u, opt_.iters)));
   float lr_pos = float(std::exp(std::log(opt_.lr_pos) * (1 - tfrac) + std::log(opt_.lr_pos_final) * tfrac)) * data_.extent;
-  const uint64_t n = N * (11 + 3 * K);
-  const learn::AdamSegment segs[] = {{3 * N, lr_pos},
-                                     {6 * N, opt_.lr_scale},
-                                     {10 * N, opt_.lr_rot},
-                                     {11 * N, opt_.lr_opacity},
-                                     {n, opt_.lr_rest, 3 * K, 3, opt_.lr_dc}};  // per Gaussian: DC, then the rest
-  if (opt_.mcmc) {
-    uint32_t seed = uint32_t(it_) * 0x9E3779B9u ^ opt_.seed;
-    r_.record_mcmc(s, seed, lr_pos * opt_.mcmc_noise_lr, opt_.mcmc_opacity_reg, opt_.mcmc_scale_reg);
-  }
-  if (N > 0) {
-    s.stage("adam");
-    adam_.step_segments(s, r_.params(), r_.grads(), segs, false);
+  if (r_.size() > 0) {
+    BackwardOptions bo;
+    if (opt_.mcmc) bo.opacity_reg = opt_.mcmc_opacity_reg, bo.scale_reg = opt_.mcmc_scale_reg;
+    bo.m = &adam_.first_moment();
+    bo.v = &adam_.second_moment();
+    bo.adam = adam_.next_step();
+    bo.lr_means = lr_pos, bo.lr_scales = opt_.lr_scale, bo.lr_quats = opt_.lr_rot;
+    bo.lr_opacities = opt_.lr_opacity, bo.lr_dc = opt_.lr_dc, bo.lr_rest = opt_.lr_rest;
+    r_.record_backward(s, bo);
+    if (opt_.mcmc) r_.record_mcmc(s, uint32_t(it_) * 0x9E3779B9u ^ opt_.seed, lr_pos * opt_.mcmc_noise_lr);
   }
   s.submit_and_wait();
 

@@ -1,8 +1,8 @@
 #version 460
-// MCMC step terms (SplatMcmcPush in splat_interface.h): regulariser
-// gradients and the covariance-shaped position noise.
-//   in : means, scales, quats, opacities; g_opacities, g_scales
-//   out: means (+= noise), g_opacities, g_scales (+= regulariser gradients)
+// MCMC position noise (SplatMcmcPush in splat_interface.h), after the Adam
+// step as in 3DGS-MCMC (the regularisers' gradients are in project_bwd).
+//   in : means, scales, quats, opacities
+//   out: means (+= noise)
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
@@ -23,11 +23,8 @@ void main() {
   uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
   if (g >= pc.n) return;
   SplatFrame F = PxSplatFrame(pc.frame).f;
-  PxF32 op = PxF32(F.opacities), gop = PxF32(F.g_opacities), gs = PxF32(F.g_scales);
-  float o = 1. / (1. + exp(-op.v[g]));
-  gop.v[g] += pc.opacity_reg * o * (1. - o);
+  float o = 1. / (1. + exp(-PxF32(F.opacities).v[g]));
   vec3 s = exp(ld3(F.scales, g));
-  for (uint a = 0; a < 3u; ++a) gs.v[3 * g + a] += pc.scale_reg * s[a];
 
   // z ~ N(0, I) by Box-Muller from four hashed uniforms (one spare).
   uint h = pcg(pc.seed ^ pcg(g));

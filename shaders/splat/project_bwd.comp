@@ -1,19 +1,21 @@
 #version 460
 // Backward of project_fwd, one thread per Gaussian: from the 2D gradients
 // (mean2d, conic, opacity, rgb) to every parameter, recomputing the forward.
-// Also accumulates the densification statistic |dL/d mean2d| in NDC units.
+// Also accumulates the densification statistic |dL/d mean2d| in NDC units,
+// and adds the MCMC regularisers' gradients (SplatBwdPush).
 //   in : params, proj, counts, offsets, g2d [N][9] (atomic mode) or
 //        g2d_isect [M][9] (deterministic mode, summed in slot order)
-//   out: g_means [N][3], g_scales [N][3], g_quats [N][4], g_opacities [N],
-//        g_sh [N][K][3] (overwritten); densify [N][2] (accumulated)
+//   out: grads (the params layout, overwritten), or with ADAM the params and
+//        moments m, v stepped in place; densify [N][2] (accumulated)
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
 #include "splat/splat_common.glsl"
+#include "learn/adam.glsl"
 
 layout(local_size_x = PX_SPLAT_WG) in;
-layout(push_constant) uniform Push { SplatPush pc; };
+layout(push_constant) uniform Push { SplatBwdPush pc; };
 
 // K (coefficients stored per Gaussian) and the gradient mode are spec
 // constants: lavapipe predicates branches rather than taking them, so runtime
@@ -21,8 +23,22 @@ layout(push_constant) uniform Push { SplatPush pc; };
 // coefficients out of registers.
 layout(constant_id = PX_SPEC_SPLAT_K) const uint K = 16;
 layout(constant_id = PX_SPEC_SPLAT_DET) const uint DET = 0;
+layout(constant_id = PX_SPEC_SPLAT_ADAM) const uint ADAM = 0;
+layout(constant_id = PX_SPEC_SPLAT_KA) const uint KA = 16;
 
-void st3(uvec2 a, uint i, vec3 v) { PxF32 b = PxF32(a); b.v[3 * i] = v.x; b.v[3 * i + 1] = v.y; b.v[3 * i + 2] = v.z; }
+// Parameter i of the flat layout, value p, gradient d: the gradient goes to
+// memory, or (ADAM) the parameter takes its step with rate lr.
+void put(SplatFrame F, uint i, float p, float d, float lr) {
+  if (ADAM == 0u) {
+    PxF32(F.grads).v[i] = d;
+  } else {
+    PxF32 M = PxF32(pc.m), V = PxF32(pc.v);
+    float m = M.v[i], v = V.v[i];
+    PxF32(F.means).v[i] = adam_update(p, d, m, v, lr, pc.beta1, pc.beta2, pc.eps, pc.bias1, pc.bias2);
+    M.v[i] = m;
+    V.v[i] = v;
+  }
+}
 
 void main() {
   uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
@@ -84,23 +100,32 @@ void main() {
   vec3 bg16[16];
   sh_basis(dir, F.sh_degree, bs);  // zero past the active degree
   sh_basis_grad(dir, F.sh_degree, bg16);
-  vec3 coef[K];
+  // Only the active coefficients matter (bs, bg16 are zero past them).
+  vec3 coef[KA];
   vec3 col = vec3(0.5);
-  [[unroll]] for (uint k = 0; k < K; ++k) {
+  [[unroll]] for (uint k = 0; k < KA; ++k) {
     coef[k] = ld3(F.sh, g * K + k);
     col += bs[k] * coef[k];
   }
   vec3 dc = vec3(col.x > 0. ? dcol.x : 0., col.y > 0. ? dcol.y : 0., col.z > 0. ? dcol.z : 0.);
   vec3 ddir = vec3(0.);
-  [[unroll]] for (uint k = 0; k < K; ++k) {
-    st3(F.g_sh, g * K + k, vis ? bs[k] * dc : vec3(0.));
+  const uint nN = pc.n, sh0 = 11u * nN;
+  [[unroll]] for (uint k = 0; k < KA; ++k) {
+    vec3 d = vis ? bs[k] * dc : vec3(0.);
+    float lr = k == 0u ? pc.lr_dc : pc.lr_rest;
+    for (uint c = 0; c < 3u; ++c) put(F, sh0 + 3u * (g * K + k) + c, coef[k][c], d[c], lr);
     ddir += dot(coef[k], dc) * bg16[k];
   }
+  if (ADAM == 0u)  // inactive coefficients: zero gradients
+    [[unroll]] for (uint k = KA; k < K; ++k)
+      for (uint c = 0; c < 3u; ++c) PxF32(F.grads).v[sh0 + 3u * (g * K + k) + c] = 0.;
   vec3 dp = (ddir - dir * dot(dir, ddir)) / dl;
 
   // Opacity.
-  float sig = 1. / (1. + exp(-PxF32(F.opacities).v[g]));
-  PxF32(F.g_opacities).v[g] = vis ? dop * comp * sig * (1. - sig) : 0.;
+  float lo = PxF32(F.opacities).v[g];
+  float sig = 1. / (1. + exp(-lo));
+  put(F, 10u * nN + g, lo, (vis ? dop * comp : 0.) * sig * (1. - sig) + pc.opacity_reg * sig * (1. - sig),
+      pc.lr_opacities);
   float dcomp = dop * sig;
 
   // Conic -> 2D covariance (with the low-pass), plus the compensation term.
@@ -129,12 +154,13 @@ void main() {
   dt.y += dm.y * F.fy * iz;
   dt.z += -(dm.x * F.fx * t.x + dm.y * F.fy * t.y) * iz2;
   dp += transpose(W) * dt;
-  st3(F.g_means, g, vis ? dp : vec3(0.));
+  for (uint a = 0; a < 3u; ++a) put(F, 3u * g + a, p[a], vis ? dp[a] : 0., pc.lr_means);
 
   // 3D covariance -> scale and rotation.
   mat3 dM = 2. * dS3 * M;
   vec3 dsv = vec3(dot(dM[0], R[0]), dot(dM[1], R[1]), dot(dM[2], R[2]));
-  st3(F.g_scales, g, vis ? dsv * s : vec3(0.));
+  vec3 dls = (vis ? dsv * s : vec3(0.)) + pc.scale_reg * s;
+  for (uint a = 0; a < 3u; ++a) put(F, 3u * nN + 3u * g + a, ls[a], dls[a], pc.lr_scales);
   mat3 dR = mat3(dM[0] * s.x, dM[1] * s.y, dM[2] * s.z);
   // G_rc = dR[c][r]
   float G00 = dR[0][0], G01 = dR[1][0], G02 = dR[2][0];
@@ -147,8 +173,7 @@ void main() {
   dqh.z = 2. * (-2. * y * G00 + x * G01 + w * G02 + x * G10 + z * G12 - w * G20 + z * G21 - 2. * y * G22);
   dqh.w = 2. * (-2. * z * G00 - w * G01 + x * G02 + w * G10 - 2. * z * G11 + y * G12 + x * G20 + y * G21);
   vec4 dq = (dqh - qh * dot(qh, dqh)) / qn;
-  PxF32 gq = PxF32(F.g_quats);
-  for (uint k = 0; k < 4u; ++k) gq.v[4 * g + k] = vis ? dq[k] : 0.;
+  for (uint k = 0; k < 4u; ++k) put(F, 6u * nN + 4u * g + k, q[k], vis ? dq[k] : 0., pc.lr_quats);
 
   PxF32 dens = PxF32(F.densify);
   dens.v[2 * g] += vis ? length(dm * vec2(0.5 * float(F.width), 0.5 * float(F.height))) : 0.;

@@ -25,6 +25,8 @@
 #define PX_SPEC_SPLAT_WG 0
 #define PX_SPEC_SPLAT_K 1      // project_bwd: SH coefficients stored per Gaussian
 #define PX_SPEC_SPLAT_DET 2    // project_bwd, rasterize_bwd: 1 = deterministic mode
+#define PX_SPEC_SPLAT_ADAM 3   // project_bwd: 1 = step the parameters (SplatBwdPush)
+#define PX_SPEC_SPLAT_KA 4     // project_bwd: SH coefficients of the active degree (<= K)
 #define PX_SPLAT_G2D 9                         // per-Gaussian 2D grads: mean2d xy, conic abc, opacity, rgb
 #define PX_SPLAT_MAX_SH 16                     // degree 3
 
@@ -49,11 +51,7 @@ struct SplatFrame {
   PX_ADDR quats;      // [N][4] w x y z, not necessarily normalised
   PX_ADDR opacities;  // [N] logits
   PX_ADDR sh;         // [N][K][3]
-  PX_ADDR g_means;    // gradients, same shapes
-  PX_ADDR g_scales;
-  PX_ADDR g_quats;
-  PX_ADDR g_opacities;
-  PX_ADDR g_sh;
+  PX_ADDR grads;      // gradients, the params layout (0 until a pass writes them)
   // Projection.
   PX_ADDR proj;       // [N][12] float: x y depth opacity | conic a b c rx | r g b ry (rx, ry: splat_extent)
   PX_ADDR counts;     // [N] uint tiles touched (0 = culled)
@@ -117,27 +115,43 @@ struct SplatSsimPush {
 #define PX_SPEC_SSIM_PASS 0
 #define PX_SPLAT_SSIM_RUN 8   // pixels per thread along the blur axis
 
-// MCMC densification (3DGS-MCMC), one thread per Gaussian after the
-// backward pass and before Adam: adds the opacity and scale regularisers'
-// gradients (opacity_reg * mean sigmoid(o), scale_reg * mean exp(s)) and
-// moves each mean by noise * Sigma z, z ~ N(0, I) from a counter hash of
-// (seed, Gaussian), where noise = lr_pos * noise_lr * sigmoid(100 (1 - op - 0.995)):
-// the nearly transparent Gaussians explore, the others stay put.
-struct SplatMcmcPush {
-  PX_ADDR frame;  // SplatFrame (params and grads)
-  PX_UINT n, seed;
-  PX_FLOAT noise;        // lr_pos * noise_lr
+// project_bwd. The MCMC regularisers (3DGS-MCMC: opacity_reg * mean
+// sigmoid(o) + scale_reg * mean exp(s) in the loss) add their gradients
+// here. With PX_SPEC_SPLAT_ADAM the gradients never reach memory: each
+// thread takes its Gaussian's Adam step in place (learn/adam.glsl; moments
+// m, v in the params layout, one rate per group), which saves writing,
+// reading and clearing every gradient. Coefficients past the active degree
+// have zero gradients and, as the degree only rises, zero moments: their
+// step is the identity, so it is skipped.
+struct SplatBwdPush {
+  PX_ADDR frame;  // SplatFrame
+  PX_UINT n;      // Gaussians
   PX_FLOAT opacity_reg;  // already divided by N
+  PX_ADDR m;      // [params] first moment (ADAM)
+  PX_ADDR v;      // [params] second moment (ADAM)
+  PX_FLOAT beta1, beta2, eps, bias1, bias2;  // bias = 1 - beta^t
+  PX_FLOAT lr_means, lr_scales, lr_quats, lr_opacities, lr_dc, lr_rest;
   PX_FLOAT scale_reg;    // already divided by 3N
+};
+
+// MCMC position noise (3DGS-MCMC), one thread per Gaussian after the Adam
+// step: moves each mean by noise * Sigma z, z ~ N(0, I) from a counter hash
+// of (seed, Gaussian), where noise = lr_pos * noise_lr * sigmoid(100 (1 - op
+// - 0.995)): the nearly transparent Gaussians explore, the others stay put.
+struct SplatMcmcPush {
+  PX_ADDR frame;  // SplatFrame (params)
+  PX_UINT n, seed;
+  PX_FLOAT noise;  // lr_pos * noise_lr
   PX_UINT pad;
 };
 
 #ifdef __cplusplus
-static_assert(sizeof(SplatMcmcPush) == 32);
+static_assert(sizeof(SplatMcmcPush) == 24);
+static_assert(sizeof(SplatBwdPush) == 80);
 static_assert(sizeof(SplatSsimPush) == 64);
-static_assert(offsetof(SplatFrame, rot) == 26 * 8);
-static_assert(offsetof(SplatFrame, n) == 26 * 8 + 25 * 4);
-static_assert(sizeof(SplatFrame) == 26 * 8 + 34 * 4);
+static_assert(offsetof(SplatFrame, rot) == 22 * 8);
+static_assert(offsetof(SplatFrame, n) == 22 * 8 + 25 * 4);
+static_assert(sizeof(SplatFrame) == 22 * 8 + 34 * 4);
 static_assert(sizeof(SplatPush) == 16);
 static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG);
 #endif

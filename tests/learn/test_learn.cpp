@@ -62,44 +62,6 @@ TEST_CASE("Adam resize keeps moments of kept entries", "[learn]") {
   REQUIRE_THROWS_AS(learn::Adam(ctx, 4, {-1.f}), Error);
 }
 
-TEST_CASE("Adam segments: a rate per run, and a strided head", "[learn]") {
-  auto& ctx = gpu::default_context();
-  // [0, 4) lr 0.1; [4, 16) lr 0.01 except the first 2 of every 6 -> lr 0.5.
-  const uint64_t n = 16;
-  learn::Adam adam(ctx, n, {0.f, 0.9f, 0.999f, 1e-8f});
-  gpu::Buffer p(ctx, n * 4), g(ctx, n * 4);
-  p.upload(std::vector<float>(n, 0.f));
-  g.upload(std::vector<float>(n, 1.f));
-  const learn::AdamSegment segs[] = {{4, 0.1f}, {n, 0.01f, 6, 2, 0.5f}};
-  gpu::Stream s(ctx);
-  adam.step_segments(s, p, g, segs, false);
-  s.submit_and_wait();
-  // First step with a constant gradient moves every parameter by -lr.
-  auto got = p.download<float>(n);
-  for (uint64_t i = 0; i < n; ++i) {
-    float lr = i < 4 ? 0.1f : ((i - 4) % 6 < 2 ? 0.5f : 0.01f);
-    INFO("i " << i);
-    REQUIRE(got[i] == Approx(-lr).epsilon(1e-5));
-  }
-  const learn::AdamSegment bad[] = {{8, 0.1f}};
-  REQUIRE_THROWS_AS(adam.step_segments(s, p, g, bad), Error);
-  const learn::AdamSegment head_too_long[] = {{n, 0.1f, 2, 3, 0.2f}};
-  REQUIRE_THROWS_AS(adam.step_segments(s, p, g, head_too_long), Error);
-
-  // Two strided segments, each counted from its own start.
-  learn::Adam adam2(ctx, n, {0.f, 0.9f, 0.999f, 1e-8f});
-  p.upload(std::vector<float>(n, 0.f));
-  const learn::AdamSegment two[] = {{7, 0.1f, 3, 1, 0.2f}, {n, 0.3f, 4, 3, 0.4f}};
-  adam2.step_segments(s, p, g, two, false);
-  s.submit_and_wait();
-  got = p.download<float>(n);
-  for (uint64_t i = 0; i < n; ++i) {
-    float lr = i < 7 ? (i % 3 < 1 ? 0.2f : 0.1f) : ((i - 7) % 4 < 3 ? 0.4f : 0.3f);
-    INFO("i " << i);
-    REQUIRE(got[i] == Approx(-lr).epsilon(1e-5));
-  }
-}
-
 TEST_CASE("PSNR of known differences", "[learn]") {
   ImageF a(16, 16, 3, 0.5f), b(16, 16, 3, 0.5f);
   REQUIRE(std::isinf(learn::psnr(a, b)));

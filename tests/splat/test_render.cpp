@@ -6,6 +6,7 @@
 #include <map>
 #include <set>
 
+#include "core/error.h"
 #include "cpu_reference.h"
 #include "gpu/context.h"
 #include "scenes.h"
@@ -286,6 +287,82 @@ TEST_CASE("splat deterministic backward gives bit-identical reruns; all modes ag
     REQUIRE(std::abs(g3[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
     REQUIRE(std::abs(g4[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
   }
+}
+
+TEST_CASE("splat fused Adam step equals the gradient pass then Adam; regularisers add their gradients",
+          "[splat][backward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  Model m = sc::random_scene(300, 3, 12);
+  Camera cam = sc::test_camera(96, 64);
+  ImageF w = random_weights(cam, 4);
+  RenderOptions o;
+  o.sh_degree = 1;  // 4 of the 16 stored coefficients are active
+  o.deterministic = true;
+  const size_t N = m.size(), K = m.coeffs(), KA = 4, n = m.param_floats();
+  const auto P = m.flatten();
+
+  // Regularisers: their gradients are exactly the closed forms.
+  BackwardOptions reg;
+  reg.opacity_reg = 0.3f, reg.scale_reg = 0.2f;
+  r.set_model(m);
+  r.forward_backward(cam, o, w);
+  const auto g0 = r.gradients();
+  r.forward_backward(cam, o, w, reg);
+  const auto g = r.gradients();
+  // (float sums: the difference carries the rounding of the larger gradient)
+  auto added = [&](size_t i) { return Approx(double(g[i]) - g0[i]).epsilon(1e-3).margin(1e-6 * std::abs(g0[i])); };
+  for (size_t i = 0; i < N; ++i) {
+    double sg = 1 / (1 + std::exp(-double(P[10 * N + i])));
+    REQUIRE(0.3 / N * sg * (1 - sg) == added(10 * N + i));
+    for (size_t a = 0; a < 3; ++a)
+      REQUIRE(0.2 / (3 * N) * std::exp(double(P[3 * N + 3 * i + a])) == added(3 * N + 3 * i + a));
+  }
+
+  // Moments from earlier steps (zero on the inactive coefficients, as
+  // training leaves them), then one step at t = 3.
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> U(-1e-2f, 1e-2f);
+  std::vector<float> m0(n), v0(n);
+  auto inactive = [&](size_t i) { return i >= 11 * N && ((i - 11 * N) / 3) % K >= KA; };
+  for (size_t i = 0; i < n; ++i) {
+    m0[i] = inactive(i) ? 0.f : U(rng);
+    v0[i] = inactive(i) ? 0.f : std::abs(U(rng) * U(rng));
+  }
+  gpu::Buffer mb(ctx, n * 4), vb(ctx, n * 4);
+  mb.upload(m0);
+  vb.upload(v0);
+  BackwardOptions bo = reg;
+  bo.m = &mb, bo.v = &vb;
+  bo.adam = {0.9f, 0.999f, 1e-15f, float(1 - std::pow(0.9, 3)), float(1 - std::pow(0.999, 3))};
+  bo.lr_means = 1e-3f, bo.lr_scales = 5e-3f, bo.lr_quats = 1e-3f, bo.lr_opacities = 0.05f, bo.lr_dc = 2.5e-3f,
+  bo.lr_rest = 1.25e-4f;
+  r.set_model(m);
+  r.forward_backward(cam, o, w, bo);
+  const auto p1 = r.download_model().flatten();
+  const auto m1 = mb.download<float>(n), v1 = vb.download<float>(n);
+  size_t stepped = 0;
+  for (size_t i = 0; i < n; ++i) {
+    INFO("parameter " << i << " of " << n);
+    if (inactive(i)) {  // untouched
+      REQUIRE(p1[i] == P[i]);
+      REQUIRE(m1[i] == 0.f);
+      REQUIRE(v1[i] == 0.f);
+      continue;
+    }
+    double lr = i < 3 * N ? bo.lr_means : i < 6 * N ? bo.lr_scales : i < 10 * N ? bo.lr_quats
+              : i < 11 * N ? bo.lr_opacities : ((i - 11 * N) / 3) % K == 0 ? bo.lr_dc : bo.lr_rest;
+    const float b1 = bo.adam.beta1, b2 = bo.adam.beta2;  // 1 - b in float, as the kernel
+    double mm = double(b1) * m0[i] + double(1.f - b1) * g[i], vv = double(b2) * v0[i] + double(1.f - b2) * g[i] * g[i];
+    double pp = P[i] - lr * (mm / bo.adam.bias1) / (std::sqrt(vv / bo.adam.bias2) + 1e-15);
+    // (margins: the float rounding of the terms, which may cancel)
+    REQUIRE(m1[i] == Approx(mm).epsilon(1e-5).margin(1e-6 * (std::abs(m0[i]) + std::abs(g[i]))));
+    REQUIRE(v1[i] == Approx(vv).epsilon(1e-5).margin(1e-15));
+    REQUIRE(p1[i] == Approx(pp).epsilon(1e-5).margin(1e-7));
+    stepped += p1[i] != P[i];
+  }
+  CHECK(stepped > n / 4);
+  REQUIRE_THROWS_AS(r.gradients(), Error);  // the fused pass wrote none
 }
 
 TEST_CASE("splat renders an empty model as the background, and a fully culled one too", "[splat][forward]") {

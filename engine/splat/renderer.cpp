@@ -86,10 +86,14 @@ Model Renderer::download_model() const {
   return m;
 }
 
-uint32_t Renderer::key_bits() const {
+uint32_t Renderer::tile_bits() const {
   uint32_t tiles = uint32_t(((cam_.width + 15) / 16) * ((cam_.height + 15) / 16));
-  return 32 + std::max(1u, uint32_t(std::bit_width(tiles)));
+  return std::max(1u, uint32_t(std::bit_width(tiles - 1)));
 }
+// At most 16384^2 pixels (prepare): 2^20 tiles leave 12 bits for the depth.
+static_assert(32 - 20 >= PX_SPLAT_DEPTH_MIN_BITS);
+uint32_t Renderer::depth_key_bits() const { return std::min<uint32_t>(PX_SPLAT_DEPTH_SPAN, 32 - tile_bits()); }
+uint32_t Renderer::key_bits() const { return tile_bits() + depth_key_bits(); }
 
 void Renderer::write_frame() {
   SplatFrame f{};
@@ -133,6 +137,7 @@ void Renderer::write_frame() {
   f.sh_coeffs = K_;
   f.flags = opt_.antialiased ? PX_SPLAT_ANTIALIASED : 0u;  // deterministic mode: spec constant PX_SPEC_SPLAT_DET
   f.n_isect = uint32_t(m_);
+  f.key_depth_bits = depth_key_bits();
   frame_.write(&f, sizeof f);
 }
 
@@ -164,9 +169,9 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
   offsets_.read(&total, 4, (n_ - 1) * 4);
   m_ = total;
   uint64_t M = std::max<uint64_t>(m_, 1);
-  if (!keys_.valid() || keys_.size() < M * 8) {
+  if (!keys_.valid() || keys_.size() < M * 4) {
     uint64_t cap = M + M / 4 + 1024;
-    keys_ = gpu::Buffer(ctx_, cap * 8);
+    keys_ = gpu::Buffer(ctx_, cap * 4);
     vals_ = gpu::Buffer(ctx_, cap * 4);
     gid_ = gpu::Buffer(ctx_, cap * 4);
   }
@@ -184,7 +189,7 @@ void Renderer::record_forward(gpu::Stream& s) {
     s.stage("binning");
     s.dispatch(ctx_.kernel({"splat/emit_keys", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
     s.stage("sort");
-    sort_.sort(s, keys_, &vals_, m_, true, key_bits());
+    sort_.sort(s, keys_, &vals_, m_, false, key_bits());
     push.n = uint32_t(m_);
     s.dispatch(ctx_.kernel({"splat/tile_ranges", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (m_ + 255) / 256), {},
                push);
@@ -327,7 +332,7 @@ std::vector<float> Renderer::gradients() const {
 }
 std::vector<float> Renderer::projected() const { return proj_.download<float>(n_ * 12); }
 std::vector<uint32_t> Renderer::tiles_touched() const { return counts_.download<uint32_t>(n_); }
-std::vector<uint64_t> Renderer::sorted_keys() const { return keys_.download<uint64_t>(m_); }
+std::vector<uint32_t> Renderer::sorted_keys() const { return keys_.download<uint32_t>(m_); }
 std::vector<uint32_t> Renderer::sorted_gaussians() const {
   auto v = vals_.download<uint32_t>(m_);
   auto g = gid_.download<uint32_t>(m_);

@@ -1,6 +1,6 @@
 #pragma once
-// The GPU rasterizer: projection, binning (scan + radix sort of tile << 32 |
-// depth keys, only the tile bits needed), per-tile ranges, front-to-back
+// The GPU rasterizer: projection, binning (scan + radix sort of 32-bit
+// tile | depth keys), per-tile ranges, front-to-back
 // blending, and the backward pass to every parameter.
 //
 // One view per call. A step is two submits: (1) projection + scan of tiles
@@ -104,12 +104,14 @@ class Renderer {
   // Projected data [N][12] and tiles touched [N] of the last prepare().
   std::vector<float> projected() const;
   std::vector<uint32_t> tiles_touched() const;
-  // Sorted keys [M] (tile << 32 | depth bits) and Gaussian of each sorted key.
-  std::vector<uint64_t> sorted_keys() const;
+  // Sorted keys [M] (tile << depth_key_bits() | depth key, PX_SPLAT_DEPTH_SPAN)
+  // and the Gaussian of each sorted key.
+  std::vector<uint32_t> sorted_keys() const;
   std::vector<uint32_t> sorted_gaussians() const;
   std::vector<uint32_t> tile_ranges() const;
   uint64_t intersections() const { return m_; }
-  uint32_t key_bits() const;
+  uint32_t key_bits() const;  // bits sorted: tile bits + depth_key_bits()
+  uint32_t depth_key_bits() const;
 
   gpu::Buffer& params() { return params_; }
   gpu::Buffer& target() { return target_; }
@@ -125,6 +127,7 @@ class Renderer {
 
  private:
   const gpu::Kernel& raster_kernel(const char* name) const;
+  uint32_t tile_bits() const;
   void write_frame();
   gpu::Context& ctx_;
   gpu::Primitives prim_;

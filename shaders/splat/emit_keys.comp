@@ -3,7 +3,8 @@
 // its rectangle that tile_hits, as project_fwd counted them), written at the
 // Gaussian's slot range from the scan of counts.
 //   in : proj [N][12], counts [N], offsets [N] inclusive scan
-//   out: keys [M][2] (depth bits, tile), vals [M] = pre-sort index, isect_gid [M]
+//   out: keys [M] tile << key_depth_bits | depth key, vals [M] = pre-sort
+//        index, isect_gid [M]
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
@@ -21,7 +22,7 @@ void main() {
   uint o = PxU32(F.offsets).v[g] - cnt;
   PxF32 proj = PxF32(F.proj);
   vec2 m = vec2(proj.v[12 * g], proj.v[12 * g + 1]);
-  uint depth = floatBitsToUint(proj.v[12 * g + 2]);  // > 0: bits order like values
+  uint depth = splat_depth_key(proj.v[12 * g + 2], F.key_depth_bits);
   ivec2 lo, hi;
   tile_rect(F, m, vec2(proj.v[12 * g + 7], proj.v[12 * g + 11]), lo, hi);
   bool exact = uint((hi.x - lo.x) * (hi.y - lo.y)) <= PX_SPLAT_EXACT_TILES;  // as project_fwd counted
@@ -32,8 +33,7 @@ void main() {
     for (int x = lo.x; x < hi.x; ++x) {
       if (exact && !tile_hits(m, Q, tau, ivec2(x, y))) continue;
       if (o >= F.n_isect) return;  // never with a correct count; guards memory
-      keys.v[2 * o] = depth;
-      keys.v[2 * o + 1] = uint(y) * F.tiles_x + uint(x);
+      keys.v[o] = ((uint(y) * F.tiles_x + uint(x)) << F.key_depth_bits) | depth;
       vals.v[o] = o;
       gid.v[o] = g;
       ++o;

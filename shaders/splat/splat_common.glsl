@@ -101,6 +101,12 @@ bool tile_hits(vec2 m, vec3 Q, float tau, ivec2 t) {
   return rect_hits(m, Q, tau, first, first + float(PX_SPLAT_TILE - 1));
 }
 
+// The depth part of a sort key (PX_SPLAT_DEPTH_SPAN).
+uint splat_depth_key(float z, uint bits) {
+  uint d = floatBitsToUint(max(z, float(PX_SPLAT_NEAR))) - floatBitsToUint(float(PX_SPLAT_NEAR));
+  return min(d >> (PX_SPLAT_DEPTH_SPAN - bits), (1u << bits) - 1u);
+}
+
 // Tiles [lo, hi) covered by a splat at pixel position m with half extents r.
 void tile_rect(in SplatFrame F, vec2 m, vec2 r, out ivec2 lo, out ivec2 hi) {
   ivec2 tiles = ivec2(F.tiles_x, F.tiles_y);

@@ -39,6 +39,14 @@
 #define PX_SPLAT_T_MIN 0.0001
 #define PX_SPLAT_LOWPASS 0.3
 #define PX_SPLAT_NEAR 0.01
+// Sort keys are 32-bit: tile << depth bits | depth key. The depth key is the
+// distance of z's float bits from the near plane's (it orders like z), whose
+// first PX_SPLAT_DEPTH_SPAN bits (32 octaves: z up to 4e7) are kept in
+// 32 - tile bits (at most 28; at least PX_SPLAT_DEPTH_MIN_BITS): relative
+// resolution 2^-(bits - 5), 2^-17 at 400x400 and 2^-14 at 1080p. Depths in
+// one step keep the Gaussians' order (the sort is stable).
+#define PX_SPLAT_DEPTH_SPAN 28
+#define PX_SPLAT_DEPTH_MIN_BITS 12
 // Binning: rectangles of more tiles than this skip the exact tile test (its
 // per-tile loop would dominate projection); slack on the test's threshold.
 #define PX_SPLAT_EXACT_TILES 256u
@@ -57,7 +65,7 @@ struct SplatFrame {
   PX_ADDR counts;     // [N] uint tiles touched (0 = culled)
   PX_ADDR offsets;    // [N] uint inclusive scan of counts
   // Binning.
-  PX_ADDR keys;       // [M][2] uint: (depth bits, tile) = key64 tile << 32 | depth
+  PX_ADDR keys;       // [M] uint: tile << key_depth_bits | depth key (splat_depth_key)
   PX_ADDR vals;       // [M] uint pre-sort intersection index
   PX_ADDR isect_gid;  // [M] uint Gaussian of a pre-sort intersection
   PX_ADDR ranges;     // [T][2] uint [start, end) into the sorted keys
@@ -85,6 +93,8 @@ struct SplatFrame {
   PX_UINT sh_coeffs;      // K stored per Gaussian
   PX_UINT flags;
   PX_UINT n_isect;        // M (after the count pass)
+  PX_UINT key_depth_bits; // low bits of a key holding the depth (32 - tile bits, at most 28)
+  PX_UINT pad;
 };
 
 struct SplatPush {
@@ -151,7 +161,7 @@ static_assert(sizeof(SplatBwdPush) == 80);
 static_assert(sizeof(SplatSsimPush) == 64);
 static_assert(offsetof(SplatFrame, rot) == 22 * 8);
 static_assert(offsetof(SplatFrame, n) == 22 * 8 + 25 * 4);
-static_assert(sizeof(SplatFrame) == 22 * 8 + 34 * 4);
+static_assert(sizeof(SplatFrame) == 22 * 8 + 36 * 4);
 static_assert(sizeof(SplatPush) == 16);
 static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG);
 #endif

@@ -1,6 +1,6 @@
 #version 460
 // Per-tile ranges of the sorted keys, one thread per intersection.
-//   in : keys [M][2] sorted by (tile, depth)
+//   in : keys [M] sorted by (tile, depth)
 //   out: ranges [T][2] [start, end); tiles without keys keep the fill (0, 0)
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
@@ -15,10 +15,10 @@ void main() {
   if (i >= pc.n) return;
   SplatFrame F = PxSplatFrame(pc.frame).f;
   PxU32 keys = PxU32(F.keys), ranges = PxU32(F.ranges);
-  uint tile = keys.v[2 * i + 1];
+  uint tile = keys.v[i] >> F.key_depth_bits;
   if (i == 0u) ranges.v[2 * tile] = 0u;
   else {
-    uint prev = keys.v[2 * i - 1];
+    uint prev = keys.v[i - 1u] >> F.key_depth_bits;
     if (prev != tile) {
       ranges.v[2 * prev + 1] = i;
       ranges.v[2 * tile] = i;

@@ -11,6 +11,7 @@
 #include "gpu/context.h"
 #include "scenes.h"
 #include "splat/renderer.h"
+#include "splat/splat_interface.h"
 
 using namespace px;
 using namespace px::splat;
@@ -93,7 +94,16 @@ TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in d
   uint64_t total = 0;
   for (auto c : counts) total += c;
   REQUIRE(total == keys.size());
-  REQUIRE(r.key_bits() == 32 + 6);  // 35 tiles need 6 tile bits
+  REQUIRE(r.key_bits() == 32);        // 35 tiles need 6 tile bits,
+  REQUIRE(r.depth_key_bits() == 26);  // leaving 26 for the depth
+  // The depth key as splat_depth_key computes it (PX_SPLAT_DEPTH_SPAN).
+  auto depth_key = [&](float z) {
+    uint32_t zb, nb;
+    float near = float(PX_SPLAT_NEAR);
+    std::memcpy(&zb, &z, 4);
+    std::memcpy(&nb, &near, 4);
+    return std::min<uint32_t>((zb - nb) >> (PX_SPLAT_DEPTH_SPAN - 26), (1u << 26) - 1);
+  };
   // Wanted: the tiles of a Gaussian's rectangle whose pixel centres the
   // ellipse d^T Q d <= 2 ln(255 op) reaches (tile_hits). The minimum of the
   // form over the tile is found here by brute force over its 256 pixel
@@ -126,14 +136,15 @@ TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in d
     uint32_t b = ranges[2 * t], e = ranges[2 * t + 1];
     REQUIRE(b <= e);
     float prev = -1;
+    uint32_t prev_g = 0;
     for (uint32_t i = b; i < e; ++i) {
-      REQUIRE((keys[i] >> 32) == uint64_t(t));
-      float d;
-      uint32_t lo = uint32_t(keys[i]);
-      std::memcpy(&d, &lo, 4);
-      REQUIRE(d == proj[gs[i] * 12 + 2]);
-      REQUIRE(d >= prev);
-      prev = d;
+      REQUIRE((keys[i] >> 26) == uint32_t(t));
+      float d = proj[gs[i] * 12 + 2];
+      REQUIRE((keys[i] & ((1u << 26) - 1)) == depth_key(d));
+      // In depth order; within one depth step, in Gaussian order (stable sort).
+      if (i > b && depth_key(d) == depth_key(prev)) REQUIRE(gs[i] > prev_g);
+      else REQUIRE(d >= prev);
+      prev = d, prev_g = gs[i];
       got.insert(gs[i]);
     }
     for (auto g : want) REQUIRE(got.count(g) == 1);

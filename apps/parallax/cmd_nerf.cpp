@@ -54,7 +54,7 @@ struct TrainArgs {
   std::string data, out, split = "train", resume;
   int steps = 1000, downscale = 1, eval_images = 10, checkpoint_every = 0;
   uint32_t target = 1u << 18, log2_table = 19;
-  float ema = 0.95f;
+  float ema = 0.95f, aabb_scale = 0;
   bool eval = false, deterministic = false, huber = false, json = false, log2_given = false;
 };
 
@@ -64,10 +64,11 @@ void train(const TrainArgs& a) {
   Model start;
   if (a.resume.empty()) {
     Config c;
-    c.aabb_scale = d.aabb_scale;
+    c.aabb_scale = a.aabb_scale > 0 ? a.aabb_scale : d.aabb_scale;
     c.log2_table = a.log2_table;
     if (c.aabb_scale > 1) c.cone_angle = 1.f / 256.f;
     start = Model::create(c);
+    start.world_to_grid = d.world_to_grid;
   } else {
     start = Model::load(a.resume);
     if (a.log2_given && a.log2_table != start.config.log2_table)
@@ -76,6 +77,7 @@ void train(const TrainArgs& a) {
     if (start.step >= uint32_t(a.steps))
       throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to", a.resume.c_str(),
                        start.step, a.steps));
+    move_to(d, start.world_to_grid);  // the model's grid wins, as its config does
   }
   TrainOptions o;
   o.target_samples = a.target;
@@ -136,6 +138,7 @@ void train(const TrainArgs& a) {
   if (a.eval) {
     std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
     Dataset v = load_dataset(a.data, split, true, a.downscale);
+    move_to(v, m.world_to_grid);
     std::array<float, 3> bg = {1, 1, 1};
     fs::create_directories(fs::path(a.out) / split);
     double sum = 0;
@@ -183,27 +186,34 @@ void add_nerf(Families& fam) {
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
+  tr->add_option("--aabb-scale", ta->aabb_scale,
+                 "Scene box in unit cubes, a power of two (default: the dataset's; COLMAP 16, else 1)")
+      ->check(CLI::Range(1.0, 128.0));
   tr->add_option("--ema-decay", ta->ema, "Model weights = EMA of the trained ones (default 0.95; 0 = off)")
       ->check(CLI::Range(0.0, 0.9999));
   tr->add_flag("--json", ta->json, "Print metrics as JSON on stdout");
   tr->callback([ta] { train(*ta); });
 
   struct RenderArgs {
-    std::string model, cameras, out;
+    std::string model, cameras, out, split;
     int width = 0, height = 0;
     bool depth = false;
   };
   auto ra = std::make_shared<RenderArgs>();
-  auto* rd = nerf->add_subcommand("render", "Render a trained model from the cameras of a transforms file");
+  auto* rd = nerf->add_subcommand("render", "Render a trained model from the cameras of a transforms file or dataset");
   rd->add_option("--model", ra->model, "model.pxnerf")->required();
-  rd->add_option("--cameras", ra->cameras, "transforms_X.json")->required();
+  rd->add_option("--cameras", ra->cameras,
+                 "transforms_X.json, or a dataset folder (as nerf train --data) with --split; cameras in the "
+                 "training data's world")->required();
+  rd->add_option("--split", ra->split, "With a dataset folder: train, val or test (default: every image)");
   rd->add_option("--out", ra->out, "Output folder for PNGs")->required();
   rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_option("--height", ra->height, "Height (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_flag("--depth", ra->depth, "Also write depth_NNN.exr (world units along the ray)");
   rd->callback([ra] {
     Model m = Model::load(ra->model);
-    Dataset d = load_cameras(ra->cameras, ra->width, ra->height);
+    Dataset d = load_cameras(ra->cameras, ra->split, ra->width, ra->height);
+    move_to(d, m.world_to_grid);
     GpuField f(gpu::default_context(), m);
     fs::create_directories(ra->out);
     Progress prog("nerf render", d.cameras.size(), "image");
@@ -212,7 +222,7 @@ void add_nerf(Families& fam) {
       ImageF im = f.render(d.cameras[i], {1, 1, 1}, ra->depth ? &depth : nullptr);
       io::write_png((fs::path(ra->out) / strf("%03zu.png", i)).string(), to_u8(im));
       if (ra->depth) {
-        for (size_t k = 0; k < depth.size(); ++k) depth.data()[k] /= d.scale;
+        for (size_t k = 0; k < depth.size(); ++k) depth.data()[k] /= m.world_to_grid.s;
         io::write_exr((fs::path(ra->out) / strf("depth_%03zu.exr", i)).string(), depth);
       }
       prog.update(i + 1);
@@ -224,7 +234,7 @@ void add_nerf(Families& fam) {
   struct MeshArgs {
     std::string model, out;
     uint32_t res = 256;
-    float threshold = 2.5f, scale = 0.33f, offset = 0.5f;
+    float threshold = 2.5f;
   };
   auto ma = std::make_shared<MeshArgs>();
   auto* me = nerf->add_subcommand("mesh", "Extract a coloured mesh (marching tetrahedra on density) as PLY");
@@ -232,13 +242,11 @@ void add_nerf(Families& fam) {
   me->add_option("--out", ma->out, "mesh.ply")->required();
   me->add_option("--res", ma->res, "Grid resolution per axis (default 256)")->check(CLI::Range(2, 1024));
   me->add_option("--threshold", ma->threshold, "Density threshold (default 2.5)");
-  me->add_option("--scale", ma->scale, "Dataset scale, to map back to world units (default 0.33)");
   me->callback([ma] {
     Model m = Model::load(ma->model);
     GpuField f(gpu::default_context(), m);
     Mesh mesh = extract_mesh(f, ma->res, ma->threshold);
-    float off[3] = {ma->offset, ma->offset, ma->offset};
-    write_ply(ma->out, mesh, ma->scale, off);
+    write_ply(ma->out, mesh, m.world_to_grid);  // in the training data's world
     std::printf("mesh: %zu vertices, %zu triangles -> %s\n", mesh.vertices.size(), mesh.triangles.size(), ma->out.c_str());
   });
 

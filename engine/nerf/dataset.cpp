@@ -4,6 +4,8 @@
 #include <cmath>
 #include <filesystem>
 
+#include <Eigen/Geometry>
+
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -15,29 +17,41 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Cameras of a shared-loader set in grid space (p' = p * scale + offset,
-// OpenGL camera axes), with the instant-ngp defaults when the file gives none.
-Dataset from_set(const io::CameraSet& set, const std::string& where) {
+std::array<float, 12> gl_c2w(const io::CameraView& v) {
+  Eigen::Matrix4d gl = io::opencv_to_opengl(v.c2w);
+  std::array<float, 12> m;
+  for (int r = 0; r < 3; ++r)
+    for (int j = 0; j < 4; ++j) m[r * 4 + j] = float(gl(r, j));
+  return m;
+}
+
+// Cameras of a shared-loader set in grid space (OpenGL camera axes): with
+// `w2g`, or else the file's scale and offset (instant-ngp's defaults when
+// absent).
+Dataset from_set(const io::CameraSet& set, const std::string& where, const WorldToGrid* w2g = nullptr) {
   Dataset d;
   if (set.aabb_scale != 0) d.aabb_scale = float(set.aabb_scale);
   {
     float l = std::log2(d.aabb_scale);
     if (d.aabb_scale < 1 || l != std::floor(l) || d.aabb_scale > 128) fail(where, "aabb_scale: must be a power of two in [1, 128]");
   }
-  if (set.has_scale) d.scale = float(set.scale);
-  if (set.has_offset)
-    for (int k = 0; k < 3; ++k) d.offset[k] = float(set.offset[k]);
+  if (w2g) {
+    d.world_to_grid = *w2g;
+  } else {
+    if (set.has_scale) d.world_to_grid.s = float(set.scale);
+    if (set.has_offset)
+      for (int k = 0; k < 3; ++k) d.world_to_grid.t[k] = float(set.offset[k]);
+    if (!(d.world_to_grid.s > 0) || !std::isfinite(d.world_to_grid.s)) fail(where, "scale: must be finite and > 0");
+  }
   if (set.views.empty()) fail(where, "frames: missing or empty");
   for (const io::CameraView& v : set.views) {
     const io::Intrinsics& k = set.of(v);
     // The ray generator models k1, k2, p1, p2 only.
     if (k.dist.k3 != 0) fail(where, strf("%s: k3: not supported by the NeRF camera (k1, k2, p1, p2 only)", v.name.c_str()));
-    Eigen::Matrix4d gl = io::opencv_to_opengl(v.c2w);
     NerfCamera c{};
-    for (int r = 0; r < 3; ++r) {
-      for (int j = 0; j < 4; ++j) c.c2w[r * 4 + j] = float(gl(r, j));
-      c.c2w[r * 4 + 3] = c.c2w[r * 4 + 3] * d.scale + d.offset[r];
-    }
+    std::array<float, 12> m = gl_c2w(v);
+    d.world_to_grid.c2w_to_grid(m.data());
+    std::copy(m.begin(), m.end(), c.c2w);
     c.width = uint32_t(k.width), c.height = uint32_t(k.height);
     c.fx = float(k.fx), c.fy = float(k.fy), c.cx = float(k.cx), c.cy = float(k.cy);
     c.k1 = float(k.dist.k1), c.k2 = float(k.dist.k2), c.p1 = float(k.dist.p1), c.p2 = float(k.dist.p2);
@@ -82,6 +96,11 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
   } else if (fs::is_directory(fs::path(dir) / "sparse")) {
     std::string model = io::colmap_model_dir(dir);
     io::CameraSet set = io::read_colmap(model);
+    // One normalisation from every image, so all splits share the grid.
+    std::vector<std::array<float, 12>> all;
+    for (const io::CameraView& v : set.views) all.push_back(gl_c2w(v));
+    const WorldToGrid w2g = normalize_cameras(all, model);
+    if (set.aabb_scale == 0) set.aabb_scale = 16;  // colmap2nerf's default for unbounded scenes
     // Splits as splat's (the 3DGS reference's --eval): sorted by name, every
     // 8th from the first is val/test, the rest train; no split = all.
     std::sort(set.views.begin(), set.views.end(), [](auto& a, auto& b) { return a.name < b.name; });
@@ -89,7 +108,7 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
     for (size_t i = 0; i < set.views.size(); ++i)
       if (split.empty() || (split == "train") == (i % 8 != 0)) keep.push_back(set.views[i]);
     set.views = keep;
-    d = from_set(set, model);
+    d = from_set(set, model, &w2g);
     base = fs::is_directory(fs::path(dir) / "images") ? fs::path(dir) / "images" : fs::path(dir);
     json_path = model;
   } else {
@@ -145,11 +164,64 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
   return d;
 }
 
-Dataset load_cameras(const std::string& json_path, int width, int height) {
-  Dataset d = from_set(io::read_transforms_json(json_path), json_path);
+Dataset load_cameras(const std::string& path, const std::string& split, int width, int height) {
+  Dataset d = fs::is_directory(path) ? load_dataset(path, split, false)
+                                     : from_set(io::read_transforms_json(path), path);
   for (NerfCamera& c : d.cameras)
     finish_intrinsics(c, width > 0 ? uint32_t(width) : c.width, height > 0 ? uint32_t(height) : c.height);
   return d;
+}
+
+void move_to(Dataset& d, const WorldToGrid& to) {
+  for (NerfCamera& c : d.cameras) {
+    d.world_to_grid.c2w_to_world(c.c2w);
+    to.c2w_to_grid(c.c2w);
+  }
+  d.world_to_grid = to;
+}
+
+WorldToGrid normalize_cameras(const std::vector<std::array<float, 12>>& c2w, const std::string& where) {
+  using V = Eigen::Vector3d;
+  const size_t n = c2w.size();
+  std::vector<V> pos(n), fwd(n);
+  V up = V::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    const auto& m = c2w[i];
+    pos[i] = V(m[3], m[7], m[11]);
+    fwd[i] = -V(m[2], m[6], m[10]).normalized();  // OpenGL cameras look down -z
+    up += V(m[1], m[5], m[9]);
+  }
+  if (up.norm() < 1e-9) fail(where, "cameras: no common up direction to normalise the scene by");
+  // The rotation taking the mean up to +z (Rodrigues; half a turn about x when opposite).
+  Eigen::Matrix3d R = Eigen::Quaterniond::FromTwoVectors(up.normalized(), V(0, 0, 1)).toRotationMatrix();
+  // The point closest to every pair of optical axes, weighted by |fa x fb|^2
+  // (0 when parallel), each pair's parameters clamped to the cameras' fronts.
+  V sum = V::Zero();
+  double wsum = 0;
+  for (size_t a = 0; a < n; ++a)
+    for (size_t b = a + 1; b < n; ++b) {
+      V c = fwd[a].cross(fwd[b]);
+      double w = c.squaredNorm();
+      if (w < 1e-5) continue;
+      V dp = pos[b] - pos[a];
+      double ta = std::max(0.0, dp.cross(fwd[b]).dot(c) / w), tb = std::max(0.0, dp.cross(fwd[a]).dot(c) / w);
+      sum += w * 0.5 * (pos[a] + ta * fwd[a] + pos[b] + tb * fwd[b]);
+      wsum += w;
+    }
+  if (wsum <= 0) fail(where, "cameras: the optical axes are all parallel; no centre to normalise the scene by");
+  V centre = sum / wsum;
+  double dist = 0;
+  for (const V& p : pos) dist += (p - centre).norm();
+  dist /= double(n);
+  if (!(dist > 1e-9)) fail(where, "cameras: all at one point; no scale to normalise the scene by");
+  // grid = 0.33 * (4 / dist) * R (world - centre) + 0.5
+  WorldToGrid w;
+  w.s = float(0.33 * 4.0 / dist);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) w.R[3 * r + c] = float(R(r, c));
+  V t = V(0.5, 0.5, 0.5) - double(w.s) * (R * centre);
+  for (int k = 0; k < 3; ++k) w.t[k] = float(t[k]);
+  return w;
 }
 
 }  // namespace px::nerf

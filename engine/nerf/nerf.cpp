@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 #include <fstream>
 #include <random>
@@ -79,11 +80,53 @@ Model Model::create(const Config& c) {
   return m;
 }
 
+// ---- world to grid ------------------------------------------------------------
+Vec3 WorldToGrid::to_grid(const Vec3& w) const {
+  Vec3 g;
+  for (int r = 0; r < 3; ++r) g[r] = s * (R[3 * r] * w[0] + R[3 * r + 1] * w[1] + R[3 * r + 2] * w[2]) + t[r];
+  return g;
+}
+Vec3 WorldToGrid::to_world(const Vec3& g) const {
+  Vec3 w;
+  for (int c = 0; c < 3; ++c)
+    w[c] = (R[c] * (g[0] - t[0]) + R[3 + c] * (g[1] - t[1]) + R[6 + c] * (g[2] - t[2])) / s;
+  return w;
+}
+void WorldToGrid::c2w_to_grid(float m[12]) const {
+  float o[12];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) o[4 * r + c] = R[3 * r] * m[c] + R[3 * r + 1] * m[4 + c] + R[3 * r + 2] * m[8 + c];
+  Vec3 p = to_grid({m[3], m[7], m[11]});
+  for (int r = 0; r < 3; ++r) o[4 * r + 3] = p[r];
+  std::copy(o, o + 12, m);
+}
+void WorldToGrid::c2w_to_world(float m[12]) const {
+  float o[12];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) o[4 * r + c] = R[r] * m[c] + R[3 + r] * m[4 + c] + R[6 + r] * m[8 + c];
+  Vec3 p = to_world({m[3], m[7], m[11]});
+  for (int r = 0; r < 3; ++r) o[4 * r + 3] = p[r];
+  std::copy(o, o + 12, m);
+}
+void WorldToGrid::check(const std::string& where) const {
+  bool ok = std::isfinite(s) && s > 0;
+  for (int a = 0; a < 3; ++a) {
+    ok = ok && std::isfinite(t[a]);
+    for (int b = 0; b < 3; ++b) {
+      float d = R[3 * a] * R[3 * b] + R[3 * a + 1] * R[3 * b + 1] + R[3 * a + 2] * R[3 * b + 2];
+      ok = ok && std::abs(d - (a == b ? 1.f : 0.f)) < 1e-4f;
+    }
+  }
+  if (!ok) fail(where, "world_to_grid: needs a finite scale > 0, a rotation and a finite offset");
+}
+
 // ---- model file --------------------------------------------------------------
 namespace {
 constexpr char kMagic[8] = {'P', 'X', 'N', 'E', 'R', 'F', '\r', '\n'};
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersion = 2;
 
+// Version 1 is the first 72 bytes (no world_to_grid: the transforms.json
+// default, 0.33 and 0.5, is assumed).
 struct FileHeader {
   char magic[8];
   uint32_t version, header_bytes;
@@ -94,8 +137,10 @@ struct FileHeader {
   uint32_t seed, step, levels;
   uint64_t n_params, n_cells;
   uint32_t checksum, pad;  // FNV-1a over everything after the header
+  float w2g_s, w2g_R[9], w2g_t[3], pad2;
 };
-static_assert(sizeof(FileHeader) == 72);
+constexpr size_t kHeaderV1 = 72;
+static_assert(sizeof(FileHeader) == 128 && offsetof(FileHeader, w2g_s) == kHeaderV1);
 
 uint32_t fnv1a(const void* data, size_t n, uint32_t h = 2166136261u) {
   auto* p = static_cast<const uint8_t*>(data);
@@ -123,6 +168,9 @@ void Model::save(const std::filesystem::path& path) const {
   cs = fnv1a(occ_density.data(), occ_density.size() * 4, cs);
   cs = fnv1a(occ_bits.data(), occ_bits.size() * 4, cs);
   h.checksum = cs;
+  h.w2g_s = world_to_grid.s;
+  for (int k = 0; k < 9; ++k) h.w2g_R[k] = world_to_grid.R[k];
+  for (int k = 0; k < 3; ++k) h.w2g_t[k] = world_to_grid.t[k];
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f.write(reinterpret_cast<const char*>(&h), sizeof h);
@@ -136,12 +184,23 @@ void Model::save(const std::filesystem::path& path) const {
 Model Model::load(const std::filesystem::path& path) {
   std::vector<uint8_t> bytes = read_file(path);
   const std::string p = path.string();
-  if (bytes.size() < sizeof(FileHeader)) fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
-  FileHeader h;
-  std::memcpy(&h, bytes.data(), sizeof h);
+  if (bytes.size() < kHeaderV1) fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
+  FileHeader h{};
+  std::memcpy(&h, bytes.data(), kHeaderV1);
   if (std::memcmp(h.magic, kMagic, 8) != 0) fail(p, "magic: not a .pxnerf model");
-  if (h.version != kVersion) fail(p, "version: " + std::to_string(h.version) + " is not supported (want 1)");
-  if (h.header_bytes != sizeof(FileHeader)) fail(p, "header_bytes: unexpected header size");
+  if (h.version != 1 && h.version != kVersion)
+    fail(p, "version: " + std::to_string(h.version) + " is not supported (want 1 or 2)");
+  const size_t header = h.version == 1 ? kHeaderV1 : sizeof(FileHeader);
+  if (h.header_bytes != header) fail(p, "header_bytes: unexpected header size");
+  if (bytes.size() < header) fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
+  std::memcpy(&h, bytes.data(), header);
+  WorldToGrid w2g;
+  if (h.version >= 2) {
+    w2g.s = h.w2g_s;
+    for (int k = 0; k < 9; ++k) w2g.R[k] = h.w2g_R[k];
+    for (int k = 0; k < 3; ++k) w2g.t[k] = h.w2g_t[k];
+    w2g.check(p);
+  }
   if (h.levels != PX_NERF_LEVELS) fail(p, "levels: must be 16");
   Config c;
   c.log2_table = h.log2_table;
@@ -159,15 +218,16 @@ Model Model::load(const std::filesystem::path& path) {
   m.config = c;
   m.grid = make_grid(c);
   m.step = h.step;
+  m.world_to_grid = w2g;
   uint64_t want_params = grid_floats(m.grid) + PX_NERF_MLP_PARAMS;
   uint64_t want_cells = uint64_t(c.occ_res) * c.occ_res * c.occ_res * c.cascades();
   if (h.n_params != want_params) fail(p, "n_params: " + std::to_string(h.n_params) + " does not match the config");
   if (h.n_cells != want_cells) fail(p, "n_cells: does not match the config");
-  uint64_t need = sizeof(FileHeader) + want_params * 4 + want_cells * 4 + want_cells / 8;
+  uint64_t need = header + want_params * 4 + want_cells * 4 + want_cells / 8;
   if (bytes.size() != need)
     fail(p, "size: " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(need) + " (truncated?)");
-  const uint8_t* q = bytes.data() + sizeof(FileHeader);
-  if (fnv1a(q, bytes.size() - sizeof(FileHeader)) != h.checksum) fail(p, "checksum: the file is corrupted");
+  const uint8_t* q = bytes.data() + header;
+  if (fnv1a(q, bytes.size() - header) != h.checksum) fail(p, "checksum: the file is corrupted");
   m.params.resize(want_params);
   m.occ_density.resize(want_cells);
   m.occ_bits.resize(want_cells / 32);

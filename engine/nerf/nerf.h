@@ -12,6 +12,24 @@
 
 namespace px::nerf {
 
+using Vec3 = std::array<float, 3>;
+
+// Where a scene's world sits in grid space (the unit cube of aabb_scale 1):
+// grid = s * R * world + t. A transforms.json gives s = scale (0.33) and
+// t = offset (0.5) with R = I; a COLMAP model is also centred, turned
+// upright and scaled (load_dataset). Camera axes stay OpenGL.
+struct WorldToGrid {
+  float s = 0.33f;
+  std::array<float, 9> R = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major rotation
+  Vec3 t = {0.5f, 0.5f, 0.5f};
+  Vec3 to_grid(const Vec3& w) const;
+  Vec3 to_world(const Vec3& g) const;
+  // A camera-to-world matrix (3x4 row-major) from world to grid space.
+  void c2w_to_grid(float c2w[12]) const;
+  void c2w_to_world(float c2w[12]) const;
+  void check(const std::string& where) const;  // finite, s > 0, R orthonormal
+};
+
 struct Config {
   uint32_t log2_table = 19;  // T = 2^19 entries per hashed level
   uint32_t n_min = 16;       // coarsest resolution
@@ -36,6 +54,7 @@ struct Model {
   std::vector<float> occ_density;  // cascades * res^3 optical thickness (EMA)
   std::vector<uint32_t> occ_bits;  // cascades * res^3 / 32
   uint32_t step = 0;
+  WorldToGrid world_to_grid;       // of the training data (render, mesh and depth map back with it)
 
   static Model create(const Config& c);  // random init (seeded)
   uint32_t mlp_offset() const { return grid_floats(grid); }
@@ -44,7 +63,6 @@ struct Model {
 };
 
 // ---- CPU reference ---------------------------------------------------------
-using Vec3 = std::array<float, 3>;
 
 // Hash-encoded features of a grid-space point (32 floats).
 std::array<float, PX_NERF_ENC> encode(const Model& m, const Vec3& p);

@@ -112,8 +112,8 @@ ImageF render_sphere_scene(const NerfCamera& cam, const std::array<float, 3>& bg
 Dataset make_sphere_scene(int n_views, int size, uint32_t seed) {
   Dataset d;
   d.has_alpha = true;
-  d.scale = 1.f;
-  d.offset[0] = d.offset[1] = d.offset[2] = 0.f;
+  d.world_to_grid.s = 1.f;  // the scene is built in grid space
+  d.world_to_grid.t = {0.f, 0.f, 0.f};
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> u(0.f, 1.f);
   uint32_t off = 0;

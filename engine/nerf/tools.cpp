@@ -127,7 +127,7 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
   return m;
 }
 
-void write_ply(const std::filesystem::path& path, const Mesh& m, float scale, const float offset[3]) {
+void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGrid& w2g) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f << "ply\nformat binary_little_endian 1.0\ncomment parallax nerf mesh\nelement vertex " << m.vertices.size()
@@ -135,9 +135,8 @@ void write_ply(const std::filesystem::path& path, const Mesh& m, float scale, co
          "property uchar blue\nelement face "
       << m.triangles.size() << "\nproperty list uchar uint vertex_indices\nend_header\n";
     for (size_t i = 0; i < m.vertices.size(); ++i) {
-      float p[3];
-      for (int k = 0; k < 3; ++k) p[k] = (m.vertices[i][k] - offset[k]) / scale;
-      f.write(reinterpret_cast<const char*>(p), 12);
+      Vec3 p = w2g.to_world(m.vertices[i]);
+      f.write(reinterpret_cast<const char*>(p.data()), 12);
       f.write(reinterpret_cast<const char*>(m.colors[i].data()), 3);
     }
     for (auto& t : m.triangles) {

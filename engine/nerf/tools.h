@@ -19,8 +19,8 @@ struct Mesh {
 // AABB; vertex colours from the colour MLP looking along -normal.
 Mesh extract_mesh(GpuField& f, uint32_t res, float threshold);
 // Binary little-endian PLY with vertex colours; vertices mapped back to
-// world space by (p - offset) / scale.
-void write_ply(const std::filesystem::path& path, const Mesh& m, float scale, const float offset[3]);
+// world space with the model's world_to_grid.
+void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGrid& w2g);
 
 // Demo stage: trains briefly (on dataset_dir, or the analytic two-sphere
 // scene when it is empty), renders one held-out view into out_dir and

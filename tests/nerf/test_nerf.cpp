@@ -8,8 +8,12 @@
 #include "core/error.h"
 #include "learn/metrics.h"
 #include "core/fs.h"
+#include "core/log.h"
 #include "core/timer.h"
 #include "gpu/context.h"
+#include "io/cameras.h"
+#include "io/image_io.h"
+#include "nerf/dataset.h"
 #include "nerf/gpu_field.h"
 #include "nerf/nerf.h"
 #include "nerf/synthetic.h"
@@ -299,11 +303,17 @@ TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]
   Model m = test_model(9);
   m.step = 77;
   m.occ_bits[3] = 0x12345678u;
+  m.world_to_grid.s = 0.07f;
+  m.world_to_grid.R = {0, -1, 0, 1, 0, 0, 0, 0, 1};
+  m.world_to_grid.t = {0.4f, 0.6f, 0.1f};
   auto dir = test::scratch("nerf-model");
   auto path = dir / "m.pxnerf";
   m.save(path);
   Model r = Model::load(path);
   REQUIRE(r.step == 77);
+  REQUIRE(r.world_to_grid.s == 0.07f);
+  REQUIRE(r.world_to_grid.R == m.world_to_grid.R);
+  REQUIRE(r.world_to_grid.t == m.world_to_grid.t);
   REQUIRE(r.config.log2_table == m.config.log2_table);
   REQUIRE(r.params == m.params);
   REQUIRE(r.occ_density == m.occ_density);
@@ -324,7 +334,19 @@ TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]
   bad = bytes;
   bad[bytes.size() / 2] ^= 0x40;
   REQUIRE_THROWS_WITH(Model::load(write(bad)), Catch::Contains("checksum"));
+  bad = bytes;
+  bad[72] = bad[73] = bad[74] = bad[75] = 0;  // world_to_grid scale 0
+  REQUIRE_THROWS_WITH(Model::load(write(bad)), Catch::Contains("world_to_grid"));
   REQUIRE_THROWS_AS(Model::load(dir / "missing.pxnerf"), Error);
+  // Version 1 (a 72-byte header without world_to_grid) loads with the
+  // transforms.json default, 0.33 and 0.5.
+  std::vector<uint8_t> v1(bytes.begin(), bytes.begin() + 72);
+  v1.insert(v1.end(), bytes.begin() + 128, bytes.end());
+  v1[8] = 1, v1[12] = 72;
+  Model o = Model::load(write(v1));
+  REQUIRE(o.params == m.params);
+  REQUIRE(o.world_to_grid.s == 0.33f);
+  REQUIRE(o.world_to_grid.t == Vec3{0.5f, 0.5f, 0.5f});
   std::filesystem::remove_all(dir);
 }
 
@@ -416,6 +438,64 @@ TEST_CASE("profile one training step", "[.profile]") {
   }
 }
 
+
+TEST_CASE("a COLMAP scene in any world is normalised into the grid and trains", "[nerf][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  // The sphere scene (built in grid space) written as a COLMAP model in a
+  // world 9x larger, turned and far from the origin.
+  Dataset g = make_sphere_scene(24, 32);
+  const Eigen::Matrix3d Q = Eigen::AngleAxisd(1.1, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
+  const Eigen::Vector3d C(30, -4, 12);
+  const double k = 9;
+  auto to_world = [&](const float c2w[12]) {
+    Eigen::Matrix4d gl = Eigen::Matrix4d::Identity();
+    for (int r = 0; r < 3; ++r)
+      for (int j = 0; j < 4; ++j) gl(r, j) = c2w[4 * r + j];
+    gl.block<3, 3>(0, 0) = Q * gl.block<3, 3>(0, 0);
+    gl.block<3, 1>(0, 3) = k * (Q * (gl.block<3, 1>(0, 3) - Eigen::Vector3d::Constant(0.5))) + C;
+    return gl;
+  };
+  auto dir = test::scratch("nerf-colmap-world");
+  std::filesystem::create_directories(dir / "images");
+  io::CameraSet set;
+  const NerfCamera& c0 = g.cameras[0];
+  set.intrinsics.push_back({int(c0.width), int(c0.height), c0.fx, c0.fy, c0.cx, c0.cy, {}});
+  for (size_t i = 0; i < g.cameras.size(); ++i) {
+    const NerfCamera& c = g.cameras[i];
+    io::CameraView v;
+    v.name = strf("v_%02zu.png", i);
+    v.id = int(i) + 1;
+    v.c2w = io::opengl_to_opencv(to_world(c.c2w));
+    set.views.push_back(v);
+    ImageU8 im(int(c.width), int(c.height), 4);
+    for (uint32_t p = 0; p < c.width * c.height; ++p)
+      for (int ch = 0; ch < 4; ++ch) im.data()[4 * p + ch] = uint8_t(g.pixels[c.image_offset + p] >> (8 * ch));
+    io::write_png((dir / "images" / v.name).string(), im);
+  }
+  io::write_colmap_text((dir / "sparse" / "0").string(), set);
+
+  Dataset d = load_dataset(dir.string(), "");
+  REQUIRE(d.cameras.size() == 24);
+  CHECK(d.aabb_scale == 16);  // COLMAP's default; the test trains in the unit cube
+  TrainOptions o = small_batch(1u << 13, 512, 4096);
+  o.ema_decay = 0;
+  GpuField f(ctx, Model::create(small_config()));
+  f.set_data(d, o);
+  for (int i = 0; i < 150; ++i) f.step();
+  // A held-out camera of the grid-space scene, through the COLMAP world into this grid.
+  Dataset held;
+  held.cameras.push_back(look_at_camera({0.5f + 0.9f, 0.5f - 0.6f, 0.5f + 0.5f}, 32, 32, 0.9f));
+  ImageF gt = render_sphere_scene(held.cameras[0], {1, 1, 1});
+  Eigen::Matrix4d w = to_world(held.cameras[0].c2w);
+  for (int r = 0; r < 3; ++r)
+    for (int j = 0; j < 4; ++j) held.cameras[0].c2w[4 * r + j] = float(w(r, j));
+  held.world_to_grid = {1.f, {1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}};  // the cameras are now in the world
+  move_to(held, d.world_to_grid);
+  double p = learn::psnr(f.render(held.cameras[0], {1, 1, 1}), gt);
+  WARN("COLMAP-world fit: held-out PSNR " << p << " dB");
+  REQUIRE(p > 20.0);
+  std::filesystem::remove_all(dir);
+}
 
 TEST_CASE("the inference weights are the debiased EMA of the trained ones", "[nerf][train]") {
   gpu::Context& ctx = gpu::default_context();

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "commands.h"
 #include "learn/metrics.h"
@@ -96,9 +97,11 @@ void train(const TrainArgs& a) {
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
   double rays = 0, samples = 0, marched = 0, loss_ema = 0;
+  std::map<std::string, double> stage_ms;  // GPU time per stage, summed
   StepStats st;
   for (int i = first; i < a.steps; ++i) {
     st = f.step();
+    for (const auto& [k, v] : f.timings()) stage_ms[k] += v;
     rays += st.rays;
     samples += st.samples;
     marched += st.marched;
@@ -132,6 +135,7 @@ void train(const TrainArgs& a) {
   j["samples_per_s"] = samples / wall;
   j["samples_per_step"] = samples / std::max(1, run);
   j["marched_samples_per_step"] = marched / std::max(1, run);
+  for (const auto& [k, v] : stage_ms) j["stage_ms_per_step"][k] = v / std::max(1, run);
   j["device"] = ctx.features().name;
   j["deterministic"] = a.deterministic;
   j["ema_decay"] = a.ema;

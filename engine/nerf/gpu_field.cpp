@@ -361,8 +361,8 @@ StepStats GpuField::step() {
   // Submit 1 marches, so that the field pass over the marched samples is
   // sized by their count (several times the trained batch early on).
   Stream s0(ctx_);
-  s0.stage("clear");
-  s0.fill(b.grad_grid, 0);
+  s0.stage("clear");  // only the words the gradient mode uses: int64 fixed point, or float
+  s0.fill(b.grad_grid, 0, 0, uint64_t(grid_floats(model_.grid)) * (mode_ == GradMode::fixed ? 8 : 4));
   s0.stage("march");
   record_march(s0, true, n_rays, seed, 0, n_cameras_, b.cams, b.m_cap, occ_valid_,
                {b.m_rays, b.m_samples, b.m_counts, b.m_total});
@@ -372,8 +372,11 @@ StepStats GpuField::step() {
   const uint32_t live = std::max(1u, std::min(marched, b.m_cap));
 
   Stream s(ctx_);
-  s.stage("infer");  // field_fwd over every marched sample, no activations
-  record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, false);
+  // Density only over every marched sample: which samples compositing uses
+  // depends on transmittance alone, and the trained ones get the full
+  // forward below (the colour MLP is two thirds of the field's FMAs).
+  s.stage("infer");
+  record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, true);
   s.stage("compact");
   CompositePush cc{b.m_rays.address(), b.m_samples.address(), b.m_raw.address(), 0, 0, b.used.address(),
                    n_rays, seed, 1.f, 0, 0.f, 0.f, 0.f, 0};

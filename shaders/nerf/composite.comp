@@ -4,7 +4,8 @@
 // TRAIN: loss against the pixel and dL/draw per sample:
 //   dL/dsigma_i = dt_i <dL/dC, T_{i+1} c_i - (C - sum_{j<=i} w_j c_j)>, times sigma (d/dlog);
 //   dL/dc_i = w_i dL/dC, times c(1-c) (sigmoid); samples after the stop get 0.
-// Render: dst[r] = (rgb, expected depth t). COUNT (TRAIN = 2): dst[r] = samples used.
+// Render: dst[r] = (rgb, expected depth t). COUNT (TRAIN = 2): dst[r] = samples used,
+// from the densities alone (raw [cap] float sigma: field_fwd's density mode).
 //   rays [n_rays] uvec4 (offset, count, camera, pixel)  samples [cap] 2 x vec4
 //   raw [cap] vec4   d_raw [cap] vec4   pixels [all] RGBA8   cameras via pixels' offsets
 //   dst: train [n_rays] float loss, render [n_rays] vec4
@@ -30,14 +31,22 @@ void main() {
   float depth = 0.0;
   uint used = 0;
   for (uint i = 0; i < cnt; ++i) {
-    vec4 raw = R.v[off + i];
     vec4 s0 = S.v[2 * (off + i)];
-    float sigma = exp(min(raw.x, 15.0));
+    float sigma;
+    vec3 c = vec3(0.0);
+    if (TRAIN == 2) {
+      sigma = PxF32(pc.raw).v[off + i];
+    } else {
+      vec4 raw = R.v[off + i];
+      sigma = exp(min(raw.x, 15.0));
+      c = 1.0 / (1.0 + exp(-raw.yzw));
+    }
     float alpha = 1.0 - exp(-sigma * s0.w);
-    vec3 c = 1.0 / (1.0 + exp(-raw.yzw));
     float w = T * alpha;
-    C += w * c;
-    depth += w * S.v[2 * (off + i) + 1].w;
+    if (TRAIN != 2) {
+      C += w * c;
+      depth += w * S.v[2 * (off + i) + 1].w;
+    }
     T *= 1.0 - alpha;
     used = i + 1;
     if (T < 1e-4) break;

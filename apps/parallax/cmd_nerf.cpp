@@ -56,7 +56,7 @@ struct TrainArgs {
   int steps = 1000, downscale = 1, eval_images = 10, checkpoint_every = 0;
   uint32_t target = 1u << 18, log2_table = 19;
   float ema = 0.95f, aabb_scale = 0;
-  bool eval = false, deterministic = false, huber = false, json = false, log2_given = false;
+  bool eval = false, deterministic = false, huber = false, json = false, log2_given = false, fp16_grid = false;
 };
 
 void train(const TrainArgs& a) {
@@ -85,6 +85,7 @@ void train(const TrainArgs& a) {
   o.deterministic = a.deterministic;
   o.loss = a.huber ? 1 : 0;
   o.ema_decay = a.ema;
+  o.half_grid = a.fp16_grid;
   GpuField f(ctx, start);
   f.set_data(d, o);
   const int first = int(start.step);
@@ -139,6 +140,7 @@ void train(const TrainArgs& a) {
   j["device"] = ctx.features().name;
   j["deterministic"] = a.deterministic;
   j["ema_decay"] = a.ema;
+  j["fp16_grid"] = a.fp16_grid;
   if (a.eval) {
     std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
     Dataset v = load_dataset(a.data, split, true, a.downscale);
@@ -190,6 +192,7 @@ void add_nerf(Families& fam) {
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
+  tr->add_flag("--fp16-grid", ta->fp16_grid, "Training reads the hash grid from an fp16 copy (fp32 master weights)");
   tr->add_option("--aabb-scale", ta->aabb_scale,
                  "Scene box in unit cubes, a power of two (default: the dataset's; COLMAP 16, else 1)")
       ->check(CLI::Range(1.0, 128.0));

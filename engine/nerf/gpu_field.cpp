@@ -40,6 +40,7 @@ uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
 struct GpuField::Bufs {
   Buffer grid, params, mv, grad_grid, grad_mlp, partials;
   Buffer ema;  // inference weights: EMA of params (TrainOptions::ema_decay)
+  Buffer half_grid;  // fp16 copy of the grid part of params (TrainOptions::half_grid)
   Buffer acts[10];
   Buffer samples, raw, d_raw, rays, counts, total, loss;
   // Training's marched samples before compaction (rays/counts sized like rays).
@@ -90,6 +91,37 @@ void GpuField::upload_model() {
   b.occ_bits.upload(model_.occ_bits);
   // A model that has been through an occupancy update uses its bits.
   occ_valid_ = model_.step >= opt_.occ_interval;
+  if (half_on_) refresh_half();
+}
+
+namespace {
+// IEEE binary16, round to nearest even (GLSL's packHalf2x16 for the values here).
+uint16_t to_half(float f) {
+  uint32_t x;
+  std::memcpy(&x, &f, 4);
+  uint32_t sign = (x >> 16) & 0x8000u, e = (x >> 23) & 0xffu, m = x & 0x7fffffu;
+  if (e == 0xff) return uint16_t(sign | 0x7c00u | (m ? 0x200u : 0));  // inf, nan
+  int ex = int(e) - 127 + 15;
+  if (ex >= 31) return uint16_t(sign | 0x7c00u);                      // overflow
+  if (ex <= 0) {                                                       // subnormal or zero
+    if (ex < -10) return uint16_t(sign);
+    m |= 0x800000u;
+    uint32_t shift = uint32_t(14 - ex), h = m >> shift, rem = m & ((1u << shift) - 1), half = 1u << (shift - 1);
+    if (rem > half || (rem == half && (h & 1u))) ++h;
+    return uint16_t(sign | h);
+  }
+  uint32_t h = (uint32_t(ex) << 10) | (m >> 13), rem = m & 0x1fffu;
+  if (rem > 0x1000u || (rem == 0x1000u && (h & 1u))) ++h;  // may carry into the exponent: still right
+  return uint16_t(sign | h);
+}
+}  // namespace
+
+void GpuField::refresh_half() {
+  const uint32_t gf = grid_floats(model_.grid);
+  auto p = b_->params.download<float>(gf);
+  std::vector<uint32_t> h(gf / 2);
+  for (uint32_t i = 0; i < gf / 2; ++i) h[i] = uint32_t(to_half(p[2 * i])) | uint32_t(to_half(p[2 * i + 1])) << 16;
+  b_->half_grid.upload(h);
 }
 
 std::vector<float> GpuField::trained_params() const { return b_->params.download<float>(model_.params.size()); }
@@ -128,7 +160,7 @@ uint64_t GpuField::weights_address(const Buffer& params) const {
 const Buffer& GpuField::inference() const { return ema_on_ ? b_->ema : b_->params; }
 
 void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind out, uint64_t count, uint32_t n,
-                            bool save, bool density_only) {
+                            bool save, bool density_only, bool half) {
   auto& b = *b_;
   if (save && !b.acts_ok) {
     for (int k = 0; k < 10; ++k) {
@@ -140,11 +172,15 @@ void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind 
     b.acts_ok = true;
   }
   const auto& k = ctx_.kernel({"nerf/field_fwd", PX_NERF_FWD_BINDINGS, sizeof(FieldPush),
-                               {{PX_NERF_SPEC_SAVE, save ? 1u : 0u}, {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u}}});
+                               {{PX_NERF_SPEC_SAVE, save ? 1u : 0u},
+                                {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u},
+                                {PX_NERF_SPEC_HALF, half ? 1u : 0u}}});
   FieldPush p{count, weights_address(params), n, grid_floats(model_.grid)};
   auto act = [&](int i) { return save ? Bind(b.acts[i]) : out; };
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)),
-             {Bind(b.grid), Bind(params), samples, out, act(0), act(1), act(2), act(3), act(4)}, p);
+             {Bind(b.grid), Bind(params), samples, out, act(0), act(1), act(2), act(3), act(4),
+              half ? Bind(b.half_grid) : Bind(params)},
+             p);
 }
 
 void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stages) {
@@ -182,7 +218,8 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
   auto& b = *b_;
   bool det = mode_ == GradMode::fixed;
   const auto& k = ctx_.kernel(
-      {"nerf/adam", 0, sizeof(AdamPush), {{PX_NERF_SPEC_DET, det ? 1u : 0u}, {PX_NERF_SPEC_EMA, ema_on_ ? 1u : 0u}}});
+      {"nerf/adam", 0, sizeof(AdamPush),
+       {{PX_NERF_SPEC_DET, det ? 1u : 0u}, {PX_NERF_SPEC_EMA, ema_on_ ? 1u : 0u}, {PX_NERF_SPEC_HALF, half_on_ ? 1u : 0u}}});
   // Debiased EMA (tiny-cuda-nn's): e_t = (e_{t-1} d (1 - d^(t-1)) + p_t (1 - d)) / (1 - d^t), so e_1 = p_1.
   const double d = opt_.ema_decay;
   float lr = opt_.lr;
@@ -193,7 +230,7 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
              float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
              lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2,
              b.ema.address(), float(d * (1 - std::pow(d, step - 1))), float(1 - d),
-             float(1 / (1 - std::pow(d, step))), 0.f};
+             float(1 / (1 - std::pow(d, step))), 0.f, half_on_ ? b.half_grid.address() : 0};
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size() / 4, PX_NERF_ADAM_WG)), {}, p);
 }
 
@@ -239,7 +276,7 @@ void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
     uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res;
     for (uint32_t k = 0; k < c.cascades(); ++k)
       record_field(s, b.params, Bind(b.occ_samples, k * per * 32, per * 32), Bind(b.occ_values, k * per * 4, per * 4), 0,
-                   uint32_t(per), false, true);
+                   uint32_t(per), false, true, half_on_);
   }
   s.dispatch(k(1), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
   prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
@@ -302,6 +339,9 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   b.used = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.m_total = Buffer(ctx_, 16);
   occ_valid_ = model_.step >= opt_.occ_interval;
+  half_on_ = opt.half_grid;
+  b.half_grid = half_on_ ? Buffer(ctx_, uint64_t(grid_floats(model_.grid)) * 2) : Buffer();
+  if (half_on_) refresh_half();
 }
 
 namespace {
@@ -349,6 +389,7 @@ void GpuField::load_state(const std::filesystem::path& path) {
   b_->mv.write(b.data() + kStateHeader, 8 * n);
   b_->params.write(b.data() + kStateHeader + 8 * n, 4 * n);  // the model holds the inference (EMA) weights
   n_rays_ = rays;
+  if (half_on_) refresh_half();
 }
 
 StepStats GpuField::step() {
@@ -376,7 +417,7 @@ StepStats GpuField::step() {
   // depends on transmittance alone, and the trained ones get the full
   // forward below (the colour MLP is two thirds of the field's FMAs).
   s.stage("infer");
-  record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, true);
+  record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, true, half_on_);
   s.stage("compact");
   CompositePush cc{b.m_rays.address(), b.m_samples.address(), b.m_raw.address(), 0, 0, b.used.address(),
                    n_rays, seed, 1.f, 0, 0.f, 0.f, 0.f, 0};
@@ -388,7 +429,7 @@ StepStats GpuField::step() {
                  b.samples.address(), b.total.address(), n_rays, cap};
   s.dispatch(ctx_.kernel({"nerf/compact", 0, sizeof(CompactPush)}), ray_groups, {}, kp);
   s.stage("field_fwd");
-  record_field(s, b.params, b.samples, b.raw, b.total.address(), cap, true, false);
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), cap, true, false, half_on_);
   s.stage("composite");
   CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), b.pixels.address(),
                    b.loss.address(), n_rays, seed, 1.f / float(n_rays), uint32_t(opt_.loss),

@@ -45,6 +45,10 @@ struct TrainOptions {
   uint32_t occ_interval = 16;
   float occ_decay = 0.95f, occ_threshold = 0.01f;
   uint32_t max_steps_per_ray = 1024;
+  // Training reads the hash grid from an fp16 copy (instant-ngp keeps its
+  // grid in fp16): half the bytes per gather; Adam keeps the fp32 master
+  // weights and refreshes the copy. Render, mesh and the model stay fp32.
+  bool half_grid = false;
   void check() const;
 };
 
@@ -109,8 +113,10 @@ class GpuField {
   void ensure_capacity(uint32_t cap, uint32_t rays);
   uint64_t weights_address(const gpu::Buffer& params) const;  // the MLP part of params
   const gpu::Buffer& inference() const;                      // weights for render/density/sync
+  void refresh_half();  // the fp16 grid copy from the trained weights (TrainOptions::half_grid)
+  // half: read the grid's fp16 copy (training passes with half_grid).
   void record_field(gpu::Stream& s, const gpu::Buffer& params, gpu::Bind samples, gpu::Bind out, uint64_t count,
-                    uint32_t n, bool save, bool density_only);
+                    uint32_t n, bool save, bool density_only, bool half = false);
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
@@ -129,7 +135,7 @@ class GpuField {
   std::unique_ptr<Bufs> b_;
   std::vector<std::pair<std::string, double>> timings_;
   uint32_t n_rays_ = 0, n_cameras_ = 0;
-  bool has_alpha_ = false, occ_valid_ = false, ema_on_ = false;
+  bool has_alpha_ = false, occ_valid_ = false, ema_on_ = false, half_on_ = false;
 };
 
 }  // namespace px::nerf

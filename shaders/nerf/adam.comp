@@ -14,10 +14,12 @@
 layout(local_size_x = PX_NERF_ADAM_WG) in;
 layout(constant_id = PX_NERF_SPEC_DET) const uint DET = 0;
 layout(constant_id = PX_NERF_SPEC_EMA) const uint EMA = 0;
+layout(constant_id = PX_NERF_SPEC_HALF) const uint HALF = 0;
 layout(push_constant) uniform Push { AdamPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxI64 { int64_t v[]; };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxI64x2 { i64vec2 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxU32x2 { uvec2 v[]; };
 
 // Four parameters per thread (n and grid_floats are multiples of 4): llvmpipe
 // runs every load/store as a loop over the lanes, masked-off lanes included,
@@ -54,6 +56,8 @@ void main() {
     MV.v[2 * q + 1] = vec4(m.z, v.z, m.w, v.w);
     p = mix(p, p - pc.lr * (m * pc.c1) / (sqrt(v * pc.c2) + pc.eps), touched);
     P.v[q] = p;
+    // Two grid entries: their fp16 copy follows (untouched groups keep theirs).
+    if (HALF != 0 && grid_part) PxU32x2(pc.half_grid).v[q] = uvec2(packHalf2x16(p.xy), packHalf2x16(p.zw));
   }
   if (EMA != 0) {
     PxVec4 E = PxVec4(pc.ema);

@@ -10,6 +10,7 @@
 layout(local_size_x = PX_NERF_FIELD_WG) in;
 layout(constant_id = PX_NERF_SPEC_SAVE) const uint SAVE = 0;
 layout(constant_id = PX_NERF_SPEC_DENSITY) const uint DENSITY = 0;
+layout(constant_id = PX_NERF_SPEC_HALF) const uint HALF = 0;
 layout(push_constant) uniform Push { FieldPush pc; };
 // params as vec2: one hash entry (F = 2) per load.
 layout(binding = 1, std430) readonly buffer ParamsB { vec2 P2[]; };
@@ -20,6 +21,8 @@ layout(binding = 5, std430) writeonly buffer HdB { vec4 a_hd[]; };
 layout(binding = 6, std430) writeonly buffer CinB { vec4 a_cin[]; };
 layout(binding = 7, std430) writeonly buffer Hc1B { vec4 a_hc1[]; };
 layout(binding = 8, std430) writeonly buffer Hc2B { vec4 a_hc2[]; };
+// The grid's fp16 copy (HALF): both features of an entry in one 32-bit load.
+layout(binding = 9, std430) readonly buffer HalfB { uint H2[]; };
 
 void px_encode(vec3 p, out vec4 enc[8]) {
   vec3 x = px_grid_coord(p);
@@ -30,7 +33,7 @@ void px_encode(vec3 p, out vec4 enc[8]) {
       float wt[8];
       px_level_corners(l2 * 2 + h, x, e, wt);
       vec2 f = vec2(0.0);
-      [[unroll]] for (uint k = 0; k < 8; ++k) f += wt[k] * P2[e[k]];
+      [[unroll]] for (uint k = 0; k < 8; ++k) f += wt[k] * (HALF != 0 ? unpackHalf2x16(H2[e[k]]) : P2[e[k]]);
       if (h == 0) acc.xy = f;
       else acc.zw = f;
     }

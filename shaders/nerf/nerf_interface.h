@@ -51,6 +51,7 @@
 #define PX_NERF_SPEC_DENSITY 4  // field_fwd: 1 = density only (occupancy update)
 #define PX_NERF_SPEC_TILE 5     // wgrad: vec4 rows of outputs per tile (4, or 1 for Wc3)
 #define PX_NERF_SPEC_EMA 6      // adam: 1 = also update the EMA of the weights
+#define PX_NERF_SPEC_HALF 7     // field_fwd: read the hash grid's fp16 copy; adam: write it
 
 // Fixed-point scale of deterministic hash-grid gradients (int64 atomics).
 #define PX_NERF_FIXED_SCALE 4294967296.0
@@ -82,8 +83,9 @@ struct NerfCamera {
 // field_fwd bindings: 0 NerfGrid, 1 params [n_params] float (hash part), 2 samples [cap] 2 x vec4
 //   (pos grid space, dt), (dir, t), 3 out [cap] 4 floats raw (log density, rgb
 //   logits) or [cap] float sigma (DENSITY), 4..8 SAVE rows enc [cap][32],
-//   hd [cap][64], cin [cap][32], hc1 [cap][64], hc2 [cap][64].
-#define PX_NERF_FWD_BINDINGS 9
+//   hd [cap][64], cin [cap][32], hc1 [cap][64], hc2 [cap][64], 9 (HALF) the
+//   grid as packed fp16 pairs [n_entries] uint (one entry per 32-bit load).
+#define PX_NERF_FWD_BINDINGS 10
 // Weights are read by address (the MLP part of params): llvmpipe turns a load
 // from a push-constant address + constant offset into one broadcast scalar
 // load without the per-load bounds-check branches of an SSBO binding.
@@ -187,6 +189,7 @@ struct AdamPush {
   PX_FLOAT l2;          // weight decay on MLP weights
   PX_ADDR ema;          // [n] float: e = (e * ema_a + p * ema_b) * ema_c after the step (EMA)
   PX_FLOAT ema_a, ema_b, ema_c, pad;
+  PX_ADDR half_grid;    // [grid_floats / 2] uint: packHalf2x16 of each entry after the step (HALF)
 };
 
 // Peak-FMA microkernel (bench): 64 threads per group, 8 vec4 chains each.
@@ -208,7 +211,7 @@ static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
 static_assert(sizeof(CompactPush) == 56);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
-static_assert(sizeof(AdamPush) == 96 && offsetof(AdamPush, ema) == 72);
+static_assert(sizeof(AdamPush) == 104 && offsetof(AdamPush, ema) == 72);
 static_assert(PX_NERF_MLP_PARAMS == 9472);
 #endif
 #endif

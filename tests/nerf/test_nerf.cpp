@@ -439,6 +439,30 @@ TEST_CASE("profile one training step", "[.profile]") {
 }
 
 
+TEST_CASE("fp16 grid storage: training follows the fp32 run within half precision", "[nerf][train]") {
+  gpu::Context& ctx = gpu::default_context();
+  Dataset d = make_sphere_scene(16, 32);
+  TrainOptions o = small_batch(1u << 12, 256, 2048);
+  o.deterministic = ctx.features().int64_atomics;  // only the storage differs
+  o.ema_decay = 0;
+  Model m = test_model(5);
+  GpuField f(ctx, m), h(ctx, m);
+  f.set_data(d, o);
+  o.half_grid = true;
+  h.set_data(d, o);
+  StepStats a = f.step(), b = h.step();
+  REQUIRE(a.rays == b.rays);
+  // Grid features of order 1 round to ~5e-4 relative; the loss moves less.
+  REQUIRE(b.loss == Approx(a.loss).epsilon(2e-3));
+  for (int i = 0; i < 40; ++i) a = f.step(), b = h.step();
+  WARN("fp16 grid: loss after 41 steps " << b.loss << " (fp32 " << a.loss << ")");
+  REQUIRE(std::isfinite(b.loss));
+  REQUIRE(b.loss == Approx(a.loss).epsilon(0.1));
+  // The copy is really what training reads: the runs part ways.
+  const Model &mf = f.sync(), &mh = h.sync();
+  REQUIRE(std::memcmp(mf.params.data(), mh.params.data(), mf.params.size() * 4) != 0);
+}
+
 TEST_CASE("a COLMAP scene in any world is normalised into the grid and trains", "[nerf][train]") {
   gpu::Context& ctx = gpu::default_context();
   // The sphere scene (built in grid space) written as a COLMAP model in a

@@ -45,7 +45,7 @@ ImageF to_rgb8ready(const ImageF& color4) {
 void add_train(CLI::App& splat) {
   auto* cmd = splat.add_subcommand("train", "Train Gaussians from posed images (transforms.json or COLMAP)");
   struct Opts {
-    std::string data, out, resume;
+    std::string data, out, resume, init_cloud;
     splat::TrainOptions t;
     float scale = 1;
     bool white = false, eval = false, json = false;
@@ -68,6 +68,9 @@ void add_train(CLI::App& splat) {
   cmd->add_option("--seed", o->t.seed, "Random seed");
   cmd->add_option("--checkpoint-every", o->checkpoint_every, "Write checkpoint.ply every N iterations");
   cmd->add_option("--resume", o->resume, "Start from a PLY (e.g. a checkpoint)");
+  cmd->add_option("--init-cloud", o->init_cloud,
+                  "Start from a point cloud (PLY, PCD, LAS, E57; its colours if any) instead of COLMAP's points or "
+                  "random ones")->excludes("--resume");
   cmd->add_option("--start-iter", o->start_iter, "With --resume: iteration to continue schedules from");
   cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
   cmd->callback([o] {
@@ -77,7 +80,10 @@ void add_train(CLI::App& splat) {
     splat::Model init;
     const splat::Model* initp = nullptr;
     uint32_t start = 0;
-    if (o->resume.empty() && !d.points_xyz.empty()) {
+    if (!o->init_cloud.empty()) {
+      init = splat::model_from_cloud_file(o->init_cloud, o->t.sh_degree);
+      initp = &init;
+    } else if (o->resume.empty() && !d.points_xyz.empty()) {
       // COLMAP data: start from its sparse points, as the reference does.
       init = splat::model_from_points(d.points_xyz, d.points_rgb, o->t.sh_degree);
       initp = &init;

@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "io/points_io.h"
 #include "core/log.h"
 
 namespace px::splat {
@@ -152,6 +153,16 @@ Model model_from_points(const std::vector<float>& xyz, const std::vector<float>&
     }
   }
   return m;
+}
+
+Model model_from_cloud_file(const std::string& path, uint32_t sh_degree) {
+  io::PointCloud pc = io::read_points(path);
+  if (pc.empty()) throw Error(path + ": points: the cloud has none to start from");
+  std::vector<float> xyz, rgb;
+  xyz.reserve(pc.size() * 3);
+  for (const auto& p : pc.positions) xyz.insert(xyz.end(), {float(p.x()), float(p.y()), float(p.z())});
+  for (const auto& c : pc.colors) rgb.insert(rgb.end(), {c.x(), c.y(), c.z()});
+  return model_from_points(xyz, rgb, sh_degree);
 }
 
 Model random_model(size_t n, const std::array<float, 6>& box, uint32_t sh_degree, uint32_t seed) {

@@ -46,6 +46,9 @@ Model random_model(size_t n, const std::array<float, 6>& box, uint32_t sh_degree
 // From points (+ optional rgb in [0,1]): scales from the mean distance to the
 // 3 nearest neighbours, as in the reference; opacity 0.1.
 Model model_from_points(const std::vector<float>& xyz, const std::vector<float>& rgb, uint32_t sh_degree);
+// The same from a point-cloud file (PLY, PCD, LAS or E57, io::read_points),
+// its colours when it has them; px::Error naming the file when it has no points.
+Model model_from_cloud_file(const std::string& path, uint32_t sh_degree);
 
 // Standard 3DGS PLY (binary little-endian): x y z nx ny nz f_dc_0..2
 // f_rest_0..(3(K-1)-1) opacity scale_0..2 rot_0..3, f_rest channel-major.

@@ -7,6 +7,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "scenes.h"
+#include "io/points_io.h"
 #include "splat/model.h"
 #include "test_util.h"
 
@@ -121,4 +122,26 @@ TEST_CASE("splat initialisation from points uses the 3-NN mean distance", "[spla
   REQUIRE(m.size() == 216);
   for (size_t i = 0; i < m.size(); ++i) REQUIRE(std::exp(m.scales[i * 3]) == Approx(0.5f).epsilon(1e-4));
   CHECK(1 / (1 + std::exp(-m.opacities[0])) == Approx(0.1f));
+}
+
+TEST_CASE("splat initialisation from a point-cloud file keeps positions and colours", "[splat][model]") {
+  auto dir = test::scratch("splat-cloud");
+  std::filesystem::create_directories(dir);
+  io::PointCloud pc;
+  for (int i = 0; i < 20; ++i) {
+    pc.positions.emplace_back(0.1 * i, std::sin(0.3 * i), 0.05 * i * i);
+    pc.colors.emplace_back(0.05f * i, 1.f - 0.05f * i, 0.25f);
+  }
+  io::write_ply((dir / "c.ply").string(), pc);
+  Model m = model_from_cloud_file((dir / "c.ply").string(), 1);
+  REQUIRE(m.size() == 20);
+  for (size_t i = 0; i < 20; ++i) {
+    for (int a = 0; a < 3; ++a) REQUIRE(m.means[3 * i + a] == Approx(pc.positions[i][a]).margin(1e-6));
+    // DC coefficient: colour = 0.5 + C0 * f_dc (the PLY stores 8-bit colours)
+    for (int c = 0; c < 3; ++c) REQUIRE(0.5f + 0.28209479f * m.sh[i * m.coeffs() * 3 + c] == Approx(pc.colors[i][c]).margin(0.5 / 255 + 1e-5));
+  }
+  io::PointCloud empty;
+  io::write_ply((dir / "e.ply").string(), empty);
+  REQUIRE_THROWS_WITH(model_from_cloud_file((dir / "e.ply").string(), 1), Catch::Contains("e.ply"));
+  std::filesystem::remove_all(dir);
 }

@@ -221,8 +221,8 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
   SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
                      parts.address(), w, h, 0, weight};
   auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
-  for (uint32_t pass = 0; pass < 5; ++pass) {
-    uint64_t threads = pass == 2 ? P : pass == 1 || pass == 4 ? runs(h, w) : runs(w, h);
+  for (uint32_t pass = 0; pass < 4; ++pass) {
+    uint64_t threads = pass == 1 || pass == 3 ? runs(h, w) : runs(w, h);
     s.dispatch(ctx.kernel({"splat/loss_ssim", 0, sizeof(SplatSsimPush), {{PX_SPEC_SSIM_PASS, pass}}}),
                gpu::grid_1d(ctx, (threads + PX_SPLAT_WG - 1) / PX_SPLAT_WG), {}, push);
   }

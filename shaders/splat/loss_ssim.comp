@@ -4,10 +4,12 @@
 // channel, dL/dx = G*(A) + 2 x G*(B) + y G*(C), where B = dS/ds_xx,
 // C = dS/ds_xy, A = dS/dmu_x - 2 mu_x B - mu_y C (G* = the Gaussian blur,
 // symmetric, zero padding), all scaled by -weight / (3 P).
-// The blur passes (0, 1, 3, 4) give each thread a run of RUN pixels along the
-// blur axis and slide the 11-tap window over RUN + 10 values held in
-// registers: each input word is loaded about 1.6 times instead of 11, and
-// loads are what costs on lavapipe. Pass 2 is one thread per pixel.
+// Every pass gives each thread a run of RUN pixels along its blur axis and
+// slides the 11-tap window over RUN + 10 values held in registers: each
+// input word is loaded about 1.6 times instead of 11, and loads are what
+// costs on lavapipe. Pass 1 keeps its run's 15 moments in registers and
+// computes the SSIM map and partials there, so the moments never reach
+// memory.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
@@ -23,15 +25,17 @@ const int R = 5;
 const int RUN = PX_SPLAT_SSIM_RUN;
 const int SPAN = RUN + 2 * R;
 
-void pointwise(uint p) {
-  PxF32 tmp = PxF32(pc.tmp), mom = PxF32(pc.mom);
+// SSIM map and its partials A, B, C at pixel p from its moments mo (mu_x,
+// mu_y, E x^2, E y^2, E xy per channel) -> mom [P][9] (stride 15), parts [P].
+void pointwise(uint p, float mo[15]) {
+  PxF32 mom = PxF32(pc.mom);
   const float C1 = 0.0001, C2 = 0.0009;
   float scale = -pc.weight / (3. * float(pc.width * pc.height));
   float ssum = 0.;
   [[unroll]] for (uint c = 0; c < 3; ++c) {
-    float mx = mom.v[15 * p + 5 * c], my = mom.v[15 * p + 5 * c + 1];
-    float sxx = mom.v[15 * p + 5 * c + 2] - mx * mx, syy = mom.v[15 * p + 5 * c + 3] - my * my;
-    float sxy = mom.v[15 * p + 5 * c + 4] - mx * my;
+    float mx = mo[5 * c], my = mo[5 * c + 1];
+    float sxx = mo[5 * c + 2] - mx * mx, syy = mo[5 * c + 3] - my * my;
+    float sxy = mo[5 * c + 4] - mx * my;
     float N1 = 2. * mx * my + C1, N2 = 2. * sxy + C2, D1 = mx * mx + my * my + C1, D2 = sxx + syy + C2;
     float S = N1 * N2 / (D1 * D2);
     ssum += S;
@@ -39,9 +43,9 @@ void pointwise(uint p) {
     float B = -S / D2;
     float Cc = 2. * N1 / (D1 * D2);
     float A = dmx - 2. * mx * B - my * Cc;
-    tmp.v[15 * p + 3 * c] = scale * A;
-    tmp.v[15 * p + 3 * c + 1] = scale * B;
-    tmp.v[15 * p + 3 * c + 2] = scale * Cc;
+    mom.v[15 * p + 3 * c] = scale * A;
+    mom.v[15 * p + 3 * c + 1] = scale * B;
+    mom.v[15 * p + 3 * c + 2] = scale * Cc;
   }
   PxF32(pc.parts).v[p] = ssum;
 }
@@ -49,13 +53,9 @@ void pointwise(uint p) {
 void main() {
   uint W = pc.width, H = pc.height;
   uint id = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
-  if (PASS == 2u) {
-    if (id < W * H) pointwise(id);
-    return;
-  }
-  // Horizontal passes (0, 3) walk rows, vertical ones (1, 4) columns;
+  // Horizontal passes (0, 2) walk rows, vertical ones (1, 3) columns;
   // neighbouring threads take neighbouring lines of the vertical passes.
-  const bool vert = PASS == 1u || PASS == 4u;
+  const bool vert = PASS == 1u || PASS == 3u;
   uint len = vert ? H : W, lines = vert ? W : H;
   uint segs = (len + RUN - 1) / RUN;
   if (id >= lines * segs) return;
@@ -93,15 +93,27 @@ void main() {
           [[unroll]] for (uint k = 0; k < 5; ++k) tmp.v[15 * q[o + R] + 5 * c + k] = m[k];
       }
     }
-  } else if (PASS == 1u || PASS == 3u) {
-    const uint n = PASS == 1u ? 15u : 9u;
-    [[unroll]] for (uint k = 0; k < n; ++k) {
+  } else if (PASS == 1u) {
+    float mo[RUN][15];
+    [[unroll]] for (uint k = 0; k < 15; ++k) {
       float v[SPAN];
       [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * tmp.v[15 * q[i] + k];
       [[unroll]] for (int o = 0; o < RUN; ++o) {
         float acc = 0.;
         [[unroll]] for (int t = 0; t <= 2 * R; ++t) acc += GW[t] * v[o + t];
-        if (in_[o + R]) mom.v[15 * q[o + R] + k] = acc;
+        mo[o][k] = acc;
+      }
+    }
+    [[unroll]] for (int o = 0; o < RUN; ++o)
+      if (in_[o + R]) pointwise(q[o + R], mo[o]);
+  } else if (PASS == 2u) {
+    [[unroll]] for (uint k = 0; k < 9; ++k) {
+      float v[SPAN];
+      [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * mom.v[15 * q[i] + k];
+      [[unroll]] for (int o = 0; o < RUN; ++o) {
+        float acc = 0.;
+        [[unroll]] for (int t = 0; t <= 2 * R; ++t) acc += GW[t] * v[o + t];
+        if (in_[o + R]) tmp.v[15 * q[o + R] + k] = acc;
       }
     }
   } else {
@@ -110,7 +122,7 @@ void main() {
       float acc[RUN][3];
       [[unroll]] for (uint k = 0; k < 3; ++k) {
         float v[SPAN];
-        [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * mom.v[15 * q[i] + 3 * c + k];
+        [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * tmp.v[15 * q[i] + 3 * c + k];
         [[unroll]] for (int o = 0; o < RUN; ++o) {
           float s = 0.;
           [[unroll]] for (int t = 0; t <= 2 * R; ++t) s += GW[t] * v[o + t];

@@ -104,14 +104,14 @@ struct SplatPush {
 };
 
 // D-SSIM loss (11x11 Gaussian window, sigma 1.5, zero padding, the
-// reference's), five per-pixel passes over images [P][4] (rgb used), the pass
-// in spec constant PX_SPEC_SSIM_PASS (a runtime switch would run every pass's
-// code on lavapipe, which predicates branches instead of taking them):
+// reference's), four passes over images [P][4] (rgb used), the pass in spec
+// constant PX_SPEC_SSIM_PASS (a runtime switch would run every pass's code on
+// lavapipe, which predicates branches instead of taking them):
 //   0 horizontal blur of x, y, x^2, y^2, xy      pred, target -> tmp [P][15]
-//   1 vertical blur -> moments                   tmp -> mom [P][15]
-//   2 SSIM map and its partials A, B, C          mom -> tmp [P][9]; parts [P] (sum over rgb of S)
-//   3 horizontal blur of A, B, C                 tmp -> mom [P][9]
-//   4 vertical blur, combine, add to grad        mom, pred, target -> grad [P][4] (+=)
+//   1 vertical blur -> moments (registers),      tmp -> mom [P][9] (stride 15);
+//     SSIM map and its partials A, B, C            parts [P] (sum over rgb of S)
+//   2 horizontal blur of A, B, C                 mom -> tmp [P][9] (stride 15)
+//   3 vertical blur, combine, add to grad        tmp, pred, target -> grad [P][4] (+=)
 struct SplatSsimPush {
   PX_ADDR pred;    // [P][4]
   PX_ADDR target;  // [P][4]

@@ -192,7 +192,7 @@ WorldToGrid normalize_cameras(const std::vector<std::array<float, 12>>& c2w, con
     up += V(m[1], m[5], m[9]);
   }
   if (up.norm() < 1e-9) fail(where, "cameras: no common up direction to normalise the scene by");
-  // The rotation taking the mean up to +z (Rodrigues; half a turn about x when opposite).
+  // The smallest rotation taking the mean up to +z (any half turn when they are opposite).
   Eigen::Matrix3d R = Eigen::Quaterniond::FromTwoVectors(up.normalized(), V(0, 0, 1)).toRotationMatrix();
   // The point closest to every pair of optical axes, weighted by |fa x fb|^2
   // (0 when parallel), each pair's parameters clamped to the cameras' fronts.

@@ -75,7 +75,6 @@ void add_train(CLI::App& splat) {
   cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
   cmd->callback([o] {
     o->t.check();
-    fs::create_directories(o->out);
     splat::Dataset d = splat::load_dataset(o->data, o->scale, o->white, true);
     splat::Model init;
     const splat::Model* initp = nullptr;
@@ -113,6 +112,7 @@ void add_train(CLI::App& splat) {
                           {"ssim_weight", o->t.ssim_weight},
                           {"device", ctx.features().name}, {"train_views", d.train.size()},
                           {"extent", d.extent}};
+    fs::create_directories(o->out);  // only once the inputs have loaded: bad input leaves nothing behind
     write_json(fs::path(o->out) / "config.json", cfg);
     Progress bar("splat train", o->t.iters, "it", start);
     Timer timer;

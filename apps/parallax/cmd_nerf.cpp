@@ -75,6 +75,9 @@ void train(const TrainArgs& a) {
     if (a.log2_given && a.log2_table != start.config.log2_table)
       throw Error(strf("%s: log2_table: the model has %u, --log2-table asks for %u", a.resume.c_str(),
                        start.config.log2_table, a.log2_table));
+    if (a.aabb_scale > 0 && a.aabb_scale != start.config.aabb_scale)
+      throw Error(strf("%s: aabb_scale: the model has %g, --aabb-scale asks for %g", a.resume.c_str(),
+                       double(start.config.aabb_scale), double(a.aabb_scale)));
     if (start.step >= uint32_t(a.steps))
       throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to", a.resume.c_str(),
                        start.step, a.steps));

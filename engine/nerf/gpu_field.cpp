@@ -91,11 +91,11 @@ void GpuField::upload_model() {
   b.occ_bits.upload(model_.occ_bits);
   // A model that has been through an occupancy update uses its bits.
   occ_valid_ = model_.step >= opt_.occ_interval;
-  if (half_on_) refresh_half();
 }
 
 namespace {
-// IEEE binary16, round to nearest even (GLSL's packHalf2x16 for the values here).
+// IEEE binary16, round to nearest even (for the initial copy; Adam's
+// packHalf2x16 rounding is the driver's, a last-bit difference at most).
 uint16_t to_half(float f) {
   uint32_t x;
   std::memcpy(&x, &f, 4);

@@ -10,8 +10,8 @@
 
 #include "core/error.h"
 #include "core/fs.h"
-#include "io/points_io.h"
 #include "core/log.h"
+#include "io/points_io.h"
 
 namespace px::splat {
 

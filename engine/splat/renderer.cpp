@@ -258,7 +258,7 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   }
   const bool adam = o.m && o.v;
   if (!adam && !grads_.valid()) {
-    grads_ = gpu::Buffer(ctx_, n_ * (11 + 3 * uint64_t(K_)) * 4);
+    grads_ = gpu::Buffer(ctx_, param_floats() * 4);
     write_frame();  // the frame's gradient addresses
   }
   SplatBwdPush p{};
@@ -267,9 +267,8 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   p.opacity_reg = o.opacity_reg / float(n_);
   p.scale_reg = o.scale_reg / float(3 * n_);
   if (adam) {
-    const uint64_t bytes = n_ * (11 + 3 * uint64_t(K_)) * 4;
-    o.m->check_range(0, bytes);
-    o.v->check_range(0, bytes);
+    o.m->check_range(0, param_floats() * 4);
+    o.v->check_range(0, param_floats() * 4);
     p.m = o.m->address();
     p.v = o.v->address();
     p.beta1 = o.adam.beta1, p.beta2 = o.adam.beta2, p.eps = o.adam.eps, p.bias1 = o.adam.bias1, p.bias2 = o.adam.bias2;
@@ -328,7 +327,7 @@ void Renderer::forward_backward(const Camera& cam, const RenderOptions& o, const
 
 std::vector<float> Renderer::gradients() const {
   if (!grads_.valid()) throw Error("splat: gradients() before a backward pass that writes gradients");
-  return grads_.download<float>(n_ * (11 + 3 * size_t(K_)));
+  return grads_.download<float>(param_floats());
 }
 std::vector<float> Renderer::projected() const { return proj_.download<float>(n_ * 12); }
 std::vector<uint32_t> Renderer::tiles_touched() const { return counts_.download<uint32_t>(n_); }

@@ -128,6 +128,7 @@ class Renderer {
  private:
   const gpu::Kernel& raster_kernel(const char* name) const;
   uint32_t tile_bits() const;
+  uint64_t param_floats() const { return n_ * (11 + 3 * uint64_t(K_)); }  // the params / grads layout
   void write_frame();
   gpu::Context& ctx_;
   gpu::Primitives prim_;

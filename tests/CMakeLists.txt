@@ -37,7 +37,7 @@ px_add_test(calib_dataset SOURCES calib/test_calib_dataset.cpp LIBS px_calib DAT
 px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)
 px_add_test(active SOURCES active/test_active.cpp active/test_active_gpu.cpp active/test_active_scene.cpp LIBS px_active px_scene)
 px_add_test(learn SOURCES learn/test_learn.cpp LIBS px_learn)
-# End-to-end CLI checks of calib / active (bad input: exit 2, one stderr line).
+# End-to-end CLI checks of calib / active / points / training (bad input: exit 2, one stderr line).
 if(TARGET parallax)
   add_test(NAME cli_active COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_active.sh $<TARGET_FILE:parallax>)
   add_test(NAME cli_calib COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_calib.sh $<TARGET_FILE:parallax> ${PX_DATA_DIR})
@@ -45,6 +45,8 @@ if(TARGET parallax)
   set_tests_properties(cli_calib PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe" LABELS dataset SKIP_RETURN_CODE 77 TIMEOUT 120)
   add_test(NAME cli_points COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_points.sh $<TARGET_FILE:parallax> ${PX_DATA_DIR})
   set_tests_properties(cli_points PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe" LABELS dataset SKIP_RETURN_CODE 77 TIMEOUT 120)
+  add_test(NAME cli_train COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_train.sh $<TARGET_FILE:parallax>)
+  set_tests_properties(cli_train PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe" LABELS unit TIMEOUT 300)
 endif()
 px_add_test(scene SOURCES scene/test_scene.cpp LIBS px_scene)
 px_add_test(scene_gltf SOURCES scene/test_gltf.cpp LIBS px_scene DATASET)

@@ -1,6 +1,7 @@
 // `parallax nerf train|render|mesh` and `parallax bench nerf`.
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -57,7 +58,30 @@ struct TrainArgs {
   uint32_t target = 1u << 18, log2_table = 19;
   float ema = 0.95f, aabb_scale = 0;
   bool eval = false, deterministic = false, huber = false, json = false, log2_given = false, fp16_grid = false;
+  std::vector<int> eval_at;
 };
+
+struct EvalScore {
+  double psnr = 0, ssim = 0;
+  nlohmann::json per_image = nlohmann::json::array();  // PSNR of each
+};
+
+// Renders the first n views of `v` over white and scores them; PNGs go to `png_dir` when given.
+EvalScore evaluate(GpuField& f, const Dataset& v, size_t n, const fs::path& png_dir) {
+  const std::array<float, 3> bg = {1, 1, 1};
+  EvalScore e;
+  if (!png_dir.empty()) fs::create_directories(png_dir);
+  for (size_t i = 0; i < n; ++i) {
+    ImageF im = f.render(v.cameras[i], bg);
+    const ImageF gt = ground_truth(v, i, bg);
+    const double p = learn::psnr(im, gt);
+    e.psnr += p / double(n);
+    e.ssim += learn::ssim(im, gt) / double(n);
+    e.per_image.push_back(p);
+    if (!png_dir.empty()) io::write_png((png_dir / strf("%03zu.png", i)).string(), to_u8(im));
+  }
+  return e;
+}
 
 void train(const TrainArgs& a) {
   gpu::Context& ctx = gpu::default_context();
@@ -83,6 +107,18 @@ void train(const TrainArgs& a) {
                        start.step, a.steps));
     move_to(d, start.world_to_grid);  // the model's grid wins, as its config does
   }
+  for (int e : a.eval_at)
+    if (e <= int(start.step) || e > a.steps)
+      throw Error(strf("--eval-at: step %d is outside %u..%d (the run's steps)", e, start.step + 1, a.steps));
+  // The held-out split loads before training, so a missing one fails at once.
+  const bool scoring = a.eval || !a.eval_at.empty();
+  const std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
+  Dataset v;
+  if (scoring) {
+    v = load_dataset(a.data, split, true, a.downscale);
+    move_to(v, start.world_to_grid);
+  }
+  const size_t n_eval = std::min<size_t>(v.cameras.size(), size_t(a.eval_images));
   TrainOptions o;
   o.target_samples = a.target;
   o.deterministic = a.deterministic;
@@ -100,6 +136,8 @@ void train(const TrainArgs& a) {
   fs::create_directories(a.out);
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
+  double eval_s = 0;  // kept out of the training time
+  nlohmann::json evals = nlohmann::json::array();
   double rays = 0, samples = 0, marched = 0, loss_ema = 0;
   std::map<std::string, double> stage_ms;  // GPU time per stage, summed
   StepStats st;
@@ -110,7 +148,7 @@ void train(const TrainArgs& a) {
     samples += st.samples;
     marched += st.marched;
     loss_ema = i == first ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
-    double secs = t.seconds();
+    double secs = t.seconds() - eval_s;
     // PSNR from the loss only where the loss is L2.
     std::string psnr = o.loss == 0 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
@@ -119,8 +157,18 @@ void train(const TrainArgs& a) {
       f.sync().save(fs::path(a.out) / "checkpoint.pxnerf");
       f.save_state(fs::path(a.out) / "checkpoint_adam.bin");
     }
+    if (std::find(a.eval_at.begin(), a.eval_at.end(), i + 1) != a.eval_at.end()) {
+      Timer et;
+      EvalScore e = evaluate(f, v, n_eval, {});
+      eval_s += et.seconds();
+      evals.push_back({{"step", i + 1}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval},
+                       {"train_seconds", t.seconds() - eval_s}});
+      prog.note(strf("eval at %d: %zu %s images, PSNR %.2f dB SSIM %.4f (%.0f s of training)", i + 1, n_eval,
+                     split.c_str(), e.psnr, e.ssim, t.seconds() - eval_s));
+      write_json(fs::path(a.out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short
+    }
   }
-  double wall = t.seconds();
+  double wall = t.seconds() - eval_s;
   prog.finish();
   const Model& m = f.sync();
   m.save(fs::path(a.out) / "model.pxnerf");
@@ -144,27 +192,16 @@ void train(const TrainArgs& a) {
   j["deterministic"] = a.deterministic;
   j["ema_decay"] = a.ema;
   j["fp16_grid"] = a.fp16_grid;
+  if (!evals.empty()) j["evaluations"] = evals;
   if (a.eval) {
-    std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
-    Dataset v = load_dataset(a.data, split, true, a.downscale);
-    move_to(v, m.world_to_grid);
-    std::array<float, 3> bg = {1, 1, 1};
-    fs::create_directories(fs::path(a.out) / split);
-    double sum = 0;
-    size_t n = std::min<size_t>(v.cameras.size(), size_t(a.eval_images));
-    nlohmann::json per = nlohmann::json::array();
-    for (size_t i = 0; i < n; ++i) {
-      ImageF im = f.render(v.cameras[i], bg);
-      double p = learn::psnr(im, ground_truth(v, i, bg));
-      sum += p;
-      per.push_back(p);
-      io::write_png((fs::path(a.out) / split / strf("%03zu.png", i)).string(), to_u8(im));
-    }
+    EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
     j["eval_split"] = split;
-    j["eval_images"] = n;
-    j["eval_psnr"] = n ? sum / n : 0.0;
-    j["eval_psnr_per_image"] = per;
-    std::fprintf(stderr, "eval: %zu %s images, mean PSNR %.2f dB (white background)\n", n, split.c_str(), n ? sum / n : 0.0);
+    j["eval_images"] = n_eval;
+    j["eval_psnr"] = e.psnr;
+    j["eval_ssim"] = e.ssim;
+    j["eval_psnr_per_image"] = e.per_image;
+    log::info("eval: %zu %s images, mean PSNR %.2f dB, SSIM %.4f (white background)", n_eval, split.c_str(), e.psnr,
+              e.ssim);
   }
   write_json(fs::path(a.out) / "metrics.json", j);
   if (a.json) std::printf("%s\n", j.dump().c_str());
@@ -191,8 +228,11 @@ void add_nerf(Families& fam) {
   tr->add_option("--checkpoint-every", ta->checkpoint_every,
                  "Write checkpoint.pxnerf and checkpoint_adam.bin every N steps")->check(CLI::Range(1, 1000000));
   tr->add_option("--resume", ta->resume, "Continue from a model (e.g. checkpoint.pxnerf) up to --steps in total");
-  tr->add_option("--eval-images", ta->eval_images, "With --eval: how many val images (default 10)");
+  tr->add_option("--eval-images", ta->eval_images, "With --eval or --eval-at: how many val images (default 10)");
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
+  tr->add_option("--eval-at", ta->eval_at,
+                 "Also score the val (or test) split after these steps, e.g. 500,2000 (metrics.json "
+                 "\"evaluations\", written as they come)")->delimiter(',');
   tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
   tr->add_flag("--fp16-grid", ta->fp16_grid, "Training reads the hash grid from an fp16 copy (fp32 master weights)");

@@ -50,6 +50,7 @@ void add_train(CLI::App& splat) {
     float scale = 1;
     bool white = false, eval = false, json = false;
     uint32_t checkpoint_every = 0, start_iter = 0;
+    std::vector<uint32_t> eval_at;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--data", o->data, "Dataset folder: transforms_train.json (and _val/_test), or COLMAP sparse/0 + images/")->required();
@@ -62,6 +63,9 @@ void add_train(CLI::App& splat) {
   cmd->add_flag("--mcmc", o->t.mcmc, "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
   cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
   cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
+  cmd->add_option("--eval-at", o->eval_at,
+                  "Also score the val/test split after these iterations, e.g. 1000,7000 (metrics.json "
+                  "\"evaluations\", written as they come)")->delimiter(',');
   cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
   cmd->add_option("--ssim-weight", o->t.ssim_weight, "D-SSIM weight in the loss (default 0.2)");
   cmd->add_flag("--deterministic", o->t.deterministic, "Bit-identical reruns (no float atomics)");
@@ -75,7 +79,11 @@ void add_train(CLI::App& splat) {
   cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
   cmd->callback([o] {
     o->t.check();
+    for (uint32_t e : o->eval_at)
+      if (e == 0 || e > o->t.iters) fail("--eval-at", strf("iteration %u is outside 1..%u (--iters)", e, o->t.iters));
     splat::Dataset d = splat::load_dataset(o->data, o->scale, o->white, true);
+    if ((o->eval || !o->eval_at.empty()) && d.test.empty())
+      fail(o->data, "--eval: no transforms_val.json or transforms_test.json");
     splat::Model init;
     const splat::Model* initp = nullptr;
     uint32_t start = 0;
@@ -116,6 +124,8 @@ void add_train(CLI::App& splat) {
     write_json(fs::path(o->out) / "config.json", cfg);
     Progress bar("splat train", o->t.iters, "it", start);
     Timer timer;
+    double eval_secs = 0;  // kept out of the training time
+    nlohmann::json evals = nlohmann::json::array();
     splat::StepStats st;
     double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
     std::map<std::string, double> stage_sum;  // GPU ms per stage, summed over steps
@@ -131,8 +141,19 @@ void add_train(CLI::App& splat) {
         t.save_optimizer((fs::path(o->out) / "checkpoint_adam.bin").string());
         write_json(fs::path(o->out) / "checkpoint.json", {{"iteration", i + 1}});
       }
+      if (std::find(o->eval_at.begin(), o->eval_at.end(), i + 1) != o->eval_at.end()) {
+        Timer et;
+        auto [p, s] = t.evaluate(d.test);
+        eval_secs += et.seconds();
+        const double train_s = timer.seconds() - eval_secs;
+        evals.push_back({{"iteration", i + 1}, {"psnr", p}, {"ssim", s}, {"views", d.test.size()},
+                         {"gaussians", st.gaussians}, {"train_seconds", train_s}});
+        bar.note(strf("eval at %u: val PSNR %.3f dB SSIM %.4f (%zu views, %zu Gaussians, %.0f s of training)", i + 1,
+                      p, s, d.test.size(), st.gaussians, train_s));
+        write_json(fs::path(o->out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short
+      }
     }
-    double secs = timer.seconds();
+    double secs = timer.seconds() - eval_secs;
     bar.finish();
     splat::write_ply((fs::path(o->out) / "point_cloud.ply").string(), t.model());
     const double steps = std::max(1u, o->t.iters - start);
@@ -146,9 +167,10 @@ void add_train(CLI::App& splat) {
                         {"ms_per_iteration", 1e3 * secs / steps},
                         {"train_loss", loss_ema},
                         {"train_psnr", psnr_ema}};
+    if (!evals.empty()) m["evaluations"] = evals;
     if (o->eval) {
-      if (d.test.empty()) fail(o->data, "--eval: no transforms_val.json or transforms_test.json");
-      auto [p, s] = t.evaluate(d.test);
+      const bool have = !evals.empty() && evals.back()["iteration"] == o->t.iters;
+      auto [p, s] = have ? std::pair<double, double>(evals.back()["psnr"], evals.back()["ssim"]) : t.evaluate(d.test);
       m["val"] = {{"psnr", p}, {"ssim", s}, {"views", d.test.size()}};
     }
     write_json(fs::path(o->out) / "metrics.json", m);

@@ -36,6 +36,13 @@ void Progress::finish(const std::string& status) {
   draw(true);
 }
 
+void Progress::note(const std::string& line) {
+  if (quiet_) return;
+  std::fputs(((tty_ ? "\r" + line + "\033[K\n" : line + "\n")).c_str(), stderr);
+  if (tty_ && !finished_) draw(false);
+  std::fflush(stderr);
+}
+
 static std::string hms(double s) {
   int t = int(s + 0.5);
   return t >= 3600 ? strf("%d:%02d:%02d", t / 3600, t / 60 % 60, t % 60) : strf("%d:%02d", t / 60, t % 60);

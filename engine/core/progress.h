@@ -18,6 +18,8 @@ class Progress {
   // Advance to `done`; `status` is free text (e.g. "loss 0.012 psnr 28.1").
   void update(uint64_t done, const std::string& status = {});
   void finish(const std::string& status = {});
+  // A line of its own (an evaluation, say) printed above the bar.
+  void note(const std::string& line);
 
  private:
   void draw(bool final);

@@ -1,0 +1,35 @@
+#!/bin/bash
+# End to end: a tiny scene dataset -> splat train / nerf train with --eval-at
+# (evaluations in metrics.json), and bad --eval-at (exit 2, no output folder).
+# usage: cli_train.sh PARALLAX
+set -u
+P=$1
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
+"$P" -q scene render object_orbit --out "$T/data" --width 32 --height 32 --views 10 --split 60/40/0 --points 500 \
+  --supersample 1 >/dev/null || fail "scene render"
+"$P" -q splat train --data "$T/data" --out "$T/splat" --iters 4 --init-points 300 --eval-at 2,4 --eval --json \
+  >"$T/s.json" || fail "splat train"
+python3 - "$T/s.json" "$T/splat/metrics.json" <<'PY' || fail "splat train --eval-at"
+import json, sys
+for f in sys.argv[1:]:
+    j = json.load(open(f))
+    e = j["evaluations"]
+    assert [x["iteration"] for x in e] == [2, 4], e
+    assert all(x["views"] == 4 and 0 < x["psnr"] < 100 and 0 < x["ssim"] <= 1 for x in e), e
+    assert j["val"]["psnr"] == e[-1]["psnr"], j  # the final score is the last evaluation's
+PY
+"$P" -q nerf train --data "$T/data" --out "$T/nerf" --steps 2 --target-samples 2048 --log2-table 12 --eval-at 1 \
+  --eval --eval-images 2 --json >"$T/n.json" || fail "nerf train"
+python3 - "$T/n.json" <<'PY' || fail "nerf train --eval-at"
+import json, sys
+j = json.load(open(sys.argv[1]))
+e = j["evaluations"]
+assert [x["step"] for x in e] == [1] and e[0]["images"] == 2 and 0 < e[0]["ssim"] <= 1, e
+assert j["eval_images"] == 2 and "eval_ssim" in j, j
+PY
+bad splat train --data "$T/data" --out "$T/x" --iters 4 --eval-at 5
+bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
+[ ! -e "$T/x" ] || fail "bad --eval-at left an output folder"
+echo "cli_train: ok"

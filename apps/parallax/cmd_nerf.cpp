@@ -157,7 +157,9 @@ void train(const TrainArgs& a) {
       f.sync().save(fs::path(a.out) / "checkpoint.pxnerf");
       f.save_state(fs::path(a.out) / "checkpoint_adam.bin");
     }
-    if (std::find(a.eval_at.begin(), a.eval_at.end(), i + 1) != a.eval_at.end()) {
+    // The last step's score, when --eval asks for one, comes from the final evaluation below.
+    const bool final_one = a.eval && i + 1 == a.steps;
+    if (!final_one && std::find(a.eval_at.begin(), a.eval_at.end(), i + 1) != a.eval_at.end()) {
       Timer et;
       EvalScore e = evaluate(f, v, n_eval, {});
       eval_s += et.seconds();
@@ -192,9 +194,10 @@ void train(const TrainArgs& a) {
   j["deterministic"] = a.deterministic;
   j["ema_decay"] = a.ema;
   j["fp16_grid"] = a.fp16_grid;
-  if (!evals.empty()) j["evaluations"] = evals;
   if (a.eval) {
     EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
+    if (std::find(a.eval_at.begin(), a.eval_at.end(), a.steps) != a.eval_at.end())
+      evals.push_back({{"step", a.steps}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", wall}});
     j["eval_split"] = split;
     j["eval_images"] = n_eval;
     j["eval_psnr"] = e.psnr;
@@ -203,6 +206,7 @@ void train(const TrainArgs& a) {
     log::info("eval: %zu %s images, mean PSNR %.2f dB, SSIM %.4f (white background)", n_eval, split.c_str(), e.psnr,
               e.ssim);
   }
+  if (!evals.empty()) j["evaluations"] = evals;
   write_json(fs::path(a.out) / "metrics.json", j);
   if (a.json) std::printf("%s\n", j.dump().c_str());
   else std::printf("trained %d steps in %.1f s; model %s\n", run, wall, (fs::path(a.out) / "model.pxnerf").c_str());

@@ -20,14 +20,14 @@ for f in sys.argv[1:]:
     assert all(x["views"] == 4 and 0 < x["psnr"] < 100 and 0 < x["ssim"] <= 1 for x in e), e
     assert j["val"]["psnr"] == e[-1]["psnr"], j  # the final score is the last evaluation's
 PY
-"$P" -q nerf train --data "$T/data" --out "$T/nerf" --steps 2 --target-samples 2048 --log2-table 12 --eval-at 1 \
+"$P" -q nerf train --data "$T/data" --out "$T/nerf" --steps 2 --target-samples 2048 --log2-table 12 --eval-at 1,2 \
   --eval --eval-images 2 --json >"$T/n.json" || fail "nerf train"
 python3 - "$T/n.json" <<'PY' || fail "nerf train --eval-at"
 import json, sys
 j = json.load(open(sys.argv[1]))
 e = j["evaluations"]
-assert [x["step"] for x in e] == [1] and e[0]["images"] == 2 and 0 < e[0]["ssim"] <= 1, e
-assert j["eval_images"] == 2 and "eval_ssim" in j, j
+assert [x["step"] for x in e] == [1, 2] and e[0]["images"] == 2 and 0 < e[0]["ssim"] <= 1, e
+assert j["eval_images"] == 2 and j["eval_psnr"] == e[-1]["psnr"], j  # the last step is scored once
 PY
 bad splat train --data "$T/data" --out "$T/x" --iters 4 --eval-at 5
 bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0

@@ -1,4 +1,4 @@
-// `parallax splat train|render|orbit` and `parallax bench splat`: 3D Gaussian
+// `parallax splat train|render|orbit|export` and `parallax bench splat`: 3D Gaussian
 // splatting on the GPU (engine/splat).
 #include <nlohmann/json.hpp>
 
@@ -290,6 +290,20 @@ void add_orbit(CLI::App& splat) {
   });
 }
 
+void add_export(CLI::App& splat) {
+  auto* cmd = splat.add_subcommand("export", "Convert a splat PLY to the web viewers' .splat format");
+  auto model = std::make_shared<std::string>(), out = std::make_shared<std::string>();
+  cmd->add_option("--model", *model, "Gaussian splat PLY")->required();
+  cmd->add_option("--out", *out, "Output .splat file (32 bytes per Gaussian)")->required();
+  cmd->callback([model, out] {
+    splat::Model m = splat::read_ply(*model);
+    if (m.size() == 0) fail(*model, "no Gaussians");
+    splat::write_splat(*out, m);
+    std::printf("wrote %zu Gaussians to %s (SH degree %u dropped to its DC colour)\n", m.size(), out->c_str(),
+                m.sh_degree);
+  });
+}
+
 // ---------------------------------------------------------------- bench
 
 void add_bench(CLI::App& bench) {
@@ -370,11 +384,12 @@ void add_bench(CLI::App& bench) {
 }  // namespace
 
 void add_splat(Families& f) {
-  auto* splat = f.app.add_subcommand("splat", "3D Gaussian splatting: train, render, orbit");
+  auto* splat = f.app.add_subcommand("splat", "3D Gaussian splatting: train, render, orbit, export");
   splat->require_subcommand(1);
   add_train(*splat);
   add_render(*splat);
   add_orbit(*splat);
+  add_export(*splat);
   add_bench(f.bench);
 }
 

@@ -1,6 +1,6 @@
 #!/bin/bash
 # End to end: a tiny scene dataset -> splat train / nerf train with --eval-at
-# (evaluations in metrics.json), and bad --eval-at (exit 2, no output folder).
+# (evaluations in metrics.json), splat export, and bad input (exit 2, no output).
 # usage: cli_train.sh PARALLAX
 set -u
 P=$1
@@ -29,6 +29,13 @@ e = j["evaluations"]
 assert [x["step"] for x in e] == [1, 2] and e[0]["images"] == 2 and 0 < e[0]["ssim"] <= 1, e
 assert j["eval_images"] == 2 and j["eval_psnr"] == e[-1]["psnr"], j  # the last step is scored once
 PY
+# .splat export: 32 bytes per Gaussian of the trained PLY.
+"$P" -q splat export --model "$T/splat/point_cloud.ply" --out "$T/m.splat" >/dev/null || fail "splat export"
+n=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['gaussians'])" "$T/s.json")
+[ "$(stat -c %s "$T/m.splat")" -eq $((32 * n)) ] || fail "splat export: $(stat -c %s "$T/m.splat") bytes for $n Gaussians"
+head -c 1000 "$T/splat/point_cloud.ply" >"$T/cut.ply"
+bad splat export --model "$T/cut.ply" --out "$T/cut.splat"
+[ ! -e "$T/cut.splat" ] || fail "splat export of a truncated PLY left a file"
 bad splat train --data "$T/data" --out "$T/x" --iters 4 --eval-at 5
 bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
 [ ! -e "$T/x" ] || fail "bad --eval-at left an output folder"

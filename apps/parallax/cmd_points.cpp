@@ -251,6 +251,7 @@ void add_register(CLI::App& pts) {
     double voxel = 0, max_dist = 0;
     int max_iter = 30;
     bool json = false;
+    points::NdtOptions ndt;
   };
   auto o = std::make_shared<O>();
   cmd->add_option("SOURCE", o->src, "Source cloud")->required();
@@ -261,6 +262,10 @@ void add_register(CLI::App& pts) {
   cmd->add_option("--init", o->init, "Initial 4x4 transform (16 numbers, row-major)");
   cmd->add_option("--kernel", o->kernel, "Robust kernel: none | huber[:k] | cauchy[:k] | tukey[:k]");
   cmd->add_option("--max-iter", o->max_iter, "Iteration limit (ICP variants, NDT)");
+  cmd->add_option("--ndt-step", o->ndt.step_size, "NDT: longest line-search step (PCL setStepSize; default 0.1)");
+  cmd->add_option("--ndt-epsilon", o->ndt.transformation_epsilon,
+                  "NDT: stop once a step moves less than this (PCL setTransformationEpsilon; default 1e-4)");
+  cmd->add_option("--ndt-outlier-ratio", o->ndt.outlier_ratio, "NDT: outlier ratio of the score (default 0.55)");
   cmd->add_option("--out", o->out, "Write the 4x4 transform here");
   cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
   cmd->callback([o] {
@@ -271,6 +276,9 @@ void add_register(CLI::App& pts) {
     opt.kernel = points::RobustKernel::parse(o->kernel);
     opt.max_iterations = o->max_iter;
     check_option(o->voxel >= 0, "--voxel", "must be non-negative");
+    check_option(o->ndt.step_size > 0, "--ndt-step", "must be positive");
+    check_option(o->ndt.transformation_epsilon >= 0, "--ndt-epsilon", "must be non-negative");
+    check_option(o->ndt.outlier_ratio > 0 && o->ndt.outlier_ratio < 1, "--ndt-outlier-ratio", "must be in (0, 1)");
     double unit = o->voxel > 0 ? o->voxel : 0.25;  // neighbourhood scale
     opt.max_dist = o->max_dist > 0 ? o->max_dist : o->voxel > 0 ? 4 * o->voxel : 1.0;
     Eigen::Matrix4d init = o->init.empty() ? Eigen::Matrix4d::Identity() : points::read_matrix4(o->init);
@@ -287,7 +295,7 @@ void add_register(CLI::App& pts) {
     else if (m == "p2plane") r = points::icp_point_to_plane(s, t, init, opt);
     else if (m == "gicp") r = points::gicp(s, t, init, opt);
     else if (m == "ndt") {
-      points::NdtOptions no;
+      points::NdtOptions no = o->ndt;
       no.resolution = o->max_dist > 0 ? o->max_dist : 4 * unit;
       no.max_iterations = o->max_iter;
       r = points::ndt(s, t, init, no);

@@ -29,6 +29,12 @@ bad "unknown point-cloud extension" points convert "$T/a.ply" "$T/a.xyz"
 bad "--sor" points filter "$T/a.ply" "$T/b.ply" --sor 5
 [ ! -e "$T/b.ply" ] || fail "bad filter left an output"
 bad "--method" points register "$T/a.ply" "$T/a.ply" --method nope
+# NDT with its PCL knobs: a coarser step still converges on the lidar pair; bad values are refused.
+"$P" points register "$D/lidar-pair/source.ply" "$D/lidar-pair/target.ply" --method ndt --voxel 0.5 --max-dist 2 \
+  --ndt-step 0.05 --ndt-epsilon 1e-3 --ndt-outlier-ratio 0.5 --json > "$T/ndt.json" || fail "register ndt"
+grep -q '"fitness": 0.9' "$T/ndt.json" || fail "register ndt fitness: $(cat "$T/ndt.json")"
+bad "--ndt-outlier-ratio" points register "$T/a.ply" "$T/a.ply" --method ndt --ndt-outlier-ratio 1
+bad "--ndt-step" points register "$T/a.ply" "$T/a.ply" --method ndt --ndt-step 0
 bad "--orient" points normals "$T/a.ply" "$T/c.ply" --orient sideways
 head -c 300 "$D/las/simple.las" > "$T/cut.las"
 bad "truncated" points info "$T/cut.las"

@@ -113,6 +113,11 @@ void run_stereo(const std::string& left, const std::string& right, const CalibAr
   const auto r = calib::stereo_rectify(s.left, s.right, s.R, s.T, ro);
   const double row_err = calib::rectified_row_error(s.left, s.right, r, d.left, d.right);
   calib::write_stereo_calib(a.out, s, r, {board.cols, board.rows, a.square, d.used, d.rejected});
+  // X_right = R X_left + T: a usual rig (right camera to the right, or below) has T.x (T.y) < 0.
+  if ((r.vertical ? s.T.y() : s.T.x()) > 0)
+    log::warn("calib stereo: T.%s = %+.5f > 0: the --right camera sits %s the --left one, so rectified disparities "
+              "are negative (stereo match --min-disp < 0); swap --left and --right for positive ones",
+              r.vertical ? "y" : "x", r.vertical ? s.T.y() : s.T.x(), r.vertical ? "above" : "left of");
   if (a.json) {
     json views = json::array();
     for (size_t v = 0; v < d.used.size(); ++v)

@@ -10,7 +10,9 @@ trap 'rm -rf "$T"' EXIT
 . "$(dirname "$0")/cli_lib.sh"
 "$P" -q calib mono --images "$D/left*.jpg" --board 9x6 --square 1 --out "$T/mono.json" --json >"$T/m.json" || fail "calib mono"
 python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['rms']<0.1575 and len(j['views'])>=24, j['rms']" "$T/m.json" || fail "calib mono --json"
-"$P" -q calib stereo --left "$D/left*.jpg" --right "$D/right*.jpg" --board 9x6 --out "$T/st.json" --json >"$T/s.json" || fail "calib stereo"
+"$P" -q calib stereo --left "$D/left*.jpg" --right "$D/right*.jpg" --board 9x6 --out "$T/st.json" --json >"$T/s.json" 2>"$T/s.err" || fail "calib stereo"
+# This set's "right" camera sits left of its "left" one: the run says so.
+grep -q "T.x = +.* > 0" "$T/s.err" || fail "calib stereo: no warning for T.x > 0: $(cat "$T/s.err")"
 python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['rms']<0.189 and j['rectified_row_error']<0.134, j['rms']" "$T/s.json" || fail "calib stereo --json"
 "$P" -q stereo rectify --calib "$T/st.json" --left "$D/left01.jpg" --right "$D/right01.jpg" --out "$T/rect" >/dev/null || fail "stereo rectify"
 [ -s "$T/rect/pair_lines.png" ] || fail "no pair_lines.png"

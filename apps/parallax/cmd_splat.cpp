@@ -98,20 +98,25 @@ void add_train(CLI::App& splat) {
       init = splat::read_ply(o->resume);
       initp = &init;
       start = o->start_iter;
-      if (fs::exists(fs::path(o->resume).parent_path() / "checkpoint.json") && !start) {
-        auto j = nlohmann::json::parse(read_text(fs::path(o->resume).parent_path() / "checkpoint.json"));
-        start = j.value("iteration", 0u);
-      }
     }
+    // A checkpoint.ply has its iteration (checkpoint.json) and Adam's state beside it; any other PLY starts
+    // with fresh moments at --start-iter.
+    const fs::path ck_dir = fs::path(o->resume).parent_path();
+    const bool checkpoint = !o->resume.empty() && fs::path(o->resume).filename() == "checkpoint.ply";
+    if (checkpoint && !start && fs::exists(ck_dir / "checkpoint.json"))
+      start = nlohmann::json::parse(read_text(ck_dir / "checkpoint.json")).value("iteration", 0u);
     gpu::Context& ctx = gpu::default_context();
     splat::Trainer t(ctx, d, o->t, initp);
     if (start) t.set_iteration(start);
-    // Adam's state saved beside a checkpoint: resume with the moments too.
-    if (!o->resume.empty()) {
-      fs::path st = fs::path(o->resume).parent_path() / "checkpoint_adam.bin";
-      if (fs::path(o->resume).filename() == "checkpoint.ply" && fs::exists(st)) t.load_optimizer(st.string());
-      start = t.iteration();  // the state's own iteration where it has one
+    if (checkpoint && fs::exists(ck_dir / "checkpoint_adam.bin")) {
+      t.load_optimizer((ck_dir / "checkpoint_adam.bin").string());
+      start = t.iteration();  // the state's own iteration
     }
+    if (start >= o->t.iters)
+      fail(o->resume, strf("iteration: the run is at iteration %u; --iters %u is the total to train to", start,
+                           o->t.iters));
+    for (uint32_t e : o->eval_at)
+      if (e <= start) fail("--eval-at", strf("iteration %u is not after the resumed iteration %u", e, start));
     nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
                           {"sh_degree", o->t.sh_degree}, {"scale", o->scale},
                           {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians}, {"mcmc", o->t.mcmc},

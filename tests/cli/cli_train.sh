@@ -10,7 +10,7 @@ trap 'rm -rf "$T"' EXIT
 "$P" -q scene render object_orbit --out "$T/data" --width 32 --height 32 --views 10 --split 60/40/0 --points 500 \
   --supersample 1 >/dev/null || fail "scene render"
 "$P" -q splat train --data "$T/data" --out "$T/splat" --iters 4 --init-points 300 --eval-at 2,4 --eval --json \
-  >"$T/s.json" || fail "splat train"
+  --checkpoint-every 2 >"$T/s.json" || fail "splat train"
 python3 - "$T/s.json" "$T/splat/metrics.json" <<'PY' || fail "splat train --eval-at"
 import json, sys
 for f in sys.argv[1:]:
@@ -29,6 +29,18 @@ e = j["evaluations"]
 assert [x["step"] for x in e] == [1, 2] and e[0]["images"] == 2 and 0 < e[0]["ssim"] <= 1, e
 assert j["eval_images"] == 2 and j["eval_psnr"] == e[-1]["psnr"], j  # the last step is scored once
 PY
+# Resume: any PLY but checkpoint.ply starts at --start-iter (0), whatever checkpoint.json lies beside it;
+# checkpoint.ply continues from its iteration, and refuses an --iters it has already reached.
+"$P" -q splat train --data "$T/data" --out "$T/r1" --iters 2 --resume "$T/splat/point_cloud.ply" --json >"$T/r1.json" \
+  || fail "splat train --resume point_cloud.ply"
+python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['train_loss'] > 0, j" "$T/r1.json" \
+  || fail "splat resume from point_cloud.ply trained nothing"
+"$P" -q splat train --data "$T/data" --out "$T/r2" --iters 6 --resume "$T/splat/checkpoint.ply" --eval-at 6 \
+  --json >"$T/r2.json" || fail "splat train --resume checkpoint.ply"
+python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['evaluations'][0]['iteration']==6, j" "$T/r2.json" \
+  || fail "splat resume: evaluations"
+bad splat train --data "$T/data" --out "$T/x" --iters 4 --resume "$T/splat/checkpoint.ply"
+bad splat train --data "$T/data" --out "$T/x" --iters 6 --resume "$T/splat/checkpoint.ply" --eval-at 3
 # .splat export: 32 bytes per Gaussian of the trained PLY.
 "$P" -q splat export --model "$T/splat/point_cloud.ply" --out "$T/m.splat" >/dev/null || fail "splat export"
 n=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['gaussians'])" "$T/s.json")

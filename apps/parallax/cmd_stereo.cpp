@@ -128,15 +128,16 @@ void run_match(const MatchOpts& m) {
   size_t pts = stereo::write_outputs(m.out, r, o, L.colour, calib ? &*calib : nullptr);
   if (m.json) {
     nlohmann::json j{{"width", L.im.width()}, {"height", L.im.height()}, {"ndisp", o.ndisp()},
-                     {"gpu_ms", r.gpu_ms}, {"total_ms", r.total_ms}, {"invalid_before_fill", r.invalid_before_fill},
+                     {"gpu_ms", r.gpu_ms}, {"refine_ms", r.refine_ms}, {"total_ms", r.total_ms},
+                     {"invalid_before_fill", r.invalid_before_fill},
                      {"points", pts}, {"out", m.out}};
     for (auto& [k, v] : r.timings) j["stages_ms"][k] = v;
     std::printf("%s\n", j.dump(2).c_str());
   } else {
-    std::printf("stereo match: %dx%d, disparities %d..%d, %s/%s, %d paths: GPU %.1f ms, total %.1f ms, "
-                "invalid before fill %.1f %%%s\n",
+    std::printf("stereo match: %dx%d, disparities %d..%d, %s/%s, %d paths: GPU %.1f ms, host refinement "
+                "%.1f ms, total %.1f ms, invalid before fill %.1f %%%s\n",
                 L.im.width(), L.im.height(), o.min_disp, o.max_disp - 1, m.method.c_str(), m.cost.c_str(), o.paths,
-                r.gpu_ms, r.total_ms, 100 * r.invalid_before_fill,
+                r.gpu_ms, r.refine_ms, r.total_ms, 100 * r.invalid_before_fill,
                 calib ? strf(", %zu points", pts).c_str() : "");
   }
 }

@@ -8,7 +8,7 @@
 #include <random>
 
 #include "core/error.h"
-#include "points/parallel.h"
+#include "core/parallel.h"
 
 namespace px::points {
 namespace {

@@ -8,7 +8,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "points/kdtree.h"
-#include "points/parallel.h"
+#include "core/parallel.h"
 
 namespace px::points {
 namespace {

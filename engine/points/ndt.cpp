@@ -8,7 +8,7 @@
 #include <unordered_map>
 
 #include "core/error.h"
-#include "points/parallel.h"
+#include "core/parallel.h"
 #include "points/registration.h"
 #include "points/se3.h"
 

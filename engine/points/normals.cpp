@@ -7,7 +7,7 @@
 #include <queue>
 
 #include "core/error.h"
-#include "points/parallel.h"
+#include "core/parallel.h"
 
 namespace px::points {
 

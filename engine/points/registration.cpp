@@ -13,7 +13,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
-#include "points/parallel.h"
+#include "core/parallel.h"
 #include "points/se3.h"
 
 namespace px::points {

@@ -9,7 +9,7 @@
 #include <unordered_set>
 
 #include "core/error.h"
-#include "points/parallel.h"
+#include "core/parallel.h"
 
 namespace px::points {
 namespace {

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/log.h"
+#include "core/parallel.h"
 #include "gpu/buffer.h"
 #include "gpu/context.h"
 #include "gpu/kernel.h"
@@ -276,7 +277,9 @@ Result Matcher::match(const ImageU16& left, const ImageU16& right, int bits, con
   r.raw = raw.disp;
   r.disparity = std::move(raw.disp);
   r.confidence = std::move(raw.conf);
+  const auto t1 = std::chrono::steady_clock::now();
   post_process(r, raw.disp_r, o);
+  r.refine_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t1).count();
   r.gpu_ms = gpu_ms_;
   r.timings = timings_;
   r.total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -289,9 +292,13 @@ Result Matcher::match(const ImageU8& left, const ImageU8& right, const Options& 
 
 // ---------------------------------------------------------- refinement ----
 
+// Rows are independent in lr_check, median_filter and fill_invalid's first
+// pass, so they run on all cores (same result as one thread); the speckle
+// filter's flood fill stays serial.
 void lr_check(ImageF& disp, const Image<int32_t>& disp_r, float thresh) {
   const int W = disp.width(), H = disp.height();
-  for (int y = 0; y < H; ++y)
+  parallel_for(size_t(H), [&](size_t yy) {
+    const int y = int(yy);
     for (int x = 0; x < W; ++x) {
       float d = disp.at(x, y);
       if (std::isnan(d)) continue;
@@ -300,6 +307,7 @@ void lr_check(ImageF& disp, const Image<int32_t>& disp_r, float thresh) {
                 std::fabs(float(disp_r.at(xr, y)) - d) <= thresh;
       if (!ok) disp.at(x, y) = kNaN;
     }
+  }, 16);
 }
 
 void median_filter(ImageF& disp, int k) {
@@ -307,8 +315,9 @@ void median_filter(ImageF& disp, int k) {
   if (k > 5) throw Error(strf("stereo: median window %d; 3 or 5 supported", k));
   const int W = disp.width(), H = disp.height(), r = k / 2;
   ImageF out = disp;
-  float v[25];  // k <= 5: the valid window values, kept sorted by insertion
-  for (int y = 0; y < H; ++y)
+  parallel_for(size_t(H), [&](size_t yy) {
+    const int y = int(yy);
+    float v[25];  // k <= 5: the valid window values, kept sorted by insertion
     for (int x = 0; x < W; ++x) {
       if (std::isnan(disp.at(x, y))) continue;
       int n = 0;
@@ -322,6 +331,7 @@ void median_filter(ImageF& disp, int k) {
         }
       out.at(x, y) = v[n / 2];
     }
+  }, 16);
   disp = std::move(out);
 }
 
@@ -359,7 +369,8 @@ void speckle_filter(ImageF& disp, int min_size, float max_diff) {
 void fill_invalid(ImageF& disp) {
   const int W = disp.width(), H = disp.height();
   ImageF out = disp;
-  for (int y = 0; y < H; ++y) {
+  parallel_for(size_t(H), [&](size_t yy) {
+    const int y = int(yy);
     int x = 0;
     while (x < W) {
       if (!std::isnan(disp.at(x, y))) {
@@ -372,7 +383,7 @@ void fill_invalid(ImageF& disp) {
       float v = std::isnan(l) ? r : std::isnan(r) ? l : std::min(l, r);
       for (int i = a; i < x; ++i) out.at(i, y) = v;
     }
-  }
+  }, 16);
   // Rows with no valid pixel: take the nearest filled row.
   for (int pass = 0; pass < 2; ++pass)
     for (int yy = 0; yy < H; ++yy) {

@@ -73,7 +73,7 @@ struct Result {
   ImageF disparity;   // W x H, NaN invalid (none after fill unless nothing was valid)
   ImageF confidence;  // W x H in [0,1], 0 where the raw estimate was invalid
   ImageF raw;         // WTA output before LR check / filters, NaN invalid
-  double gpu_ms = 0, total_ms = 0;
+  double gpu_ms = 0, total_ms = 0, refine_ms = 0;  // refine: host post_process (LR check .. fill)
   std::vector<std::pair<std::string, double>> timings;
   double invalid_before_fill = 0;  // fraction
 };

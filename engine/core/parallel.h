@@ -1,5 +1,5 @@
 #pragma once
-// Fixed-chunk thread parallelism for per-point work. Chunks depend only on n
+// Fixed-chunk thread parallelism for per-point or per-row host work. Chunks depend only on n
 // and the thread count, so reductions combined in chunk order are
 // reproducible run to run on one machine.
 #include <algorithm>
@@ -7,7 +7,7 @@
 #include <thread>
 #include <vector>
 
-namespace px::points {
+namespace px {
 
 inline int thread_count() {
   unsigned n = std::thread::hardware_concurrency();
@@ -43,4 +43,4 @@ void parallel_for(size_t n, F&& f, size_t min_per_chunk = 512) {
   parallel_chunks(n, [&](size_t b, size_t e, int) { for (size_t i = b; i < e; ++i) f(i); }, min_per_chunk);
 }
 
-}  // namespace px::points
+}  // namespace px

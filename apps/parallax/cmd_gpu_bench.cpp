@@ -12,6 +12,7 @@
 #include "core/log.h"
 #include "core/timer.h"
 #include "gpu/context.h"
+#include "gpu/probe.h"
 #include "gpu/radix_sort.h"
 #include "gpu/stream.h"
 #include "gpu/gpu_interface.h"
@@ -93,33 +94,6 @@ Row bench_case(gpu::Context& ctx, uint64_t n, bool key64, bool with_values, int 
   return {what, n, ours, ours_gpu, run_std(false), run_std(true)};
 }
 
-// One read-modify-write pass per access mode; returns ns per element.
-std::vector<std::pair<std::string, double>> memory_probe(gpu::Context& ctx, uint32_t n, int reps) {
-  gpu::Buffer b4(ctx, uint64_t(n) * 16), b1(ctx, uint64_t(n) * 4);
-  {
-    gpu::Stream z(ctx);
-    z.fill(b4, 0);
-    z.fill(b1, 0);
-    z.submit_and_wait();
-  }
-  const char* names[] = {"uvec4 RMW, binding", "uvec4 RMW, address", "uint RMW, binding", "uint RMW, address"};
-  std::vector<std::pair<std::string, double>> out;
-  for (uint32_t mode = 0; mode < 4; ++mode) {
-    const gpu::Kernel& k = ctx.kernel({"gpu/mem_probe", 2, sizeof(GpuMemProbePush), {{0, mode}}});
-    GpuMemProbePush p{b4.address(), b1.address(), n, 0};
-    gpu::Stream s(ctx);
-    auto once = [&] {
-      s.stage("probe");
-      s.dispatch(k, gpu::grid_1d(ctx, (n + 1023) / 1024), {b4, b1}, p);
-      s.submit_and_wait();
-      return s.total_ms();
-    };
-    once();
-    out.push_back({names[mode], median_ms(reps, once) * 1e6 / n});
-  }
-  return out;
-}
-
 }  // namespace
 
 void add_gpu_bench(Families& fam) {
@@ -130,9 +104,12 @@ void add_gpu_bench(Families& fam) {
     mem->callback([n] {
       gpu::Context& ctx = gpu::default_context();
       std::printf("device: %s, %u elements\n", ctx.features().name.c_str(), *n);
-      for (auto& [what, ns] : memory_probe(ctx, *n, 5))
-        std::printf("%-22s %8.2f ns/element %8.2f ns/word\n", what.c_str(), ns,
-                    ns / (what.rfind("uvec4", 0) == 0 ? 4 : 1));
+      const char* names[] = {"uvec4 RMW, binding", "uvec4 RMW, address", "uint RMW, binding", "uint RMW, address"};
+      const auto ns = gpu::memory_costs(ctx, *n, 5);
+      for (int m = 0; m < 4; ++m)
+        std::printf("%-22s %8.2f ns/element %8.2f ns/word\n", names[m], ns[m], ns[m] / (m < 2 ? 4 : 1));
+      std::printf("kernels with both variants use %s here (PX_BINDINGS=0|1 overrides)\n",
+                  gpu::prefer_bindings(ctx) ? "bindings" : "device addresses");
     });
   }
   auto* cmd = fam.bench.add_subcommand("sort", "GPU radix sort vs std::sort / std::stable_sort (Mkeys/s)");

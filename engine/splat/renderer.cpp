@@ -1,5 +1,6 @@
 #include "splat/renderer.h"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -7,6 +8,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "gpu/context.h"
+#include "gpu/probe.h"
 #include "splat/splat_interface.h"
 
 namespace px::splat {
@@ -210,7 +212,7 @@ void Renderer::record_l1(gpu::Stream& s, float weight) {
 
 void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, const gpu::Buffer& target,
                   gpu::Buffer& grad, gpu::Buffer& tmp, gpu::Buffer& mom, gpu::Buffer& parts, uint32_t w, uint32_t h,
-                  float weight) {
+                  float weight, int bindings) {
   uint64_t P = uint64_t(w) * h;
   pred.check_range(0, P * 16);
   target.check_range(0, P * 16);
@@ -220,11 +222,22 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
   parts.check_range(0, P * 4);
   SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
                      parts.address(), w, h, 0, weight};
+  // The arrays are bound either way (the address variant only within one binding's range).
+  const uint64_t range = ctx.features().max_storage_buffer_range;
+  const bool fits = P * 60 <= range;
+  if (bindings == 1 && !fits)
+    throw Error(strf("splat D-SSIM: %ux%u needs %llu-byte bindings, the device binds at most %llu", w, h,
+                     (unsigned long long)(P * 60), (unsigned long long)range));
+  const uint32_t bind = bindings < 0 ? (fits && gpu::prefer_bindings(ctx)) : uint32_t(bindings == 1);
+  auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return gpu::Bind(x, 0, std::min(bytes, range)); };
   auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
   for (uint32_t pass = 0; pass < 4; ++pass) {
     uint64_t threads = pass == 1 || pass == 3 ? runs(h, w) : runs(w, h);
-    s.dispatch(ctx.kernel({"splat/loss_ssim", 0, sizeof(SplatSsimPush), {{PX_SPEC_SSIM_PASS, pass}}}),
-               gpu::grid_1d(ctx, (threads + PX_SPLAT_WG - 1) / PX_SPLAT_WG), {}, push);
+    s.dispatch(ctx.kernel({"splat/loss_ssim", 6, sizeof(SplatSsimPush),
+                           {{PX_SPEC_SSIM_PASS, pass}, {PX_SPEC_SSIM_BIND, bind}}}),
+               gpu::grid_1d(ctx, (threads + PX_SPLAT_WG - 1) / PX_SPLAT_WG),
+               {b(pred, P * 16), b(target, P * 16), b(tmp, P * 60), b(mom, P * 60), b(grad, P * 16), b(parts, P * 4)},
+               push);
   }
 }
 

@@ -63,9 +63,12 @@ struct RenderImages {
 // Records the D-SSIM gradient (11x11 Gaussian window, zero padding) of
 // weight * (1 - mean SSIM) into grad [P][4] (added); parts [P] receives the
 // per-pixel sum of SSIM over rgb. pred/target [P][4]; tmp/mom >= P * 15 floats.
+// bindings: 1 or 0 forces the kernel's binding or address variant (the same
+// result bit for bit); -1 takes gpu::prefer_bindings where the arrays fit
+// one binding.
 void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, const gpu::Buffer& target,
                   gpu::Buffer& grad, gpu::Buffer& tmp, gpu::Buffer& mom, gpu::Buffer& parts, uint32_t width,
-                  uint32_t height, float weight);
+                  uint32_t height, float weight, int bindings = -1);
 
 class Renderer {
  public:

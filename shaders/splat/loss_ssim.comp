@@ -10,6 +10,9 @@
 // costs on lavapipe. Pass 1 keeps its run's 15 moments in registers and
 // computes the SSIM map and partials there, so the moments never reach
 // memory.
+// BIND (spec constant) reads and writes the six arrays through storage-buffer
+// bindings instead of device addresses: on some lavapipe hosts a binding word
+// costs a third (gpu/probe.h); the host binds them either way.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
@@ -18,6 +21,23 @@
 layout(local_size_x = PX_SPLAT_WG) in;
 layout(push_constant) uniform Push { SplatSsimPush pc; };
 layout(constant_id = PX_SPEC_SSIM_PASS) const uint PASS = 0;
+layout(constant_id = PX_SPEC_SSIM_BIND) const uint BIND = 0;
+layout(set = 0, binding = 0, std430) buffer Pred { float pred_b[]; };
+layout(set = 0, binding = 1, std430) buffer Tgt { float tgt_b[]; };
+layout(set = 0, binding = 2, std430) buffer Tmp { float tmp_b[]; };
+layout(set = 0, binding = 3, std430) buffer Mom { float mom_b[]; };
+layout(set = 0, binding = 4, std430) buffer Grad { float grad_b[]; };
+layout(set = 0, binding = 5, std430) buffer Parts { float parts_b[]; };
+// One accessor per array and direction; BIND folds at pipeline creation.
+float ld_pred(uint i) { return BIND != 0u ? pred_b[i] : PxF32(pc.pred).v[i]; }
+float ld_tgt(uint i) { return BIND != 0u ? tgt_b[i] : PxF32(pc.target).v[i]; }
+float ld_tmp(uint i) { return BIND != 0u ? tmp_b[i] : PxF32(pc.tmp).v[i]; }
+float ld_mom(uint i) { return BIND != 0u ? mom_b[i] : PxF32(pc.mom).v[i]; }
+float ld_grad(uint i) { return BIND != 0u ? grad_b[i] : PxF32(pc.grad).v[i]; }
+void st_tmp(uint i, float v) { if (BIND != 0u) tmp_b[i] = v; else PxF32(pc.tmp).v[i] = v; }
+void st_mom(uint i, float v) { if (BIND != 0u) mom_b[i] = v; else PxF32(pc.mom).v[i] = v; }
+void st_grad(uint i, float v) { if (BIND != 0u) grad_b[i] = v; else PxF32(pc.grad).v[i] = v; }
+void st_parts(uint i, float v) { if (BIND != 0u) parts_b[i] = v; else PxF32(pc.parts).v[i] = v; }
 
 const float GW[11] = float[11](0.0010283801, 0.0075987581, 0.0360007721, 0.1093606895, 0.2130055377, 0.2660117249,
                                0.2130055377, 0.1093606895, 0.0360007721, 0.0075987581, 0.0010283801);
@@ -28,7 +48,6 @@ const int SPAN = RUN + 2 * R;
 // SSIM map and its partials A, B, C at pixel p from its moments mo (mu_x,
 // mu_y, E x^2, E y^2, E xy per channel) -> mom [P][9] (stride 15), parts [P].
 void pointwise(uint p, float mo[15]) {
-  PxF32 mom = PxF32(pc.mom);
   const float C1 = 0.0001, C2 = 0.0009;
   float scale = -pc.weight / (3. * float(pc.width * pc.height));
   float ssum = 0.;
@@ -43,11 +62,11 @@ void pointwise(uint p, float mo[15]) {
     float B = -S / D2;
     float Cc = 2. * N1 / (D1 * D2);
     float A = dmx - 2. * mx * B - my * Cc;
-    mom.v[15 * p + 3 * c] = scale * A;
-    mom.v[15 * p + 3 * c + 1] = scale * B;
-    mom.v[15 * p + 3 * c + 2] = scale * Cc;
+    st_mom(15 * p + 3 * c, scale * A);
+    st_mom(15 * p + 3 * c + 1, scale * B);
+    st_mom(15 * p + 3 * c + 2, scale * Cc);
   }
-  PxF32(pc.parts).v[p] = ssum;
+  st_parts(p, ssum);
 }
 
 void main() {
@@ -71,13 +90,12 @@ void main() {
     uint pc_ = uint(clamp(pos, 0, int(len) - 1));  // loads stay unconditional: masked loads cost more
     q[i] = vert ? pc_ * W + line : line * W + pc_;
   }
-  PxF32 pred = PxF32(pc.pred), tgt = PxF32(pc.target), tmp = PxF32(pc.tmp), mom = PxF32(pc.mom);
   if (PASS == 0u) {
     [[unroll]] for (uint c = 0; c < 3; ++c) {
       float a[SPAN], b[SPAN];
       [[unroll]] for (int i = 0; i < SPAN; ++i) {
-        a[i] = wt[i] * pred.v[4 * q[i] + c];
-        b[i] = wt[i] * tgt.v[4 * q[i] + c];
+        a[i] = wt[i] * ld_pred(4 * q[i] + c);
+        b[i] = wt[i] * ld_tgt(4 * q[i] + c);
       }
       [[unroll]] for (int o = 0; o < RUN; ++o) {
         float m[5] = float[5](0., 0., 0., 0., 0.);
@@ -90,14 +108,14 @@ void main() {
           m[4] += g * x * y;
         }
         if (in_[o + R])
-          [[unroll]] for (uint k = 0; k < 5; ++k) tmp.v[15 * q[o + R] + 5 * c + k] = m[k];
+          [[unroll]] for (uint k = 0; k < 5; ++k) st_tmp(15 * q[o + R] + 5 * c + k, m[k]);
       }
     }
   } else if (PASS == 1u) {
     float mo[RUN][15];
     [[unroll]] for (uint k = 0; k < 15; ++k) {
       float v[SPAN];
-      [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * tmp.v[15 * q[i] + k];
+      [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * ld_tmp(15 * q[i] + k);
       [[unroll]] for (int o = 0; o < RUN; ++o) {
         float acc = 0.;
         [[unroll]] for (int t = 0; t <= 2 * R; ++t) acc += GW[t] * v[o + t];
@@ -109,20 +127,19 @@ void main() {
   } else if (PASS == 2u) {
     [[unroll]] for (uint k = 0; k < 9; ++k) {
       float v[SPAN];
-      [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * mom.v[15 * q[i] + k];
+      [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * ld_mom(15 * q[i] + k);
       [[unroll]] for (int o = 0; o < RUN; ++o) {
         float acc = 0.;
         [[unroll]] for (int t = 0; t <= 2 * R; ++t) acc += GW[t] * v[o + t];
-        if (in_[o + R]) tmp.v[15 * q[o + R] + k] = acc;
+        if (in_[o + R]) st_tmp(15 * q[o + R] + k, acc);
       }
     }
   } else {
-    PxF32 grad = PxF32(pc.grad);
     [[unroll]] for (uint c = 0; c < 3; ++c) {
       float acc[RUN][3];
       [[unroll]] for (uint k = 0; k < 3; ++k) {
         float v[SPAN];
-        [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * tmp.v[15 * q[i] + 3 * c + k];
+        [[unroll]] for (int i = 0; i < SPAN; ++i) v[i] = wt[i] * ld_tmp(15 * q[i] + 3 * c + k);
         [[unroll]] for (int o = 0; o < RUN; ++o) {
           float s = 0.;
           [[unroll]] for (int t = 0; t <= 2 * R; ++t) s += GW[t] * v[o + t];
@@ -132,8 +149,8 @@ void main() {
       [[unroll]] for (int o = 0; o < RUN; ++o) {
         if (!in_[o + R]) continue;
         uint p = q[o + R];
-        float a = pred.v[4 * p + c], b = tgt.v[4 * p + c];
-        grad.v[4 * p + c] += acc[o][0] + 2. * a * acc[o][1] + b * acc[o][2];
+        float a = ld_pred(4 * p + c), b = ld_tgt(4 * p + c);
+        st_grad(4 * p + c, ld_grad(4 * p + c) + acc[o][0] + 2. * a * acc[o][1] + b * acc[o][2]);
       }
     }
   }

@@ -123,6 +123,7 @@ struct SplatSsimPush {
   PX_FLOAT weight;  // loss = weight * (1 - mean SSIM over P pixels and 3 channels)
 };
 #define PX_SPEC_SSIM_PASS 0
+#define PX_SPEC_SSIM_BIND 1   // 1: the arrays through bindings 0-5, else device addresses
 #define PX_SPLAT_SSIM_RUN 8   // pixels per thread along the blur axis
 
 // project_bwd. The MCMC regularisers (3DGS-MCMC: opacity_reg * mean

@@ -51,12 +51,18 @@ TEST_CASE("splat D-SSIM gradient matches finite differences of a CPU reference",
   gpu::Buffer bx(ctx, P * 16), by(ctx, P * 16), bg(ctx, P * 16), tmp(ctx, P * 60), mom(ctx, P * 60), parts(ctx, P * 4);
   bx.upload(x);
   by.upload(y);
-  gpu::Stream s(ctx);
-  s.fill(bg, 0);
-  splat::record_dssim(ctx, s, bx, by, bg, tmp, mom, parts, W, H, 0.2f);
-  s.submit_and_wait();
-  auto grad = bg.download<float>(P * 4);
-  auto ps = parts.download<float>(P);
+  // Both kernel variants (arrays by binding, by address) give the same bits.
+  std::vector<float> grad, ps;
+  for (int bindings : {0, 1}) {
+    gpu::Stream s(ctx);
+    s.fill(bg, 0);
+    splat::record_dssim(ctx, s, bx, by, bg, tmp, mom, parts, W, H, 0.2f, bindings);
+    s.submit_and_wait();
+    auto g = bg.download<float>(P * 4);
+    auto pp = parts.download<float>(P);
+    if (bindings == 0) grad = g, ps = pp;
+    else REQUIRE((g == grad && pp == ps));
+  }
   std::vector<double> xd(x.begin(), x.end()), yd(y.begin(), y.end());
   double ssum = 0;
   for (float v : ps) ssum += v;

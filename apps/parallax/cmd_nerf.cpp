@@ -138,6 +138,9 @@ void train(const TrainArgs& a) {
   Timer t;
   double eval_s = 0;  // kept out of the training time
   nlohmann::json evals = nlohmann::json::array();
+  auto record = [&](int step, const EvalScore& e, double train_s) {
+    evals.push_back({{"step", step}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", train_s}});
+  };
   double rays = 0, samples = 0, marched = 0, loss_ema = 0;
   std::map<std::string, double> stage_ms;  // GPU time per stage, summed
   StepStats st;
@@ -163,10 +166,10 @@ void train(const TrainArgs& a) {
       Timer et;
       EvalScore e = evaluate(f, v, n_eval, {});
       eval_s += et.seconds();
-      evals.push_back({{"step", i + 1}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval},
-                       {"train_seconds", t.seconds() - eval_s}});
+      const double train_s = t.seconds() - eval_s;
+      record(i + 1, e, train_s);
       prog.note(strf("eval at %d: %zu %s images, PSNR %.2f dB SSIM %.4f (%.0f s of training)", i + 1, n_eval,
-                     split.c_str(), e.psnr, e.ssim, t.seconds() - eval_s));
+                     split.c_str(), e.psnr, e.ssim, train_s));
       write_json(fs::path(a.out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short
     }
   }
@@ -196,8 +199,7 @@ void train(const TrainArgs& a) {
   j["fp16_grid"] = a.fp16_grid;
   if (a.eval) {
     EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
-    if (std::find(a.eval_at.begin(), a.eval_at.end(), a.steps) != a.eval_at.end())
-      evals.push_back({{"step", a.steps}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", wall}});
+    if (std::find(a.eval_at.begin(), a.eval_at.end(), a.steps) != a.eval_at.end()) record(a.steps, e, wall);
     j["eval_split"] = split;
     j["eval_images"] = n_eval;
     j["eval_psnr"] = e.psnr;

@@ -38,7 +38,7 @@ void Progress::finish(const std::string& status) {
 
 void Progress::note(const std::string& line) {
   if (quiet_) return;
-  std::fputs(((tty_ ? "\r" + line + "\033[K\n" : line + "\n")).c_str(), stderr);
+  std::fputs((tty_ ? "\r" + line + "\033[K\n" : line + "\n").c_str(), stderr);
   if (tty_ && !finished_) draw(false);
   std::fflush(stderr);
 }

@@ -152,6 +152,7 @@ void NdtOptions::check() const {
   check_option(resolution > 0, "resolution", "must be positive");
   check_option(max_iterations >= 0, "max_iterations", "must be non-negative");
   check_option(step_size > 0, "step_size", "must be positive");
+  check_option(transformation_epsilon >= 0, "transformation_epsilon", "must be non-negative");
   check_option(outlier_ratio > 0 && outlier_ratio < 1, "outlier_ratio", "must be in (0, 1)");
 }
 

@@ -13,6 +13,24 @@
 
 namespace px::splat {
 
+namespace {
+// Kernels with a binding variant (a spec constant) are bound either way; the
+// address variant may see a clamped range. bindings: 1 forces the binding
+// variant (refused when the largest array exceeds one binding), 0 addresses,
+// -1 the probe's choice where everything fits.
+bool take_bindings(gpu::Context& ctx, int bindings, uint64_t largest, const char* what) {
+  const uint64_t range = ctx.features().max_storage_buffer_range;
+  const bool fits = largest <= range;
+  if (bindings == 1 && !fits)
+    throw Error(strf("%s needs %llu-byte bindings, the device binds at most %llu", what,
+                     (unsigned long long)largest, (unsigned long long)range));
+  return bindings < 0 ? fits && gpu::prefer_bindings(ctx) : bindings == 1;
+}
+gpu::Bind clamped_bind(gpu::Context& ctx, const gpu::Buffer& b, uint64_t bytes) {
+  return gpu::Bind(b, 0, std::min({std::max<uint64_t>(bytes, 4), b.size(), ctx.features().max_storage_buffer_range}));
+}
+}  // namespace
+
 std::array<float, 3> Camera::center() const {
   return {-(R[0] * t[0] + R[3] * t[1] + R[6] * t[2]), -(R[1] * t[0] + R[4] * t[1] + R[7] * t[2]),
           -(R[2] * t[0] + R[5] * t[1] + R[8] * t[2])};
@@ -160,13 +178,20 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
   gpu::ensure_size(s, loss_parts_, ((P + PX_SPLAT_WG - 1) / PX_SPLAT_WG) * 8);
   gpu::ensure_size(s, ranges_, uint64_t(tiles) * 8);
   m_ = 0;
+  prepare_ms_.clear();
   write_frame();
   if (n_ == 0) return 0;
   SplatPush push{frame_.address(), uint32_t(n_), 0};
   s.stage("projection");
-  s.dispatch(ctx_.kernel({"splat/project_fwd", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+  const uint64_t pbytes = param_floats() * 4;
+  const bool bind = take_bindings(ctx_, opt_.bindings, pbytes, "splat project_fwd");
+  s.dispatch(ctx_.kernel({"splat/project_fwd", 3, sizeof(SplatPush), {{PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}}),
+             gpu::grid_1d(ctx_, (n_ + 255) / 256),
+             {clamped_bind(ctx_, params_, pbytes), clamped_bind(ctx_, proj_, n_ * 48), clamped_bind(ctx_, counts_, n_ * 4)},
+             push);
   prim_.scan(s, counts_, offsets_, n_, gpu::Scalar::u32, true);
   s.submit_and_wait();
+  prepare_ms_ = s.timings();
   uint32_t total = 0;
   offsets_.read(&total, 4, (n_ - 1) * 4);
   m_ = total;
@@ -222,14 +247,8 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
   parts.check_range(0, P * 4);
   SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
                      parts.address(), w, h, 0, weight};
-  // The arrays are bound either way (the address variant only within one binding's range).
-  const uint64_t range = ctx.features().max_storage_buffer_range;
-  const bool fits = P * 60 <= range;
-  if (bindings == 1 && !fits)
-    throw Error(strf("splat D-SSIM: %ux%u needs %llu-byte bindings, the device binds at most %llu", w, h,
-                     (unsigned long long)(P * 60), (unsigned long long)range));
-  const uint32_t bind = bindings < 0 ? (fits && gpu::prefer_bindings(ctx)) : uint32_t(bindings == 1);
-  auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return gpu::Bind(x, 0, std::min(bytes, range)); };
+  const uint32_t bind = take_bindings(ctx, bindings, P * 60, strf("splat D-SSIM at %ux%u", w, h).c_str());
+  auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return clamped_bind(ctx, x, bytes); };
   auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
   for (uint32_t pass = 0; pass < 4; ++pass) {
     uint64_t threads = pass == 1 || pass == 3 ? runs(h, w) : runs(w, h);
@@ -248,7 +267,7 @@ void Renderer::record_dssim(gpu::Stream& s, float weight) {
   gpu::ensure_size(s, ssim_parts_, P * 4);
   s.stage("loss");
   splat::record_dssim(ctx_, s, out_color_, target_, grad_image_, ssim_tmp_, ssim_mom_, ssim_parts_, cam_.width,
-                      cam_.height, weight);
+                      cam_.height, weight, opt_.bindings);
 }
 
 // Blending kernels: one workgroup = one full subgroup per tile.
@@ -289,13 +308,22 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
     p.lr_opacities = o.lr_opacities, p.lr_dc = o.lr_dc, p.lr_rest = o.lr_rest;
   }
   const uint32_t ka = std::min(K_, (opt_.sh_degree + 1) * (opt_.sh_degree + 1));
+  const uint64_t pbytes = param_floats() * 4;
+  const gpu::Buffer& g2d = opt_.deterministic ? g2d_isect_ : g2d_;
+  const uint64_t g2d_bytes = opt_.deterministic ? m_ * 4 * PX_SPLAT_G2D : n_ * 4 * PX_SPLAT_G2D;
+  const bool bind = take_bindings(ctx_, opt_.bindings, std::max(pbytes, g2d_bytes), "splat project_bwd");
+  auto b = [&](const gpu::Buffer* x, uint64_t bytes) { return clamped_bind(ctx_, x && x->valid() ? *x : params_, bytes); };
   s.stage(adam ? "project_bwd+adam" : "project_bwd");
-  s.dispatch(ctx_.kernel({"splat/project_bwd", 0, sizeof(SplatBwdPush),
+  s.dispatch(ctx_.kernel({"splat/project_bwd", 8, sizeof(SplatBwdPush),
                           {{PX_SPEC_SPLAT_K, K_},
                            {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u},
                            {PX_SPEC_SPLAT_ADAM, adam ? 1u : 0u},
-                           {PX_SPEC_SPLAT_KA, ka}}}),
-             gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, p);
+                           {PX_SPEC_SPLAT_KA, ka},
+                           {PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}}),
+             gpu::grid_1d(ctx_, (n_ + 255) / 256),
+             {b(&params_, pbytes), b(o.m, pbytes), b(o.v, pbytes), b(&grads_, pbytes), b(&g2d, g2d_bytes),
+              b(&counts_, n_ * 4), b(&offsets_, n_ * 4), b(&densify_, n_ * 8)},
+             p);
 }
 
 void Renderer::record_mcmc(gpu::Stream& s, uint32_t seed, float noise) {

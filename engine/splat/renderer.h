@@ -8,6 +8,8 @@
 // (binning, sort, blend, and for training loss and backward with Adam fused).
 #include <array>
 #include <cstdint>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "core/image.h"
@@ -40,6 +42,10 @@ struct RenderOptions {
   bool antialiased = false;   // Mip-Splatting opacity compensation
   bool deterministic = false; // bit-identical backward (no atomics)
   bool force_cas = false;     // use the compare-and-swap kernel even with float atomics
+  // Kernels with a binding variant: 1 or 0 forces bindings or device
+  // addresses (bit-identical results); -1 takes gpu::prefer_bindings where
+  // the arrays fit one binding.
+  int bindings = -1;
 };
 
 // What record_backward does besides the gradients of the image loss.
@@ -82,6 +88,8 @@ class Renderer {
 
   // Submit 1: projection and scan; returns the number of intersections.
   uint64_t prepare(const Camera& cam, const RenderOptions& o);
+  // GPU milliseconds per stage of the last prepare().
+  const std::vector<std::pair<std::string, double>>& prepare_timings() const { return prepare_ms_; }
   // Records binning, sort, ranges and blending into `s` (after prepare()).
   void record_forward(gpu::Stream& s);
   // Records the backward pass from grad_image() into the param gradients,
@@ -141,6 +149,7 @@ class Renderer {
   uint64_t m_ = 0;
   Camera cam_;
   RenderOptions opt_;
+  std::vector<std::pair<std::string, double>> prepare_ms_;
   gpu::Buffer frame_, params_, grads_, proj_, counts_, offsets_, densify_, g2d_;
   gpu::Buffer keys_, vals_, gid_, g2d_isect_, ranges_;
   gpu::Buffer out_color_, out_depth_, out_last_, grad_image_, target_, loss_parts_;

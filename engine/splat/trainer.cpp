@@ -314,7 +314,8 @@ StepStats Trainer::step() {
   s.submit_and_wait();
 
   StepStats st;
-  st.stage_ms = s.timings();
+  st.stage_ms = r_.prepare_timings();
+  for (auto& t : s.timings()) st.stage_ms.push_back(t);
   st.intersections = r_.intersections();
   auto parts = r_.loss_parts().download<float>(((P + 255) / 256) * 2);
   double l1 = 0, se = 0;

@@ -7,6 +7,9 @@
 //        g2d_isect [M][9] (deterministic mode, summed in slot order)
 //   out: grads (the params layout, overwritten), or with ADAM the params and
 //        moments m, v stepped in place; densify [N][2] (accumulated)
+// BIND (spec constant) reaches these arrays through bindings 0-7 instead of
+// device addresses (cheaper on some lavapipe hosts, gpu/probe.h); the host
+// binds them either way.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common/px.glsl"
@@ -25,51 +28,75 @@ layout(constant_id = PX_SPEC_SPLAT_K) const uint K = 16;
 layout(constant_id = PX_SPEC_SPLAT_DET) const uint DET = 0;
 layout(constant_id = PX_SPEC_SPLAT_ADAM) const uint ADAM = 0;
 layout(constant_id = PX_SPEC_SPLAT_KA) const uint KA = 16;
+layout(constant_id = PX_SPEC_SPLAT_BIND) const uint BIND = 0;
+layout(set = 0, binding = 0, std430) buffer Params { float par_b[]; };
+layout(set = 0, binding = 1, std430) buffer Mom1 { float m_b[]; };
+layout(set = 0, binding = 2, std430) buffer Mom2 { float v_b[]; };
+layout(set = 0, binding = 3, std430) buffer Grads { float grad_b[]; };
+layout(set = 0, binding = 4, std430) buffer G2d { float g2d_b[]; };  // g2d, or g2d_isect when DET
+layout(set = 0, binding = 5, std430) buffer Counts { uint cnt_b[]; };
+layout(set = 0, binding = 6, std430) buffer Offsets { uint off_b[]; };
+layout(set = 0, binding = 7, std430) buffer Dens { float dens_b[]; };
+
+// Accessors by flat index (params and grads: the params layout); BIND folds
+// at pipeline creation. F is the frame, read once in main.
+SplatFrame F;
+float ld_par(uint i) { return BIND != 0u ? par_b[i] : PxF32(F.means).v[i]; }
+float ld_m(uint i) { return BIND != 0u ? m_b[i] : PxF32(pc.m).v[i]; }
+float ld_v(uint i) { return BIND != 0u ? v_b[i] : PxF32(pc.v).v[i]; }
+float ld_g2d(uint i) { return BIND != 0u ? g2d_b[i] : PxF32(DET != 0u ? F.g2d_isect : F.g2d).v[i]; }
+uint ld_cnt(uint i) { return BIND != 0u ? cnt_b[i] : PxU32(F.counts).v[i]; }
+uint ld_off(uint i) { return BIND != 0u ? off_b[i] : PxU32(F.offsets).v[i]; }
+float ld_dens(uint i) { return BIND != 0u ? dens_b[i] : PxF32(F.densify).v[i]; }
+void st_par(uint i, float x) { if (BIND != 0u) par_b[i] = x; else PxF32(F.means).v[i] = x; }
+void st_m(uint i, float x) { if (BIND != 0u) m_b[i] = x; else PxF32(pc.m).v[i] = x; }
+void st_v(uint i, float x) { if (BIND != 0u) v_b[i] = x; else PxF32(pc.v).v[i] = x; }
+void st_grad(uint i, float x) { if (BIND != 0u) grad_b[i] = x; else PxF32(F.grads).v[i] = x; }
+void st_dens(uint i, float x) { if (BIND != 0u) dens_b[i] = x; else PxF32(F.densify).v[i] = x; }
+vec3 par3(uint i) { return vec3(ld_par(i), ld_par(i + 1u), ld_par(i + 2u)); }
 
 // Parameter i of the flat layout, value p, gradient d: the gradient goes to
 // memory, or (ADAM) the parameter takes its step with rate lr.
-void put(SplatFrame F, uint i, float p, float d, float lr) {
+void put(uint i, float p, float d, float lr) {
   if (ADAM == 0u) {
-    PxF32(F.grads).v[i] = d;
+    st_grad(i, d);
   } else {
-    PxF32 M = PxF32(pc.m), V = PxF32(pc.v);
-    float m = M.v[i], v = V.v[i];
-    PxF32(F.means).v[i] = adam_update(p, d, m, v, lr, pc.beta1, pc.beta2, pc.eps, pc.bias1, pc.bias2);
-    M.v[i] = m;
-    V.v[i] = v;
+    float m = ld_m(i), v = ld_v(i);
+    st_par(i, adam_update(p, d, m, v, lr, pc.beta1, pc.beta2, pc.eps, pc.bias1, pc.bias2));
+    st_m(i, m);
+    st_v(i, v);
   }
 }
 
 void main() {
   uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
   if (g >= pc.n) return;
-  SplatFrame F = PxSplatFrame(pc.frame).f;
-  uint cnt = PxU32(F.counts).v[g];
+  F = PxSplatFrame(pc.frame).f;
+  const uint nN = pc.n;
+  uint cnt = ld_cnt(g);
   // A culled Gaussian (cnt = 0) runs the same code and stores zeros: on
   // lavapipe an early-out branch would cost as much as the work it skips.
   bool vis = cnt > 0u;
   float d2[PX_SPLAT_G2D];
   if (DET != 0u) {
-    uint o = PxU32(F.offsets).v[g] - cnt;
-    PxF32 gi = PxF32(F.g2d_isect);
+    uint o = ld_off(g) - cnt;
     for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = 0.;
     for (uint s = 0; s < cnt; ++s)
-      for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] += gi.v[(o + s) * PX_SPLAT_G2D + k];
+      for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] += ld_g2d((o + s) * PX_SPLAT_G2D + k);
   } else {
-    PxF32 gb = PxF32(F.g2d);
-    for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = vis ? gb.v[g * PX_SPLAT_G2D + k] : 0.;
+    for (int k = 0; k < PX_SPLAT_G2D; ++k) d2[k] = vis ? ld_g2d(g * PX_SPLAT_G2D + k) : 0.;
   }
   vec2 dm = vec2(d2[0], d2[1]);
   float dA = d2[2], dB = d2[3], dC = d2[4], dop = d2[5];
   vec3 dcol = vec3(d2[6], d2[7], d2[8]);
 
   // Forward, again.
-  vec3 p = ld3(F.means, g);
+  vec3 p = par3(3u * g);
   mat3 W = cam_rot(F);
   vec3 t = W * p + vec3(F.trans[0], F.trans[1], F.trans[2]);
-  vec3 ls = ld3(F.scales, g);
+  vec3 ls = par3(3u * nN + 3u * g);
   vec3 s = exp(ls);
-  vec4 q = ld4(F.quats, g);
+  vec4 q = vec4(par3(6u * nN + 4u * g), ld_par(6u * nN + 4u * g + 3u));
   float qn = length(q);
   vec4 qh = q / qn;
   mat3 R = quat_rot(qh);
@@ -103,28 +130,28 @@ void main() {
   // Only the active coefficients matter (bs, bg16 are zero past them).
   vec3 coef[KA];
   vec3 col = vec3(0.5);
+  const uint sh0 = 11u * nN;
   [[unroll]] for (uint k = 0; k < KA; ++k) {
-    coef[k] = ld3(F.sh, g * K + k);
+    coef[k] = par3(sh0 + 3u * (g * K + k));
     col += bs[k] * coef[k];
   }
   vec3 dc = vec3(col.x > 0. ? dcol.x : 0., col.y > 0. ? dcol.y : 0., col.z > 0. ? dcol.z : 0.);
   vec3 ddir = vec3(0.);
-  const uint nN = pc.n, sh0 = 11u * nN;
   [[unroll]] for (uint k = 0; k < KA; ++k) {
     vec3 d = vis ? bs[k] * dc : vec3(0.);
     float lr = k == 0u ? pc.lr_dc : pc.lr_rest;
-    for (uint c = 0; c < 3u; ++c) put(F, sh0 + 3u * (g * K + k) + c, coef[k][c], d[c], lr);
+    for (uint c = 0; c < 3u; ++c) put(sh0 + 3u * (g * K + k) + c, coef[k][c], d[c], lr);
     ddir += dot(coef[k], dc) * bg16[k];
   }
   if (ADAM == 0u)  // inactive coefficients: zero gradients
     [[unroll]] for (uint k = KA; k < K; ++k)
-      for (uint c = 0; c < 3u; ++c) PxF32(F.grads).v[sh0 + 3u * (g * K + k) + c] = 0.;
+      for (uint c = 0; c < 3u; ++c) st_grad(sh0 + 3u * (g * K + k) + c, 0.);
   vec3 dp = (ddir - dir * dot(dir, ddir)) / dl;
 
   // Opacity.
-  float lo = PxF32(F.opacities).v[g];
+  float lo = ld_par(10u * nN + g);
   float sig = 1. / (1. + exp(-lo));
-  put(F, 10u * nN + g, lo, (vis ? dop * comp : 0.) * sig * (1. - sig) + pc.opacity_reg * sig * (1. - sig),
+  put(10u * nN + g, lo, (vis ? dop * comp : 0.) * sig * (1. - sig) + pc.opacity_reg * sig * (1. - sig),
       pc.lr_opacities);
   float dcomp = dop * sig;
 
@@ -154,13 +181,13 @@ void main() {
   dt.y += dm.y * F.fy * iz;
   dt.z += -(dm.x * F.fx * t.x + dm.y * F.fy * t.y) * iz2;
   dp += transpose(W) * dt;
-  for (uint a = 0; a < 3u; ++a) put(F, 3u * g + a, p[a], vis ? dp[a] : 0., pc.lr_means);
+  for (uint a = 0; a < 3u; ++a) put(3u * g + a, p[a], vis ? dp[a] : 0., pc.lr_means);
 
   // 3D covariance -> scale and rotation.
   mat3 dM = 2. * dS3 * M;
   vec3 dsv = vec3(dot(dM[0], R[0]), dot(dM[1], R[1]), dot(dM[2], R[2]));
   vec3 dls = (vis ? dsv * s : vec3(0.)) + pc.scale_reg * s;
-  for (uint a = 0; a < 3u; ++a) put(F, 3u * nN + 3u * g + a, ls[a], dls[a], pc.lr_scales);
+  for (uint a = 0; a < 3u; ++a) put(3u * nN + 3u * g + a, ls[a], dls[a], pc.lr_scales);
   mat3 dR = mat3(dM[0] * s.x, dM[1] * s.y, dM[2] * s.z);
   // G_rc = dR[c][r]
   float G00 = dR[0][0], G01 = dR[1][0], G02 = dR[2][0];
@@ -173,9 +200,8 @@ void main() {
   dqh.z = 2. * (-2. * y * G00 + x * G01 + w * G02 + x * G10 + z * G12 - w * G20 + z * G21 - 2. * y * G22);
   dqh.w = 2. * (-2. * z * G00 - w * G01 + x * G02 + w * G10 - 2. * z * G11 + y * G12 + x * G20 + y * G21);
   vec4 dq = (dqh - qh * dot(qh, dqh)) / qn;
-  for (uint k = 0; k < 4u; ++k) put(F, 6u * nN + 4u * g + k, q[k], vis ? dq[k] : 0., pc.lr_quats);
+  for (uint k = 0; k < 4u; ++k) put(6u * nN + 4u * g + k, q[k], vis ? dq[k] : 0., pc.lr_quats);
 
-  PxF32 dens = PxF32(F.densify);
-  dens.v[2 * g] += vis ? length(dm * vec2(0.5 * float(F.width), 0.5 * float(F.height))) : 0.;
-  dens.v[2 * g + 1] += vis ? 1. : 0.;
+  st_dens(2u * g, ld_dens(2u * g) + (vis ? length(dm * vec2(0.5 * float(F.width), 0.5 * float(F.height))) : 0.));
+  st_dens(2u * g + 1u, ld_dens(2u * g + 1u) + (vis ? 1. : 0.));
 }

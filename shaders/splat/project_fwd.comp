@@ -6,6 +6,8 @@
 //   out: proj [N][12] (x y depth opacity | conic a b c rx | r g b ry)
 //        counts [N] tiles touched (those tile_hits, for rectangles up to
 //        PX_SPLAT_EXACT_TILES), 0 when culled
+// BIND (spec constant): params, proj and counts through bindings 0-2 instead
+// of device addresses (cheaper on some lavapipe hosts, gpu/probe.h).
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "splat/splat_interface.h"
@@ -13,23 +15,34 @@
 
 layout(local_size_x = PX_SPLAT_WG) in;
 layout(push_constant) uniform Push { SplatPush pc; };
+layout(constant_id = PX_SPEC_SPLAT_BIND) const uint BIND = 0;
+layout(set = 0, binding = 0, std430) buffer Params { float par_b[]; };
+layout(set = 0, binding = 1, std430) buffer Proj { float proj_b[]; };
+layout(set = 0, binding = 2, std430) buffer Counts { uint cnt_b[]; };
+
+// Accessors (params by flat index, the params layout); BIND folds at
+// pipeline creation. F is the frame, read once in main.
+SplatFrame F;
+float ld_par(uint i) { return BIND != 0u ? par_b[i] : PxF32(F.means).v[i]; }
+vec3 par3(uint i) { return vec3(ld_par(i), ld_par(i + 1u), ld_par(i + 2u)); }
+void st_proj(uint i, float x) { if (BIND != 0u) proj_b[i] = x; else PxF32(F.proj).v[i] = x; }
+void st_cnt(uint i, uint x) { if (BIND != 0u) cnt_b[i] = x; else PxU32(F.counts).v[i] = x; }
 
 void main() {
   uint g = px_group_index() * PX_SPLAT_WG + gl_LocalInvocationID.x;
   if (g >= pc.n) return;
-  SplatFrame F = PxSplatFrame(pc.frame).f;
-  PxF32 proj = PxF32(F.proj);
-  PxU32 counts = PxU32(F.counts);
-  for (uint k = 0; k < 12u; ++k) proj.v[12 * g + k] = 0.;
-  counts.v[g] = 0u;
+  F = PxSplatFrame(pc.frame).f;
+  const uint N = pc.n;
+  for (uint k = 0; k < 12u; ++k) st_proj(12u * g + k, 0.);
+  st_cnt(g, 0u);
 
-  vec3 p = ld3(F.means, g);
+  vec3 p = par3(3u * g);
   mat3 W = cam_rot(F);
   vec3 t = W * p + vec3(F.trans[0], F.trans[1], F.trans[2]);
   if (!(t.z > PX_SPLAT_NEAR)) return;
 
-  vec3 s = exp(ld3(F.scales, g));
-  vec4 q = ld4(F.quats, g);
+  vec3 s = exp(par3(3u * N + 3u * g));
+  vec4 q = vec4(par3(6u * N + 4u * g), ld_par(6u * N + 4u * g + 3u));
   float qn = length(q);
   if (!(qn > 0.)) return;
   mat3 M = quat_rot(q / qn) * mat3(s.x, 0., 0., 0., s.y, 0., 0., 0., s.z);
@@ -51,7 +64,7 @@ void main() {
   float comp = (F.flags & PX_SPLAT_ANTIALIASED) != 0u ? sqrt(max(det0 / det, 0.)) : 1.;
   float mid = 0.5 * (a + c);
   float lam = mid + sqrt(max(0.1, mid * mid - det));
-  float op = comp / (1. + exp(-PxF32(F.opacities).v[g]));
+  float op = comp / (1. + exp(-ld_par(10u * N + g)));
   vec2 r = splat_extent(op, a, c, lam);
   vec2 m = vec2(F.fx * t.x * iz + F.cx, F.fy * t.y * iz + F.cy);
   ivec2 lo, hi;
@@ -73,20 +86,20 @@ void main() {
   vec3 col = vec3(0.5);
   uint K = F.sh_coeffs;
   uint nk = min((F.sh_degree + 1u) * (F.sh_degree + 1u), K);
-  for (uint k = 0; k < nk; ++k) col += bs[k] * ld3(F.sh, g * K + k);
+  for (uint k = 0; k < nk; ++k) col += bs[k] * par3(11u * N + 3u * (g * K + k));
   col = max(col, vec3(0.));
 
-  proj.v[12 * g + 0] = m.x;
-  proj.v[12 * g + 1] = m.y;
-  proj.v[12 * g + 2] = t.z;
-  proj.v[12 * g + 3] = op;
-  proj.v[12 * g + 4] = Q.x;
-  proj.v[12 * g + 5] = Q.y;
-  proj.v[12 * g + 6] = Q.z;
-  proj.v[12 * g + 7] = r.x;
-  proj.v[12 * g + 8] = col.x;
-  proj.v[12 * g + 9] = col.y;
-  proj.v[12 * g + 10] = col.z;
-  proj.v[12 * g + 11] = r.y;
-  counts.v[g] = cnt;
+  st_proj(12u * g + 0u, m.x);
+  st_proj(12u * g + 1u, m.y);
+  st_proj(12u * g + 2u, t.z);
+  st_proj(12u * g + 3u, op);
+  st_proj(12u * g + 4u, Q.x);
+  st_proj(12u * g + 5u, Q.y);
+  st_proj(12u * g + 6u, Q.z);
+  st_proj(12u * g + 7u, r.x);
+  st_proj(12u * g + 8u, col.x);
+  st_proj(12u * g + 9u, col.y);
+  st_proj(12u * g + 10u, col.z);
+  st_proj(12u * g + 11u, r.y);
+  st_cnt(g, cnt);
 }

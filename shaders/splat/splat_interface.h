@@ -11,7 +11,9 @@
 //            means [N][3] | log_scales [N][3] | quats [N][4] (w x y z) |
 //            opacity logits [N] | sh [N][K][3] (coefficient-major, rgb inner)
 //   grads    same layout as params
-// Binding numbers are not used: every kernel is push-constant + addresses.
+// Kernels are push-constant + addresses; those with a binding variant
+// (PX_SPEC_SPLAT_BIND, PX_SPEC_SSIM_BIND) also take bindings, for hosts where
+// they are cheaper (gpu/probe.h).
 #ifndef PX_SPLAT_INTERFACE_H
 #define PX_SPLAT_INTERFACE_H
 #include "common/interface.h"
@@ -27,6 +29,7 @@
 #define PX_SPEC_SPLAT_DET 2    // project_bwd, rasterize_bwd: 1 = deterministic mode
 #define PX_SPEC_SPLAT_ADAM 3   // project_bwd: 1 = step the parameters (SplatBwdPush)
 #define PX_SPEC_SPLAT_KA 4     // project_bwd: SH coefficients of the active degree (<= K)
+#define PX_SPEC_SPLAT_BIND 5   // project_fwd/bwd: 1 = their arrays through bindings, else device addresses
 #define PX_SPLAT_G2D 9                         // per-Gaussian 2D grads: mean2d xy, conic abc, opacity, rgb
 #define PX_SPLAT_MAX_SH 16                     // degree 3
 

@@ -376,6 +376,49 @@ TEST_CASE("splat fused Adam step equals the gradient pass then Adam; regulariser
   REQUIRE_THROWS_AS(r.gradients(), Error);  // the fused pass wrote none
 }
 
+TEST_CASE("splat kernels' binding and address variants give the same bits", "[splat][backward]") {
+  gpu::Context& ctx = gpu::default_context();
+  Renderer r(ctx);
+  Model m = sc::random_scene(300, 3, 14);
+  Camera cam = sc::test_camera(96, 64);
+  ImageF w = random_weights(cam, 6);
+  const size_t n = m.param_floats();
+  struct Out {
+    std::vector<float> image, grads, params, m, v, densify;
+  };
+  auto run = [&](int bindings) {
+    RenderOptions o;
+    o.deterministic = true;
+    o.bindings = bindings;
+    Out out;
+    r.set_model(m);
+    out.image = r.render(cam, o).color.storage();
+    r.forward_backward(cam, o, w);
+    out.grads = r.gradients();
+    gpu::Buffer mb(ctx, n * 4), vb(ctx, n * 4);
+    mb.upload(std::vector<float>(n, 1e-3f));
+    vb.upload(std::vector<float>(n, 1e-6f));
+    BackwardOptions bo;
+    bo.m = &mb, bo.v = &vb;
+    bo.adam = {0.9f, 0.999f, 1e-15f, 0.1f, 0.001f};
+    bo.lr_means = bo.lr_scales = bo.lr_quats = bo.lr_opacities = bo.lr_dc = bo.lr_rest = 1e-3f;
+    r.forward_backward(cam, o, w, bo);
+    out.params = r.download_model().flatten();
+    out.m = mb.download<float>(n);
+    out.v = vb.download<float>(n);
+    out.densify = r.densify().download<float>(2 * m.size());
+    return out;
+  };
+  const Out a = run(0), b = run(1);
+  REQUIRE(a.image == b.image);
+  REQUIRE(a.grads == b.grads);
+  REQUIRE(a.params == b.params);
+  REQUIRE(a.m == b.m);
+  REQUIRE(a.v == b.v);
+  REQUIRE(a.densify == b.densify);
+  REQUIRE(a.params != m.flatten());  // the step moved something
+}
+
 TEST_CASE("splat renders an empty model as the background, and a fully culled one too", "[splat][forward]") {
   gpu::Context& ctx = gpu::default_context();
   Renderer r(ctx);

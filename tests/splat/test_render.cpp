@@ -419,6 +419,30 @@ TEST_CASE("splat kernels' binding and address variants give the same bits", "[sp
   REQUIRE(a.params != m.flatten());  // the step moved something
 }
 
+TEST_CASE("splat parameters larger than one binding take the address variants", "[splat][forward]") {
+  gpu::Context& ctx = gpu::default_context();
+  const uint64_t range = ctx.features().max_storage_buffer_range;
+  // SH degree 3: 59 floats per Gaussian, just over one binding.
+  const size_t n = size_t(range / (59 * 4)) + 1000;
+  if (n > 4'000'000) {
+    WARN("this device binds " << range << " bytes: too large a model to test");
+    return;
+  }
+  Model m = sc::random_scene(n, 3, 31);
+  Renderer r(ctx);
+  r.set_model(m);
+  Camera cam = sc::test_camera(32, 24);
+  RenderOptions o;
+  o.bindings = 1;
+  REQUIRE_THROWS_WITH(r.render(cam, o), Catch::Contains("project_fwd needs") && Catch::Contains("bindings"));
+  o.bindings = 0;
+  const auto a = r.render(cam, o).color.storage();
+  o.bindings = -1;  // the default falls back to addresses
+  const auto b = r.render(cam, o).color.storage();
+  REQUIRE(a == b);
+  REQUIRE(*std::max_element(a.begin(), a.end()) > 0.f);
+}
+
 TEST_CASE("splat renders an empty model as the background, and a fully culled one too", "[splat][forward]") {
   gpu::Context& ctx = gpu::default_context();
   Renderer r(ctx);

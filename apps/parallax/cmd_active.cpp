@@ -145,7 +145,7 @@ void add_active(Families& fam) {
       const calib::StereoCalib c = calib::load_stereo_calib(*rig);
       if (c.left.width != caps[0].width() || c.left.height != caps[0].height())
         fail(*rig, "left.width/height: differ from the captures' size");
-      pc = active::ProjectorCamera{c.left, c.right.k, c.R, c.T};
+      pc = active::ProjectorCamera{c.left, c.right.k, c.right.d, c.R, c.T};
     }
     const active::SlResult r = active::decode_gpu(gpu::default_context(), caps, o, {pc ? &*pc : nullptr});
     const active::Decoded& d = r.phase;

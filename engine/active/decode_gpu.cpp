@@ -66,6 +66,7 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
     for (int i = 0; i < 9; ++i) prm[PX_SL_R + i] = float(r.R(i / 3, i % 3));
     for (int i = 0; i < 3; ++i) prm[PX_SL_T + i] = float(r.T(i));
     prm[PX_SL_PROJ] = float(r.projector.fx), prm[PX_SL_PROJ + 1] = float(r.projector.cx);
+    for (int i = 0; i < 8; ++i) prm[PX_SL_PDIST + i] = float(r.projector_distortion.c[size_t(i)]);
     flags |= PX_SL_DEPTH;
   }
   if (geo.reference) {

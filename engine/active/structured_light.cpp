@@ -112,6 +112,39 @@ Decoded decode(const std::vector<ImageF>& cap, const DecodeOptions& o) {
   return d;
 }
 
+double triangulate_column(const geometry::Vec3& ray, double col, const ProjectorCamera& rig) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const geometry::Vec3 rd = rig.R * ray;
+  // Undistorted normalised projector x of the column.
+  double a = (col - rig.projector.cx) / rig.projector.fx;
+  if (!rig.projector_distortion.is_zero()) {
+    // The ray's points t rd + T project to v + s w: v = rd.xy / rd.z (t ->
+    // infinity), w = rd.z T.xy - T.z rd.xy. Find x on it with distorted x = xd.
+    if (!(rd.z() > 0)) return nan;
+    const geometry::Vec2 v(rd.x() / rd.z(), rd.y() / rd.z());
+    const geometry::Vec2 w(rd.z() * rig.T.x() - rig.T.z() * rd.x(), rd.z() * rig.T.y() - rig.T.z() * rd.y());
+    if (std::abs(w.x()) < 1e-12 * w.norm() || w.norm() == 0) return nan;  // epipolar line along the columns
+    const double m = w.y() / w.x(), xd = a;
+    auto g = [&](double x) { return rig.projector_distortion.distort({x, v.y() + (x - v.x()) * m}).x() - xd; };
+    double x = xd;
+    for (int it = 0; it < 20; ++it) {
+      const double h = 1e-7, dg = (g(x + h) - g(x - h)) / (2 * h);
+      if (!(std::abs(dg) > 1e-12)) return nan;
+      const double step = g(x) / dg;
+      x -= step;
+      if (std::abs(step) < 1e-14) break;
+    }
+    if (!(std::abs(g(x)) < 1e-9)) return nan;  // no column point on this ray
+    a = x;
+  }
+  // Plane of the column in projector coordinates: X_p - a Z_p = 0.
+  const geometry::Vec3 n(1, 0, -a);
+  const double den = n.dot(rd);
+  if (std::abs(den) < 1e-12) return nan;
+  const double t = -n.dot(rig.T) / den;
+  return t > 0 ? t : nan;
+}
+
 ImageF depth_from_phase(const ImageF& unwrapped, double period, const ProjectorCamera& rig) {
   const int w = unwrapped.width(), h = unwrapped.height();
   ImageF depth(w, h, 1, kNaN);
@@ -119,15 +152,8 @@ ImageF depth_from_phase(const ImageF& unwrapped, double period, const ProjectorC
     for (int x = 0; x < w; ++x) {
       const float ph = unwrapped.at(x, y);
       if (!std::isfinite(ph)) continue;
-      const double a = (phase_to_column(ph, period) - rig.projector.cx) / rig.projector.fx;
       const geometry::Vec2 xn = rig.camera.unproject(geometry::Vec2(x, y));
-      const geometry::Vec3 ray(xn.x(), xn.y(), 1);
-      // Plane of the column in projector coordinates: X_p - a Z_p = 0.
-      const geometry::Vec3 n(1, 0, -a);
-      const double den = n.dot(rig.R * ray);
-      if (std::abs(den) < 1e-12) continue;
-      const double t = -n.dot(rig.T) / den;
-      if (t > 0) depth.at(x, y) = float(t);
+      depth.at(x, y) = float(triangulate_column({xn.x(), xn.y(), 1}, phase_to_column(ph, period), rig));
     }
   return depth;
 }

@@ -47,17 +47,24 @@ Decoded decode(const std::vector<ImageF>& captures, const DecodeOptions& opt);
 // Unwrapped phase -> projector column x_p = phase * period / (2 pi).
 inline double phase_to_column(double phase, double period) { return phase * period / (2 * M_PI); }
 
-// Projector modelled as an inverse camera: x_proj = R x_cam + T. A projector
-// column u_p is a plane through the projector centre; intersecting it with the
-// camera ray of each pixel gives depth (camera Z). Projector distortion is
-// ignored (lens distortion of the camera is removed). NaN where undefined.
+// Projector modelled as an inverse camera: x_proj = R x_cam + T. Without
+// projector distortion a column u_p is a plane through the projector centre,
+// and intersecting it with each pixel's camera ray gives depth (camera Z).
+// With distortion a column is curved: the camera ray's epipolar line in the
+// projector's undistorted image is searched (Newton) for the point whose
+// distorted column is u_p, and that point's plane gives the depth. Lens
+// distortion of the camera is removed first. NaN where undefined.
 struct ProjectorCamera {
   geometry::Camera camera;
-  geometry::Intrinsics projector;  // distortion-free
+  geometry::Intrinsics projector;
+  geometry::Distortion projector_distortion;  // OpenCV model, as the camera's
   geometry::Mat3 R = geometry::Mat3::Identity();
   geometry::Vec3 T = geometry::Vec3::Zero();
 };
 ImageF depth_from_phase(const ImageF& unwrapped, double period, const ProjectorCamera& rig);
+// Depth along camera ray (x, y, 1) of the point on projector column `col`
+// (pixels); NaN where the ray is parallel to the columns or behind a camera.
+double triangulate_column(const geometry::Vec3& ray, double col, const ProjectorCamera& rig);
 
 // Reference-plane phase-to-height (Takeda): camera and projector at distance
 // L from a reference plane, projector offset d along the fringe axis, fringe

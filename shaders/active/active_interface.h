@@ -23,7 +23,8 @@
 #define PX_SL_T 21       // [3] camera -> projector translation
 #define PX_SL_PROJ 24    // [2] projector fx, cx
 #define PX_SL_PLANE 26   // [3] reference plane L, d, f0
-#define PX_SL_PARAMS 29
+#define PX_SL_PDIST 29   // [8] projector k1 k2 p1 p2 k3 k4 k5 k6 (all 0: columns are planes)
+#define PX_SL_PARAMS 37
 struct SlDecodePush {
   PX_UINT n;
   PX_UINT width;

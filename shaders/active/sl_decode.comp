@@ -30,18 +30,54 @@ vec2 undistort(vec2 xd) {
   return x;
 }
 
-// Camera ray of pixel (x, y) against the plane of projector column `col`.
+// Undistorted normalised projector x on the line y = y0 + m (x - x0) whose
+// distorted x is xd (Newton, analytic derivative; as
+// active::triangulate_column). NaN when it does not converge.
+float projector_undistort_x(float xd, float x0, float y0, float m) {
+  float k1 = prm[PX_SL_PDIST], k2 = prm[PX_SL_PDIST + 1], p1 = prm[PX_SL_PDIST + 2], p2 = prm[PX_SL_PDIST + 3];
+  float k3 = prm[PX_SL_PDIST + 4], k4 = prm[PX_SL_PDIST + 5], k5 = prm[PX_SL_PDIST + 6], k6 = prm[PX_SL_PDIST + 7];
+  float x = xd, g = 0.0;
+  for (int it = 0; it < 12; ++it) {
+    float y = y0 + (x - x0) * m;
+    float r2 = x * x + y * y, r4 = r2 * r2;
+    float num = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2, den = 1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2;
+    float rad = num / den;
+    g = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd;
+    float dr2 = 2.0 * x + 2.0 * y * m;
+    float drad = ((k1 + 2.0 * k2 * r2 + 3.0 * k3 * r4) * den - num * (k4 + 2.0 * k5 * r2 + 3.0 * k6 * r4)) / (den * den);
+    float dg = rad + x * drad * dr2 + 2.0 * p1 * (y + x * m) + p2 * (dr2 + 4.0 * x);
+    if (!(abs(dg) > 1e-12)) return NAN;
+    x -= g / dg;
+  }
+  return abs(g) < 1e-5 ? x : NAN;
+}
+
+// Camera ray of pixel (x, y) against projector column `col`: its plane, or
+// with projector distortion the plane through the column's point on the
+// ray's epipolar line.
 float triangulate(uint x, uint y, float col) {
   vec2 xn = undistort((vec2(x, y) - vec2(prm[PX_SL_CAM + 2], prm[PX_SL_CAM + 3])) /
                       vec2(prm[PX_SL_CAM], prm[PX_SL_CAM + 1]));
   vec3 d = vec3(xn, 1.0);
   float a = (col - prm[PX_SL_PROJ + 1]) / prm[PX_SL_PROJ];
-  // n = (1, 0, -a) in projector coordinates: n . (R d) = (R0 - a R2) . d.
   vec3 r0 = vec3(prm[PX_SL_R], prm[PX_SL_R + 1], prm[PX_SL_R + 2]);
+  vec3 r1 = vec3(prm[PX_SL_R + 3], prm[PX_SL_R + 4], prm[PX_SL_R + 5]);
   vec3 r2 = vec3(prm[PX_SL_R + 6], prm[PX_SL_R + 7], prm[PX_SL_R + 8]);
+  vec3 T = vec3(prm[PX_SL_T], prm[PX_SL_T + 1], prm[PX_SL_T + 2]);
+  bool dist = false;
+  for (int k = 0; k < 8; ++k) dist = dist || prm[PX_SL_PDIST + k] != 0.0;
+  if (dist) {
+    vec3 rd = vec3(dot(r0, d), dot(r1, d), dot(r2, d));
+    if (!(rd.z > 0.0)) return NAN;
+    vec2 v = rd.xy / rd.z, w = rd.z * T.xy - T.z * rd.xy;
+    if (!(abs(w.x) > 1e-12 * length(w))) return NAN;
+    a = projector_undistort_x(a, v.x, v.y, w.y / w.x);
+    if (isnan(a)) return NAN;
+  }
+  // n = (1, 0, -a) in projector coordinates: n . (R d) = (R0 - a R2) . d.
   float den = dot(r0 - a * r2, d);
   if (abs(den) < 1e-12) return NAN;
-  float t = -(prm[PX_SL_T] - a * prm[PX_SL_T + 2]) / den;
+  float t = -(T.x - a * T.z) / den;
   return t > 0.0 ? t : NAN;
 }
 

@@ -78,8 +78,12 @@ TEST_CASE("sl decode: fused GPU depth and height match the CPU references", "[gp
   gpu::Context& ctx = gpu::default_context();
   const double period = 16;
   const int steps = 4, bits = 8;
+  // Without and with projector distortion (curved columns).
+  const geometry::Distortion pdist[2] = {{}, geometry::Distortion::opencv(-0.12, 0.05, 0.002, -0.0015, 0.01)};
+  for (const geometry::Distortion& pd : pdist)
   for (auto [w, h] : {std::pair{1, 1}, {7, 1}, {33, 31}, {257, 255}}) {
     ProjectorCamera rig;
+    rig.projector_distortion = pd;
     rig.camera.width = w, rig.camera.height = h;
     rig.camera.k = {0.8 * w + 1, 0.8 * w + 1, 0.5 * (w - 1), 0.5 * (h - 1)};
     rig.camera.d.c = {-0.05, 0.01, 0.001, -0.001, 0, 0, 0, 0};
@@ -88,13 +92,14 @@ TEST_CASE("sl decode: fused GPU depth and height match the CPU references", "[gp
     rig.T = geometry::Vec3(-0.2, 0.01, 0.02);
     // A tilted plane at about 1 m; captures of its exact projector columns.
     std::vector<ImageF> cap(steps + bits, ImageF(w, h, 1));
-    ImageF ref(w, h, 1);
+    ImageF ref(w, h, 1), truth(w, h, 1);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const geometry::Vec2 n = rig.camera.unproject(geometry::Vec2(x, y));
         const double z = 1 + 0.2 * n.x();
         const geometry::Vec3 q = rig.R * geometry::Vec3(n.x() * z, n.y() * z, z) + rig.T;
-        const double col = rig.projector.fx * q.x() / q.z() + rig.projector.cx;
+        const double col = rig.projector.fx * pd.distort({q.x() / q.z(), q.y() / q.z()}).x() + rig.projector.cx;
+        truth.at(x, y) = float(z);
         for (int k = 0; k < steps; ++k)
           cap[k].at(x, y) = float(0.5 + 0.4 * std::cos(2 * M_PI * col / period + 2 * M_PI * k / steps));
         const unsigned hh = unsigned(std::floor(2 * col / period));
@@ -105,10 +110,11 @@ TEST_CASE("sl decode: fused GPU depth and height match the CPU references", "[gp
     const SlResult g = decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane});
     const ImageF cd = depth_from_phase(g.phase.unwrapped, period, rig);
     const ImageF ch = height_from_phase(g.phase.unwrapped, ref, plane);
-    INFO(w << "x" << h);
+    INFO(w << "x" << h << ", projector k1 " << pd.c[0]);
     for (size_t i = 0; i < cd.size(); ++i) {
       REQUIRE(std::isnan(g.depth.data()[i]) == std::isnan(cd.data()[i]));
       REQUIRE(std::isfinite(cd.data()[i]));
+      REQUIRE(std::abs(cd.data()[i] - truth.data()[i]) < 2e-5 * truth.data()[i]);  // the phase's float rounding
       REQUIRE(std::abs(g.depth.data()[i] - cd.data()[i]) < 1e-5 * cd.data()[i]);
       REQUIRE(std::isfinite(ch.data()[i]));
       REQUIRE(std::abs(g.height.data()[i] - ch.data()[i]) < 1e-5 * std::abs(ch.data()[i]) + 1e-6);

@@ -1,6 +1,8 @@
 #include "active/decode_gpu.h"
 
+#include <algorithm>
 #include <cmath>
+#include <span>
 
 #include "active/active_interface.h"
 #include "core/error.h"
@@ -25,12 +27,14 @@ gpu::Buffer binding(gpu::Context& ctx, uint64_t bytes, const char* what) {
   return gpu::Buffer(ctx, std::max<uint64_t>(bytes, 16));
 }
 
-// Images interleaved pixel-major: a pixel's values adjacent.
-std::vector<float> interleave(const std::vector<ImageF>& ims, size_t first, size_t count) {
-  const size_t n = ims[0].pixels();
+// Images interleaved pixel-major: a pixel's values adjacent. Pixels
+// [p0, p0 + n) of images [first, first + count); n = 0: all.
+std::vector<float> interleave(const std::vector<ImageF>& ims, size_t first, size_t count, size_t p0 = 0,
+                              size_t n = 0) {
+  if (n == 0) n = ims[0].pixels() - p0;
   std::vector<float> v(n * count);
   for (size_t k = 0; k < count; ++k) {
-    const float* src = ims[first + k].data();
+    const float* src = ims[first + k].data() + p0;
     for (size_t i = 0; i < n; ++i) v[i * count + k] = src[i];
   }
   return v;
@@ -46,7 +50,8 @@ gpu::Groups groups(gpu::Context& ctx, uint32_t n) { return gpu::grid_1d(ctx, (n 
 
 }  // namespace
 
-SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o, const SlGeometry& geo) {
+SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o, const SlGeometry& geo,
+                    uint64_t max_binding) {
   o.check();
   if (int(cap.size()) != o.steps + o.gray_bits)
     throw Error(strf("sl decode: expected %d captures (%d phase + %d Gray), got %zu", o.steps + o.gray_bits,
@@ -78,24 +83,38 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
     prm[PX_SL_PLANE + 2] = float(geo.plane.f0);
     flags |= PX_SL_HEIGHT;
   }
+  // Rows in chunks that fit one binding each (captures K floats, phase
+  // 4 floats per pixel): any image size decodes, one submit per chunk.
   const size_t K = cap.size();
-  gpu::Buffer bc = binding(ctx, uint64_t(n) * K * 4, "sl decode"), bp = binding(ctx, uint64_t(n) * 16, "sl decode");
-  gpu::Buffer br = binding(ctx, geo.reference ? uint64_t(n) * 4 : 0, "sl decode");
-  gpu::Buffer bg = binding(ctx, flags ? uint64_t(n) * 8 : 0, "sl decode"), bprm(ctx, prm.size() * 4);
-  bc.upload(interleave(cap, 0, K));
-  if (geo.reference) br.upload(std::span<const float>(geo.reference->data(), n));
+  const uint64_t lim = max_binding ? std::min(max_binding, ctx.features().max_storage_buffer_range)
+                                   : ctx.features().max_storage_buffer_range;
+  const uint64_t row_bytes = uint64_t(w) * 4 * std::max<size_t>(K, 4);
+  if (row_bytes > lim)
+    throw Error(strf("sl decode: one row (%d pixels x %zu captures) exceeds the GPU's storage-buffer range (%.0f MiB)",
+                     w, K, lim / 1048576.0));
+  const int rows = int(std::min<uint64_t>(uint64_t(h), lim / row_bytes));
+  const uint64_t cn_max = uint64_t(rows) * w;
+  gpu::Buffer bc(ctx, cn_max * K * 4), bp(ctx, cn_max * 16);
+  gpu::Buffer br(ctx, geo.reference ? cn_max * 4 : 16), bg(ctx, flags ? cn_max * 8 : 16), bprm(ctx, prm.size() * 4);
   bprm.upload(prm);
   const auto& k = ctx.kernel({"active/sl_decode", 5, sizeof(SlDecodePush)});
-  gpu::Stream s(ctx);
-  s.dispatch(k, groups(ctx, n), {gpu::Bind(bc), gpu::Bind(bp), gpu::Bind(br), gpu::Bind(bg), gpu::Bind(bprm)},
-             SlDecodePush{n, uint32_t(w), uint32_t(o.steps), uint32_t(o.gray_bits), o.min_modulation,
-                          float(o.period), flags, 0});
-  s.submit_and_wait();
-  const auto ph = bp.download<float>(size_t(n) * 4);
+  std::vector<float> ph(size_t(n) * 4), g(flags ? size_t(n) * 2 : 0);
+  for (int r0 = 0; r0 < h; r0 += rows) {
+    const size_t p0 = size_t(r0) * w, cn = size_t(std::min(rows, h - r0)) * w;
+    bc.upload(interleave(cap, 0, K, p0, cn));
+    if (geo.reference) br.upload(std::span<const float>(geo.reference->data() + p0, cn));
+    gpu::Stream s(ctx);
+    s.dispatch(k, groups(ctx, uint32_t(cn)),
+               {gpu::Bind(bc, 0, cn * K * 4), gpu::Bind(bp, 0, cn * 16), gpu::Bind(br), gpu::Bind(bg), gpu::Bind(bprm)},
+               SlDecodePush{uint32_t(cn), uint32_t(w), uint32_t(o.steps), uint32_t(o.gray_bits), o.min_modulation,
+                            float(o.period), flags, uint32_t(p0)});
+    s.submit_and_wait();
+    bp.read(ph.data() + p0 * 4, cn * 16);
+    if (flags) bg.read(g.data() + p0 * 2, cn * 8);
+  }
   SlResult res{{channel(ph, 4, 0, w, h), channel(ph, 4, 1, w, h), channel(ph, 4, 2, w, h), channel(ph, 4, 3, w, h)},
                {}, {}};
   if (flags) {
-    const auto g = bg.download<float>(size_t(n) * 2);
     if (geo.rig) res.depth = channel(g, 2, 0, w, h);
     if (geo.reference) res.height = channel(g, 2, 1, w, h);
   }

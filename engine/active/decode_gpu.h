@@ -1,6 +1,6 @@
 #pragma once
 // GPU per-pixel work (kernels active/sl_decode, tof_decode, tof_flying), one
-// dispatch per frame except the flying-pixel filter (it reads neighbours'
+// dispatch per frame (per row chunk for structured light) except the flying-pixel filter (it reads neighbours'
 // final depth, so it is a second dispatch in the same submit). The CPU
 // functions they mirror are the references the tests compare against.
 #include "active/structured_light.h"
@@ -21,8 +21,10 @@ struct SlResult {
   ImageF depth, height;  // empty unless asked for; NaN where undefined
 };
 
+// Images larger than one storage-buffer binding are decoded in row chunks;
+// max_binding > 0 lowers the chunk limit (tests).
 SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& captures, const DecodeOptions& opt,
-                    const SlGeometry& geo);
+                    const SlGeometry& geo, uint64_t max_binding = 0);
 Decoded decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& captures, const DecodeOptions& opt);
 
 // q2 empty with one frequency (opt.f2 = 0).

@@ -33,7 +33,7 @@ struct SlDecodePush {
   PX_FLOAT min_modulation;
   PX_FLOAT period;
   PX_UINT flags;  // PX_SL_DEPTH | PX_SL_HEIGHT
-  PX_UINT pad;
+  PX_UINT first;  // image index of the chunk's pixel 0 (the host cuts large images into row chunks)
 };
 
 // tof_decode: 4-phase demodulation of one or two frequencies, dual-frequency

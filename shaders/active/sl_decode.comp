@@ -1,6 +1,7 @@
 #version 460
 // N-step phase + Gray-code decode, then depth by triangulation and/or height
 // against a reference plane, one pixel per thread (see active/structured_light.h).
+// The buffers hold one chunk of rows starting at image pixel pc.first.
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "active/active_interface.h"
@@ -112,7 +113,10 @@ void main() {
   if (pc.flags == 0u) return;
   vec2 out_ = vec2(NAN);
   if (!isnan(un)) {
-    if ((pc.flags & PX_SL_DEPTH) != 0u) out_.x = triangulate(i % pc.width, i / pc.width, un * pc.period / (2.0 * PI));
+    if ((pc.flags & PX_SL_DEPTH) != 0u) {
+      uint p = pc.first + i;
+      out_.x = triangulate(p % pc.width, p / pc.width, un * pc.period / (2.0 * PI));
+    }
     float dphi = un - ref[i];
     if ((pc.flags & PX_SL_HEIGHT) != 0u && !isnan(dphi) && !isinf(dphi)) {
       float den = dphi - 2.0 * PI * prm[PX_SL_PLANE + 2] * prm[PX_SL_PLANE + 1];

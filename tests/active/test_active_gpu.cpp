@@ -119,6 +119,14 @@ TEST_CASE("sl decode: fused GPU depth and height match the CPU references", "[gp
       REQUIRE(std::isfinite(ch.data()[i]));
       REQUIRE(std::abs(g.height.data()[i] - ch.data()[i]) < 1e-5 * std::abs(ch.data()[i]) + 1e-6);
     }
+    // Cut into row chunks (as images beyond one binding are): the same bits.
+    const uint64_t row = uint64_t(w) * (steps + bits) * 4;
+    const SlResult ch7 = decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane}, 7 * row + 5);
+    for (const auto& [a, b] : {std::pair{&ch7.depth, &g.depth}, {&ch7.height, &g.height},
+                               {&ch7.phase.unwrapped, &g.phase.unwrapped}, {&ch7.phase.modulation, &g.phase.modulation}})
+      CHECK(std::memcmp(a->data(), b->data(), a->size() * sizeof(float)) == 0);
+    CHECK_THROWS_WITH(decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane}, row - 4),
+                      Catch::Contains("one row"));
     // Without geometry the fused outputs stay empty and the phase is the same.
     const Decoded plain = decode_gpu(ctx, cap, {steps, period, bits, 0.05f});
     CHECK(std::memcmp(plain.unwrapped.data(), g.phase.unwrapped.data(), cd.size() * sizeof(float)) == 0);

@@ -6,6 +6,7 @@
 #include "core/log.h"
 #include "gpu/context.h"
 #include "gpu/gpu_interface.h"
+#include "gpu/probe.h"
 
 namespace px::gpu {
 
@@ -16,7 +17,8 @@ RadixSort::RadixSort(Context& ctx) : ctx_(ctx) {
   block_keys_ = sg_ * PX_RADIX_ITEMS_PER_LANE;
 }
 
-void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits) {
+void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits,
+                     int bindings) {
   if (key_bits == 0 || key_bits > (key64 ? 64u : 32u))
     throw Error(strf("radix sort: key_bits %u must be 1..%u", key_bits, key64 ? 64 : 32));
   if (n > (1ull << 31)) throw Error("radix sort: more than 2^31 keys");
@@ -30,14 +32,23 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
   if (values) ensure_size(s, tmp_vals_, n * 4);
   ensure_size(s, hist_, (uint64_t(PX_RADIX_BINS) * nb + PX_RADIX_BINS) * 4);
 
-  std::vector<std::pair<uint32_t, uint32_t>> spec = {
-      {PX_SPEC_WG, sg_}, {PX_SPEC_KEY64, key64 ? 1u : 0u}, {PX_SPEC_VALUES, values ? 1u : 0u}};
-  auto kernel = [&](const char* name) -> const Kernel& {
-    return ctx_.kernel({name, 0, sizeof(RadixPush), spec, sg_});
+  // The arrays are bound either way (clamped to one binding for the address variant).
+  const uint64_t range = ctx_.features().max_storage_buffer_range;
+  const uint64_t key_bytes = n * 4 * kw, hist_bytes = (uint64_t(PX_RADIX_BINS) * nb + PX_RADIX_BINS) * 4;
+  const bool fits = std::max(key_bytes, hist_bytes) <= range;
+  if (bindings == 1 && !fits) throw Error(strf("radix sort: %llu keys need more than one binding", (unsigned long long)n));
+  const bool bind = bindings < 0 ? fits && prefer_bindings(ctx_) : bindings == 1;
+  auto b = [&](const Buffer* x, uint64_t bytes) { return Bind(x ? *x : keys, 0, std::min(bytes, range)); };
+  std::vector<std::pair<uint32_t, uint32_t>> spec = {{PX_SPEC_WG, sg_},
+                                                     {PX_SPEC_KEY64, key64 ? 1u : 0u},
+                                                     {PX_SPEC_VALUES, values ? 1u : 0u},
+                                                     {PX_SPEC_RADIX_BIND, bind ? 1u : 0u}};
+  auto kernel = [&](const char* name, uint32_t buffers) -> const Kernel& {
+    return ctx_.kernel({name, buffers, sizeof(RadixPush), spec, sg_});
   };
-  const Kernel& up = kernel("gpu/radix_upsweep");
-  const Kernel& scan = kernel("gpu/radix_scan");
-  const Kernel& scatter = kernel("gpu/radix_scatter");
+  const Kernel& up = kernel("gpu/radix_upsweep", 2);
+  const Kernel& scan = kernel("gpu/radix_scan", 1);
+  const Kernel& scatter = kernel("gpu/radix_scatter", 5);
 
   const Buffer* kin = &keys;
   const Buffer* kout = &tmp_keys_;
@@ -49,9 +60,10 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
     RadixPush p{kin->address(), kout->address(), vin ? vin->address() : 0, vout ? vout->address() : 0,
                 hist_.address(), uint32_t(n), pass * 8, nb, block_keys_,
                 (1u << std::min(8u, key_bits - pass * 8)) - 1, 0};
-    s.dispatch(up, grid, {}, p);
-    s.dispatch(scan, {PX_RADIX_BINS, 1, 1}, {}, p);
-    s.dispatch(scatter, grid, {}, p);
+    const Bind h = b(&hist_, hist_bytes);
+    s.dispatch(up, grid, {b(kin, key_bytes), h}, p);
+    s.dispatch(scan, {PX_RADIX_BINS, 1, 1}, {h}, p);
+    s.dispatch(scatter, grid, {b(kin, key_bytes), b(kout, key_bytes), b(vin, n * 4), b(vout, n * 4), h}, p);
     std::swap(kin, kout);
     std::swap(vin, vout);
   }

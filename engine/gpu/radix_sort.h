@@ -18,7 +18,9 @@ class RadixSort {
   // Sorts n keys in place, stably, by their low `key_bits` bits. Keys are
   // uint32 (key64 = false) or uint64 (key64 = true, little-endian words).
   // `values` (uint32 per key) is permuted alongside, or nullptr.
-  void sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits);
+  // bindings: 1 or 0 forces the kernels' binding or address variant (the
+  // same result); -1 takes prefer_bindings (gpu/probe.h) where the arrays fit.
+  void sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits, int bindings = -1);
 
   uint32_t block_keys() const { return block_keys_; }
 

@@ -25,6 +25,7 @@
 #define PX_SPEC_WG 3          // radix: local_size_x = subgroup size
 #define PX_SPEC_KEY64 4       // radix: keys are 64-bit (two words, low first)
 #define PX_SPEC_VALUES 5      // radix: carry a 32-bit payload
+#define PX_SPEC_RADIX_BIND 6  // radix: 1 = keys, values and histogram through bindings 0-4 (gpu/probe.h)
 
 struct ReducePush {
   PX_ADDR src;  // [n] uint/int/float as 32-bit words

@@ -4,6 +4,8 @@
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "gpu/gpu_interface.h"
+#define RADIX_B_KIN 0
+#define RADIX_B_HIST 1
 #include "gpu/radix_common.glsl"
 
 shared uint s_hist[PX_RADIX_BINS];
@@ -14,14 +16,13 @@ void main() {
   uint lane = gl_LocalInvocationID.x, S = gl_WorkGroupSize.x;
   for (uint d = lane; d < PX_RADIX_BINS; d += S) s_hist[d] = 0;
   barrier();
-  PxU32 keys = PxU32(pc.keys_in);
   uint begin = block * pc.block_keys, end = min(begin + pc.block_keys, pc.n);
   // Ranked counting: one leader per distinct digit adds its count, so no
   // shared atomics (scalarised on lavapipe).
   for (uint i0 = begin; i0 < end; i0 += S) {
     uint i = i0 + lane;
     bool valid = i < end;
-    uint d = valid ? radix_digit(keys, i) : 0u;
+    uint d = valid ? radix_digit(i) : 0u;
     uint rank, count;
     radix_rank(d, valid, rank, count);
     if (valid && rank == 0) s_hist[d] += count;
@@ -29,6 +30,5 @@ void main() {
     subgroupBarrier();
   }
   barrier();
-  PxU32 hist = PxU32(pc.hist);
-  for (uint d = lane; d < PX_RADIX_BINS; d += S) hist.v[d * pc.num_blocks + block] = s_hist[d];
+  for (uint d = lane; d < PX_RADIX_BINS; d += S) st_hist(d * pc.num_blocks + block, s_hist[d]);
 }

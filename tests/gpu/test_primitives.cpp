@@ -139,22 +139,25 @@ template <class K>
 void check_sort(Context& ctx, RadixSort& sorter, const std::vector<K>& keys, uint32_t bits, bool values) {
   const uint64_t n = keys.size();
   const bool key64 = sizeof(K) == 8;
-  Buffer kb(ctx, n * sizeof(K)), vb(ctx, n * 4);
-  kb.upload(keys);
   std::vector<uint32_t> idx(n);
   std::iota(idx.begin(), idx.end(), 0u);
-  vb.upload(idx);
-  Stream s(ctx);
-  sorter.sort(s, kb, values ? &vb : nullptr, n, key64, bits);
-  s.submit_and_wait();
   // Reference: std::stable_sort on the masked key, carrying the index.
   const K mask = bits >= 8 * sizeof(K) ? K(~K(0)) : K((K(1) << bits) - 1);
   std::vector<uint32_t> ref(idx);
   std::stable_sort(ref.begin(), ref.end(), [&](uint32_t a, uint32_t b) { return (keys[a] & mask) < (keys[b] & mask); });
-  auto got = kb.download<K>(n);
-  for (uint64_t i = 0; i < n; ++i)
-    if (got[i] != keys[ref[i]]) FAIL("key mismatch at " << i << " of " << n);
-  if (values) REQUIRE(vb.download<uint32_t>(n) == ref);
+  for (int bindings : {0, 1}) {  // the kernels' address and binding variants
+    INFO("bindings " << bindings);
+    Buffer kb(ctx, n * sizeof(K)), vb(ctx, n * 4);
+    kb.upload(keys);
+    vb.upload(idx);
+    Stream s(ctx);
+    sorter.sort(s, kb, values ? &vb : nullptr, n, key64, bits, bindings);
+    s.submit_and_wait();
+    auto got = kb.download<K>(n);
+    for (uint64_t i = 0; i < n; ++i)
+      if (got[i] != keys[ref[i]]) FAIL("key mismatch at " << i << " of " << n);
+    if (values) REQUIRE(vb.download<uint32_t>(n) == ref);
+  }
 }
 }  // namespace
 

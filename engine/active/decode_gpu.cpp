@@ -18,15 +18,6 @@ void check_images(const std::vector<ImageF>& ims, const char* what) {
       throw Error(strf("%s: image %zu: expected 1 channel and the size of image 0", what, i));
 }
 
-// A buffer bound whole to a kernel: refuse what one binding cannot cover.
-gpu::Buffer binding(gpu::Context& ctx, uint64_t bytes, const char* what) {
-  const uint64_t lim = ctx.features().max_storage_buffer_range;
-  if (bytes > lim)
-    throw Error(strf("%s: %.0f MiB of images exceed the GPU's storage-buffer range (%.0f MiB); use smaller images",
-                     what, bytes / 1048576.0, lim / 1048576.0));
-  return gpu::Buffer(ctx, std::max<uint64_t>(bytes, 16));
-}
-
 // Images interleaved pixel-major: a pixel's values adjacent. Pixels
 // [p0, p0 + n) of images [first, first + count); n = 0: all.
 std::vector<float> interleave(const std::vector<ImageF>& ims, size_t first, size_t count, size_t p0 = 0,
@@ -126,7 +117,7 @@ Decoded decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Deco
 }
 
 ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const std::vector<ImageF>& q2,
-                       const ToFDepthOptions& o) {
+                       const ToFDepthOptions& o, uint64_t max_binding) {
   o.check();
   const bool dual = o.f2 > 0;
   std::vector<ImageF> all = q1;
@@ -136,13 +127,23 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
                      q2.size()));
   check_images(all, "tof decode");
   const int w = all[0].width(), h = all[0].height();
-  const uint32_t n = uint32_t(all[0].pixels());
+  const size_t n = all[0].pixels();
   const uint32_t freqs = dual ? 2 : 1;
-  gpu::Buffer bq = binding(ctx, uint64_t(n) * 16 * freqs, "tof decode");
-  gpu::Buffer bf = binding(ctx, uint64_t(n) * 16, "tof decode"), bd = binding(ctx, uint64_t(n) * 4, "tof decode");
-  bq.upload(interleave(q1, 0, 4));
-  if (dual) bq.upload(interleave(q2, 0, 4), size_t(n) * 4);
-  const TofDecodePush push{n,
+  // Row chunks that fit one binding (the correlations: 16 bytes per pixel
+  // and frequency), each decoded with a one-row halo so the flying-pixel
+  // filter sees its neighbours; one submit per chunk.
+  const uint64_t lim = max_binding ? std::min(max_binding, ctx.features().max_storage_buffer_range)
+                                   : ctx.features().max_storage_buffer_range;
+  const uint64_t row_bytes = uint64_t(w) * 16 * freqs;
+  const int halo = o.flying ? 2 : 0;
+  if (uint64_t(1 + halo) * row_bytes > lim)
+    throw Error(strf("tof decode: %d rows of %d pixels exceed the GPU's storage-buffer range (%.0f MiB)", 1 + halo,
+                     w, lim / 1048576.0));
+  const int rows = int(std::min<uint64_t>(uint64_t(h), lim / row_bytes - halo));  // output rows per chunk
+  const uint64_t in_max = uint64_t(std::min(h, rows + halo)) * w;
+  gpu::Buffer bq(ctx, in_max * 16 * freqs), bf(ctx, in_max * 16), bd(ctx, in_max * 4);
+  gpu::Buffer out(ctx, o.flying ? uint64_t(rows) * w * 4 : 16), count(ctx, 16);
+  const TofDecodePush base{0,
                            freqs,
                            float(kLightSpeed / (4 * M_PI * o.f1)),
                            float(dual ? kLightSpeed / (4 * M_PI * o.f2) : 0),
@@ -150,24 +151,40 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
                            float(dual ? unambiguous_range(o.f2) : 0),
                            float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
                            o.min_amplitude};
-  gpu::Stream s(ctx);
-  s.dispatch(ctx.kernel({"active/tof_decode", 3, sizeof(TofDecodePush)}), groups(ctx, n),
-             {gpu::Bind(bq), gpu::Bind(bf), gpu::Bind(bd)}, push);
-  gpu::Buffer out, count;
-  if (o.flying) {
-    out = binding(ctx, uint64_t(n) * 4, "tof decode");
-    count = gpu::Buffer(ctx, 16);
-    s.fill(count, 0);
-    s.dispatch(ctx.kernel({"active/tof_flying", 3, sizeof(TofFlyingPush)}), groups(ctx, n),
-               {gpu::Bind(bd), gpu::Bind(out), gpu::Bind(count)},
-               TofFlyingPush{uint32_t(w), uint32_t(h), o.flying_abs, o.flying_rel});
+  std::vector<float> f(n * 4), d(n);
+  uint32_t removed = 0;
+  {
+    gpu::Stream z(ctx);
+    z.fill(count, 0);
+    z.submit_and_wait();
   }
-  s.submit_and_wait();
-  const auto f = bf.download<float>(size_t(n) * 4);
-  ToFDepth r{{channel(f, 4, 0, w, h), channel(f, 4, 1, w, h), channel(f, 4, 2, w, h), channel(f, 4, 3, w, h)},
-             channel((o.flying ? out : bd).download<float>(n), 1, 0, w, h), 0};
-  if (o.flying) r.flying_removed = int(count.download<uint32_t>(1)[0]);
-  return r;
+  for (int r0 = 0; r0 < h; r0 += rows) {
+    const int r1 = std::min(h, r0 + rows);
+    const int a = o.flying ? std::max(0, r0 - 1) : r0, b = o.flying ? std::min(h, r1 + 1) : r1;
+    const size_t cn = size_t(b - a) * w, p0 = size_t(a) * w;
+    bq.upload(interleave(q1, 0, 4, p0, cn));
+    if (dual) bq.upload(interleave(q2, 0, 4, p0, cn), cn * 4);
+    TofDecodePush push = base;
+    push.n = uint32_t(cn);
+    gpu::Stream s(ctx);
+    s.dispatch(ctx.kernel({"active/tof_decode", 3, sizeof(TofDecodePush)}), groups(ctx, uint32_t(cn)),
+               {gpu::Bind(bq, 0, cn * 16 * freqs), gpu::Bind(bf, 0, cn * 16), gpu::Bind(bd, 0, cn * 4)}, push);
+    const size_t on = size_t(r1 - r0) * w;
+    if (o.flying)
+      s.dispatch(ctx.kernel({"active/tof_flying", 3, sizeof(TofFlyingPush)}), groups(ctx, uint32_t(on)),
+                 {gpu::Bind(bd, 0, cn * 4), gpu::Bind(out, 0, on * 4), gpu::Bind(count)},
+                 TofFlyingPush{uint32_t(w), uint32_t(h), o.flying_abs, o.flying_rel, uint32_t(a), uint32_t(b - a),
+                               uint32_t(r0 - a), uint32_t(r1 - r0)});
+    s.submit_and_wait();
+    // The chunk's own rows (the halo rows belong to the neighbouring chunks).
+    const size_t own = size_t(r0 - a) * w;
+    bf.read(f.data() + size_t(r0) * w * 4, on * 16, own * 16);
+    if (o.flying) out.read(d.data() + size_t(r0) * w, on * 4);
+    else bd.read(d.data() + size_t(r0) * w, on * 4, own * 4);
+  }
+  if (o.flying) removed = count.download<uint32_t>(1)[0];
+  return {{channel(f, 4, 0, w, h), channel(f, 4, 1, w, h), channel(f, 4, 2, w, h), channel(f, 4, 3, w, h)},
+          channel(d, 1, 0, w, h), int(removed)};
 }
 
 ToFFrame demodulate4_gpu(gpu::Context& ctx, const std::vector<ImageF>& q, double f) {

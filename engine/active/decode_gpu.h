@@ -1,6 +1,6 @@
 #pragma once
 // GPU per-pixel work (kernels active/sl_decode, tof_decode, tof_flying), one
-// dispatch per frame (per row chunk for structured light) except the flying-pixel filter (it reads neighbours'
+// dispatch per frame (per row chunk for large frames) except the flying-pixel filter (it reads neighbours'
 // final depth, so it is a second dispatch in the same submit). The CPU
 // functions they mirror are the references the tests compare against.
 #include "active/structured_light.h"
@@ -27,9 +27,11 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& captures, cons
                     const SlGeometry& geo, uint64_t max_binding = 0);
 Decoded decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& captures, const DecodeOptions& opt);
 
-// q2 empty with one frequency (opt.f2 = 0).
+// q2 empty with one frequency (opt.f2 = 0). Frames larger than one binding
+// run in row chunks (with a one-row halo for the flying-pixel filter);
+// max_binding > 0 lowers the chunk limit (tests).
 ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const std::vector<ImageF>& q2,
-                       const ToFDepthOptions& opt);
+                       const ToFDepthOptions& opt, uint64_t max_binding = 0);
 ToFFrame demodulate4_gpu(gpu::Context& ctx, const std::vector<ImageF>& q, double freq_hz);
 
 }  // namespace px::active

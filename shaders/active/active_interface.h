@@ -54,17 +54,25 @@ struct TofDecodePush {
 };
 
 // tof_flying: the flying-pixel filter. CPU reference: filter_flying_pixels.
-//   binding 0 in [w * h] float; binding 1 out [w * h] float; binding 2 [1] uint: pixels removed (added to)
+// Large frames run in row chunks: `in` holds rows [y0, y0 + in_rows) of the
+// image (a one-row halo around the chunk's own rows where the image has
+// them), and the kernel writes out_rows rows starting at in-row out_first.
+//   binding 0 in [in_rows * w] float; binding 1 out [out_rows * w] float;
+//   binding 2 [1] uint: pixels removed (added to)
 struct TofFlyingPush {
   PX_UINT width;
-  PX_UINT height;
+  PX_UINT height;     // of the whole image (its borders)
   PX_FLOAT abs_m;
   PX_FLOAT rel;
+  PX_UINT y0;         // image row of in-row 0
+  PX_UINT in_rows;
+  PX_UINT out_first;  // in-row of out-row 0
+  PX_UINT out_rows;
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(SlDecodePush) == 32);
 static_assert(sizeof(TofDecodePush) == 32);
-static_assert(sizeof(TofFlyingPush) == 16);
+static_assert(sizeof(TofFlyingPush) == 32);
 #endif
 #endif

@@ -14,9 +14,10 @@ layout(binding = 2, std430) buffer Count { uint removed; };
 
 void main() {
   uint i = px_group_index() * PX_ACTIVE_WG + gl_LocalInvocationID.x;
-  if (i >= pc.width * pc.height) return;
-  int w = int(pc.width), h = int(pc.height), x = int(i % pc.width), y = int(i / pc.width);
-  float z = src[i];
+  if (i >= pc.width * pc.out_rows) return;
+  int w = int(pc.width), h = int(pc.height), x = int(i % pc.width);
+  int ly = int(pc.out_first + i / pc.width), y = int(pc.y0) + ly;  // in-row, image row
+  float z = src[ly * w + x];
   bool fly = false;
   if (!isnan(z) && !isinf(z)) {
     float thr = max(pc.abs_m, pc.rel * z);
@@ -25,7 +26,8 @@ void main() {
       ivec2 p0 = ivec2(x, y) - ax[k], p1 = ivec2(x, y) + ax[k];
       if (p0.x < 0 || p1.x >= w || min(p0.y, p1.y) < 0 || max(p0.y, p1.y) >= h) continue;
       // NaN neighbours compare false and so never flag a pixel.
-      fly = abs(src[p0.y * w + p0.x] - z) > thr && abs(src[p1.y * w + p1.x] - z) > thr;
+      int q0 = (p0.y - int(pc.y0)) * w + p0.x, q1 = (p1.y - int(pc.y0)) * w + p1.x;
+      fly = abs(src[q0] - z) > thr && abs(src[q1] - z) > thr;
     }
   }
   dst[i] = fly ? uintBitsToFloat(0x7fc00000u) : z;

@@ -163,6 +163,12 @@ TEST_CASE("tof depth: fused GPU chain matches the CPU references", "[gpu]") {
       REQUIRE(g.first.amplitude.data()[i] == Approx(c.first.amplitude.data()[i]).margin(1e-5));
     }
     if (w > 2) CHECK(c.flying_removed > 0);  // the mixed column
+    // Cut into 4-row chunks (as frames beyond one binding are): the same bits.
+    const ToFDepth ch = tof_depth_gpu(ctx, q1, q2, o, uint64_t(w) * 32 * 6 + 3);
+    CHECK(ch.flying_removed == g.flying_removed);
+    CHECK(std::memcmp(ch.depth.data(), g.depth.data(), g.depth.size() * sizeof(float)) == 0);
+    CHECK(std::memcmp(ch.first.amplitude.data(), g.first.amplitude.data(), g.depth.size() * sizeof(float)) == 0);
+    CHECK_THROWS_WITH(tof_depth_gpu(ctx, q1, q2, o, uint64_t(w) * 32 * 3 - 1), Catch::Contains("exceed"));
     // One frequency, no mask or filter: the wrapped depth.
     o.f2 = 0, o.min_amplitude = 0, o.flying = false;
     const ToFDepth one = tof_depth_gpu(ctx, q1, {}, o);

@@ -37,6 +37,12 @@ ImageF channel(const std::vector<float>& v, int stride, int c, int w, int h) {
   return im;
 }
 
+// Bytes one chunk's binding may cover: the device's range, or less (tests).
+uint64_t binding_limit(gpu::Context& ctx, uint64_t max_binding) {
+  const uint64_t range = ctx.features().max_storage_buffer_range;
+  return max_binding ? std::min(max_binding, range) : range;
+}
+
 gpu::Groups groups(gpu::Context& ctx, uint32_t n) { return gpu::grid_1d(ctx, (n + PX_ACTIVE_WG - 1) / PX_ACTIVE_WG); }
 
 }  // namespace
@@ -77,8 +83,7 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
   // Rows in chunks that fit one binding each (captures K floats, phase
   // 4 floats per pixel): any image size decodes, one submit per chunk.
   const size_t K = cap.size();
-  const uint64_t lim = max_binding ? std::min(max_binding, ctx.features().max_storage_buffer_range)
-                                   : ctx.features().max_storage_buffer_range;
+  const uint64_t lim = binding_limit(ctx, max_binding);
   const uint64_t row_bytes = uint64_t(w) * 4 * std::max<size_t>(K, 4);
   if (row_bytes > lim)
     throw Error(strf("sl decode: one row (%d pixels x %zu captures) exceeds the GPU's storage-buffer range (%.0f MiB)",
@@ -132,8 +137,7 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
   // Row chunks that fit one binding (the correlations: 16 bytes per pixel
   // and frequency), each decoded with a one-row halo so the flying-pixel
   // filter sees its neighbours; one submit per chunk.
-  const uint64_t lim = max_binding ? std::min(max_binding, ctx.features().max_storage_buffer_range)
-                                   : ctx.features().max_storage_buffer_range;
+  const uint64_t lim = binding_limit(ctx, max_binding);
   const uint64_t row_bytes = uint64_t(w) * 16 * freqs;
   const int halo = o.flying ? 2 : 0;
   if (uint64_t(1 + halo) * row_bytes > lim)
@@ -152,12 +156,6 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
                            float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
                            o.min_amplitude};
   std::vector<float> f(n * 4), d(n);
-  uint32_t removed = 0;
-  {
-    gpu::Stream z(ctx);
-    z.fill(count, 0);
-    z.submit_and_wait();
-  }
   for (int r0 = 0; r0 < h; r0 += rows) {
     const int r1 = std::min(h, r0 + rows);
     const int a = o.flying ? std::max(0, r0 - 1) : r0, b = o.flying ? std::min(h, r1 + 1) : r1;
@@ -167,6 +165,7 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
     TofDecodePush push = base;
     push.n = uint32_t(cn);
     gpu::Stream s(ctx);
+    if (r0 == 0) s.fill(count, 0);
     s.dispatch(ctx.kernel({"active/tof_decode", 3, sizeof(TofDecodePush)}), groups(ctx, uint32_t(cn)),
                {gpu::Bind(bq, 0, cn * 16 * freqs), gpu::Bind(bf, 0, cn * 16), gpu::Bind(bd, 0, cn * 4)}, push);
     const size_t on = size_t(r1 - r0) * w;
@@ -182,9 +181,8 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
     if (o.flying) out.read(d.data() + size_t(r0) * w, on * 4);
     else bd.read(d.data() + size_t(r0) * w, on * 4, own * 4);
   }
-  if (o.flying) removed = count.download<uint32_t>(1)[0];
   return {{channel(f, 4, 0, w, h), channel(f, 4, 1, w, h), channel(f, 4, 2, w, h), channel(f, 4, 3, w, h)},
-          channel(d, 1, 0, w, h), int(removed)};
+          channel(d, 1, 0, w, h), o.flying ? int(count.download<uint32_t>(1)[0]) : 0};
 }
 
 ToFFrame demodulate4_gpu(gpu::Context& ctx, const std::vector<ImageF>& q, double f) {

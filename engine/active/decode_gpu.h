@@ -1,8 +1,9 @@
 #pragma once
 // GPU per-pixel work (kernels active/sl_decode, tof_decode, tof_flying), one
-// dispatch per frame (per row chunk for large frames) except the flying-pixel filter (it reads neighbours'
-// final depth, so it is a second dispatch in the same submit). The CPU
-// functions they mirror are the references the tests compare against.
+// dispatch per frame (per row chunk for large frames) except the
+// flying-pixel filter (it reads neighbours' final depth, so it is a second
+// dispatch in the same submit). The CPU functions they mirror are the
+// references the tests compare against.
 #include "active/structured_light.h"
 #include "active/tof.h"
 #include "gpu/context.h"

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/error.h"
 #include "core/log.h"
 #include "gpu/buffer.h"
 #include "gpu/context.h"
@@ -57,6 +58,19 @@ bool prefer_bindings(Context& ctx) {
   log::debug("gpu: uint word by binding %.2f ns, by address %.2f ns: kernels use %s", c[2], c[3],
              b ? "bindings" : "addresses");
   return known[key] = b;
+}
+
+bool use_bindings(Context& ctx, int bindings, uint64_t largest, const char* what) {
+  const uint64_t range = ctx.features().max_storage_buffer_range;
+  const bool fits = largest <= range;
+  if (bindings == 1 && !fits)
+    throw Error(strf("%s needs %llu-byte bindings, the device binds at most %llu", what,
+                     (unsigned long long)largest, (unsigned long long)range));
+  return bindings < 0 ? fits && prefer_bindings(ctx) : bindings == 1;
+}
+
+Bind clamped_bind(Context& ctx, const Buffer& b, uint64_t bytes) {
+  return Bind(b, 0, std::min({std::max<uint64_t>(bytes, 4), b.size(), ctx.features().max_storage_buffer_range}));
 }
 
 }  // namespace px::gpu

@@ -7,6 +7,8 @@
 #include <array>
 #include <cstdint>
 
+#include "gpu/stream.h"
+
 namespace px::gpu {
 
 class Context;
@@ -20,5 +22,13 @@ std::array<double, 4> memory_costs(Context& ctx, uint32_t n, int reps);
 // device (bindings when their uint word costs under 0.8x an address word), and
 // elsewhere false (device addresses, no range limit).
 bool prefer_bindings(Context& ctx);
+
+// The variant one dispatch of such a kernel takes. bindings: 1 forces the
+// binding variant (px::Error naming `what` when `largest` bytes exceed one
+// binding), 0 device addresses, -1 prefer_bindings() where everything fits.
+bool use_bindings(Context& ctx, int bindings, uint64_t largest, const char* what);
+// Such kernels are bound either way; the address variant may see a range
+// clamped to one binding (and to the buffer).
+Bind clamped_bind(Context& ctx, const Buffer& b, uint64_t bytes);
 
 }  // namespace px::gpu

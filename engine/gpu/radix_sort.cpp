@@ -32,13 +32,9 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
   if (values) ensure_size(s, tmp_vals_, n * 4);
   ensure_size(s, hist_, (uint64_t(PX_RADIX_BINS) * nb + PX_RADIX_BINS) * 4);
 
-  // The arrays are bound either way (clamped to one binding for the address variant).
-  const uint64_t range = ctx_.features().max_storage_buffer_range;
   const uint64_t key_bytes = n * 4 * kw, hist_bytes = (uint64_t(PX_RADIX_BINS) * nb + PX_RADIX_BINS) * 4;
-  const bool fits = std::max(key_bytes, hist_bytes) <= range;
-  if (bindings == 1 && !fits) throw Error(strf("radix sort: %llu keys need more than one binding", (unsigned long long)n));
-  const bool bind = bindings < 0 ? fits && prefer_bindings(ctx_) : bindings == 1;
-  auto b = [&](const Buffer* x, uint64_t bytes) { return Bind(x ? *x : keys, 0, std::min(bytes, range)); };
+  const bool bind = use_bindings(ctx_, bindings, std::max(key_bytes, hist_bytes), "radix sort");
+  auto b = [&](const Buffer* x, uint64_t bytes) { return clamped_bind(ctx_, x ? *x : keys, bytes); };
   std::vector<std::pair<uint32_t, uint32_t>> spec = {{PX_SPEC_WG, sg_},
                                                      {PX_SPEC_KEY64, key64 ? 1u : 0u},
                                                      {PX_SPEC_VALUES, values ? 1u : 0u},

@@ -13,24 +13,6 @@
 
 namespace px::splat {
 
-namespace {
-// Kernels with a binding variant (a spec constant) are bound either way; the
-// address variant may see a clamped range. bindings: 1 forces the binding
-// variant (refused when the largest array exceeds one binding), 0 addresses,
-// -1 the probe's choice where everything fits.
-bool take_bindings(gpu::Context& ctx, int bindings, uint64_t largest, const char* what) {
-  const uint64_t range = ctx.features().max_storage_buffer_range;
-  const bool fits = largest <= range;
-  if (bindings == 1 && !fits)
-    throw Error(strf("%s needs %llu-byte bindings, the device binds at most %llu", what,
-                     (unsigned long long)largest, (unsigned long long)range));
-  return bindings < 0 ? fits && gpu::prefer_bindings(ctx) : bindings == 1;
-}
-gpu::Bind clamped_bind(gpu::Context& ctx, const gpu::Buffer& b, uint64_t bytes) {
-  return gpu::Bind(b, 0, std::min({std::max<uint64_t>(bytes, 4), b.size(), ctx.features().max_storage_buffer_range}));
-}
-}  // namespace
-
 std::array<float, 3> Camera::center() const {
   return {-(R[0] * t[0] + R[3] * t[1] + R[6] * t[2]), -(R[1] * t[0] + R[4] * t[1] + R[7] * t[2]),
           -(R[2] * t[0] + R[5] * t[1] + R[8] * t[2])};
@@ -184,10 +166,10 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
   SplatPush push{frame_.address(), uint32_t(n_), 0};
   s.stage("projection");
   const uint64_t pbytes = param_floats() * 4;
-  const bool bind = take_bindings(ctx_, opt_.bindings, pbytes, "splat project_fwd");
+  const bool bind = gpu::use_bindings(ctx_, opt_.bindings, pbytes, "splat project_fwd");
   s.dispatch(ctx_.kernel({"splat/project_fwd", 3, sizeof(SplatPush), {{PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}}),
              gpu::grid_1d(ctx_, (n_ + 255) / 256),
-             {clamped_bind(ctx_, params_, pbytes), clamped_bind(ctx_, proj_, n_ * 48), clamped_bind(ctx_, counts_, n_ * 4)},
+             {gpu::clamped_bind(ctx_, params_, pbytes), gpu::clamped_bind(ctx_, proj_, n_ * 48), gpu::clamped_bind(ctx_, counts_, n_ * 4)},
              push);
   prim_.scan(s, counts_, offsets_, n_, gpu::Scalar::u32, true);
   s.submit_and_wait();
@@ -247,8 +229,8 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
   parts.check_range(0, P * 4);
   SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
                      parts.address(), w, h, 0, weight};
-  const uint32_t bind = take_bindings(ctx, bindings, P * 60, strf("splat D-SSIM at %ux%u", w, h).c_str());
-  auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return clamped_bind(ctx, x, bytes); };
+  const uint32_t bind = gpu::use_bindings(ctx, bindings, P * 60, strf("splat D-SSIM at %ux%u", w, h).c_str());
+  auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return gpu::clamped_bind(ctx, x, bytes); };
   auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
   for (uint32_t pass = 0; pass < 4; ++pass) {
     uint64_t threads = pass == 1 || pass == 3 ? runs(h, w) : runs(w, h);
@@ -311,8 +293,8 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   const uint64_t pbytes = param_floats() * 4;
   const gpu::Buffer& g2d = opt_.deterministic ? g2d_isect_ : g2d_;
   const uint64_t g2d_bytes = opt_.deterministic ? m_ * 4 * PX_SPLAT_G2D : n_ * 4 * PX_SPLAT_G2D;
-  const bool bind = take_bindings(ctx_, opt_.bindings, std::max(pbytes, g2d_bytes), "splat project_bwd");
-  auto b = [&](const gpu::Buffer* x, uint64_t bytes) { return clamped_bind(ctx_, x && x->valid() ? *x : params_, bytes); };
+  const bool bind = gpu::use_bindings(ctx_, opt_.bindings, std::max(pbytes, g2d_bytes), "splat project_bwd");
+  auto b = [&](const gpu::Buffer* x, uint64_t bytes) { return gpu::clamped_bind(ctx_, x && x->valid() ? *x : params_, bytes); };
   s.stage(adam ? "project_bwd+adam" : "project_bwd");
   s.dispatch(ctx_.kernel({"splat/project_bwd", 8, sizeof(SplatBwdPush),
                           {{PX_SPEC_SPLAT_K, K_},

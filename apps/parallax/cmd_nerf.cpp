@@ -10,6 +10,7 @@
 
 #include "commands.h"
 #include "learn/metrics.h"
+#include "run_files.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -46,10 +47,6 @@ ImageF ground_truth(const Dataset& d, size_t i, const std::array<float, 3>& bg) 
       for (int k = 0; k < 3; ++k) gt.at(int(x), int(y), k) = float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a);
     }
   return gt;
-}
-
-void write_json(const fs::path& p, const nlohmann::json& j) {
-  write_atomic(p, [&](const fs::path& tmp) { std::ofstream(tmp) << j.dump(2) << "\n"; });
 }
 
 struct TrainArgs {
@@ -137,9 +134,11 @@ void train(const TrainArgs& a) {
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
   double eval_s = 0;  // kept out of the training time
-  nlohmann::json evals = nlohmann::json::array();
+  // A resumed run keeps the scores its checkpoint's run recorded up to the resume.
+  nlohmann::json evals = earlier_evaluations(a.resume, "step", uint64_t(first));
   auto record = [&](int step, const EvalScore& e, double train_s) {
     evals.push_back({{"step", step}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", train_s}});
+    if (first) evals.back()["resumed_at_step"] = first;  // train_seconds counts from there
   };
   double rays = 0, samples = 0, marched = 0, loss_ema = 0;
   std::map<std::string, double> stage_ms;  // GPU time per stage, summed

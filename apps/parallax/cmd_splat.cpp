@@ -19,6 +19,7 @@
 #include "gpu/context.h"
 #include "io/image_io.h"
 #include "learn/metrics.h"
+#include "run_files.h"
 #include "splat/model.h"
 #include "splat/renderer.h"
 #include "splat/trainer.h"
@@ -26,14 +27,6 @@
 namespace px::cli {
 namespace fs = std::filesystem;
 namespace {
-
-void write_json(const fs::path& p, const nlohmann::json& j) {
-  write_atomic(p, [&](const fs::path& tmp) {
-    std::ofstream f(tmp);
-    f << j.dump(2) << "\n";
-    if (!f) fail(tmp.string(), "write failed");
-  });
-}
 
 ImageF to_rgb8ready(const ImageF& color4) {
   ImageF rgb(color4.width(), color4.height(), 3);
@@ -130,7 +123,8 @@ void add_train(CLI::App& splat) {
     Progress bar("splat train", o->t.iters, "it", start);
     Timer timer;
     double eval_secs = 0;  // kept out of the training time
-    nlohmann::json evals = nlohmann::json::array();
+    // A resumed checkpoint keeps the scores its run recorded up to the resume.
+    nlohmann::json evals = checkpoint ? earlier_evaluations(o->resume, "iteration", start) : nlohmann::json::array();
     splat::StepStats st;
     double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
     std::map<std::string, double> stage_sum;  // GPU ms per stage, summed over steps
@@ -153,6 +147,7 @@ void add_train(CLI::App& splat) {
         const double train_s = timer.seconds() - eval_secs;
         evals.push_back({{"iteration", i + 1}, {"psnr", p}, {"ssim", s}, {"views", d.test.size()},
                          {"gaussians", st.gaussians}, {"train_seconds", train_s}});
+        if (start) evals.back()["resumed_at_iteration"] = start;  // train_seconds counts from there
         bar.note(strf("eval at %u: val PSNR %.3f dB SSIM %.4f (%zu views, %zu Gaussians, %.0f s of training)", i + 1,
                       p, s, d.test.size(), st.gaussians, train_s));
         write_json(fs::path(o->out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short

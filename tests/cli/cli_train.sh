@@ -21,7 +21,7 @@ for f in sys.argv[1:]:
     assert j["val"]["psnr"] == e[-1]["psnr"], j  # the final score is the last evaluation's
 PY
 "$P" -q nerf train --data "$T/data" --out "$T/nerf" --steps 2 --target-samples 2048 --log2-table 12 --eval-at 1,2 \
-  --eval --eval-images 2 --json >"$T/n.json" || fail "nerf train"
+  --eval --eval-images 2 --checkpoint-every 2 --json >"$T/n.json" || fail "nerf train"
 python3 - "$T/n.json" <<'PY' || fail "nerf train --eval-at"
 import json, sys
 j = json.load(open(sys.argv[1]))
@@ -37,8 +37,21 @@ python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['train_los
   || fail "splat resume from point_cloud.ply trained nothing"
 "$P" -q splat train --data "$T/data" --out "$T/r2" --iters 6 --resume "$T/splat/checkpoint.ply" --eval-at 6 \
   --json >"$T/r2.json" || fail "splat train --resume checkpoint.ply"
-python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['evaluations'][0]['iteration']==6, j" "$T/r2.json" \
-  || fail "splat resume: evaluations"
+# The checkpoint's run scored 2 and 4; the resumed run keeps them and adds 6.
+python3 - "$T/r2.json" "$T/r2/metrics.json" <<'PY' || fail "splat resume: evaluations"
+import json, sys
+for f in sys.argv[1:]:
+    e = json.load(open(f))["evaluations"]
+    assert [x["iteration"] for x in e] == [2, 4, 6] and e[2]["resumed_at_iteration"] == 4, e
+    assert "resumed_at_iteration" not in e[0], e
+PY
+"$P" -q nerf train --data "$T/data" --out "$T/n2" --steps 3 --target-samples 2048 --log2-table 12 \
+  --resume "$T/nerf/checkpoint.pxnerf" --eval-at 3 --eval-images 2 --json >"$T/n2.json" || fail "nerf train --resume"
+python3 - "$T/n2.json" <<'PY' || fail "nerf resume: evaluations"
+import json, sys
+e = json.load(open(sys.argv[1]))["evaluations"]
+assert [x["step"] for x in e] == [1, 2, 3] and e[2]["resumed_at_step"] == 2 and "resumed_at_step" not in e[1], e
+PY
 bad splat train --data "$T/data" --out "$T/x" --iters 4 --resume "$T/splat/checkpoint.ply"
 bad splat train --data "$T/data" --out "$T/x" --iters 6 --resume "$T/splat/checkpoint.ply" --eval-at 3
 # .splat export: 32 bytes per Gaussian of the trained PLY.

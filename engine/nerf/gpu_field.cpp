@@ -89,8 +89,8 @@ void GpuField::upload_model() {
   b.ema.upload(model_.params);
   b.occ_density.upload(model_.occ_density);
   b.occ_bits.upload(model_.occ_bits);
-  // A model that has been through an occupancy update uses its bits.
-  occ_valid_ = model_.step >= opt_.occ_interval;
+  // A model that has been through an occupancy update (after step 1) uses its bits.
+  occ_valid_ = model_.step >= 1;
 }
 
 namespace {
@@ -338,7 +338,7 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   b.m_counts = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.used = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.m_total = Buffer(ctx_, 16);
-  occ_valid_ = model_.step >= opt_.occ_interval;
+  occ_valid_ = model_.step >= 1;  // the first update follows step 1
   half_on_ = opt.half_grid;
   b.half_grid = half_on_ ? Buffer(ctx_, uint64_t(grid_floats(model_.grid)) * 2) : Buffer();
   if (half_on_) refresh_half();
@@ -392,6 +392,10 @@ void GpuField::load_state(const std::filesystem::path& path) {
   if (half_on_) refresh_half();
 }
 
+bool occupancy_update_due(uint32_t step, uint32_t max_interval) {
+  return step % std::clamp(step / 16, 1u, std::max(1u, max_interval)) == 0;
+}
+
 StepStats GpuField::step() {
   auto& b = *b_;
   if (!n_cameras_) throw Error("nerf: step() before set_data()");
@@ -439,7 +443,7 @@ StepStats GpuField::step() {
   record_backward(s, cap, mode_, true);
   s.stage("adam");
   record_adam(s, step);
-  bool occ_now = step % opt_.occ_interval == 0;
+  bool occ_now = occupancy_update_due(step, opt_.occ_interval);
   if (occ_now) {
     s.stage("occupancy");
     record_occupancy(s, seed, true);

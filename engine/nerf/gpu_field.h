@@ -38,10 +38,12 @@ struct TrainOptions {
   bool random_bg = true;   // for RGBA data
   std::array<float, 3> bg = {1, 1, 1};
   bool deterministic = false;
-  // Occupancy: updated every occ_interval steps from the start, each time
-  // at one random point in every cell (instant-ngp does so in its first 256
-  // steps, then samples a quarter of the cells uniformly and a quarter among
-  // occupied ones); bits used after the first update.
+  // Occupancy: updated after every step at first, the gap growing by one
+  // every 16 steps up to occ_interval (instant-ngp's clamp(step / 16, 1, 16)),
+  // so the untrained field's density decays out of empty space within tens
+  // of steps. Each update takes one random point in every cell (instant-ngp
+  // does so in its first 256 steps, then samples a quarter of the cells
+  // uniformly and a quarter among occupied ones); bits used after the first.
   uint32_t occ_interval = 16;
   float occ_decay = 0.95f, occ_threshold = 0.01f;
   uint32_t max_steps_per_ray = 1024;
@@ -51,6 +53,10 @@ struct TrainOptions {
   bool half_grid = false;
   void check() const;
 };
+
+// Whether the occupancy grid updates after (1-based) training step `step`:
+// every step at first, every max_interval steps from step 16 * max_interval.
+bool occupancy_update_due(uint32_t step, uint32_t max_interval);
 
 struct StepStats {
   float loss = 0;

@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -251,6 +252,20 @@ TEST_CASE("volume rendering gradients match finite differences, CPU and GPU", "[
     for (size_t i = 0; i < rays[r].size(); ++i, ++o)
       for (int k = 0; k < 4; ++k) REQUIRE(g[4 * o + k] == Approx(ref[r][i][k]).margin(1e-6).epsilon(1e-3));
   }
+}
+
+TEST_CASE("occupancy updates follow instant-ngp's schedule: every step, then every clamp(step / 16, 1, 16)", "[nerf]") {
+  std::vector<uint32_t> due;
+  for (uint32_t s = 1; s <= 300; ++s)
+    if (occupancy_update_due(s, 16)) due.push_back(s);
+  // 1..31 each, then 32, 34, .. 46 (gap 2), 48, 51, .. (gap 3) ..., from 256 every 16.
+  REQUIRE(std::count_if(due.begin(), due.end(), [](uint32_t s) { return s < 32; }) == 31);
+  REQUIRE(std::count_if(due.begin(), due.end(), [](uint32_t s) { return s >= 32 && s < 48; }) == 8);
+  REQUIRE(std::count_if(due.begin(), due.end(), [](uint32_t s) { return s >= 48 && s < 64; }) == 6);
+  REQUIRE(std::vector<uint32_t>(due.end() - 3, due.end()) == std::vector<uint32_t>{256, 272, 288});
+  REQUIRE(!occupancy_update_due(257, 16));
+  REQUIRE(occupancy_update_due(1000, 4));
+  REQUIRE(!occupancy_update_due(1001, 4));
 }
 
 TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "[nerf]") {

@@ -169,6 +169,7 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
     train = load_dataset(dataset_dir, "train");
     Dataset val = load_dataset(dataset_dir, "val", true);
     c.aabb_scale = train.aabb_scale;
+    c.occ_res = 64;  // the first 20 steps each update the grid: 64^3 cells keep that an eighth of 128^3's cost
     o.target_samples = 1u << 16;
     // The held-out view at half resolution against the 2x2 box-filtered
     // ground truth: after a few steps the occupancy grid has pruned little,

@@ -39,6 +39,7 @@ uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
 
 struct GpuField::Bufs {
   Buffer grid, params, mv, grad_grid, grad_mlp, partials;
+  Buffer steps;  // u16 per grid float: its Adam step count (bias correction)
   Buffer ema;  // inference weights: EMA of params (TrainOptions::ema_decay)
   Buffer half_grid;  // fp16 copy of the grid part of params (TrainOptions::half_grid)
   Buffer acts[10];
@@ -62,6 +63,7 @@ GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx
   b.params = Buffer(ctx, pbytes);
   b.ema = Buffer(ctx, pbytes);
   b.mv = Buffer(ctx, pbytes * 2);
+  b.steps = Buffer(ctx, uint64_t(grid_floats(model_.grid)) * 2);
   b.grad_grid = Buffer(ctx, uint64_t(grid_floats(model_.grid)) * 8);
   b.grad_mlp = Buffer(ctx, PX_NERF_MLP_PARAMS * 4);
   b.partials = Buffer(ctx, uint64_t(PX_NERF_WGRAD_CHUNKS) * PX_NERF_MLP_PARAMS * 4);
@@ -75,6 +77,7 @@ GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx
   {
     Stream s(ctx);
     s.fill(b.mv, 0);
+    s.fill(b.steps, 0);
     s.submit_and_wait();
   }
   mode_ = ctx.features().float_atomic_add ? GradMode::atomic : GradMode::cas;
@@ -230,7 +233,7 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
              float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
              lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2,
              b.ema.address(), float(d * (1 - std::pow(d, step - 1))), float(1 - d),
-             float(1 / (1 - std::pow(d, step))), 0.f, half_on_ ? b.half_grid.address() : 0};
+             float(1 / (1 - std::pow(d, step))), 0.f, half_on_ ? b.half_grid.address() : 0, b.steps.address()};
   s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size() / 4, PX_NERF_ADAM_WG)), {}, p);
 }
 
@@ -345,7 +348,10 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
 }
 
 namespace {
-constexpr char kStateMagic[8] = {'P', 'X', 'N', 'A', 'D', 'A', 'M', '1'};
+// v2 adds the grid's per-float Adam step counts; v1 files load with every
+// count set to the step, which is how v1 debiased them.
+constexpr char kStateMagic[8] = {'P', 'X', 'N', 'A', 'D', 'A', 'M', '2'};
+constexpr char kStateMagicV1[8] = {'P', 'X', 'N', 'A', 'D', 'A', 'M', '1'};
 constexpr size_t kStateHeader = 32;
 }  // namespace
 
@@ -354,6 +360,7 @@ void GpuField::save_state(const std::filesystem::path& path) {
   const uint32_t rays[2] = {n_rays_, 0};
   auto mv = b_->mv.download<float>(2 * n);
   auto params = b_->params.download<float>(n);
+  auto steps = b_->steps.download<uint16_t>(grid_floats(model_.grid));
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f.write(kStateMagic, 8);
@@ -362,6 +369,7 @@ void GpuField::save_state(const std::filesystem::path& path) {
     f.write(reinterpret_cast<const char*>(rays), 8);
     f.write(reinterpret_cast<const char*>(mv.data()), std::streamsize(mv.size() * 4));
     f.write(reinterpret_cast<const char*>(params.data()), std::streamsize(params.size() * 4));
+    f.write(reinterpret_cast<const char*>(steps.data()), std::streamsize(steps.size() * 2));
     if (!f) fail(path.string(), "write failed");
   });
 }
@@ -370,8 +378,9 @@ void GpuField::load_state(const std::filesystem::path& path) {
   const std::string p = path.string();
   if (!n_cameras_) throw Error("nerf: load_state() before set_data()");
   const std::vector<uint8_t> b = read_file(path);
-  if (b.size() < kStateHeader || std::memcmp(b.data(), kStateMagic, 8) != 0)
-    fail(p, "magic: not a Parallax NeRF optimizer state (PXNADAM1)");
+  const bool v1 = b.size() >= kStateHeader && std::memcmp(b.data(), kStateMagicV1, 8) == 0;
+  if (b.size() < kStateHeader || (!v1 && std::memcmp(b.data(), kStateMagic, 8) != 0))
+    fail(p, "magic: not a Parallax NeRF optimizer state (PXNADAM2 or PXNADAM1)");
   uint64_t n, step;
   uint32_t rays;
   std::memcpy(&n, b.data() + 8, 8);
@@ -384,10 +393,14 @@ void GpuField::load_state(const std::filesystem::path& path) {
     fail(p, strf("step: %llu, the model is at step %u (files from different checkpoints?)", (unsigned long long)step,
                  model_.step));
   if (rays < 1 || rays > opt_.max_rays) fail(p, strf("n_rays: %u is outside [1, %u]", rays, opt_.max_rays));
-  if (b.size() != kStateHeader + 12 * n)
-    fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)(kStateHeader + 12 * n)));
+  const uint64_t gf = grid_floats(model_.grid);
+  const uint64_t size = kStateHeader + 12 * n + (v1 ? 0 : 2 * gf);
+  if (b.size() != size)
+    fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)size));
   b_->mv.write(b.data() + kStateHeader, 8 * n);
   b_->params.write(b.data() + kStateHeader + 8 * n, 4 * n);  // the model holds the inference (EMA) weights
+  if (v1) b_->steps.upload(std::vector<uint16_t>(gf, uint16_t(std::min<uint64_t>(step, 65535))));
+  else b_->steps.write(b.data() + kStateHeader + 12 * n, 2 * gf);
   n_rays_ = rays;
   if (half_on_) refresh_half();
 }

@@ -2,10 +2,12 @@
 // Adam over the NeRF parameters [n] = [grid | MLP]. Grid gradients are float
 // or int64 fixed point (DET) times grid_scale; MLP gradients are float plus
 // l2 * weight. Grid entries with a zero gradient are left untouched (their
-// moments too), as hash-table entries no sample reached. With EMA, the
+// moments too), as hash-table entries no sample reached, and each grid float
+// is debiased by its own step count, as tiny-cuda-nn's Adam: an entry few
+// samples reach has taken few steps, whatever the global step. With EMA, the
 // inference weights ema [n] follow every parameter (AdamPush).
 //   params [n] float, mv [n] vec2 (m, v), grad_grid [grid_floats] float|int64,
-//   grad_mlp [n - grid_floats]
+//   grad_mlp [n - grid_floats], steps [grid_floats] u16
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #include "common/px.glsl"
@@ -54,7 +56,17 @@ void main() {
     v = mix(v, mix(g * g, v, pc.beta2), touched);
     MV.v[2 * q] = vec4(m.x, v.x, m.y, v.y);
     MV.v[2 * q + 1] = vec4(m.z, v.z, m.w, v.w);
-    p = mix(p, p - pc.lr * (m * pc.c1) / (sqrt(v * pc.c2) + pc.eps), touched);
+    vec4 c1 = vec4(pc.c1), c2 = vec4(pc.c2);
+    if (grid_part) {
+      PxU32x2 K = PxU32x2(pc.steps);
+      uvec2 kk = K.v[q];
+      uvec4 k = min(uvec4(kk.x & 0xffffu, kk.x >> 16, kk.y & 0xffffu, kk.y >> 16) + uvec4(touched), uvec4(65535u));
+      K.v[q] = uvec2(k.x | (k.y << 16), k.z | (k.w << 16));
+      vec4 kf = max(vec4(k), vec4(1.0));  // untouched lanes: any finite value (not selected below)
+      c1 = 1.0 / (1.0 - pow(vec4(pc.beta1), kf));
+      c2 = 1.0 / (1.0 - pow(vec4(pc.beta2), kf));
+    }
+    p = mix(p, p - pc.lr * (m * c1) / (sqrt(v * c2) + pc.eps), touched);
     P.v[q] = p;
     // Two grid entries: their fp16 copy follows (untouched groups keep theirs).
     if (HALF != 0 && grid_part) PxU32x2(pc.half_grid).v[q] = uvec2(packHalf2x16(p.xy), packHalf2x16(p.zw));

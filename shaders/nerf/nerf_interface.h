@@ -183,13 +183,14 @@ struct AdamPush {
   PX_ADDR params, grad_grid, grad_mlp;
   PX_ADDR mv;        // [n] vec2 (m, v): one load and one store per parameter
   PX_UINT n, grid_floats;
-  PX_FLOAT c1, c2;   // bias corrections 1 / (1 - beta^step), from the host
+  PX_FLOAT c1, c2;   // MLP bias corrections 1 / (1 - beta^step), from the host
   PX_FLOAT lr, beta1, beta2, eps;
   PX_FLOAT grid_scale;  // multiplies the grid gradient
   PX_FLOAT l2;          // weight decay on MLP weights
   PX_ADDR ema;          // [n] float: e = (e * ema_a + p * ema_b) * ema_c after the step (EMA)
   PX_FLOAT ema_a, ema_b, ema_c, pad;
   PX_ADDR half_grid;    // [grid_floats / 2] uint: packHalf2x16 of each entry after the step (HALF)
+  PX_ADDR steps;        // [grid_floats / 2] uint: two u16 step counts (saturating) per uint
 };
 
 // Peak-FMA microkernel (bench): 64 threads per group, 8 vec4 chains each.
@@ -211,7 +212,7 @@ static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
 static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
 static_assert(sizeof(CompactPush) == 56);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
-static_assert(sizeof(AdamPush) == 104 && offsetof(AdamPush, ema) == 72);
+static_assert(sizeof(AdamPush) == 112 && offsetof(AdamPush, ema) == 72);
 static_assert(PX_NERF_MLP_PARAMS == 9472);
 #endif
 #endif

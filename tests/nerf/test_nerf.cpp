@@ -430,6 +430,36 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
     REQUIRE(e.step == 10);
     REQUIRE(std::memcmp(a.params.data(), e.params.data(), a.params.size() * 4) == 0);
     REQUIRE(a.occ_bits == e.occ_bits);
+    // The state holds each grid float's own Adam step count (u16 after the
+    // trained weights): at most the 6 steps, all of them for entries every
+    // step reached, fewer for entries only some steps did.
+    {
+      auto st = read_file(dir / "checkpoint_adam.bin");
+      const size_t n = a.params.size(), gf = grid_floats(a.grid);
+      REQUIRE(std::memcmp(st.data(), "PXNADAM2", 8) == 0);
+      REQUIRE(st.size() == 32 + 12 * n + 2 * gf);
+      std::vector<uint16_t> k(gf);
+      std::memcpy(k.data(), st.data() + 32 + 12 * n, 2 * gf);
+      size_t all = 0, some = 0;
+      for (uint16_t x : k) {
+        REQUIRE(x <= 6);
+        all += x == 6;
+        some += x > 0 && x < 6;
+      }
+      REQUIRE(all > 0);
+      REQUIRE(some > 0);
+      // A v1 file (no counts) still loads; a cut one is refused naming the size.
+      auto v1 = st;
+      std::memcpy(v1.data(), "PXNADAM1", 8);
+      v1.resize(32 + 12 * n);
+      std::ofstream(dir / "v1.bin", std::ios::binary).write(reinterpret_cast<const char*>(v1.data()), std::streamsize(v1.size()));
+      GpuField r1(ctx, Model::load(dir / "checkpoint.pxnerf"));
+      r1.set_data(d, o);
+      REQUIRE_NOTHROW(r1.load_state(dir / "v1.bin"));
+      st.resize(st.size() - 2);
+      std::ofstream(dir / "cut.bin", std::ios::binary).write(reinterpret_cast<const char*>(st.data()), std::streamsize(st.size()));
+      REQUIRE_THROWS_WITH(r1.load_state(dir / "cut.bin"), Catch::Contains("size:"));
+    }
     // A state from another step is refused, naming the field.
     GpuField w(ctx, Model::create(c));
     w.set_data(d, o);

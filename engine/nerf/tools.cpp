@@ -229,9 +229,14 @@ BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps) {
   TrainOptions o;
   o.target_samples = target_samples;
   o.initial_rays = std::max<uint32_t>(64, target_samples / 64);
-  GpuField f(ctx, Model::create(c));
+  // Timed in the steady state of the occupancy schedule (an update every 16
+  // steps from step 256; before, nearly every step): the run starts at step
+  // 255, and the warm-up passes the updates at 256 and 272, so that samples
+  // reflect a pruned grid and the timed steps (up to 15) have none.
+  Model m = Model::create(c);
+  m.step = 255;
+  GpuField f(ctx, m);
   f.set_data(d, o);
-  // Warm-up past the first occupancy update so samples reflect a pruned grid.
   for (int i = 0; i < 17; ++i) f.step();
   double samples = 0, rays = 0, ms = 0, fwd_ms = 0, bwd_ms = 0, wgrad_ms = 0;
   std::map<std::string, double> stages;

@@ -309,16 +309,20 @@ void add_nerf(Families& fam) {
     bool json = false;
     uint32_t target = 1u << 16;
     int steps = 8;
+    uint32_t log2_table = 19;
   };
   auto ba = std::make_shared<BenchArgs>();
   auto* be = fam.bench.add_subcommand("nerf", "NeRF training samples/s, rendering rays/s, MLP GFLOP/s vs peak FMA");
   be->add_flag("--json", ba->json, "JSON on stdout");
   be->add_option("--target-samples", ba->target, "Samples per step (default 2^16)")->check(CLI::Range(1024, 419430));
   be->add_option("--steps", ba->steps, "Timed steps (default 8)")->check(CLI::Range(1, 1000));
+  be->add_option("--log2-table", ba->log2_table, "log2 of hash-table entries per level (default 19)")
+      ->check(CLI::Range(10, 22));
   be->callback([ba] {
-    BenchResult r = run_bench(gpu::default_context(), ba->target, ba->steps);
+    BenchResult r = run_bench(gpu::default_context(), ba->target, ba->steps, ba->log2_table);
     nlohmann::json j;
     j["device"] = r.device;
+    j["log2_table"] = ba->log2_table;
     j["samples_per_step"] = r.samples_per_step;
     j["step_ms"] = r.step_ms;
     j["train_samples_per_s"] = r.train_samples_per_s;

@@ -220,12 +220,12 @@ double peak_fma_gflops(gpu::Context& ctx) {
   return best;
 }
 
-BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps) {
+BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps, uint32_t log2_table) {
   BenchResult r;
   r.device = ctx.features().name;
   Dataset d = make_sphere_scene(16, 64);
   Config c;
-  c.log2_table = 19;
+  c.log2_table = log2_table;
   TrainOptions o;
   o.target_samples = target_samples;
   o.initial_rays = std::max<uint32_t>(64, target_samples / 64);

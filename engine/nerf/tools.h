@@ -35,7 +35,9 @@ struct BenchResult {
   std::vector<std::pair<std::string, double>> stage_ms;
   std::string device, limit;
 };
-BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps);
+// log2_table: hash-table size per level (19 is the default model; smaller
+// tables make a quick check, not a comparable figure).
+BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps, uint32_t log2_table = 19);
 // Peak FMA throughput of this device (GFLOP/s) from a register-only microkernel.
 double peak_fma_gflops(gpu::Context& ctx);
 

@@ -62,6 +62,19 @@ head -c 1000 "$T/splat/point_cloud.ply" >"$T/cut.ply"
 bad splat export --model "$T/cut.ply" --out "$T/cut.splat"
 [ ! -e "$T/cut.splat" ] || fail "splat export of a truncated PLY left a file"
 bad splat train --data "$T/data" --out "$T/x" --iters 4 --eval-at 5
+# bench nerf at a small table: every figure it reports is measured (positive) and self-consistent.
+"$P" -q bench nerf --json --steps 2 --target-samples 4096 --log2-table 12 >"$T/b.json" || fail "bench nerf"
+python3 - "$T/b.json" <<'PY' || fail "bench nerf: report"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["log2_table"] == 12 and j["samples_per_step"] > 0, j
+for k in ["step_ms", "train_samples_per_s", "render_rays_per_s", "mlp_gflops_forward", "mlp_gflops_backward",
+          "peak_fma_gflops"]:
+    assert j[k] > 0, (k, j)
+assert abs(j["train_samples_per_s"] * j["step_ms"] / 1e3 - j["samples_per_step"]) < 0.01 * j["samples_per_step"], j
+assert {"field_fwd", "field_bwd", "wgrad", "adam"} <= set(j["stage_ms"]), j["stage_ms"]
+assert j["limit"], j
+PY
 bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
 [ ! -e "$T/x" ] || fail "bad --eval-at left an output folder"
 echo "cli_train: ok"

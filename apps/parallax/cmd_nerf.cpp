@@ -337,7 +337,8 @@ void add_nerf(Families& fam) {
       std::printf("%s\n", j.dump().c_str());
       return;
     }
-    std::printf("nerf bench on %s (%u samples/step, %u steps)\n", r.device.c_str(), r.samples_per_step, r.steps);
+    std::printf("nerf bench on %s (%u samples/step, %u steps, T = 2^%u)\n", r.device.c_str(), r.samples_per_step, r.steps,
+                ba->log2_table);
     std::printf("  training   %.0f samples/s, %.0f rays/s, %.1f ms/step\n", r.train_samples_per_s, r.train_rays_per_s, r.step_ms);
     std::printf("  rendering  %.0f rays/s (128x128 view)\n", r.render_rays_per_s);
     std::printf("  MLP        forward %.2f GFLOP/s, backward %.2f GFLOP/s; peak FMA microkernel %.1f GFLOP/s (ratio %.3f)\n",

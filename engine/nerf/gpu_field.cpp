@@ -262,31 +262,35 @@ void GpuField::ensure_occ_scratch(uint32_t cells) {
   }
 }
 
-void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field) {
+void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field, bool all) {
   auto& b = *b_;
   const Config& c = model_.config;
   uint32_t cells = uint32_t(model_.occ_density.size());
   ensure_occ_scratch(cells);
   OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
-            b.occ_mean.address(), c.occ_res, c.cascades(), seed, 1, opt_.occ_decay, c.min_step(),
+            b.occ_mean.address(), c.occ_res, c.cascades(), seed, all ? 1u : 0u, opt_.occ_decay, c.min_step(),
             opt_.occ_threshold, 0};
   auto k = [&](uint32_t pass) -> const gpu::Kernel& {
     return ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, pass}}});
   };
+  const gpu::Groups g = gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG));
+  // The sparse set draws among the cells above the current threshold.
+  if (!all) prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
   if (use_field) {
-    s.dispatch(k(0), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
+    s.dispatch(k(0), g, {}, p);
     // One dispatch per cascade keeps each binding under maxStorageBufferRange.
-    uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res;
+    uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res, n = all ? per : per / 2;
     for (uint32_t k = 0; k < c.cascades(); ++k)
-      record_field(s, b.params, Bind(b.occ_samples, k * per * 32, per * 32), Bind(b.occ_values, k * per * 4, per * 4), 0,
-                   uint32_t(per), false, true, half_on_);
+      record_field(s, b.params, Bind(b.occ_samples, k * per * 32, n * 32), Bind(b.occ_values, k * per * 4, n * 4), 0,
+                   uint32_t(n), false, true, half_on_);
   }
-  s.dispatch(k(1), gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
+  s.dispatch(k(1), g, {}, p);
+  if (!all) s.dispatch(k(2), g, {}, p);
   prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
-  s.dispatch(k(2), gpu::grid_1d(ctx_, div_up(cells / 32, PX_NERF_OCC_WG)), {}, p);
+  s.dispatch(k(3), gpu::grid_1d(ctx_, div_up(cells / 32, PX_NERF_OCC_WG)), {}, p);
 }
 
-void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed) {
+void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed, bool all) {
   auto& b = *b_;
   const Config& c = model_.config;
   uint32_t cells = uint32_t(model_.occ_density.size());
@@ -294,18 +298,21 @@ void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& de
   {
     Stream s(ctx_);
     OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
-              b.occ_mean.address(), c.occ_res, c.cascades(), seed, 1, opt_.occ_decay, c.min_step(),
+              b.occ_mean.address(), c.occ_res, c.cascades(), seed, all ? 1u : 0u, opt_.occ_decay, c.min_step(),
               opt_.occ_threshold, 0};
+    if (!all) prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
     s.dispatch(ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, 0}}}),
                gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
     s.submit_and_wait();
   }
+  const uint32_t per = c.occ_res * c.occ_res * c.occ_res;
   auto smp = b.occ_samples.download<float>(uint64_t(cells) * 8);
   std::vector<float> vals(cells);
-  for (uint32_t i = 0; i < cells; ++i) vals[i] = density_at({smp[8 * i], smp[8 * i + 1], smp[8 * i + 2]});
+  for (uint32_t i = 0; i < cells; ++i)
+    if (all || i % per < per / 2) vals[i] = density_at({smp[8 * i], smp[8 * i + 1], smp[8 * i + 2]});
   b.occ_values.upload(vals);
   Stream s(ctx_);
-  record_occupancy(s, seed, false);
+  record_occupancy(s, seed, false, all);
   s.submit_and_wait();
   occ_valid_ = true;
   sync();
@@ -459,7 +466,7 @@ StepStats GpuField::step() {
   bool occ_now = occupancy_update_due(step, opt_.occ_interval);
   if (occ_now) {
     s.stage("occupancy");
-    record_occupancy(s, seed, true);
+    record_occupancy(s, seed, true, step < kOccDenseSteps);
   }
   s.submit_and_wait();
   for (const auto& t : s.timings()) timings_.push_back(t);

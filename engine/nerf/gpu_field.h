@@ -4,7 +4,7 @@
 //   march (count) -> scan -> march (write, empty space skipped) | field_fwd
 //   over the marched samples -> composite (count used) -> scan -> compact
 //   -> field_fwd (+acts) -> composite (loss, dL/draw) -> field_bwd (deltas, grid atomics)
-//   -> wgrad (split-K, fixed order) -> adam [-> occupancy update every 16 steps]
+//   -> wgrad (split-K, fixed order) -> adam [-> occupancy update, see occupancy_update_due]
 #include <array>
 #include <filesystem>
 #include <functional>
@@ -57,6 +57,10 @@ struct TrainOptions {
 // Whether the occupancy grid updates after (1-based) training step `step`:
 // every step at first, every max_interval steps from step 16 * max_interval.
 bool occupancy_update_due(uint32_t step, uint32_t max_interval);
+// Updates after steps below this sample every cell; later ones instant-ngp's
+// sparse set: a quarter of the cells drawn uniformly, a quarter among the
+// occupied ones. Cells left out only decay.
+inline constexpr uint32_t kOccDenseSteps = 256;
 
 struct StepStats {
   float loss = 0;
@@ -101,8 +105,9 @@ class GpuField {
   std::vector<float> backward(const std::vector<std::array<float, 8>>& samples,
                               const std::vector<std::array<float, 4>>& d_raw, GradMode mode);
   // Runs the occupancy passes once with CPU-provided densities at the cell
-  // samples: `density_at` maps grid-space points to sigma.
-  void occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed);
+  // samples: `density_at` maps grid-space points to sigma; `all` = false
+  // takes the sparse set of the updates from kOccDenseSteps on.
+  void occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed, bool all = true);
   void upload_model();
   // The weights being trained (sync() gives the inference weights: their EMA).
   std::vector<float> trained_params() const;
@@ -125,7 +130,7 @@ class GpuField {
                     uint32_t n, bool save, bool density_only, bool half = false);
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
-  void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field);
+  void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field, bool all);
   void ensure_occ_scratch(uint32_t cells);
   struct MarchOut {
     const gpu::Buffer &rays, &samples, &counts, &total;

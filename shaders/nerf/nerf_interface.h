@@ -171,10 +171,10 @@ struct CompactPush {
 struct OccPush {
   PX_ADDR density;   // [cascades * res^3] float optical thickness (EMA)
   PX_ADDR bits;      // [cascades * res^3 / 32] uint
-  PX_ADDR samples;   // [cascades * res^3] 2 x vec4 positions to evaluate
+  PX_ADDR samples;   // [cascades * res^3] 2 x vec4 positions to evaluate (w: the cell)
   PX_ADDR values;    // [cascades * res^3] float sampled density
   PX_ADDR mean;      // [1] float sum of density (reduce output)
-  PX_UINT res, cascades, seed, all;  // all: 1 = every cell, else about 1/4 of them
+  PX_UINT res, cascades, seed, all;  // all: 1 = every cell, 0 = the sparse set (occ_update.comp)
   PX_FLOAT decay, min_step, threshold, pad;
 };
 

@@ -276,10 +276,12 @@ TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "
   GpuField f(ctx, m);
   const uint32_t R = c.occ_res;
   auto density = [](const Vec3& p) { return sphere_scene_inside(p) ? 50.f : 0.f; };
-  for (uint32_t it = 0; it < 12; ++it) {
-    // Later updates see an empty scene part of the time: EMA must keep occupied cells.
-    bool empty_pass = it >= 4 && it % 2 == 1;
-    f.occupancy_update_with(empty_pass ? std::function<float(const Vec3&)>([](const Vec3&) { return 0.f; }) : density, it + 1);
+  for (uint32_t it = 0; it < 24; ++it) {
+    // Later updates see an empty scene part of the time: EMA must keep occupied
+    // cells. From update 12 on, instant-ngp's sparse set (a cell left out only decays).
+    bool empty_pass = it >= 4 && it % 2 == 1, all = it < 12;
+    f.occupancy_update_with(empty_pass ? std::function<float(const Vec3&)>([](const Vec3&) { return 0.f; }) : density, it + 1,
+                            all);
     const Model& mm = f.model();
     uint32_t pruned_inside = 0, kept_far = 0, inside = 0;
     double sum = 0;
@@ -307,11 +309,41 @@ TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "
             }
             kept_far += far && bit;
           }
-    INFO("update " << it);
+    INFO("update " << it << (all ? " (every cell)" : " (sparse)"));
     REQUIRE(inside > 100);
     REQUIRE(pruned_inside == 0);
     REQUIRE(kept_far == 0);  // empty space is pruned (the test could fail)
   }
+}
+
+TEST_CASE("a sparse occupancy update decays the cells it leaves out and refreshes the occupied ones", "[nerf]") {
+  gpu::Context& ctx = gpu::default_context();
+  Config c = small_config();  // 32^3 cells
+  Model m = Model::create(c);
+  GpuField f(ctx, m);
+  // A box of 8^3 whole cells.
+  auto density = [](const Vec3& p) {
+    auto in = [](float v) { return v >= 0.375f && v < 0.625f; };
+    return in(p[0]) && in(p[1]) && in(p[2]) ? 50.f : 0.f;
+  };
+  f.occupancy_update_with(density, 1);
+  const std::vector<float> before = f.model().occ_density;
+  const std::vector<uint32_t> bits = f.model().occ_bits;
+  uint32_t occupied = 0;
+  for (size_t i = 0; i < before.size(); ++i) occupied += (bits[i >> 5] >> (i & 31)) & 1;
+  REQUIRE(occupied == 512);
+  // Empty scene: every cell only decays, drawn or not.
+  f.occupancy_update_with([](const Vec3&) { return 0.f; }, 2, false);
+  for (size_t i = 0; i < before.size(); ++i) REQUIRE(f.model().occ_density[i] == before[i] * 0.95f);
+  // The box again. A quarter of the slots tries up to 10 cells for an
+  // occupied one (1.6 % of them here), so each box cell is drawn about 2.6
+  // times and some 93 % get a fresh sample; uniform draws alone would
+  // refresh 22 %.
+  f.occupancy_update_with(density, 3, false);
+  uint32_t refreshed = 0;
+  for (size_t i = 0; i < before.size(); ++i)
+    if ((bits[i >> 5] >> (i & 31)) & 1) refreshed += f.model().occ_density[i] == before[i];
+  REQUIRE(refreshed > 0.8 * occupied);
 }
 
 TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]") {

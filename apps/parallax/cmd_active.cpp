@@ -15,6 +15,7 @@
 #include "active/tof.h"
 #include "calib/calib_io.h"
 #include "commands.h"
+#include "core/colormap.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -291,9 +292,9 @@ void demo_active(const std::string& out_dir) {
   float zlo = INFINITY, zhi = 0;
   for (size_t i = 0; i < truth.size(); ++i)
     if (truth.data()[i] > 0) zlo = std::min(zlo, truth.data()[i]), zhi = std::max(zhi, truth.data()[i]);
-  io::write_png(dir + "/depth.png", stereo::colorize(r.depth, zlo, zhi));
-  io::write_png(dir + "/depth_true.png", stereo::colorize(truth, zlo, zhi));
-  io::write_png(dir + "/depth_error.png", stereo::colorize(err, 0, 0.02f));  // 0 .. 2 cm
+  io::write_png(dir + "/depth.png", colorize(r.depth, zlo, zhi));
+  io::write_png(dir + "/depth_true.png", colorize(truth, zlo, zhi));
+  io::write_png(dir + "/depth_error.png", colorize(err, 0, 0.02f));  // 0 .. 2 cm
   for (int i : {0, po.steps + 3}) {
     ImageF c = caps[size_t(i)];
     for (size_t j = 0; j < c.size(); ++j) c.data()[j] = std::clamp(c.data()[j], 0.f, 1.f);

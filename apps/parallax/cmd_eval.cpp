@@ -1,5 +1,5 @@
-// `parallax eval images --pred DIR --gt DIR [--white-bg] [--json]`: PSNR and
-// SSIM of rendered views against ground truth (shared by splat and NeRF).
+// `parallax eval images --pred DIR --gt DIR [--white-bg] [--json] [--error-maps DIR]`:
+// PSNR and SSIM of rendered views against ground truth (shared by splat and NeRF).
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
@@ -14,7 +14,7 @@ void add_eval(Families& fam) {
   eval->require_subcommand(1);
   auto* cmd = eval->add_subcommand("images", "PSNR and SSIM of images paired by file name");
   struct Opts {
-    std::string pred, gt;
+    std::string pred, gt, error_maps;
     bool white = false, json = false;
   };
   auto o = std::make_shared<Opts>();
@@ -22,8 +22,10 @@ void add_eval(Families& fam) {
   cmd->add_option("--gt", o->gt, "Folder of ground-truth images (same file names)")->required();
   cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
   cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
+  cmd->add_option("--error-maps", o->error_maps,
+                  "Also write NAME_error.png per image here: mean |pred - gt| over channels, colour-mapped over [0, 0.25]");
   cmd->callback([o] {
-    auto scores = learn::eval_image_dirs(o->pred, o->gt, o->white ? 1.f : 0.f);
+    auto scores = learn::eval_image_dirs(o->pred, o->gt, o->white ? 1.f : 0.f, o->error_maps);
     double mp = 0, ms = 0;
     for (auto& s : scores) {
       mp += s.psnr;

@@ -63,6 +63,13 @@ struct EvalScore {
   nlohmann::json per_image = nlohmann::json::array();  // PSNR of each
 };
 
+// Output name of view i: its image's stem, as splat render and the ground
+// truth use, so `eval images` pairs them; NNN when it has none.
+std::string view_name(const Dataset& d, size_t i) {
+  std::string stem = i < d.files.size() ? fs::path(d.files[i]).stem().string() : "";
+  return stem.empty() ? strf("%03zu", i) : stem;
+}
+
 // Renders the first n views of `v` over white and scores them; PNGs go to `png_dir` when given.
 EvalScore evaluate(GpuField& f, const Dataset& v, size_t n, const fs::path& png_dir) {
   const std::array<float, 3> bg = {1, 1, 1};
@@ -75,7 +82,7 @@ EvalScore evaluate(GpuField& f, const Dataset& v, size_t n, const fs::path& png_
     e.psnr += p / double(n);
     e.ssim += learn::ssim(im, gt) / double(n);
     e.per_image.push_back(p);
-    if (!png_dir.empty()) io::write_png((png_dir / strf("%03zu.png", i)).string(), to_u8(im));
+    if (!png_dir.empty()) io::write_png((png_dir / (view_name(v, i) + ".png")).string(), to_u8(im));
   }
   return e;
 }
@@ -264,21 +271,23 @@ void add_nerf(Families& fam) {
   rd->add_option("--out", ra->out, "Output folder for PNGs")->required();
   rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_option("--height", ra->height, "Height (default: the camera's)")->check(CLI::Range(1, 16384));
-  rd->add_flag("--depth", ra->depth, "Also write depth_NNN.exr (world units along the ray)");
+  rd->add_flag("--depth", ra->depth, "Also write depth/NAME.exr (world units along the ray)");
   rd->callback([ra] {
     Model m = Model::load(ra->model);
     Dataset d = load_cameras(ra->cameras, ra->split, ra->width, ra->height);
     move_to(d, m.world_to_grid);
     GpuField f(gpu::default_context(), m);
-    fs::create_directories(ra->out);
+    // Depth in a subfolder keeps OUT a folder of colour images `eval images` can score.
+    fs::create_directories(ra->depth ? fs::path(ra->out) / "depth" : fs::path(ra->out));
     Progress prog("nerf render", d.cameras.size(), "image");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
       ImageF depth;
       ImageF im = f.render(d.cameras[i], {1, 1, 1}, ra->depth ? &depth : nullptr);
-      io::write_png((fs::path(ra->out) / strf("%03zu.png", i)).string(), to_u8(im));
+      const std::string name = view_name(d, i);
+      io::write_png((fs::path(ra->out) / (name + ".png")).string(), to_u8(im));
       if (ra->depth) {
         for (size_t k = 0; k < depth.size(); ++k) depth.data()[k] /= m.world_to_grid.s;
-        io::write_exr((fs::path(ra->out) / strf("depth_%03zu.exr", i)).string(), depth);
+        io::write_exr((fs::path(ra->out) / "depth" / (name + ".exr")).string(), depth);
       }
       prog.update(i + 1);
     }

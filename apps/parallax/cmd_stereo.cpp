@@ -196,6 +196,8 @@ struct BenchOpts {
   int sgm_kernel = 0;
 };
 
+#ifdef PX_HAVE_OPENCV
+// OpenCV's matchers take the gray image.
 ImageU8 gray_of(const ImageU8& c) {
   if (c.channels() == 1) return c;
   ImageU8 g(c.width(), c.height(), 1);
@@ -204,6 +206,7 @@ ImageU8 gray_of(const ImageU8& c) {
       g.at(x, y) = uint8_t((c.at(x, y, 0) * 299 + c.at(x, y, 1) * 587 + c.at(x, y, 2) * 114 + 500) / 1000);
   return g;
 }
+#endif
 
 void run_bench(const BenchOpts& b) {
   gpu::Context& ctx = gpu::default_context();

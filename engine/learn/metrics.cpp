@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <limits>
 
+#include "core/colormap.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "io/image_io.h"
@@ -105,7 +106,20 @@ ImageF to_rgb(const ImageF& im, float bg) {
   return out;
 }
 
-std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float bg) {
+ImageF abs_error(const ImageF& a, const ImageF& b) {
+  check_same(a, b, "abs_error");
+  ImageF e(a.width(), a.height(), 1, 0.f);
+  for (int y = 0; y < a.height(); ++y)
+    for (int x = 0; x < a.width(); ++x) {
+      float s = 0;
+      for (int c = 0; c < a.channels(); ++c) s += std::abs(a.at(x, y, c) - b.at(x, y, c));
+      e.at(x, y) = s / float(a.channels());
+    }
+  return e;
+}
+
+std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float bg,
+                                        const std::string& error_dir) {
   namespace fs = std::filesystem;
   for (const auto& d : {pred_dir, gt_dir})
     if (!fs::is_directory(d)) throw Error(d + ": not a folder");
@@ -118,6 +132,7 @@ std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::
   std::sort(preds.begin(), preds.end());
   if (preds.empty()) throw Error(pred_dir + ": no PNG, JPG or EXR images");
   std::vector<ImageScore> out;
+  std::vector<std::pair<std::string, ImageU8>> maps;  // written once every pair has scored
   for (const auto& p : preds) {
     fs::path g = fs::path(gt_dir) / p.filename();
     if (!fs::exists(g)) {
@@ -131,6 +146,11 @@ std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::
       throw Error(strf("%s: size %dx%d differs from ground truth %s (%dx%d)", p.c_str(), a.width(), a.height(),
                        g.c_str(), b.width(), b.height()));
     out.push_back({p.filename().string(), psnr(a, b), ssim(a, b)});
+    if (!error_dir.empty()) maps.emplace_back(p.stem().string() + "_error.png", colorize(abs_error(a, b), 0.f, kErrorMapMax));
+  }
+  if (!error_dir.empty()) {
+    fs::create_directories(error_dir);
+    for (const auto& [name, im] : maps) io::write_png((fs::path(error_dir) / name).string(), im);
   }
   return out;
 }

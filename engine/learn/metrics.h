@@ -26,7 +26,15 @@ struct ImageScore {
 
 // Pairs files by name in two folders (PNG/JPG/EXR), composites RGBA over
 // `background`, and scores each pair. Throws px::Error for a missing pair or
-// a size mismatch, naming the file.
-std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float background);
+// a size mismatch, naming the file. With `error_dir`, also writes
+// <stem>_error.png there for each pair: the per-pixel mean |pred - gt| over
+// the channels, colour-mapped over [0, kErrorMapMax]; nothing is written
+// unless every pair scores.
+inline constexpr float kErrorMapMax = 0.25f;
+std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float background,
+                                        const std::string& error_dir = {});
+
+// Per-pixel mean |a - b| over the channels (same sizes).
+ImageF abs_error(const ImageF& a, const ImageF& b);
 
 }  // namespace px::learn

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "core/colormap.h"
 #include "core/log.h"
 #include "io/image_io.h"
 

@@ -55,7 +55,4 @@ struct Eval {
 };
 Eval evaluate(const ImageF& disp, const ImageF& gt, const ImageU8* mask = nullptr);
 
-// Colour map of a disparity (turbo-like ramp over [lo, hi]); NaN is black.
-ImageU8 colorize(const ImageF& disp, float lo, float hi);
-
 }  // namespace px::stereo

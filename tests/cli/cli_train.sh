@@ -1,6 +1,7 @@
 #!/bin/bash
 # End to end: a tiny scene dataset -> splat train / nerf train with --eval-at
-# (evaluations in metrics.json), splat export, and bad input (exit 2, no output).
+# (evaluations in metrics.json), splat export, nerf render + eval images (names,
+# error maps), and bad input (exit 2, no output).
 # usage: cli_train.sh PARALLAX
 set -u
 P=$1
@@ -28,6 +29,19 @@ j = json.load(open(sys.argv[1]))
 e = j["evaluations"]
 assert [x["step"] for x in e] == [1, 2] and e[0]["images"] == 2 and 0 < e[0]["ssim"] <= 1, e
 assert j["eval_images"] == 2 and j["eval_psnr"] == e[-1]["psnr"], j  # the last step is scored once
+PY
+# nerf render names each view after its image, so eval images pairs it with the ground truth; --depth goes to depth/.
+"$P" -q nerf render --model "$T/nerf/model.pxnerf" --cameras "$T/data/transforms_val.json" --out "$T/nr" --depth \
+  >/dev/null || fail "nerf render"
+[ -f "$T/nr/r_000.png" ] && [ -f "$T/nr/depth/r_000.exr" ] || fail "nerf render: output names"
+"$P" -q eval images --pred "$T/nr" --gt "$T/data/val" --white-bg --error-maps "$T/maps" --json >"$T/e.json" \
+  || fail "eval images --error-maps"
+python3 - "$T/e.json" "$T/maps" "$T/nr" <<'PY' || fail "eval images: error maps"
+import json, os, sys
+j = json.load(open(sys.argv[1]))
+names = sorted(f for f in os.listdir(sys.argv[3]) if f.endswith(".png"))
+assert j["mean"]["count"] == len(names) == 4, j
+assert sorted(os.listdir(sys.argv[2])) == [n[:-4] + "_error.png" for n in names], os.listdir(sys.argv[2])
 PY
 # Resume: any PLY but checkpoint.ply starts at --start-iter (0), whatever checkpoint.json lies beside it;
 # checkpoint.ply continues from its iteration, and refuses an --iters it has already reached.

@@ -1,7 +1,9 @@
 #include <catch2/catch.hpp>
 
 #include <fstream>
+#include <limits>
 
+#include "core/colormap.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/image.h"
@@ -43,4 +45,22 @@ TEST_CASE("read_file names the missing file", "[core]") {
   } catch (const px::Error& e) {
     REQUIRE(std::string(e.what()).find("/nonexistent/file.bin") != std::string::npos);
   }
+}
+
+TEST_CASE("colorize ramps over [lo, hi], clamps outside and leaves non-finite values black", "[core]") {
+  px::ImageF v(5, 1, 1, 0.f);
+  v.at(0, 0) = -1.f;  // below lo: the first stop
+  v.at(1, 0) = 0.f;
+  v.at(2, 0) = 2.f;   // hi: the last stop
+  v.at(3, 0) = 9.f;   // above hi
+  v.at(4, 0) = std::numeric_limits<float>::quiet_NaN();
+  px::ImageU8 c = px::colorize(v, 0.f, 2.f);
+  REQUIRE(c.channels() == 3);
+  for (int k = 0; k < 3; ++k) {
+    REQUIRE(c.at(0, 0, k) == c.at(1, 0, k));
+    REQUIRE(c.at(2, 0, k) == c.at(3, 0, k));
+    REQUIRE(c.at(4, 0, k) == 0);
+  }
+  REQUIRE(c.at(1, 0, 2) > c.at(1, 0, 0));  // low end blue
+  REQUIRE(c.at(2, 0, 0) > c.at(2, 0, 2));  // high end red
 }

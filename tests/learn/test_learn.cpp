@@ -3,6 +3,7 @@
 #include <cmath>
 #include <random>
 
+#include "core/colormap.h"
 #include "core/error.h"
 #include "gpu/context.h"
 #include "io/image_io.h"
@@ -120,8 +121,18 @@ TEST_CASE("eval_image_dirs composites RGBA and pairs by name", "[learn]") {
   REQUIRE(std::isinf(white[0].psnr));
   auto black = learn::eval_image_dirs((dir / "pred").string(), (dir / "gt").string(), 0.f);
   REQUIRE(black[0].psnr == Approx(0.0).margin(1e-6));
+  // Error maps: white against black is an error of 1, the ramp's top colour.
+  auto maps = dir / "maps";
+  learn::eval_image_dirs((dir / "pred").string(), (dir / "gt").string(), 0.f, maps.string());
+  ImageU8 m = io::read_image_u8((maps / "r_0_error.png").string());
+  ImageU8 top = colorize(ImageF(1, 1, 1, 1.f), 0.f, learn::kErrorMapMax);
+  REQUIRE(m.width() == 16);
+  REQUIRE(m.channels() == 3);
+  for (int c = 0; c < 3; ++c) REQUIRE(m.at(7, 9, c) == top.at(0, 0, c));
+  std::filesystem::remove_all(maps);
   io::write_png((dir / "pred/r_1.png").string(), pred);
-  REQUIRE_THROWS_WITH(learn::eval_image_dirs((dir / "pred").string(), (dir / "gt").string(), 1.f),
+  REQUIRE_THROWS_WITH(learn::eval_image_dirs((dir / "pred").string(), (dir / "gt").string(), 1.f, maps.string()),
                       Catch::Contains("r_1"));
+  REQUIRE(!std::filesystem::exists(maps));  // no partial output
   std::filesystem::remove_all(dir);
 }

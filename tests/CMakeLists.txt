@@ -31,6 +31,7 @@ function(px_add_test name)
 endfunction()
 
 px_add_test(core SOURCES core/test_core.cpp)
+px_add_test(geometry SOURCES geometry/test_geometry.cpp LIBS px_geometry)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
 px_add_test(calib SOURCES calib/test_calib.cpp calib/test_calib_gpu.cpp LIBS px_calib nlohmann_json::nlohmann_json)
 px_add_test(calib_dataset SOURCES calib/test_calib_dataset.cpp LIBS px_calib DATASET)

@@ -1,4 +1,4 @@
-// `parallax nerf train|render|mesh` and `parallax bench nerf`.
+// `parallax nerf train|render|orbit|mesh` and `parallax bench nerf`.
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -16,6 +16,7 @@
 #include "core/log.h"
 #include "core/progress.h"
 #include "core/timer.h"
+#include "geometry/orbit.h"
 #include "gpu/context.h"
 #include "io/image_io.h"
 #include "nerf/dataset.h"
@@ -223,7 +224,7 @@ void train(const TrainArgs& a) {
 }  // namespace
 
 void add_nerf(Families& fam) {
-  auto* nerf = fam.app.add_subcommand("nerf", "Hash-grid NeRF: train, render, mesh");
+  auto* nerf = fam.app.add_subcommand("nerf", "Hash-grid NeRF: train, render, orbit, mesh");
   nerf->require_subcommand(1);
 
   auto ta = std::make_shared<TrainArgs>();
@@ -293,6 +294,52 @@ void add_nerf(Families& fam) {
     }
     prog.finish();
     std::printf("rendered %zu images into %s\n", d.cameras.size(), ra->out.c_str());
+  });
+
+  struct OrbitArgs {
+    std::string model, out, up = "z";
+    int frames = 60, width = 400, height = 400;
+    float radius = 0, elevation = 30, fov = 40;
+  };
+  auto oa = std::make_shared<OrbitArgs>();
+  auto* orb = nerf->add_subcommand("orbit", "Render a turntable path around a trained model");
+  orb->add_option("--model", oa->model, "model.pxnerf")->required();
+  orb->add_option("--out", oa->out, "Output folder of PNGs (frame_NNNN.png)")->required();
+  orb->add_option("--frames", oa->frames, "Frames (default 60)")->check(CLI::Range(1, 100000));
+  orb->add_option("--width", oa->width, "Width (default 400)")->check(CLI::Range(1, 16384));
+  orb->add_option("--height", oa->height, "Height (default 400)")->check(CLI::Range(1, 16384));
+  orb->add_option("--radius", oa->radius,
+                  "Orbit radius, world units (default: the occupied region's robust radius fills the view)");
+  orb->add_option("--elevation", oa->elevation, "Degrees above the horizon (default 30)");
+  orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")->check(CLI::Range(1.0, 179.0));
+  orb->add_option("--up", oa->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
+  orb->callback([oa] {
+    Model m = Model::load(oa->model);
+    // Around the occupied cells (the grid's centre when none is).
+    std::vector<Vec3> pts = occupied_world_points(m);
+    if (pts.empty()) pts.push_back(m.world_to_grid.to_world({0.5f, 0.5f, 0.5f}));
+    Vec3 c;
+    float r90;
+    geometry::robust_centre(pts, c, r90);
+    const float cell = 1.f / (m.world_to_grid.s * float(m.config.occ_res));
+    const float rad = oa->radius > 0 ? oa->radius : geometry::orbit_radius(std::max(r90, cell), oa->fov);
+    const float fx = 0.5f * float(oa->width) / std::tan(0.5f * oa->fov * 3.14159265f / 180.f);
+    const Vec3 up = oa->up == "z" ? Vec3{0, 0, 1} : Vec3{0, 1, 0};
+    Dataset d;  // cameras built in world space, then moved into the model's grid
+    d.world_to_grid = {1.f, {1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}};
+    for (const Vec3& eye : geometry::orbit_eyes(c, rad, oa->elevation, oa->frames, oa->up == "z" ? 2 : 1))
+      d.cameras.push_back(look_at(eye, c, up, fx, uint32_t(oa->width), uint32_t(oa->height)));
+    move_to(d, m.world_to_grid);
+    GpuField f(gpu::default_context(), m);
+    fs::create_directories(oa->out);
+    Progress prog("nerf orbit", d.cameras.size(), "frame");
+    for (size_t i = 0; i < d.cameras.size(); ++i) {
+      io::write_png((fs::path(oa->out) / strf("frame_%04zu.png", i)).string(), to_u8(f.render(d.cameras[i], {1, 1, 1})));
+      prog.update(i + 1);
+    }
+    prog.finish();
+    std::printf("rendered %d orbit frames (radius %.3g around %.3g %.3g %.3g) into %s\n", oa->frames, rad, c[0], c[1],
+                c[2], oa->out.c_str());
   });
 
   struct MeshArgs {

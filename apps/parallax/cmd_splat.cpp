@@ -16,6 +16,7 @@
 #include "core/log.h"
 #include "core/progress.h"
 #include "core/timer.h"
+#include "geometry/orbit.h"
 #include "gpu/context.h"
 #include "io/image_io.h"
 #include "learn/metrics.h"
@@ -242,7 +243,7 @@ void add_orbit(CLI::App& splat) {
   cmd->add_option("--frames", o->frames, "Frames (default 60)");
   cmd->add_option("--width", o->width, "Width (default 400)");
   cmd->add_option("--height", o->height, "Height (default 400)");
-  cmd->add_option("--radius", o->radius, "Orbit radius (default: 2.5 x the model's robust half-size)");
+  cmd->add_option("--radius", o->radius, "Orbit radius (default: the model's robust radius fills the view)");
   cmd->add_option("--elevation", o->elevation, "Degrees above the horizon (default 30)");
   cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 40)");
   cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
@@ -252,35 +253,20 @@ void add_orbit(CLI::App& splat) {
     check_option(o->width >= 1 && o->height >= 1, "--width/--height", "must be >= 1");
     splat::Model m = splat::read_ply(o->model);
     if (m.size() == 0) fail(o->model, "no Gaussians");
-    // Robust centre and size: per-axis median and 90th percentile distance.
-    std::array<float, 3> c{};
-    for (int a = 0; a < 3; ++a) {
-      std::vector<float> v(m.size());
-      for (size_t i = 0; i < m.size(); ++i) v[i] = m.means[i * 3 + a];
-      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-      c[a] = v[v.size() / 2];
-    }
-    std::vector<float> d(m.size());
-    for (size_t i = 0; i < m.size(); ++i)
-      d[i] = std::hypot(m.means[i * 3] - c[0], m.means[i * 3 + 1] - c[1], m.means[i * 3 + 2] - c[2]);
-    std::nth_element(d.begin(), d.begin() + d.size() * 9 / 10, d.end());
-    float rad = o->radius > 0 ? o->radius : 2.5f * std::max(1e-3f, d[d.size() * 9 / 10]);
+    std::vector<geometry::Point3f> means(m.size());
+    for (size_t i = 0; i < m.size(); ++i) means[i] = {m.means[i * 3], m.means[i * 3 + 1], m.means[i * 3 + 2]};
+    geometry::Point3f c;
+    float r90;
+    geometry::robust_centre(means, c, r90);
+    float rad = o->radius > 0 ? o->radius : geometry::orbit_radius(std::max(1e-3f, r90), o->fov);
     float fx = 0.5f * o->width / std::tan(0.5f * o->fov * 3.14159265f / 180.f);
+    const std::array<float, 3> up = o->up == "z" ? std::array<float, 3>{0, 0, 1} : std::array<float, 3>{0, 1, 0};
     std::vector<splat::View> views;
-    float el = o->elevation * 3.14159265f / 180.f;
+    const auto eyes = geometry::orbit_eyes(c, rad, o->elevation, o->frames, o->up == "z" ? 2 : 1);
     for (int k = 0; k < o->frames; ++k) {
-      float a = 6.2831853f * k / o->frames;
-      std::array<float, 3> eye, up;
-      if (o->up == "z") {
-        eye = {c[0] + rad * std::cos(el) * std::cos(a), c[1] + rad * std::cos(el) * std::sin(a), c[2] + rad * std::sin(el)};
-        up = {0, 0, 1};
-      } else {
-        eye = {c[0] + rad * std::cos(el) * std::cos(a), c[1] + rad * std::sin(el), c[2] + rad * std::cos(el) * std::sin(a)};
-        up = {0, 1, 0};
-      }
       splat::View v;
       v.name = strf("frame_%04d", k);
-      v.cam = splat::Camera::look_at(eye, c, up, fx, o->width, o->height);
+      v.cam = splat::Camera::look_at(eyes[k], c, up, fx, o->width, o->height);
       v.cam.cy = o->height * 0.5f;
       v.cam.fy = fx;
       views.push_back(std::move(v));

@@ -17,6 +17,54 @@
 
 namespace px::nerf {
 
+std::vector<Vec3> occupied_world_points(const Model& m) {
+  const uint32_t R = m.config.occ_res, per = R * R * R;
+  std::vector<Vec3> pts;
+  for (uint32_t c = 0; c < m.config.cascades(); ++c)
+    for (uint32_t j = 0; j < per; ++j) {
+      const uint32_t idx = c * per + j;
+      if (!((m.occ_bits[idx >> 5] >> (idx & 31)) & 1)) continue;
+      const float side = float(1u << c);
+      Vec3 g;
+      float ext = 0;  // max-norm distance from the grid centre, in units of this cascade's half side
+      for (int a = 0; a < 3; ++a) {
+        const uint32_t q = a == 0 ? j % R : a == 1 ? (j / R) % R : j / (R * R);
+        g[a] = ((q + 0.5f) / float(R) - 0.5f) * side + 0.5f;
+        ext = std::max(ext, std::abs(g[a] - 0.5f) * 2.f / side);
+      }
+      if (c > 0 && ext < 0.5f) continue;  // the finer cascade covers it
+      pts.push_back(m.world_to_grid.to_world(g));
+    }
+  return pts;
+}
+
+NerfCamera look_at(const Vec3& eye, const Vec3& target, const Vec3& up, float fx, uint32_t width, uint32_t height) {
+  auto sub = [](const Vec3& a, const Vec3& b) { return Vec3{a[0] - b[0], a[1] - b[1], a[2] - b[2]}; };
+  auto cross = [](const Vec3& a, const Vec3& b) {
+    return Vec3{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+  };
+  auto unit = [](Vec3 a) {
+    const float n = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (!(n > 0)) throw Error("look_at: degenerate view direction");
+    return Vec3{a[0] / n, a[1] / n, a[2] / n};
+  };
+  const Vec3 f = unit(sub(target, eye)), r = unit(cross(f, up)), u = cross(r, f);
+  NerfCamera c{};
+  // Columns x = right, y = up, z = -forward (OpenGL), then the eye.
+  for (int k = 0; k < 3; ++k) {
+    c.c2w[4 * k + 0] = r[k];
+    c.c2w[4 * k + 1] = u[k];
+    c.c2w[4 * k + 2] = -f[k];
+    c.c2w[4 * k + 3] = eye[k];
+  }
+  c.fx = c.fy = fx;
+  c.cx = 0.5f * float(width);
+  c.cy = 0.5f * float(height);
+  c.width = width;
+  c.height = height;
+  return c;
+}
+
 Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
   if (res < 2 || res > 1024) throw Error("invalid option --res: must be in [2, 1024]");
   const float s = f.model().config.aabb_scale, lo = 0.5f - 0.5f * s;

@@ -1,7 +1,7 @@
 #!/bin/bash
 # End to end: a tiny scene dataset -> splat train / nerf train with --eval-at
 # (evaluations in metrics.json), splat export, nerf render + eval images (names,
-# error maps), and bad input (exit 2, no output).
+# error maps), nerf orbit, and bad input (exit 2, no output).
 # usage: cli_train.sh PARALLAX
 set -u
 P=$1
@@ -43,6 +43,9 @@ names = sorted(f for f in os.listdir(sys.argv[3]) if f.endswith(".png"))
 assert j["mean"]["count"] == len(names) == 4, j
 assert sorted(os.listdir(sys.argv[2])) == [n[:-4] + "_error.png" for n in names], os.listdir(sys.argv[2])
 PY
+"$P" -q nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/no" --frames 3 --width 16 --height 12 >/dev/null \
+  || fail "nerf orbit"
+[ "$(ls "$T/no")" = "$(printf 'frame_0000.png\nframe_0001.png\nframe_0002.png')" ] || fail "nerf orbit: frames"
 # Resume: any PLY but checkpoint.ply starts at --start-iter (0), whatever checkpoint.json lies beside it;
 # checkpoint.ply continues from its iteration, and refuses an --iters it has already reached.
 "$P" -q splat train --data "$T/data" --out "$T/r1" --iters 2 --resume "$T/splat/point_cloud.ply" --json >"$T/r1.json" \
@@ -91,4 +94,9 @@ assert j["limit"], j
 PY
 bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
 [ ! -e "$T/x" ] || fail "bad --eval-at left an output folder"
+head -c 1000 "$T/nerf/model.pxnerf" >"$T/cut.pxnerf"
+bad nerf orbit --model "$T/cut.pxnerf" --out "$T/x"
+"$P" nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --frames 0 2>/dev/null
+[ $? -eq 2 ] || fail "nerf orbit --frames 0: expected exit 2 (a usage error)"
+[ ! -e "$T/x" ] || fail "bad nerf orbit left an output folder"
 echo "cli_train: ok"

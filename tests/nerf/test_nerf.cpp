@@ -18,6 +18,7 @@
 #include "nerf/gpu_field.h"
 #include "nerf/nerf.h"
 #include "nerf/synthetic.h"
+#include "nerf/tools.h"
 #include "test_util.h"
 
 using namespace px;
@@ -344,6 +345,38 @@ TEST_CASE("a sparse occupancy update decays the cells it leaves out and refreshe
   for (size_t i = 0; i < before.size(); ++i)
     if ((bits[i >> 5] >> (i & 31)) & 1) refreshed += f.model().occ_density[i] == before[i];
   REQUIRE(refreshed > 0.8 * occupied);
+}
+
+TEST_CASE("orbit helpers: look_at aims the camera, occupied cells map to world points", "[nerf]") {
+  NerfCamera cam = look_at({3, 0, 1}, {0, 0, 1}, {0, 0, 1}, 100.f, 64, 48);
+  // OpenGL axes: -z looks at the target, x right, y up, the eye in the last column.
+  REQUIRE(-cam.c2w[2] == Approx(-1.f));
+  REQUIRE(cam.c2w[10] == Approx(0.f).margin(1e-6));
+  REQUIRE(cam.c2w[9] == Approx(1.f));   // camera y is world z
+  REQUIRE(cam.c2w[4] == Approx(1.f));  // camera x (right) is world +y when looking down -x with z up
+  REQUIRE(cam.c2w[3] == 3.f);
+  REQUIRE(cam.cx == 32.f);
+  REQUIRE(cam.cy == 24.f);
+  REQUIRE_THROWS_AS(look_at({0, 0, 1}, {0, 0, 0}, {0, 0, 1}, 100.f, 8, 8), Error);  // looking along up
+
+  Config c = small_config();
+  c.aabb_scale = 2;  // two cascades
+  Model m = Model::create(c);
+  std::fill(m.occ_bits.begin(), m.occ_bits.end(), 0u);
+  const uint32_t R = c.occ_res, per = R * R * R;
+  auto set = [&](uint32_t idx) { m.occ_bits[idx >> 5] |= 1u << (idx & 31); };
+  set(0 + 0 * R + 0 * R * R);              // cascade 0, the corner cell at grid (0, 0, 0)
+  set(per + R / 2 + R / 2 * R + R / 2 * R * R);  // cascade 1's middle: inside cascade 0, left out
+  set(per + 0);                            // cascade 1's corner, outside cascade 0
+  m.world_to_grid.s = 0.5f;
+  m.world_to_grid.t = {0.5f, 0.5f, 0.5f};
+  auto pts = occupied_world_points(m);
+  REQUIRE(pts.size() == 2);
+  const float h = 0.5f / float(R);  // half a cascade-0 cell, grid units
+  for (int a = 0; a < 3; ++a) {
+    REQUIRE(pts[0][a] == Approx((h - 0.5f) / 0.5f));      // grid h -> world (h - 0.5) / s
+    REQUIRE(pts[1][a] == Approx((2 * h - 1.f) / 0.5f));   // cascade 1 spans [-0.5, 1.5]
+  }
 }
 
 TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]") {

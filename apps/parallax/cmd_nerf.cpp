@@ -314,6 +314,8 @@ void add_nerf(Families& fam) {
   orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")->check(CLI::Range(1.0, 179.0));
   orb->add_option("--up", oa->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
   orb->callback([oa] {
+    check_option(std::abs(oa->elevation) < 90, "--elevation",
+                 "must be in (-90, 90) degrees (the eye may not look along --up)");
     Model m = Model::load(oa->model);
     // Around the occupied cells (the grid's centre when none is).
     std::vector<Vec3> pts = occupied_world_points(m);

@@ -251,6 +251,9 @@ void add_orbit(CLI::App& splat) {
   cmd->callback([o] {
     check_option(o->frames >= 1, "--frames", "must be >= 1");
     check_option(o->width >= 1 && o->height >= 1, "--width/--height", "must be >= 1");
+    check_option(o->fov > 0 && o->fov < 180, "--fov", "must be in (0, 180) degrees");
+    check_option(std::abs(o->elevation) < 90, "--elevation",
+                 "must be in (-90, 90) degrees (the eye may not look along --up)");
     splat::Model m = splat::read_ply(o->model);
     if (m.size() == 0) fail(o->model, "no Gaussians");
     std::vector<geometry::Point3f> means(m.size());

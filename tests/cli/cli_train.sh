@@ -96,6 +96,7 @@ bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
 [ ! -e "$T/x" ] || fail "bad --eval-at left an output folder"
 head -c 1000 "$T/nerf/model.pxnerf" >"$T/cut.pxnerf"
 bad nerf orbit --model "$T/cut.pxnerf" --out "$T/x"
+bad nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --elevation 90
 "$P" nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --frames 0 2>/dev/null
 [ $? -eq 2 ] || fail "nerf orbit --frames 0: expected exit 2 (a usage error)"
 [ ! -e "$T/x" ] || fail "bad nerf orbit left an output folder"

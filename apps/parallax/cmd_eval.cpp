@@ -23,7 +23,8 @@ void add_eval(Families& fam) {
   cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
   cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
   cmd->add_option("--error-maps", o->error_maps,
-                  "Also write NAME_error.png per image here: mean |pred - gt| over channels, colour-mapped over [0, 0.25]");
+                  "Also write NAME_error.png per image here: mean |pred - gt| over channels, "
+                  "colour-mapped over [0, 0.25]");
   cmd->callback([o] {
     auto scores = learn::eval_image_dirs(o->pred, o->gt, o->white ? 1.f : 0.f, o->error_maps);
     double mp = 0, ms = 0;

@@ -336,7 +336,8 @@ void add_nerf(Families& fam) {
     fs::create_directories(oa->out);
     Progress prog("nerf orbit", d.cameras.size(), "frame");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
-      io::write_png((fs::path(oa->out) / strf("frame_%04zu.png", i)).string(), to_u8(f.render(d.cameras[i], {1, 1, 1})));
+      const ImageF im = f.render(d.cameras[i], {1, 1, 1});
+      io::write_png((fs::path(oa->out) / strf("frame_%04zu.png", i)).string(), to_u8(im));
       prog.update(i + 1);
     }
     prog.finish();

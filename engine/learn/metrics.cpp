@@ -146,7 +146,8 @@ std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::
       throw Error(strf("%s: size %dx%d differs from ground truth %s (%dx%d)", p.c_str(), a.width(), a.height(),
                        g.c_str(), b.width(), b.height()));
     out.push_back({p.filename().string(), psnr(a, b), ssim(a, b)});
-    if (!error_dir.empty()) maps.emplace_back(p.stem().string() + "_error.png", colorize(abs_error(a, b), 0.f, kErrorMapMax));
+    if (!error_dir.empty())
+      maps.emplace_back(p.stem().string() + "_error.png", colorize(abs_error(a, b), 0.f, kErrorMapMax));
   }
   if (!error_dir.empty()) {
     fs::create_directories(error_dir);

@@ -274,9 +274,10 @@ void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field, bool a
     return ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, pass}}});
   };
   const gpu::Groups g = gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG));
-  // The sparse set draws among the cells above the current threshold.
-  if (!all) prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
   if (use_field) {
+    // The sparse set draws among the cells above the current threshold
+    // (occupancy_update_with draws its own samples).
+    if (!all) prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
     s.dispatch(k(0), g, {}, p);
     // One dispatch per cascade keeps each binding under maxStorageBufferRange.
     uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res, n = all ? per : per / 2;

@@ -154,7 +154,8 @@ void run_stereo(const std::string& left, const std::string& right, const CalibAr
   std::printf("wrote %s\n", a.out.c_str());
 }
 
-ImageU8 to_u8(const ImageF& f) {
+// Rectified images are in 0..255 already.
+ImageU8 round_u8(const ImageF& f) {
   ImageU8 o(f.width(), f.height(), f.channels());
   for (int y = 0; y < f.height(); ++y)
     for (int x = 0; x < f.width() * f.channels(); ++x)
@@ -182,8 +183,8 @@ void run_rectify(const std::string& calib_path, const std::string& left, const s
   const ImageF rr = calib::rectify_gpu(ctx, to_f(r8), c.right, rc.R2, rc.P2, rc.width, rc.height);
   std::filesystem::create_directories(out);
   const std::string lp = out + "/left_rect.png", rp = out + "/right_rect.png", pp = out + "/pair_lines.png";
-  io::write_png(lp, to_u8(lr));
-  io::write_png(rp, to_u8(rr));
+  io::write_png(lp, round_u8(lr));
+  io::write_png(rp, round_u8(rr));
   // Side by side (or stacked for a vertical rig) with epipolar lines every 32 px.
   const bool vert = rc.vertical;
   ImageU8 pair(vert ? rc.width : 2 * rc.width, vert ? 2 * rc.height : rc.height, 3);

@@ -30,14 +30,6 @@ using namespace px::nerf;
 
 namespace {
 
-ImageU8 to_u8(const ImageF& im) {
-  ImageU8 u(im.width(), im.height(), 3);
-  for (int y = 0; y < im.height(); ++y)
-    for (int x = 0; x < im.width(); ++x)
-      for (int k = 0; k < 3; ++k) u.at(x, y, k) = uint8_t(std::lround(std::clamp(im.at(x, y, k), 0.f, 1.f) * 255.f));
-  return u;
-}
-
 ImageF ground_truth(const Dataset& d, size_t i, const std::array<float, 3>& bg) {
   const NerfCamera& c = d.cameras[i];
   ImageF gt(int(c.width), int(c.height), 3);
@@ -69,6 +61,22 @@ struct EvalScore {
 std::string view_name(const Dataset& d, size_t i) {
   std::string stem = i < d.files.size() ? fs::path(d.files[i]).stem().string() : "";
   return stem.empty() ? strf("%03zu", i) : stem;
+}
+
+// One view over white, or with `alpha` as straight-alpha RGBA (rendered over
+// black, so rgb is premultiplied by the opacity 1 - T and divided back out).
+ImageF render_view(GpuField& f, const NerfCamera& cam, bool alpha, ImageF* depth = nullptr) {
+  if (!alpha) return f.render(cam, {1, 1, 1}, depth);
+  ImageF a;
+  const ImageF c = f.render(cam, {0, 0, 0}, depth, &a);
+  ImageF out(c.width(), c.height(), 4);
+  for (int y = 0; y < c.height(); ++y)
+    for (int x = 0; x < c.width(); ++x) {
+      const float o = a.at(x, y);
+      for (int k = 0; k < 3; ++k) out.at(x, y, k) = o > 0 ? c.at(x, y, k) / o : 0.f;
+      out.at(x, y, 3) = o;
+    }
+  return out;
 }
 
 // Renders the first n views of `v` over white and scores them; PNGs go to `png_dir` when given.
@@ -260,7 +268,7 @@ void add_nerf(Families& fam) {
   struct RenderArgs {
     std::string model, cameras, out, split;
     int width = 0, height = 0;
-    bool depth = false;
+    bool depth = false, alpha = false;
   };
   auto ra = std::make_shared<RenderArgs>();
   auto* rd = nerf->add_subcommand("render", "Render a trained model from the cameras of a transforms file or dataset");
@@ -273,6 +281,7 @@ void add_nerf(Families& fam) {
   rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_option("--height", ra->height, "Height (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_flag("--depth", ra->depth, "Also write depth/NAME.exr (world units along the ray)");
+  rd->add_flag("--alpha", ra->alpha, "RGBA PNGs: alpha = opacity, no background (default: over white)");
   rd->callback([ra] {
     Model m = Model::load(ra->model);
     Dataset d = load_cameras(ra->cameras, ra->split, ra->width, ra->height);
@@ -283,7 +292,7 @@ void add_nerf(Families& fam) {
     Progress prog("nerf render", d.cameras.size(), "image");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
       ImageF depth;
-      ImageF im = f.render(d.cameras[i], {1, 1, 1}, ra->depth ? &depth : nullptr);
+      const ImageF im = render_view(f, d.cameras[i], ra->alpha, ra->depth ? &depth : nullptr);
       const std::string name = view_name(d, i);
       io::write_png((fs::path(ra->out) / (name + ".png")).string(), to_u8(im));
       if (ra->depth) {
@@ -300,6 +309,7 @@ void add_nerf(Families& fam) {
     std::string model, out, up = "z";
     int frames = 60, width = 400, height = 400;
     float radius = 0, elevation = 30, fov = 40;
+    bool alpha = false;
   };
   auto oa = std::make_shared<OrbitArgs>();
   auto* orb = nerf->add_subcommand("orbit", "Render a turntable path around a trained model");
@@ -313,6 +323,7 @@ void add_nerf(Families& fam) {
   orb->add_option("--elevation", oa->elevation, "Degrees above the horizon (default 30)");
   orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")->check(CLI::Range(1.0, 179.0));
   orb->add_option("--up", oa->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
+  orb->add_flag("--alpha", oa->alpha, "RGBA PNGs: alpha = opacity, no background (default: over white)");
   orb->callback([oa] {
     check_option(std::abs(oa->elevation) < 90, "--elevation",
                  "must be in (-90, 90) degrees (the eye may not look along --up)");
@@ -336,7 +347,7 @@ void add_nerf(Families& fam) {
     fs::create_directories(oa->out);
     Progress prog("nerf orbit", d.cameras.size(), "frame");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
-      const ImageF im = f.render(d.cameras[i], {1, 1, 1});
+      const ImageF im = render_view(f, d.cameras[i], oa->alpha);
       io::write_png((fs::path(oa->out) / strf("frame_%04zu.png", i)).string(), to_u8(im));
       prog.update(i + 1);
     }

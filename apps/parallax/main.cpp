@@ -2,6 +2,7 @@
 // (px::Error or a usage error), 1 internal failure.
 #include <cstdio>
 #include <exception>
+#include <string>
 
 #include "commands.h"
 #include "core/error.h"
@@ -35,6 +36,13 @@ int main(int argc, char** argv) {
   px::cli::add_points(f);
   px::cli::add_stereo(f);
   px::cli::add_nerf(f);
+  // Usage errors are one line, as data errors: "parallax: nerf train: --steps: ... (see --help)".
+  app.failure_message([](const CLI::App* a, const CLI::Error& e) {
+    std::string where = "parallax:";
+    for (auto subs = a->get_subcommands(); !subs.empty(); subs = subs[0]->get_subcommands())
+      where += " " + subs[0]->get_name();
+    return where + (where.back() == ':' ? " " : ": ") + e.what() + " (see --help)\n";
+  });
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

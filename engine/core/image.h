@@ -1,6 +1,8 @@
 #pragma once
 // Image<T>: an owned, interleaved W x H x C raster with a row stride (in
 // elements, >= W*C) so rows can be padded for GPU uploads.
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -47,5 +49,18 @@ class Image {
 using ImageU8 = Image<uint8_t>;
 using ImageU16 = Image<uint16_t>;
 using ImageF = Image<float>;
+
+// [0, 1] floats to 8 bits: the first `channels` channels (0 = all), clamped, NaN -> 0.
+inline ImageU8 to_u8(const ImageF& im, int channels = 0) {
+  const int c = channels > 0 ? std::min(channels, im.channels()) : im.channels();
+  ImageU8 u(im.width(), im.height(), c);
+  for (int y = 0; y < im.height(); ++y)
+    for (int x = 0; x < im.width(); ++x)
+      for (int k = 0; k < c; ++k) {
+        const float v = im.at(x, y, k);
+        u.at(x, y, k) = uint8_t(std::lround(std::clamp(std::isnan(v) ? 0.f : v, 0.f, 1.f) * 255.f));
+      }
+  return u;
+}
 
 }  // namespace px

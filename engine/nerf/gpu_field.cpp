@@ -492,7 +492,7 @@ StepStats GpuField::step() {
   return st;
 }
 
-ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth) {
+ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth, ImageF* opacity) {
   auto& b = *b_;
   const uint32_t W = cam.width, H = cam.height, npix = W * H;
   if (!W || !H) throw Error("nerf render: camera has no size");
@@ -502,7 +502,8 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
   b.rcam.write(&cam, sizeof cam);
   ImageF img(int(W), int(H), 3);
   if (depth) *depth = ImageF(int(W), int(H), 1);
-  Buffer out(ctx_, uint64_t(chunk) * 16);
+  if (opacity) *opacity = ImageF(int(W), int(H), 1);
+  Buffer out(ctx_, uint64_t(chunk) * 32);
   for (uint32_t first = 0; first < npix;) {
     uint32_t n = std::min(chunk, npix - first);
     for (;;) {
@@ -520,11 +521,12 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
     s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}}),
                gpu::grid_1d(ctx_, div_up(n, PX_NERF_RAY_WG)), {Bind(b.rcam)}, cp);
     s.submit_and_wait();
-    auto o = out.download<float>(uint64_t(n) * 4);
+    auto o = out.download<float>(uint64_t(n) * 8);
     for (uint32_t i = 0; i < n; ++i) {
       uint32_t pix = first + i, x = pix % W, y = pix / W;
-      for (int k = 0; k < 3; ++k) img.at(int(x), int(y), k) = o[4 * i + k];
-      if (depth) depth->at(int(x), int(y)) = o[4 * i + 3];
+      for (int k = 0; k < 3; ++k) img.at(int(x), int(y), k) = o[8 * i + k];
+      if (depth) depth->at(int(x), int(y)) = o[8 * i + 3];
+      if (opacity) opacity->at(int(x), int(y)) = o[8 * i + 4];
     }
     first += n;
   }

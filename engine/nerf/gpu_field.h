@@ -94,8 +94,10 @@ class GpuField {
   // GPU milliseconds per stage of the last step.
   const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }
 
-  // Rendering: rgb (3 channels) and optional expected depth (grid units / scale).
-  ImageF render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth = nullptr);
+  // Rendering: rgb over bg (3 channels), optional expected depth (grid units / scale)
+  // and opacity 1 - T (1 channel; with bg = 0 the rgb is premultiplied by it).
+  ImageF render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth = nullptr,
+                ImageF* opacity = nullptr);
   // Density sigma at grid-space points.
   std::vector<float> density(const std::vector<Vec3>& pts);
 

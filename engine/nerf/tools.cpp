@@ -239,13 +239,7 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
   f.set_data(train, o);
   for (int i = 0; i < steps; ++i) f.step();
   ImageF im = f.render(held, bg);
-  io::write_png((out_dir / "nerf_heldout.png").string(), [&] {
-    ImageU8 u(im.width(), im.height(), 3);
-    for (int y = 0; y < im.height(); ++y)
-      for (int x = 0; x < im.width(); ++x)
-        for (int k = 0; k < 3; ++k) u.at(x, y, k) = uint8_t(std::lround(std::clamp(im.at(x, y, k), 0.f, 1.f) * 255));
-    return u;
-  }());
+  io::write_png((out_dir / "nerf_heldout.png").string(), to_u8(im));
   f.sync().save(out_dir / "nerf.pxnerf");
   return learn::psnr(im, gt);
 }

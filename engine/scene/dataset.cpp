@@ -49,16 +49,6 @@ std::vector<int> assign_splits(int n, const int p[3]) {
 
 namespace {
 
-ImageU8 to_u8(const ImageF& c, bool alpha) {
-  int ch = alpha ? 4 : 3;
-  ImageU8 o(c.width(), c.height(), ch);
-  for (int y = 0; y < c.height(); ++y)
-    for (int x = 0; x < c.width(); ++x)
-      for (int k = 0; k < ch; ++k)
-        o.at(x, y, k) = uint8_t(std::lround(std::clamp(c.at(x, y, k), 0.f, 1.f) * 255.f));
-  return o;
-}
-
 void write_mask(const std::string& path, const ImageU16& m, size_t objects) {
   if (objects > 255) return io::write_png16(path, m);
   ImageU8 o(m.width(), m.height(), 1);
@@ -117,7 +107,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
     int s = split[i];
     std::string stem = strf("%s/r_%03d", names[s], counter[s]++);
     std::string base = (fs::path(dir) / stem).string();
-    color[i] = to_u8(vi.color, alpha);
+    color[i] = to_u8(vi.color, alpha ? 4 : 3);
     io::write_png(base + ".png", color[i]);
     io::write_exr(base + "_depth.exr", vi.depth);
     io::write_exr(base + "_normal.exr", vi.normal);

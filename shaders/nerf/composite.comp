@@ -4,11 +4,11 @@
 // TRAIN: loss against the pixel and dL/draw per sample:
 //   dL/dsigma_i = dt_i <dL/dC, T_{i+1} c_i - (C - sum_{j<=i} w_j c_j)>, times sigma (d/dlog);
 //   dL/dc_i = w_i dL/dC, times c(1-c) (sigmoid); samples after the stop get 0.
-// Render: dst[r] = (rgb, expected depth t). COUNT (TRAIN = 2): dst[r] = samples used,
+// Render: dst[2r] = (rgb over bg, expected depth t), dst[2r+1].x = opacity 1 - T. COUNT (TRAIN = 2): dst[r] = samples used,
 // from the densities alone (raw [cap] float sigma: field_fwd's density mode).
 //   rays [n_rays] uvec4 (offset, count, camera, pixel)  samples [cap] 2 x vec4
 //   raw [cap] vec4   d_raw [cap] vec4   pixels [all] RGBA8   cameras via pixels' offsets
-//   dst: train [n_rays] float loss, render [n_rays] vec4
+//   dst: train [n_rays] float loss, render [2 n_rays] vec4
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "nerf/nerf_interface.h"
@@ -62,7 +62,8 @@ void main() {
   }
   C += T * bg;
   if (TRAIN == 0) {
-    PxVec4(pc.dst).v[r] = vec4(C, depth);
+    PxVec4(pc.dst).v[2 * r] = vec4(C, depth);
+    PxVec4(pc.dst).v[2 * r + 1] = vec4(1.0 - T, 0.0, 0.0, 0.0);
     return;
   }
   uint word = PxU32(pc.pixels).v[cams[info.z].image_offset + info.w];

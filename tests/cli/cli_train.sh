@@ -43,6 +43,16 @@ names = sorted(f for f in os.listdir(sys.argv[3]) if f.endswith(".png"))
 assert j["mean"]["count"] == len(names) == 4, j
 assert sorted(os.listdir(sys.argv[2])) == [n[:-4] + "_error.png" for n in names], os.listdir(sys.argv[2])
 PY
+# --alpha writes RGBA (PNG colour type 6) that, over white, is the white render up to 8-bit rounding.
+"$P" -q nerf render --model "$T/nerf/model.pxnerf" --cameras "$T/data/transforms_val.json" --out "$T/na" --alpha \
+  >/dev/null || fail "nerf render --alpha"
+"$P" -q eval images --pred "$T/na" --gt "$T/nr" --white-bg --json >"$T/ea.json" || fail "eval images of --alpha"
+python3 - "$T/ea.json" "$T/na/r_000.png" <<'PY' || fail "nerf render --alpha: not RGBA, or not the white render"
+import json, sys
+assert open(sys.argv[2], "rb").read()[25] == 6, "colour type"
+j = json.load(open(sys.argv[1]))
+assert j["mean"]["count"] == 4 and j["mean"]["psnr"] > 40, j
+PY
 "$P" -q nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/no" --frames 3 --width 16 --height 12 >/dev/null \
   || fail "nerf orbit"
 [ "$(ls "$T/no")" = "$(printf 'frame_0000.png\nframe_0001.png\nframe_0002.png')" ] || fail "nerf orbit: frames"
@@ -97,7 +107,7 @@ bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
 head -c 1000 "$T/nerf/model.pxnerf" >"$T/cut.pxnerf"
 bad nerf orbit --model "$T/cut.pxnerf" --out "$T/x"
 bad nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --elevation 90
-"$P" nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --frames 0 2>/dev/null
-[ $? -eq 2 ] || fail "nerf orbit --frames 0: expected exit 2 (a usage error)"
+bad nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --frames 0
+grep -q '^parallax: nerf orbit: --frames' "$T/err" || fail "a usage error does not name its command: $(cat "$T/err")"
 [ ! -e "$T/x" ] || fail "bad nerf orbit left an output folder"
 echo "cli_train: ok"

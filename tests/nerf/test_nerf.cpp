@@ -465,6 +465,19 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   REQUIRE(st.samples > o.target_samples / 2);
   REQUIRE(st.samples <= o.target_samples + o.target_samples / 4);
   REQUIRE(p > 22.0);
+  // Opacity (nerf render --alpha): over black plus (1 - opacity) white is the
+  // render over white; the opaque sphere and the empty corners give both ends.
+  ImageF a;
+  const ImageF black = f.render(held, {0, 0, 0}, nullptr, &a);
+  float worst = 0, amin = 1, amax = 0;
+  for (int y = 0; y < im.height(); ++y)
+    for (int x = 0; x < im.width(); ++x) {
+      amin = std::min(amin, a.at(x, y)), amax = std::max(amax, a.at(x, y));
+      for (int k = 0; k < 3; ++k) worst = std::max(worst, std::abs(black.at(x, y, k) + 1 - a.at(x, y) - im.at(x, y, k)));
+    }
+  REQUIRE(worst < 1e-5f);
+  REQUIRE(amax > 0.99f);
+  REQUIRE(amin < 0.01f);
   if (o.deterministic) {
     o.occ_interval = 4;  // the reruns cover occupancy updates too
     o.ema_decay = 0.95f;  // and the EMA, so the checkpoint must carry the trained weights

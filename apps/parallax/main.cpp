@@ -38,10 +38,21 @@ int main(int argc, char** argv) {
   px::cli::add_nerf(f);
   // Usage errors are one line, as data errors: "parallax: nerf train: --steps: ... (see --help)".
   app.failure_message([](const CLI::App* a, const CLI::Error& e) {
-    std::string where = "parallax:";
-    for (auto subs = a->get_subcommands(); !subs.empty(); subs = subs[0]->get_subcommands())
-      where += " " + subs[0]->get_name();
-    return where + (where.back() == ':' ? " " : ": ") + e.what() + " (see --help)\n";
+    std::string where = "parallax:", what = e.what();
+    const CLI::App* last = a;
+    for (auto subs = a->get_subcommands(); !subs.empty(); subs = subs[0]->get_subcommands()) {
+      last = subs[0];
+      where += " " + last->get_name();
+    }
+    // A mistyped command is left over where a subcommand was required: name it.
+    const auto left = last->remaining();
+    const auto verbs = last->get_subcommands([](const CLI::App*) { return true; });
+    if (!left.empty() && !verbs.empty() && e.get_name() == "RequiredError") {
+      what = "unknown command '" + left[0] + "' (one of:";
+      for (const CLI::App* v : verbs) what += " " + v->get_name();
+      what += ")";
+    }
+    return where + (where.back() == ':' ? " " : ": ") + what + " (see --help)\n";
   });
   try {
     app.parse(argc, argv);

@@ -109,5 +109,7 @@ bad nerf orbit --model "$T/cut.pxnerf" --out "$T/x"
 bad nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --elevation 90
 bad nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --frames 0
 grep -q '^parallax: nerf orbit: --frames' "$T/err" || fail "a usage error does not name its command: $(cat "$T/err")"
+bad nerf trian --data "$T/data"
+grep -q "^parallax: nerf: unknown command 'trian' (one of: train render orbit mesh)" "$T/err" || fail "a mistyped command: $(cat "$T/err")"
 [ ! -e "$T/x" ] || fail "bad nerf orbit left an output folder"
 echo "cli_train: ok"

@@ -46,6 +46,7 @@ struct TrainArgs {
   std::string data, out, split = "train", resume;
   int steps = 1000, downscale = 1, eval_images = 10, checkpoint_every = 0;
   uint32_t target = 1u << 18, log2_table = 19;
+  int infer_prefix = TrainOptions{}.infer_prefix;
   float ema = 0.95f, aabb_scale = 0;
   bool eval = false, deterministic = false, huber = false, json = false, log2_given = false, fp16_grid = false;
   std::vector<int> eval_at;
@@ -138,6 +139,7 @@ void train(const TrainArgs& a) {
   o.loss = a.huber ? 1 : 0;
   o.ema_decay = a.ema;
   o.half_grid = a.fp16_grid;
+  o.infer_prefix = a.infer_prefix;
   GpuField f(ctx, start);
   f.set_data(d, o);
   const int first = int(start.step);
@@ -212,6 +214,7 @@ void train(const TrainArgs& a) {
   j["deterministic"] = a.deterministic;
   j["ema_decay"] = a.ema;
   j["fp16_grid"] = a.fp16_grid;
+  j["infer_prefix"] = a.infer_prefix;
   if (a.eval) {
     EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
     if (std::find(a.eval_at.begin(), a.eval_at.end(), a.steps) != a.eval_at.end()) record(a.steps, e, wall);
@@ -257,6 +260,9 @@ void add_nerf(Families& fam) {
   tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
   tr->add_flag("--fp16-grid", ta->fp16_grid, "Training reads the hash grid from an fp16 copy (fp32 master weights)");
+  tr->add_option("--infer-prefix", ta->infer_prefix,
+                 "Two-phase density inference: samples per ray in the first phase (default -1: chosen each step; "
+                 "0 = one pass; exact either way)")->check(CLI::Range(-1, 4096));
   tr->add_option("--aabb-scale", ta->aabb_scale,
                  "Scene box in unit cubes, a power of two (default: the dataset's; COLMAP 16, else 1)")
       ->check(CLI::Range(1.0, 128.0));

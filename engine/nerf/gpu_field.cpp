@@ -29,6 +29,7 @@ void TrainOptions::check() const {
   check_option(max_steps_per_ray >= 1 && max_steps_per_ray <= 4096, "max_steps_per_ray", "must be in [1, 4096]");
   check_option(decay_interval >= 1, "decay_interval", "must be >= 1");
   check_option(ema_decay >= 0 && ema_decay < 1, "ema_decay", "must be in [0, 1)");
+  check_option(infer_prefix >= -1 && infer_prefix <= 4096, "infer_prefix", "must be in [-1, 4096] (-1 auto, 0 one pass)");
 }
 
 namespace {
@@ -46,6 +47,8 @@ struct GpuField::Bufs {
   Buffer samples, raw, d_raw, rays, counts, total, loss;
   // Training's marched samples before compaction (rays/counts sized like rays).
   Buffer m_samples, m_raw, m_rays, m_counts, m_total, used;
+  // Two-phase inference: one segment per ray (SplitPush) and the carry (T, used).
+  Buffer s_samples, s_raw, s_rays, s_counts, s_total, carry;
   uint32_t m_cap = 0;
   Buffer cams, pixels, rcam;
   Buffer occ_density, occ_bits, occ_samples, occ_values, occ_mean;
@@ -253,6 +256,25 @@ void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t see
              g, {}, p);
 }
 
+void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays) {
+  auto& b = *b_;
+  SplitPush p{b.m_rays.address(), b.m_samples.address(), b.carry.address(), b.s_counts.address(),
+              b.s_rays.address(), b.s_samples.address(), b.s_total.address(), n_rays, prefix_, phase};
+  const gpu::Groups g = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
+  s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 0}}}), g, {}, p);
+  prim_.scan(s, b.s_counts, b.s_counts, n_rays, gpu::Scalar::u32, true);
+  s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 1}}}), g, {}, p);
+}
+
+void GpuField::record_count(Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, uint32_t n_rays,
+                            uint32_t seed, bool carry_out, bool carry_in) {
+  auto& b = *b_;
+  CompositePush p{rays.address(), samples.address(), raw.address(), 0, 0, b.used.address(), n_rays, seed, 1.f, 0,
+                  0.f, 0.f, 0.f, 0, carry_out || carry_in ? b.carry.address() : 0, carry_in ? 1u : 0u};
+  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 2}}}),
+             gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.cams)}, p);
+}
+
 // One sample point (32 B) and one value per occupancy cell.
 void GpuField::ensure_occ_scratch(uint32_t cells) {
   auto& b = *b_;
@@ -349,6 +371,15 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   b.m_counts = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.used = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.m_total = Buffer(ctx_, 16);
+  prefix_ = opt.infer_prefix < 0 ? 32u : uint32_t(opt.infer_prefix);
+  if (opt.infer_prefix != 0) {
+    b.s_samples = Buffer(ctx_, uint64_t(b.m_cap) * 32);
+    b.s_raw = Buffer(ctx_, uint64_t(b.m_cap) * 4);
+    b.s_rays = Buffer(ctx_, uint64_t(opt.max_rays) * 16);
+    b.s_counts = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
+    b.carry = Buffer(ctx_, uint64_t(opt.max_rays) * 8);
+    b.s_total = Buffer(ctx_, 16);
+  }
   occ_valid_ = model_.step >= 1;  // the first update follows step 1
   half_on_ = opt.half_grid;
   b.half_grid = half_on_ ? Buffer(ctx_, uint64_t(grid_floats(model_.grid)) * 2) : Buffer();
@@ -413,6 +444,21 @@ void GpuField::load_state(const std::filesystem::path& path) {
   if (half_on_) refresh_half();
 }
 
+uint32_t next_prefix(const std::vector<uint32_t>& marched, const std::vector<uint32_t>& used) {
+  static constexpr uint32_t kCandidates[] = {4, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256};
+  uint64_t all = 0;
+  for (uint32_t m : marched) all += m;
+  uint64_t best_cost = all - all / 10;  // the split's copies, syncs and COUNT pass
+  uint32_t best = 0;
+  for (uint32_t k : kCandidates) {
+    uint64_t cost = 0;
+    for (size_t r = 0; r < marched.size(); ++r)
+      cost += std::min(marched[r], k) + (used[r] > k ? marched[r] - k : 0u);
+    if (cost < best_cost) best_cost = cost, best = k;
+  }
+  return best;
+}
+
 bool occupancy_update_due(uint32_t step, uint32_t max_interval) {
   return step % std::clamp(step / 16, 1u, std::max(1u, max_interval)) == 0;
 }
@@ -437,18 +483,46 @@ StepStats GpuField::step() {
   const uint32_t marched = b.m_counts.download<uint32_t>(1, n_rays - 1)[0];
   const uint32_t live = std::max(1u, std::min(marched, b.m_cap));
 
+  // Density only: which samples compositing uses depends on transmittance
+  // alone, and the trained ones get the full forward below (the colour MLP
+  // is two thirds of the field's FMAs).
   Stream s(ctx_);
-  // Density only over every marched sample: which samples compositing uses
-  // depends on transmittance alone, and the trained ones get the full
-  // forward below (the colour MLP is two thirds of the field's FMAs).
-  s.stage("infer");
-  record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, true, half_on_);
-  s.stage("compact");
-  CompositePush cc{b.m_rays.address(), b.m_samples.address(), b.m_raw.address(), 0, 0, b.used.address(),
-                   n_rays, seed, 1.f, 0, 0.f, 0.f, 0.f, 0};
+  if (prefix_ == 0) {
+    s.stage("infer");
+    record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, false, true, half_on_);
+    s.stage("compact");
+    record_count(s, b.m_rays, b.m_samples, b.m_raw, n_rays, seed, false, false);
+  } else {
+    // The prefix of every ray, then the rest of the rays it left open,
+    // continuing T and the used count. The field kernel has no early exit
+    // (dead lanes cost as much as live ones), so each field pass is sized
+    // by a read of its segment's count.
+    auto segment = [&](auto&& record) {
+      Stream sp(ctx_);
+      record(sp);
+      sp.submit_and_wait();
+      for (const auto& t : sp.timings()) timings_.push_back(t);
+      return b.s_total.download<uint32_t>(1)[0];
+    };
+    const uint32_t first = segment([&](Stream& sp) {
+      sp.stage("split");
+      record_split(sp, 0, n_rays);
+    });
+    const uint32_t rest = segment([&](Stream& sp) {
+      sp.stage("infer");
+      record_field(sp, b.params, b.s_samples, b.s_raw, b.s_total.address(), std::max(1u, first), false, true,
+                   half_on_);
+      sp.stage("compact");
+      record_count(sp, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, true, false);
+      sp.stage("split");
+      record_split(sp, 1, n_rays);
+    });
+    s.stage("infer");
+    if (rest) record_field(s, b.params, b.s_samples, b.s_raw, b.s_total.address(), rest, false, true, half_on_);
+    s.stage("compact");
+    record_count(s, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, false, true);
+  }
   const gpu::Groups ray_groups = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
-  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 2}}}), ray_groups,
-             {Bind(b.cams)}, cc);
   prim_.scan(s, b.used, b.used, n_rays, gpu::Scalar::u32, true);
   CompactPush kp{b.m_rays.address(), b.m_samples.address(), b.used.address(), b.rays.address(),
                  b.samples.address(), b.total.address(), n_rays, cap};
@@ -481,6 +555,16 @@ StepStats GpuField::step() {
   double l = 0;
   for (float x : loss) l += x;
   st.loss = float(l / n_rays);
+  if (opt_.infer_prefix < 0) {
+    const auto rays = b.m_rays.download<uint32_t>(uint64_t(n_rays) * 4);
+    auto used = b.used.download<uint32_t>(n_rays);
+    std::vector<uint32_t> m(n_rays);
+    for (uint32_t r = n_rays; r-- > 0;) {
+      m[r] = rays[4 * r + 1];
+      if (r) used[r] -= used[r - 1];
+    }
+    prefix_ = next_prefix(m, used);
+  }
   // Adaptive ray count: the used samples towards the target, the marched
   // ones within their buffer.
   double used_per_ray = std::max(1e-3, double(wanted) / n_rays);

@@ -47,6 +47,11 @@ struct TrainOptions {
   uint32_t occ_interval = 16;
   float occ_decay = 0.95f, occ_threshold = 0.01f;
   uint32_t max_steps_per_ray = 1024;
+  // Two-phase density inference before compaction: the first infer_prefix
+  // samples of every ray, then the rest of the rays still open. Exact for
+  // any prefix; it skips most samples behind opaque surfaces. -1 picks the
+  // prefix each step from the last step's rays (next_prefix), 0 = one pass.
+  int infer_prefix = -1;
   // Training reads the hash grid from an fp16 copy (instant-ngp keeps its
   // grid in fp16): half the bytes per gather; Adam keeps the fp32 master
   // weights and refreshes the copy. Render, mesh and the model stay fp32.
@@ -57,6 +62,10 @@ struct TrainOptions {
 // Whether the occupancy grid updates after (1-based) training step `step`:
 // every step at first, every max_interval steps from step 16 * max_interval.
 bool occupancy_update_due(uint32_t step, uint32_t max_interval);
+// The two-phase inference's prefix for rays like these (marched and used
+// samples per ray): the candidate evaluating fewest samples, sum min(m, K)
+// + sum over used > K of (m - K); 0 (one pass) unless that saves a tenth.
+uint32_t next_prefix(const std::vector<uint32_t>& marched, const std::vector<uint32_t>& used);
 // Updates after steps below this sample every cell; later ones instant-ngp's
 // sparse set: a quarter of the cells drawn uniformly, a quarter among the
 // occupied ones. Cells left out only decay.
@@ -134,6 +143,12 @@ class GpuField {
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field, bool all);
   void ensure_occ_scratch(uint32_t cells);
+  // Copies a segment of every marched ray (SplitPush: phase 0 the prefix, 1 the open rest).
+  void record_split(gpu::Stream& s, uint32_t phase, uint32_t n_rays);
+  // COUNT: each ray's used samples into b.used, from the marched samples'
+  // densities (segments: through the carry).
+  void record_count(gpu::Stream& s, const gpu::Buffer& rays, const gpu::Buffer& samples, const gpu::Buffer& raw,
+                    uint32_t n_rays, uint32_t seed, bool carry_out, bool carry_in);
   struct MarchOut {
     const gpu::Buffer &rays, &samples, &counts, &total;
   };
@@ -148,6 +163,7 @@ class GpuField {
   std::unique_ptr<Bufs> b_;
   std::vector<std::pair<std::string, double>> timings_;
   uint32_t n_rays_ = 0, n_cameras_ = 0;
+  uint32_t prefix_ = 32;  // the two-phase inference's prefix this step
   bool has_alpha_ = false, occ_valid_ = false, ema_on_ = false, half_on_ = false;
 };
 

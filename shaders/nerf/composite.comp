@@ -5,7 +5,7 @@
 //   dL/dsigma_i = dt_i <dL/dC, T_{i+1} c_i - (C - sum_{j<=i} w_j c_j)>, times sigma (d/dlog);
 //   dL/dc_i = w_i dL/dC, times c(1-c) (sigmoid); samples after the stop get 0.
 // Render: dst[2r] = (rgb over bg, expected depth t), dst[2r+1].x = opacity 1 - T. COUNT (TRAIN = 2): dst[r] = samples used,
-// from the densities alone (raw [cap] float sigma: field_fwd's density mode).
+// from the densities alone (raw [cap] float sigma: field_fwd's density mode), per segment with carry (SplitPush).
 //   rays [n_rays] uvec4 (offset, count, camera, pixel)  samples [cap] 2 x vec4
 //   raw [cap] vec4   d_raw [cap] vec4   pixels [all] RGBA8   cameras via pixels' offsets
 //   dst: train [n_rays] float loss, render [2 n_rays] vec4
@@ -29,7 +29,11 @@ void main() {
   float T = 1.0;
   vec3 C = vec3(0.0);
   float depth = 0.0;
-  uint used = 0;
+  uint used = 0, base = 0;
+  if (TRAIN == 2 && pc.carry_in != 0) {
+    T = uintBitsToFloat(PxU32(pc.carry).v[2 * r]);
+    base = used = PxU32(pc.carry).v[2 * r + 1];
+  }
   for (uint i = 0; i < cnt; ++i) {
     vec4 s0 = S.v[2 * (off + i)];
     float sigma;
@@ -48,11 +52,15 @@ void main() {
       depth += w * S.v[2 * (off + i) + 1].w;
     }
     T *= 1.0 - alpha;
-    used = i + 1;
+    used = base + i + 1;
     if (T < 1e-4) break;
   }
   if (TRAIN == 2) {
     PxU32(pc.dst).v[r] = used;
+    if (!px_is_null(pc.carry)) {
+      PxU32(pc.carry).v[2 * r] = floatBitsToUint(T < 1e-4 ? 0.0 : T);
+      PxU32(pc.carry).v[2 * r + 1] = used;
+    }
     return;
   }
   vec3 bg = vec3(pc.bg_r, pc.bg_g, pc.bg_b);

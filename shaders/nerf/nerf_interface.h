@@ -145,12 +145,17 @@ struct CompositePush {
   PX_ADDR raw;      // [cap] vec4
   PX_ADDR d_raw;    // [cap] vec4 (train)
   PX_ADDR pixels;   // train: [all pixels] uint RGBA8; render: unused
-  PX_ADDR dst;      // train: [n_rays] float loss; render: [n_rays] vec4 (rgb, depth)
+  PX_ADDR dst;      // train: [n_rays] float loss; render: [2 n_rays] vec4 (rgb, depth), (opacity, -); COUNT: [n_rays] uint used
   PX_UINT n_rays, seed;
   PX_FLOAT grad_scale;  // dL/dC multiplier (1 / n_rays for a mean loss)
   PX_UINT loss;         // 0 L2, 1 Huber (delta 0.1)
   PX_FLOAT bg_r, bg_g, bg_b;
   PX_UINT random_bg;    // 1: random background per ray (RGBA data)
+  // COUNT: [n_rays] (float T, uint used) per ray. carry_in = 1 starts each
+  // ray from it (the rest of a ray after its prefix); non-null, it is left
+  // there: T = 0 once the ray stopped (T < 1e-4).
+  PX_ADDR carry;
+  PX_UINT carry_in, pad;
 };
 
 // Sample compaction (training): instant-ngp's batch counts the samples that
@@ -165,6 +170,23 @@ struct CompactPush {
   PX_ADDR samples;      // [cap] 2 x vec4
   PX_ADDR total;        // [1] uint samples kept (<= cap)
   PX_UINT n_rays, cap;
+};
+
+// Two-phase density inference (training): a ray marches some 3x more samples
+// than compositing uses before T < 1e-4. split copies the first `prefix`
+// samples of every ray into one segment (phase 0); after their densities and a
+// COUNT pass it copies the rest of only the rays still open (phase 1). Pass 0
+// writes each ray's segment length into counts, the host scans it (inclusive),
+// pass 1 copies. Either way the used count is exact.
+struct SplitPush {
+  PX_ADDR src_rays;     // [n_rays] uvec4 marched (offset, count, camera, pixel)
+  PX_ADDR src_samples;  // [marched cap] 2 x vec4
+  PX_ADDR carry;        // [n_rays] (float T, uint used) after the prefix (phase 1)
+  PX_ADDR counts;       // [n_rays] uint segment lengths, then their inclusive scan
+  PX_ADDR rays;         // [n_rays] uvec4 segment (offset, count, camera, pixel)
+  PX_ADDR samples;      // [marched cap] 2 x vec4 segment samples
+  PX_ADDR total;        // [1] uint samples in the segments
+  PX_UINT n_rays, prefix, phase, pad;
 };
 
 // Occupancy grid: density per cell, EMA, and bits.
@@ -209,7 +231,8 @@ static_assert(sizeof(FieldPush) == 24);
 static_assert(sizeof(FieldBwdPush) == 32);
 static_assert(sizeof(WgradPush) == 48);
 static_assert(sizeof(MarchPush) == 96 && offsetof(MarchPush, n_rays) == 48);
-static_assert(sizeof(CompositePush) == 80 && offsetof(CompositePush, n_rays) == 48);
+static_assert(sizeof(CompositePush) == 96 && offsetof(CompositePush, n_rays) == 48 && offsetof(CompositePush, carry) == 80);
+static_assert(sizeof(SplitPush) == 72);
 static_assert(sizeof(CompactPush) == 56);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
 static_assert(sizeof(AdamPush) == 112 && offsetof(AdamPush, ema) == 72);

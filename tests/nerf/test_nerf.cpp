@@ -269,6 +269,20 @@ TEST_CASE("occupancy updates follow instant-ngp's schedule: every step, then eve
   REQUIRE(!occupancy_update_due(1001, 4));
 }
 
+TEST_CASE("the two-phase inference's prefix follows where rays stop", "[nerf]") {
+  // Rays marching 100 samples that stop after 10: a prefix of 12 evaluates
+  // 12 per ray (the smallest candidate >= 10), against 100 in one pass.
+  REQUIRE(next_prefix(std::vector<uint32_t>(64, 100), std::vector<uint32_t>(64, 10)) == 12);
+  // With three quarters going on to 60, 64 is cheaper (64 per ray) than 12
+  // (12 + 3/4 x 88 = 78).
+  std::vector<uint32_t> m(64, 100), u(64, 60);
+  for (int r = 0; r < 16; ++r) u[size_t(r)] = 10;
+  REQUIRE(next_prefix(m, u) == 64);
+  // Rays that never stop (all marched samples used): no prefix saves anything.
+  REQUIRE(next_prefix(std::vector<uint32_t>(64, 40), std::vector<uint32_t>(64, 40)) == 0);
+  REQUIRE(next_prefix({}, {}) == 0);
+}
+
 TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "[nerf]") {
   gpu::Context& ctx = gpu::default_context();
   Config c = small_config();
@@ -491,6 +505,18 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
     const Model& b = h.sync();
     REQUIRE(std::memcmp(a.params.data(), b.params.data(), a.params.size() * 4) == 0);
     REQUIRE(a.occ_bits == b.occ_bits);
+    // Two-phase density inference is exact: one pass over every marched
+    // sample, or a 3-sample prefix (most rays go on to the second phase),
+    // trains the same samples as the default prefix, bit for bit.
+    for (uint32_t prefix : {0u, 3u}) {
+      TrainOptions q = o;
+      q.infer_prefix = prefix;
+      GpuField x(ctx, Model::create(c));
+      x.set_data(d, q);
+      for (int i = 0; i < 10; ++i) x.step();
+      INFO("infer_prefix " << prefix);
+      REQUIRE(std::memcmp(a.params.data(), x.sync().params.data(), a.params.size() * 4) == 0);
+    }
     // A checkpoint at step 6 (model + optimizer state), resumed in a new
     // field, ends bit-identical to the uninterrupted run.
     auto dir = test::scratch("nerf-resume");

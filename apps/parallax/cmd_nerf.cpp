@@ -64,20 +64,12 @@ std::string view_name(const Dataset& d, size_t i) {
   return stem.empty() ? strf("%03zu", i) : stem;
 }
 
-// One view over white, or with `alpha` as straight-alpha RGBA (rendered over
-// black, so rgb is premultiplied by the opacity 1 - T and divided back out).
+// One view over white, or with `alpha` as straight RGBA (rendered over black).
 ImageF render_view(GpuField& f, const NerfCamera& cam, bool alpha, ImageF* depth = nullptr) {
   if (!alpha) return f.render(cam, {1, 1, 1}, depth);
   ImageF a;
   const ImageF c = f.render(cam, {0, 0, 0}, depth, &a);
-  ImageF out(c.width(), c.height(), 4);
-  for (int y = 0; y < c.height(); ++y)
-    for (int x = 0; x < c.width(); ++x) {
-      const float o = a.at(x, y);
-      for (int k = 0; k < 3; ++k) out.at(x, y, k) = o > 0 ? c.at(x, y, k) / o : 0.f;
-      out.at(x, y, 3) = o;
-    }
-  return out;
+  return straight_rgba(c, a);
 }
 
 // Renders the first n views of `v` over white and scores them; PNGs go to `png_dir` when given.

@@ -187,20 +187,22 @@ void add_train(CLI::App& splat) {
   });
 }
 
+// Over black or white, or with `alpha` as straight RGBA (rendered over black).
 void render_views(const splat::Model& model, const std::vector<splat::View>& views, const std::string& out,
-                  bool white, bool antialiased) {
+                  bool white, bool antialiased, bool alpha) {
   fs::create_directories(out);
   splat::Renderer r(gpu::default_context());
   r.set_model(model);
   splat::RenderOptions ro;
-  ro.background = white ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
+  ro.background = white && !alpha ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
   ro.sh_degree = model.sh_degree;
   ro.antialiased = antialiased;
   Progress bar("splat render", views.size(), "views");
   for (size_t i = 0; i < views.size(); ++i) {
     splat::RenderImages im = r.render(views[i].cam, ro);
     std::string name = fs::path(views[i].name).stem().string();
-    io::write_image((fs::path(out) / (name + ".png")).string(), to_rgb8ready(im.color));
+    io::write_image((fs::path(out) / (name + ".png")).string(),
+                    alpha ? straight_rgba(im.color, im.color, 3) : to_rgb8ready(im.color));
     bar.update(i + 1);
   }
   bar.finish();
@@ -211,7 +213,7 @@ void add_render(CLI::App& splat) {
   struct Opts {
     std::string model, cameras, out;
     int width = 0, height = 0;
-    bool white = false, aa = false;
+    bool white = false, aa = false, alpha = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
@@ -221,10 +223,12 @@ void add_render(CLI::App& splat) {
   cmd->add_option("--height", o->height, "Output height (intrinsics scaled)");
   cmd->add_flag("--white-bg", o->white, "White background");
   cmd->add_flag("--antialiased", o->aa, "Mip-Splatting opacity compensation");
+  cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
     splat::Model m = splat::read_ply(o->model);
     auto views = splat::load_cameras(o->cameras, o->width, o->height);
-    render_views(m, views, o->out, o->white, o->aa);
+    check_option(!(o->alpha && o->white), "--alpha", "has no background: drop --white-bg");
+    render_views(m, views, o->out, o->white, o->aa, o->alpha);
     std::printf("rendered %zu views to %s\n", views.size(), o->out.c_str());
   });
 }
@@ -235,7 +239,7 @@ void add_orbit(CLI::App& splat) {
     std::string model, out, up = "z";
     int frames = 60, width = 400, height = 400;
     float radius = 0, elevation = 30, fov = 40;
-    bool white = false;
+    bool white = false, alpha = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
@@ -248,7 +252,9 @@ void add_orbit(CLI::App& splat) {
   cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 40)");
   cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
   cmd->add_flag("--white-bg", o->white, "White background");
+  cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
+    check_option(!(o->alpha && o->white), "--alpha", "has no background: drop --white-bg");
     check_option(o->frames >= 1, "--frames", "must be >= 1");
     check_option(o->width >= 1 && o->height >= 1, "--width/--height", "must be >= 1");
     check_option(o->fov > 0 && o->fov < 180, "--fov", "must be in (0, 180) degrees");
@@ -274,7 +280,7 @@ void add_orbit(CLI::App& splat) {
       v.cam.fy = fx;
       views.push_back(std::move(v));
     }
-    render_views(m, views, o->out, o->white, false);
+    render_views(m, views, o->out, o->white, false, o->alpha);
     std::printf("rendered %d orbit frames to %s\n", o->frames, o->out.c_str());
   });
 }

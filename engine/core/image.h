@@ -50,7 +50,20 @@ using ImageU8 = Image<uint8_t>;
 using ImageU16 = Image<uint16_t>;
 using ImageF = Image<float>;
 
-// [0, 1] floats to 8 bits: the first `channels` channels (0 = all), clamped, NaN -> 0.
+// Straight (not premultiplied) RGBA, as PNG viewers and compositors expect,
+// from colour rendered over black and its opacity (channel `ac` of `alpha`).
+inline ImageF straight_rgba(const ImageF& over_black, const ImageF& alpha, int ac = 0) {
+  ImageF out(over_black.width(), over_black.height(), 4);
+  for (int y = 0; y < out.height(); ++y)
+    for (int x = 0; x < out.width(); ++x) {
+      const float a = std::clamp(alpha.at(x, y, ac), 0.f, 1.f);
+      for (int k = 0; k < 3; ++k) out.at(x, y, k) = a > 0 ? std::min(1.f, over_black.at(x, y, k) / a) : 0.f;
+      out.at(x, y, 3) = a;
+    }
+  return out;
+}
+
+// [0, 1] floats to 8 bits: the first `channels` channels (0 = all), clamped, inf and NaN -> 0.
 inline ImageU8 to_u8(const ImageF& im, int channels = 0) {
   const int c = channels > 0 ? std::min(channels, im.channels()) : im.channels();
   ImageU8 u(im.width(), im.height(), c);
@@ -58,7 +71,7 @@ inline ImageU8 to_u8(const ImageF& im, int channels = 0) {
     for (int x = 0; x < im.width(); ++x)
       for (int k = 0; k < c; ++k) {
         const float v = im.at(x, y, k);
-        u.at(x, y, k) = uint8_t(std::lround(std::clamp(std::isnan(v) ? 0.f : v, 0.f, 1.f) * 255.f));
+        u.at(x, y, k) = uint8_t(std::lround(std::clamp(std::isfinite(v) ? v : 0.f, 0.f, 1.f) * 255.f));
       }
   return u;
 }

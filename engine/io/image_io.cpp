@@ -237,12 +237,7 @@ void write_image(const std::string& path, const ImageF& im) {
   std::string e = ext_of(path);
   if (e == ".exr") return write_exr(path, im);
   if (e == ".pfm") return write_pfm(path, im);
-  ImageU8 b(im.width(), im.height(), im.channels());
-  for (int y = 0; y < im.height(); ++y)
-    for (int i = 0; i < im.width() * im.channels(); ++i) {
-      float v = im.row(y)[i];
-      b.row(y)[i] = uint8_t(std::lround(std::clamp(std::isfinite(v) ? v : 0.f, 0.f, 1.f) * 255.f));
-    }
+  const ImageU8 b = to_u8(im);
   if (e == ".png") return write_png(path, b);
   if (e == ".jpg" || e == ".jpeg") return write_jpg(path, b);
   fail(path, "unknown image extension '" + e + "' (png, jpg, exr, pfm)");

@@ -53,6 +53,20 @@ assert open(sys.argv[2], "rb").read()[25] == 6, "colour type"
 j = json.load(open(sys.argv[1]))
 assert j["mean"]["count"] == 4 and j["mean"]["psnr"] > 40, j
 PY
+# The same for splat render --alpha against --white-bg.
+"$P" -q splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/sw" \
+  --white-bg >/dev/null || fail "splat render --white-bg"
+"$P" -q splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/sa" \
+  --alpha >/dev/null || fail "splat render --alpha"
+"$P" -q eval images --pred "$T/sa" --gt "$T/sw" --white-bg --json >"$T/ea.json" || fail "eval images of splat --alpha"
+python3 - "$T/ea.json" "$T/sa/r_000.png" <<'PY' || fail "splat render --alpha: not RGBA, or not the white render"
+import json, sys
+assert open(sys.argv[2], "rb").read()[25] == 6, "colour type"
+j = json.load(open(sys.argv[1]))
+assert j["mean"]["count"] == 4 and j["mean"]["psnr"] > 40, j
+PY
+bad splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/x" --alpha --white-bg
+[ ! -e "$T/x" ] || fail "splat render --alpha --white-bg left an output folder"
 "$P" -q nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/no" --frames 3 --width 16 --height 12 >/dev/null \
   || fail "nerf orbit"
 [ "$(ls "$T/no")" = "$(printf 'frame_0000.png\nframe_0001.png\nframe_0002.png')" ] || fail "nerf orbit: frames"

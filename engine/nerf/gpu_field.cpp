@@ -49,6 +49,7 @@ struct GpuField::Bufs {
   Buffer m_samples, m_raw, m_rays, m_counts, m_total, used;
   // Two-phase inference: one segment per ray (SplitPush) and the carry (T, used).
   Buffer s_samples, s_raw, s_rays, s_counts, s_total, carry;
+  uint32_t s_cap = 0, s_rays_cap = 0;
   uint32_t m_cap = 0;
   Buffer cams, pixels, rcam;
   Buffer occ_density, occ_bits, occ_samples, occ_values, occ_mean;
@@ -256,14 +257,39 @@ void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t see
              g, {}, p);
 }
 
-void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays) {
+void GpuField::ensure_split(uint32_t cap, uint32_t rays) {
   auto& b = *b_;
-  SplitPush p{b.m_rays.address(), b.m_samples.address(), b.carry.address(), b.s_counts.address(),
-              b.s_rays.address(), b.s_samples.address(), b.s_total.address(), n_rays, prefix_, phase};
+  if (cap > b.s_cap) {
+    b.s_samples = Buffer(ctx_, uint64_t(cap) * 32);
+    b.s_raw = Buffer(ctx_, uint64_t(cap) * 16);
+    b.s_cap = cap;
+  }
+  if (rays > b.s_rays_cap) {
+    b.s_rays = Buffer(ctx_, uint64_t(rays) * 16);
+    b.s_counts = Buffer(ctx_, uint64_t(rays) * 4);
+    b.carry = Buffer(ctx_, uint64_t(rays) * 32);
+    b.s_rays_cap = rays;
+  }
+  if (!b.s_total.size()) b.s_total = Buffer(ctx_, 16);
+}
+
+void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix, const Buffer& src_rays,
+                            const Buffer& src_samples) {
+  auto& b = *b_;
+  SplitPush p{src_rays.address(), src_samples.address(), b.carry.address(), b.s_counts.address(),
+              b.s_rays.address(), b.s_samples.address(), b.s_total.address(), n_rays, prefix, phase};
   const gpu::Groups g = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
   s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 0}}}), g, {}, p);
   prim_.scan(s, b.s_counts, b.s_counts, n_rays, gpu::Scalar::u32, true);
   s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 1}}}), g, {}, p);
+}
+
+uint32_t GpuField::submit_segment(const std::function<void(Stream&)>& record) {
+  Stream s(ctx_);
+  record(s);
+  s.submit_and_wait();
+  for (const auto& t : s.timings()) timings_.push_back(t);
+  return b_->s_total.download<uint32_t>(1)[0];
 }
 
 void GpuField::record_count(Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, uint32_t n_rays,
@@ -372,14 +398,7 @@ void GpuField::set_data(const Dataset& data, const TrainOptions& opt) {
   b.used = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
   b.m_total = Buffer(ctx_, 16);
   prefix_ = opt.infer_prefix < 0 ? 32u : uint32_t(opt.infer_prefix);
-  if (opt.infer_prefix != 0) {
-    b.s_samples = Buffer(ctx_, uint64_t(b.m_cap) * 32);
-    b.s_raw = Buffer(ctx_, uint64_t(b.m_cap) * 4);
-    b.s_rays = Buffer(ctx_, uint64_t(opt.max_rays) * 16);
-    b.s_counts = Buffer(ctx_, uint64_t(opt.max_rays) * 4);
-    b.carry = Buffer(ctx_, uint64_t(opt.max_rays) * 8);
-    b.s_total = Buffer(ctx_, 16);
-  }
+  if (opt.infer_prefix != 0) ensure_split(b.m_cap, opt.max_rays);
   occ_valid_ = model_.step >= 1;  // the first update follows step 1
   half_on_ = opt.half_grid;
   b.half_grid = half_on_ ? Buffer(ctx_, uint64_t(grid_floats(model_.grid)) * 2) : Buffer();
@@ -497,25 +516,18 @@ StepStats GpuField::step() {
     // continuing T and the used count. The field kernel has no early exit
     // (dead lanes cost as much as live ones), so each field pass is sized
     // by a read of its segment's count.
-    auto segment = [&](auto&& record) {
-      Stream sp(ctx_);
-      record(sp);
-      sp.submit_and_wait();
-      for (const auto& t : sp.timings()) timings_.push_back(t);
-      return b.s_total.download<uint32_t>(1)[0];
-    };
-    const uint32_t first = segment([&](Stream& sp) {
+    const uint32_t head = submit_segment([&](Stream& sp) {
       sp.stage("split");
-      record_split(sp, 0, n_rays);
+      record_split(sp, 0, n_rays, prefix_, b.m_rays, b.m_samples);
     });
-    const uint32_t rest = segment([&](Stream& sp) {
+    const uint32_t rest = submit_segment([&](Stream& sp) {
       sp.stage("infer");
-      record_field(sp, b.params, b.s_samples, b.s_raw, b.s_total.address(), std::max(1u, first), false, true,
+      record_field(sp, b.params, b.s_samples, b.s_raw, b.s_total.address(), std::max(1u, head), false, true,
                    half_on_);
       sp.stage("compact");
       record_count(sp, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, true, false);
       sp.stage("split");
-      record_split(sp, 1, n_rays);
+      record_split(sp, 1, n_rays, prefix_, b.m_rays, b.m_samples);
     });
     s.stage("infer");
     if (rest) record_field(s, b.params, b.s_samples, b.s_raw, b.s_total.address(), rest, false, true, half_on_);
@@ -588,6 +600,7 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
   if (depth) *depth = ImageF(int(W), int(H), 1);
   if (opacity) *opacity = ImageF(int(W), int(H), 1);
   Buffer out(ctx_, uint64_t(chunk) * 32);
+  uint32_t prefix = opt_.infer_prefix < 0 ? 32u : uint32_t(opt_.infer_prefix);
   for (uint32_t first = 0; first < npix;) {
     uint32_t n = std::min(chunk, npix - first);
     for (;;) {
@@ -598,14 +611,44 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
       if (total <= b.cap || n == 1) break;
       n = std::max(1u, n / 2);
     }
-    Stream s(ctx_);
-    record_field(s, inference(), b.samples, b.raw, b.total.address(), b.cap, false, false);
-    CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), 0, 0, out.address(), n, 0, 1.f, 0,
-                     bg[0], bg[1], bg[2], 0};
-    s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}}),
-               gpu::grid_1d(ctx_, div_up(n, PX_NERF_RAY_WG)), {Bind(b.rcam)}, cp);
-    s.submit_and_wait();
+    const auto& kc = ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}});
+    const gpu::Groups groups = gpu::grid_1d(ctx_, div_up(n, PX_NERF_RAY_WG));
+    auto composite = [&](Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, bool carry_out,
+                         bool carry_in) {
+      CompositePush cp{rays.address(), samples.address(), raw.address(), 0, 0, out.address(), n, 0, 1.f, 0,
+                       bg[0], bg[1], bg[2], 0, carry_out || carry_in ? b.carry.address() : 0, carry_in ? 1u : 0u};
+      s.dispatch(kc, groups, {Bind(b.rcam)}, cp);
+    };
+    const uint32_t marched = b.total.download<uint32_t>(1)[0];
+    if (prefix == 0) {
+      Stream s(ctx_);
+      record_field(s, inference(), b.samples, b.raw, b.total.address(), std::max(1u, marched), false, false);
+      composite(s, b.rays, b.samples, b.raw, false, false);
+      s.submit_and_wait();
+    } else {
+      // The prefix of every ray, then the rest of the rays still open (as training's density pass).
+      ensure_split(b.cap, chunk);
+      const uint32_t head = submit_segment([&](Stream& s) { record_split(s, 0, n, prefix, b.rays, b.samples); });
+      const uint32_t rest = submit_segment([&](Stream& s) {
+        record_field(s, inference(), b.s_samples, b.s_raw, b.s_total.address(), std::max(1u, head), false, false);
+        composite(s, b.s_rays, b.s_samples, b.s_raw, true, false);
+        record_split(s, 1, n, prefix, b.rays, b.samples);
+      });
+      Stream s(ctx_);
+      if (rest) record_field(s, inference(), b.s_samples, b.s_raw, b.s_total.address(), rest, false, false);
+      composite(s, b.s_rays, b.s_samples, b.s_raw, false, true);
+      s.submit_and_wait();
+    }
     auto o = out.download<float>(uint64_t(n) * 8);
+    if (opt_.infer_prefix < 0) {  // the next chunk's prefix, from these rays
+      const auto rays = b.rays.download<uint32_t>(uint64_t(n) * 4);
+      std::vector<uint32_t> m(n), used(n);
+      for (uint32_t i = 0; i < n; ++i) {
+        m[i] = rays[4 * i + 1];
+        std::memcpy(&used[i], &o[8 * i + 5], 4);
+      }
+      prefix = next_prefix(m, used);
+    }
     for (uint32_t i = 0; i < n; ++i) {
       uint32_t pix = first + i, x = pix % W, y = pix / W;
       for (int k = 0; k < 3; ++k) img.at(int(x), int(y), k) = o[8 * i + k];

@@ -143,8 +143,14 @@ class GpuField {
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field, bool all);
   void ensure_occ_scratch(uint32_t cells);
-  // Copies a segment of every marched ray (SplitPush: phase 0 the prefix, 1 the open rest).
-  void record_split(gpu::Stream& s, uint32_t phase, uint32_t n_rays);
+  // Two-phase evaluation (SplitPush): buffers for one segment per ray, the
+  // copy of a segment of every marched ray (phase 0 the prefix, 1 the open
+  // rest), and a submit that records into its own stream and returns the
+  // segment's sample count.
+  void ensure_split(uint32_t cap, uint32_t rays);
+  void record_split(gpu::Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix, const gpu::Buffer& src_rays,
+                    const gpu::Buffer& src_samples);
+  uint32_t submit_segment(const std::function<void(gpu::Stream&)>& record);
   // COUNT: each ray's used samples into b.used, from the marched samples'
   // densities (segments: through the carry).
   void record_count(gpu::Stream& s, const gpu::Buffer& rays, const gpu::Buffer& samples, const gpu::Buffer& raw,

@@ -4,8 +4,9 @@
 // TRAIN: loss against the pixel and dL/draw per sample:
 //   dL/dsigma_i = dt_i <dL/dC, T_{i+1} c_i - (C - sum_{j<=i} w_j c_j)>, times sigma (d/dlog);
 //   dL/dc_i = w_i dL/dC, times c(1-c) (sigmoid); samples after the stop get 0.
-// Render: dst[2r] = (rgb over bg, expected depth t), dst[2r+1].x = opacity 1 - T. COUNT (TRAIN = 2): dst[r] = samples used,
-// from the densities alone (raw [cap] float sigma: field_fwd's density mode), per segment with carry (SplitPush).
+// Render: dst[2r] = (rgb over bg, expected depth t), dst[2r+1] = (opacity 1 - T, used as uint bits).
+// COUNT (TRAIN = 2): dst[r] = samples used, from the densities alone (raw [cap] float sigma: field_fwd's
+// density mode). Both run per segment of a ray with the carry (SplitPush), which flags a stopped ray.
 //   rays [n_rays] uvec4 (offset, count, camera, pixel)  samples [cap] 2 x vec4
 //   raw [cap] vec4   d_raw [cap] vec4   pixels [all] RGBA8   cameras via pixels' offsets
 //   dst: train [n_rays] float loss, render [2 n_rays] vec4
@@ -30,9 +31,10 @@ void main() {
   vec3 C = vec3(0.0);
   float depth = 0.0;
   uint used = 0, base = 0;
-  if (TRAIN == 2 && pc.carry_in != 0) {
-    T = uintBitsToFloat(PxU32(pc.carry).v[2 * r]);
-    base = used = PxU32(pc.carry).v[2 * r + 1];
+  if (pc.carry_in != 0) {
+    vec4 k0 = PxVec4(pc.carry).v[2 * r], k1 = PxVec4(pc.carry).v[2 * r + 1];
+    C = k0.rgb, depth = k0.w, T = k1.x;
+    base = used = floatBitsToUint(k1.y);
   }
   for (uint i = 0; i < cnt; ++i) {
     vec4 s0 = S.v[2 * (off + i)];
@@ -55,12 +57,12 @@ void main() {
     used = base + i + 1;
     if (T < 1e-4) break;
   }
+  if (TRAIN != 1 && !px_is_null(pc.carry)) {
+    PxVec4(pc.carry).v[2 * r] = vec4(C, depth);
+    PxVec4(pc.carry).v[2 * r + 1] = vec4(T, uintBitsToFloat(used), T < 1e-4 ? 1.0 : 0.0, 0.0);
+  }
   if (TRAIN == 2) {
     PxU32(pc.dst).v[r] = used;
-    if (!px_is_null(pc.carry)) {
-      PxU32(pc.carry).v[2 * r] = floatBitsToUint(T < 1e-4 ? 0.0 : T);
-      PxU32(pc.carry).v[2 * r + 1] = used;
-    }
     return;
   }
   vec3 bg = vec3(pc.bg_r, pc.bg_g, pc.bg_b);
@@ -71,7 +73,7 @@ void main() {
   C += T * bg;
   if (TRAIN == 0) {
     PxVec4(pc.dst).v[2 * r] = vec4(C, depth);
-    PxVec4(pc.dst).v[2 * r + 1] = vec4(1.0 - T, 0.0, 0.0, 0.0);
+    PxVec4(pc.dst).v[2 * r + 1] = vec4(1.0 - T, uintBitsToFloat(used), 0.0, 0.0);
     return;
   }
   uint word = PxU32(pc.pixels).v[cams[info.z].image_offset + info.w];

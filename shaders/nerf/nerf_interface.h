@@ -151,9 +151,9 @@ struct CompositePush {
   PX_UINT loss;         // 0 L2, 1 Huber (delta 0.1)
   PX_FLOAT bg_r, bg_g, bg_b;
   PX_UINT random_bg;    // 1: random background per ray (RGBA data)
-  // COUNT: [n_rays] (float T, uint used) per ray. carry_in = 1 starts each
-  // ray from it (the rest of a ray after its prefix); non-null, it is left
-  // there: T = 0 once the ray stopped (T < 1e-4).
+  // COUNT and render: [n_rays] 2 x vec4 (C, depth), (T, used as uint bits,
+  // 1 once the ray stopped at T < 1e-4, -) per ray. carry_in = 1 starts each
+  // ray from it (the rest of a ray after its prefix); non-null, it is left there.
   PX_ADDR carry;
   PX_UINT carry_in, pad;
 };
@@ -172,16 +172,17 @@ struct CompactPush {
   PX_UINT n_rays, cap;
 };
 
-// Two-phase density inference (training): a ray marches some 3x more samples
-// than compositing uses before T < 1e-4. split copies the first `prefix`
-// samples of every ray into one segment (phase 0); after their densities and a
-// COUNT pass it copies the rest of only the rays still open (phase 1). Pass 0
-// writes each ray's segment length into counts, the host scans it (inclusive),
-// pass 1 copies. Either way the used count is exact.
+// Two-phase field evaluation (training's density pass, rendering): a ray
+// marches some 3x more samples than compositing uses before T < 1e-4. split
+// copies the first `prefix` samples of every ray into one segment (phase 0);
+// after the field and a composite pass over them (carry out) it copies the
+// rest of only the rays still open (phase 1), which composite continues
+// (carry in). Pass 0 writes each ray's segment length into counts, the host
+// scans it (inclusive), pass 1 copies. The result is that of one pass.
 struct SplitPush {
   PX_ADDR src_rays;     // [n_rays] uvec4 marched (offset, count, camera, pixel)
   PX_ADDR src_samples;  // [marched cap] 2 x vec4
-  PX_ADDR carry;        // [n_rays] (float T, uint used) after the prefix (phase 1)
+  PX_ADDR carry;        // [n_rays] 2 x vec4 after the prefix (phase 1 reads the stop flag, CompositePush)
   PX_ADDR counts;       // [n_rays] uint segment lengths, then their inclusive scan
   PX_ADDR rays;         // [n_rays] uvec4 segment (offset, count, camera, pixel)
   PX_ADDR samples;      // [marched cap] 2 x vec4 segment samples

@@ -1,7 +1,7 @@
 #version 460
 // Two-phase density inference: one segment of each marched ray (SplitPush in
 // nerf_interface.h). Phase 0: samples [0, prefix); phase 1: [prefix, count)
-// of the rays the prefix left open (carry T > 0).
+// of the rays the prefix left open (not flagged stopped in the carry).
 #extension GL_GOOGLE_include_directive : require
 #include "common/px.glsl"
 #include "nerf/nerf_interface.h"
@@ -16,7 +16,7 @@ void main() {
   uvec4 info = floatBitsToUint(PxVec4(pc.src_rays).v[r]);
   uint first = 0u, len = min(info.y, pc.prefix);
   if (pc.phase != 0u) {
-    bool open = uintBitsToFloat(PxU32(pc.carry).v[2u * r]) > 0.0;
+    bool open = PxVec4(pc.carry).v[2u * r + 1u].z == 0.0;
     first = pc.prefix;
     len = open && info.y > pc.prefix ? info.y - pc.prefix : 0u;
   }

@@ -492,6 +492,18 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   REQUIRE(worst < 1e-5f);
   REQUIRE(amax > 0.99f);
   REQUIRE(amin < 0.01f);
+  // Rendering in two phases is the one-pass render, bit for bit: with a
+  // 3-sample prefix most rays go on to the second phase, with 256 every ray
+  // ends in the first (the ones that stop keep their last T for the background).
+  for (int prefix : {0, 3, 256}) {
+    TrainOptions q = o;
+    q.infer_prefix = prefix;
+    GpuField g(ctx, f.sync());
+    g.set_data(d, q);
+    const ImageF v = g.render(held, {1, 1, 1});
+    INFO("infer_prefix " << prefix);
+    REQUIRE(std::memcmp(v.data(), im.data(), im.size() * 4) == 0);
+  }
   if (o.deterministic) {
     o.occ_interval = 4;  // the reruns cover occupancy updates too
     o.ema_decay = 0.95f;  // and the EMA, so the checkpoint must carry the trained weights

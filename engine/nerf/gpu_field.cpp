@@ -47,7 +47,7 @@ struct GpuField::Bufs {
   Buffer samples, raw, d_raw, rays, counts, total, loss;
   // Training's marched samples before compaction (rays/counts sized like rays).
   Buffer m_samples, m_raw, m_rays, m_counts, m_total, used;
-  // Two-phase inference: one segment per ray (SplitPush) and the carry (T, used).
+  // Two-phase evaluation: one segment per ray (SplitPush) and the carry (CompositePush).
   Buffer s_samples, s_raw, s_rays, s_counts, s_total, carry;
   uint32_t s_cap = 0, s_rays_cap = 0;
   uint32_t m_cap = 0;

@@ -75,5 +75,6 @@ inline ImageU8 to_u8(const ImageF& im, int channels = 0) {
       }
   return u;
 }
+ImageU8 to_u8(const ImageF& im, bool) = delete;  // a channel count, not an alpha flag
 
 }  // namespace px

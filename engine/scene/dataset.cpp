@@ -209,8 +209,8 @@ DatasetStats write_stereo(gpu::Context& ctx, Scene sc, const std::string& dir, c
   fs::create_directories(dir);
   fs::path d(dir);
   bool alpha = sc.background.type == BackgroundType::transparent;
-  io::write_png((d / "left.png").string(), to_u8(im[0].color, alpha));
-  io::write_png((d / "right.png").string(), to_u8(im[1].color, alpha));
+  io::write_png((d / "left.png").string(), to_u8(im[0].color, alpha ? 4 : 3));
+  io::write_png((d / "right.png").string(), to_u8(im[1].color, alpha ? 4 : 3));
   io::write_exr((d / "depth_left.exr").string(), im[0].depth);
   io::write_exr((d / "depth_right.exr").string(), im[1].depth);
   io::write_exr((d / "normal_left.exr").string(), im[0].normal);

@@ -56,6 +56,9 @@ TEST_CASE("planes: rendered disparity equals the closed-form plane disparity", "
   ImageU8 inst = io::read_image_u8((dir / "mask_left.png").string(), 1);
   REQUIRE(disp.width() == 320);
   REQUIRE(disp.height() == 240);
+  // An opaque background gives an RGB pair, as `parallax stereo` reads it.
+  REQUIRE(io::read_image_u8((dir / "left.png").string()).channels() == 3);
+  REQUIRE(io::read_image_u8((dir / "right.png").string()).channels() == 3);
   const io::Intrinsics& k = sc.intrinsics;
   std::vector<Eigen::Matrix4d> poses = scene::rig_poses(*sc.stereo);
   Eigen::Matrix4d w2c = poses[0].inverse();

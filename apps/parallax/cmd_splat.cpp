@@ -225,9 +225,9 @@ void add_render(CLI::App& splat) {
   cmd->add_flag("--antialiased", o->aa, "Mip-Splatting opacity compensation");
   cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
+    check_option(!(o->alpha && o->white), "--alpha", "has no background: drop --white-bg");
     splat::Model m = splat::read_ply(o->model);
     auto views = splat::load_cameras(o->cameras, o->width, o->height);
-    check_option(!(o->alpha && o->white), "--alpha", "has no background: drop --white-bg");
     render_views(m, views, o->out, o->white, o->aa, o->alpha);
     std::printf("rendered %zu views to %s\n", views.size(), o->out.c_str());
   });

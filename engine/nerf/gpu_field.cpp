@@ -284,13 +284,40 @@ void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays, uint32_t
   s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 1}}}), g, {}, p);
 }
 
-uint32_t GpuField::submit_segment(const std::function<void(Stream&)>& record) {
-  Stream s(ctx_);
-  record(s);
-  s.submit_and_wait();
-  for (const auto& t : s.timings()) timings_.push_back(t);
-  return b_->s_total.download<uint32_t>(1)[0];
+void GpuField::record_two_phase(Stream& s, uint32_t n_rays, uint32_t prefix, const Buffer& rays,
+                                const Buffer& samples, const std::function<void(Stream&, uint32_t)>& field,
+                                const std::function<void(Stream&, bool, bool)>& composite) {
+  // Each field pass is sized by a read of its segment's count: the field
+  // kernel has no early exit, so a dead lane costs as much as a live one.
+  auto submit = [&](const std::function<void(Stream&)>& record) {
+    Stream sp(ctx_);
+    record(sp);
+    sp.submit_and_wait();
+    for (const auto& t : sp.timings()) timings_.push_back(t);
+    return b_->s_total.download<uint32_t>(1)[0];
+  };
+  const uint32_t head = submit([&](Stream& sp) {
+    sp.stage("split");
+    record_split(sp, 0, n_rays, prefix, rays, samples);
+  });
+  const uint32_t rest = submit([&](Stream& sp) {
+    field(sp, std::max(1u, head));
+    composite(sp, true, false);
+    sp.stage("split");
+    record_split(sp, 1, n_rays, prefix, rays, samples);
+  });
+  if (rest) field(s, rest);
+  composite(s, false, true);
 }
+
+namespace {
+// The sample count of each ray from its (offset, count, camera, pixel) words.
+std::vector<uint32_t> marched_counts(const std::vector<uint32_t>& rays) {
+  std::vector<uint32_t> m(rays.size() / 4);
+  for (size_t r = 0; r < m.size(); ++r) m[r] = rays[4 * r + 1];
+  return m;
+}
+}  // namespace
 
 void GpuField::record_count(Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, uint32_t n_rays,
                             uint32_t seed, bool carry_out, bool carry_in) {
@@ -513,26 +540,17 @@ StepStats GpuField::step() {
     record_count(s, b.m_rays, b.m_samples, b.m_raw, n_rays, seed, false, false);
   } else {
     // The prefix of every ray, then the rest of the rays it left open,
-    // continuing T and the used count. The field kernel has no early exit
-    // (dead lanes cost as much as live ones), so each field pass is sized
-    // by a read of its segment's count.
-    const uint32_t head = submit_segment([&](Stream& sp) {
-      sp.stage("split");
-      record_split(sp, 0, n_rays, prefix_, b.m_rays, b.m_samples);
-    });
-    const uint32_t rest = submit_segment([&](Stream& sp) {
-      sp.stage("infer");
-      record_field(sp, b.params, b.s_samples, b.s_raw, b.s_total.address(), std::max(1u, head), false, true,
-                   half_on_);
-      sp.stage("compact");
-      record_count(sp, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, true, false);
-      sp.stage("split");
-      record_split(sp, 1, n_rays, prefix_, b.m_rays, b.m_samples);
-    });
-    s.stage("infer");
-    if (rest) record_field(s, b.params, b.s_samples, b.s_raw, b.s_total.address(), rest, false, true, half_on_);
-    s.stage("compact");
-    record_count(s, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, false, true);
+    // continuing T and the used count.
+    record_two_phase(
+        s, n_rays, prefix_, b.m_rays, b.m_samples,
+        [&](Stream& st, uint32_t n) {
+          st.stage("infer");
+          record_field(st, b.params, b.s_samples, b.s_raw, b.s_total.address(), n, false, true, half_on_);
+        },
+        [&](Stream& st, bool carry_out, bool carry_in) {
+          st.stage("compact");
+          record_count(st, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, carry_out, carry_in);
+        });
   }
   const gpu::Groups ray_groups = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
   prim_.scan(s, b.used, b.used, n_rays, gpu::Scalar::u32, true);
@@ -562,20 +580,18 @@ StepStats GpuField::step() {
   st.rays = n_rays;
   st.marched = marched;
   st.samples = b.total.download<uint32_t>(1)[0];
-  const uint32_t wanted = b.used.download<uint32_t>(1, n_rays - 1)[0];
+  // The used samples per ray (an inclusive scan): their total, and with an
+  // automatic prefix the next step's, from these rays.
+  std::vector<uint32_t> used = opt_.infer_prefix < 0 ? b.used.download<uint32_t>(n_rays)
+                                                     : b.used.download<uint32_t>(1, n_rays - 1);
+  const uint32_t wanted = used.back();
   auto loss = b.loss.download<float>(n_rays);
   double l = 0;
   for (float x : loss) l += x;
   st.loss = float(l / n_rays);
   if (opt_.infer_prefix < 0) {
-    const auto rays = b.m_rays.download<uint32_t>(uint64_t(n_rays) * 4);
-    auto used = b.used.download<uint32_t>(n_rays);
-    std::vector<uint32_t> m(n_rays);
-    for (uint32_t r = n_rays; r-- > 0;) {
-      m[r] = rays[4 * r + 1];
-      if (r) used[r] -= used[r - 1];
-    }
-    prefix_ = next_prefix(m, used);
+    for (uint32_t r = n_rays; r-- > 1;) used[r] -= used[r - 1];
+    prefix_ = next_prefix(marched_counts(b.m_rays.download<uint32_t>(uint64_t(n_rays) * 4)), used);
   }
   // Adaptive ray count: the used samples towards the target, the marched
   // ones within their buffer.
@@ -628,26 +644,22 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
     } else {
       // The prefix of every ray, then the rest of the rays still open (as training's density pass).
       ensure_split(b.cap, chunk);
-      const uint32_t head = submit_segment([&](Stream& s) { record_split(s, 0, n, prefix, b.rays, b.samples); });
-      const uint32_t rest = submit_segment([&](Stream& s) {
-        record_field(s, inference(), b.s_samples, b.s_raw, b.s_total.address(), std::max(1u, head), false, false);
-        composite(s, b.s_rays, b.s_samples, b.s_raw, true, false);
-        record_split(s, 1, n, prefix, b.rays, b.samples);
-      });
       Stream s(ctx_);
-      if (rest) record_field(s, inference(), b.s_samples, b.s_raw, b.s_total.address(), rest, false, false);
-      composite(s, b.s_rays, b.s_samples, b.s_raw, false, true);
+      record_two_phase(
+          s, n, prefix, b.rays, b.samples,
+          [&](Stream& st, uint32_t count) {
+            record_field(st, inference(), b.s_samples, b.s_raw, b.s_total.address(), count, false, false);
+          },
+          [&](Stream& st, bool carry_out, bool carry_in) {
+            composite(st, b.s_rays, b.s_samples, b.s_raw, carry_out, carry_in);
+          });
       s.submit_and_wait();
     }
     auto o = out.download<float>(uint64_t(n) * 8);
     if (opt_.infer_prefix < 0) {  // the next chunk's prefix, from these rays
-      const auto rays = b.rays.download<uint32_t>(uint64_t(n) * 4);
-      std::vector<uint32_t> m(n), used(n);
-      for (uint32_t i = 0; i < n; ++i) {
-        m[i] = rays[4 * i + 1];
-        std::memcpy(&used[i], &o[8 * i + 5], 4);
-      }
-      prefix = next_prefix(m, used);
+      std::vector<uint32_t> used(n);
+      for (uint32_t i = 0; i < n; ++i) std::memcpy(&used[i], &o[8 * i + 5], 4);
+      prefix = next_prefix(marched_counts(b.rays.download<uint32_t>(uint64_t(n) * 4)), used);
     }
     for (uint32_t i = 0; i < n; ++i) {
       uint32_t pix = first + i, x = pix % W, y = pix / W;

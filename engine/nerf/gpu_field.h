@@ -145,12 +145,15 @@ class GpuField {
   void ensure_occ_scratch(uint32_t cells);
   // Two-phase evaluation (SplitPush): buffers for one segment per ray, the
   // copy of a segment of every marched ray (phase 0 the prefix, 1 the open
-  // rest), and a submit that records into its own stream and returns the
-  // segment's sample count.
+  // rest), and both phases over the segment buffers: field(s, count), then
+  // composite(s, carry_out, carry_in). Two submits of their own; the last
+  // field pass and composite are recorded into s.
   void ensure_split(uint32_t cap, uint32_t rays);
   void record_split(gpu::Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix, const gpu::Buffer& src_rays,
                     const gpu::Buffer& src_samples);
-  uint32_t submit_segment(const std::function<void(gpu::Stream&)>& record);
+  void record_two_phase(gpu::Stream& s, uint32_t n_rays, uint32_t prefix, const gpu::Buffer& rays,
+                        const gpu::Buffer& samples, const std::function<void(gpu::Stream&, uint32_t)>& field,
+                        const std::function<void(gpu::Stream&, bool, bool)>& composite);
   // COUNT: each ray's used samples into b.used, from the marched samples'
   // densities (segments: through the carry).
   void record_count(gpu::Stream& s, const gpu::Buffer& rays, const gpu::Buffer& samples, const gpu::Buffer& raw,

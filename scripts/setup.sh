@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages Parallax needs, only those missing. Idempotent.
-# (python3 runs the JSON checks in tests/cli; tinyxml2 parses E57 XML.)
+# (python3 runs the JSON checks in tests/cli; tinyxml2 parses E57 XML; Ceres, Exiv2,
+# SQLite and libav* serve structure from motion.)
 set -euo pipefail
 PKGS=(
   build-essential cmake ninja-build pkg-config python3
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers
   libglm-dev libeigen3-dev libtinygltf-dev libopenexr-dev libstb-dev catch2
   libcli11-dev nlohmann-json3-dev libnanoflann-dev liblzf-dev libtinyxml2-dev
+  libceres-dev libexiv2-dev libsqlite3-dev libavformat-dev libavcodec-dev libswscale-dev libavutil-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -1,0 +1,92 @@
+#include "sfm/evaluate.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace px::sfm {
+
+namespace {
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+}  // namespace
+
+PoseErrors compare_poses(const Reconstruction& rec, const std::map<std::string, TruePose>& truth) {
+  std::map<std::string, const Image*> ours;
+  for (auto& [id, im] : rec.images)
+    if (im.registered) ours[im.name] = &im;
+  std::vector<std::pair<const Image*, const TruePose*>> both;
+  for (auto& [name, t] : truth) {
+    auto it = ours.find(name);
+    if (it != ours.end()) both.push_back({it->second, &t});
+  }
+  PoseErrors e;
+  e.truth = int(truth.size());
+  e.registered = int(both.size());
+  if (both.size() < 3) throw Error(strf("compare poses: %zu registered images in common with the truth (need 3)",
+                                        both.size()));
+  Eigen::Matrix3Xd a(3, both.size()), b(3, both.size());
+  for (size_t i = 0; i < both.size(); ++i) {
+    a.col(long(i)) = both[i].first->pose.center();
+    b.col(long(i)) = both[i].second->pose.center();
+  }
+  Eigen::Matrix4d T = Eigen::umeyama(a, b, true);
+  e.scale = std::cbrt(T.block<3, 3>(0, 0).determinant());
+  Mat3 Rs = T.block<3, 3>(0, 0) / e.scale;  // ours -> truth rotation
+  std::vector<double> rot, cen;
+  double sq = 0;
+  for (size_t i = 0; i < both.size(); ++i) {
+    Vec3 c = (T * a.col(long(i)).homogeneous()).head<3>();
+    double d = (c - b.col(long(i))).norm();
+    cen.push_back(d);
+    sq += d * d;
+    // Ours in the truth's frame: R_cw' = R_cw Rs^T.
+    Mat3 dR = both[i].first->pose.R() * Rs.transpose() * both[i].second->pose.R().transpose();
+    rot.push_back(Eigen::AngleAxisd(dR).angle() * 180 / M_PI);
+    for (size_t j = 0; j < i; ++j) e.scene_extent = std::max(e.scene_extent, (b.col(long(i)) - b.col(long(j))).norm());
+  }
+  e.rot_median_deg = median(rot);
+  e.rot_max_deg = *std::max_element(rot.begin(), rot.end());
+  e.center_median = median(cen);
+  e.center_max = *std::max_element(cen.begin(), cen.end());
+  e.center_rms = std::sqrt(sq / double(cen.size()));
+  return e;
+}
+
+std::map<std::string, TruePose> read_strecha_cameras(const std::string& dir) {
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(dir)) fail(dir, "not a folder of Strecha .camera files");
+  std::map<std::string, TruePose> out;
+  for (auto& entry : fs::directory_iterator(dir)) {
+    std::string file = entry.path().filename().string();
+    if (entry.path().extension() != ".camera") continue;
+    std::istringstream in(read_text(entry.path()));
+    double v[3 * 3 + 3 + 3 * 3 + 3];
+    for (double& x : v)
+      if (!(in >> x) || !std::isfinite(x)) fail(entry.path().string(), "expected K, distortion, R and C (24 numbers)");
+    TruePose t;
+    if (!(in >> t.width >> t.height) || t.width <= 0 || t.height <= 0)
+      fail(entry.path().string(), "image size: expected 'W H' after C");
+    t.K = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(v);
+    Mat3 R_c2w = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(v + 12);
+    Vec3 C(v[21], v[22], v[23]);
+    if (std::abs(R_c2w.determinant() - 1) > 1e-3) fail(entry.path().string(), "R is not a rotation");
+    Mat3 R = R_c2w.transpose();
+    t.pose.q = Eigen::Quaterniond(R).normalized();
+    t.pose.t = -R * C;
+    out[file.substr(0, file.size() - 7)] = t;
+  }
+  if (out.empty()) fail(dir, "no .camera files");
+  return out;
+}
+
+}  // namespace px::sfm

@@ -1,0 +1,36 @@
+#pragma once
+// Pose accuracy of a reconstruction against ground truth, by image name: the
+// similarity (Umeyama) that best maps our camera centres onto the true ones
+// removes the gauge (scale, rotation, translation), then each image's
+// rotation and centre errors are measured. Centre errors are in the truth's
+// units (metres for Strecha).
+#include <map>
+#include <string>
+
+#include "sfm/types.h"
+
+namespace px::sfm {
+
+struct TruePose {
+  Pose pose;  // world-to-camera
+  Mat3 K = Mat3::Identity();
+  int width = 0, height = 0;
+};
+
+struct PoseErrors {
+  int truth = 0, registered = 0;  // images in the truth; of those, registered by us
+  double rot_median_deg = 0, rot_max_deg = 0;
+  double center_median = 0, center_max = 0, center_rms = 0;
+  double scene_extent = 0;  // the largest distance between two true centres
+  double scale = 1;         // of the aligning similarity
+};
+
+// Needs >= 3 registered images in common; throws px::Error otherwise.
+PoseErrors compare_poses(const Reconstruction& rec, const std::map<std::string, TruePose>& truth);
+
+// Strecha et al.'s gt_dense_cameras folder: NAME.camera per image, holding
+// K (3 lines), distortion (1 line), R (3 lines, camera-to-world), C (1 line),
+// "W H". Keys are NAME (e.g. "0000.jpg").
+std::map<std::string, TruePose> read_strecha_cameras(const std::string& dir);
+
+}  // namespace px::sfm

@@ -1,0 +1,380 @@
+#include "sfm/mapper.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "sfm/absolute_pose.h"
+#include "sfm/solvers.h"
+#include "sfm/two_view.h"
+
+namespace px::sfm {
+
+void MapperOptions::check() const {
+  check_option(init_min_inliers >= 8, "init_min_inliers", "must be >= 8");
+  check_option(init_min_tri_angle > 0 && init_min_tri_angle < 90, "init_min_tri_angle", "must be in (0, 90) degrees");
+  check_option(abs_pose_max_error > 0, "abs_pose_max_error", "must be > 0 pixels");
+  check_option(abs_pose_min_inliers >= 4, "abs_pose_min_inliers", "must be >= 4");
+  check_option(abs_pose_min_inlier_ratio >= 0 && abs_pose_min_inlier_ratio <= 1, "abs_pose_min_inlier_ratio",
+               "must be in [0, 1]");
+  check_option(max_reproj_error > 0, "max_reproj_error", "must be > 0 pixels");
+  check_option(min_tri_angle >= 0 && min_tri_angle < 90, "min_tri_angle", "must be in [0, 90) degrees");
+  check_option(local_ba_images >= 1, "local_ba_images", "must be >= 1");
+  check_option(global_ba_ratio > 1, "global_ba_ratio", "must be > 1");
+  check_option(global_ba_every >= 1, "global_ba_every", "must be >= 1");
+  ba.check();
+}
+
+namespace {
+
+constexpr double kDeg = M_PI / 180;
+
+class Mapper {
+ public:
+  Mapper(Reconstruction& rec, const std::vector<VerifiedPair>& pairs, const MapperOptions& opt)
+      : rec_(rec), pairs_(pairs), opt_(opt), tracks_(build_tracks(pairs)), point_of_(tracks_.tracks.size(), kNoPoint) {
+    for (auto& [id, im] : rec_.images) im.point3D_ids.assign(im.points2D.size(), kNoPoint);
+  }
+
+  MapperReport run(const std::function<void(int, int)>& progress) {
+    MapperReport rep;
+    if (!initialize(rep)) return rep;
+    int total = int(rec_.images.size());
+    int at_global = registered();
+    if (progress) progress(registered(), total);
+    std::set<uint32_t> failed;  // tried since the model last changed
+    for (;;) {
+      uint32_t next = 0;
+      for (uint32_t id : candidates()) {
+        if (failed.count(id)) continue;
+        if (register_image(id)) {
+          next = id;
+          break;
+        }
+        failed.insert(id);
+      }
+      if (!next) break;
+      failed.clear();
+      triangulate_image(next);
+      local_adjust(next);
+      int n = registered();
+      if (n >= at_global * opt_.global_ba_ratio || n >= at_global + opt_.global_ba_every) {
+        global_adjust();
+        ++rep.global_bas;
+        at_global = n;
+      }
+      if (progress) progress(n, total);
+    }
+    // Final: retriangulate what more images now see, adjust and filter everything.
+    for (uint32_t t = 0; t < tracks_.tracks.size(); ++t)
+      if (point_of_[t] == kNoPoint) triangulate_track(t);
+    global_adjust();
+    ++rep.global_bas;
+
+    rep.registered = registered();
+    rep.points = int(rec_.points.size());
+    double err = 0, len = 0;
+    for (auto& [id, p] : rec_.points) {
+      err += p.error;
+      len += double(p.track.size());
+    }
+    if (rep.points) rep.mean_reproj_error = err / rep.points, rep.mean_track_length = len / rep.points;
+    return rep;
+  }
+
+ private:
+  int registered() const {
+    int n = 0;
+    for (auto& [id, im] : rec_.images) n += im.registered;
+    return n;
+  }
+  const Camera& camera(const Image& im) const { return rec_.cameras.at(im.camera_id); }
+
+  // --- initial pair -------------------------------------------------------
+  bool initialize(MapperReport& rep) {
+    std::vector<const VerifiedPair*> order;
+    for (const VerifiedPair& p : pairs_)
+      if (int(p.inliers.size()) >= opt_.init_min_inliers) order.push_back(&p);
+    std::stable_sort(order.begin(), order.end(),
+                     [](auto* a, auto* b) { return a->inliers.size() > b->inliers.size(); });
+    if (order.size() > 64) order.resize(64);
+    for (double angle = opt_.init_min_tri_angle; angle >= 4 - 1e-9; angle /= 2) {
+      for (const VerifiedPair* p : order)
+        if (try_initial_pair(*p, angle)) {
+          rep.init_image1 = p->image1;
+          rep.init_image2 = p->image2;
+          log::info("sfm: initial pair %s / %s (%zu inliers, %zu points)", rec_.images.at(p->image1).name.c_str(),
+                    rec_.images.at(p->image2).name.c_str(), p->inliers.size(), rec_.points.size());
+          return true;
+        }
+      if (angle > 4) log::info("sfm: no initial pair with a %.0f degree baseline; relaxing", angle);
+    }
+    return false;
+  }
+
+  bool try_initial_pair(const VerifiedPair& p, double min_angle) {
+    Image& a = rec_.images.at(p.image1);
+    Image& b = rec_.images.at(p.image2);
+    // The calibrated path with the current intrinsics, as COLMAP's mapper
+    // does for its initial pair (even without a focal prior).
+    Camera c1 = camera(a), c2 = camera(b);
+    c1.prior_focal = c2.prior_focal = true;
+    TwoViewOptions tv;
+    tv.ransac.seed = uint32_t(opt_.seed);
+    TwoViewGeometry g = estimate_two_view(c1, a.points2D, c2, b.points2D, p.inliers, tv);
+    if (!g.has_pose || g.config != TwoViewConfig::calibrated) return false;
+    a.pose = Pose{};
+    b.pose = g.cam2_from_cam1;
+    // Count the inlier matches that triangulate well from this baseline.
+    int good = 0;
+    for (const Match& m : p.inliers) {
+      Vec3 X;
+      if (!triangulate({&a, &b}, {m.i1, m.i2}, X)) continue;
+      if (max_angle({&a, &b}, X) >= min_angle * kDeg) ++good;
+    }
+    if (good < opt_.init_min_inliers) return false;
+    a.registered = b.registered = true;
+    scale_image_ = b.id;
+    first_image_ = a.id;
+    triangulate_image(b.id);
+    global_adjust();
+    if (int(rec_.points.size()) < opt_.init_min_inliers / 2) {  // the adjustment or the filter rejected it
+      for (auto* im : {&a, &b}) {
+        im->registered = false;
+        for (int64_t& pid : im->point3D_ids) pid = kNoPoint;
+      }
+      rec_.points.clear();
+      std::fill(point_of_.begin(), point_of_.end(), kNoPoint);
+      return false;
+    }
+    return true;
+  }
+
+  // --- registration -------------------------------------------------------
+  // Unregistered images by their count of keypoints on triangulated tracks.
+  std::vector<uint32_t> candidates() const {
+    std::vector<std::pair<int, uint32_t>> c;
+    for (auto& [id, im] : rec_.images) {
+      if (im.registered) continue;
+      int n = 0;
+      for (uint32_t k = 0; k < im.points2D.size(); ++k) {
+        int64_t t = tracks_.track_of(id, k);
+        n += t >= 0 && point_of_[size_t(t)] != kNoPoint;
+      }
+      if (n >= opt_.abs_pose_min_inliers) c.push_back({-n, id});
+    }
+    std::sort(c.begin(), c.end());
+    std::vector<uint32_t> out;
+    for (auto& [n, id] : c) out.push_back(id);
+    return out;
+  }
+
+  bool register_image(uint32_t id) {
+    Image& im = rec_.images.at(id);
+    std::vector<Vec2> px;
+    std::vector<Vec3> X;
+    std::vector<uint32_t> kps;
+    for (uint32_t k = 0; k < im.points2D.size(); ++k) {
+      int64_t t = tracks_.track_of(id, k);
+      if (t < 0 || point_of_[size_t(t)] == kNoPoint) continue;
+      px.push_back(im.points2D[k]);
+      X.push_back(rec_.points.at(point_of_[size_t(t)]).xyz);
+      kps.push_back(k);
+    }
+    AbsolutePoseOptions ao;
+    ao.ransac.max_error = opt_.abs_pose_max_error;
+    ao.ransac.seed = uint32_t(opt_.seed + id);
+    ao.min_num_inliers = opt_.abs_pose_min_inliers;
+    AbsolutePose fit = estimate_absolute_pose(camera(im), px, X, ao);
+    if (!fit.success || double(fit.num_inliers) < opt_.abs_pose_min_inlier_ratio * double(px.size())) return false;
+    im.pose = fit.pose;
+    im.registered = true;
+    for (size_t i = 0; i < kps.size(); ++i)
+      if (fit.inlier_mask[i]) add_observation(point_of_[size_t(tracks_.track_of(id, kps[i]))], id, kps[i]);
+    log::debug("sfm: registered %s (%zu / %zu inliers)", im.name.c_str(), fit.num_inliers, px.size());
+    return true;
+  }
+
+  // --- triangulation ------------------------------------------------------
+  // Linear triangulation from registered observations; false if any depth is
+  // not positive.
+  bool triangulate(const std::vector<const Image*>& ims, const std::vector<uint32_t>& kps, Vec3& X) const {
+    std::vector<Mat34> P;
+    std::vector<Vec2> x;
+    for (size_t i = 0; i < ims.size(); ++i) {
+      P.push_back(pose_matrix(ims[i]->pose));
+      x.push_back(camera(*ims[i]).unproject(ims[i]->points2D[kps[i]]));
+    }
+    std::optional<Vec3> r = sfm::triangulate(P, x);
+    if (!r) return false;
+    X = *r;
+    for (const Image* im : ims)
+      if (im->pose.apply(X).z() <= 0) return false;
+    return true;
+  }
+
+  // The widest angle at X between two of the images' rays (radians).
+  static double max_angle(const std::vector<const Image*>& ims, const Vec3& X) {
+    double best = 0;
+    for (size_t i = 0; i < ims.size(); ++i)
+      for (size_t j = i + 1; j < ims.size(); ++j)
+        best = std::max(best, triangulation_angle(ims[i]->pose.center(), ims[j]->pose.center(), X));
+    return best;
+  }
+
+  // Triangulates track t from its registered observations, keeping those that
+  // reproject within max_reproj_error; extends an existing point instead when
+  // the track has one. Returns whether the track has a point afterwards.
+  bool triangulate_track(uint32_t t) {
+    std::vector<const Image*> ims;
+    std::vector<uint32_t> kps;
+    for (const TrackElement& e : tracks_.tracks[t]) {
+      const Image& im = rec_.images.at(e.image_id);
+      if (im.registered && im.point3D_ids[e.point2D_idx] == kNoPoint) {
+        ims.push_back(&im);
+        kps.push_back(e.point2D_idx);
+      }
+    }
+    if (point_of_[t] != kNoPoint) {  // continue the track into newly registered images
+      int64_t pid = point_of_[t];
+      for (size_t i = 0; i < ims.size(); ++i)
+        if (reprojection_error(rec_, *ims[i], rec_.points.at(pid).xyz, kps[i]) <= opt_.max_reproj_error)
+          add_observation(pid, ims[i]->id, kps[i]);
+      return true;
+    }
+    if (ims.size() < 2) return false;
+    Vec3 X;
+    if (!triangulate(ims, kps, X)) return false;
+    std::vector<const Image*> keep;
+    std::vector<uint32_t> keep_kp;
+    for (size_t i = 0; i < ims.size(); ++i)
+      if (reprojection_error(rec_, *ims[i], X, kps[i]) <= opt_.max_reproj_error) {
+        keep.push_back(ims[i]);
+        keep_kp.push_back(kps[i]);
+      }
+    if (keep.size() < 2 || max_angle(keep, X) < opt_.min_tri_angle * kDeg) return false;
+    int64_t pid = rec_.next_point_id++;
+    Point3D& p = rec_.points[pid];
+    p.xyz = X;
+    point_of_[t] = pid;
+    for (size_t i = 0; i < keep.size(); ++i) add_observation(pid, keep[i]->id, keep_kp[i]);
+    return true;
+  }
+
+  void triangulate_image(uint32_t id) {
+    const Image& im = rec_.images.at(id);
+    for (uint32_t k = 0; k < im.points2D.size(); ++k) {
+      int64_t t = tracks_.track_of(id, k);
+      if (t >= 0) triangulate_track(uint32_t(t));
+    }
+  }
+
+  void add_observation(int64_t pid, uint32_t image, uint32_t kp) {
+    Image& im = rec_.images.at(image);
+    if (im.point3D_ids[kp] != kNoPoint) return;
+    im.point3D_ids[kp] = pid;
+    rec_.points.at(pid).track.push_back({image, kp});
+  }
+
+  void delete_point(int64_t pid) {
+    Point3D& p = rec_.points.at(pid);
+    for (const TrackElement& e : p.track) rec_.images.at(e.image_id).point3D_ids[e.point2D_idx] = kNoPoint;
+    int64_t t = tracks_.track_of(p.track.front().image_id, p.track.front().point2D_idx);
+    if (t >= 0) point_of_[size_t(t)] = kNoPoint;
+    rec_.points.erase(pid);
+  }
+
+  // Drops observations beyond max_reproj_error and points left with fewer
+  // than two observations or too narrow a baseline; returns how many points went.
+  int filter(const std::set<int64_t>& pids) {
+    int removed = 0;
+    for (int64_t pid : pids) {
+      auto it = rec_.points.find(pid);
+      if (it == rec_.points.end()) continue;
+      Point3D& p = it->second;
+      std::vector<TrackElement> keep;
+      for (const TrackElement& e : p.track) {
+        const Image& im = rec_.images.at(e.image_id);
+        if (reprojection_error(rec_, im, p.xyz, e.point2D_idx) <= opt_.max_reproj_error) keep.push_back(e);
+        else rec_.images.at(e.image_id).point3D_ids[e.point2D_idx] = kNoPoint;
+      }
+      if (keep.empty()) {
+        int64_t t = tracks_.track_of(p.track.front().image_id, p.track.front().point2D_idx);
+        if (t >= 0) point_of_[size_t(t)] = kNoPoint;
+        rec_.points.erase(it);
+        ++removed;
+        continue;
+      }
+      p.track = keep;
+      std::vector<const Image*> ims;
+      for (const TrackElement& e : keep) ims.push_back(&rec_.images.at(e.image_id));
+      if (keep.size() < 2 || max_angle(ims, p.xyz) < opt_.min_tri_angle * kDeg) {
+        delete_point(pid);
+        ++removed;
+      }
+    }
+    return removed;
+  }
+
+  std::set<int64_t> points_of(const std::set<uint32_t>& images) const {
+    std::set<int64_t> out;
+    for (uint32_t id : images)
+      for (int64_t p : rec_.images.at(id).point3D_ids)
+        if (p != kNoPoint) out.insert(p);
+    return out;
+  }
+
+  // --- adjustment ---------------------------------------------------------
+  void local_adjust(uint32_t id) {
+    std::map<uint32_t, int> shared;
+    for (int64_t pid : rec_.images.at(id).point3D_ids) {
+      if (pid == kNoPoint) continue;
+      for (const TrackElement& e : rec_.points.at(pid).track)
+        if (e.image_id != id) ++shared[e.image_id];
+    }
+    std::vector<std::pair<int, uint32_t>> order;
+    for (auto [im, n] : shared) order.push_back({-n, im});
+    std::sort(order.begin(), order.end());
+    BundleSet set;
+    set.images.insert(id);
+    for (size_t i = 0; i < order.size() && int(set.images.size()) < opt_.local_ba_images; ++i)
+      set.images.insert(order[i].second);
+    if (int(set.images.size()) == registered()) fix_gauge(set);
+    bundle_adjust(rec_, set, opt_.ba);
+    filter(points_of(set.images));
+  }
+
+  void global_adjust() {
+    BundleSet set;
+    for (auto& [id, im] : rec_.images)
+      if (im.registered) set.images.insert(id);
+    fix_gauge(set);
+    bundle_adjust(rec_, set, opt_.ba);
+    filter(points_of(set.images));
+  }
+
+  void fix_gauge(BundleSet& set) const {
+    set.fixed_poses.insert(first_image_);
+    set.scale_image = scale_image_;
+  }
+
+  Reconstruction& rec_;
+  const std::vector<VerifiedPair>& pairs_;
+  const MapperOptions& opt_;
+  Tracks tracks_;
+  std::vector<int64_t> point_of_;  // track -> point id
+  uint32_t first_image_ = 0, scale_image_ = 0;
+};
+
+}  // namespace
+
+MapperReport map_incremental(Reconstruction& rec, const std::vector<VerifiedPair>& pairs, const MapperOptions& opt,
+                             const std::function<void(int, int)>& progress) {
+  opt.check();
+  return Mapper(rec, pairs, opt).run(progress);
+}
+
+}  // namespace px::sfm

@@ -1,0 +1,46 @@
+#pragma once
+// Incremental mapping (COLMAP's IncrementalMapper, on precomputed tracks):
+// an initial pair with many inliers and a wide baseline, then one image at a
+// time registered by absolute pose on its 2D-3D correspondences, new tracks
+// triangulated, local bundle adjustment around each new image and global
+// adjustment as the model grows, with outlier filtering after each.
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "sfm/bundle.h"
+#include "sfm/tracks.h"
+#include "sfm/types.h"
+
+namespace px::sfm {
+
+struct MapperOptions {
+  int init_min_inliers = 100;
+  double init_min_tri_angle = 16;   // degrees, relaxed by halves down to 4 when no pair qualifies
+  double abs_pose_max_error = 12;   // pixels (RANSAC threshold)
+  int abs_pose_min_inliers = 30;
+  double abs_pose_min_inlier_ratio = 0.25;
+  double max_reproj_error = 4;      // pixels: triangulation, continuation and filtering
+  double min_tri_angle = 1.5;       // degrees: a point must be seen from at least this angle
+  int local_ba_images = 6;          // the new image and its best-connected registered neighbours
+  double global_ba_ratio = 1.1;     // global adjustment when the registered count grows by this factor
+  int global_ba_every = 10;         // ... or by this many images
+  BundleOptions ba;
+  uint64_t seed = 1;                // RANSAC
+  void check() const;
+};
+
+struct MapperReport {
+  uint32_t init_image1 = 0, init_image2 = 0;
+  int registered = 0, points = 0, global_bas = 0;
+  double mean_reproj_error = 0, mean_track_length = 0;
+};
+
+// `rec` holds the cameras and the images (points2D filled, none registered);
+// pairs are the verified matches (their inliers). On return the images that
+// could be registered are, with the triangulated points. `progress` (may be
+// empty) is called after each registration with (registered, total).
+MapperReport map_incremental(Reconstruction& rec, const std::vector<VerifiedPair>& pairs, const MapperOptions& opt,
+                             const std::function<void(int, int)>& progress = {});
+
+}  // namespace px::sfm

@@ -1,0 +1,157 @@
+#include <catch2/catch.hpp>
+
+#include <Eigen/Geometry>
+#include <random>
+
+#include "sfm/bundle.h"
+#include "sfm/mapper.h"
+#include "sfm/tracks.h"
+
+using namespace px::sfm;
+
+namespace {
+
+// A ring of cameras looking at a cloud of points: keypoints are the noisy
+// projections (in a shuffled order per image), matches the shared points plus
+// a share of wrong ones.
+struct Synthetic {
+  Reconstruction truth, input;
+  std::vector<VerifiedPair> pairs;
+};
+
+Synthetic make_scene(int n_images, int n_points, double noise_px, double outliers, double focal_guess) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::normal_distribution<double> g(0, noise_px);
+  Synthetic s;
+  Camera cam = Camera::make(CameraModel::simple_radial, 640, 480, 500);
+  cam.id = 1;
+  cam.params[3] = -0.05;
+  s.truth.cameras[1] = cam;
+  Camera guess = Camera::make(CameraModel::simple_radial, 640, 480, focal_guess);
+  guess.id = 1;
+  s.input.cameras[1] = guess;
+  std::vector<Vec3> X(n_points);
+  for (auto& x : X) x = Vec3(u(rng), u(rng), u(rng));
+  std::vector<std::vector<int>> kp_of(n_images, std::vector<int>(n_points, -1));
+  for (int i = 0; i < n_images; ++i) {
+    double a = 0.9 * M_PI * i / (n_images - 1);  // a half ring: a wide baseline, not closed
+    Vec3 c(4 * std::sin(a), 0.5 * u(rng), -4 * std::cos(a));
+    Mat3 R;  // look at the origin, y down
+    Vec3 z = (-c).normalized(), x = Vec3(0, 1, 0).cross(z).normalized(), y = z.cross(x);
+    R.row(0) = x, R.row(1) = y, R.row(2) = z;
+    Image im;
+    im.id = uint32_t(i + 1);
+    im.camera_id = 1;
+    im.name = "im" + std::to_string(i) + ".png";
+    im.registered = true;
+    im.pose.q = Eigen::Quaterniond(R);
+    im.pose.t = -R * c;
+    std::vector<int> order(n_points);
+    std::iota(order.begin(), order.end(), 0);
+    std::shuffle(order.begin(), order.end(), rng);
+    for (int p : order) {
+      Vec3 xc = im.pose.apply(X[p]);
+      Vec2 px = cam.project(Vec2(xc.x() / xc.z(), xc.y() / xc.z()));
+      if (px.x() < 0 || px.y() < 0 || px.x() > 640 || px.y() > 480) continue;
+      kp_of[i][p] = int(im.points2D.size());
+      im.points2D.push_back(px + Vec2(g(rng), g(rng)));
+    }
+    s.truth.images[im.id] = im;
+    Image in = im;
+    in.registered = false;
+    in.pose = Pose{};
+    s.input.images[in.id] = in;
+  }
+  for (int i = 0; i < n_images; ++i)
+    for (int j = i + 1; j < n_images; ++j) {
+      VerifiedPair vp{uint32_t(i + 1), uint32_t(j + 1), {}};
+      for (int p = 0; p < n_points; ++p)
+        if (kp_of[i][p] >= 0 && kp_of[j][p] >= 0) vp.inliers.push_back({uint32_t(kp_of[i][p]), uint32_t(kp_of[j][p])});
+      int wrong = int(outliers * double(vp.inliers.size()));
+      std::uniform_int_distribution<size_t> k(0, vp.inliers.size() - 1);
+      for (int w = 0; w < wrong; ++w) std::swap(vp.inliers[k(rng)].i2, vp.inliers[k(rng)].i2);
+      s.pairs.push_back(vp);
+    }
+  return s;
+}
+
+// Similarity from the reconstructed camera centres to the true ones.
+Eigen::Matrix4d align(const Reconstruction& rec, const Reconstruction& truth) {
+  std::vector<uint32_t> ids;
+  for (auto& [id, im] : rec.images)
+    if (im.registered) ids.push_back(id);
+  Eigen::Matrix3Xd a(3, ids.size()), b(3, ids.size());
+  for (size_t i = 0; i < ids.size(); ++i) {
+    a.col(i) = rec.images.at(ids[i]).pose.center();
+    b.col(i) = truth.images.at(ids[i]).pose.center();
+  }
+  return Eigen::umeyama(a, b, true);
+}
+
+}  // namespace
+
+TEST_CASE("Tracks join pairwise matches and drop ambiguous observations") {
+  // 1:0 - 2:0 - 3:0 one track; 1:1 - 2:1 and 1:1 - 2:2 put two keypoints of image 2 in one track.
+  std::vector<VerifiedPair> pairs = {{1, 2, {{0, 0}, {1, 1}, {1, 2}}}, {2, 3, {{0, 0}}}};
+  Tracks t = build_tracks(pairs);
+  REQUIRE(t.tracks.size() == 1);
+  REQUIRE(t.tracks[0].size() == 3);
+  CHECK(t.track_of(3, 0) == 0);
+  CHECK(t.track_of(2, 1) == -1);  // ambiguous in image 2, and image 1 alone is no track
+}
+
+TEST_CASE("Incremental mapping recovers a synthetic ring of cameras, focal included") {
+  Synthetic s = make_scene(10, 600, 0.5, 0.005, 640);
+  Reconstruction rec = s.input;
+  MapperOptions opt;
+  opt.ba.threads = 1;
+  MapperReport rep = map_incremental(rec, s.pairs, opt);
+  REQUIRE(rep.registered == 10);
+  CHECK(rep.points > 400);
+  CHECK(rep.mean_reproj_error < 1.0);
+  CHECK(rep.mean_track_length > 5);
+  CHECK(rec.cameras.at(1).params[0] == Approx(500).epsilon(0.01));
+  CHECK(rec.cameras.at(1).params[3] == Approx(-0.05).margin(0.01));
+  Eigen::Matrix4d T = align(rec, s.truth);
+  double scale = T.block<3, 3>(0, 0).determinant();
+  scale = std::cbrt(scale);
+  Mat3 Rs = T.block<3, 3>(0, 0) / scale;
+  for (auto& [id, im] : rec.images) {
+    Vec3 c = (T * im.pose.center().homogeneous()).head<3>();
+    CHECK((c - s.truth.images.at(id).pose.center()).norm() < 0.02);  // scene radius 4
+    Mat3 dR = im.pose.R() * Rs.transpose() * s.truth.images.at(id).pose.R().transpose();
+    CHECK(Eigen::AngleAxisd(dR).angle() < 0.2 * M_PI / 180);
+  }
+}
+
+TEST_CASE("Mapping is deterministic with one bundle-adjustment thread") {
+  Synthetic s = make_scene(6, 300, 0.5, 0, 600);
+  MapperOptions opt;
+  opt.ba.threads = 1;
+  Reconstruction a = s.input, b = s.input;
+  map_incremental(a, s.pairs, opt);
+  map_incremental(b, s.pairs, opt);
+  REQUIRE(a.points.size() == b.points.size());
+  for (auto& [id, im] : a.images) {
+    CHECK(im.pose.t == b.images.at(id).pose.t);
+    CHECK(im.pose.q.coeffs() == b.images.at(id).pose.q.coeffs());
+  }
+}
+
+TEST_CASE("Mapper options are checked by name") {
+  MapperOptions opt;
+  opt.min_tri_angle = 95;
+  CHECK_THROWS_WITH(opt.check(), Catch::Contains("min_tri_angle"));
+  opt = {};
+  opt.ba.loss_scale = -1;
+  CHECK_THROWS_WITH(opt.check(), Catch::Contains("loss_scale"));
+}
+
+TEST_CASE("Too few matches give an empty model, not a crash") {
+  Synthetic s = make_scene(3, 40, 0.5, 0, 500);
+  Reconstruction rec = s.input;
+  MapperReport rep = map_incremental(rec, s.pairs, MapperOptions{});
+  CHECK(rep.registered == 0);
+  CHECK(rec.points.empty());
+}

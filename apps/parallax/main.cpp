@@ -62,6 +62,9 @@ int main(int argc, char** argv) {
   } catch (const px::Error& e) {
     std::fprintf(stderr, "parallax: %s\n", e.what());
     return 2;
+  } catch (const px::InternalError& e) {
+    std::fprintf(stderr, "parallax: internal error (please report): %s\n", e.what());
+    return 70;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "parallax: internal error: %s\n", e.what());
     return 1;

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "gpu/kernel.h"
 #include "gpu/vk.h"
 
 namespace px::gpu {
@@ -48,9 +49,6 @@ std::vector<DeviceInfo> list_devices();
 // Overrides $PX_DEVICE for default_context(); call before first use.
 void set_default_device(const std::string& selector);
 
-class Kernel;
-struct KernelDesc;
-
 class Context {
  public:
   explicit Context(const std::string& selector = "");
@@ -64,7 +62,13 @@ class Context {
   // Validation-layer errors seen so far (tests assert none).
   uint32_t validation_errors() const;
 
-  // The kernel for (name, specialization constants), created once and cached.
+  // The kernel of a declaration with these specialization constants (and a
+  // required subgroup size, if any), created once and cached.
+  template <class P>
+  TypedKernel<P> kernel(const shaderio::KernelDecl<P>& decl, Spec spec = {}, uint32_t subgroup_size = 0) {
+    return {&kernel(describe(decl, std::move(spec), subgroup_size))};
+  }
+  // The untyped form, for code that checks declarations themselves.
   const Kernel& kernel(const KernelDesc& desc);
   void save_pipeline_cache();
 

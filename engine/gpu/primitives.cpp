@@ -46,14 +46,12 @@ void Primitives::reduce(Stream& s, const Buffer& src, uint64_t n, Scalar type, R
     s.fill(dst, identity_bits(type, op), dst_index * 4, 4);
     return;
   }
-  const Kernel& k = ctx_.kernel({"gpu/reduce", 0, sizeof(ReducePush),
-                                 {{PX_SPEC_REDUCE_OP, uint32_t(op)}, {PX_SPEC_SCALAR, uint32_t(type)}}});
+  auto k = ctx_.kernel(shaderio::kReduce, {{PX_SPEC_REDUCE_OP, uint32_t(op)}, {PX_SPEC_SCALAR, uint32_t(type)}});
   uint64_t in = src.address();
   for (size_t level = 0;; ++level) {
     uint64_t nb = blocks_of(n);
     uint64_t out = nb == 1 ? dst.address(dst_index * 4) : scratch(s, level, nb).address();
-    ReducePush p{in, out, uint32_t(n), 0};
-    s.dispatch(k, grid_1d(ctx_, nb), {}, p);
+    s.dispatch_groups(k, grid_1d(ctx_, nb), {}, shaderio::ReducePush{in, out, uint32_t(n), 0});
     if (nb == 1) return;
     in = out;
     n = nb;
@@ -70,22 +68,18 @@ void Primitives::scan(Stream& s, const Buffer& src, const Buffer& dst, uint64_t 
 
 void Primitives::scan_level(Stream& s, uint64_t src, uint64_t dst, uint64_t n, Scalar type, bool inclusive,
                             size_t level) {
-  const Kernel& k = ctx_.kernel({"gpu/scan", 0, sizeof(ScanPush),
-                                 {{PX_SPEC_SCALAR, uint32_t(type)}, {PX_SPEC_INCLUSIVE, inclusive ? 1u : 0u}}});
+  auto k = ctx_.kernel(shaderio::kScan, {{PX_SPEC_SCALAR, uint32_t(type)}, {PX_SPEC_INCLUSIVE, inclusive ? 1u : 0u}});
   uint64_t nb = blocks_of(n);
   uint64_t offsets = 0;
   if (nb > 1) {
     // Block sums, scanned exclusively (recursively) into block offsets.
     uint64_t sums = scratch(s, level, nb).address();
-    const Kernel& r = ctx_.kernel({"gpu/reduce", 0, sizeof(ReducePush),
-                                   {{PX_SPEC_REDUCE_OP, 0}, {PX_SPEC_SCALAR, uint32_t(type)}}});
-    ReducePush rp{src, sums, uint32_t(n), 0};
-    s.dispatch(r, grid_1d(ctx_, nb), {}, rp);
+    auto r = ctx_.kernel(shaderio::kReduce, {{PX_SPEC_REDUCE_OP, 0}, {PX_SPEC_SCALAR, uint32_t(type)}});
+    s.dispatch_groups(r, grid_1d(ctx_, nb), {}, shaderio::ReducePush{src, sums, uint32_t(n), 0});
     scan_level(s, sums, sums, nb, type, false, level + 1);
     offsets = sums;
   }
-  ScanPush p{src, dst, offsets, uint32_t(n), 0};
-  s.dispatch(k, grid_1d(ctx_, nb), {}, p);
+  s.dispatch_groups(k, grid_1d(ctx_, nb), {}, shaderio::ScanPush{src, dst, offsets, uint32_t(n), 0});
 }
 
 }  // namespace px::gpu

@@ -27,12 +27,12 @@ std::array<double, 4> memory_costs(Context& ctx, uint32_t n, int reps) {
   }
   std::array<double, 4> out{};
   for (uint32_t mode = 0; mode < 4; ++mode) {
-    const Kernel& k = ctx.kernel({"gpu/mem_probe", 2, sizeof(GpuMemProbePush), {{0, mode}}});
-    GpuMemProbePush p{b4.address(), b1.address(), n, 0};
+    auto k = ctx.kernel(shaderio::kMemProbe, {{PX_SPEC_PROBE_MODE, mode}});
+    shaderio::GpuMemProbePush p{b4.address(), b1.address(), n, 0};
     Stream s(ctx);
     auto once = [&] {
       s.stage("probe");
-      s.dispatch(k, grid_1d(ctx, (n + 1023) / 1024), {b4, b1}, p);
+      s.dispatch_groups(k, grid_1d(ctx, (n + PX_MEM_PROBE_ITEMS - 1) / PX_MEM_PROBE_ITEMS), {b4, b1}, p);
       s.submit_and_wait();
       return s.total_ms();
     };

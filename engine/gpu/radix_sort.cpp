@@ -35,16 +35,13 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
   const uint64_t key_bytes = n * 4 * kw, hist_bytes = (uint64_t(PX_RADIX_BINS) * nb + PX_RADIX_BINS) * 4;
   const bool bind = use_bindings(ctx_, bindings, std::max(key_bytes, hist_bytes), "radix sort");
   auto b = [&](const Buffer* x, uint64_t bytes) { return clamped_bind(ctx_, x ? *x : keys, bytes); };
-  std::vector<std::pair<uint32_t, uint32_t>> spec = {{PX_SPEC_WG, sg_},
-                                                     {PX_SPEC_KEY64, key64 ? 1u : 0u},
-                                                     {PX_SPEC_VALUES, values ? 1u : 0u},
-                                                     {PX_SPEC_RADIX_BIND, bind ? 1u : 0u}};
-  auto kernel = [&](const char* name, uint32_t buffers) -> const Kernel& {
-    return ctx_.kernel({name, buffers, sizeof(RadixPush), spec, sg_});
-  };
-  const Kernel& up = kernel("gpu/radix_upsweep", 2);
-  const Kernel& scan = kernel("gpu/radix_scan", 1);
-  const Kernel& scatter = kernel("gpu/radix_scatter", 5);
+  const Spec spec = {{PX_SPEC_WG, sg_},
+                     {PX_SPEC_KEY64, key64 ? 1u : 0u},
+                     {PX_SPEC_VALUES, values ? 1u : 0u},
+                     {PX_SPEC_RADIX_BIND, bind ? 1u : 0u}};
+  auto up = ctx_.kernel(shaderio::kRadixUpsweep, spec, sg_);
+  auto scan = ctx_.kernel(shaderio::kRadixScan, spec, sg_);
+  auto scatter = ctx_.kernel(shaderio::kRadixScatter, spec, sg_);
 
   const Buffer* kin = &keys;
   const Buffer* kout = &tmp_keys_;
@@ -53,13 +50,13 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
   const uint32_t passes = (key_bits + 7) / 8;
   Groups grid = grid_1d(ctx_, nb);
   for (uint32_t pass = 0; pass < passes; ++pass) {
-    RadixPush p{kin->address(), kout->address(), vin ? vin->address() : 0, vout ? vout->address() : 0,
+    shaderio::RadixPush p{kin->address(), kout->address(), vin ? vin->address() : 0, vout ? vout->address() : 0,
                 hist_.address(), uint32_t(n), pass * 8, nb, block_keys_,
                 (1u << std::min(8u, key_bits - pass * 8)) - 1, 0};
     const Bind h = b(&hist_, hist_bytes);
-    s.dispatch(up, grid, {b(kin, key_bytes), h}, p);
-    s.dispatch(scan, {PX_RADIX_BINS, 1, 1}, {h}, p);
-    s.dispatch(scatter, grid, {b(kin, key_bytes), b(kout, key_bytes), b(vin, n * 4), b(vout, n * 4), h}, p);
+    s.dispatch_groups(up, grid, {b(kin, key_bytes), h}, p);
+    s.dispatch_groups(scan, {PX_RADIX_BINS, 1, 1}, {h}, p);
+    s.dispatch_groups(scatter, grid, {b(kin, key_bytes), b(kout, key_bytes), b(vin, n * 4), b(vout, n * 4), h}, p);
     std::swap(kin, kout);
     std::swap(vin, vout);
   }

@@ -15,14 +15,14 @@ enum Op : uint32_t {
   OpTypeArray = 28, OpTypeStruct = 30, OpTypePointer = 32, OpConstant = 43, OpSpecConstant = 50,
   OpSpecConstantComposite = 51, OpVariable = 59, OpDecorate = 71, OpMemberDecorate = 72,
 };
-enum Decoration : uint32_t { DecBufferBlock = 3, DecArrayStride = 6, DecMatrixStride = 7, DecBuiltIn = 11,
+enum Decoration : uint32_t { DecBufferBlock = 3, DecArrayStride = 6, DecMatrixStride = 7, DecBuiltIn = 11, DecSpecId = 1,
                              DecBinding = 33, DecSet = 34, DecOffset = 35 };
 enum StorageClass : uint32_t { SCUniform = 2, SCPushConstant = 9, SCStorageBuffer = 12, SCPhysical = 5349 };
 
 struct Id {
   uint32_t op = 0;
   std::vector<uint32_t> args;  // operands after the result id
-  uint32_t binding = ~0u, set = ~0u, array_stride = 0, matrix_stride = 0;
+  uint32_t binding = ~0u, set = ~0u, array_stride = 0, matrix_stride = 0, spec_id = ~0u;
   bool buffer_block = false, workgroup_size = false;
   std::unordered_map<uint32_t, uint32_t> member_offset;
 };
@@ -40,6 +40,7 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
     return ids[i];
   };
   Reflection r;
+  uint32_t wg_id = 0;  // the specialised WorkgroupSize composite, if any
   for (size_t i = 5; i < w.size();) {
     uint32_t op = w[i] & 0xffff, len = w[i] >> 16;
     if (len == 0 || i + len > w.size()) bad("truncated instruction");
@@ -54,6 +55,7 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
           if (d == DecArrayStride) t.array_stride = v;
           if (d == DecBufferBlock) t.buffer_block = true;
           if (d == DecBuiltIn && v == 25) t.workgroup_size = true;
+          if (d == DecSpecId) t.spec_id = v;
         }
         break;
       case OpMemberDecorate:
@@ -75,7 +77,7 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
         Id& t = id(a[1]);
         t.op = op;
         t.args.assign(a, a + len - 1);  // [type, result, ...]
-        if (op == OpSpecConstantComposite && t.workgroup_size) r.local_size_from_spec = true;
+        if (op == OpSpecConstantComposite && t.workgroup_size) wg_id = a[1];
         break;
       }
       default:
@@ -112,6 +114,18 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
       default: return 0;
     }
   };
+
+  // A specialised workgroup size overrides the LocalSize execution mode.
+  if (wg_id) {
+    const Id& wg = id(wg_id);
+    if (wg.args.size() != 5) bad("WorkgroupSize is not a 3-component composite");
+    for (int d = 0; d < 3; ++d) {
+      const Id& c = id(wg.args[2 + d]);
+      if ((c.op != OpConstant && c.op != OpSpecConstant) || c.args.size() < 3) bad("WorkgroupSize component");
+      r.local_size[d] = c.args[2];
+      if (c.op == OpSpecConstant && c.spec_id != ~0u) r.local_size_spec[d] = int32_t(c.spec_id);
+    }
+  }
 
   for (uint32_t v = 0; v < bound; ++v) {
     const Id& var = ids[v];

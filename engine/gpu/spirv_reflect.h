@@ -16,8 +16,10 @@ struct Reflection {
   };
   std::vector<Binding> bindings;  // sorted by (set, binding)
   uint32_t push_size = 0;         // bytes, 0 when there is no push block
+  // Workgroup size; a dimension set by local_size_x_id etc. holds the
+  // constant's default and its id in local_size_spec (else -1).
   uint32_t local_size[3] = {1, 1, 1};
-  bool local_size_from_spec = false;  // local_size_x_id etc.
+  int32_t local_size_spec[3] = {-1, -1, -1};
 };
 
 // Throws px::Error (naming `name`) on malformed SPIR-V.

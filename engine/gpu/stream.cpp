@@ -16,6 +16,20 @@ Groups grid_1d(const Context& ctx, uint64_t groups) {
   return {uint32_t(xmax), uint32_t(y), 1};
 }
 
+Groups Stream::groups_for(const Kernel& k, uint64_t items) const {
+  const auto& l = k.local_size();
+  if (l[1] != 1 || l[2] != 1)
+    throw InternalError("dispatch " + k.desc().name + ": a 1D item count for a multi-dimensional workgroup");
+  if (items == 0) return {0, 1, 1};  // nothing to do: record_dispatch skips it
+  return grid_1d(ctx_, (items + l[0] - 1) / l[0]);
+}
+
+Groups Stream::groups_for(const Kernel& k, Extent items) const {
+  const auto& l = k.local_size();
+  if (l[2] != 1) throw InternalError("dispatch " + k.desc().name + ": a 2D extent for a 3D workgroup");
+  return {(items.x + l[0] - 1) / l[0], (items.y + l[1] - 1) / l[1], 1};
+}
+
 void ensure_size(Stream& s, Buffer& buf, uint64_t bytes, Memory mem) {
   if (buf.valid() && buf.size() >= bytes) return;
   if (buf.valid()) s.retire(std::move(buf));
@@ -69,9 +83,10 @@ void Stream::record_dispatch(const Kernel& k, Groups g, std::initializer_list<Bi
                              uint32_t push_size) {
   const KernelDesc& d = k.desc();
   if (bufs.size() != d.buffers)
-    fail("dispatch " + d.name, strf("%zu buffers bound, kernel declares %u", bufs.size(), d.buffers));
+    throw InternalError("dispatch " + d.name + strf(": %zu buffers bound, kernel declares %u", bufs.size(), d.buffers));
   if (push_size != d.push_size)
-    fail("dispatch " + d.name, strf("push constants are %u bytes, kernel declares %u", push_size, d.push_size));
+    throw InternalError("dispatch " + d.name +
+                        strf(": push constants are %u bytes, kernel declares %u", push_size, d.push_size));
   const Features& f = ctx_.features();
   if (g.x == 0 || g.y == 0 || g.z == 0) return;  // nothing to do
   if (g.x > f.max_workgroup_count[0] || g.y > f.max_workgroup_count[1] || g.z > f.max_workgroup_count[2])

@@ -24,6 +24,11 @@ struct Groups {
   uint32_t x = 1, y = 1, z = 1;
 };
 
+// Items of a 2D dispatch (pixels, say): groups = ceil(items / workgroup size) per dimension.
+struct Extent {
+  uint32_t x = 1, y = 1;
+};
+
 // Splits `groups` workgroups over x and y so no dimension exceeds the device
 // limit; kernels recover the linear index with px_group_index() (common/px.glsl).
 Groups grid_1d(const Context& ctx, uint64_t groups);
@@ -41,12 +46,28 @@ class Stream {
   Stream(const Stream&) = delete;
   Stream& operator=(const Stream&) = delete;
 
+  // One invocation per item: `items` invocations in 1D (split over x and y
+  // beyond the group-count limit; px_group_index() in common/px.glsl), or an
+  // Extent in 2D. Items past the end are the kernel's to skip.
   template <class P>
-  void dispatch(const Kernel& k, Groups g, std::initializer_list<Bind> bufs, const P& push) {
-    record_dispatch(k, g, bufs, &push, sizeof(P));
+  void dispatch(TypedKernel<P> k, uint64_t items, std::initializer_list<Bind> bufs, const P& push) {
+    record_dispatch(*k, groups_for(*k, items), bufs, &push, sizeof(P));
   }
-  void dispatch(const Kernel& k, Groups g, std::initializer_list<Bind> bufs = {}) {
-    record_dispatch(k, g, bufs, nullptr, 0);
+  template <class P>
+  void dispatch(TypedKernel<P> k, Extent items, std::initializer_list<Bind> bufs, const P& push) {
+    record_dispatch(*k, groups_for(*k, items), bufs, &push, sizeof(P));
+  }
+  // Explicit workgroup counts, for kernels whose workgroup covers a block
+  // (reduce, scan, radix sort, one tile per group).
+  template <class P>
+  void dispatch_groups(TypedKernel<P> k, Groups g, std::initializer_list<Bind> bufs, const P& push) {
+    record_dispatch(*k, g, bufs, &push, sizeof(P));
+  }
+  void dispatch(TypedKernel<shaderio::NoPush> k, uint64_t items, std::initializer_list<Bind> bufs) {
+    record_dispatch(*k, groups_for(*k, items), bufs, nullptr, 0);
+  }
+  void dispatch_groups(TypedKernel<shaderio::NoPush> k, Groups g, std::initializer_list<Bind> bufs) {
+    record_dispatch(*k, g, bufs, nullptr, 0);
   }
   void copy(const Buffer& src, const Buffer& dst, uint64_t bytes, uint64_t src_off = 0, uint64_t dst_off = 0);
   void fill(const Buffer& dst, uint32_t value, uint64_t offset = 0, uint64_t bytes = VK_WHOLE_SIZE);
@@ -64,6 +85,8 @@ class Stream {
   Context& context() const { return ctx_; }
 
  private:
+  Groups groups_for(const Kernel& k, uint64_t items) const;
+  Groups groups_for(const Kernel& k, Extent items) const;
   void begin_if_needed();
   void barrier();
   void record_dispatch(const Kernel& k, Groups g, std::initializer_list<Bind> bufs, const void* push,

@@ -19,6 +19,41 @@ class GpuError : public std::runtime_error {
 
 const char* vk_result_name(VkResult r);
 
+namespace gpu {
+// A device-owned Vulkan handle, destroyed with `Destroy` when it goes out of
+// scope: every handle is owned from the moment it is created, so a throw
+// between two creations leaks nothing. Move-only.
+template <class H, void (*Destroy)(VkDevice, H, const VkAllocationCallbacks*)>
+class Owned {
+ public:
+  Owned() = default;
+  explicit Owned(VkDevice d) : device_(d) {}
+  ~Owned() { reset(); }
+  Owned(Owned&& o) noexcept : device_(o.device_), h_(o.h_) { o.h_ = VK_NULL_HANDLE; }
+  Owned& operator=(Owned&& o) noexcept {
+    if (this != &o) {
+      reset();
+      device_ = o.device_;
+      h_ = o.h_;
+      o.h_ = VK_NULL_HANDLE;
+    }
+    return *this;
+  }
+  Owned(const Owned&) = delete;
+  Owned& operator=(const Owned&) = delete;
+  H get() const { return h_; }
+  H* out() { reset(); return &h_; }  // for vkCreate*(..., out())
+  void reset() {
+    if (h_ != VK_NULL_HANDLE) Destroy(device_, h_, nullptr);
+    h_ = VK_NULL_HANDLE;
+  }
+
+ private:
+  VkDevice device_ = VK_NULL_HANDLE;
+  H h_ = VK_NULL_HANDLE;
+};
+}  // namespace gpu
+
 }  // namespace px
 
 #define PX_VK(call)                                          \

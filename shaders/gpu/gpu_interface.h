@@ -4,6 +4,7 @@
 #ifndef PX_GPU_INTERFACE_H
 #define PX_GPU_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 // Reduce and scan: one workgroup handles a block of WG * ITEMS elements.
 #define PX_REDUCE_WG 256
@@ -26,6 +27,9 @@
 #define PX_SPEC_KEY64 4       // radix: keys are 64-bit (two words, low first)
 #define PX_SPEC_VALUES 5      // radix: carry a 32-bit payload
 #define PX_SPEC_RADIX_BIND 6  // radix: 1 = keys, values and histogram through bindings 0-4 (gpu/probe.h)
+#define PX_SPEC_PROBE_MODE 0  // mem_probe: 0-3, the access pattern (gpu/probe.h)
+#define PX_MEM_PROBE_WG 64
+#define PX_MEM_PROBE_ITEMS 1024  // elements per workgroup
 
 struct ReducePush {
   PX_ADDR src;  // [n] uint/int/float as 32-bit words
@@ -70,5 +74,15 @@ static_assert(sizeof(ReducePush) == 24 && offsetof(ReducePush, n) == 16);
 static_assert(sizeof(ScanPush) == 32 && offsetof(ScanPush, n) == 24);
 static_assert(sizeof(RadixPush) == 64 && offsetof(RadixPush, n) == 40);
 static_assert(PX_SCAN_BLOCK == PX_REDUCE_BLOCK);
+
+// Reduce and scan: one workgroup per block of PX_REDUCE_BLOCK elements.
+inline constexpr KernelDecl<ReducePush> kReduce{"gpu/reduce", 0, {PX_REDUCE_WG, 1, 1}};
+inline constexpr KernelDecl<ScanPush> kScan{"gpu/scan", 0, {PX_SCAN_WG, 1, 1}};
+// Radix sort: one subgroup per workgroup (PX_SPEC_WG); bindings used with PX_SPEC_RADIX_BIND.
+inline constexpr KernelDecl<RadixPush> kRadixUpsweep{"gpu/radix_upsweep", 2, {0, 1, 1}};
+inline constexpr KernelDecl<RadixPush> kRadixScan{"gpu/radix_scan", 1, {0, 1, 1}};
+inline constexpr KernelDecl<RadixPush> kRadixScatter{"gpu/radix_scatter", 5, {0, 1, 1}};
+inline constexpr KernelDecl<GpuMemProbePush> kMemProbe{"gpu/mem_probe", 2, {PX_MEM_PROBE_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

@@ -48,18 +48,41 @@ TEST_CASE("Every embedded kernel reflects cleanly and names are unique and sorte
 
 TEST_CASE("Kernel creation checks the host declaration against reflection", "[gpu]") {
   Context& ctx = default_context();
-  // Right declaration works; wrong push size or binding count fails loudly.
-  REQUIRE_NOTHROW(ctx.kernel({"gpu/scan", 0, sizeof(ScanPush)}));
-  REQUIRE_THROWS_WITH(ctx.kernel({"gpu/scan", 0, sizeof(ScanPush) - 8}), Catch::Contains("push constants"));
-  REQUIRE_THROWS_WITH(ctx.kernel({"gpu/scan", 2, sizeof(ScanPush)}), Catch::Contains("bindings"));
-  REQUIRE_THROWS_WITH(ctx.kernel({"gpu/nonexistent", 0, 0}), Catch::Contains("not embedded"));
+  // The declaration works; a wrong push size, binding count or workgroup size
+  // is an internal error naming the kernel.
+  REQUIRE_NOTHROW(ctx.kernel(shaderio::kScan));
+  KernelDesc d = describe(shaderio::kScan);
+  auto wrong = [&](auto edit) {
+    KernelDesc w = d;
+    edit(w);
+    return w;
+  };
+  REQUIRE_THROWS_AS(ctx.kernel(wrong([](KernelDesc& w) { w.push_size -= 8; })), InternalError);
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.push_size -= 8; })), Catch::Contains("push constants"));
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.buffers = 2; })), Catch::Contains("bindings"));
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.local[0] = 128; })),
+                      Catch::Contains("workgroup size"));
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.local[0] = 0; })), Catch::Contains("specialised"));
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.name = "gpu/nonexistent"; })),
+                      Catch::Contains("not embedded"));
   // And the check itself, on a synthetic reflection with two bindings.
   Reflection r;
   r.bindings = {{0, 0, true}, {0, 2, true}};
   r.push_size = 16;
-  REQUIRE_THROWS_WITH(check_interface(r, {"x", 2, 16}), Catch::Contains("bindings"));
+  KernelDesc x{"x", 2, 16, {}, 0, {1, 1, 1}};
+  REQUIRE_THROWS_WITH(check_interface(r, x), Catch::Contains("bindings"));
   r.bindings[1].binding = 1;
-  REQUIRE_NOTHROW(check_interface(r, {"x", 2, 16}));
+  REQUIRE_NOTHROW(check_interface(r, x));
+}
+
+TEST_CASE("A specialised workgroup size is reflected and applied", "[gpu]") {
+  Context& ctx = default_context();
+  uint32_t sg = ctx.features().subgroup_size;
+  auto k = ctx.kernel(shaderio::kRadixScan, {{PX_SPEC_WG, sg}}, sg);
+  REQUIRE(k->reflection().local_size_spec[0] == PX_SPEC_WG);
+  REQUIRE(k->reflection().local_size_spec[1] == -1);
+  REQUIRE(k->local_size()[0] == sg);
+  REQUIRE(ctx.kernel(shaderio::kReduce)->local_size()[0] == PX_REDUCE_WG);
 }
 
 TEST_CASE("Reflection rejects malformed SPIR-V", "[gpu]") {
@@ -116,13 +139,22 @@ TEST_CASE("Stream fill and copy match a CPU reference, with stage timings", "[gp
   REQUIRE_THROWS_AS(s.fill(small, 0, 2, 4), Error);
 }
 
-TEST_CASE("Dispatch refuses mismatched buffers and push constants", "[gpu]") {
+TEST_CASE("Dispatch refuses mismatched buffers; items give the group count", "[gpu]") {
+  // (A push constant of the wrong type does not compile: TypedKernel<P>.)
   Context& ctx = default_context();
-  const Kernel& k = ctx.kernel({"gpu/scan", 0, sizeof(ScanPush)});
+  auto k = ctx.kernel(shaderio::kScan);
   Stream s(ctx);
   Buffer b(ctx, 16);
-  REQUIRE_THROWS_WITH(s.dispatch(k, {1, 1, 1}, {Bind(b)}, ScanPush{}), Catch::Contains("buffers"));
-  REQUIRE_THROWS_WITH(s.dispatch(k, {1, 1, 1}, {}, ReducePush{}), Catch::Contains("push constants"));
+  REQUIRE_THROWS_AS(s.dispatch(k, 1, {Bind(b)}, shaderio::ScanPush{}), InternalError);
+  REQUIRE_THROWS_WITH(s.dispatch(k, 1, {Bind(b)}, shaderio::ScanPush{}), Catch::Contains("buffers"));
+  // Zero items dispatch nothing (a kernel would otherwise run one group).
+  auto probe = ctx.kernel(shaderio::kMemProbe, {{PX_SPEC_PROBE_MODE, 3}});
+  REQUIRE(probe->local_size()[0] == PX_MEM_PROBE_WG);
+  Buffer a(ctx, 4096 * 4), c(ctx, 16);
+  s.fill(a, 0);
+  s.dispatch(probe, 0, {c, a}, shaderio::GpuMemProbePush{c.address(), a.address(), 4096, 0});  // no-op
+  s.submit_and_wait();
+  REQUIRE(a.download<uint32_t>(4096) == std::vector<uint32_t>(4096, 0));
 }
 
 TEST_CASE("grid_1d splits large dispatches within device limits", "[gpu]") {
@@ -140,7 +172,7 @@ TEST_CASE("The pipeline cache is written to disk and reloaded", "[gpu]") {
   setenv("PX_PIPELINE_CACHE", dir.c_str(), 1);
   {
     Context ctx;
-    ctx.kernel({"gpu/reduce", 0, sizeof(ReducePush), {{PX_SPEC_REDUCE_OP, 2}}});
+    ctx.kernel(shaderio::kReduce, {{PX_SPEC_REDUCE_OP, 2}});
   }
   size_t files = 0;
   uintmax_t bytes = 0;
@@ -152,7 +184,7 @@ TEST_CASE("The pipeline cache is written to disk and reloaded", "[gpu]") {
   REQUIRE(bytes > 0);
   {
     Context ctx;  // loads the blob; creation must still succeed
-    REQUIRE_NOTHROW(ctx.kernel({"gpu/reduce", 0, sizeof(ReducePush), {{PX_SPEC_REDUCE_OP, 2}}}));
+    REQUIRE_NOTHROW(ctx.kernel(shaderio::kReduce, {{PX_SPEC_REDUCE_OP, 2}}));
   }
   if (old) setenv("PX_PIPELINE_CACHE", saved.c_str(), 1);
   else unsetenv("PX_PIPELINE_CACHE");

@@ -2,7 +2,8 @@
 # SQLite for COLMAP databases, Exiv2 for EXIF, libav* for video frames.
 # The pkg-config targets are GLOBAL so the tests can build their fixtures with them.
 find_package(PkgConfig REQUIRED)
+pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET GLOBAL sqlite3)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET GLOBAL exiv2)
-add_library(px_sfm STATIC types.cpp image_set.cpp)
+add_library(px_sfm STATIC types.cpp image_set.cpp database.cpp)
 target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
-                      PRIVATE PkgConfig::EXIV2)
+                      PRIVATE PkgConfig::SQLITE3 PkgConfig::EXIV2)

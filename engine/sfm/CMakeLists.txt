@@ -4,6 +4,7 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET GLOBAL sqlite3)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET GLOBAL exiv2)
-add_library(px_sfm STATIC types.cpp image_set.cpp database.cpp model_io.cpp)
+pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET GLOBAL libavformat libavcodec libswscale libavutil)
+add_library(px_sfm STATIC types.cpp image_set.cpp video.cpp database.cpp model_io.cpp)
 target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
-                      PRIVATE PkgConfig::SQLITE3 PkgConfig::EXIV2)
+                      PRIVATE PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)

@@ -86,7 +86,8 @@ std::vector<std::string> extract_frames(const std::string& video, const std::str
   double duration = st->duration != AV_NOPTS_VALUE    ? st->duration * tb
                     : fmt->duration != AV_NOPTS_VALUE ? fmt->duration / double(AV_TIME_BASE)
                                                       : 0;
-  uint64_t expected = opt.fps > 0         ? uint64_t(duration * opt.fps) + 1
+  // For the progress bar only: targets k / fps below the duration, or the frame count.
+  uint64_t expected = opt.fps > 0         ? uint64_t(std::max(1.0, std::ceil(duration * opt.fps - 1e-9)))
                       : st->nb_frames > 0 ? uint64_t(st->nb_frames)
                                           : uint64_t(duration / std::max(frame_s, 1e-3));
   if (opt.max_frames) expected = std::min<uint64_t>(expected, uint64_t(opt.max_frames));

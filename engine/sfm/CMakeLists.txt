@@ -1,5 +1,12 @@
 # Structure from motion. Kernels in shaders/sfm; Ceres for bundle adjustment,
 # SQLite for COLMAP databases, Exiv2 for EXIF, libav* for video frames.
+# The pkg-config targets are GLOBAL so the tests can build their fixtures with them.
 find_package(Ceres REQUIRED)
-add_library(px_sfm STATIC types.cpp bundle.cpp tracks.cpp mapper.cpp evaluate.cpp)
-target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen PRIVATE Ceres::ceres)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET GLOBAL sqlite3)
+pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET GLOBAL exiv2)
+pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET GLOBAL libavformat libavcodec libswscale libavutil)
+add_library(px_sfm STATIC types.cpp image_set.cpp video.cpp database.cpp model_io.cpp
+            bundle.cpp tracks.cpp mapper.cpp evaluate.cpp)
+target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
+                      PRIVATE Ceres::ceres PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)

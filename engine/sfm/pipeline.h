@@ -1,0 +1,43 @@
+#pragma once
+// `parallax sfm`: photos (or video frames) to posed cameras, in COLMAP's
+// stages, each resumable from the database in the output folder:
+//   features   SIFT per image into OUT/database.db (images already there are skipped)
+//   matching   descriptor matching of the chosen pairs, then two-view geometry
+//              (pairs already verified are skipped)
+//   mapping    incremental mapping and bundle adjustment from the database
+//   output     OUT/sparse/0/{cameras,images,points3D}.bin (COLMAP), OUT/transforms.json
+//              (splat/nerf train read it), OUT/sparse.ply (points), OUT/report.json
+// A Ctrl-C keeps what the database holds: rerunning the command continues.
+#include <cstdint>
+#include <string>
+
+#include "sfm/image_set.h"
+#include "sfm/mapper.h"
+#include "sfm/matching.h"
+#include "sfm/sift.h"
+#include "sfm/two_view.h"
+
+namespace px::sfm {
+
+struct PipelineOptions {
+  std::string images;  // folder of photos
+  std::string out;     // output folder (created)
+  ImageSetOptions input;
+  SiftOptions sift;
+  MatchingOptions matching;
+  TwoViewOptions two_view;
+  MapperOptions mapper;
+  bool deterministic = false;  // one bundle-adjustment thread: bit-identical reruns
+  void check() const;
+};
+
+struct PipelineReport {
+  int images = 0, cameras = 0, pairs = 0, verified_pairs = 0;
+  uint64_t features = 0, matches = 0, inlier_matches = 0;
+  MapperReport mapper;
+  double features_s = 0, matching_s = 0, geometry_s = 0, mapping_s = 0;
+};
+
+PipelineReport run_pipeline(const PipelineOptions& opt);
+
+}  // namespace px::sfm

@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   px::cli::add_points(f);
   px::cli::add_stereo(f);
   px::cli::add_nerf(f);
+  px::cli::add_sfm(f);
   // Usage errors are one line, as data errors: "parallax: nerf train: --steps: ... (see --help)".
   app.failure_message([](const CLI::App* a, const CLI::Error& e) {
     std::string where = "parallax:", what = e.what();

@@ -7,6 +7,6 @@ pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET GLOBAL sqlite3)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET GLOBAL exiv2)
 pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET GLOBAL libavformat libavcodec libswscale libavutil)
 add_library(px_sfm STATIC types.cpp image_set.cpp video.cpp database.cpp model_io.cpp
-            bundle.cpp tracks.cpp mapper.cpp evaluate.cpp)
+            bundle.cpp tracks.cpp mapper.cpp evaluate.cpp preview.cpp pipeline.cpp)
 target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
                       PRIVATE Ceres::ceres PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)

@@ -1,0 +1,235 @@
+#include "sfm/pipeline.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <map>
+#include <set>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "core/timer.h"
+#include "gpu/context.h"
+#include "io/image_io.h"
+#include "io/points_io.h"
+#include "sfm/database.h"
+#include "sfm/model_io.h"
+#include "sfm/preview.h"
+
+namespace px::sfm {
+
+namespace fs = std::filesystem;
+
+void PipelineOptions::check() const {
+  check_option(!images.empty(), "--images", "is required");
+  check_option(!out.empty(), "--out", "is required");
+  input.check();
+  sift.check();
+  matching.check();
+  two_view.check();
+  mapper.check();
+}
+
+namespace {
+
+// The images of the scan in the database (added when new; their ids kept when
+// resuming), returned in scan order.
+std::vector<Image> sync_images(Database& db, const ImageSet& set) {
+  std::map<std::string, Image> known;
+  for (Image& im : db.read_images()) known[im.name] = im;
+  std::vector<Camera> cams = db.read_cameras();
+  std::vector<uint32_t> cam_ids;  // ImageSet camera index -> database id
+  Database::Transaction tx(db);
+  for (const Camera& c : set.cameras) {
+    // A resumed run finds its cameras by the images that use them.
+    uint32_t id = 0;
+    for (size_t i = 0; i < set.images.size() && !id; ++i)
+      if (set.images[i].camera == int(cam_ids.size()) && known.count(set.images[i].name))
+        id = known.at(set.images[i].name).camera_id;
+    if (!id) {
+      Camera fresh = c;
+      fresh.id = 0;
+      id = db.write_camera(fresh);
+    }
+    cam_ids.push_back(id);
+  }
+  std::vector<Image> out;
+  for (const ImageEntry& e : set.images) {
+    auto it = known.find(e.name);
+    if (it != known.end()) {
+      out.push_back(it->second);
+      continue;
+    }
+    Image im;
+    im.name = e.name;
+    im.camera_id = cam_ids[size_t(e.camera)];
+    im.id = db.write_image(im);
+    out.push_back(im);
+  }
+  tx.commit();
+  return out;
+}
+
+// COLMAP's masks: keypoints where the mask is 0 are dropped.
+void apply_mask(FeatureSet& f, const ImageU8& mask) {
+  FeatureSet kept;
+  for (size_t i = 0; i < f.size(); ++i) {
+    int x = std::clamp(int(f.keypoints[i].x), 0, mask.width() - 1);
+    int y = std::clamp(int(f.keypoints[i].y), 0, mask.height() - 1);
+    if (!mask.at(x, y)) continue;
+    kept.keypoints.push_back(f.keypoints[i]);
+    kept.descriptors.insert(kept.descriptors.end(), f.descriptor(i), f.descriptor(i) + 128);
+  }
+  f = std::move(kept);
+}
+
+}  // namespace
+
+PipelineReport run_pipeline(const PipelineOptions& opt) {
+  opt.check();
+  PipelineReport rep;
+  fs::create_directories(opt.out);
+  const std::string db_path = (fs::path(opt.out) / "database.db").string();
+  if (!fs::exists(db_path)) Database::create(db_path).close();
+  Database db = Database::open(db_path, true);
+
+  ImageSet set = scan_images(opt.images, opt.input);
+  std::vector<Image> images = sync_images(db, set);
+  rep.images = int(images.size());
+  rep.cameras = int(set.cameras.size());
+  std::map<uint32_t, const ImageEntry*> entry;
+  for (size_t i = 0; i < images.size(); ++i) entry[images[i].id] = &set.images[i];
+
+  std::map<uint32_t, Camera> cameras;
+  for (const Camera& c : db.read_cameras()) cameras[c.id] = c;
+  gpu::Context& ctx = gpu::default_context();
+
+  // Features: one committed image at a time, so an interrupted run resumes.
+  {
+    Timer t;
+    SiftExtractor sift(ctx, opt.sift);
+    Progress bar("features", images.size(), "img");
+    for (size_t i = 0; i < images.size(); ++i) {
+      const Image& im = images[i];
+      if (db.read_keypoints(im.id).empty()) {
+        const ImageEntry& e = *entry.at(im.id);
+        FeatureSet f = sift.extract(io::read_image_u8(e.path, 1));
+        if (!e.mask_path.empty()) apply_mask(f, io::read_image_u8(e.mask_path, 1));
+        Database::Transaction tx(db);
+        db.write_keypoints(im.id, f.keypoints);
+        db.write_descriptors(im.id, f.descriptors);
+        tx.commit();
+      }
+      bar.update(i + 1);
+    }
+    bar.finish();
+    rep.features_s = t.seconds();
+  }
+
+  // Matching and two-view geometry, pair by pair.
+  std::vector<std::string> names;
+  for (const Image& im : images) names.push_back(im.name);
+  std::vector<std::pair<size_t, size_t>> pairs = select_pairs(names, opt.matching);
+  rep.pairs = int(pairs.size());
+  {
+    Timer t;
+    std::set<std::pair<uint32_t, uint32_t>> matched, verified;
+    for (auto p : db.match_pairs()) matched.insert(p);
+    for (auto p : db.geometry_pairs()) verified.insert(p);
+    DescriptorMatcher matcher(ctx, opt.matching);
+    std::map<uint32_t, FeatureSet> cache;  // the descriptors of the current block of pairs
+    auto features = [&](uint32_t id) -> const FeatureSet& {
+      auto it = cache.find(id);
+      if (it != cache.end()) return it->second;
+      if (cache.size() > 64) cache.clear();
+      FeatureSet& f = cache[id];
+      f.keypoints = db.read_keypoints(id);
+      f.descriptors = db.read_descriptors(id);
+      return f;
+    };
+    Progress bar("matching", pairs.size(), "pairs");
+    double geometry_s = 0;
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      const Image& a = images[pairs[k].first];
+      const Image& b = images[pairs[k].second];
+      auto key = std::minmax(a.id, b.id);
+      std::pair<uint32_t, uint32_t> id_pair{key.first, key.second};
+      if (!verified.count(id_pair)) {
+        std::vector<Match> m;
+        if (matched.count(id_pair)) {
+          m = db.read_matches(a.id, b.id);
+        } else {
+          m = matcher.match(features(a.id), features(b.id));
+          db.write_matches(a.id, b.id, m);
+        }
+        Timer tg;
+        const FeatureSet& fa = features(a.id);
+        const FeatureSet& fb = features(b.id);
+        std::vector<Vec2> pa, pb;
+        for (const Keypoint& kp : fa.keypoints) pa.push_back({kp.x, kp.y});
+        for (const Keypoint& kp : fb.keypoints) pb.push_back({kp.x, kp.y});
+        TwoViewOptions tv = opt.two_view;
+        tv.ransac.seed = uint32_t(k + 1);
+        db.write_two_view_geometry(a.id, b.id,
+                                   estimate_two_view(cameras.at(a.camera_id), pa, cameras.at(b.camera_id), pb, m, tv));
+        geometry_s += tg.seconds();
+      }
+      bar.update(k + 1);
+    }
+    bar.finish();
+    rep.geometry_s = geometry_s;
+    rep.matching_s = t.seconds() - geometry_s;
+  }
+
+  // Mapping from what the database holds.
+  Reconstruction rec;
+  rec.cameras = cameras;
+  for (Image im : db.read_images()) {
+    if (!entry.count(im.id)) continue;  // in the database, not in this folder
+    for (const Keypoint& kp : db.read_keypoints(im.id)) im.points2D.push_back({kp.x, kp.y});
+    rep.features += im.points2D.size();
+    rec.images[im.id] = std::move(im);
+  }
+  std::vector<VerifiedPair> verified;
+  for (auto [i1, i2] : db.geometry_pairs()) {
+    if (!rec.images.count(i1) || !rec.images.count(i2)) continue;
+    std::optional<TwoViewGeometry> g = db.read_two_view_geometry(i1, i2);
+    rep.matches += db.read_matches(i1, i2).size();
+    if (!g || g->inlier_matches.empty()) continue;
+    rep.inlier_matches += g->inlier_matches.size();
+    ++rep.verified_pairs;
+    verified.push_back({i1, i2, g->inlier_matches});
+  }
+  db.close();
+  {
+    Timer t;
+    MapperOptions mo = opt.mapper;
+    if (opt.deterministic) mo.ba.threads = 1;
+    Progress bar("mapping", rec.images.size(), "img");
+    rep.mapper = map_incremental(rec, verified, mo, [&](int n, int) { bar.update(uint64_t(n)); });
+    bar.finish(strf("%d / %zu registered", rep.mapper.registered, rec.images.size()));
+    rep.mapping_s = t.seconds();
+  }
+  if (rep.mapper.registered == 0)
+    throw Error(opt.images + ": no initial image pair: too few verified matches with a wide enough baseline");
+
+  color_points(rec, opt.images);
+  const fs::path sparse = fs::path(opt.out) / "sparse" / "0";
+  write_model_binary(sparse.string(), rec);
+  std::set<uint32_t> used;
+  for (auto& [id, im] : rec.images)
+    if (im.registered) used.insert(im.camera_id);
+  if (used.size() == 1) write_transforms_json((fs::path(opt.out) / "transforms.json").string(), rec, opt.images);
+  else log::info("sfm: %zu cameras: no transforms.json (it holds one); train from the COLMAP model", used.size());
+  io::PointCloud pc;
+  for (auto& [id, p] : rec.points) {
+    pc.positions.push_back(p.xyz);
+    pc.colors.push_back(Eigen::Vector3f(p.rgb[0], p.rgb[1], p.rgb[2]) / 255.f);
+  }
+  io::write_points((fs::path(opt.out) / "sparse.ply").string(), pc);
+  write_preview((fs::path(opt.out) / "sparse.png").string(), rec);
+  return rep;
+}
+
+}  // namespace px::sfm

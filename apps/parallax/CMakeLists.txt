@@ -13,3 +13,7 @@ endif()
 # Default Middlebury folder for `parallax bench stereo` (the shared data beside the project).
 get_filename_component(PX_MIDDLEBURY ${CMAKE_SOURCE_DIR}/../shared/data/stereo/middlebury2003 ABSOLUTE)
 target_compile_definitions(parallax PRIVATE PX_DATA_DIR_DEFAULT="${PX_MIDDLEBURY}")
+# `parallax bench sfm`: Strecha scenes beside the project; COLMAP through bench/colmap_sfm.sh.
+get_filename_component(PX_SFM_DATA ${CMAKE_SOURCE_DIR}/../shared/data/sfm/strecha ABSOLUTE)
+set_source_files_properties(cmd_sfm.cpp PROPERTIES COMPILE_DEFINITIONS
+  "PX_SFM_DATA_DEFAULT=\"${PX_SFM_DATA}\";PX_BENCH_DIR=\"${CMAKE_SOURCE_DIR}/bench\"")

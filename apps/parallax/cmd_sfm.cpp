@@ -2,6 +2,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include "commands.h"
@@ -65,9 +66,104 @@ void run(RunArgs& a) {
             r.images, r.mapper.points, r.mapper.mean_reproj_error, a.p.out.c_str());
 }
 
+json errors_json(const sfm::PoseErrors& e) {
+  return {{"truth_images", e.truth},
+          {"registered", e.registered},
+          {"rotation_median_deg", e.rot_median_deg},
+          {"rotation_max_deg", e.rot_max_deg},
+          {"center_median", e.center_median},
+          {"center_max", e.center_max},
+          {"center_rms", e.center_rms},
+          {"scene_extent", e.scene_extent}};
+}
+
+struct BenchArgs {
+  std::string data = PX_SFM_DATA_DEFAULT, out = "bench-sfm";
+  std::vector<std::string> scenes = {"fountain-P11", "Herz-Jesus-P8"};
+  int max_image_size = 1600, max_features = 8192;
+};
+
+// Ours and COLMAP (when `colmap` is on PATH) on Strecha scenes, same image
+// size and feature cap: stage times and pose errors against the ground truth.
+void run_bench(const BenchArgs& b) {
+  json all = json::array();
+  bool peer = std::system("command -v colmap > /dev/null 2>&1") == 0;
+  if (!peer) log::info("bench sfm: colmap not found on PATH: measuring ours only");
+  for (const std::string& scene : b.scenes) {
+    fs::path dir = fs::path(b.data) / scene;
+    if (!fs::is_directory(dir / "images")) throw Error(dir.string() + ": no images/ folder");
+    auto truth = sfm::read_strecha_cameras((dir / "gt_dense_cameras").string());
+    json row = {{"scene", scene}, {"images", truth.size()}, {"max_image_size", b.max_image_size}};
+
+    sfm::PipelineOptions p;
+    p.images = (dir / "images").string();
+    p.out = (fs::path(b.out) / scene / "parallax").string();
+    fs::remove_all(p.out);
+    p.input.single_camera = true;
+    p.sift.max_image_size = b.max_image_size;
+    p.sift.max_num_features = b.max_features;
+    sfm::PipelineReport r = sfm::run_pipeline(p);
+    json ours = report_json(r);
+    ours["errors"] = errors_json(sfm::compare_poses(sfm::read_model(p.out + "/sparse/0"), truth));
+    ours["seconds"]["total"] = r.features_s + r.matching_s + r.geometry_s + r.mapping_s;
+    row["parallax"] = ours;
+
+    if (peer) {
+      std::string out = (fs::path(b.out) / scene / "colmap").string();
+      fs::remove_all(out);
+      std::string cmd = strf("%s/colmap_sfm.sh '%s' '%s' %d %d 1", PX_BENCH_DIR, p.images.c_str(), out.c_str(),
+                             b.max_image_size, b.max_features);
+      FILE* f = popen(cmd.c_str(), "r");
+      if (!f) throw Error("bench sfm: cannot run " + cmd);
+      json peer_j = {{"seconds", json::object()}};
+      char stage[64];
+      double sec = 0, total = 0;
+      while (std::fscanf(f, "%63s %lf", stage, &sec) == 2) {
+        peer_j["seconds"][stage] = sec;
+        total += sec;
+      }
+      int rc = pclose(f);
+      peer_j["seconds"]["total"] = total;
+      if (rc == 0) {
+        // COLMAP may split the scene into several models; the first is its largest.
+        sfm::Reconstruction m = sfm::read_model(out + "/sparse/0");
+        peer_j["registered"] = m.images.size();
+        peer_j["points"] = m.points.size();
+        peer_j["errors"] = errors_json(sfm::compare_poses(m, truth));
+      } else {
+        peer_j["failed"] = true;
+      }
+      row["colmap"] = peer_j;
+    }
+    all.push_back(row);
+    auto line = [&](const char* who, const json& j) {
+      if (!j.contains("errors")) return std::printf("%-14s %-8s failed\n", scene.c_str(), who), void();
+      const json& e = j["errors"];
+      std::printf("%-14s %-8s %2d/%-2d reg  rot med %.3f max %.3f deg  centre med %.4f max %.4f m  %7.1f s\n",
+                  scene.c_str(), who, e["registered"].get<int>(), e["truth_images"].get<int>(),
+                  e["rotation_median_deg"].get<double>(), e["rotation_max_deg"].get<double>(),
+                  e["center_median"].get<double>(), e["center_max"].get<double>(),
+                  j["seconds"]["total"].get<double>());
+    };
+    line("parallax", row["parallax"]);
+    if (row.contains("colmap")) line("colmap", row["colmap"]);
+  }
+  std::printf("%s\n", all.dump(2).c_str());
+}
+
 }  // namespace
 
 void add_sfm(Families& f) {
+  {
+    auto b = std::make_shared<BenchArgs>();
+    auto* c = f.bench.add_subcommand("sfm", "SfM on Strecha scenes against the ground truth, and COLMAP's CPU pipeline");
+    c->add_option("--data", b->data, "Folder of Strecha scenes (default: ../shared/data/sfm/strecha)");
+    c->add_option("--out", b->out, "Scratch folder for both pipelines' outputs (default bench-sfm)");
+    c->add_option("--scenes", b->scenes, "Scene folders (default fountain-P11 Herz-Jesus-P8)");
+    c->add_option("--max-image-size", b->max_image_size, "Longer image side for both (default 1600)");
+    c->add_option("--max-features", b->max_features, "Feature cap for both (default 8192)");
+    c->callback([b] { run_bench(*b); });
+  }
   auto* sfm = f.app.add_subcommand("sfm", "Structure from motion: photos or a video to posed cameras");
   sfm->require_subcommand(1);
   {
@@ -83,7 +179,7 @@ void add_sfm(Families& f) {
     cmd->add_option("--camera-model", a->camera_model, "SIMPLE_PINHOLE|PINHOLE|SIMPLE_RADIAL|RADIAL|OPENCV");
     cmd->add_option("--camera-params", a->p.input.camera_params,
                     "Known intrinsics in the model's COLMAP order, e.g. f,cx,cy,k");
-    cmd->add_option("--max-features", a->p.sift.max_features, "SIFT features kept per image (default 8192)");
+    cmd->add_option("--max-features", a->p.sift.max_num_features, "SIFT features kept per image (default 8192)");
     cmd->add_option("--max-image-size", a->p.sift.max_image_size, "Longer side SIFT sees, pixels (default 3200)");
     cmd->add_flag("--upright", a->p.sift.upright, "No orientation: for upright photo sets");
     cmd->add_option("--matcher", a->matcher, "exhaustive (default), sequential (video) or pairs (--pairs)")
@@ -103,11 +199,7 @@ void add_sfm(Families& f) {
     cmd->add_flag("--json", *as_json, "Print the errors as JSON on stdout");
     cmd->callback([model, truth, as_json] {
       sfm::PoseErrors e = sfm::compare_poses(sfm::read_model(*model), sfm::read_strecha_cameras(*truth));
-      json j = {{"truth_images", e.truth},      {"registered", e.registered},
-                {"rotation_median_deg", e.rot_median_deg}, {"rotation_max_deg", e.rot_max_deg},
-                {"center_median", e.center_median},       {"center_max", e.center_max},
-                {"center_rms", e.center_rms},             {"scene_extent", e.scene_extent}};
-      if (*as_json) std::printf("%s\n", j.dump(2).c_str());
+      if (*as_json) std::printf("%s\n", errors_json(e).dump(2).c_str());
       else
         std::printf("%d / %d registered; rotation median %.3f max %.3f deg; centre median %.4f max %.4f "
                     "(scene extent %.2f)\n",

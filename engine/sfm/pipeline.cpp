@@ -114,7 +114,7 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
       const Image& im = images[i];
       if (db.read_keypoints(im.id).empty()) {
         const ImageEntry& e = *entry.at(im.id);
-        FeatureSet f = sift.extract(io::read_image_u8(e.path, 1));
+        FeatureSet f = sift.extract(io::read_image_u8(e.path));
         if (!e.mask_path.empty()) apply_mask(f, io::read_image_u8(e.mask_path, 1));
         Database::Transaction tx(db);
         db.write_keypoints(im.id, f.keypoints);

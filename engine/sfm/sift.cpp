@@ -1,0 +1,217 @@
+#include "sfm/sift.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "gpu/primitives.h"
+#include "sfm/sfm_interface.h"
+#include "sfm/sift_reference.h"
+
+namespace px::sfm {
+
+namespace {
+
+constexpr uint32_t kTapRow = PX_SIFT_MAX_RADIUS + 1;
+constexpr uint32_t kDescWords = 32;
+
+uint32_t ceil_div(uint32_t a, uint32_t b) { return (a + b - 1) / b; }
+
+sift::Refined to_refined(const shaderio::SiftKeypoint& k) {
+  return {k.x, k.y, k.sigma, k.s, int(k.level), int(k.ix), int(k.iy), k.valid != 0};
+}
+
+}  // namespace
+
+void SiftOptions::check() const {
+  check_option(max_image_size >= 16 && max_image_size <= 8192, "max_image_size", "must be in [16, 8192]");
+  check_option(max_num_features >= 1, "max_num_features", "must be at least 1");
+  check_option(first_octave == -1 || first_octave == 0, "first_octave", "must be -1 (upsample) or 0");
+  check_option(num_octaves >= 1 && num_octaves <= 16, "num_octaves", "must be in [1, 16]");
+  check_option(octave_resolution >= 1 && octave_resolution <= 16, "octave_resolution", "must be in [1, 16]");
+  check_option(peak_threshold > 0 && std::isfinite(peak_threshold), "peak_threshold", "must be positive");
+  check_option(edge_threshold > 0 && std::isfinite(edge_threshold), "edge_threshold", "must be positive");
+  check_option(max_num_orientations >= 1 && max_num_orientations <= PX_SIFT_MAX_ORI, "max_num_orientations",
+               "must be in [1, 4]");
+}
+
+ImageF sift_gray(const ImageU8& im) {
+  ImageF g(im.width(), im.height(), 1);
+  for (int y = 0; y < im.height(); ++y)
+    for (int x = 0; x < im.width(); ++x) {
+      // FreeImage's Rec. 709 luma, rounded to 8 bits, as COLMAP reads images.
+      const uint8_t v = im.channels() < 3 ? im.at(x, y)
+                                          : uint8_t(0.2126f * im.at(x, y, 0) + 0.7152f * im.at(x, y, 1) +
+                                                    0.0722f * im.at(x, y, 2) + 0.5f);
+      g.at(x, y) = v / 255.f;
+    }
+  return g;
+}
+
+SiftExtractor::SiftExtractor(gpu::Context& ctx, SiftOptions options) : ctx_(ctx), opt_(options) {
+  opt_.check();
+  sg_ = ctx.features().subgroup_size;
+  if (sg_ < 4 || sg_ > 128 || (sg_ & (sg_ - 1)))
+    throw Error(strf("sift: subgroup size %u unsupported (needs a power of two in 4..128)", sg_));
+}
+
+void SiftExtractor::record_blur(gpu::Stream& s, uint64_t src, uint64_t dst, uint32_t w, uint32_t h,
+                                const sift::Plan& plan, size_t row) {
+  const uint32_t W = uint32_t(plan.taps[row].size()) - 1;
+  const uint64_t taps = taps_.addr<float>(row * kTapRow, W + 1), tmp = tmp_.addr<float>(0, uint64_t(w) * h);
+  auto pass = [&](uint32_t dir) {
+    return ctx_.kernel(shaderio::kSiftBlur, {{PX_SPEC_SIFT_RADIUS, W}, {PX_SPEC_SIFT_DIR, dir}});
+  };
+  s.dispatch(pass(0), gpu::Extent{ceil_div(w, PX_SIFT_BLUR_RUN), h}, {},
+             shaderio::SiftBlurPush{src, tmp, taps, w, h});
+  s.dispatch(pass(1), gpu::Extent{w, ceil_div(h, PX_SIFT_BLUR_RUN)}, {},
+             shaderio::SiftBlurPush{tmp, dst, taps, w, h});
+}
+
+void SiftExtractor::record_pyramid(gpu::Stream& s, const sift::Plan& plan, size_t k) {
+  const auto& oc = plan.octaves[k];
+  const uint32_t w = oc.w, h = oc.h, S = plan.levels;
+  const uint64_t plane = uint64_t(w) * h;
+  auto level = [&](uint32_t p) { return gauss_.addr<float>(p * plane, plane); };
+  auto resample = ctx_.kernel(shaderio::kSiftResample);
+  if (k == 0) {
+    // Plane 1 holds the upsampled image until level 0 replaces it.
+    uint64_t src = input_.address();
+    if (plan.first_octave < 0) {
+      s.dispatch(resample, gpu::Extent{w, h}, {},
+                 shaderio::SiftResamplePush{src, level(1), w / 2, h / 2, w, h, 1, 0});
+      src = level(1);
+    }
+    record_blur(s, src, level(0), w, h, plan, 0);
+  } else {
+    // Level S-1 of the octave before (sigma 2 x 1.6), decimated, is this octave's level -1.
+    const auto& po = plan.octaves[k - 1];
+    const uint64_t pplane = uint64_t(po.w) * po.h;
+    s.dispatch(resample, gpu::Extent{w, h}, {},
+               shaderio::SiftResamplePush{gauss_.addr<float>(S * pplane, pplane), level(0), uint32_t(po.w),
+                                          uint32_t(po.h), w, h, 0, 0});
+  }
+  for (uint32_t p = 0; p <= S + 1; ++p) record_blur(s, level(p), level(p + 1), w, h, plan, p + 1);
+}
+
+void SiftExtractor::record_extrema(gpu::Stream& s, const sift::Plan& plan, size_t k) {
+  const auto& oc = plan.octaves[k];
+  const uint32_t w = oc.w, h = oc.h, S = plan.levels;
+  s.fill(counter_, 0, 0, 4);
+  s.dispatch(ctx_.kernel(shaderio::kSiftExtrema), gpu::Extent{w, h}, {},
+             shaderio::SiftExtremaPush{gauss_.addr<float>(0, uint64_t(S + 3) * w * h),
+                                       cand_.addr<uint32_t>(0, 2ull * capacity_), counter_.address(), w, h, S,
+                                       capacity_, plan.extrema_threshold, 0});
+}
+
+FeatureSet SiftExtractor::extract(const ImageF& gray, sift::Trace* trace) {
+  if (gray.channels() != 1) throw Error("sift: expected a one-channel image");
+  if (trace) trace->octaves.clear();
+  std::array<double, 2> scale;
+  const ImageF im = sift::limit_size(gray, opt_.max_image_size, scale);
+  const sift::Plan plan = sift::make_plan(im.width(), im.height(), opt_);
+  if (plan.octaves.empty()) return {};
+  const uint32_t S = plan.levels, nori = opt_.upright ? 1 : opt_.max_num_orientations;
+  const uint64_t plane0 = uint64_t(plan.octaves[0].w) * plan.octaves[0].h;
+  if ((S + 3) * plane0 >= (1ull << 32)) throw Error("sift: image too large for the scale space");
+
+  gpu::Stream s(ctx_);
+  gpu::ensure_size(s, input_, im.pixels() * 4);
+  gpu::ensure_size(s, gauss_, (S + 3) * plane0 * 4);
+  gpu::ensure_size(s, tmp_, plane0 * 4);
+  gpu::ensure_size(s, taps_, plan.taps.size() * kTapRow * 4);
+  gpu::ensure_size(s, counter_, 4);
+  // Extrema beyond the capacity are counted, not stored: the octave reruns with room for them.
+  capacity_ = std::max<uint32_t>({capacity_, 256, uint32_t(plane0 / 128)});
+  gpu::ensure_size(s, cand_, capacity_ * 8ull);
+  std::vector<float> pix(im.pixels());
+  for (int y = 0; y < im.height(); ++y) std::copy_n(im.row(y), im.width(), &pix[size_t(y) * im.width()]);
+  input_.upload(pix);
+  std::vector<float> taps(plan.taps.size() * kTapRow, 0.f);
+  for (size_t r = 0; r < plan.taps.size(); ++r)
+    std::copy(plan.taps[r].begin(), plan.taps[r].end(), &taps[r * kTapRow]);
+  taps_.upload(taps);
+
+  record_pyramid(s, plan, 0);
+  record_extrema(s, plan, 0);
+  s.submit_and_wait();
+  std::vector<sift::Detection> found;
+  for (size_t k = 0; k < plan.octaves.size(); ++k) {
+    const auto& oc = plan.octaves[k];
+    const uint32_t w = oc.w, h = oc.h;
+    const uint64_t plane = uint64_t(w) * h;
+    uint32_t n = counter_.download<uint32_t>(1)[0];
+    if (n > capacity_) {
+      log::debug("sift: octave %d has %u extrema, capacity %u: rerunning", oc.o, n, capacity_);
+      capacity_ = n;
+      cand_ = gpu::Buffer(ctx_, capacity_ * 8ull);
+      record_extrema(s, plan, k);
+      s.submit_and_wait();
+    }
+    const auto cand = cand_.download<uint32_t>(2ull * n);
+    if (trace) {
+      auto& t = trace->octaves.emplace_back();
+      t.octave = oc.o;
+      t.max_ori = int(nori);
+      const auto g = gauss_.download<float>((S + 3) * plane);
+      for (uint32_t p = 0; p < S + 3; ++p) {
+        ImageF& im_p = t.gauss.emplace_back(w, h, 1);
+        std::copy(g.begin() + p * plane, g.begin() + (p + 1) * plane, im_p.data());
+      }
+      for (uint32_t i = 0; i < n; ++i)
+        t.candidates.push_back({int(cand[2 * i] & 0xffff), int(cand[2 * i] >> 16), int(cand[2 * i + 1])});
+    }
+    if (n > 0) {
+      gpu::ensure_size(s, kps_, n * 32ull);
+      gpu::ensure_size(s, ori_, n * 16ull);
+      gpu::ensure_size(s, desc_, n * nori * kDescWords * 4ull);
+      const uint64_t gauss = gauss_.addr<float>(0, (S + 3) * plane), kps = kps_.address(),
+                     ori = ori_.address();
+      s.dispatch(ctx_.kernel(shaderio::kSiftRefine), n, {},
+                 shaderio::SiftRefinePush{gauss, cand_.address(), kps, n, w, h, S, float(opt_.peak_threshold),
+                                          float(opt_.edge_threshold), float(plan.sigma0), 0});
+      const gpu::Spec sg = {{PX_SPEC_SIFT_SG, sg_}};
+      if (!opt_.upright)
+        s.dispatch_groups(ctx_.kernel(shaderio::kSiftOrient, sg, sg_), gpu::grid_1d(ctx_, n), {},
+                          shaderio::SiftOrientPush{gauss, kps, ori, n, w, h, nori});
+      s.dispatch_groups(ctx_.kernel(shaderio::kSiftDescriptor, sg, sg_),
+                        gpu::grid_1d(ctx_, uint64_t(n) * nori), {},
+                        shaderio::SiftDescriptorPush{
+                            gauss, kps, ori, desc_.address(), n, w, h, nori, opt_.upright ? 1u : 0u,
+                            opt_.normalization == SiftOptions::Normalization::l1_root});
+    }
+    // The next octave's pyramid reuses the planes once these kernels are done with them.
+    if (k + 1 < plan.octaves.size()) {
+      record_pyramid(s, plan, k + 1);
+      record_extrema(s, plan, k + 1);
+    }
+    s.submit_and_wait();
+    if (n == 0) continue;
+    const auto kps = kps_.download<shaderio::SiftKeypoint>(n);
+    const auto ori = opt_.upright ? std::vector<float>(4ull * n, -1.f) : ori_.download<float>(4ull * n);
+    const auto desc = desc_.download<uint8_t>(uint64_t(n) * nori * 128);
+    sift::OctaveTrace* t = trace ? &trace->octaves.back() : nullptr;
+    if (t) t->descriptors.assign(desc.size(), 0);
+    for (uint32_t i = 0; i < n; ++i) {
+      const sift::Refined r = to_refined(kps[i]);
+      if (t) {
+        t->refined.push_back(r);
+        t->orientations.push_back({ori[4 * i], ori[4 * i + 1], ori[4 * i + 2], ori[4 * i + 3]});
+      }
+      if (!r.valid) continue;
+      const sift::Candidate c{int(cand[2 * i] & 0xffff), int(cand[2 * i] >> 16), int(cand[2 * i + 1])};
+      for (uint32_t j = 0; j < nori; ++j) {
+        const float angle = opt_.upright ? 0.f : ori[4 * i + j];
+        if (angle < 0) continue;
+        sift::Detection d{sift::detection_key(int(k), c, int(j)), sift::to_image(r, angle, oc.o, scale), {}};
+        std::copy_n(&desc[(uint64_t(i) * nori + j) * 128], 128, d.desc.begin());
+        if (t) std::copy_n(d.desc.begin(), 128, &t->descriptors[(uint64_t(i) * nori + j) * 128]);
+        found.push_back(d);
+      }
+    }
+  }
+  return sift::select_features(std::move(found), opt_.max_num_features);
+}
+
+}  // namespace px::sfm

@@ -1,0 +1,127 @@
+// engine/sfm kernels: the SIFT scale space, extrema, refinement, orientations
+// and descriptors (sift_*), and descriptor matching (match_*). Shared by GLSL
+// and C++. Every buffer is a device address (PX_ADDR).
+//
+// SIFT data of one octave (w x h pixels, S levels per octave; VLFeat's
+// coordinates: pixel (x, y) has its centre at (x, y)):
+//   gauss  [S+3][h][w] float, plane p = Gaussian level p - 1 (levels -1 .. S+1);
+//          DoG level s = level s+1 - level s, computed on the fly, never stored
+//   cand   [cap] uvec2 extrema: .x = x | y << 16, .y = DoG level s in [0, S-1]
+//   kps    [n] SiftKeypoint, one per candidate (refined or rejected)
+//   ori    [n] vec4 orientations in radians, [0, 2 pi), strongest first; -1 = none
+//   desc   [n * max_ori][32] uint: 128 uint8 per descriptor, 4 per word, low
+//          byte first, COLMAP's (UBC) bin order; slot i * max_ori + j is
+//          keypoint i with orientation j
+#ifndef PX_SFM_INTERFACE_H
+#define PX_SFM_INTERFACE_H
+#include "common/interface.h"
+PX_SHADERIO_BEGIN
+
+#define PX_SIFT_WG_X 16        // 2D image kernels
+#define PX_SIFT_WG_Y 4
+#define PX_SIFT_WG 64          // 1D kernels (refinement)
+#define PX_SIFT_BLUR_RUN 8     // outputs per blur invocation, along the pass
+#define PX_SIFT_MAX_RADIUS 63  // blur half-width W; taps[W+1] per level
+#define PX_SIFT_MAX_ORI 4      // orientations per keypoint
+
+#define PX_SPEC_SIFT_RADIUS 0  // blur: half-width W (taps -W..W)
+#define PX_SPEC_SIFT_DIR 1     // blur: 0 along rows (x), 1 along columns (y)
+#define PX_SPEC_SIFT_SG 2      // orient, descriptor: workgroup = one subgroup of this size
+
+// Upsampling by 2 (VLFeat's: even samples copied, odd ones the mean of their
+// neighbours, rows then columns) or decimation by 2 (samples (2x, 2y)).
+struct SiftResamplePush {
+  PX_ADDR src;  // [src_h][src_w] float
+  PX_ADDR dst;  // [dst_h][dst_w] float
+  PX_UINT src_w, src_h, dst_w, dst_h;
+  PX_UINT up;   // 1 upsample, 0 decimate
+  PX_UINT pad;
+};
+
+// One separable pass, edges replicated: dst = sum_j taps[|j|] src[i + j],
+// j = -W..W in that order. One invocation per PX_SIFT_BLUR_RUN outputs.
+struct SiftBlurPush {
+  PX_ADDR src;   // [h][w] float
+  PX_ADDR dst;   // [h][w] float
+  PX_ADDR taps;  // [W+1] float, normalised over -W..W
+  PX_UINT width, height;
+};
+
+// One invocation per pixel, all DoG levels 0..S-1: strict 3x3x3 maxima with
+// DoG >= threshold and minima with DoG <= -threshold, appended at `counter`.
+struct SiftExtremaPush {
+  PX_ADDR gauss;    // [S+3][h][w] float
+  PX_ADDR cand;     // [capacity] uvec2 out
+  PX_ADDR counter;  // [1] uint: extrema found (may exceed capacity: the host grows and reruns)
+  PX_UINT width, height, levels, capacity;
+  PX_FLOAT threshold;  // 0.8 * peak threshold, as VLFeat's first pass
+  PX_UINT pad;
+};
+
+struct SiftKeypoint {
+  PX_FLOAT x, y;    // octave pixels
+  PX_FLOAT sigma;   // octave pixels
+  PX_FLOAT s;       // refined level
+  PX_UINT level;    // DoG level of the extremum; gradients are taken on Gaussian level `level`
+  PX_UINT valid;    // 0: rejected by the contrast, edge or bounds test
+  PX_UINT ix, iy;   // the integer position the refinement ended at
+};
+
+// One invocation per candidate: up to 5 quadratic fits, moving by a pixel
+// while the offset exceeds 0.6, then the contrast and edge tests.
+struct SiftRefinePush {
+  PX_ADDR gauss;  // [S+3][h][w] float
+  PX_ADDR cand;   // [n] uvec2
+  PX_ADDR kps;    // [n] SiftKeypoint out
+  PX_UINT n, width, height, levels;
+  PX_FLOAT peak_threshold;  // |interpolated DoG| must exceed it
+  PX_FLOAT edge_threshold;  // r: (tr H)^2 / det H < (r + 1)^2 / r
+  PX_FLOAT sigma0;          // octave-relative sigma of level 0
+  PX_UINT pad;
+};
+
+// One workgroup (a subgroup) per keypoint: orientations (orient) or
+// descriptors (descriptor); lanes split the window's rows, the histograms are
+// summed with subgroupAdd (a fixed order: bit-identical reruns).
+struct SiftOrientPush {
+  PX_ADDR gauss;  // [S+3][h][w] float
+  PX_ADDR kps;    // [n] SiftKeypoint
+  PX_ADDR ori;    // [n] vec4 out
+  PX_UINT n, width, height, max_ori;
+};
+
+struct SiftDescriptorPush {
+  PX_ADDR gauss;  // [S+3][h][w] float
+  PX_ADDR kps;    // [n] SiftKeypoint
+  PX_ADDR ori;    // [n] vec4 (unread when upright)
+  PX_ADDR desc;   // [n * max_ori][32] uint out; empty slots are not written
+  PX_UINT n, width, height, max_ori;
+  PX_UINT upright;  // 1: one descriptor per keypoint at orientation 0
+  PX_UINT root;     // 1: RootSIFT (L1-normalise, square root), 0: L2
+};
+
+PX_SHADERIO_END
+
+#ifdef __cplusplus
+namespace px::shaderio {
+static_assert(sizeof(SiftResamplePush) == 40 && offsetof(SiftResamplePush, up) == 32);
+static_assert(sizeof(SiftBlurPush) == 32 && offsetof(SiftBlurPush, width) == 24);
+static_assert(sizeof(SiftExtremaPush) == 48 && offsetof(SiftExtremaPush, threshold) == 40);
+static_assert(sizeof(SiftKeypoint) == 32 && offsetof(SiftKeypoint, ix) == 24);
+static_assert(sizeof(SiftRefinePush) == 56 && offsetof(SiftRefinePush, sigma0) == 48);
+static_assert(sizeof(SiftOrientPush) == 40 && offsetof(SiftOrientPush, max_ori) == 36);
+static_assert(sizeof(SiftDescriptorPush) == 56 && offsetof(SiftDescriptorPush, root) == 52);
+
+inline constexpr KernelDecl<SiftResamplePush> kSiftResample{"sfm/sift_resample", 0,
+                                                             {PX_SIFT_WG_X, PX_SIFT_WG_Y, 1}};
+// Items: {ceil(w / RUN), h} along rows, {w, ceil(h / RUN)} along columns.
+inline constexpr KernelDecl<SiftBlurPush> kSiftBlur{"sfm/sift_blur", 0, {PX_SIFT_WG_X, PX_SIFT_WG_Y, 1}};
+inline constexpr KernelDecl<SiftExtremaPush> kSiftExtrema{"sfm/sift_extrema", 0,
+                                                          {PX_SIFT_WG_X, PX_SIFT_WG_Y, 1}};
+inline constexpr KernelDecl<SiftRefinePush> kSiftRefine{"sfm/sift_refine", 0, {PX_SIFT_WG, 1, 1}};
+// One workgroup per keypoint (per descriptor slot), PX_SPEC_SIFT_SG lanes.
+inline constexpr KernelDecl<SiftOrientPush> kSiftOrient{"sfm/sift_orient", 0, {0, 1, 1}};
+inline constexpr KernelDecl<SiftDescriptorPush> kSiftDescriptor{"sfm/sift_descriptor", 0, {0, 1, 1}};
+}  // namespace px::shaderio
+#endif
+#endif

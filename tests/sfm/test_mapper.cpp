@@ -108,7 +108,9 @@ TEST_CASE("Incremental mapping recovers a synthetic ring of cameras, focal inclu
   opt.ba.threads = 1;
   MapperReport rep = map_incremental(rec, s.pairs, opt);
   REQUIRE(rep.registered == 10);
-  CHECK(rep.points > 400);
+  // Each wrong match joins two tracks, whose shared images then drop out as
+  // ambiguous: ~130 swaps cost about a third of the 600 tracks.
+  CHECK(rep.points > 350);
   CHECK(rep.mean_reproj_error < 1.0);
   CHECK(rep.mean_track_length > 5);
   CHECK(rec.cameras.at(1).params[0] == Approx(500).epsilon(0.01));

@@ -23,7 +23,7 @@ struct RunArgs {
   sfm::PipelineOptions p;
   std::string video, camera_model = "SIMPLE_RADIAL", matcher = "exhaustive";
   double fps = 2;
-  bool json = false;
+  bool json = false, matcher_given = false;
 };
 
 json report_json(const sfm::PipelineReport& r) {
@@ -46,11 +46,9 @@ json report_json(const sfm::PipelineReport& r) {
 void run(RunArgs& a) {
   if (a.video.empty() == a.p.images.empty()) throw Error("sfm run: give exactly one of --images DIR or --video FILE");
   a.p.input.model = sfm::parse_model(a.camera_model, "invalid option --camera-model");
-  if (a.matcher == "exhaustive") a.p.matching.mode = sfm::PairMode::exhaustive;
-  else if (a.matcher == "sequential") a.p.matching.mode = sfm::PairMode::sequential;
-  else a.p.matching.mode = sfm::PairMode::list;
-  if (a.p.matching.mode == sfm::PairMode::list && a.p.matching.pair_list.empty())
-    throw Error("invalid option --matcher pairs: needs --pairs FILE");
+  a.p.pairs.mode = a.matcher == "exhaustive"   ? sfm::PairMode::exhaustive
+                  : a.matcher == "sequential" ? sfm::PairMode::sequential
+                                              : sfm::PairMode::list;
   if (!a.video.empty()) {
     // Frames of a video are one camera, matched in sequence unless told otherwise.
     sfm::VideoOptions vo;
@@ -58,6 +56,7 @@ void run(RunArgs& a) {
     a.p.images = (fs::path(a.p.out) / "frames").string();
     sfm::extract_frames(a.video, a.p.images, vo);
     a.p.input.single_camera = true;
+    if (a.matcher == "exhaustive" && !a.matcher_given) a.p.pairs.mode = sfm::PairMode::sequential;
   }
   sfm::PipelineReport r = sfm::run_pipeline(a.p);
   json j = report_json(r);
@@ -182,13 +181,17 @@ void add_sfm(Families& f) {
     cmd->add_option("--max-features", a->p.sift.max_num_features, "SIFT features kept per image (default 8192)");
     cmd->add_option("--max-image-size", a->p.sift.max_image_size, "Longer side SIFT sees, pixels (default 3200)");
     cmd->add_flag("--upright", a->p.sift.upright, "No orientation: for upright photo sets");
-    cmd->add_option("--matcher", a->matcher, "exhaustive (default), sequential (video) or pairs (--pairs)")
-        ->check(CLI::IsMember({"exhaustive", "sequential", "pairs"}));
-    cmd->add_option("--overlap", a->p.matching.overlap, "Sequential: match each image with the next N (default 10)");
-    cmd->add_option("--pairs", a->p.matching.pair_list, "Text file of image pairs 'NAME1 NAME2' per line");
+    auto* matcher = cmd->add_option("--matcher", a->matcher,
+                                    "exhaustive (default for photos), sequential (default for --video) or pairs")
+                        ->check(CLI::IsMember({"exhaustive", "sequential", "pairs"}));
+    cmd->add_option("--overlap", a->p.pairs.overlap, "Sequential: match each image with the next N (default 10)");
+    cmd->add_option("--pairs", a->p.pairs.list, "With --matcher pairs: text file of 'NAME1 NAME2' per line");
     cmd->add_flag("--deterministic", a->p.deterministic, "Bit-identical reruns (single-threaded bundle adjustment)");
     cmd->add_flag("--json", a->json, "Print the report as JSON on stdout");
-    cmd->callback([a] { run(*a); });
+    cmd->callback([a, matcher] {
+      a->matcher_given = matcher->count() > 0;
+      run(*a);
+    });
   }
   {
     auto model = std::make_shared<std::string>(), truth = std::make_shared<std::string>();

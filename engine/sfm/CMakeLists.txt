@@ -9,6 +9,6 @@ pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET GLOBAL libavformat libavcodec l
 px_add_shaders(sfm sift_resample.comp sift_blur.comp sift_extrema.comp sift_refine.comp sift_orient.comp
                sift_descriptor.comp)
 add_library(px_sfm STATIC types.cpp image_set.cpp video.cpp database.cpp model_io.cpp sift.cpp sift_reference.cpp
-            solvers.cpp two_view.cpp absolute_pose.cpp bundle.cpp tracks.cpp mapper.cpp evaluate.cpp preview.cpp)
+            solvers.cpp two_view.cpp absolute_pose.cpp bundle.cpp tracks.cpp mapper.cpp evaluate.cpp preview.cpp pipeline.cpp)
 target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
                       PRIVATE Ceres::ceres PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)

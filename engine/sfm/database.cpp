@@ -25,17 +25,6 @@ std::pair<uint32_t, uint32_t> pair_images(uint64_t id) {
   return {uint32_t(id / kMaxImageId), uint32_t(id % kMaxImageId)};
 }
 
-TwoViewGeometry TwoViewGeometry::inverted() const {
-  TwoViewGeometry g = *this;
-  for (Match& m : g.inliers) std::swap(m.i1, m.i2);
-  g.F.transposeInPlace();
-  g.E.transposeInPlace();
-  if (H.determinant() != 0) g.H = H.inverse();
-  g.cam2_from_cam1.q = cam2_from_cam1.q.conjugate();
-  g.cam2_from_cam1.t = -(g.cam2_from_cam1.q * cam2_from_cam1.t);
-  return g;
-}
-
 namespace {
 
 // COLMAP 3.8's tables, column for column.
@@ -338,7 +327,7 @@ void Database::write_two_view_geometry(uint32_t id1, uint32_t id2, const TwoView
   if (id1 == id2)
     sql_fail("two_view_geometries", strf("pair (%u, %u): an image is not paired with itself", id1, id2));
   const TwoViewGeometry g = id1 > id2 ? geometry.inverted() : geometry;
-  std::vector<uint32_t> rows = match_rows(g.inliers, false);
+  std::vector<uint32_t> rows = match_rows(g.inlier_matches, false);
   const RowMajor3 F = g.F, E = g.E, H = g.H;
   const Eigen::Quaterniond& q = g.cam2_from_cam1.q;
   const double qvec[4] = {q.w(), q.x(), q.y(), q.z()};
@@ -347,7 +336,7 @@ void Database::write_two_view_geometry(uint32_t id1, uint32_t id2, const TwoView
       "INSERT OR REPLACE INTO two_view_geometries(pair_id, rows, cols, data, config, F, E, H, qvec, tvec) "
       "VALUES(?, ?, 2, ?, ?, ?, ?, ?, ?, ?)");
   s.bind(1, int64_t(pair_id(id1, id2)));
-  s.bind(2, int64_t(g.inliers.size()));
+  s.bind(2, int64_t(g.inlier_matches.size()));
   s.bind_blob(3, rows.data(), rows.size() * sizeof(uint32_t));
   s.bind(4, int(g.config));
   s.bind_blob(5, F.data(), sizeof(double) * 9);
@@ -450,7 +439,7 @@ std::optional<TwoViewGeometry> Database::read_two_view_geometry(uint32_t id1, ui
   TwoViewGeometry g;
   int64_t rows = s.integer(0);
   if (rows > 0 && s.integer(1) != 2) sql_fail("two_view_geometries", what + ": expected 2 columns");
-  g.inliers = matches_of(s.blob<uint32_t>(2, rows, 2, what), false);
+  g.inlier_matches = matches_of(s.blob<uint32_t>(2, rows, 2, what), false);
   int64_t config = s.integer(3);
   if (config < 0 || config > int(TwoViewConfig::multiple))
     sql_fail("two_view_geometries", strf("%s: config %lld is not COLMAP's", what.c_str(), (long long)config));
@@ -469,6 +458,8 @@ std::optional<TwoViewGeometry> Database::read_two_view_geometry(uint32_t id1, ui
   double q[4];
   if (fixed(7, 4, "qvec", q)) g.cam2_from_cam1.q = Eigen::Quaterniond(q[0], q[1], q[2], q[3]);
   fixed(8, 3, "tvec", g.cam2_from_cam1.t.data());
+  g.has_pose = g.config == TwoViewConfig::calibrated || g.config == TwoViewConfig::uncalibrated ||
+               g.config == TwoViewConfig::planar || g.config == TwoViewConfig::panoramic;
   return id1 > id2 ? g.inverted() : g;
 }
 

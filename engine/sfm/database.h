@@ -24,6 +24,7 @@
 #include <utility>
 #include <vector>
 
+#include "sfm/two_view.h"
 #include "sfm/types.h"
 
 struct sqlite3;
@@ -34,27 +35,6 @@ constexpr uint64_t kMaxImageId = 2147483647;  // COLMAP's pair_id multiplier (2^
 uint64_t pair_id(uint32_t image_id1, uint32_t image_id2);
 std::pair<uint32_t, uint32_t> pair_images(uint64_t pair_id);  // (smaller, larger)
 
-// COLMAP's TwoViewGeometry::ConfigurationType.
-enum class TwoViewConfig : int {
-  undefined = 0,
-  degenerate = 1,
-  calibrated = 2,
-  uncalibrated = 3,
-  planar = 4,
-  panoramic = 5,
-  planar_or_panoramic = 6,
-  watermark = 7,
-  multiple = 8
-};
-
-struct TwoViewGeometry {
-  TwoViewConfig config = TwoViewConfig::undefined;
-  std::vector<Match> inliers;
-  Mat3 F = Mat3::Zero(), E = Mat3::Zero(), H = Mat3::Zero();
-  Pose cam2_from_cam1;  // relative pose, x2 = R x1 + t
-  // The same geometry seen from the second image (COLMAP's TwoViewGeometry::Invert).
-  TwoViewGeometry inverted() const;
-};
 
 class Database {
  public:

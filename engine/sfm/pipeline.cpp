@@ -21,12 +21,18 @@ namespace px::sfm {
 
 namespace fs = std::filesystem;
 
+void PairOptions::check() const {
+  check_option(overlap >= 1, "--overlap", "must be >= 1");
+  check_option(mode != PairMode::list || !list.empty(), "--pairs", "is required by --matcher pairs");
+}
+
 void PipelineOptions::check() const {
   check_option(!images.empty(), "--images", "is required");
   check_option(!out.empty(), "--out", "is required");
   input.check();
   sift.check();
   matching.check();
+  pairs.check();
   two_view.check();
   mapper.check();
 }
@@ -127,55 +133,55 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
     rep.features_s = t.seconds();
   }
 
-  // Matching and two-view geometry, pair by pair.
+  // Matching, then two-view geometry, in batches of pairs (each batch one
+  // transaction, so an interrupted run resumes at the last batch).
   std::vector<std::string> names;
   for (const Image& im : images) names.push_back(im.name);
-  std::vector<std::pair<size_t, size_t>> pairs = select_pairs(names, opt.matching);
+  const uint32_t n = uint32_t(images.size());
+  std::vector<ImagePair> pairs = opt.pairs.mode == PairMode::exhaustive  ? exhaustive_pairs(n)
+                                 : opt.pairs.mode == PairMode::sequential ? sequential_pairs(n, opt.pairs.overlap)
+                                                                          : read_pair_list(opt.pairs.list, names);
   rep.pairs = int(pairs.size());
   {
     Timer t;
-    std::set<std::pair<uint32_t, uint32_t>> matched, verified;
-    for (auto p : db.match_pairs()) matched.insert(p);
+    std::set<std::pair<uint32_t, uint32_t>> verified;
     for (auto p : db.geometry_pairs()) verified.insert(p);
-    DescriptorMatcher matcher(ctx, opt.matching);
-    std::map<uint32_t, FeatureSet> cache;  // the descriptors of the current block of pairs
-    auto features = [&](uint32_t id) -> const FeatureSet& {
-      auto it = cache.find(id);
-      if (it != cache.end()) return it->second;
-      if (cache.size() > 64) cache.clear();
-      FeatureSet& f = cache[id];
-      f.keypoints = db.read_keypoints(id);
-      f.descriptors = db.read_descriptors(id);
-      return f;
+    std::vector<ImagePair> todo;
+    for (ImagePair p : pairs)
+      if (!verified.count(std::minmax(images[p.first].id, images[p.second].id))) todo.push_back(p);
+    std::vector<FeatureSet> features(n);
+    std::vector<std::vector<Vec2>> points(n);
+    std::vector<char> loaded(n, 0);
+    auto load = [&](uint32_t i) {
+      if (loaded[i]) return;
+      features[i].keypoints = db.read_keypoints(images[i].id);
+      features[i].descriptors = db.read_descriptors(images[i].id);
+      for (const Keypoint& kp : features[i].keypoints) points[i].push_back({kp.x, kp.y});
+      loaded[i] = 1;
     };
-    Progress bar("matching", pairs.size(), "pairs");
+    Matcher matcher(ctx, opt.matching);
+    Progress bar("matching", pairs.size(), "pairs", pairs.size() - todo.size());
     double geometry_s = 0;
-    for (size_t k = 0; k < pairs.size(); ++k) {
-      const Image& a = images[pairs[k].first];
-      const Image& b = images[pairs[k].second];
-      auto key = std::minmax(a.id, b.id);
-      std::pair<uint32_t, uint32_t> id_pair{key.first, key.second};
-      if (!verified.count(id_pair)) {
-        std::vector<Match> m;
-        if (matched.count(id_pair)) {
-          m = db.read_matches(a.id, b.id);
-        } else {
-          m = matcher.match(features(a.id), features(b.id));
-          db.write_matches(a.id, b.id, m);
-        }
-        Timer tg;
-        const FeatureSet& fa = features(a.id);
-        const FeatureSet& fb = features(b.id);
-        std::vector<Vec2> pa, pb;
-        for (const Keypoint& kp : fa.keypoints) pa.push_back({kp.x, kp.y});
-        for (const Keypoint& kp : fb.keypoints) pb.push_back({kp.x, kp.y});
+    constexpr size_t kBatch = 64;
+    for (size_t b = 0; b < todo.size(); b += kBatch) {
+      std::span<const ImagePair> batch(todo.data() + b, std::min(kBatch, todo.size() - b));
+      for (ImagePair p : batch) load(p.first), load(p.second);
+      std::vector<std::vector<Match>> m = matcher.match_pairs(features, batch);
+      Timer tg;
+      Database::Transaction tx(db);
+      for (size_t k = 0; k < batch.size(); ++k) {
+        const Image& a = images[batch[k].first];
+        const Image& c = images[batch[k].second];
+        db.write_matches(a.id, c.id, m[k]);
         TwoViewOptions tv = opt.two_view;
-        tv.ransac.seed = uint32_t(k + 1);
-        db.write_two_view_geometry(a.id, b.id,
-                                   estimate_two_view(cameras.at(a.camera_id), pa, cameras.at(b.camera_id), pb, m, tv));
-        geometry_s += tg.seconds();
+        tv.ransac.seed = uint32_t(b + k + 1);
+        db.write_two_view_geometry(a.id, c.id,
+                                   estimate_two_view(cameras.at(a.camera_id), points[batch[k].first],
+                                                     cameras.at(c.camera_id), points[batch[k].second], m[k], tv));
       }
-      bar.update(k + 1);
+      tx.commit();
+      geometry_s += tg.seconds();
+      bar.update(pairs.size() - todo.size() + b + batch.size());
     }
     bar.finish();
     rep.geometry_s = geometry_s;

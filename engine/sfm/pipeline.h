@@ -19,12 +19,22 @@
 
 namespace px::sfm {
 
+// Which image pairs are matched.
+enum class PairMode { exhaustive, sequential, list };
+struct PairOptions {
+  PairMode mode = PairMode::exhaustive;
+  uint32_t overlap = 10;  // sequential: each image with the next N
+  std::string list;       // list: "NAME1 NAME2" per line (COLMAP's pair file)
+  void check() const;
+};
+
 struct PipelineOptions {
   std::string images;  // folder of photos
   std::string out;     // output folder (created)
   ImageSetOptions input;
   SiftOptions sift;
-  MatchingOptions matching;
+  MatchOptions matching;
+  PairOptions pairs;
   TwoViewOptions two_view;
   MapperOptions mapper;
   bool deterministic = false;  // one bundle-adjustment thread: bit-identical reruns

@@ -163,8 +163,21 @@ void estimate_pose(const Camera& c1, const Camera& c2, std::span<const Vec2> x1,
 
 }  // namespace
 
+TwoViewGeometry TwoViewGeometry::inverted() const {
+  TwoViewGeometry g = *this;
+  for (Match& m : g.inlier_matches) std::swap(m.i1, m.i2);
+  g.F.transposeInPlace();
+  g.E.transposeInPlace();
+  if (H.determinant() != 0) g.H = H.inverse();
+  g.cam2_from_cam1.q = cam2_from_cam1.q.conjugate();
+  g.cam2_from_cam1.t = -(g.cam2_from_cam1.q * cam2_from_cam1.t);
+  return g;
+}
+
 const char* config_name(TwoViewConfig c) {
   switch (c) {
+    case TwoViewConfig::undefined: return "undefined";
+    case TwoViewConfig::multiple: return "multiple";
     case TwoViewConfig::degenerate: return "degenerate";
     case TwoViewConfig::calibrated: return "calibrated";
     case TwoViewConfig::uncalibrated: return "uncalibrated";

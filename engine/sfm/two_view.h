@@ -14,14 +14,17 @@
 
 namespace px::sfm {
 
-enum class TwoViewConfig {
-  degenerate,           // too few inliers for any model
-  calibrated,           // E explains the matches (E inliers > min_E_F_inlier_ratio F inliers)
-  uncalibrated,         // F does and E does not (or no prior focal lengths)
-  planar,               // H explains most matches and decomposes with translation
-  panoramic,            // H explains most matches and is a rotation (no translation)
-  planar_or_panoramic,  // H explains most matches, no pose could be chosen
-  watermark,            // the inliers are a pure image translation along the border
+// COLMAP's TwoViewGeometry::ConfigurationType, with its numbers (database.db stores them).
+enum class TwoViewConfig : int {
+  undefined = 0,            // not estimated
+  degenerate = 1,           // too few inliers for any model
+  calibrated = 2,           // E explains the matches (E inliers > min_E_F_inlier_ratio F inliers)
+  uncalibrated = 3,         // F does and E does not (or no prior focal lengths)
+  planar = 4,               // H explains most matches and decomposes with translation
+  panoramic = 5,            // H explains most matches and is a rotation (no translation)
+  planar_or_panoramic = 6,  // H explains most matches, no pose could be chosen
+  watermark = 7,            // the inliers are a pure image translation along the border
+  multiple = 8,             // several models (COLMAP's multi-model estimation; read only)
 };
 const char* config_name(TwoViewConfig c);
 

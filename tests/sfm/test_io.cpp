@@ -270,7 +270,7 @@ TEST_CASE("sfm database: every table round-trips in COLMAP's schema and pair con
   for (auto& d : desc) d = uint8_t(rng());
   TwoViewGeometry g;
   g.config = TwoViewConfig::calibrated;
-  g.inliers = {{0, 1}, {2, 0}};
+  g.inlier_matches = {{0, 1}, {2, 0}};
   g.F << 0, -1e-3, 0.2, 1e-3, 0, -0.3, -0.2, 0.3, 1;
   g.E << 0, -1, 2, 1, 0, -3, -2, 3, 0;
   g.H << 1, 0.1, 5, 0, 1.2, -3, 1e-4, 0, 1;
@@ -372,7 +372,7 @@ TEST_CASE("sfm database: every table round-trips in COLMAP's schema and pair con
   auto back = db.read_two_view_geometry(3, 1);
   REQUIRE(back);
   CHECK(back->config == TwoViewConfig::calibrated);
-  CHECK(same(back->inliers, {{0, 1}, {2, 0}}));
+  CHECK(same(back->inlier_matches, {{0, 1}, {2, 0}}));
   CHECK((back->F - g.F).norm() < 1e-15);
   CHECK((back->E - g.E).norm() < 1e-15);
   CHECK((back->H - g.H).norm() < 1e-12);
@@ -380,7 +380,7 @@ TEST_CASE("sfm database: every table round-trips in COLMAP's schema and pair con
   CHECK((back->cam2_from_cam1.t - g.cam2_from_cam1.t).norm() < 1e-12);
   auto fwd = db.read_two_view_geometry(1, 3);
   REQUIRE(fwd);
-  CHECK(same(fwd->inliers, {{1, 0}, {0, 2}}));
+  CHECK(same(fwd->inlier_matches, {{1, 0}, {0, 2}}));
   CHECK((fwd->F - g.F.transpose()).norm() < 1e-15);
   // The inverse pose maps camera 3's frame back: composing both is the identity.
   Vec3 x(0.3, -1, 4);

@@ -1,6 +1,7 @@
 #include "sfm/sift.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 
 #include "core/error.h"
@@ -13,7 +14,6 @@ namespace px::sfm {
 
 namespace {
 
-constexpr uint32_t kTapRow = PX_SIFT_MAX_RADIUS + 1;
 constexpr uint32_t kDescWords = 32;
 
 uint32_t ceil_div(uint32_t a, uint32_t b) { return (a + b - 1) / b; }
@@ -51,22 +51,22 @@ ImageF sift_gray(const ImageU8& im) {
 
 SiftExtractor::SiftExtractor(gpu::Context& ctx, SiftOptions options) : ctx_(ctx), opt_(options) {
   opt_.check();
-  sg_ = ctx.features().subgroup_size;
-  if (sg_ < 4 || sg_ > 128 || (sg_ & (sg_ - 1)))
-    throw Error(strf("sift: subgroup size %u unsupported (needs a power of two in 4..128)", sg_));
 }
 
 void SiftExtractor::record_blur(gpu::Stream& s, uint64_t src, uint64_t dst, uint32_t w, uint32_t h,
                                 const sift::Plan& plan, size_t row) {
-  const uint32_t W = uint32_t(plan.taps[row].size()) - 1;
-  const uint64_t taps = taps_.addr<float>(row * kTapRow, W + 1), tmp = tmp_.addr<float>(0, uint64_t(w) * h);
-  auto pass = [&](uint32_t dir) {
-    return ctx_.kernel(shaderio::kSiftBlur, {{PX_SPEC_SIFT_RADIUS, W}, {PX_SPEC_SIFT_DIR, dir}});
-  };
-  s.dispatch(pass(0), gpu::Extent{ceil_div(w, PX_SIFT_BLUR_RUN), h}, {},
-             shaderio::SiftBlurPush{src, tmp, taps, w, h});
-  s.dispatch(pass(1), gpu::Extent{w, ceil_div(h, PX_SIFT_BLUR_RUN)}, {},
-             shaderio::SiftBlurPush{tmp, dst, taps, w, h});
+  const std::vector<float>& taps = plan.taps[row];
+  if (taps.size() > PX_SIFT_MAX_RADIUS + 1)
+    throw InternalError("sift: blur radius beyond PX_SIFT_MAX_RADIUS");
+  const uint64_t tmp = tmp_.addr<float>(0, uint64_t(w) * h);
+  gpu::Spec spec = {{PX_SPEC_SIFT_RADIUS, uint32_t(taps.size() - 1)}, {PX_SPEC_SIFT_DIR, 0}};
+  for (uint32_t j = 0; j < taps.size(); ++j)
+    spec.push_back({PX_SPEC_SIFT_TAP0 + j, std::bit_cast<uint32_t>(taps[j])});
+  const auto rows = ctx_.kernel(shaderio::kSiftBlur, spec);
+  spec[1].second = 1;
+  const auto cols = ctx_.kernel(shaderio::kSiftBlur, spec);
+  s.dispatch(rows, gpu::Extent{ceil_div(w, PX_SIFT_BLUR_RUN), h}, {}, shaderio::SiftBlurPush{src, tmp, w, h});
+  s.dispatch(cols, gpu::Extent{w, ceil_div(h, PX_SIFT_BLUR_RUN)}, {}, shaderio::SiftBlurPush{tmp, dst, w, h});
 }
 
 void SiftExtractor::record_pyramid(gpu::Stream& s, const sift::Plan& plan, size_t k) {
@@ -75,6 +75,7 @@ void SiftExtractor::record_pyramid(gpu::Stream& s, const sift::Plan& plan, size_
   const uint64_t plane = uint64_t(w) * h;
   auto level = [&](uint32_t p) { return gauss_.addr<float>(p * plane, plane); };
   auto resample = ctx_.kernel(shaderio::kSiftResample);
+  s.stage(strf("octave %d pyramid", oc.o));
   if (k == 0) {
     // Plane 1 holds the upsampled image until level 0 replaces it.
     uint64_t src = input_.address();
@@ -98,6 +99,7 @@ void SiftExtractor::record_pyramid(gpu::Stream& s, const sift::Plan& plan, size_
 void SiftExtractor::record_extrema(gpu::Stream& s, const sift::Plan& plan, size_t k) {
   const auto& oc = plan.octaves[k];
   const uint32_t w = oc.w, h = oc.h, S = plan.levels;
+  s.stage(strf("octave %d extrema", oc.o));
   s.fill(counter_, 0, 0, 4);
   s.dispatch(ctx_.kernel(shaderio::kSiftExtrema), gpu::Extent{w, h}, {},
              shaderio::SiftExtremaPush{gauss_.addr<float>(0, uint64_t(S + 3) * w * h),
@@ -120,7 +122,6 @@ FeatureSet SiftExtractor::extract(const ImageF& gray, sift::Trace* trace) {
   gpu::ensure_size(s, input_, im.pixels() * 4);
   gpu::ensure_size(s, gauss_, (S + 3) * plane0 * 4);
   gpu::ensure_size(s, tmp_, plane0 * 4);
-  gpu::ensure_size(s, taps_, plan.taps.size() * kTapRow * 4);
   gpu::ensure_size(s, counter_, 4);
   // Extrema beyond the capacity are counted, not stored: the octave reruns with room for them.
   capacity_ = std::max<uint32_t>({capacity_, 256, uint32_t(plane0 / 128)});
@@ -128,14 +129,15 @@ FeatureSet SiftExtractor::extract(const ImageF& gray, sift::Trace* trace) {
   std::vector<float> pix(im.pixels());
   for (int y = 0; y < im.height(); ++y) std::copy_n(im.row(y), im.width(), &pix[size_t(y) * im.width()]);
   input_.upload(pix);
-  std::vector<float> taps(plan.taps.size() * kTapRow, 0.f);
-  for (size_t r = 0; r < plan.taps.size(); ++r)
-    std::copy(plan.taps[r].begin(), plan.taps[r].end(), &taps[r * kTapRow]);
-  taps_.upload(taps);
 
+  // GPU milliseconds per stage, at log level debug.
+  auto log_stages = [](const gpu::Stream& st) {
+    for (const auto& [stage, ms] : st.timings()) log::debug("sift: %s %.1f ms", stage.c_str(), ms);
+  };
   record_pyramid(s, plan, 0);
   record_extrema(s, plan, 0);
   s.submit_and_wait();
+  log_stages(s);
   std::vector<sift::Detection> found;
   for (size_t k = 0; k < plan.octaves.size(); ++k) {
     const auto& oc = plan.octaves[k];
@@ -168,15 +170,17 @@ FeatureSet SiftExtractor::extract(const ImageF& gray, sift::Trace* trace) {
       gpu::ensure_size(s, desc_, n * nori * kDescWords * 4ull);
       const uint64_t gauss = gauss_.addr<float>(0, (S + 3) * plane), kps = kps_.address(),
                      ori = ori_.address();
+      s.stage(strf("octave %d refine", oc.o));
       s.dispatch(ctx_.kernel(shaderio::kSiftRefine), n, {},
                  shaderio::SiftRefinePush{gauss, cand_.address(), kps, n, w, h, S, float(opt_.peak_threshold),
                                           float(opt_.edge_threshold), float(plan.sigma0), 0});
-      const gpu::Spec sg = {{PX_SPEC_SIFT_SG, sg_}};
-      if (!opt_.upright)
-        s.dispatch_groups(ctx_.kernel(shaderio::kSiftOrient, sg, sg_), gpu::grid_1d(ctx_, n), {},
+      if (!opt_.upright) {
+        s.stage(strf("octave %d orientations", oc.o));
+        s.dispatch_groups(ctx_.kernel(shaderio::kSiftOrient), gpu::grid_1d(ctx_, n), {},
                           shaderio::SiftOrientPush{gauss, kps, ori, n, w, h, nori});
-      s.dispatch_groups(ctx_.kernel(shaderio::kSiftDescriptor, sg, sg_),
-                        gpu::grid_1d(ctx_, uint64_t(n) * nori), {},
+      }
+      s.stage(strf("octave %d descriptors", oc.o));
+      s.dispatch_groups(ctx_.kernel(shaderio::kSiftDescriptor), gpu::grid_1d(ctx_, uint64_t(n) * nori), {},
                         shaderio::SiftDescriptorPush{
                             gauss, kps, ori, desc_.address(), n, w, h, nori, opt_.upright ? 1u : 0u,
                             opt_.normalization == SiftOptions::Normalization::l1_root});
@@ -187,6 +191,7 @@ FeatureSet SiftExtractor::extract(const ImageF& gray, sift::Trace* trace) {
       record_extrema(s, plan, k + 1);
     }
     s.submit_and_wait();
+    log_stages(s);
     if (n == 0) continue;
     const auto kps = kps_.download<shaderio::SiftKeypoint>(n);
     const auto ori = opt_.upright ? std::vector<float>(4ull * n, -1.f) : ori_.download<float>(4ull * n);

@@ -95,11 +95,10 @@ class SiftExtractor {
                    size_t row);
   gpu::Context& ctx_;
   SiftOptions opt_;
-  uint32_t sg_;
   // input [h][w]; gauss [S+3][h][w] and tmp [h][w] at the first octave's size;
-  // taps [S+3][PX_SIFT_MAX_RADIUS+1]; counter [1]; cand [capacity] uvec2;
+  // counter [1]; cand [capacity] uvec2;
   // kps [n], ori [n], desc [n * orientations][32] for the octave at hand.
-  gpu::Buffer input_, gauss_, tmp_, taps_, counter_, cand_, kps_, ori_, desc_;
+  gpu::Buffer input_, gauss_, tmp_, counter_, cand_, kps_, ori_, desc_;
   uint32_t capacity_ = 0;
 };
 

@@ -20,13 +20,14 @@ PX_SHADERIO_BEGIN
 #define PX_SIFT_WG_X 16        // 2D image kernels
 #define PX_SIFT_WG_Y 4
 #define PX_SIFT_WG 64          // 1D kernels (refinement)
+#define PX_SIFT_KP_WG 16       // orient, descriptor: lanes per keypoint
 #define PX_SIFT_BLUR_RUN 8     // outputs per blur invocation, along the pass
-#define PX_SIFT_MAX_RADIUS 63  // blur half-width W; taps[W+1] per level
+#define PX_SIFT_MAX_RADIUS 47  // blur half-width W (45 at octave_resolution 1)
 #define PX_SIFT_MAX_ORI 4      // orientations per keypoint
 
 #define PX_SPEC_SIFT_RADIUS 0  // blur: half-width W (taps -W..W)
 #define PX_SPEC_SIFT_DIR 1     // blur: 0 along rows (x), 1 along columns (y)
-#define PX_SPEC_SIFT_SG 2      // orient, descriptor: workgroup = one subgroup of this size
+#define PX_SPEC_SIFT_TAP0 16   // blur: taps[j] (float bits) at id TAP0 + j, j = 0..W
 
 // Upsampling by 2 (VLFeat's: even samples copied, odd ones the mean of their
 // neighbours, rows then columns) or decimation by 2 (samples (2x, 2y)).
@@ -39,11 +40,11 @@ struct SiftResamplePush {
 };
 
 // One separable pass, edges replicated: dst = sum_j taps[|j|] src[i + j],
-// j = -W..W in that order. One invocation per PX_SIFT_BLUR_RUN outputs.
+// j = -W..W in that order (taps normalised over -W..W, specialization
+// constants). One invocation per PX_SIFT_BLUR_RUN outputs.
 struct SiftBlurPush {
-  PX_ADDR src;   // [h][w] float
-  PX_ADDR dst;   // [h][w] float
-  PX_ADDR taps;  // [W+1] float, normalised over -W..W
+  PX_ADDR src;  // [h][w] float
+  PX_ADDR dst;  // [h][w] float
   PX_UINT width, height;
 };
 
@@ -80,9 +81,9 @@ struct SiftRefinePush {
   PX_UINT pad;
 };
 
-// One workgroup (a subgroup) per keypoint: orientations (orient) or
-// descriptors (descriptor); lanes split the window's rows, the histograms are
-// summed with subgroupAdd (a fixed order: bit-identical reruns).
+// One workgroup per keypoint: orientations (orient) or descriptors
+// (descriptor); lanes split the window's rows, the per-lane histograms are
+// summed in a fixed order (bit-identical reruns).
 struct SiftOrientPush {
   PX_ADDR gauss;  // [S+3][h][w] float
   PX_ADDR kps;    // [n] SiftKeypoint
@@ -105,7 +106,7 @@ PX_SHADERIO_END
 #ifdef __cplusplus
 namespace px::shaderio {
 static_assert(sizeof(SiftResamplePush) == 40 && offsetof(SiftResamplePush, up) == 32);
-static_assert(sizeof(SiftBlurPush) == 32 && offsetof(SiftBlurPush, width) == 24);
+static_assert(sizeof(SiftBlurPush) == 24 && offsetof(SiftBlurPush, width) == 16);
 static_assert(sizeof(SiftExtremaPush) == 48 && offsetof(SiftExtremaPush, threshold) == 40);
 static_assert(sizeof(SiftKeypoint) == 32 && offsetof(SiftKeypoint, ix) == 24);
 static_assert(sizeof(SiftRefinePush) == 56 && offsetof(SiftRefinePush, sigma0) == 48);
@@ -119,9 +120,10 @@ inline constexpr KernelDecl<SiftBlurPush> kSiftBlur{"sfm/sift_blur", 0, {PX_SIFT
 inline constexpr KernelDecl<SiftExtremaPush> kSiftExtrema{"sfm/sift_extrema", 0,
                                                           {PX_SIFT_WG_X, PX_SIFT_WG_Y, 1}};
 inline constexpr KernelDecl<SiftRefinePush> kSiftRefine{"sfm/sift_refine", 0, {PX_SIFT_WG, 1, 1}};
-// One workgroup per keypoint (per descriptor slot), PX_SPEC_SIFT_SG lanes.
-inline constexpr KernelDecl<SiftOrientPush> kSiftOrient{"sfm/sift_orient", 0, {0, 1, 1}};
-inline constexpr KernelDecl<SiftDescriptorPush> kSiftDescriptor{"sfm/sift_descriptor", 0, {0, 1, 1}};
+// One workgroup per keypoint (per descriptor slot).
+inline constexpr KernelDecl<SiftOrientPush> kSiftOrient{"sfm/sift_orient", 0, {PX_SIFT_KP_WG, 1, 1}};
+inline constexpr KernelDecl<SiftDescriptorPush> kSiftDescriptor{"sfm/sift_descriptor", 0,
+                                                                {PX_SIFT_KP_WG, 1, 1}};
 }  // namespace px::shaderio
 #endif
 #endif

@@ -80,4 +80,4 @@ foreach(t gpu stereo splat nerf)
     ENVIRONMENT "PX_DEVICE=lavapipe;PX_VALIDATION=1;LP_NATIVE_VECTOR_WIDTH=512;PX_EXPECT_SUBGROUP=16;PX_PIPELINE_CACHE=${CMAKE_BINARY_DIR}/test-pipeline-cache-sg16"
     LABELS unit TIMEOUT 600)
 endforeach()
-px_add_test(sfm SOURCES sfm/test_types.cpp sfm/test_sift.cpp LIBS px_sfm)
+px_add_test(sfm SOURCES sfm/test_types.cpp sfm/test_sift.cpp sfm/test_matching.cpp LIBS px_sfm)

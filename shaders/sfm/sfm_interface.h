@@ -12,6 +12,8 @@
 //   desc   [n * max_ori][32] uint: 128 uint8 per descriptor, 4 per word, low
 //          byte first, COLMAP's (UBC) bin order; slot i * max_ori + j is
 //          keypoint i with orientation j
+//
+// Matching: descriptors as [n][8] uvec4 (the same 128 uint8 per descriptor).
 #ifndef PX_SFM_INTERFACE_H
 #define PX_SFM_INTERFACE_H
 #include "common/interface.h"
@@ -101,6 +103,18 @@ struct SiftDescriptorPush {
   PX_UINT root;     // 1: RootSIFT (L1-normalise, square root), 0: L2
 };
 
+#define PX_MATCH_QB 4        // queries per lane
+#define PX_SPEC_MATCH_SG 0   // match_nn: workgroup = one subgroup of this size
+
+// The two largest dot products of each query with the database: dot
+// products, not distances, so the host applies COLMAP's angle tests exactly.
+struct MatchPush {
+  PX_ADDR query;  // [nq][8] uvec4 descriptors
+  PX_ADDR db;     // [nd][8] uvec4 descriptors
+  PX_ADDR result; // [nq] uvec4 out: best dot, second-best dot, best index (~0u: none), 0
+  PX_UINT nq, nd;
+};
+
 PX_SHADERIO_END
 
 #ifdef __cplusplus
@@ -112,6 +126,7 @@ static_assert(sizeof(SiftKeypoint) == 32 && offsetof(SiftKeypoint, ix) == 24);
 static_assert(sizeof(SiftRefinePush) == 56 && offsetof(SiftRefinePush, sigma0) == 48);
 static_assert(sizeof(SiftOrientPush) == 40 && offsetof(SiftOrientPush, max_ori) == 36);
 static_assert(sizeof(SiftDescriptorPush) == 56 && offsetof(SiftDescriptorPush, root) == 52);
+static_assert(sizeof(MatchPush) == 32 && offsetof(MatchPush, nq) == 24);
 
 inline constexpr KernelDecl<SiftResamplePush> kSiftResample{"sfm/sift_resample", 0,
                                                              {PX_SIFT_WG_X, PX_SIFT_WG_Y, 1}};
@@ -124,6 +139,8 @@ inline constexpr KernelDecl<SiftRefinePush> kSiftRefine{"sfm/sift_refine", 0, {P
 inline constexpr KernelDecl<SiftOrientPush> kSiftOrient{"sfm/sift_orient", 0, {PX_SIFT_KP_WG, 1, 1}};
 inline constexpr KernelDecl<SiftDescriptorPush> kSiftDescriptor{"sfm/sift_descriptor", 0,
                                                                 {PX_SIFT_KP_WG, 1, 1}};
+// Items: one workgroup per PX_SPEC_MATCH_SG * PX_MATCH_QB queries.
+inline constexpr KernelDecl<MatchPush> kMatchNn{"sfm/match_nn", 0, {0, 1, 1}};
 }  // namespace px::shaderio
 #endif
 #endif

@@ -7,8 +7,9 @@ pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET GLOBAL sqlite3)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET GLOBAL exiv2)
 pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET GLOBAL libavformat libavcodec libswscale libavutil)
 px_add_shaders(sfm sift_resample.comp sift_blur.comp sift_extrema.comp sift_refine.comp sift_orient.comp
-               sift_descriptor.comp)
+               sift_descriptor.comp match_nn.comp)
 add_library(px_sfm STATIC types.cpp image_set.cpp video.cpp database.cpp model_io.cpp sift.cpp sift_reference.cpp
-            solvers.cpp two_view.cpp absolute_pose.cpp bundle.cpp tracks.cpp mapper.cpp evaluate.cpp preview.cpp pipeline.cpp)
+            matching.cpp solvers.cpp two_view.cpp absolute_pose.cpp bundle.cpp tracks.cpp mapper.cpp evaluate.cpp
+            preview.cpp pipeline.cpp)
 target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
                       PRIVATE Ceres::ceres PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)

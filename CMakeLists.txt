@@ -26,7 +26,7 @@ find_package(CLI11 REQUIRED)
 find_package(tinyxml2 REQUIRED)
 
 include(PxShaders)
-add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)
+add_compile_options(-Wall -Wextra)
 add_compile_definitions(PX_VERSION="${PROJECT_VERSION}")
 
 add_subdirectory(engine)

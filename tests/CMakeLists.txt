@@ -35,7 +35,7 @@ px_add_test(geometry SOURCES geometry/test_geometry.cpp LIBS px_geometry)
 px_add_test(io SOURCES io/test_image_io.cpp LIBS px_io)
 px_add_test(calib SOURCES calib/test_calib.cpp calib/test_calib_gpu.cpp LIBS px_calib nlohmann_json::nlohmann_json)
 px_add_test(calib_dataset SOURCES calib/test_calib_dataset.cpp LIBS px_calib DATASET)
-px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp LIBS px_gpu)
+px_add_test(gpu SOURCES gpu/test_runtime.cpp gpu/test_primitives.cpp gpu/test_kernel_decls.cpp LIBS px_gpu)
 px_add_test(active SOURCES active/test_active.cpp active/test_active_gpu.cpp active/test_active_scene.cpp LIBS px_active px_scene)
 px_add_test(learn SOURCES learn/test_learn.cpp LIBS px_learn)
 # End-to-end CLI checks of calib / active / points / training (bad input: exit 2, one stderr line).

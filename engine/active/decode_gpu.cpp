@@ -43,7 +43,6 @@ uint64_t binding_limit(gpu::Context& ctx, uint64_t max_binding) {
   return max_binding ? std::min(max_binding, range) : range;
 }
 
-gpu::Groups groups(gpu::Context& ctx, uint32_t n) { return gpu::grid_1d(ctx, (n + PX_ACTIVE_WG - 1) / PX_ACTIVE_WG); }
 
 }  // namespace
 
@@ -93,17 +92,23 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
   gpu::Buffer bc(ctx, cn_max * K * 4), bp(ctx, cn_max * 16);
   gpu::Buffer br(ctx, geo.reference ? cn_max * 4 : 16), bg(ctx, flags ? cn_max * 8 : 16), bprm(ctx, prm.size() * 4);
   bprm.upload(prm);
-  const auto& k = ctx.kernel({"active/sl_decode", 5, sizeof(SlDecodePush)});
+  auto k = ctx.kernel(shaderio::kSlDecode);
   std::vector<float> ph(size_t(n) * 4), g(flags ? size_t(n) * 2 : 0);
   for (int r0 = 0; r0 < h; r0 += rows) {
     const size_t p0 = size_t(r0) * w, cn = size_t(std::min(rows, h - r0)) * w;
     bc.upload(interleave(cap, 0, K, p0, cn));
     if (geo.reference) br.upload(std::span<const float>(geo.reference->data() + p0, cn));
     gpu::Stream s(ctx);
-    s.dispatch(k, groups(ctx, uint32_t(cn)),
+    s.dispatch(k, cn,
                {gpu::Bind(bc, 0, cn * K * 4), gpu::Bind(bp, 0, cn * 16), gpu::Bind(br), gpu::Bind(bg), gpu::Bind(bprm)},
-               SlDecodePush{uint32_t(cn), uint32_t(w), uint32_t(o.steps), uint32_t(o.gray_bits), o.min_modulation,
-                            float(o.period), flags, uint32_t(p0)});
+               shaderio::SlDecodePush{.n = uint32_t(cn),
+                                      .width = uint32_t(w),
+                                      .steps = uint32_t(o.steps),
+                                      .bits = uint32_t(o.gray_bits),
+                                      .min_modulation = o.min_modulation,
+                                      .period = float(o.period),
+                                      .flags = flags,
+                                      .first = uint32_t(p0)});
     s.submit_and_wait();
     bp.read(ph.data() + p0 * 4, cn * 16);
     if (flags) bg.read(g.data() + p0 * 2, cn * 8);
@@ -147,14 +152,14 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
   const uint64_t in_max = uint64_t(std::min(h, rows + halo)) * w;
   gpu::Buffer bq(ctx, in_max * 16 * freqs), bf(ctx, in_max * 16), bd(ctx, in_max * 4);
   gpu::Buffer out(ctx, o.flying ? uint64_t(rows) * w * 4 : 16), count(ctx, 16);
-  const TofDecodePush base{0,
-                           freqs,
-                           float(kLightSpeed / (4 * M_PI * o.f1)),
-                           float(dual ? kLightSpeed / (4 * M_PI * o.f2) : 0),
-                           float(unambiguous_range(o.f1)),
-                           float(dual ? unambiguous_range(o.f2) : 0),
-                           float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
-                           o.min_amplitude};
+  const shaderio::TofDecodePush base{.n = 0,
+                                     .freqs = freqs,
+                                     .scale1 = float(kLightSpeed / (4 * M_PI * o.f1)),
+                                     .scale2 = float(dual ? kLightSpeed / (4 * M_PI * o.f2) : 0),
+                                     .r1 = float(unambiguous_range(o.f1)),
+                                     .r2 = float(dual ? unambiguous_range(o.f2) : 0),
+                                     .range = float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
+                                     .min_amplitude = o.min_amplitude};
   std::vector<float> f(n * 4), d(n);
   for (int r0 = 0; r0 < h; r0 += rows) {
     const int r1 = std::min(h, r0 + rows);
@@ -162,18 +167,24 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
     const size_t cn = size_t(b - a) * w, p0 = size_t(a) * w;
     bq.upload(interleave(q1, 0, 4, p0, cn));
     if (dual) bq.upload(interleave(q2, 0, 4, p0, cn), cn * 4);
-    TofDecodePush push = base;
+    shaderio::TofDecodePush push = base;
     push.n = uint32_t(cn);
     gpu::Stream s(ctx);
     if (r0 == 0) s.fill(count, 0);
-    s.dispatch(ctx.kernel({"active/tof_decode", 3, sizeof(TofDecodePush)}), groups(ctx, uint32_t(cn)),
+    s.dispatch(ctx.kernel(shaderio::kTofDecode), cn,
                {gpu::Bind(bq, 0, cn * 16 * freqs), gpu::Bind(bf, 0, cn * 16), gpu::Bind(bd, 0, cn * 4)}, push);
     const size_t on = size_t(r1 - r0) * w;
     if (o.flying)
-      s.dispatch(ctx.kernel({"active/tof_flying", 3, sizeof(TofFlyingPush)}), groups(ctx, uint32_t(on)),
+      s.dispatch(ctx.kernel(shaderio::kTofFlying), on,
                  {gpu::Bind(bd, 0, cn * 4), gpu::Bind(out, 0, on * 4), gpu::Bind(count)},
-                 TofFlyingPush{uint32_t(w), uint32_t(h), o.flying_abs, o.flying_rel, uint32_t(a), uint32_t(b - a),
-                               uint32_t(r0 - a), uint32_t(r1 - r0)});
+                 shaderio::TofFlyingPush{.width = uint32_t(w),
+                                         .height = uint32_t(h),
+                                         .abs_m = o.flying_abs,
+                                         .rel = o.flying_rel,
+                                         .y0 = uint32_t(a),
+                                         .in_rows = uint32_t(b - a),
+                                         .out_first = uint32_t(r0 - a),
+                                         .out_rows = uint32_t(r1 - r0)});
     s.submit_and_wait();
     // The chunk's own rows (the halo rows belong to the neighbouring chunks).
     const size_t own = size_t(r0 - a) * w;

@@ -15,7 +15,7 @@ namespace px::active {
 struct SlGeometry {
   const ProjectorCamera* rig = nullptr;  // depth by triangulation (as depth_from_phase)
   const ImageF* reference = nullptr;     // reference plane's unwrapped phase: height (as height_from_phase)
-  ReferencePlane plane;
+  ReferencePlane plane{};
 };
 struct SlResult {
   Decoded phase;

@@ -26,16 +26,18 @@ ImageF rectify_gpu(gpu::Context& ctx, const ImageF& src, const Camera& cam, cons
   gpu::Buffer bs(ctx, pix.size() * 4), bd(ctx, out_plane * C * 4), bp(ctx, prm.size() * 4);
   bs.upload(pix);
   bp.upload(prm);
-  const auto& k = ctx.kernel({"calib/rectify", 0, sizeof(RectifyPush)});
+  auto k = ctx.kernel(shaderio::kRectify);
   gpu::Stream s(ctx);
   for (int c = 0; c < C; ++c) {
-    const RectifyPush push{bs.addr<float>(c * in_plane, in_plane), bd.addr<float>(c * out_plane, out_plane),
-                           bp.address(), uint32_t(src.width()), uint32_t(src.height()), uint32_t(width),
-                           uint32_t(height), border, 0};
-    s.dispatch(k,
-               {uint32_t((width + PX_RECTIFY_WG_X - 1) / PX_RECTIFY_WG_X),
-                uint32_t((height + PX_RECTIFY_WG_Y - 1) / PX_RECTIFY_WG_Y), 1},
-               {}, push);
+    s.dispatch(k, gpu::Extent{uint32_t(width), uint32_t(height)}, {},
+               shaderio::RectifyPush{.src = bs.addr<float>(c * in_plane, in_plane),
+                                     .dst = bd.addr<float>(c * out_plane, out_plane),
+                                     .params = bp.address(),
+                                     .src_w = uint32_t(src.width()),
+                                     .src_h = uint32_t(src.height()),
+                                     .dst_w = uint32_t(width),
+                                     .dst_h = uint32_t(height),
+                                     .border = border});
   }
   s.submit_and_wait();
   const auto out = bd.download<float>(out_plane * C);

@@ -11,7 +11,7 @@ Buffer::Buffer(Context& ctx, uint64_t bytes, Memory mem) : ctx_(&ctx), size_(byt
   if (bytes > ctx.features().max_allocation && ctx.features().max_allocation)
     throw Error(strf("buffer of %llu bytes exceeds the device's maximum allocation (%llu)",
                      (unsigned long long)bytes, (unsigned long long)ctx.features().max_allocation));
-  VkBufferCreateInfo bi{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
+  auto bi = vk_struct<VkBufferCreateInfo>(VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO);
   bi.size = bytes;
   bi.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT |
              VK_BUFFER_USAGE_TRANSFER_DST_BIT | VK_BUFFER_USAGE_SHADER_DEVICE_ADDRESS_BIT;
@@ -35,9 +35,9 @@ Buffer::Buffer(Context& ctx, uint64_t bytes, Memory mem) : ctx_(&ctx), size_(byt
       break;
   }
   uint32_t type = ctx.memory_type(req.memoryTypeBits, need, pref);
-  VkMemoryAllocateFlagsInfo fi{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_FLAGS_INFO};
+  auto fi = vk_struct<VkMemoryAllocateFlagsInfo>(VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_FLAGS_INFO);
   fi.flags = VK_MEMORY_ALLOCATE_DEVICE_ADDRESS_BIT;
-  VkMemoryAllocateInfo ai{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
+  auto ai = vk_struct<VkMemoryAllocateInfo>(VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO);
   ai.pNext = &fi;
   ai.allocationSize = req.size;
   ai.memoryTypeIndex = type;
@@ -85,7 +85,7 @@ Buffer& Buffer::operator=(Buffer&& o) noexcept {
 }
 
 uint64_t Buffer::address(uint64_t off) const {
-  VkBufferDeviceAddressInfo ai{VK_STRUCTURE_TYPE_BUFFER_DEVICE_ADDRESS_INFO};
+  auto ai = vk_struct<VkBufferDeviceAddressInfo>(VK_STRUCTURE_TYPE_BUFFER_DEVICE_ADDRESS_INFO);
   ai.buffer = buffer_;
   return vkGetBufferDeviceAddress(ctx_->device(), &ai) + off;
 }

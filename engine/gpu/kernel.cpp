@@ -62,14 +62,14 @@ Kernel::Kernel(Context& ctx, const KernelDesc& desc)
   std::vector<VkDescriptorSetLayoutBinding> binds(desc.buffers);
   for (uint32_t i = 0; i < desc.buffers; ++i)
     binds[i] = {i, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr};
-  VkDescriptorSetLayoutCreateInfo sl{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
+  auto sl = vk_struct<VkDescriptorSetLayoutCreateInfo>(VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO);
   sl.flags = VK_DESCRIPTOR_SET_LAYOUT_CREATE_PUSH_DESCRIPTOR_BIT_KHR;
   sl.bindingCount = desc.buffers;
   sl.pBindings = binds.data();
   PX_VK(vkCreateDescriptorSetLayout(device, &sl, nullptr, set_layout_.out()));
 
   VkPushConstantRange pr{VK_SHADER_STAGE_COMPUTE_BIT, 0, desc.push_size};
-  VkPipelineLayoutCreateInfo pl{VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO};
+  auto pl = vk_struct<VkPipelineLayoutCreateInfo>(VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO);
   pl.setLayoutCount = 1;
   VkDescriptorSetLayout set_layout = set_layout_.get();
   pl.pSetLayouts = &set_layout;
@@ -77,7 +77,7 @@ Kernel::Kernel(Context& ctx, const KernelDesc& desc)
   pl.pPushConstantRanges = &pr;
   PX_VK(vkCreatePipelineLayout(device, &pl, nullptr, layout_.out()));
 
-  VkShaderModuleCreateInfo mi{VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO};
+  auto mi = vk_struct<VkShaderModuleCreateInfo>(VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO);
   mi.codeSize = words.size() * 4;
   mi.pCode = words.data();
   Owned<VkShaderModule, vkDestroyShaderModule> module(device);
@@ -91,10 +91,10 @@ Kernel::Kernel(Context& ctx, const KernelDesc& desc)
   }
   VkSpecializationInfo si{uint32_t(entries.size()), entries.data(), values.size() * 4, values.data()};
 
-  VkPipelineShaderStageRequiredSubgroupSizeCreateInfo rs{
-      VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_REQUIRED_SUBGROUP_SIZE_CREATE_INFO};
-  VkComputePipelineCreateInfo ci{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
-  ci.stage = {VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO};
+  auto rs = vk_struct<VkPipelineShaderStageRequiredSubgroupSizeCreateInfo>(
+      VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_REQUIRED_SUBGROUP_SIZE_CREATE_INFO);
+  auto ci = vk_struct<VkComputePipelineCreateInfo>(VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO);
+  ci.stage = vk_struct<VkPipelineShaderStageCreateInfo>(VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO);
   ci.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
   ci.stage.module = module.get();
   ci.stage.pName = "main";

@@ -51,7 +51,7 @@ void Primitives::reduce(Stream& s, const Buffer& src, uint64_t n, Scalar type, R
   for (size_t level = 0;; ++level) {
     uint64_t nb = blocks_of(n);
     uint64_t out = nb == 1 ? dst.address(dst_index * 4) : scratch(s, level, nb).address();
-    s.dispatch_groups(k, grid_1d(ctx_, nb), {}, shaderio::ReducePush{in, out, uint32_t(n), 0});
+    s.dispatch_groups(k, grid_1d(ctx_, nb), {}, shaderio::ReducePush{.src = in, .dst = out, .n = uint32_t(n)});
     if (nb == 1) return;
     in = out;
     n = nb;
@@ -75,11 +75,11 @@ void Primitives::scan_level(Stream& s, uint64_t src, uint64_t dst, uint64_t n, S
     // Block sums, scanned exclusively (recursively) into block offsets.
     uint64_t sums = scratch(s, level, nb).address();
     auto r = ctx_.kernel(shaderio::kReduce, {{PX_SPEC_REDUCE_OP, 0}, {PX_SPEC_SCALAR, uint32_t(type)}});
-    s.dispatch_groups(r, grid_1d(ctx_, nb), {}, shaderio::ReducePush{src, sums, uint32_t(n), 0});
+    s.dispatch_groups(r, grid_1d(ctx_, nb), {}, shaderio::ReducePush{.src = src, .dst = sums, .n = uint32_t(n)});
     scan_level(s, sums, sums, nb, type, false, level + 1);
     offsets = sums;
   }
-  s.dispatch_groups(k, grid_1d(ctx_, nb), {}, shaderio::ScanPush{src, dst, offsets, uint32_t(n), 0});
+  s.dispatch_groups(k, grid_1d(ctx_, nb), {}, shaderio::ScanPush{.src = src, .dst = dst, .offsets = offsets, .n = uint32_t(n)});
 }
 
 }  // namespace px::gpu

@@ -28,7 +28,7 @@ std::array<double, 4> memory_costs(Context& ctx, uint32_t n, int reps) {
   std::array<double, 4> out{};
   for (uint32_t mode = 0; mode < 4; ++mode) {
     auto k = ctx.kernel(shaderio::kMemProbe, {{PX_SPEC_PROBE_MODE, mode}});
-    shaderio::GpuMemProbePush p{b4.address(), b1.address(), n, 0};
+    const shaderio::GpuMemProbePush p{.addr4 = b4.address(), .addr1 = b1.address(), .n = n};
     Stream s(ctx);
     auto once = [&] {
       s.stage("probe");

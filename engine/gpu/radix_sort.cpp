@@ -50,9 +50,16 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
   const uint32_t passes = (key_bits + 7) / 8;
   Groups grid = grid_1d(ctx_, nb);
   for (uint32_t pass = 0; pass < passes; ++pass) {
-    shaderio::RadixPush p{kin->address(), kout->address(), vin ? vin->address() : 0, vout ? vout->address() : 0,
-                hist_.address(), uint32_t(n), pass * 8, nb, block_keys_,
-                (1u << std::min(8u, key_bits - pass * 8)) - 1, 0};
+    const shaderio::RadixPush p{.keys_in = kin->address(),
+                                .keys_out = kout->address(),
+                                .vals_in = vin ? vin->address() : 0,
+                                .vals_out = vout ? vout->address() : 0,
+                                .hist = hist_.address(),
+                                .n = uint32_t(n),
+                                .shift = pass * 8,
+                                .num_blocks = nb,
+                                .block_keys = block_keys_,
+                                .digit_mask = (1u << std::min(8u, key_bits - pass * 8)) - 1};
     const Bind h = b(&hist_, hist_bytes);
     s.dispatch_groups(up, grid, {b(kin, key_bytes), h}, p);
     s.dispatch_groups(scan, {PX_RADIX_BINS, 1, 1}, {h}, p);

@@ -20,6 +20,15 @@ class GpuError : public std::runtime_error {
 const char* vk_result_name(VkResult r);
 
 namespace gpu {
+
+// A zeroed Vulkan structure with its sType set (pNext null): what
+// `VkX x{VK_STRUCTURE_TYPE_X}` meant, without a missing-initializer warning.
+template <class T>
+T vk_struct(VkStructureType type) {
+  T s{};
+  s.sType = type;
+  return s;
+}
 // A device-owned Vulkan handle, destroyed with `Destroy` when it goes out of
 // scope: every handle is owned from the moment it is created, so a throw
 // between two creations leaks nothing. Move-only.

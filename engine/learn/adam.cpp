@@ -30,16 +30,19 @@ void Adam::step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool ze
   params.check_range(0, n_ * 4);
   grads.check_range(0, n_ * 4);
   const AdamStep c = next_step();
-  AdamPush p{};
-  p.params = params.address();
-  p.grads = grads.address();
-  p.m = m_.address();
-  p.v = v_.address();
-  p.beta1 = c.beta1, p.beta2 = c.beta2, p.eps = c.eps, p.bias1 = c.bias1, p.bias2 = c.bias2;
-  p.n = uint32_t(n_);
-  p.lr = lr >= 0 ? lr : opt_.lr;
-  const gpu::Kernel& k = ctx_.kernel({"learn/adam", 0, sizeof(AdamPush), {{PX_SPEC_ADAM_ZERO, zero_grads ? 1u : 0u}}});
-  if (p.n) s.dispatch(k, gpu::grid_1d(ctx_, (p.n + PX_ADAM_WG - 1) / PX_ADAM_WG), {}, p);
+  auto k = ctx_.kernel(shaderio::kAdam, {{PX_SPEC_ADAM_ZERO, zero_grads ? 1u : 0u}});
+  s.dispatch(k, n_, {},
+             shaderio::AdamPush{.params = params.address(),
+                                .grads = grads.address(),
+                                .m = m_.address(),
+                                .v = v_.address(),
+                                .n = uint32_t(n_),
+                                .beta1 = c.beta1,
+                                .beta2 = c.beta2,
+                                .eps = c.eps,
+                                .bias1 = c.bias1,
+                                .bias2 = c.bias2,
+                                .lr = lr >= 0 ? lr : opt_.lr});
 }
 
 AdamStep Adam::next_step() {

@@ -35,7 +35,6 @@ void TrainOptions::check() const {
 namespace {
 constexpr uint32_t kActWidth[10] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN,
                                     PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
-uint32_t div_up(uint64_t a, uint32_t b) { return uint32_t((a + b - 1) / b); }
 }  // namespace
 
 struct GpuField::Bufs {
@@ -178,13 +177,13 @@ void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind 
     }
     b.acts_ok = true;
   }
-  const auto& k = ctx_.kernel({"nerf/field_fwd", PX_NERF_FWD_BINDINGS, sizeof(FieldPush),
-                               {{PX_NERF_SPEC_SAVE, save ? 1u : 0u},
-                                {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u},
-                                {PX_NERF_SPEC_HALF, half ? 1u : 0u}}});
-  FieldPush p{count, weights_address(params), n, grid_floats(model_.grid)};
+  auto k = ctx_.kernel(shaderio::kFieldFwd, {{PX_NERF_SPEC_SAVE, save ? 1u : 0u},
+                                             {PX_NERF_SPEC_DENSITY, density_only ? 1u : 0u},
+                                             {PX_NERF_SPEC_HALF, half ? 1u : 0u}});
+  const shaderio::FieldPush p{
+      .count = count, .weights = weights_address(params), .n = n, .grid_floats = grid_floats(model_.grid)};
   auto act = [&](int i) { return save ? Bind(b.acts[i]) : out; };
-  s.dispatch(k, gpu::grid_1d(ctx_, div_up(n, PX_NERF_FIELD_WG)),
+  s.dispatch(k, n,
              {Bind(b.grid), Bind(params), samples, out, act(0), act(1), act(2), act(3), act(4),
               half ? Bind(b.half_grid) : Bind(params)},
              p);
@@ -193,68 +192,109 @@ void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind 
 void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stages) {
   auto& b = *b_;
   if (stages) s.stage("field_bwd");
-  static const char* names[3] = {"nerf/field_bwd", "nerf/field_bwd_atomic", "nerf/field_bwd_det"};
-  const auto& kb = ctx_.kernel({names[int(mode)], PX_NERF_BWD_BINDINGS, sizeof(FieldBwdPush)});
-  FieldBwdPush p{b.grad_grid.address(), b.total.address(), weights_address(b.params), cap, grid_floats(model_.grid)};
+  static constexpr const shaderio::KernelDecl<shaderio::FieldBwdPush>* decls[3] = {
+      &shaderio::kFieldBwd, &shaderio::kFieldBwdAtomic, &shaderio::kFieldBwdDet};
+  auto kb = ctx_.kernel(*decls[int(mode)]);
+  const shaderio::FieldBwdPush p{.grid_grad = b.grad_grid.address(),
+                                 .count = b.total.address(),
+                                 .weights = weights_address(b.params),
+                                 .cap = cap,
+                                 .grid_floats = grid_floats(model_.grid)};
   auto& A = b.acts;
-  s.dispatch(kb, gpu::grid_1d(ctx_, div_up(cap, PX_NERF_FIELD_WG)),
+  s.dispatch(kb, cap,
              {Bind(b.grid), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]),
               Bind(A[5]), Bind(A[6]), Bind(A[7]), Bind(A[8]), Bind(A[9])},
              p);
   if (stages) s.stage("wgrad");
   // 16x16 dW tiles; the 4-output layer uses 4x16 (TILE = 1).
-  auto kw = [&](uint32_t tile) -> const gpu::Kernel& {
-    return ctx_.kernel({"nerf/wgrad", 3, sizeof(WgradPush), {{PX_NERF_SPEC_TILE, tile}}});
-  };
+  auto kw = [&](uint32_t tile) { return ctx_.kernel(shaderio::kWgrad, {{PX_NERF_SPEC_TILE, tile}}); };
   const uint32_t outs[5] = {PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
   const uint32_t ins[5] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN};
   const int delta[5] = {5, 6, 7, 8, 9}, act[5] = {0, 1, 2, 3, 4};
   const uint32_t off[5] = {PX_NERF_WD1, PX_NERF_WD2, PX_NERF_WC1, PX_NERF_WC2, PX_NERF_WC3};
   for (int l = 0; l < 5; ++l) {
-    WgradPush w{0, 0, b.total.address(), outs[l], ins[l], off[l], 0, 1.f, 0};
+    const shaderio::WgradPush w{.partials = 0,
+                                .grad = 0,
+                                .count = b.total.address(),
+                                .outs = outs[l],
+                                .ins = ins[l],
+                                .w_offset = off[l],
+                                .pass = 0,
+                                .scale = 1.f};
     uint32_t tile = outs[l] >= 16 ? 4 : 1;
-    s.dispatch(kw(tile), gpu::Groups{(outs[l] / (4 * tile)) * (ins[l] / 16), 1, 1},
-               {Bind(A[delta[l]]), Bind(A[act[l]]), Bind(b.partials)}, w);
+    // One group per (4 * tile) x 16 tile of dW.
+    s.dispatch_groups(kw(tile), gpu::Groups{(outs[l] / (4 * tile)) * (ins[l] / 16), 1, 1},
+                      {Bind(A[delta[l]]), Bind(A[act[l]]), Bind(b.partials)}, w);
   }
-  WgradPush w{b.partials.address(), b.grad_mlp.address(), b.total.address(), 0, 0, 0, 1, 1.f, 0};
-  s.dispatch(kw(4), gpu::grid_1d(ctx_, div_up(PX_NERF_MLP_PARAMS / 4, PX_NERF_WGRAD_CHUNKS)),
-             {Bind(A[5]), Bind(A[0]), Bind(b.partials)}, w);
+  const shaderio::WgradPush w{.partials = b.partials.address(),
+                              .grad = b.grad_mlp.address(),
+                              .count = b.total.address(),
+                              .outs = 0,
+                              .ins = 0,
+                              .w_offset = 0,
+                              .pass = 1,
+                              .scale = 1.f};
+  s.dispatch(kw(4), PX_NERF_MLP_PARAMS / 4, {Bind(A[5]), Bind(A[0]), Bind(b.partials)}, w);  // one lane per vec4
 }
 
 void GpuField::record_adam(Stream& s, uint32_t step) {
   auto& b = *b_;
   bool det = mode_ == GradMode::fixed;
-  const auto& k = ctx_.kernel(
-      {"nerf/adam", 0, sizeof(AdamPush),
-       {{PX_NERF_SPEC_DET, det ? 1u : 0u}, {PX_NERF_SPEC_EMA, ema_on_ ? 1u : 0u}, {PX_NERF_SPEC_HALF, half_on_ ? 1u : 0u}}});
+  auto k = ctx_.kernel(shaderio::kNerfAdam, {{PX_NERF_SPEC_DET, det ? 1u : 0u},
+                                             {PX_NERF_SPEC_EMA, ema_on_ ? 1u : 0u},
+                                             {PX_NERF_SPEC_HALF, half_on_ ? 1u : 0u}});
   // Debiased EMA (tiny-cuda-nn's): e_t = (e_{t-1} d (1 - d^(t-1)) + p_t (1 - d)) / (1 - d^t), so e_1 = p_1.
   const double d = opt_.ema_decay;
   float lr = opt_.lr;
   if (step >= opt_.decay_start) lr *= std::pow(opt_.decay_base, float((step - opt_.decay_start) / opt_.decay_interval));
-  AdamPush p{b.params.address(), b.grad_grid.address(), b.grad_mlp.address(), b.mv.address(),
-             uint32_t(model_.params.size()), grid_floats(model_.grid),
-             float(1.0 / (1.0 - std::pow(double(opt_.beta1), step))),
-             float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
-             lr, opt_.beta1, opt_.beta2, opt_.eps, det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f, opt_.l2,
-             b.ema.address(), float(d * (1 - std::pow(d, step - 1))), float(1 - d),
-             float(1 / (1 - std::pow(d, step))), 0.f, half_on_ ? b.half_grid.address() : 0, b.steps.address()};
-  s.dispatch(k, gpu::grid_1d(ctx_, div_up(model_.params.size() / 4, PX_NERF_ADAM_WG)), {}, p);
+  const shaderio::NerfAdamPush p{.params = b.params.address(),
+                                 .grad_grid = b.grad_grid.address(),
+                                 .grad_mlp = b.grad_mlp.address(),
+                                 .mv = b.mv.address(),
+                                 .n = uint32_t(model_.params.size()),
+                                 .grid_floats = grid_floats(model_.grid),
+                                 .c1 = float(1.0 / (1.0 - std::pow(double(opt_.beta1), step))),
+                                 .c2 = float(1.0 / (1.0 - std::pow(double(opt_.beta2), step))),
+                                 .lr = lr,
+                                 .beta1 = opt_.beta1,
+                                 .beta2 = opt_.beta2,
+                                 .eps = opt_.eps,
+                                 .grid_scale = det ? float(1.0 / PX_NERF_FIXED_SCALE) : 1.f,
+                                 .l2 = opt_.l2,
+                                 .ema = b.ema.address(),
+                                 .ema_a = float(d * (1 - std::pow(d, step - 1))),
+                                 .ema_b = float(1 - d),
+                                 .ema_c = float(1 / (1 - std::pow(d, step))),
+                                 .half_grid = half_on_ ? b.half_grid.address() : 0,
+                                 .steps = b.steps.address()};
+  s.dispatch(k, model_.params.size() / 4, {}, p);  // one invocation per vec4 of parameters
 }
 
 void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel,
                             uint32_t n_cams, const Buffer& cams, uint32_t cap, bool use_occ, const MarchOut& out) {
   auto& b = *b_;
   const Config& c = model_.config;
-  MarchPush p{cams.address(), use_occ ? b.occ_bits.address() : 0, out.rays.address(), out.samples.address(),
-              out.counts.address(), out.total.address(), n_rays, n_cams, seed, cap,
-              c.occ_res, c.cascades(), opt_.max_steps_per_ray, first_pixel,
-              c.cone_angle, c.min_step(), 0.f, c.aabb_scale};
-  gpu::Groups g = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
-  s.dispatch(ctx_.kernel({"nerf/march", 0, sizeof(MarchPush), {{PX_NERF_SPEC_PASS, 0}, {PX_NERF_SPEC_TRAIN, train}}}),
-             g, {}, p);
+  const shaderio::MarchPush p{.cameras = cams.address(),
+                              .occ_bits = use_occ ? b.occ_bits.address() : 0,
+                              .rays = out.rays.address(),
+                              .samples = out.samples.address(),
+                              .counts = out.counts.address(),
+                              .total = out.total.address(),
+                              .n_rays = n_rays,
+                              .n_cameras = n_cams,
+                              .seed = seed,
+                              .cap = cap,
+                              .occ_res = c.occ_res,
+                              .cascades = c.cascades(),
+                              .max_steps = opt_.max_steps_per_ray,
+                              .first_pixel = first_pixel,
+                              .cone_angle = c.cone_angle,
+                              .min_step = c.min_step(),
+                              .near = 0.f,
+                              .aabb_scale = c.aabb_scale};
+  s.dispatch(ctx_.kernel(shaderio::kMarch, {{PX_NERF_SPEC_PASS, 0}, {PX_NERF_SPEC_TRAIN, train}}), n_rays, {}, p);
   prim_.scan(s, out.counts, out.counts, n_rays, gpu::Scalar::u32, true);
-  s.dispatch(ctx_.kernel({"nerf/march", 0, sizeof(MarchPush), {{PX_NERF_SPEC_PASS, 1}, {PX_NERF_SPEC_TRAIN, train}}}),
-             g, {}, p);
+  s.dispatch(ctx_.kernel(shaderio::kMarch, {{PX_NERF_SPEC_PASS, 1}, {PX_NERF_SPEC_TRAIN, train}}), n_rays, {}, p);
 }
 
 void GpuField::ensure_split(uint32_t cap, uint32_t rays) {
@@ -276,12 +316,19 @@ void GpuField::ensure_split(uint32_t cap, uint32_t rays) {
 void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix, const Buffer& src_rays,
                             const Buffer& src_samples) {
   auto& b = *b_;
-  SplitPush p{src_rays.address(), src_samples.address(), b.carry.address(), b.s_counts.address(),
-              b.s_rays.address(), b.s_samples.address(), b.s_total.address(), n_rays, prefix, phase};
-  const gpu::Groups g = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
-  s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 0}}}), g, {}, p);
+  const shaderio::SplitPush p{.src_rays = src_rays.address(),
+                              .src_samples = src_samples.address(),
+                              .carry = b.carry.address(),
+                              .counts = b.s_counts.address(),
+                              .rays = b.s_rays.address(),
+                              .samples = b.s_samples.address(),
+                              .total = b.s_total.address(),
+                              .n_rays = n_rays,
+                              .prefix = prefix,
+                              .phase = phase};
+  s.dispatch(ctx_.kernel(shaderio::kSplit, {{PX_NERF_SPEC_PASS, 0}}), n_rays, {}, p);
   prim_.scan(s, b.s_counts, b.s_counts, n_rays, gpu::Scalar::u32, true);
-  s.dispatch(ctx_.kernel({"nerf/split", 0, sizeof(SplitPush), {{PX_NERF_SPEC_PASS, 1}}}), g, {}, p);
+  s.dispatch(ctx_.kernel(shaderio::kSplit, {{PX_NERF_SPEC_PASS, 1}}), n_rays, {}, p);
 }
 
 void GpuField::record_two_phase(Stream& s, uint32_t n_rays, uint32_t prefix, const Buffer& rays,
@@ -322,10 +369,23 @@ std::vector<uint32_t> marched_counts(const std::vector<uint32_t>& rays) {
 void GpuField::record_count(Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, uint32_t n_rays,
                             uint32_t seed, bool carry_out, bool carry_in) {
   auto& b = *b_;
-  CompositePush p{rays.address(), samples.address(), raw.address(), 0, 0, b.used.address(), n_rays, seed, 1.f, 0,
-                  0.f, 0.f, 0.f, 0, carry_out || carry_in ? b.carry.address() : 0, carry_in ? 1u : 0u};
-  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 2}}}),
-             gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.cams)}, p);
+  const shaderio::CompositePush p{.rays = rays.address(),
+                                  .samples = samples.address(),
+                                  .raw = raw.address(),
+                                  .d_raw = 0,
+                                  .pixels = 0,
+                                  .dst = b.used.address(),
+                                  .n_rays = n_rays,
+                                  .seed = seed,
+                                  .grad_scale = 1.f,
+                                  .loss = 0,
+                                  .bg_r = 0.f,
+                                  .bg_g = 0.f,
+                                  .bg_b = 0.f,
+                                  .random_bg = 0,
+                                  .carry = carry_out || carry_in ? b.carry.address() : 0,
+                                  .carry_in = carry_in ? 1u : 0u};
+  s.dispatch(ctx_.kernel(shaderio::kComposite, {{PX_NERF_SPEC_TRAIN, 2}}), n_rays, {Bind(b.cams)}, p);
 }
 
 // One sample point (32 B) and one value per occupancy cell.
@@ -337,33 +397,45 @@ void GpuField::ensure_occ_scratch(uint32_t cells) {
   }
 }
 
+shaderio::OccPush GpuField::occ_push(uint32_t seed, bool all) const {
+  const auto& b = *b_;
+  const Config& c = model_.config;
+  return {.density = b.occ_density.address(),
+          .bits = b.occ_bits.address(),
+          .samples = b.occ_samples.address(),
+          .values = b.occ_values.address(),
+          .mean = b.occ_mean.address(),
+          .res = c.occ_res,
+          .cascades = c.cascades(),
+          .seed = seed,
+          .all = all ? 1u : 0u,
+          .decay = opt_.occ_decay,
+          .min_step = c.min_step(),
+          .threshold = opt_.occ_threshold};
+}
+
 void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field, bool all) {
   auto& b = *b_;
   const Config& c = model_.config;
   uint32_t cells = uint32_t(model_.occ_density.size());
   ensure_occ_scratch(cells);
-  OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
-            b.occ_mean.address(), c.occ_res, c.cascades(), seed, all ? 1u : 0u, opt_.occ_decay, c.min_step(),
-            opt_.occ_threshold, 0};
-  auto k = [&](uint32_t pass) -> const gpu::Kernel& {
-    return ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, pass}}});
-  };
-  const gpu::Groups g = gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG));
+  const shaderio::OccPush p = occ_push(seed, all);
+  auto k = [&](uint32_t pass) { return ctx_.kernel(shaderio::kOccUpdate, {{PX_NERF_SPEC_PASS, pass}}); };
   if (use_field) {
     // The sparse set draws among the cells above the current threshold
     // (occupancy_update_with draws its own samples).
     if (!all) prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
-    s.dispatch(k(0), g, {}, p);
+    s.dispatch(k(0), cells, {}, p);
     // One dispatch per cascade keeps each binding under maxStorageBufferRange.
     uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res, n = all ? per : per / 2;
     for (uint32_t k = 0; k < c.cascades(); ++k)
       record_field(s, b.params, Bind(b.occ_samples, k * per * 32, n * 32), Bind(b.occ_values, k * per * 4, n * 4), 0,
                    uint32_t(n), false, true, half_on_);
   }
-  s.dispatch(k(1), g, {}, p);
-  if (!all) s.dispatch(k(2), g, {}, p);
+  s.dispatch(k(1), cells, {}, p);
+  if (!all) s.dispatch(k(2), cells, {}, p);
   prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
-  s.dispatch(k(3), gpu::grid_1d(ctx_, div_up(cells / 32, PX_NERF_OCC_WG)), {}, p);
+  s.dispatch(k(3), cells / 32, {}, p);  // one invocation per word of bits
 }
 
 void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed, bool all) {
@@ -373,12 +445,8 @@ void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& de
   ensure_occ_scratch(cells);
   {
     Stream s(ctx_);
-    OccPush p{b.occ_density.address(), b.occ_bits.address(), b.occ_samples.address(), b.occ_values.address(),
-              b.occ_mean.address(), c.occ_res, c.cascades(), seed, all ? 1u : 0u, opt_.occ_decay, c.min_step(),
-              opt_.occ_threshold, 0};
     if (!all) prim_.reduce(s, b.occ_density, cells, gpu::Scalar::f32, gpu::ReduceOp::sum, b.occ_mean);
-    s.dispatch(ctx_.kernel({"nerf/occ_update", 0, sizeof(OccPush), {{PX_NERF_SPEC_PASS, 0}}}),
-               gpu::grid_1d(ctx_, div_up(cells, PX_NERF_OCC_WG)), {}, p);
+    s.dispatch(ctx_.kernel(shaderio::kOccUpdate, {{PX_NERF_SPEC_PASS, 0}}), cells, {}, occ_push(seed, all));
     s.submit_and_wait();
   }
   const uint32_t per = c.occ_res * c.occ_res * c.occ_res;
@@ -552,19 +620,36 @@ StepStats GpuField::step() {
           record_count(st, b.s_rays, b.s_samples, b.s_raw, n_rays, seed, carry_out, carry_in);
         });
   }
-  const gpu::Groups ray_groups = gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG));
   prim_.scan(s, b.used, b.used, n_rays, gpu::Scalar::u32, true);
-  CompactPush kp{b.m_rays.address(), b.m_samples.address(), b.used.address(), b.rays.address(),
-                 b.samples.address(), b.total.address(), n_rays, cap};
-  s.dispatch(ctx_.kernel({"nerf/compact", 0, sizeof(CompactPush)}), ray_groups, {}, kp);
+  s.dispatch(ctx_.kernel(shaderio::kCompact), n_rays, {},
+             shaderio::CompactPush{.src_rays = b.m_rays.address(),
+                                   .src_samples = b.m_samples.address(),
+                                   .used = b.used.address(),
+                                   .rays = b.rays.address(),
+                                   .samples = b.samples.address(),
+                                   .total = b.total.address(),
+                                   .n_rays = n_rays,
+                                   .cap = cap});
   s.stage("field_fwd");
   record_field(s, b.params, b.samples, b.raw, b.total.address(), cap, true, false, half_on_);
   s.stage("composite");
-  CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), b.pixels.address(),
-                   b.loss.address(), n_rays, seed, 1.f / float(n_rays), uint32_t(opt_.loss),
-                   opt_.bg[0], opt_.bg[1], opt_.bg[2], (has_alpha_ && opt_.random_bg) ? 1u : 0u};
-  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}), ray_groups,
-             {Bind(b.cams)}, cp);
+  const shaderio::CompositePush cp{.rays = b.rays.address(),
+                                   .samples = b.samples.address(),
+                                   .raw = b.raw.address(),
+                                   .d_raw = b.d_raw.address(),
+                                   .pixels = b.pixels.address(),
+                                   .dst = b.loss.address(),
+                                   .n_rays = n_rays,
+                                   .seed = seed,
+                                   .grad_scale = 1.f / float(n_rays),
+                                   .loss = uint32_t(opt_.loss),
+                                   .bg_r = opt_.bg[0],
+                                   .bg_g = opt_.bg[1],
+                                   .bg_b = opt_.bg[2],
+                                   .random_bg = (has_alpha_ && opt_.random_bg) ? 1u : 0u,
+                                   .carry = 0,
+                                   .carry_in = 0};
+  s.dispatch(ctx_.kernel(shaderio::kComposite, {{PX_NERF_SPEC_TRAIN, 1}}), n_rays, {Bind(b.cams)}, cp);
   record_backward(s, cap, mode_, true);
   s.stage("adam");
   record_adam(s, step);
@@ -627,13 +712,26 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
       if (total <= b.cap || n == 1) break;
       n = std::max(1u, n / 2);
     }
-    const auto& kc = ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 0}}});
-    const gpu::Groups groups = gpu::grid_1d(ctx_, div_up(n, PX_NERF_RAY_WG));
+    auto kc = ctx_.kernel(shaderio::kComposite, {{PX_NERF_SPEC_TRAIN, 0}});
     auto composite = [&](Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, bool carry_out,
                          bool carry_in) {
-      CompositePush cp{rays.address(), samples.address(), raw.address(), 0, 0, out.address(), n, 0, 1.f, 0,
-                       bg[0], bg[1], bg[2], 0, carry_out || carry_in ? b.carry.address() : 0, carry_in ? 1u : 0u};
-      s.dispatch(kc, groups, {Bind(b.rcam)}, cp);
+      s.dispatch(kc, n, {Bind(b.rcam)},
+                 shaderio::CompositePush{.rays = rays.address(),
+                                         .samples = samples.address(),
+                                         .raw = raw.address(),
+                                         .d_raw = 0,
+                                         .pixels = 0,
+                                         .dst = out.address(),
+                                         .n_rays = n,
+                                         .seed = 0,
+                                         .grad_scale = 1.f,
+                                         .loss = 0,
+                                         .bg_r = bg[0],
+                                         .bg_g = bg[1],
+                                         .bg_b = bg[2],
+                                         .random_bg = 0,
+                                         .carry = carry_out || carry_in ? b.carry.address() : 0,
+                                         .carry_in = carry_in ? 1u : 0u});
     };
     const uint32_t marched = b.total.download<uint32_t>(1)[0];
     if (prefix == 0) {
@@ -768,11 +866,24 @@ std::vector<float> GpuField::composite_train(const std::vector<std::vector<RaySa
   b.rays.write(info.data(), info.size() * 4);
   b.samples.write(smp.data(), smp.size() * 4);
   b.raw.write(raw.data(), raw.size() * 4);
-  CompositePush cp{b.rays.address(), b.samples.address(), b.raw.address(), b.d_raw.address(), pixels.address(),
-                   b.loss.address(), n_rays, 0, 1.f, 0, bg[0], bg[1], bg[2], 0};
   Stream s(ctx_);
-  s.dispatch(ctx_.kernel({"nerf/composite", 1, sizeof(CompositePush), {{PX_NERF_SPEC_TRAIN, 1}}}),
-             gpu::grid_1d(ctx_, div_up(n_rays, PX_NERF_RAY_WG)), {Bind(b.rcam)}, cp);
+  s.dispatch(ctx_.kernel(shaderio::kComposite, {{PX_NERF_SPEC_TRAIN, 1}}), n_rays, {Bind(b.rcam)},
+             shaderio::CompositePush{.rays = b.rays.address(),
+                                     .samples = b.samples.address(),
+                                     .raw = b.raw.address(),
+                                     .d_raw = b.d_raw.address(),
+                                     .pixels = pixels.address(),
+                                     .dst = b.loss.address(),
+                                     .n_rays = n_rays,
+                                     .seed = 0,
+                                     .grad_scale = 1.f,
+                                     .loss = 0,
+                                     .bg_r = bg[0],
+                                     .bg_g = bg[1],
+                                     .bg_b = bg[2],
+                                     .random_bg = 0,
+                                     .carry = 0,
+                                     .carry_in = 0});
   s.submit_and_wait();
   loss = b.loss.download<float>(n_rays);
   return b.d_raw.download<float>(uint64_t(total) * 4);

@@ -143,6 +143,7 @@ class GpuField {
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field, bool all);
   void ensure_occ_scratch(uint32_t cells);
+  shaderio::OccPush occ_push(uint32_t seed, bool all) const;
   // Two-phase evaluation (SplitPush): buffers for one segment per ray, the
   // copy of a segment of every marched ray (phase 0 the prefix, 1 the open
   // rest), and both phases over the segment buffers: field(s, count), then

@@ -12,6 +12,10 @@
 
 namespace px::nerf {
 
+// The shader-interface records that are also host data.
+using shaderio::NerfCamera;
+using shaderio::NerfGrid;
+
 using Vec3 = std::array<float, 3>;
 
 // Where a scene's world sits in grid space (the unit cube of aabb_scale 1):

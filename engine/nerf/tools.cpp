@@ -246,17 +246,18 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
 
 double peak_fma_gflops(gpu::Context& ctx) {
   const uint32_t groups = 512, iters = 4096;
-  gpu::Buffer dst(ctx, groups * 64 * 4);
-  const auto& k = ctx.kernel({"nerf/fma_peak", 0, sizeof(FmaPush)});
+  gpu::Buffer dst(ctx, groups * PX_NERF_FMA_WG * 4);
+  auto k = ctx.kernel(shaderio::kFmaPeak);
   double best = 0;
   for (int rep = 0; rep < 3; ++rep) {
     gpu::Stream s(ctx);
     s.stage("fma");
-    s.dispatch(k, gpu::Groups{groups, 1, 1}, {}, FmaPush{dst.address(), iters, 0.999f, 0.001f, 0});
+    s.dispatch(k, groups * PX_NERF_FMA_WG, {},
+               shaderio::FmaPush{.dst = dst.address(), .iters = iters, .mul = 0.999f, .add = 0.001f});
     Timer t;
     s.submit_and_wait();
     double ms = s.total_ms() > 0 ? s.total_ms() : t.ms();
-    double flops = double(groups) * 64 * iters * 8 * 4 * 2;
+    double flops = double(groups) * PX_NERF_FMA_WG * iters * 8 * 4 * 2;
     best = std::max(best, flops / (ms * 1e6));
   }
   return best;

@@ -99,8 +99,8 @@ void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const In
   m.depth.upload(d);
   if (color) m.color.upload(c);
 
-  TsdfAllocPush ap{};
-  TsdfIntegratePush ip{};
+  shaderio::TsdfAllocPush ap{};
+  shaderio::TsdfIntegratePush ip{};
   Eigen::Matrix3d Rt = R.transpose();
   Eigen::Vector3d tc = -Rt * trel;
   for (int i = 0; i < 3; ++i) {
@@ -115,8 +115,7 @@ void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const In
 
   gpu::Stream s(m.ctx);
   s.fill(m.counters, 0, 4, 8);  // list and out-of-range counts; the block count persists
-  s.dispatch(m.ctx.kernel({"points/tsdf_alloc", PX_TSDF_ALLOC_BINDINGS, sizeof(TsdfAllocPush)}),
-             gpu::grid_1d(m.ctx, (px + PX_TSDF_WG - 1) / PX_TSDF_WG),
+  s.dispatch(m.ctx.kernel(shaderio::kTsdfAlloc), px,
              {gpu::Bind(m.depth), gpu::Bind(m.keys), gpu::Bind(m.slot_block), gpu::Bind(m.stamp), gpu::Bind(m.list), gpu::Bind(m.counters),
               gpu::Bind(m.block_key)},
              ap);
@@ -134,8 +133,7 @@ void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const In
   gpu::Stream s2(m.ctx);
   m.reserve(s2, m.blocks);
   ip.n_list = n_list, ip.colored = color ? 1u : 0u;
-  s2.dispatch(m.ctx.kernel({"points/tsdf_integrate", PX_TSDF_INTEGRATE_BINDINGS, sizeof(TsdfIntegratePush)}),
-              gpu::grid_1d(m.ctx, n_list * kVoxels / PX_TSDF_WG),
+  s2.dispatch(m.ctx.kernel(shaderio::kTsdfIntegrate), uint64_t(n_list) * kVoxels,
               {gpu::Bind(m.slot_block), gpu::Bind(m.list), gpu::Bind(m.block_key), gpu::Bind(m.depth), gpu::Bind(color ? m.color : m.depth),
                gpu::Bind(m.planes[0]), gpu::Bind(m.planes[1]), gpu::Bind(m.planes[2]), gpu::Bind(m.planes[3]), gpu::Bind(m.planes[4])},
               ip);

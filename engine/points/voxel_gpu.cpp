@@ -31,20 +31,31 @@ std::vector<Eigen::Vector3d> voxel_downsample_gpu(gpu::Context& ctx, const io::P
   gpu::Buffer pos(ctx, 12ull * n), keys(ctx, 4ull * n), vals(ctx, 4ull * n), flags(ctx, 4ull * n), seg(ctx, 4ull * n), out(ctx, 12ull * n);
   pos.upload(rel);
   gpu::Stream s(ctx);
-  auto groups = gpu::grid_1d(ctx, (n + PX_VOXEL_WG - 1) / PX_VOXEL_WG);
   s.stage("voxel keys");
-  s.dispatch(ctx.kernel({"points/voxel_keys", 0, sizeof(VoxelKeyPush)}), groups, {},
-             VoxelKeyPush{pos.address(), keys.address(), vals.address(), float(1.0 / voxel), uint32_t(ext.x()), uint32_t(ext.y()), n});
+  s.dispatch(ctx.kernel(shaderio::kVoxelKeys), n, {},
+             shaderio::VoxelKeyPush{.pos = pos.address(),
+                                    .keys = keys.address(),
+                                    .vals = vals.address(),
+                                    .inv_voxel = float(1.0 / voxel),
+                                    .nx = uint32_t(ext.x()),
+                                    .ny = uint32_t(ext.y()),
+                                    .n = n});
   s.stage("sort");
   gpu::RadixSort sorter(ctx);
   sorter.sort(s, keys, &vals, n, false, bits);
   s.stage("runs");
-  s.dispatch(ctx.kernel({"points/voxel_flags", 0, sizeof(VoxelFlagPush)}), groups, {}, VoxelFlagPush{keys.address(), flags.address(), n, 0});
+  s.dispatch(ctx.kernel(shaderio::kVoxelFlags), n, {},
+             shaderio::VoxelFlagPush{.keys = keys.address(), .flags = flags.address(), .n = n});
   gpu::Primitives prim(ctx);
   prim.scan(s, flags, seg, n, gpu::Scalar::u32, false);
   s.stage("centroids");
-  s.dispatch(ctx.kernel({"points/voxel_centroid", 0, sizeof(VoxelCentroidPush)}), groups, {},
-             VoxelCentroidPush{pos.address(), vals.address(), flags.address(), seg.address(), out.address(), n, 0});
+  s.dispatch(ctx.kernel(shaderio::kVoxelCentroid), n, {},
+             shaderio::VoxelCentroidPush{.pos = pos.address(),
+                                         .vals = vals.address(),
+                                         .flags = flags.address(),
+                                         .seg = seg.address(),
+                                         .dst = out.address(),
+                                         .n = n});
   s.submit_and_wait();
   uint32_t voxels = seg.download<uint32_t>(1, n - 1)[0] + flags.download<uint32_t>(1, n - 1)[0];
   std::vector<float> c = out.download<float>(3ull * voxels);

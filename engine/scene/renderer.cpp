@@ -117,7 +117,7 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
   const int w = k.width, h = k.height;
   // Raster camera: ss x the output grid; with distortion, a pinhole covering
   // every undistorted ray of the output image.
-  ViewParams base{};
+  shaderio::ViewParams base{};
   base.k[0] = float(k.fx), base.k[1] = float(k.fy), base.k[2] = float(k.cx), base.k[3] = float(k.cy);
   base.dist[0] = float(k.dist.k1), base.dist[1] = float(k.dist.k2), base.dist[2] = float(k.dist.p1);
   base.dist[3] = float(k.dist.p2);
@@ -143,7 +143,7 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
   base.size[0] = uint32_t(w), base.size[1] = uint32_t(h), base.size[2] = rw, base.size[3] = rh;
 
   // The projector's view: a pinhole rastered at its pattern pixels.
-  ViewParams proj{};
+  shaderio::ViewParams proj{};
   uint64_t np = 1;
   if (projector_) {
     const io::Intrinsics& pk = projector_->intrinsics;
@@ -158,53 +158,73 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
   }
   gpu::Buffer pzbuf(ctx_, np * 4), pidbuf(ctx_, np * 4);
 
-  const gpu::Kernel& kr = ctx_.kernel({"scene/raster", 0, sizeof(RasterPush), {}});
-  const gpu::Kernel& ks = ctx_.kernel({"scene/resolve", 0, sizeof(ResolvePush), {}});
+  auto kr = ctx_.kernel(shaderio::kRaster);
+  auto ks = ctx_.kernel(shaderio::kResolve);
   const uint64_t npx = uint64_t(w) * h, nr = uint64_t(rw) * rh;
   std::vector<ViewImages> out;
   gpu_ms_ = raster_ms_ = resolve_ms_ = 0;
   for (size_t first = 0; first < c2w.size(); first += kBatch) {
     size_t n = std::min(kBatch, c2w.size() - first);
-    std::vector<ViewParams> vps(n, base);
+    std::vector<shaderio::ViewParams> vps(n, base);
     for (size_t i = 0; i < n; ++i) {
       put_rows(vps[i].c2w, c2w[first + i]);
       put_rows(vps[i].w2c, c2w[first + i].inverse());
     }
     if (projector_) vps.push_back(proj);
-    gpu::Buffer views(ctx_, vps.size() * sizeof(ViewParams));
+    gpu::Buffer views(ctx_, vps.size() * sizeof(shaderio::ViewParams));
     views.upload(vps);
     gpu::Buffer zbuf(ctx_, nr * 4), idbuf(ctx_, nr * 4);
     gpu::Buffer color(ctx_, n * npx * 16, gpu::Memory::device), geom(ctx_, n * npx * 16), inst(ctx_, n * npx * 4);
     gpu::Stream s(ctx_);
-    gpu::Groups rg = gpu::grid_1d(ctx_, (ntris_ + PX_SCENE_RASTER_WG - 1) / PX_SCENE_RASTER_WG);
-    gpu::Groups sg{uint32_t((w + PX_SCENE_RESOLVE_WG - 1) / PX_SCENE_RESOLVE_WG),
-                   uint32_t((h + PX_SCENE_RESOLVE_WG - 1) / PX_SCENE_RESOLVE_WG), 1};
     if (projector_) {  // its triangle ids, for shadows
       s.stage("raster");
       s.fill(pzbuf, 0x7f800000u);
       s.fill(pidbuf, PX_SCENE_NO_TRI);
-      RasterPush rp{verts_.address(), tris_.address(), views.address(), pzbuf.address(), pidbuf.address(),
-                    uint32_t(ntris_), uint32_t(n), 0, 0};
-      s.dispatch(kr, rg, {}, rp);
+      shaderio::RasterPush rp{.verts = verts_.address(),
+                              .tris = tris_.address(),
+                              .views = views.address(),
+                              .zbuf = pzbuf.address(),
+                              .idbuf = pidbuf.address(),
+                              .ntris = uint32_t(ntris_),
+                              .view = uint32_t(n),
+                              .pass = 0};
+      s.dispatch(kr, ntris_, {}, rp);
       rp.pass = 1;
-      s.dispatch(kr, rg, {}, rp);
+      s.dispatch(kr, ntris_, {}, rp);
     }
     for (size_t i = 0; i < n; ++i) {
       s.stage("raster");
       s.fill(zbuf, 0x7f800000u);
       s.fill(idbuf, PX_SCENE_NO_TRI);
-      RasterPush rp{verts_.address(), tris_.address(), views.address(), zbuf.address(), idbuf.address(),
-                    uint32_t(ntris_), uint32_t(i), 0, 0};
-      s.dispatch(kr, rg, {}, rp);
+      shaderio::RasterPush rp{.verts = verts_.address(),
+                              .tris = tris_.address(),
+                              .views = views.address(),
+                              .zbuf = zbuf.address(),
+                              .idbuf = idbuf.address(),
+                              .ntris = uint32_t(ntris_),
+                              .view = uint32_t(i),
+                              .pass = 0};
+      s.dispatch(kr, ntris_, {}, rp);
       rp.pass = 1;
-      s.dispatch(kr, rg, {}, rp);
+      s.dispatch(kr, ntris_, {}, rp);
       s.stage("resolve");
-      ResolvePush sp{verts_.address(), tris_.address(), views.address(), zbuf.address(), idbuf.address(),
-                     materials_.address(), tex_info_.address(), texels_.address(), env_.address(),
-                     color.address(i * npx * 16), geom.address(i * npx * 16), inst.address(i * npx * 4),
-                     pidbuf.address(), pattern_.address(), uint32_t(i),
-                     projector_ ? uint32_t(n) : PX_SCENE_NO_PROJECTOR};
-      s.dispatch(ks, sg, {}, sp);
+      s.dispatch(ks, gpu::Extent{uint32_t(w), uint32_t(h)}, {},
+                 shaderio::ResolvePush{.verts = verts_.address(),
+                                       .tris = tris_.address(),
+                                       .views = views.address(),
+                                       .zbuf = zbuf.address(),
+                                       .idbuf = idbuf.address(),
+                                       .materials = materials_.address(),
+                                       .tex_info = tex_info_.address(),
+                                       .texels = texels_.address(),
+                                       .env = env_.address(),
+                                       .color = color.address(i * npx * 16),
+                                       .geom = geom.address(i * npx * 16),
+                                       .inst = inst.address(i * npx * 4),
+                                       .pidbuf = pidbuf.address(),
+                                       .pattern = pattern_.address(),
+                                       .view = uint32_t(i),
+                                       .projector = projector_ ? uint32_t(n) : PX_SCENE_NO_PROJECTOR});
     }
     s.submit_and_wait();
     gpu_ms_ += s.total_ms();

@@ -13,6 +13,10 @@
 
 namespace px::splat {
 
+using shaderio::ProjectedSplat;
+using shaderio::SplatFrame;
+using shaderio::SplatPush;
+
 std::array<float, 3> Camera::center() const {
   return {-(R[0] * t[0] + R[3] * t[1] + R[6] * t[2]), -(R[1] * t[0] + R[4] * t[1] + R[7] * t[2]),
           -(R[2] * t[0] + R[5] * t[1] + R[8] * t[2])};
@@ -70,7 +74,7 @@ void Renderer::set_model(const Model& m) {
   grads_ = gpu::Buffer();  // allocated by the first backward pass that writes gradients
   if (!flat.empty()) params_.upload(flat);
   uint64_t n1 = std::max<uint64_t>(n_, 1);
-  proj_ = gpu::Buffer(ctx_, n1 * 48);
+  proj_ = gpu::Buffer(ctx_, n1 * sizeof(ProjectedSplat));
   counts_ = gpu::Buffer(ctx_, n1 * 4);
   offsets_ = gpu::Buffer(ctx_, n1 * 4);
   densify_ = gpu::Buffer(ctx_, n1 * 8);
@@ -163,13 +167,13 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
   prepare_ms_.clear();
   write_frame();
   if (n_ == 0) return 0;
-  SplatPush push{frame_.address(), uint32_t(n_), 0};
+  const SplatPush push{.frame = frame_.address(), .n = uint32_t(n_)};
   s.stage("projection");
   const uint64_t pbytes = param_floats() * 4;
   const bool bind = gpu::use_bindings(ctx_, opt_.bindings, pbytes, "splat project_fwd");
-  s.dispatch(ctx_.kernel({"splat/project_fwd", 3, sizeof(SplatPush), {{PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}}),
-             gpu::grid_1d(ctx_, (n_ + 255) / 256),
-             {gpu::clamped_bind(ctx_, params_, pbytes), gpu::clamped_bind(ctx_, proj_, n_ * 48), gpu::clamped_bind(ctx_, counts_, n_ * 4)},
+  s.dispatch(ctx_.kernel(shaderio::kProjectFwd, {{PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}), n_,
+             {gpu::clamped_bind(ctx_, params_, pbytes), gpu::clamped_bind(ctx_, proj_, n_ * sizeof(ProjectedSplat)),
+              gpu::clamped_bind(ctx_, counts_, n_ * 4)},
              push);
   prim_.scan(s, counts_, offsets_, n_, gpu::Scalar::u32, true);
   s.submit_and_wait();
@@ -191,30 +195,27 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
 }
 
 void Renderer::record_forward(gpu::Stream& s) {
-  SplatPush push{frame_.address(), uint32_t(n_), 0};
+  SplatPush push{.frame = frame_.address(), .n = uint32_t(n_)};
   s.fill(ranges_, 0);
   uint32_t tiles = uint32_t(ranges_.size() / 8);
   if (m_ > 0) {
     s.stage("binning");
-    s.dispatch(ctx_.kernel({"splat/emit_keys", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+    s.dispatch(ctx_.kernel(shaderio::kEmitKeys), n_, {}, push);
     s.stage("sort");
     sort_.sort(s, keys_, &vals_, m_, false, key_bits());
     push.n = uint32_t(m_);
-    s.dispatch(ctx_.kernel({"splat/tile_ranges", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (m_ + 255) / 256), {},
-               push);
+    s.dispatch(ctx_.kernel(shaderio::kTileRanges), m_, {}, push);
   }
   s.stage("blend");
   push.n = tiles;
-  s.dispatch(raster_kernel("splat/rasterize_fwd"), gpu::grid_1d(ctx_, tiles), {}, push);
+  s.dispatch_groups(raster_kernel(shaderio::kRasterizeFwd), gpu::grid_1d(ctx_, tiles), {}, push);  // a tile per group
 }
 
 void Renderer::record_l1(gpu::Stream& s, float weight) {
   // l1_weight lives in the frame: patch that one float.
   frame_.write(&weight, 4, offsetof(SplatFrame, l1_weight));
-  SplatPush push{frame_.address(), pixels(), 0};
   s.stage("loss");
-  s.dispatch(ctx_.kernel({"splat/loss_l1", 0, sizeof(SplatPush)}), gpu::grid_1d(ctx_, (pixels() + 255) / 256), {},
-             push);
+  s.dispatch(ctx_.kernel(shaderio::kLossL1), pixels(), {}, SplatPush{.frame = frame_.address(), .n = pixels()});
 }
 
 void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, const gpu::Buffer& target,
@@ -227,16 +228,21 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
   tmp.check_range(0, P * 60);
   mom.check_range(0, P * 60);
   parts.check_range(0, P * 4);
-  SplatSsimPush push{pred.address(), target.address(), tmp.address(), mom.address(), grad.address(),
-                     parts.address(), w, h, 0, weight};
+  const shaderio::SplatSsimPush push{.pred = pred.address(),
+                                     .target = target.address(),
+                                     .tmp = tmp.address(),
+                                     .mom = mom.address(),
+                                     .grad = grad.address(),
+                                     .parts = parts.address(),
+                                     .width = w,
+                                     .height = h,
+                                     .weight = weight};
   const uint32_t bind = gpu::use_bindings(ctx, bindings, P * 60, strf("splat D-SSIM at %ux%u", w, h).c_str());
   auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return gpu::clamped_bind(ctx, x, bytes); };
   auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
   for (uint32_t pass = 0; pass < 4; ++pass) {
     uint64_t threads = pass == 1 || pass == 3 ? runs(h, w) : runs(w, h);
-    s.dispatch(ctx.kernel({"splat/loss_ssim", 6, sizeof(SplatSsimPush),
-                           {{PX_SPEC_SSIM_PASS, pass}, {PX_SPEC_SSIM_BIND, bind}}}),
-               gpu::grid_1d(ctx, (threads + PX_SPLAT_WG - 1) / PX_SPLAT_WG),
+    s.dispatch(ctx.kernel(shaderio::kLossSsim, {{PX_SPEC_SSIM_PASS, pass}, {PX_SPEC_SSIM_BIND, bind}}), threads,
                {b(pred, P * 16), b(target, P * 16), b(tmp, P * 60), b(mom, P * 60), b(grad, P * 16), b(parts, P * 4)},
                push);
   }
@@ -253,29 +259,29 @@ void Renderer::record_dssim(gpu::Stream& s, float weight) {
 }
 
 // Blending kernels: one workgroup = one full subgroup per tile.
-const gpu::Kernel& Renderer::raster_kernel(const char* name) const {
+gpu::TypedKernel<SplatPush> Renderer::raster_kernel(const shaderio::KernelDecl<SplatPush>& decl) const {
   uint32_t sg = ctx_.features().subgroup_size;
-  return ctx_.kernel({name, 0, sizeof(SplatPush), {{PX_SPEC_SPLAT_WG, sg}, {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u}}, sg});
+  return ctx_.kernel(decl, {{PX_SPEC_SPLAT_WG, sg}, {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u}}, sg);
 }
 
 void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   if (n_ == 0) return;
   uint32_t tiles = uint32_t(ranges_.size() / 8);
-  SplatPush push{frame_.address(), tiles, 0};
+  const SplatPush push{.frame = frame_.address(), .n = tiles};
   s.stage("backward");
   if (m_ > 0) {
     if (opt_.deterministic) s.fill(g2d_isect_, 0, 0, m_ * 4 * PX_SPLAT_G2D);
     else s.fill(g2d_, 0);
     bool native = ctx_.features().float_atomic_add && !opt_.force_cas && !opt_.deterministic;
-    s.dispatch(raster_kernel(native ? "splat/rasterize_bwd" : "splat/rasterize_bwd_cas"),
-               gpu::grid_1d(ctx_, tiles), {}, push);
+    s.dispatch_groups(raster_kernel(native ? shaderio::kRasterizeBwd : shaderio::kRasterizeBwdCas),
+                      gpu::grid_1d(ctx_, tiles), {}, push);  // a tile per group
   }
   const bool adam = o.m && o.v;
   if (!adam && !grads_.valid()) {
     grads_ = gpu::Buffer(ctx_, param_floats() * 4);
     write_frame();  // the frame's gradient addresses
   }
-  SplatBwdPush p{};
+  shaderio::SplatBwdPush p{};
   p.frame = frame_.address();
   p.n = uint32_t(n_);
   p.opacity_reg = o.opacity_reg / float(n_);
@@ -296,13 +302,12 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   const bool bind = gpu::use_bindings(ctx_, opt_.bindings, std::max(pbytes, g2d_bytes), "splat project_bwd");
   auto b = [&](const gpu::Buffer* x, uint64_t bytes) { return gpu::clamped_bind(ctx_, x && x->valid() ? *x : params_, bytes); };
   s.stage(adam ? "project_bwd+adam" : "project_bwd");
-  s.dispatch(ctx_.kernel({"splat/project_bwd", 8, sizeof(SplatBwdPush),
-                          {{PX_SPEC_SPLAT_K, K_},
-                           {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u},
-                           {PX_SPEC_SPLAT_ADAM, adam ? 1u : 0u},
-                           {PX_SPEC_SPLAT_KA, ka},
-                           {PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}}),
-             gpu::grid_1d(ctx_, (n_ + 255) / 256),
+  s.dispatch(ctx_.kernel(shaderio::kProjectBwd, {{PX_SPEC_SPLAT_K, K_},
+                                                  {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u},
+                                                  {PX_SPEC_SPLAT_ADAM, adam ? 1u : 0u},
+                                                  {PX_SPEC_SPLAT_KA, ka},
+                                                  {PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}),
+             n_,
              {b(&params_, pbytes), b(o.m, pbytes), b(o.v, pbytes), b(&grads_, pbytes), b(&g2d, g2d_bytes),
               b(&counts_, n_ * 4), b(&offsets_, n_ * 4), b(&densify_, n_ * 8)},
              p);
@@ -310,9 +315,9 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
 
 void Renderer::record_mcmc(gpu::Stream& s, uint32_t seed, float noise) {
   if (n_ == 0) return;
-  SplatMcmcPush push{frame_.address(), uint32_t(n_), seed, noise, 0};
   s.stage("mcmc");
-  s.dispatch(ctx_.kernel({"splat/mcmc", 0, sizeof(SplatMcmcPush)}), gpu::grid_1d(ctx_, (n_ + 255) / 256), {}, push);
+  s.dispatch(ctx_.kernel(shaderio::kMcmc), n_, {},
+             shaderio::SplatMcmcPush{.frame = frame_.address(), .n = uint32_t(n_), .seed = seed, .noise = noise});
 }
 
 RenderImages Renderer::download_images() const {
@@ -352,7 +357,7 @@ std::vector<float> Renderer::gradients() const {
   if (!grads_.valid()) throw Error("splat: gradients() before a backward pass that writes gradients");
   return grads_.download<float>(param_floats());
 }
-std::vector<float> Renderer::projected() const { return proj_.download<float>(n_ * 12); }
+std::vector<ProjectedSplat> Renderer::projected() const { return proj_.download<ProjectedSplat>(n_); }
 std::vector<uint32_t> Renderer::tiles_touched() const { return counts_.download<uint32_t>(n_); }
 std::vector<uint32_t> Renderer::sorted_keys() const { return keys_.download<uint32_t>(m_); }
 std::vector<uint32_t> Renderer::sorted_gaussians() const {

@@ -19,6 +19,7 @@
 #include "gpu/stream.h"
 #include "learn/adam.h"
 #include "splat/model.h"
+#include "splat/splat_interface.h"
 
 namespace px::splat {
 
@@ -112,8 +113,8 @@ class Renderer {
   // Gradients in the flat params layout (Model::flatten order) of the last
   // record_backward without an Adam step.
   std::vector<float> gradients() const;
-  // Projected data [N][12] and tiles touched [N] of the last prepare().
-  std::vector<float> projected() const;
+  // Projection records [N] and tiles touched [N] of the last prepare().
+  std::vector<shaderio::ProjectedSplat> projected() const;
   std::vector<uint32_t> tiles_touched() const;
   // Sorted keys [M] (tile << depth_key_bits() | depth key, PX_SPLAT_DEPTH_SPAN)
   // and the Gaussian of each sorted key.
@@ -137,7 +138,7 @@ class Renderer {
   uint64_t bytes_allocated() const;
 
  private:
-  const gpu::Kernel& raster_kernel(const char* name) const;
+  gpu::TypedKernel<shaderio::SplatPush> raster_kernel(const shaderio::KernelDecl<shaderio::SplatPush>& decl) const;
   uint32_t tile_bits() const;
   uint64_t param_floats() const { return n_ * (11 + 3 * uint64_t(K_)); }  // the params / grads layout
   void write_frame();

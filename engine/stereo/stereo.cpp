@@ -152,47 +152,65 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   ensure(ctx, I.conf, npix * 4);
 
   const uint32_t cost = o.cost == Cost::census ? PX_STEREO_COST_CENSUS : PX_STEREO_COST_BT;
-  const gpu::Kernel& kgray = ctx.kernel({"stereo/gray", 0, sizeof(StereoPrepPush), {}});
-  const gpu::Kernel& kprep =
-      ctx.kernel({"stereo/prep", 0, sizeof(StereoPrepPush),
-                  {{PX_SPEC_STEREO_CW, uint32_t(o.census_w)}, {PX_SPEC_STEREO_CH, uint32_t(o.census_h)},
-                   {PX_SPEC_STEREO_COST, cost}}});
+  auto kgray = ctx.kernel(shaderio::kGray);
+  auto kprep = ctx.kernel(shaderio::kPrep, {{PX_SPEC_STEREO_CW, uint32_t(o.census_w)},
+                                            {PX_SPEC_STEREO_CH, uint32_t(o.census_h)},
+                                            {PX_SPEC_STEREO_COST, cost}});
   // One pipeline per (first, last) role of a dispatch; sgm_lines fuses the
   // WTA into the last one unless the caller wants the sum volume.
   const bool fuse = sh.lines && !want_sum;
-  auto ksgm = [&](bool first, bool last) -> const gpu::Kernel& {
+  auto ksgm = [&](bool first, bool last) {
     if (sh.lines)
-      return ctx.kernel({"stereo/sgm_lines", 0, sizeof(StereoSgmPush),
-                         {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_FIRST, first},
-                          {PX_SPEC_STEREO_LAST, last && fuse}},
-                         sh.sg});
-    return ctx.kernel({"stereo/sgm", 0, sizeof(StereoSgmPush),
-                       {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost},
-                        {PX_SPEC_STEREO_FIRST, first}},
-                       sh.sg});
+      return ctx.kernel(shaderio::kSgmLines,
+                        {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_FIRST, first},
+                         {PX_SPEC_STEREO_LAST, last && fuse}},
+                        sh.sg);
+    return ctx.kernel(shaderio::kSgm,
+                      {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost},
+                       {PX_SPEC_STEREO_FIRST, first}},
+                      sh.sg);
   };
-  const gpu::Kernel& kcost = ctx.kernel({"stereo/cost", 0, sizeof(StereoCostPush), {{PX_SPEC_STEREO_COST, cost}}});
-  const gpu::Kernel& kwta =
-      ctx.kernel({"stereo/wta", 0, sizeof(StereoWtaPush), {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}, {PX_SPEC_STEREO_KD, sh.dp}}});
+  auto kcost = ctx.kernel(shaderio::kCost, {{PX_SPEC_STEREO_COST, cost}});
+  auto kwta = ctx.kernel(shaderio::kWta, {{PX_SPEC_STEREO_VOL8, bm ? 1u : 0u}, {PX_SPEC_STEREO_KD, sh.dp}});
 
   gpu::Stream s(ctx);
   s.stage("costs");
   {
-    StereoPrepPush p{I.img[0].address(),  I.img[1].address(),  I.grayp[0].address(), I.grayp[1].address(),
-                     I.gray[0].address(), I.gray[1].address(), I.feat[0].address(),  I.feat[1].address(),
-                     W, H, C, uint32_t(bits == 16 ? 8 : 0), stride, uint32_t(o.bt_cap)};
-    gpu::Groups g1 = gpu::grid_1d(ctx, (uint64_t(stride) * H + PX_STEREO_PREP_WG - 1) / PX_STEREO_PREP_WG);
-    g1.z = 2;  // both images
-    s.dispatch(kgray, g1, {}, p);
-    gpu::Groups g2 = gpu::grid_1d(ctx, (uint64_t((W + 3) / 4) * H + PX_STEREO_PREP_WG - 1) / PX_STEREO_PREP_WG);
-    g2.z = 2;
-    s.dispatch(kprep, g2, {}, p);
+    const shaderio::StereoPrepPush p{.image_l = I.img[0].address(),
+                                     .image_r = I.img[1].address(),
+                                     .grayp_l = I.grayp[0].address(),
+                                     .grayp_r = I.grayp[1].address(),
+                                     .gray_l = I.gray[0].address(),
+                                     .gray_r = I.gray[1].address(),
+                                     .feat_l = I.feat[0].address(),
+                                     .feat_r = I.feat[1].address(),
+                                     .width = W,
+                                     .height = H,
+                                     .channels = C,
+                                     .shift = uint32_t(bits == 16 ? 8 : 0),
+                                     .stride = stride,
+                                     .bt_cap = uint32_t(o.bt_cap)};
+    // One invocation per item, both images (gl_WorkGroupID.z).
+    auto both = [&](const gpu::Kernel& k, uint64_t items) {
+      gpu::Groups g = gpu::grid_1d(ctx, (items + k.local_size()[0] - 1) / k.local_size()[0]);
+      g.z = 2;
+      return g;
+    };
+    s.dispatch_groups(kgray, both(*kgray, uint64_t(stride) * H), {}, p);
+    s.dispatch_groups(kprep, both(*kprep, uint64_t((W + 3) / 4) * H), {}, p);
   }
   {
-    StereoCostPush p{I.feat[0].address(), I.feat[1].address(), I.cost.address(), W, H, uint32_t(D), sh.dp,
-                     o.min_disp, uint32_t(o.cost_max()), cost, 0};
-    uint64_t n = uint64_t(H) * ((W + PX_STEREO_COST_RUN - 1) / PX_STEREO_COST_RUN) * (sh.dp / 16);
-    s.dispatch(kcost, gpu::grid_1d(ctx, (n + PX_STEREO_COST_WG - 1) / PX_STEREO_COST_WG), {}, p);
+    const uint64_t n = uint64_t(H) * ((W + PX_STEREO_COST_RUN - 1) / PX_STEREO_COST_RUN) * (sh.dp / 16);
+    s.dispatch(kcost, n, {},
+               shaderio::StereoCostPush{.feat_l = I.feat[0].address(),
+                                        .feat_r = I.feat[1].address(),
+                                        .cost = I.cost.address(),
+                                        .width = W,
+                                        .height = H,
+                                        .ndisp = uint32_t(D),
+                                        .dpad = sh.dp,
+                                        .min_disp = o.min_disp,
+                                        .out_cost = uint32_t(o.cost_max())});
   }
   s.stage("sgm");
   s.fill(I.disp_r, 0xffffffffu);  // right-view offers (stereo/wta_select.glsl)
@@ -201,18 +219,43 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
     auto [dx, dy] = dirs[i];
     int adx = std::abs(dx), ady = std::abs(dy);
     uint32_t lines = H * std::min<uint32_t>(adx, W) + (W > uint32_t(adx) ? (W - adx) * std::min<uint32_t>(ady, H) : 0);
-    StereoSgmPush p{I.cost.address(), I.gray[0].address(), I.sum.address(), I.disp.address(), I.conf.address(),
-                    I.disp_r.address(), W, H, uint32_t(D), o.min_disp, dx, dy, lines, uint32_t(o.p1_value()),
-                    uint32_t(o.p2_value()), uint32_t(o.cost_max()), o.adaptive_p2 ? 1u : 0u, uint32_t(o.uniqueness),
-                    o.subpixel ? 1u : 0u, 0};
-    s.dispatch(ksgm(i == 0, i + 1 == dirs.size()), gpu::grid_1d(ctx, sh.lines ? (lines + sh.sg - 1) / sh.sg : lines),
-               {}, p);
+    const shaderio::StereoSgmPush p{.cost = I.cost.address(),
+                                    .gray_l = I.gray[0].address(),
+                                    .sum = I.sum.address(),
+                                    .disp = I.disp.address(),
+                                    .conf = I.conf.address(),
+                                    .disp_r = I.disp_r.address(),
+                                    .width = W,
+                                    .height = H,
+                                    .ndisp = uint32_t(D),
+                                    .min_disp = o.min_disp,
+                                    .dx = dx,
+                                    .dy = dy,
+                                    .lines = lines,
+                                    .p1 = uint32_t(o.p1_value()),
+                                    .p2 = uint32_t(o.p2_value()),
+                                    .out_cost = uint32_t(o.cost_max()),
+                                    .adaptive = o.adaptive_p2 ? 1u : 0u,
+                                    .uniqueness = uint32_t(o.uniqueness),
+                                    .subpixel = o.subpixel ? 1u : 0u};
+    auto k = ksgm(i == 0, i + 1 == dirs.size());
+    if (sh.lines) s.dispatch(k, lines, {}, p);                          // one lane per line
+    else s.dispatch_groups(k, gpu::grid_1d(ctx, lines), {}, p);  // one workgroup per line
   }
   if (bm || !fuse) {
     s.stage("wta");
-    StereoWtaPush wp{bm ? I.cost.address() : I.sum.address(), I.disp.address(), I.disp_r.address(), I.conf.address(),
-                     W, H, uint32_t(D), sh.dp, o.min_disp, uint32_t(o.uniqueness), o.subpixel ? 1u : 0u, 0};
-    s.dispatch(kwta, gpu::grid_1d(ctx, (npix + PX_STEREO_WTA_WG - 1) / PX_STEREO_WTA_WG), {}, wp);
+    s.dispatch(kwta, npix, {},
+               shaderio::StereoWtaPush{.sum = bm ? I.cost.address() : I.sum.address(),
+                                       .disp = I.disp.address(),
+                                       .disp_r = I.disp_r.address(),
+                                       .conf = I.conf.address(),
+                                       .width = W,
+                                       .height = H,
+                                       .ndisp = uint32_t(D),
+                                       .dpad = sh.dp,
+                                       .min_disp = o.min_disp,
+                                       .uniqueness = uint32_t(o.uniqueness),
+                                       .subpixel = o.subpixel ? 1u : 0u});
   }
   s.submit_and_wait();
   gpu_ms_ = s.total_ms();

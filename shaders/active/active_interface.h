@@ -5,6 +5,7 @@
 #ifndef PX_ACTIVE_INTERFACE_H
 #define PX_ACTIVE_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_ACTIVE_WG 256
 
@@ -74,5 +75,11 @@ struct TofFlyingPush {
 static_assert(sizeof(SlDecodePush) == 32);
 static_assert(sizeof(TofDecodePush) == 32);
 static_assert(sizeof(TofFlyingPush) == 32);
+
+// One invocation per pixel.
+inline constexpr KernelDecl<SlDecodePush> kSlDecode{"active/sl_decode", 5, {PX_ACTIVE_WG, 1, 1}};
+inline constexpr KernelDecl<TofDecodePush> kTofDecode{"active/tof_decode", 3, {PX_ACTIVE_WG, 1, 1}};
+inline constexpr KernelDecl<TofFlyingPush> kTofFlying{"active/tof_flying", 3, {PX_ACTIVE_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

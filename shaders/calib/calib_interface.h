@@ -2,6 +2,7 @@
 #ifndef PX_CALIB_INTERFACE_H
 #define PX_CALIB_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_RECTIFY_WG_X 16
 #define PX_RECTIFY_WG_Y 8
@@ -21,10 +22,14 @@ struct RectifyPush {
   PX_ADDR params;  // [PX_RECTIFY_PARAMS] float
   PX_UINT src_w, src_h, dst_w, dst_h;
   PX_FLOAT border;  // value where the source falls outside the image
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(RectifyPush) == 48 && offsetof(RectifyPush, src_w) == 24 && offsetof(RectifyPush, border) == 40);
+
+// One invocation per output pixel (2D).
+inline constexpr KernelDecl<RectifyPush> kRectify{"calib/rectify", 0, {PX_RECTIFY_WG_X, PX_RECTIFY_WG_Y, 1}};
 #endif
+PX_SHADERIO_END
 #endif

@@ -3,6 +3,8 @@
 //   PX_ADDR  a buffer device address: uint64_t in C++, uvec2 in GLSL (cast
 //            with PxU32(addr) etc.; no shaderInt64 needed). 8 bytes, align 8.
 //   PX_SHADERIO_BEGIN / PX_SHADERIO_END  put the structs in px::shaderio in C++.
+//   PX_ZERO  `= 0` in C++, nothing in GLSL: padding fields that push constants
+//            filled by field name (designated initializers) leave out.
 //
 // Each kernel is declared once, in the C++ part of its module's header:
 //   inline constexpr KernelDecl<ReducePush> kReduce{"gpu/reduce", 0, {PX_REDUCE_WG, 1, 1}};
@@ -21,6 +23,7 @@
 #define PX_FLOAT float
 #define PX_SHADERIO_BEGIN namespace px::shaderio {
 #define PX_SHADERIO_END }
+#define PX_ZERO = 0
 namespace px::shaderio {
 struct NoPush {};
 template <class Push>
@@ -38,5 +41,6 @@ struct KernelDecl {
 #define PX_FLOAT float
 #define PX_SHADERIO_BEGIN
 #define PX_SHADERIO_END
+#define PX_ZERO
 #endif
 #endif

@@ -35,7 +35,7 @@ struct ReducePush {
   PX_ADDR src;  // [n] uint/int/float as 32-bit words
   PX_ADDR dst;  // [ceil(n / PX_REDUCE_BLOCK)] one result per workgroup
   PX_UINT n;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 struct ScanPush {
@@ -43,7 +43,7 @@ struct ScanPush {
   PX_ADDR dst;      // [n], may alias src
   PX_ADDR offsets;  // [blocks] exclusive block offsets, or 0 for none
   PX_UINT n;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 struct RadixPush {
@@ -57,7 +57,7 @@ struct RadixPush {
   PX_UINT num_blocks;
   PX_UINT block_keys;  // keys per workgroup
   PX_UINT digit_mask;  // 0xff, or fewer bits on a last pass past key_bits
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 // gpu/mem_probe: n elements; the addresses of the same buffers as bindings 0, 1.
@@ -65,7 +65,7 @@ struct GpuMemProbePush {
   PX_ADDR addr4;  // [n] uvec4
   PX_ADDR addr1;  // [n] uint
   PX_UINT n;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus

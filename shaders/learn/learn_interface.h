@@ -3,6 +3,7 @@
 #ifndef PX_LEARN_INTERFACE_H
 #define PX_LEARN_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_ADAM_WG 256
 #define PX_SPEC_ADAM_ZERO 0 // spec constant: 1 = zero the gradient after the step
@@ -21,10 +22,14 @@ struct AdamPush {
   PX_FLOAT bias1;  // 1 - beta1^t
   PX_FLOAT bias2;  // 1 - beta2^t
   PX_FLOAT lr;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(AdamPush) == 64 && offsetof(AdamPush, n) == 32);
+
+// One invocation per parameter.
+inline constexpr KernelDecl<AdamPush> kAdam{"learn/adam", 0, {PX_ADAM_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

@@ -5,7 +5,7 @@
 // moments too), as hash-table entries no sample reached, and each grid float
 // is debiased by its own step count, as tiny-cuda-nn's Adam: an entry few
 // samples reach has taken few steps, whatever the global step. With EMA, the
-// inference weights ema [n] follow every parameter (AdamPush).
+// inference weights ema [n] follow every parameter (NerfAdamPush).
 //   params [n] float, mv [n] vec2 (m, v), grad_grid [grid_floats] float|int64,
 //   grad_mlp [n - grid_floats], steps [grid_floats] u16
 #extension GL_GOOGLE_include_directive : require
@@ -17,7 +17,7 @@ layout(local_size_x = PX_NERF_ADAM_WG) in;
 layout(constant_id = PX_NERF_SPEC_DET) const uint DET = 0;
 layout(constant_id = PX_NERF_SPEC_EMA) const uint EMA = 0;
 layout(constant_id = PX_NERF_SPEC_HALF) const uint HALF = 0;
-layout(push_constant) uniform Push { AdamPush pc; };
+layout(push_constant) uniform Push { NerfAdamPush pc; };
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer PxI64 { int64_t v[]; };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer PxI64x2 { i64vec2 v[]; };

@@ -6,11 +6,11 @@
 #include "common/px.glsl"
 #include "nerf/nerf_interface.h"
 
-layout(local_size_x = 64) in;
+layout(local_size_x = PX_NERF_FMA_WG) in;
 layout(push_constant) uniform Push { FmaPush pc; };
 
 void main() {
-  uint i = px_group_index() * 64 + gl_LocalInvocationID.x;
+  uint i = px_group_index() * PX_NERF_FMA_WG + gl_LocalInvocationID.x;
   vec4 a0 = vec4(i) * 1e-7, a1 = a0 + 0.1, a2 = a0 + 0.2, a3 = a0 + 0.3;
   vec4 a4 = a0 + 0.4, a5 = a0 + 0.5, a6 = a0 + 0.6, a7 = a0 + 0.7;
   vec4 m = vec4(pc.mul), c = vec4(pc.add);

@@ -15,6 +15,7 @@
 #ifndef PX_NERF_INTERFACE_H
 #define PX_NERF_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_NERF_LEVELS 16
 #define PX_NERF_FEATURES 2
@@ -38,6 +39,7 @@
 #define PX_NERF_RAY_WG 64
 #define PX_NERF_ADAM_WG 256
 #define PX_NERF_OCC_WG 256
+#define PX_NERF_FMA_WG 64
 #define PX_NERF_WGRAD_CHUNKS 64  // split-K partial sums per layer (one lane each), summed in fixed order
 #define PX_NERF_MAX_CASCADES 8
 
@@ -65,7 +67,7 @@ struct NerfGrid {
   PX_UINT size[PX_NERF_LEVELS];         // entries in level l (hashed: power of two)
   PX_FLOAT aabb_scale;
   PX_UINT n_entries;                    // total entries (params = 2 * n_entries + MLP)
-  PX_UINT pad0, pad1;
+  PX_UINT pad0 PX_ZERO, pad1 PX_ZERO;
 };
 
 // Cameras: pinhole with optional radial/tangential distortion; c2w rows in grid space.
@@ -73,7 +75,7 @@ struct NerfCamera {
   PX_FLOAT c2w[12];  // 3x4 row-major, camera axes x right, y up, -z forward (OpenGL)
   PX_FLOAT fx, fy, cx, cy;
   PX_FLOAT k1, k2, p1, p2;
-  PX_UINT width, height, image_offset, pad;  // image_offset: first pixel in `pixels`
+  PX_UINT width, height, image_offset, pad PX_ZERO;  // image_offset: first pixel in `pixels`
 };
 
 // Field evaluation. Samples: [n] 2 x vec4 = (pos.xyz grid space, dt), (dir.xyz, t).
@@ -121,7 +123,7 @@ struct WgradPush {
   PX_UINT outs, ins, w_offset;
   PX_UINT pass;      // 0 partial sums, 1 sum partials into grad
   PX_FLOAT scale;    // multiplies the summed gradient
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 // Ray marching. Training rays pick (image, pixel) from a PCG hash of (seed, ray).
@@ -155,7 +157,7 @@ struct CompositePush {
   // 1 once the ray stopped at T < 1e-4, -) per ray. carry_in = 1 starts each
   // ray from it (the rest of a ray after its prefix); non-null, it is left there.
   PX_ADDR carry;
-  PX_UINT carry_in, pad;
+  PX_UINT carry_in, pad PX_ZERO;
 };
 
 // Sample compaction (training): instant-ngp's batch counts the samples that
@@ -187,7 +189,7 @@ struct SplitPush {
   PX_ADDR rays;         // [n_rays] uvec4 segment (offset, count, camera, pixel)
   PX_ADDR samples;      // [marched cap] 2 x vec4 segment samples
   PX_ADDR total;        // [1] uint samples in the segments
-  PX_UINT n_rays, prefix, phase, pad;
+  PX_UINT n_rays, prefix, phase, pad PX_ZERO;
 };
 
 // Occupancy grid: density per cell, EMA, and bits.
@@ -198,11 +200,11 @@ struct OccPush {
   PX_ADDR values;    // [cascades * res^3] float sampled density
   PX_ADDR mean;      // [1] float sum of density (reduce output)
   PX_UINT res, cascades, seed, all;  // all: 1 = every cell, 0 = the sparse set (occ_update.comp)
-  PX_FLOAT decay, min_step, threshold, pad;
+  PX_FLOAT decay, min_step, threshold, pad PX_ZERO;
 };
 
 // Adam over [n] params; grid part [0, grid_floats) may be int64 fixed point.
-struct AdamPush {
+struct NerfAdamPush {
   PX_ADDR params, grad_grid, grad_mlp;
   PX_ADDR mv;        // [n] vec2 (m, v): one load and one store per parameter
   PX_UINT n, grid_floats;
@@ -211,17 +213,17 @@ struct AdamPush {
   PX_FLOAT grid_scale;  // multiplies the grid gradient
   PX_FLOAT l2;          // weight decay on MLP weights
   PX_ADDR ema;          // [n] float: e = (e * ema_a + p * ema_b) * ema_c after the step (EMA)
-  PX_FLOAT ema_a, ema_b, ema_c, pad;
+  PX_FLOAT ema_a, ema_b, ema_c, pad PX_ZERO;
   PX_ADDR half_grid;    // [grid_floats / 2] uint: packHalf2x16 of each entry after the step (HALF)
   PX_ADDR steps;        // [grid_floats / 2] uint: two u16 step counts (saturating) per uint
 };
 
-// Peak-FMA microkernel (bench): 64 threads per group, 8 vec4 chains each.
+// Peak-FMA microkernel (bench): PX_NERF_FMA_WG threads per group, 8 vec4 chains each.
 struct FmaPush {
   PX_ADDR dst;  // [threads] float
   PX_UINT iters;
   PX_FLOAT mul, add;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus
@@ -236,7 +238,27 @@ static_assert(sizeof(CompositePush) == 96 && offsetof(CompositePush, n_rays) == 
 static_assert(sizeof(SplitPush) == 72);
 static_assert(sizeof(CompactPush) == 56);
 static_assert(sizeof(OccPush) == 72 && offsetof(OccPush, res) == 40);
-static_assert(sizeof(AdamPush) == 112 && offsetof(AdamPush, ema) == 72);
+static_assert(sizeof(NerfAdamPush) == 112 && offsetof(NerfAdamPush, ema) == 72);
 static_assert(PX_NERF_MLP_PARAMS == 9472);
+
+// One invocation per sample (field_*), per ray (march, split, compact,
+// composite), per vec4 of parameters (adam, wgrad pass 1), per occupancy cell
+// (occ_update passes 0-2; pass 3 per 32-cell word). wgrad pass 0: one group
+// per dW tile.
+inline constexpr KernelDecl<FieldPush> kFieldFwd{"nerf/field_fwd", PX_NERF_FWD_BINDINGS, {PX_NERF_FIELD_WG, 1, 1}};
+inline constexpr KernelDecl<FieldBwdPush> kFieldBwd{"nerf/field_bwd", PX_NERF_BWD_BINDINGS, {PX_NERF_FIELD_WG, 1, 1}};
+inline constexpr KernelDecl<FieldBwdPush> kFieldBwdAtomic{"nerf/field_bwd_atomic", PX_NERF_BWD_BINDINGS,
+                                                          {PX_NERF_FIELD_WG, 1, 1}};
+inline constexpr KernelDecl<FieldBwdPush> kFieldBwdDet{"nerf/field_bwd_det", PX_NERF_BWD_BINDINGS,
+                                                       {PX_NERF_FIELD_WG, 1, 1}};
+inline constexpr KernelDecl<WgradPush> kWgrad{"nerf/wgrad", 3, {PX_NERF_WGRAD_CHUNKS, 1, 1}};
+inline constexpr KernelDecl<NerfAdamPush> kNerfAdam{"nerf/adam", 0, {PX_NERF_ADAM_WG, 1, 1}};
+inline constexpr KernelDecl<MarchPush> kMarch{"nerf/march", 0, {PX_NERF_RAY_WG, 1, 1}};
+inline constexpr KernelDecl<SplitPush> kSplit{"nerf/split", 0, {PX_NERF_RAY_WG, 1, 1}};
+inline constexpr KernelDecl<CompactPush> kCompact{"nerf/compact", 0, {PX_NERF_RAY_WG, 1, 1}};
+inline constexpr KernelDecl<CompositePush> kComposite{"nerf/composite", 1, {PX_NERF_RAY_WG, 1, 1}};
+inline constexpr KernelDecl<OccPush> kOccUpdate{"nerf/occ_update", 0, {PX_NERF_OCC_WG, 1, 1}};
+inline constexpr KernelDecl<FmaPush> kFmaPeak{"nerf/fma_peak", 0, {PX_NERF_FMA_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

@@ -2,6 +2,7 @@
 #ifndef PX_POINTS_INTERFACE_H
 #define PX_POINTS_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_VOXEL_WG 256
 
@@ -21,7 +22,7 @@ struct VoxelFlagPush {
   PX_ADDR keys;   // [n] uint, sorted
   PX_ADDR flags;  // [n] uint
   PX_UINT n;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 // voxel_centroid: the head of each run averages its run in sorted order
@@ -33,7 +34,7 @@ struct VoxelCentroidPush {
   PX_ADDR seg;    // [n] uint, exclusive scan of flags
   PX_ADDR dst;    // [voxels] vec3, relative to the origin
   PX_UINT n;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 
@@ -90,5 +91,15 @@ static_assert(sizeof(TsdfIntegratePush) == 92);
 static_assert(sizeof(VoxelKeyPush) == 40);
 static_assert(sizeof(VoxelFlagPush) == 24);
 static_assert(sizeof(VoxelCentroidPush) == 48);
+
+// One invocation per point (voxel_*), per depth pixel (tsdf_alloc) or per
+// voxel of the listed blocks (tsdf_integrate).
+inline constexpr KernelDecl<VoxelKeyPush> kVoxelKeys{"points/voxel_keys", 0, {PX_VOXEL_WG, 1, 1}};
+inline constexpr KernelDecl<VoxelFlagPush> kVoxelFlags{"points/voxel_flags", 0, {PX_VOXEL_WG, 1, 1}};
+inline constexpr KernelDecl<VoxelCentroidPush> kVoxelCentroid{"points/voxel_centroid", 0, {PX_VOXEL_WG, 1, 1}};
+inline constexpr KernelDecl<TsdfAllocPush> kTsdfAlloc{"points/tsdf_alloc", PX_TSDF_ALLOC_BINDINGS, {PX_TSDF_WG, 1, 1}};
+inline constexpr KernelDecl<TsdfIntegratePush> kTsdfIntegrate{"points/tsdf_integrate", PX_TSDF_INTEGRATE_BINDINGS,
+                                                             {PX_TSDF_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

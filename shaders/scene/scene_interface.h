@@ -11,6 +11,7 @@
 #ifndef PX_SCENE_INTERFACE_H
 #define PX_SCENE_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_SCENE_RASTER_WG 64   // triangles per raster workgroup
 #define PX_SCENE_RESOLVE_WG 8   // resolve workgroup is 8 x 8 output pixels
@@ -64,7 +65,7 @@ struct RasterPush {
   PX_UINT ntris;
   PX_UINT view;
   PX_UINT pass;  // 0 depth, 1 triangle id
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 struct ResolvePush {
@@ -90,5 +91,10 @@ struct ResolvePush {
 static_assert(sizeof(ViewParams) == 192);
 static_assert(sizeof(RasterPush) == 56 && offsetof(RasterPush, ntris) == 40);
 static_assert(sizeof(ResolvePush) == 120 && offsetof(ResolvePush, view) == 112);
+
+// raster: one invocation per triangle; resolve: one per output pixel (2D).
+inline constexpr KernelDecl<RasterPush> kRaster{"scene/raster", 0, {PX_SCENE_RASTER_WG, 1, 1}};
+inline constexpr KernelDecl<ResolvePush> kResolve{"scene/resolve", 0, {PX_SCENE_RESOLVE_WG, PX_SCENE_RESOLVE_WG, 1}};
 #endif
+PX_SHADERIO_END
 #endif

@@ -20,14 +20,14 @@ void main() {
   uint cnt = PxU32(F.counts).v[g];
   if (cnt == 0u) return;
   uint o = PxU32(F.offsets).v[g] - cnt;
-  PxF32 proj = PxF32(F.proj);
-  vec2 m = vec2(proj.v[12 * g], proj.v[12 * g + 1]);
-  uint depth = splat_depth_key(proj.v[12 * g + 2], F.key_depth_bits);
+  ProjectedSplat ps = splat_load_projected(F.proj, g);
+  vec2 m = vec2(ps.x, ps.y);
+  uint depth = splat_depth_key(ps.depth, F.key_depth_bits);
   ivec2 lo, hi;
-  tile_rect(F, m, vec2(proj.v[12 * g + 7], proj.v[12 * g + 11]), lo, hi);
+  tile_rect(F, m, vec2(ps.rx, ps.ry), lo, hi);
   bool exact = uint((hi.x - lo.x) * (hi.y - lo.y)) <= PX_SPLAT_EXACT_TILES;  // as project_fwd counted
-  vec3 Q = vec3(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6]);
-  float tau = splat_tau(proj.v[12 * g + 3]);
+  vec3 Q = vec3(ps.conic_a, ps.conic_b, ps.conic_c);
+  float tau = splat_tau(ps.opacity);
   PxU32 keys = PxU32(F.keys), vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
   for (int y = lo.y; y < hi.y; ++y)
     for (int x = lo.x; x < hi.x; ++x) {

@@ -3,7 +3,7 @@
 // the 0.3 low-pass (and Mip-Splatting opacity compensation when
 // antialiased), SH colour for this view, tiles touched.
 //   in : means [N][3], scales [N][3], quats [N][4], opacities [N], sh [N][K][3]
-//   out: proj [N][12] (x y depth opacity | conic a b c rx | r g b ry)
+//   out: proj [N] ProjectedSplat (all zero when culled)
 //        counts [N] tiles touched (those tile_hits, for rectangles up to
 //        PX_SPLAT_EXACT_TILES), 0 when culled
 // BIND (spec constant): params, proj and counts through bindings 0-2 instead
@@ -17,7 +17,7 @@ layout(local_size_x = PX_SPLAT_WG) in;
 layout(push_constant) uniform Push { SplatPush pc; };
 layout(constant_id = PX_SPEC_SPLAT_BIND) const uint BIND = 0;
 layout(set = 0, binding = 0, std430) buffer Params { float par_b[]; };
-layout(set = 0, binding = 1, std430) buffer Proj { float proj_b[]; };
+layout(set = 0, binding = 1, std430) buffer Proj { ProjectedSplat proj_b[]; };
 layout(set = 0, binding = 2, std430) buffer Counts { uint cnt_b[]; };
 
 // Accessors (params by flat index, the params layout); BIND folds at
@@ -25,7 +25,10 @@ layout(set = 0, binding = 2, std430) buffer Counts { uint cnt_b[]; };
 SplatFrame F;
 float ld_par(uint i) { return BIND != 0u ? par_b[i] : PxF32(F.means).v[i]; }
 vec3 par3(uint i) { return vec3(ld_par(i), ld_par(i + 1u), ld_par(i + 2u)); }
-void st_proj(uint i, float x) { if (BIND != 0u) proj_b[i] = x; else PxF32(F.proj).v[i] = x; }
+void st_proj(uint g, ProjectedSplat p) {
+  if (BIND != 0u) proj_b[g] = p;
+  else splat_store_projected(F.proj, g, p);
+}
 void st_cnt(uint i, uint x) { if (BIND != 0u) cnt_b[i] = x; else PxU32(F.counts).v[i] = x; }
 
 void main() {
@@ -33,7 +36,7 @@ void main() {
   if (g >= pc.n) return;
   F = PxSplatFrame(pc.frame).f;
   const uint N = pc.n;
-  for (uint k = 0; k < 12u; ++k) st_proj(12u * g + k, 0.);
+  st_proj(g, ProjectedSplat(0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0.));
   st_cnt(g, 0u);
 
   vec3 p = par3(3u * g);
@@ -89,17 +92,6 @@ void main() {
   for (uint k = 0; k < nk; ++k) col += bs[k] * par3(11u * N + 3u * (g * K + k));
   col = max(col, vec3(0.));
 
-  st_proj(12u * g + 0u, m.x);
-  st_proj(12u * g + 1u, m.y);
-  st_proj(12u * g + 2u, t.z);
-  st_proj(12u * g + 3u, op);
-  st_proj(12u * g + 4u, Q.x);
-  st_proj(12u * g + 5u, Q.y);
-  st_proj(12u * g + 6u, Q.z);
-  st_proj(12u * g + 7u, r.x);
-  st_proj(12u * g + 8u, col.x);
-  st_proj(12u * g + 9u, col.y);
-  st_proj(12u * g + 10u, col.z);
-  st_proj(12u * g + 11u, r.y);
+  st_proj(g, ProjectedSplat(m.x, m.y, t.z, op, Q.x, Q.y, Q.z, r.x, col.x, col.y, col.z, r.y));
   st_cnt(g, cnt);
 }

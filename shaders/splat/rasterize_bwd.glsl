@@ -100,7 +100,6 @@ void main() {
   PxU32 ranges = PxU32(F.ranges);
   uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
   PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
-  PxF32 proj = PxF32(F.proj);
   vec3 bg = vec3(F.bg[0], F.bg[1], F.bg[2]);
 
   // Per-pixel state, PPT pixels per thread (pixel lid + k * WG of the tile,
@@ -147,9 +146,10 @@ void main() {
       my_p = vals.v[hi - 1u - lane];
       my_g = gid.v[my_p];
       uint g = my_g;
-      la = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
-      lb = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
-      lc = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+      ProjectedSplat ps = splat_load_projected(F.proj, g);
+      la = vec4(ps.x, ps.y, ps.depth, ps.opacity);
+      lb = vec4(ps.conic_a, ps.conic_b, ps.conic_c, 0.);
+      lc = vec4(ps.r, ps.g, ps.b, 0.);
     }
     float tau = splat_tau(la.w);
     vec4 s0 = vec4(0.), s1 = vec4(0.);  // this lane's Gaussian, summed over the bands

@@ -79,7 +79,6 @@ void main() {
   PxU32 ranges = PxU32(F.ranges);
   uint start = ranges.v[2 * tile], end = ranges.v[2 * tile + 1];
   PxU32 vals = PxU32(F.vals), gid = PxU32(F.isect_gid);
-  PxF32 proj = PxF32(F.proj);
   uint SG = gl_SubgroupSize, lane = gl_SubgroupInvocationID;
 
   vec2 pf[PPT];
@@ -107,9 +106,10 @@ void main() {
     vec4 a = vec4(0.), b = vec4(1., 0., 1., 0.), c = vec4(0.);
     if (live) {
       uint g = gid.v[vals.v[i]];
-      a = vec4(proj.v[12 * g], proj.v[12 * g + 1], proj.v[12 * g + 2], proj.v[12 * g + 3]);
-      b = vec4(proj.v[12 * g + 4], proj.v[12 * g + 5], proj.v[12 * g + 6], 0.);
-      c = vec4(proj.v[12 * g + 8], proj.v[12 * g + 9], proj.v[12 * g + 10], 0.);
+      ProjectedSplat ps = splat_load_projected(F.proj, g);
+      a = vec4(ps.x, ps.y, ps.depth, ps.opacity);
+      b = vec4(ps.conic_a, ps.conic_b, ps.conic_c, 0.);
+      c = vec4(ps.r, ps.g, ps.b, 0.);
     }
     float tau = splat_tau(a.w);
     PX_BLEND_BAND(0u)

@@ -2,6 +2,11 @@
 // quaternion rotation, SH basis and its derivative, tile rectangles.
 layout(buffer_reference, scalar, buffer_reference_align = 8) buffer PxSplatFrame { SplatFrame f; };
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer PxF32a { float v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer PxProjected { ProjectedSplat v[]; };
+
+// The projection record of Gaussian g (ProjectedSplat, splat_interface.h).
+ProjectedSplat splat_load_projected(uvec2 proj, uint g) { return PxProjected(proj).v[g]; }
+void splat_store_projected(uvec2 proj, uint g, ProjectedSplat p) { PxProjected(proj).v[g] = p; }
 
 vec3 ld3(uvec2 a, uint i) { PxF32 b = PxF32(a); return vec3(b.v[3 * i], b.v[3 * i + 1], b.v[3 * i + 2]); }
 vec4 ld4(uvec2 a, uint i) { PxF32 b = PxF32(a); return vec4(b.v[4 * i], b.v[4 * i + 1], b.v[4 * i + 2], b.v[4 * i + 3]); }

@@ -17,6 +17,7 @@
 #ifndef PX_SPLAT_INTERFACE_H
 #define PX_SPLAT_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 #define PX_SPLAT_TILE 16                       // tile edge in pixels
 #define PX_SPLAT_TILE_PIXELS (PX_SPLAT_TILE * PX_SPLAT_TILE)
@@ -64,7 +65,7 @@ struct SplatFrame {
   PX_ADDR sh;         // [N][K][3]
   PX_ADDR grads;      // gradients, the params layout (0 until a pass writes them)
   // Projection.
-  PX_ADDR proj;       // [N][12] float: x y depth opacity | conic a b c rx | r g b ry (rx, ry: splat_extent)
+  PX_ADDR proj;       // [N] ProjectedSplat
   PX_ADDR counts;     // [N] uint tiles touched (0 = culled)
   PX_ADDR offsets;    // [N] uint inclusive scan of counts
   // Binning.
@@ -97,13 +98,28 @@ struct SplatFrame {
   PX_UINT flags;
   PX_UINT n_isect;        // M (after the count pass)
   PX_UINT key_depth_bits; // low bits of a key holding the depth (32 - tile bits, at most 28)
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
+};
+
+// One Gaussian's projection (SplatFrame.proj, [N]): written by project_fwd,
+// read by emit_keys and the blending kernels, all through
+// splat_load_projected / splat_store_projected (splat_common.glsl); the host
+// reads it with Renderer::projected(). 48 bytes: three vec4s' worth of
+// floats, all zero for a culled Gaussian.
+struct ProjectedSplat {
+  PX_FLOAT x, y;                        // mean, pixels
+  PX_FLOAT depth;                       // camera z
+  PX_FLOAT opacity;                     // activated (with the antialiasing compensation)
+  PX_FLOAT conic_a, conic_b, conic_c;   // inverse 2D covariance [a b; b c]
+  PX_FLOAT rx;                          // extent in x, pixels (splat_extent)
+  PX_FLOAT r, g, b;                     // colour for this view
+  PX_FLOAT ry;                          // extent in y
 };
 
 struct SplatPush {
   PX_ADDR frame;  // SplatFrame
   PX_UINT n;      // items this dispatch covers
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 // D-SSIM loss (11x11 Gaussian window, sigma 1.5, zero padding, the
@@ -122,7 +138,7 @@ struct SplatSsimPush {
   PX_ADDR mom;     // [P][15]
   PX_ADDR grad;    // [P][4]
   PX_ADDR parts;   // [P] float
-  PX_UINT width, height, pad;
+  PX_UINT width, height, pad PX_ZERO;
   PX_FLOAT weight;  // loss = weight * (1 - mean SSIM over P pixels and 3 channels)
 };
 #define PX_SPEC_SSIM_PASS 0
@@ -156,7 +172,7 @@ struct SplatMcmcPush {
   PX_ADDR frame;  // SplatFrame (params)
   PX_UINT n, seed;
   PX_FLOAT noise;  // lr_pos * noise_lr
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus
@@ -167,6 +183,24 @@ static_assert(offsetof(SplatFrame, rot) == 22 * 8);
 static_assert(offsetof(SplatFrame, n) == 22 * 8 + 25 * 4);
 static_assert(sizeof(SplatFrame) == 22 * 8 + 36 * 4);
 static_assert(sizeof(SplatPush) == 16);
+static_assert(sizeof(ProjectedSplat) == 48 && offsetof(ProjectedSplat, conic_a) == 16 &&
+              offsetof(ProjectedSplat, r) == 32 && offsetof(ProjectedSplat, ry) == 44);
 static_assert(PX_SPLAT_TILE_PIXELS == PX_SPLAT_WG);
+
+// Per-item kernels (PX_SPLAT_WG): project_fwd/bwd, emit_keys, mcmc per
+// Gaussian; tile_ranges per intersection; loss_l1 per pixel; loss_ssim per
+// run of PX_SPLAT_SSIM_RUN pixels. Blending: one workgroup (one subgroup,
+// PX_SPEC_SPLAT_WG) per tile.
+inline constexpr KernelDecl<SplatPush> kProjectFwd{"splat/project_fwd", 3, {PX_SPLAT_WG, 1, 1}};
+inline constexpr KernelDecl<SplatPush> kEmitKeys{"splat/emit_keys", 0, {PX_SPLAT_WG, 1, 1}};
+inline constexpr KernelDecl<SplatPush> kTileRanges{"splat/tile_ranges", 0, {PX_SPLAT_WG, 1, 1}};
+inline constexpr KernelDecl<SplatPush> kRasterizeFwd{"splat/rasterize_fwd", 0, {0, 1, 1}};
+inline constexpr KernelDecl<SplatPush> kRasterizeBwd{"splat/rasterize_bwd", 0, {0, 1, 1}};
+inline constexpr KernelDecl<SplatPush> kRasterizeBwdCas{"splat/rasterize_bwd_cas", 0, {0, 1, 1}};
+inline constexpr KernelDecl<SplatPush> kLossL1{"splat/loss_l1", 0, {PX_SPLAT_WG, 1, 1}};
+inline constexpr KernelDecl<SplatSsimPush> kLossSsim{"splat/loss_ssim", 6, {PX_SPLAT_WG, 1, 1}};
+inline constexpr KernelDecl<SplatBwdPush> kProjectBwd{"splat/project_bwd", 8, {PX_SPLAT_WG, 1, 1}};
+inline constexpr KernelDecl<SplatMcmcPush> kMcmc{"splat/mcmc", 0, {PX_SPLAT_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

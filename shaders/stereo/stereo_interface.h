@@ -25,6 +25,7 @@
 #ifndef PX_STEREO_INTERFACE_H
 #define PX_STEREO_INTERFACE_H
 #include "common/interface.h"
+PX_SHADERIO_BEGIN
 
 // Cost kinds (PX_SPEC_STEREO_COST).
 #define PX_STEREO_COST_CENSUS 0
@@ -83,8 +84,6 @@ struct StereoCostPush {
   PX_UINT dpad;
   PX_INT min_disp;
   PX_UINT out_cost;
-  PX_UINT cost_kind;  // unused (the spec constant PX_SPEC_STEREO_COST decides)
-  PX_UINT pad;
 };
 
 // One dispatch aggregates the two opposite paths +r and -r: a workgroup is a
@@ -114,7 +113,7 @@ struct StereoSgmPush {
   PX_UINT adaptive; // 1: P2' = max(P1, P2 / (|dI| + 1))
   PX_UINT uniqueness;
   PX_UINT subpixel;
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 struct StereoWtaPush {
@@ -129,15 +128,27 @@ struct StereoWtaPush {
   PX_INT min_disp;
   PX_UINT uniqueness; // percent, 0 = off
   PX_UINT subpixel;   // 1: parabola
-  PX_UINT pad;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(StereoPrepPush) == 88 && offsetof(StereoPrepPush, width) == 64);
-static_assert(sizeof(StereoCostPush) == 56 && offsetof(StereoCostPush, width) == 24);
+static_assert(sizeof(StereoCostPush) == 48 && offsetof(StereoCostPush, width) == 24);
 static_assert(sizeof(StereoSgmPush) == 104 && offsetof(StereoSgmPush, width) == 48 &&
               offsetof(StereoSgmPush, adaptive) == 88);
 static_assert(sizeof(StereoWtaPush) == 64 && offsetof(StereoWtaPush, width) == 32 &&
               offsetof(StereoWtaPush, pad) == 60);
+
+// gray, prep: one invocation per (padded) pixel and gl_WorkGroupID.z = image,
+// so their group counts are explicit (dispatch_groups). cost: one invocation
+// per (run, 16 disparities). sgm: one workgroup (one subgroup, PX_SPEC_STEREO_SG)
+// per line; sgm_lines: one lane per line. wta: one invocation per pixel.
+inline constexpr KernelDecl<StereoPrepPush> kGray{"stereo/gray", 0, {PX_STEREO_PREP_WG, 1, 1}};
+inline constexpr KernelDecl<StereoPrepPush> kPrep{"stereo/prep", 0, {PX_STEREO_PREP_WG, 1, 1}};
+inline constexpr KernelDecl<StereoCostPush> kCost{"stereo/cost", 0, {PX_STEREO_COST_WG, 1, 1}};
+inline constexpr KernelDecl<StereoSgmPush> kSgm{"stereo/sgm", 0, {0, 1, 1}};
+inline constexpr KernelDecl<StereoSgmPush> kSgmLines{"stereo/sgm_lines", 0, {0, 1, 1}};
+inline constexpr KernelDecl<StereoWtaPush> kWta{"stereo/wta", 0, {PX_STEREO_WTA_WG, 1, 1}};
 #endif
+PX_SHADERIO_END
 #endif

@@ -152,7 +152,7 @@ TEST_CASE("Dispatch refuses mismatched buffers; items give the group count", "[g
   REQUIRE(probe->local_size()[0] == PX_MEM_PROBE_WG);
   Buffer a(ctx, 4096 * 4), c(ctx, 16);
   s.fill(a, 0);
-  s.dispatch(probe, 0, {c, a}, shaderio::GpuMemProbePush{c.address(), a.address(), 4096, 0});  // no-op
+  s.dispatch(probe, 0, {c, a}, shaderio::GpuMemProbePush{.addr4 = c.address(), .addr1 = a.address(), .n = 4096});  // no-op
   s.submit_and_wait();
   REQUIRE(a.download<uint32_t>(4096) == std::vector<uint32_t>(4096, 0));
 }

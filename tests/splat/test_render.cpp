@@ -109,7 +109,7 @@ TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in d
   // form over the tile is found here by brute force over its 256 pixel
   // centres, in double; cases within 1e-2 of the threshold may go either way.
   auto tile_min = [&](size_t g, int tx, int ty) {
-    double x = proj[g * 12], y = proj[g * 12 + 1], A = proj[g * 12 + 4], B = proj[g * 12 + 5], C = proj[g * 12 + 6];
+    double x = proj[g].x, y = proj[g].y, A = proj[g].conic_a, B = proj[g].conic_b, C = proj[g].conic_c;
     double best = 1e300;
     for (int py = 0; py < 16; ++py)
       for (int px = 0; px < 16; ++px) {
@@ -124,11 +124,11 @@ TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in d
     std::multiset<uint32_t> want, maybe, got;
     for (size_t g = 0; g < m.size(); ++g) {
       if (!counts[g]) continue;
-      float x = proj[g * 12], y = proj[g * 12 + 1], rx = proj[g * 12 + 7], ry = proj[g * 12 + 11];
+      float x = proj[g].x, y = proj[g].y, rx = proj[g].rx, ry = proj[g].ry;
       int x0 = std::clamp(int(std::floor((x - rx) / 16.f)), 0, tiles_x), x1 = std::clamp(int(std::ceil((x + rx) / 16.f)), 0, tiles_x);
       int y0 = std::clamp(int(std::floor((y - ry) / 16.f)), 0, tiles_y), y1 = std::clamp(int(std::ceil((y + ry) / 16.f)), 0, tiles_y);
       if (!(tx >= x0 && tx < x1 && ty >= y0 && ty < y1)) continue;
-      double tau = 2 * std::log(255.0 * proj[g * 12 + 3]), q = tile_min(g, tx, ty);
+      double tau = 2 * std::log(255.0 * proj[g].opacity), q = tile_min(g, tx, ty);
       if (q <= tau - 1e-2) want.insert(uint32_t(g));
       else if (q <= tau + 1e-2) maybe.insert(uint32_t(g));
       else ++dropped;
@@ -139,7 +139,7 @@ TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in d
     uint32_t prev_g = 0;
     for (uint32_t i = b; i < e; ++i) {
       REQUIRE((keys[i] >> 26) == uint32_t(t));
-      float d = proj[gs[i] * 12 + 2];
+      float d = proj[gs[i]].depth;
       REQUIRE((keys[i] & ((1u << 26) - 1)) == depth_key(d));
       // In depth order; within one depth step, in Gaussian order (stable sort).
       if (i > b && depth_key(d) == depth_key(prev)) REQUIRE(gs[i] > prev_g);

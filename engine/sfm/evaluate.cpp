@@ -42,7 +42,6 @@ PoseErrors compare_poses(const Reconstruction& rec, const std::map<std::string, 
   }
   Eigen::Matrix4d T = Eigen::umeyama(a, b, true);
   e.scale = std::cbrt(T.block<3, 3>(0, 0).determinant());
-  Mat3 Rs = T.block<3, 3>(0, 0) / e.scale;  // ours -> truth rotation
   std::vector<double> rot, cen;
   double sq = 0;
   for (size_t i = 0; i < both.size(); ++i) {
@@ -50,10 +49,12 @@ PoseErrors compare_poses(const Reconstruction& rec, const std::map<std::string, 
     double d = (c - b.col(long(i))).norm();
     cen.push_back(d);
     sq += d * d;
-    // Ours in the truth's frame: R_cw' = R_cw Rs^T.
-    Mat3 dR = both[i].first->pose.R() * Rs.transpose() * both[i].second->pose.R().transpose();
-    rot.push_back(Eigen::AngleAxisd(dR).angle() * 180 / M_PI);
-    for (size_t j = 0; j < i; ++j) e.scene_extent = std::max(e.scene_extent, (b.col(long(i)) - b.col(long(j))).norm());
+    for (size_t j = 0; j < i; ++j) {
+      e.scene_extent = std::max(e.scene_extent, (b.col(long(i)) - b.col(long(j))).norm());
+      Mat3 ours = both[i].first->pose.R() * both[j].first->pose.R().transpose();
+      Mat3 true_ij = both[i].second->pose.R() * both[j].second->pose.R().transpose();
+      rot.push_back(Eigen::AngleAxisd(ours * true_ij.transpose()).angle() * 180 / M_PI);
+    }
   }
   e.rot_median_deg = median(rot);
   e.rot_max_deg = *std::max_element(rot.begin(), rot.end());

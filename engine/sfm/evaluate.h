@@ -1,9 +1,9 @@
 #pragma once
-// Pose accuracy of a reconstruction against ground truth, by image name: the
-// similarity (Umeyama) that best maps our camera centres onto the true ones
-// removes the gauge (scale, rotation, translation), then each image's
-// rotation and centre errors are measured. Centre errors are in the truth's
-// units (metres for Strecha).
+// Pose accuracy of a reconstruction against ground truth, by image name.
+// Rotation errors are relative, so need no alignment: for each pair of
+// images, the angle between our R_i R_j^T and the truth's. Centre errors
+// follow the similarity (Umeyama) that best maps our camera centres onto the
+// true ones, in the truth's units (metres for Strecha).
 #include <map>
 #include <string>
 
@@ -19,7 +19,7 @@ struct TruePose {
 
 struct PoseErrors {
   int truth = 0, registered = 0;  // images in the truth; of those, registered by us
-  double rot_median_deg = 0, rot_max_deg = 0;
+  double rot_median_deg = 0, rot_max_deg = 0;  // over image pairs
   double center_median = 0, center_max = 0, center_rms = 0;
   double scene_extent = 0;  // the largest distance between two true centres
   double scale = 1;         // of the aligning similarity

@@ -31,24 +31,28 @@ void color_points(Reconstruction& rec, const std::string& image_dir) {
 
 void write_preview(const std::string& path, const Reconstruction& rec, int size) {
   std::vector<Vec3> pts, centres, dirs;
+  Vec3 up = Vec3::Zero();
   for (auto& [id, p] : rec.points) pts.push_back(p.xyz);
   for (auto& [id, im] : rec.images)
     if (im.registered) {
       centres.push_back(im.pose.center());
       dirs.push_back(im.pose.R().row(2).transpose());
+      up -= im.pose.R().row(1).transpose();  // image y points down
     }
   ImageU8 out(size, size, 3, uint8_t(255));
   if (pts.empty() && centres.empty()) return io::write_png(path, out);
-  // Principal axes of everything drawn; view along the smallest.
+  // In the plane normal to up, the principal axis of everything drawn is u.
   std::vector<Vec3> all = pts;
   all.insert(all.end(), centres.begin(), centres.end());
+  up = up.norm() > 0 ? up.normalized() : Vec3::UnitZ();
   Vec3 mean = Vec3::Zero();
   for (auto& p : all) mean += p;
   mean /= double(all.size());
+  Mat3 flat = Mat3::Identity() - up * up.transpose();
   Mat3 cov = Mat3::Zero();
-  for (auto& p : all) cov += (p - mean) * (p - mean).transpose();
+  for (auto& p : all) cov += flat * (p - mean) * (p - mean).transpose() * flat;
   Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
-  Vec3 u = es.eigenvectors().col(2), v = es.eigenvectors().col(1);
+  Vec3 u = es.eigenvectors().col(2), v = up.cross(u);
   // Robust extent: the 2nd-98th percentiles of the projections.
   auto coord = [&](const Vec3& p) { return Eigen::Vector2d((p - mean).dot(u), (p - mean).dot(v)); };
   std::vector<double> xs, ys;

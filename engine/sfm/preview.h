@@ -11,8 +11,8 @@ namespace px::sfm {
 // Each point's colour: the mean of its observations' pixels in the images under `image_dir`.
 void color_points(Reconstruction& rec, const std::string& image_dir);
 
-// An orthographic view along the model's least-spread axis (the cameras' and
-// points' third principal axis: "up" for a walk around an object or a street).
+// A top view: orthographic along the cameras' mean up direction (photos are
+// taken mostly upright), oriented by the model's principal axis.
 void write_preview(const std::string& path, const Reconstruction& rec, int size = 1024);
 
 }  // namespace px::sfm

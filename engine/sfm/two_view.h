@@ -51,6 +51,8 @@ struct TwoViewGeometry {
   bool has_pose = false;
   Pose cam2_from_cam1;   // |t| = 1; t = 0 when panoramic
   double tri_angle = 0;  // median triangulation angle of the inliers, radians
+  // The same geometry seen from the second image (COLMAP's TwoViewGeometry::Invert).
+  TwoViewGeometry inverted() const;
 };
 
 // `matches` index px1 (i1) and px2 (i2); throws px::Error for bad options or

@@ -235,6 +235,11 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
   }
   io::write_points((fs::path(opt.out) / "sparse.ply").string(), pc);
   write_preview((fs::path(opt.out) / "sparse.png").string(), rec);
+  // OUT/images beside OUT/sparse/0 is the COLMAP dataset layout `splat train --data OUT` reads.
+  const fs::path link = fs::path(opt.out) / "images";
+  std::error_code ec;
+  if (!fs::exists(fs::symlink_status(link)) && fs::absolute(opt.images) != fs::absolute(link))
+    fs::create_directory_symlink(fs::absolute(opt.images), link, ec);
   return rep;
 }
 

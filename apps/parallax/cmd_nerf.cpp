@@ -128,7 +128,7 @@ void train(const TrainArgs& a) {
   TrainOptions o;
   o.target_samples = a.target;
   o.deterministic = a.deterministic;
-  o.loss = a.huber ? 1 : 0;
+  o.loss = a.huber ? Loss::huber : Loss::l2;
   o.ema_decay = a.ema;
   o.half_grid = a.fp16_grid;
   o.infer_prefix = a.infer_prefix;
@@ -162,7 +162,7 @@ void train(const TrainArgs& a) {
     loss_ema = i == first ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
     double secs = t.seconds() - eval_s;
     // PSNR from the loss only where the loss is L2.
-    std::string psnr = o.loss == 0 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
+    std::string psnr = o.loss == Loss::l2 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
     if (a.checkpoint_every && ((i + 1) % a.checkpoint_every == 0 || i + 1 == a.steps)) {

@@ -237,7 +237,7 @@ void run_bench(const BenchOpts& b) {
     stereo::Options o;
     o.max_disp = s.d;
     o.paths = 8;
-    o.sgm_kernel = b.sgm_kernel;
+    o.sgm_kernel = stereo::SgmKernel(b.sgm_kernel);
     ImageU16 L16 = stereo::widen(L), R16 = stereo::widen(R);
     matcher.run_raw(L16, R16, 8, o);  // warm-up: pipelines, buffers
     std::vector<double> gpu, wall;
@@ -410,7 +410,8 @@ void add_stereo(Families& f) {
     c->add_option("--reps", b->reps, "Repetitions (median)")->check(CLI::Range(1, 50));
     c->add_option("--sizes", b->sizes, "Cases as WxH/D (default 640x480/64 1242x375/128 1280x720/128)");
     c->add_flag("--no-peer", b->no_peer, "Skip OpenCV");
-    c->add_option("--sgm-kernel", b->sgm_kernel, "SGM kernel: 0 auto, 1 lanes over disparities, 2 lane per line");
+    c->add_option("--sgm-kernel", b->sgm_kernel, "SGM kernel: 0 auto, 1 lanes over disparities, 2 lane per line")
+        ->check(CLI::Range(0, 2));
     c->add_flag("--no-accuracy", b->no_accuracy, "Skip the Middlebury accuracy table");
     c->add_option("--middlebury", b->data, "Middlebury 2003 folder with teddy/ and cones/ for the accuracy table");
     c->callback([b] { run_bench(*b); });

@@ -24,6 +24,9 @@ namespace px::nerf {
 
 enum class GradMode { cas = 0, atomic = 1, fixed = 2 };
 
+// The photometric loss (CompositePush::loss takes its value).
+enum class Loss : uint32_t { l2 = 0, huber = 1 };
+
 struct TrainOptions {
   uint32_t target_samples = 1u << 18;  // per batch (compacted samples); capacity 1.25x must fit 2^19 rows
   uint32_t initial_rays = 4096;
@@ -34,7 +37,7 @@ struct TrainOptions {
   // Rendering, meshing and the saved model use an EMA of the weights
   // (instant-ngp's Ema optimizer, decay 0.95); 0 = the trained weights.
   float ema_decay = 0.95f;
-  int loss = 0;            // 0 L2, 1 Huber
+  Loss loss = Loss::l2;
   bool random_bg = true;   // for RGBA data
   std::array<float, 3> bg = {1, 1, 1};
   bool deterministic = false;
@@ -136,9 +139,14 @@ class GpuField {
   uint64_t weights_address(const gpu::Buffer& params) const;  // the MLP part of params
   const gpu::Buffer& inference() const;                      // weights for render/density/sync
   void refresh_half();  // the fp16 grid copy from the trained weights (TrainOptions::half_grid)
-  // half: read the grid's fp16 copy (training passes with half_grid).
+  // What a field pass computes and reads.
+  struct FieldPass {
+    bool save = false;          // store the activations for backward
+    bool density_only = false;  // sigma only (occupancy, density queries, the inference pass)
+    bool half = false;          // read the grid's fp16 copy (training passes with half_grid)
+  };
   void record_field(gpu::Stream& s, const gpu::Buffer& params, gpu::Bind samples, gpu::Bind out, uint64_t count,
-                    uint32_t n, bool save, bool density_only, bool half = false);
+                    uint32_t n, FieldPass pass);
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field, bool all);

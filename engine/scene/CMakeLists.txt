@@ -12,6 +12,6 @@ add_custom_command(
   COMMENT "Embedding shipped scenes"
   VERBATIM)
 
-add_library(px_scene STATIC scene.cpp shipped.cpp gltf_loader.cpp renderer.cpp dataset.cpp ${PX_SCENES_CPP})
+add_library(px_scene STATIC scene.cpp primitives.cpp shipped.cpp gltf_loader.cpp renderer.cpp dataset.cpp ${PX_SCENES_CPP})
 target_link_libraries(px_scene PUBLIC px_io px_gpu px_geometry Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json TinyGLTF::TinyGLTF)
 target_compile_definitions(px_scene PRIVATE PX_SCENES_DIR="${CMAKE_SOURCE_DIR}/scenes")

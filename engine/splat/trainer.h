@@ -22,6 +22,9 @@
 namespace px::gpu {
 class Context;
 }
+namespace px::io {
+struct CameraSet;
+}
 
 namespace px::splat {
 
@@ -54,6 +57,8 @@ Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool lo
 // Cameras only (no images) from a transforms.json; sizes from w/h, the
 // image, or width/height when given (> 0, intrinsics scaled to it).
 std::vector<View> load_cameras(const std::string& json_path, int width = 0, int height = 0);
+// Appends a camera set's sparse points (COLMAP points3D) to d.points_xyz / points_rgb.
+void add_points(const io::CameraSet& set, Dataset& d);
 // Area / bilinear resize of an image by `scale`.
 ImageF resize(const ImageF& im, int w, int h);
 

@@ -103,13 +103,14 @@ struct Shape {
   uint32_t sg, kd, dp;
   bool lines;  // lane-per-line SGM kernel (sgm_lines), else lanes over disparities (sgm)
 };
-Shape shape(gpu::Context& ctx, int D, int kernel) {
+Shape shape(gpu::Context& ctx, int D, SgmKernel kernel) {
   uint32_t sg = ctx.features().subgroup_size;
   if (sg < 4 || sg > 128 || (sg & (sg - 1))) throw Error(strf("stereo: subgroup size %u unsupported", sg));
   uint32_t dl = (uint32_t(D) + 15u) & ~15u;
   // Lane-per-line wins on lavapipe (memory instructions are scalar loops) for
   // small ranges; on GPUs with wide subgroups, lanes over disparities.
-  bool lines = kernel == 2 || (kernel == 0 && dl <= 256 && ctx.features().is_lavapipe);
+  bool lines = kernel == SgmKernel::line_lanes ||
+               (kernel == SgmKernel::automatic && dl <= 256 && ctx.features().is_lavapipe);
   if (lines) return {sg, dl, dl, true};
   uint32_t kd = (uint32_t(D) + sg - 1) / sg;
   kd = (kd + 7u) & ~7u;  // per lane: whole uvec2 cost and uvec4 sum accesses

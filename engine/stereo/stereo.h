@@ -33,6 +33,10 @@ namespace px::stereo {
 enum class Method { sgm, bm };
 enum class Cost { census, bt };
 
+// Which SGM kernel aggregates: chosen by shape and device, lanes over
+// disparities (stereo/sgm), or one lane per line (stereo/sgm_lines).
+enum class SgmKernel { automatic = 0, disparity_lanes = 1, line_lanes = 2 };
+
 struct Options {
   Method method = Method::sgm;
   Cost cost = Cost::census;
@@ -55,7 +59,7 @@ struct Options {
   int bm_window = 9;        // texture window, odd, 3..21
   int bm_texture = 0;       // minimum summed |x-gradient| over bm_window^2; 0 = off
 
-  int sgm_kernel = 0;       // 0 auto, 1 lanes over disparities (sgm), 2 lane per line (sgm_lines)
+  SgmKernel sgm_kernel = SgmKernel::automatic;
 
   int ndisp() const { return max_disp - min_disp; }
   int cost_max() const;      // largest per-pixel matching cost

@@ -92,7 +92,7 @@ TEST_CASE("GPU SGM matches the CPU reference exactly", "[stereo]") {
       {64, 3, 1, 8, 5, 70, 8, Cost::census, 9, 7},
   };
   uint32_t seed = 1;
-  for (int kernel : {1, 2})
+  for (SgmKernel kernel : {SgmKernel::disparity_lanes, SgmKernel::line_lanes})
   for (const Case& c : cases) {
     Options o;
     o.sgm_kernel = kernel;
@@ -104,7 +104,7 @@ TEST_CASE("GPU SGM matches the CPU reference exactly", "[stereo]") {
     o.census_h = c.ch;
     int maxv = c.bits == 16 ? 65535 : 255;
     ImageU16 L = random_image(c.w, c.h, c.c, maxv, seed++), R = random_image(c.w, c.h, c.c, maxv, seed++);
-    INFO("kernel " << kernel << " " << c.w << "x" << c.h << "x" << c.c << " bits " << c.bits << " d " << c.min_d << ".." << c.max_d << " paths "
+    INFO("kernel " << int(kernel) << " " << c.w << "x" << c.h << "x" << c.c << " bits " << c.bits << " d " << c.min_d << ".." << c.max_d << " paths "
               << c.paths << " cost " << int(c.cost));
     Image<int32_t> wta;
     auto ref = reference_sgm(L, R, c.bits, o, &wta);

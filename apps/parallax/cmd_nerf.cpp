@@ -9,6 +9,7 @@
 #include <map>
 
 #include "commands.h"
+#include "training_args.h"
 #include "learn/metrics.h"
 #include "run_files.h"
 #include "core/error.h"
@@ -43,13 +44,13 @@ ImageF ground_truth(const Dataset& d, size_t i, const std::array<float, 3>& bg) 
 }
 
 struct TrainArgs {
-  std::string data, out, split = "train", resume;
-  int steps = 1000, downscale = 1, eval_images = 10, checkpoint_every = 0;
+  std::string data, out, split = "train";
+  int steps = 1000, downscale = 1, eval_images = 10;
   uint32_t target = 1u << 18, log2_table = 19;
   int infer_prefix = TrainOptions{}.infer_prefix;
   float ema = 0.95f, aabb_scale = 0;
-  bool eval = false, deterministic = false, huber = false, json = false, log2_given = false, fp16_grid = false;
-  std::vector<int> eval_at;
+  bool eval = false, huber = false, json = false, log2_given = false, fp16_grid = false;
+  TrainingArgs train;  // --eval-at, --checkpoint-every, --resume, --deterministic
 };
 
 struct EvalScore {
@@ -93,7 +94,7 @@ void train(const TrainArgs& a) {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = load_dataset(a.data, a.split, true, a.downscale);
   Model start;
-  if (a.resume.empty()) {
+  if (a.train.resume.empty()) {
     Config c;
     c.aabb_scale = a.aabb_scale > 0 ? a.aabb_scale : d.aabb_scale;
     c.log2_table = a.log2_table;
@@ -101,23 +102,23 @@ void train(const TrainArgs& a) {
     start = Model::create(c);
     start.world_to_grid = d.world_to_grid;
   } else {
-    start = Model::load(a.resume);
+    start = Model::load(a.train.resume);
     if (a.log2_given && a.log2_table != start.config.log2_table)
-      throw Error(strf("%s: log2_table: the model has %u, --log2-table asks for %u", a.resume.c_str(),
+      throw Error(strf("%s: log2_table: the model has %u, --log2-table asks for %u", a.train.resume.c_str(),
                        start.config.log2_table, a.log2_table));
     if (a.aabb_scale > 0 && a.aabb_scale != start.config.aabb_scale)
-      throw Error(strf("%s: aabb_scale: the model has %g, --aabb-scale asks for %g", a.resume.c_str(),
+      throw Error(strf("%s: aabb_scale: the model has %g, --aabb-scale asks for %g", a.train.resume.c_str(),
                        double(start.config.aabb_scale), double(a.aabb_scale)));
     if (start.step >= uint32_t(a.steps))
-      throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to", a.resume.c_str(),
+      throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to", a.train.resume.c_str(),
                        start.step, a.steps));
     move_to(d, start.world_to_grid);  // the model's grid wins, as its config does
   }
-  for (int e : a.eval_at)
+  for (int e : a.train.eval_at)
     if (e <= int(start.step) || e > a.steps)
       throw Error(strf("--eval-at: step %d is outside %u..%d (the run's steps)", e, start.step + 1, a.steps));
   // The held-out split loads before training, so a missing one fails at once.
-  const bool scoring = a.eval || !a.eval_at.empty();
+  const bool scoring = a.eval || !a.train.eval_at.empty();
   const std::string split = fs::exists(fs::path(a.data) / "transforms_val.json") ? "val" : "test";
   Dataset v;
   if (scoring) {
@@ -127,7 +128,7 @@ void train(const TrainArgs& a) {
   const size_t n_eval = std::min<size_t>(v.cameras.size(), size_t(a.eval_images));
   TrainOptions o;
   o.target_samples = a.target;
-  o.deterministic = a.deterministic;
+  o.deterministic = a.train.deterministic;
   o.loss = a.huber ? Loss::huber : Loss::l2;
   o.ema_decay = a.ema;
   o.half_grid = a.fp16_grid;
@@ -136,16 +137,16 @@ void train(const TrainArgs& a) {
   f.set_data(d, o);
   const int first = int(start.step);
   // Adam's moments and the ray count, where the checkpoint left them.
-  const fs::path state = fs::path(a.resume).parent_path() / "checkpoint_adam.bin";
-  const bool with_state = !a.resume.empty() && fs::exists(state);
+  const fs::path state = fs::path(a.train.resume).parent_path() / "checkpoint_adam.bin";
+  const bool with_state = !a.train.resume.empty() && fs::exists(state);
   if (with_state) f.load_state(state);
-  else if (!a.resume.empty()) log::warn("nerf train: no checkpoint_adam.bin beside %s: Adam restarts from zero moments", a.resume.c_str());
+  else if (!a.train.resume.empty()) log::warn("nerf train: no checkpoint_adam.bin beside %s: Adam restarts from zero moments", a.train.resume.c_str());
   fs::create_directories(a.out);
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
   double eval_s = 0;  // kept out of the training time
   // A resumed run keeps the scores its checkpoint's run recorded up to the resume.
-  nlohmann::json evals = earlier_evaluations(a.resume, "step", uint64_t(first));
+  nlohmann::json evals = earlier_evaluations(a.train.resume, "step", uint64_t(first));
   auto record = [&](int step, const EvalScore& e, double train_s) {
     evals.push_back({{"step", step}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", train_s}});
     if (first) evals.back()["resumed_at_step"] = first;  // train_seconds counts from there
@@ -165,13 +166,13 @@ void train(const TrainArgs& a) {
     std::string psnr = o.loss == Loss::l2 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
-    if (a.checkpoint_every && ((i + 1) % a.checkpoint_every == 0 || i + 1 == a.steps)) {
+    if (a.train.checkpoint_every && ((i + 1) % a.train.checkpoint_every == 0 || i + 1 == a.steps)) {
       f.sync().save(fs::path(a.out) / "checkpoint.pxnerf");
       f.save_state(fs::path(a.out) / "checkpoint_adam.bin");
     }
     // The last step's score, when --eval asks for one, comes from the final evaluation below.
     const bool final_one = a.eval && i + 1 == a.steps;
-    if (!final_one && std::find(a.eval_at.begin(), a.eval_at.end(), i + 1) != a.eval_at.end()) {
+    if (!final_one && std::find(a.train.eval_at.begin(), a.train.eval_at.end(), i + 1) != a.train.eval_at.end()) {
       Timer et;
       EvalScore e = evaluate(f, v, n_eval, {});
       eval_s += et.seconds();
@@ -189,8 +190,8 @@ void train(const TrainArgs& a) {
   const int run = a.steps - first;
   nlohmann::json j;
   j["steps"] = a.steps;
-  if (!a.resume.empty()) {
-    j["resumed_from"] = a.resume;
+  if (!a.train.resume.empty()) {
+    j["resumed_from"] = a.train.resume;
     j["resumed_at_step"] = first;
     j["resumed_with_adam_state"] = with_state;
   }
@@ -203,13 +204,13 @@ void train(const TrainArgs& a) {
   j["marched_samples_per_step"] = marched / std::max(1, run);
   for (const auto& [k, v] : stage_ms) j["stage_ms_per_step"][k] = v / std::max(1, run);
   j["device"] = ctx.features().name;
-  j["deterministic"] = a.deterministic;
+  j["deterministic"] = a.train.deterministic;
   j["ema_decay"] = a.ema;
   j["fp16_grid"] = a.fp16_grid;
   j["infer_prefix"] = a.infer_prefix;
   if (a.eval) {
     EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
-    if (std::find(a.eval_at.begin(), a.eval_at.end(), a.steps) != a.eval_at.end()) record(a.steps, e, wall);
+    if (std::find(a.train.eval_at.begin(), a.train.eval_at.end(), a.steps) != a.train.eval_at.end()) record(a.steps, e, wall);
     j["eval_split"] = split;
     j["eval_images"] = n_eval;
     j["eval_psnr"] = e.psnr;
@@ -241,15 +242,15 @@ void add_nerf(Families& fam) {
   tr->add_option("--log2-table", ta->log2_table, "log2 of hash-table entries per level (default 19)")
       ->check(CLI::Range(10, 22))
       ->each([ta](const std::string&) { ta->log2_given = true; });
-  tr->add_option("--checkpoint-every", ta->checkpoint_every,
-                 "Write checkpoint.pxnerf and checkpoint_adam.bin every N steps")->check(CLI::Range(1, 1000000));
-  tr->add_option("--resume", ta->resume, "Continue from a model (e.g. checkpoint.pxnerf) up to --steps in total");
+  add_training_options(*tr, ta->train,
+                       {.steps = "steps",
+                        .split = "val (or test)",
+                        .example = "500,2000",
+                        .checkpoint = "checkpoint.pxnerf and checkpoint_adam.bin",
+                        .resume = "Continue from a model (e.g. checkpoint.pxnerf) up to --steps in total",
+                        .deterministic = "int64 fixed-point grid gradients"});
   tr->add_option("--eval-images", ta->eval_images, "With --eval or --eval-at: how many val images (default 10)");
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
-  tr->add_option("--eval-at", ta->eval_at,
-                 "Also score the val (or test) split after these steps, e.g. 500,2000 (metrics.json "
-                 "\"evaluations\", written as they come)")->delimiter(',');
-  tr->add_flag("--deterministic", ta->deterministic, "Bit-identical reruns (int64 fixed-point grid gradients)");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
   tr->add_flag("--fp16-grid", ta->fp16_grid, "Training reads the hash grid from an fp16 copy (fp32 master weights)");
   tr->add_option("--infer-prefix", ta->infer_prefix,

@@ -18,6 +18,7 @@
 #include "core/timer.h"
 #include "io/points_io.h"
 #include "points/features.h"
+#include "points/fusion.h"
 #include "points/filters.h"
 #include "points/normals.h"
 #include "points/registration.h"
@@ -360,84 +361,37 @@ void add_keypoints(CLI::App& pts) {
 
 void add_fuse(CLI::App& pts) {
   auto* cmd = pts.add_subcommand("fuse", "TSDF-fuse posed depth maps and extract a coloured mesh (PLY)");
-  struct O { std::string depth, color, cameras, out, device = "cpu"; double voxel = 0.01, trunc = 0, max_depth = 10, scale = 1; };
+  struct O {
+    points::FuseOptions f;
+    std::string out, backend = "cpu";
+  };
   auto o = std::make_shared<O>();
-  cmd->add_option("--depth", o->depth, "Depth maps, a glob such as 'DIR/*.exr' (z-depth; 0 = none)")->required();
-  cmd->add_option("--cameras", o->cameras, "transforms.json with intrinsics and camera-to-world poses")->required();
-  cmd->add_option("--color", o->color, "Colour images, a glob matched to the depth maps by order");
-  cmd->add_option("--voxel", o->voxel, "Voxel size in scene units (default 0.01)");
-  cmd->add_option("--trunc", o->trunc, "Truncation distance (default 4 voxels)");
-  cmd->add_option("--max-depth", o->max_depth, "Ignore depth beyond this (default 10)");
-  cmd->add_option("--depth-scale", o->scale, "Multiply stored depth by this to get scene units");
+  cmd->add_option("--depth", o->f.depth, "Depth maps, a glob such as 'DIR/*.exr' (z-depth; 0 = none)")->required();
+  cmd->add_option("--cameras", o->f.cameras, "transforms.json with intrinsics and camera-to-world poses")->required();
+  cmd->add_option("--color", o->f.color, "Colour images, a glob matched to the depth maps by order");
+  cmd->add_option("--voxel", o->f.tsdf.voxel, "Voxel size in scene units (default 0.01)");
+  cmd->add_option("--trunc", o->f.tsdf.trunc, "Truncation distance (default 4 voxels)");
+  cmd->add_option("--max-depth", o->f.tsdf.max_depth, "Ignore depth beyond this (default 10)");
+  cmd->add_option("--depth-scale", o->f.depth_scale, "Multiply stored depth by this to get scene units");
   cmd->add_option("--out", o->out, "Output mesh (.ply)")->required();
   // Not --device: that global option picks the Vulkan device.
-  cmd->add_option("--backend", o->device, "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
+  cmd->add_option("--backend", o->backend, "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
   cmd->callback([o] {
     if (io::points_format_of(o->out) != "ply") throw Error("invalid option --out: meshes are written as .ply");
-    if (o->device != "cpu" && o->device != "gpu") throw Error("invalid option --backend: '" + o->device + "' is not cpu or gpu");
-    auto depths = glob_paths(o->depth);
-    std::vector<std::filesystem::path> colors;
-    if (!o->color.empty()) {
-      colors = glob_paths(o->color);
-      if (colors.size() != depths.size()) throw Error(strf("--color matches %zu files but --depth %zu", colors.size(), depths.size()));
-    }
-    ImageF first = io::read_image_f(depths[0].string());
-    io::CameraSet cams = io::read_transforms_json(o->cameras);
-    if (cams.views.empty()) fail(o->cameras, "frames: empty");
-    // A depth file belongs to the frame whose file_path stem it starts with; else by order.
-    auto view_of = [&](size_t i) -> const io::CameraView& {
-      std::string st = depths[i].stem().string();
-      const io::CameraView* best = nullptr;
-      size_t best_len = 0;
-      for (auto& v : cams.views) {
-        std::string vs = std::filesystem::path(v.name).stem().string();
-        if (!vs.empty() && st.rfind(vs, 0) == 0 && vs.size() > best_len) best = &v, best_len = vs.size();
-      }
-      if (best) return *best;
-      if (cams.views.size() != depths.size())
-        throw Error(o->cameras + ": cannot match " + depths[i].string() + " to a frame by name, and the counts differ");
-      return cams.views[i];
-    };
-    // io::Intrinsics put pixel centres at +0.5, the TSDF at integers; depth
-    // maps may be stored at another resolution than the images.
-    auto intrinsics = [&](const io::CameraView& v, const ImageF& d) {
-      const io::Intrinsics& k = cams.of(v);
-      double sx = double(d.width()) / k.width, sy = double(d.height()) / k.height;
-      return points::Intrinsics{k.fx * sx, k.fy * sy, k.cx * sx - 0.5, k.cy * sy - 0.5};
-    };
-    for (auto& k : cams.intrinsics)
-      if (k.dist.any()) {
-        log::warn("fuse: %s has lens distortion; depth maps are treated as pinhole (undistort them first)", o->cameras.c_str());
-        break;
-      }
-    points::TsdfOptions to;
-    to.voxel = o->voxel, to.trunc = o->trunc, to.max_depth = o->max_depth;
-    std::optional<points::TsdfVolume> cpu;
-    std::optional<points::TsdfVolumeGpu> gpu;
-    if (o->device == "gpu") gpu.emplace(gpu::default_context(), to);
-    else cpu.emplace(to);
-    Timer t;
-    Progress bar("fuse", depths.size(), "frames");
-    for (size_t i = 0; i < depths.size(); ++i) {
-      ImageF d = i == 0 ? first : io::read_image_f(depths[i].string());
-      if (d.width() != first.width() || d.height() != first.height()) fail(depths[i].string(), "size differs from the first depth map");
-      if (o->scale != 1)
-        for (int y = 0; y < d.height(); ++y)
-          for (int x = 0; x < d.width(); ++x) d.at(x, y) *= float(o->scale);
-      ImageF c;
-      if (!colors.empty()) c = io::read_image_f(colors[i].string());
-      const io::CameraView& v = view_of(i);
-      if (gpu) gpu->integrate(d, colors.empty() ? nullptr : &c, intrinsics(v, d), v.c2w);
-      else cpu->integrate(d, colors.empty() ? nullptr : &c, intrinsics(v, d), v.c2w);
-      bar.update(i + 1, strf("%zu blocks", gpu ? gpu->block_count() : cpu->block_count()));
-    }
-    bar.finish();
-    double fuse_ms = t.ms();
-    io::PointCloud mesh = gpu ? gpu->extract_mesh() : cpu->extract_mesh();
-    log::info("fuse (%s): %zu frames in %.0f ms, extraction %.0f ms", o->device.c_str(), depths.size(), fuse_ms, t.ms() - fuse_ms);
-    if (mesh.triangles.empty()) log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
-    io::write_ply(o->out, mesh);
-    log::info("mesh: %zu vertices, %zu triangles -> %s", mesh.size(), mesh.triangles.size(), o->out.c_str());
+    o->f.backend = points::tsdf_backend(o->backend);
+    std::unique_ptr<Progress> bar;
+    const points::FuseResult r = points::fuse_depth_maps(
+        o->f, o->f.backend == points::TsdfBackend::gpu ? &gpu::default_context() : nullptr,
+        [&](size_t done, size_t frames, size_t blocks) {
+          if (!bar) bar = std::make_unique<Progress>("fuse", frames, "frames");
+          bar->update(done, strf("%zu blocks", blocks));
+        });
+    if (bar) bar->finish();
+    log::info("fuse (%s): %zu frames in %.0f ms, extraction %.0f ms", o->backend.c_str(), r.frames, r.integrate_ms,
+              r.extract_ms);
+    if (r.mesh.triangles.empty()) log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
+    io::write_ply(o->out, r.mesh);
+    log::info("mesh: %zu vertices, %zu triangles -> %s", r.mesh.size(), r.mesh.triangles.size(), o->out.c_str());
   });
 }
 

@@ -11,6 +11,7 @@
 #include <random>
 
 #include "commands.h"
+#include "training_args.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -39,12 +40,12 @@ ImageF to_rgb8ready(const ImageF& color4) {
 void add_train(CLI::App& splat) {
   auto* cmd = splat.add_subcommand("train", "Train Gaussians from posed images (transforms.json or COLMAP)");
   struct Opts {
-    std::string data, out, resume, init_cloud;
+    std::string data, out, init_cloud;
     splat::TrainOptions t;
     float scale = 1;
     bool white = false, eval = false, json = false;
-    uint32_t checkpoint_every = 0, start_iter = 0;
-    std::vector<uint32_t> eval_at;
+    uint32_t start_iter = 0;
+    TrainingArgs train;  // --eval-at, --checkpoint-every, --resume, --deterministic
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--data", o->data, "Dataset folder: transforms_train.json (and _val/_test), or COLMAP sparse/0 + images/")->required();
@@ -57,26 +58,28 @@ void add_train(CLI::App& splat) {
   cmd->add_flag("--mcmc", o->t.mcmc, "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
   cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
   cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
-  cmd->add_option("--eval-at", o->eval_at,
-                  "Also score the val/test split after these iterations, e.g. 1000,7000 (metrics.json "
-                  "\"evaluations\", written as they come)")->delimiter(',');
   cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
   cmd->add_option("--ssim-weight", o->t.ssim_weight, "D-SSIM weight in the loss (default 0.2)");
-  cmd->add_flag("--deterministic", o->t.deterministic, "Bit-identical reruns (no float atomics)");
   cmd->add_option("--seed", o->t.seed, "Random seed");
-  cmd->add_option("--checkpoint-every", o->checkpoint_every, "Write checkpoint.ply every N iterations");
-  cmd->add_option("--resume", o->resume, "Start from a PLY (e.g. a checkpoint)");
+  add_training_options(*cmd, o->train,
+                       {.steps = "iterations",
+                        .split = "val/test",
+                        .example = "1000,7000",
+                        .checkpoint = "checkpoint.ply",
+                        .resume = "Start from a PLY (e.g. a checkpoint)",
+                        .deterministic = "no float atomics"});
   cmd->add_option("--init-cloud", o->init_cloud,
                   "Start from a point cloud (PLY, PCD, LAS, E57; its colours if any) instead of COLMAP's points or "
                   "random ones")->excludes("--resume");
   cmd->add_option("--start-iter", o->start_iter, "With --resume: iteration to continue schedules from");
   cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
   cmd->callback([o] {
+    o->t.deterministic = o->train.deterministic;
     o->t.check();
-    for (uint32_t e : o->eval_at)
+    for (uint32_t e : o->train.eval_at)
       if (e == 0 || e > o->t.iters) fail("--eval-at", strf("iteration %u is outside 1..%u (--iters)", e, o->t.iters));
     splat::Dataset d = splat::load_dataset(o->data, o->scale, o->white, true);
-    if ((o->eval || !o->eval_at.empty()) && d.test.empty())
+    if ((o->eval || !o->train.eval_at.empty()) && d.test.empty())
       fail(o->data, "--eval: no transforms_val.json or transforms_test.json");
     splat::Model init;
     const splat::Model* initp = nullptr;
@@ -84,19 +87,19 @@ void add_train(CLI::App& splat) {
     if (!o->init_cloud.empty()) {
       init = splat::model_from_cloud_file(o->init_cloud, o->t.sh_degree);
       initp = &init;
-    } else if (o->resume.empty() && !d.points_xyz.empty()) {
+    } else if (o->train.resume.empty() && !d.points_xyz.empty()) {
       // COLMAP data: start from its sparse points, as the reference does.
       init = splat::model_from_points(d.points_xyz, d.points_rgb, o->t.sh_degree);
       initp = &init;
-    } else if (!o->resume.empty()) {
-      init = splat::read_ply(o->resume);
+    } else if (!o->train.resume.empty()) {
+      init = splat::read_ply(o->train.resume);
       initp = &init;
       start = o->start_iter;
     }
     // A checkpoint.ply has its iteration (checkpoint.json) and Adam's state beside it; any other PLY starts
     // with fresh moments at --start-iter.
-    const fs::path ck_dir = fs::path(o->resume).parent_path();
-    const bool checkpoint = !o->resume.empty() && fs::path(o->resume).filename() == "checkpoint.ply";
+    const fs::path ck_dir = fs::path(o->train.resume).parent_path();
+    const bool checkpoint = !o->train.resume.empty() && fs::path(o->train.resume).filename() == "checkpoint.ply";
     if (checkpoint && !start && fs::exists(ck_dir / "checkpoint.json"))
       start = nlohmann::json::parse(read_text(ck_dir / "checkpoint.json")).value("iteration", 0u);
     gpu::Context& ctx = gpu::default_context();
@@ -107,9 +110,9 @@ void add_train(CLI::App& splat) {
       start = t.iteration();  // the state's own iteration
     }
     if (start >= o->t.iters)
-      fail(o->resume, strf("iteration: the run is at iteration %u; --iters %u is the total to train to", start,
+      fail(o->train.resume, strf("iteration: the run is at iteration %u; --iters %u is the total to train to", start,
                            o->t.iters));
-    for (uint32_t e : o->eval_at)
+    for (uint32_t e : o->train.eval_at)
       if (e <= start) fail("--eval-at", strf("iteration %u is not after the resumed iteration %u", e, start));
     nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
                           {"sh_degree", o->t.sh_degree}, {"scale", o->scale},
@@ -125,7 +128,7 @@ void add_train(CLI::App& splat) {
     Timer timer;
     double eval_secs = 0;  // kept out of the training time
     // A resumed checkpoint keeps the scores its run recorded up to the resume.
-    nlohmann::json evals = checkpoint ? earlier_evaluations(o->resume, "iteration", start) : nlohmann::json::array();
+    nlohmann::json evals = checkpoint ? earlier_evaluations(o->train.resume, "iteration", start) : nlohmann::json::array();
     splat::StepStats st;
     double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
     std::map<std::string, double> stage_sum;  // GPU ms per stage, summed over steps
@@ -136,12 +139,12 @@ void add_train(CLI::App& splat) {
       loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
       psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
       bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu", loss_ema, psnr_ema, st.gaussians));
-      if (o->checkpoint_every && (i + 1) % o->checkpoint_every == 0) {
+      if (o->train.checkpoint_every && (i + 1) % o->train.checkpoint_every == 0) {
         splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());
         t.save_optimizer((fs::path(o->out) / "checkpoint_adam.bin").string());
         write_json(fs::path(o->out) / "checkpoint.json", {{"iteration", i + 1}});
       }
-      if (std::find(o->eval_at.begin(), o->eval_at.end(), i + 1) != o->eval_at.end()) {
+      if (std::find(o->train.eval_at.begin(), o->train.eval_at.end(), i + 1) != o->train.eval_at.end()) {
         Timer et;
         auto [p, s] = t.evaluate(d.test);
         eval_secs += et.seconds();

@@ -214,12 +214,16 @@ bool TsdfVolume::voxel(const Eigen::Vector3i& g, float& tsdf, float& weight, Eig
   return ok;
 }
 
-void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
-  Impl& m = *impl_;
+void check_frame(const ImageF& depth, const ImageF* color, const Intrinsics& K) {
   if (depth.channels() < 1 || depth.width() < 1) throw Error("tsdf: empty depth map");
   if (color && (color->width() != depth.width() || color->height() != depth.height() || color->channels() < 3))
     throw Error("tsdf: colour image must match the depth size and have 3+ channels");
   if (!(K.fx > 0 && K.fy > 0)) throw Error("tsdf: focal lengths must be positive");
+}
+
+void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
+  Impl& m = *impl_;
+  check_frame(depth, color, K);
   m.colored |= color != nullptr;
   Eigen::Matrix3d R = cam_to_world.block<3, 3>(0, 0);
   Eigen::Vector3d t = cam_to_world.block<3, 1>(0, 3);

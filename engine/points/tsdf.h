@@ -26,6 +26,10 @@ struct TsdfOptions {
   void check() const;
 };
 
+// The input checks both volumes (CPU and GPU) make on a frame; throws
+// px::Error naming the bad input.
+void check_frame(const ImageF& depth, const ImageF* color, const Intrinsics& K);
+
 class TsdfVolume {
  public:
   explicit TsdfVolume(const TsdfOptions& o);

@@ -72,10 +72,7 @@ size_t TsdfVolumeGpu::block_count() const { return impl_->blocks; }
 
 void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
   Impl& m = *impl_;
-  if (depth.channels() < 1 || depth.width() < 1) throw Error("tsdf: empty depth map");
-  if (color && (color->width() != depth.width() || color->height() != depth.height() || color->channels() < 3))
-    throw Error("tsdf: colour image must match the depth size and have 3+ channels");
-  if (!(K.fx > 0 && K.fy > 0)) throw Error("tsdf: focal lengths must be positive");
+  check_frame(depth, color, K);
   uint32_t W = uint32_t(depth.width()), H = uint32_t(depth.height());
   uint64_t px = uint64_t(W) * H;
   if (12 * px > m.ctx.features().max_storage_buffer_range) throw Error(strf("tsdf: a %ux%u depth map exceeds the GPU's binding range; use the CPU volume", W, H));

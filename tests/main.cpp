@@ -3,6 +3,7 @@
 #define CATCH_CONFIG_RUNNER
 #include <catch2/catch.hpp>
 
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -10,6 +11,11 @@
 #include <vector>
 
 #include "test_util.h"
+
+// engine/gpu's, where the test links it (a weak reference: null otherwise).
+namespace px::gpu {
+[[gnu::weak]] int64_t default_context_validation_errors();
+}
 
 int main(int argc, char** argv) {
   // Tests are deterministic only on lavapipe: choose it unless told otherwise.
@@ -24,5 +30,16 @@ int main(int argc, char** argv) {
     std::printf("SKIP: dataset folder %s is absent\n", px::test::data_dir().c_str());
     return 77;
   }
-  return Catch::Session().run(int(args.size()), args.data());
+  int rc = Catch::Session().run(int(args.size()), args.data());
+  // After every test, in whatever order they ran: the default context (if a
+  // test created one) must have seen no validation errors.
+  if (px::gpu::default_context_validation_errors) {
+    const int64_t errors = px::gpu::default_context_validation_errors();
+    if (errors > 0) {
+      std::fprintf(stderr, "FAILED: the Vulkan validation layers reported %lld errors (PX_VALIDATION=1)\n",
+                   (long long)errors);
+      if (rc == 0) rc = 1;
+    }
+  }
+  return rc;
 }

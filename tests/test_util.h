@@ -1,7 +1,11 @@
 #pragma once
 // Helpers shared by the tests.
+#include <catch2/catch.hpp>
+
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <iterator>
 #include <string>
 #include <unistd.h>
 
@@ -19,6 +23,31 @@ inline std::filesystem::path scratch(const std::string& name) {
   auto p = std::filesystem::temp_directory_path() / ("px-test-" + name + "-" + std::to_string(::getpid()));
   std::filesystem::create_directories(p);
   return p;
+}
+
+// Compares arrays (anything with data() and size(): vectors, images, spans)
+// element by element: |gpu[i] - ref[i]| <= tol + rel * |ref[i]|, NaN only
+// where the reference is NaN. A mismatch reports how many differ, the first
+// index and both values.
+template <class A, class B>
+void expect_near(const A& gpu, const B& ref, double tol, double rel = 0) {
+  const size_t n = std::size(ref);
+  REQUIRE(std::size(gpu) == n);
+  const auto* g = std::data(gpu);
+  const auto* r = std::data(ref);
+  size_t bad = 0, first = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const double gi = double(g[i]), ri = double(r[i]);
+    const bool ok = std::isnan(ri) ? std::isnan(gi) : std::abs(gi - ri) <= tol + rel * std::abs(ri);
+    if (!ok && bad++ == 0) first = i;
+  }
+  if (bad) {
+    INFO(bad << " of " << n << " differ by more than " << tol << " + " << rel << " |ref|; first at [" << first
+              << "]: gpu " << double(g[first]) << ", ref " << double(r[first]));
+    CHECK(bad == 0);
+  } else {
+    SUCCEED();
+  }
 }
 
 }  // namespace px::test

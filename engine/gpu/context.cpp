@@ -273,9 +273,18 @@ std::vector<DeviceInfo> list_devices() {
 
 void set_default_device(const std::string& selector) { g_default_selector = selector; }
 
+namespace {
+Context* g_default_context = nullptr;
+}  // namespace
+
 Context& default_context() {
   static Context ctx(g_default_selector);
+  g_default_context = &ctx;
   return ctx;
+}
+
+int64_t default_context_validation_errors() {
+  return g_default_context ? int64_t(g_default_context->validation_errors()) : -1;
 }
 
 Context::Context(const std::string& selector_in) {

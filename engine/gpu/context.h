@@ -105,5 +105,8 @@ class Context {
 
 // Process-wide context on the selected device, created on first use.
 Context& default_context();
+// Validation errors the default context has seen, or -1 where it was never
+// created (the tests' main checks this after the session).
+int64_t default_context_validation_errors();
 
 }  // namespace px::gpu

@@ -4,6 +4,7 @@
 #include <cstring>
 #include <random>
 
+#include "test_util.h"
 #include "active/decode_gpu.h"
 #include "core/error.h"
 
@@ -157,11 +158,8 @@ TEST_CASE("tof depth: fused GPU chain matches the CPU references", "[gpu]") {
     const ToFDepth c = tof_depth(q1, q2, o), g = tof_depth_gpu(ctx, q1, q2, o);
     INFO(w << "x" << h);
     CHECK(g.flying_removed == c.flying_removed);
-    for (size_t i = 0; i < c.depth.size(); ++i) {
-      REQUIRE(std::isnan(g.depth.data()[i]) == std::isnan(c.depth.data()[i]));
-      if (!std::isnan(c.depth.data()[i])) REQUIRE(std::abs(g.depth.data()[i] - c.depth.data()[i]) < 1e-4);
-      REQUIRE(g.first.amplitude.data()[i] == Approx(c.first.amplitude.data()[i]).margin(1e-5));
-    }
+    px::test::expect_near(g.depth, c.depth, 1e-4);
+    px::test::expect_near(g.first.amplitude, c.first.amplitude, 1e-5, 1.2e-5);
     if (w > 2) CHECK(c.flying_removed > 0);  // the mixed column
     // Cut into 4-row chunks (as frames beyond one binding are): the same bits.
     const ToFDepth ch = tof_depth_gpu(ctx, q1, q2, o, uint64_t(w) * 32 * 6 + 3);

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "test_util.h"
 #include "active/decode_gpu.h"
 #include "core/log.h"
 #include "scene/renderer.h"
@@ -192,8 +193,5 @@ TEST_CASE("sl through the scene renderer: depth within the predicted bound, no 2
   CHECK(valid > inside * 0.8);  // the rest: shadows of the box and sphere
   // GPU triangulation against the CPU reference on the GPU's own phase.
   const ImageF cpu = depth_from_phase(res.phase.unwrapped, po.period, rig);
-  for (size_t i = 0; i < cpu.size(); ++i) {
-    REQUIRE(std::isnan(cpu.data()[i]) == std::isnan(res.depth.data()[i]));
-    if (!std::isnan(cpu.data()[i])) REQUIRE(std::abs(res.depth.data()[i] - cpu.data()[i]) < 1e-5 * cpu.data()[i]);
-  }
+  px::test::expect_near(res.depth, cpu, 0, 1e-5);
 }

@@ -206,6 +206,3 @@ TEST_CASE("radix sort rejects bad arguments", "[gpu][sort]") {
   REQUIRE_THROWS_AS(sorter.sort(s, kb, nullptr, 17, false, 32), Error);  // buffer too small
 }
 
-TEST_CASE("no validation errors were reported", "[gpu][zz]") {
-  REQUIRE(default_context().validation_errors() == 0);
-}

@@ -6,6 +6,7 @@
 #include <map>
 #include <set>
 
+#include "test_util.h"
 #include "core/error.h"
 #include "cpu_reference.h"
 #include "gpu/context.h"
@@ -294,10 +295,8 @@ TEST_CASE("splat deterministic backward gives bit-identical reruns; all modes ag
   double scale = 0;
   for (float v : g1) scale = std::max(scale, double(std::abs(v)));
   REQUIRE(scale > 0);
-  for (size_t i = 0; i < g1.size(); ++i) {
-    REQUIRE(std::abs(g3[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
-    REQUIRE(std::abs(g4[i] - g1[i]) <= 1e-4 * scale + 1e-4 * std::abs(g1[i]));
-  }
+  px::test::expect_near(g3, g1, 1e-4 * scale, 1e-4);
+  px::test::expect_near(g4, g1, 1e-4 * scale, 1e-4);
 }
 
 TEST_CASE("splat fused Adam step equals the gradient pass then Adam; regularisers add their gradients",

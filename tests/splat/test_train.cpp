@@ -51,19 +51,26 @@ Dataset synthetic_dataset(gpu::Context& ctx, int views, int size) {
   d.extent = 1.1f * 3.f;
   return d;
 }
+// The small run most cases train: random Gaussians in a 0.7 m box,
+// densified every `densify` iterations from iteration `densify` on.
+TrainOptions small_run(uint32_t iters, uint32_t sh_degree, uint32_t init_points, uint32_t densify) {
+  TrainOptions o;
+  o.iters = iters;
+  o.sh_degree = sh_degree;
+  o.init_points = init_points;
+  o.init_box = 0.7f;
+  o.densify_from = densify;
+  o.densify_every = densify;
+  return o;
+}
+
 }  // namespace
 
 TEST_CASE("splat training recovers a small synthetic scene", "[splat][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = synthetic_dataset(ctx, 16, 64);
-  TrainOptions o;
-  o.iters = 300;
-  o.sh_degree = 1;
+  TrainOptions o = small_run(300, 1, 400, 100);
   o.sh_every = 150;
-  o.init_points = 400;
-  o.init_box = 0.7f;
-  o.densify_from = 100;
-  o.densify_every = 100;
   o.densify_until = 250;
   o.opacity_reset_every = 0;
   o.max_gaussians = 3000;
@@ -118,13 +125,7 @@ TEST_CASE("splat MCMC densification: dead Gaussians move onto live ones; growth 
 TEST_CASE("splat MCMC training recovers a small synthetic scene", "[splat][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = synthetic_dataset(ctx, 16, 64);
-  TrainOptions o;
-  o.iters = 300;
-  o.sh_degree = 0;
-  o.init_points = 400;
-  o.init_box = 0.7f;
-  o.densify_from = 50;
-  o.densify_every = 50;
+  TrainOptions o = small_run(300, 0, 400, 50);
   o.max_gaussians = 480;
   o.mcmc = true;
   Trainer t(ctx, d, o);
@@ -141,13 +142,7 @@ TEST_CASE("splat MCMC training recovers a small synthetic scene", "[splat][train
 TEST_CASE("splat deterministic training reruns bit-identically", "[splat][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = synthetic_dataset(ctx, 4, 32);
-  TrainOptions o;
-  o.iters = 20;
-  o.sh_degree = 0;
-  o.init_points = 200;
-  o.init_box = 0.7f;
-  o.densify_from = 10;
-  o.densify_every = 10;
+  TrainOptions o = small_run(20, 0, 200, 10);
   o.deterministic = true;
   auto run = [&] {
     Trainer t(ctx, d, o);
@@ -162,13 +157,7 @@ TEST_CASE("splat deterministic training reruns bit-identically", "[splat][train]
 TEST_CASE("splat checkpoint: the Adam state round-trips; bad files are refused", "[splat][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = synthetic_dataset(ctx, 4, 32);
-  TrainOptions o;
-  o.iters = 20;
-  o.sh_degree = 0;
-  o.init_points = 200;
-  o.init_box = 0.7f;
-  o.densify_from = 10;
-  o.densify_every = 10;
+  TrainOptions o = small_run(20, 0, 200, 10);
   const std::string dir = test::scratch("splat-resume").string();
   std::filesystem::create_directories(dir);
   const std::string state = dir + "/checkpoint_adam.bin", again = dir + "/again.bin";

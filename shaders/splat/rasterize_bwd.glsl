@@ -146,10 +146,7 @@ void main() {
       my_p = vals.v[hi - 1u - lane];
       my_g = gid.v[my_p];
       uint g = my_g;
-      ProjectedSplat ps = splat_load_projected(F.proj, g);
-      la = vec4(ps.x, ps.y, ps.depth, ps.opacity);
-      lb = vec4(ps.conic_a, ps.conic_b, ps.conic_c, 0.);
-      lc = vec4(ps.r, ps.g, ps.b, 0.);
+      splat_load_blend(F.proj, g, la, lb, lc);
     }
     float tau = splat_tau(la.w);
     vec4 s0 = vec4(0.), s1 = vec4(0.);  // this lane's Gaussian, summed over the bands

@@ -106,10 +106,7 @@ void main() {
     vec4 a = vec4(0.), b = vec4(1., 0., 1., 0.), c = vec4(0.);
     if (live) {
       uint g = gid.v[vals.v[i]];
-      ProjectedSplat ps = splat_load_projected(F.proj, g);
-      a = vec4(ps.x, ps.y, ps.depth, ps.opacity);
-      b = vec4(ps.conic_a, ps.conic_b, ps.conic_c, 0.);
-      c = vec4(ps.r, ps.g, ps.b, 0.);
+      splat_load_blend(F.proj, g, a, b, c);
     }
     float tau = splat_tau(a.w);
     PX_BLEND_BAND(0u)

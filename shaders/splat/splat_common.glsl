@@ -6,6 +6,14 @@ layout(buffer_reference, std430, buffer_reference_align = 4) buffer PxProjected 
 
 // The projection record of Gaussian g (ProjectedSplat, splat_interface.h).
 ProjectedSplat splat_load_projected(uvec2 proj, uint g) { return PxProjected(proj).v[g]; }
+// The fields blending reads, field by field (the extents are not loaded):
+// (x, y, depth, opacity), (conic a, b, c, 0), (r, g, b, 0).
+void splat_load_blend(uvec2 proj, uint g, out vec4 a, out vec4 b, out vec4 c) {
+  PxProjected p = PxProjected(proj);
+  a = vec4(p.v[g].x, p.v[g].y, p.v[g].depth, p.v[g].opacity);
+  b = vec4(p.v[g].conic_a, p.v[g].conic_b, p.v[g].conic_c, 0.);
+  c = vec4(p.v[g].r, p.v[g].g, p.v[g].b, 0.);
+}
 void splat_store_projected(uvec2 proj, uint g, ProjectedSplat p) { PxProjected(proj).v[g] = p; }
 
 vec3 ld3(uvec2 a, uint i) { PxF32 b = PxF32(a); return vec3(b.v[3 * i], b.v[3 * i + 1], b.v[3 * i + 2]); }

@@ -30,7 +30,9 @@ find_package(tinyxml2 REQUIRED)
 include(PxShaders)
 add_compile_options(-Wall -Wextra)
 if(PX_WERROR)
-  add_compile_options(-Werror)
+  # GCC 12's known false positives (-Wrestrict inside libstdc++'s std::string,
+  # -Wmaybe-uninitialized inside Eigen's fixed-size SVD) stay warnings.
+  add_compile_options(-Werror -Wno-error=restrict -Wno-error=maybe-uninitialized)
 endif()
 if(PX_SANITIZE)
   add_compile_options(-fsanitize=${PX_SANITIZE} -fno-omit-frame-pointer)

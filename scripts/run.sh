@@ -7,7 +7,8 @@ cd "$(dirname "$0")/.."
 mode=${1:-demo}
 bash scripts/setup.sh
 BUILD=${PX_BUILD_DIR:-build}
-cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+# PX_WERROR=ON (CI) makes warnings errors.
+cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DPX_WERROR="${PX_WERROR:-OFF}" >/dev/null
 cmake --build "$BUILD" --parallel "$(nproc)"
 case "$mode" in
   demo) shift || true; exec "$BUILD/parallax" demo "$@" ;;

@@ -162,7 +162,7 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
     Matcher matcher(ctx, opt.matching);
     Progress bar("matching", pairs.size(), "pairs", pairs.size() - todo.size());
     double geometry_s = 0;
-    constexpr size_t kBatch = 64;
+    constexpr size_t kBatch = 16;
     for (size_t b = 0; b < todo.size(); b += kBatch) {
       std::span<const ImagePair> batch(todo.data() + b, std::min(kBatch, todo.size() - b));
       for (ImagePair p : batch) load(p.first), load(p.second);

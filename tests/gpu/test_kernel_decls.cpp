@@ -17,6 +17,7 @@
 #include "nerf/nerf_interface.h"
 #include "points/points_interface.h"
 #include "scene/scene_interface.h"
+#include "sfm/sfm_interface.h"
 #include "splat/splat_interface.h"
 #include "stereo/stereo_interface.h"
 
@@ -49,6 +50,9 @@ std::vector<KernelDesc> all_declarations(uint32_t sg) {
       describe(kFieldFwd), describe(kFieldBwd), describe(kFieldBwdAtomic), describe(kFieldBwdDet), describe(kWgrad),
       describe(kNerfAdam), describe(kMarch), describe(kSplit), describe(kCompact), describe(kComposite),
       describe(kOccUpdate), describe(kFmaPeak),
+      // sfm
+      describe(kSiftResample), describe(kSiftBlur), describe(kSiftExtrema), describe(kSiftRefine),
+      describe(kSiftOrient), describe(kSiftDescriptor), describe(kMatchNn, {{PX_SPEC_MATCH_SG, sg}}, sg),
   };
 }
 

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <exception>
 
 #include "core/log.h"
 
@@ -11,10 +12,16 @@ namespace px {
 Progress::Progress(std::string label, uint64_t total, std::string unit, uint64_t first)
     : label_(std::move(label)), unit_(std::move(unit)), total_(total), first_(first), done_(first),
       tty_(isatty(STDERR_FILENO)), quiet_(log::level() > log::Level::info),
-      start_(std::chrono::steady_clock::now()), last_draw_(start_) {}
+      start_(std::chrono::steady_clock::now()), last_draw_(start_), exceptions_(std::uncaught_exceptions()) {}
 
 Progress::~Progress() {
-  if (!finished_) finish();
+  if (finished_) return;
+  // Unwinding from an error: no "done" line before the error's own line.
+  if (std::uncaught_exceptions() > exceptions_) {
+    if (tty_ && !quiet_) std::fputs("\n", stderr);
+    return;
+  }
+  finish();
 }
 
 void Progress::update(uint64_t done, const std::string& status) {

@@ -27,6 +27,7 @@ class Progress {
   uint64_t total_, first_, done_;
   bool tty_, quiet_, finished_ = false;
   std::chrono::steady_clock::time_point start_, last_draw_;
+  int exceptions_;  // std::uncaught_exceptions() at construction
 };
 
 }  // namespace px

@@ -2,6 +2,7 @@
 
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
+#include <glog/logging.h>
 
 #include <cmath>
 #include <limits>
@@ -107,6 +108,14 @@ double reprojection_error(const Reconstruction& rec, const Image& im, const Vec3
 
 BundleReport bundle_adjust(Reconstruction& rec, const BundleSet& set, const BundleOptions& opt) {
   opt.check();
+  // Ceres logs through glog: its solver retries are not the user's concern.
+  static const bool quiet_glog = [] {
+    FLAGS_minloglevel = google::GLOG_ERROR;
+    FLAGS_logtostderr = true;
+    google::InitGoogleLogging("parallax");
+    return true;
+  }();
+  (void)quiet_glog;
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(po);

@@ -95,12 +95,12 @@ void apply_mask(FeatureSet& f, const ImageU8& mask) {
 PipelineReport run_pipeline(const PipelineOptions& opt) {
   opt.check();
   PipelineReport rep;
+  // The input is checked before anything is written.
+  ImageSet set = scan_images(opt.images, opt.input);
   fs::create_directories(opt.out);
   const std::string db_path = (fs::path(opt.out) / "database.db").string();
   if (!fs::exists(db_path)) Database::create(db_path).close();
   Database db = Database::open(db_path, true);
-
-  ImageSet set = scan_images(opt.images, opt.input);
   std::vector<Image> images = sync_images(db, set);
   rep.images = int(images.size());
   rep.cameras = int(set.cameras.size());

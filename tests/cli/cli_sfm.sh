@@ -8,9 +8,9 @@ D=$2/sfm/strecha/Herz-Jesus-P8
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 fail() { echo "FAIL: $*"; exit 1; }
-bad() {  # bad EXPECTED_TEXT ARGS...
+bad() {  # bad EXPECTED_TEXT ARGS... (quiet: progress lines may precede the error otherwise)
   want=$1; shift
-  "$P" "$@" > "$T/out" 2> "$T/err"; rc=$?
+  "$P" -q "$@" > "$T/out" 2> "$T/err"; rc=$?
   [ $rc -eq 2 ] || fail "exit $rc (want 2): $*: $(cat "$T/err")"
   [ "$(wc -l < "$T/err")" -eq 1 ] || fail "stderr is not one line: $*: $(cat "$T/err")"
   grep -q -- "$want" "$T/err" || fail "stderr lacks '$want': $(cat "$T/err")"
@@ -42,11 +42,12 @@ assert b["seconds"]["features"] < 0.2 * a["seconds"]["features"], (a["seconds"],
 assert b["points"] == a["points"] and b["registered"] == a["registered"], (a, b)
 PY
 
-bad "no such folder" sfm run --images "$T/none" --out "$T/x"
+bad "none: not a folder" sfm run --images "$T/none" --out "$T/x"
 bad "exactly one of --images" sfm run --out "$T/x"
 bad "--pairs" sfm run --images "$D/images" --out "$T/x" --matcher pairs
 bad "--camera-model" sfm run --images "$D/images" --out "$T/x" --camera-model FISHEYE
 mkdir -p "$T/broken"
+# A truncated JPEG's header still reads: the run stops at its features, naming it.
 head -c 2000 "$D/images/0000.jpg" > "$T/broken/a.jpg"
 bad "a.jpg" sfm run --images "$T/broken" --out "$T/y"
 [ ! -e "$T/y/sparse" ] || fail "a failed run left a model"

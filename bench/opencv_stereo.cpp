@@ -15,8 +15,8 @@ namespace px::bench {
 
 std::string opencv_version() { return CV_VERSION; }
 
-double opencv_stereo(const ImageU8& l, const ImageU8& r, int ndisp, const std::string& mode, int threads, int reps,
-                     ImageF* disp) {
+double opencv_stereo(const ImageU8& l, const ImageU8& r, int ndisp, const std::string& mode, int threads,
+                     int reps, ImageF* disp) {
   cv::setNumThreads(threads);
   cv::Mat L(l.height(), l.width(), CV_8UC1, const_cast<uint8_t*>(l.data()), l.stride());
   cv::Mat R(r.height(), r.width(), CV_8UC1, const_cast<uint8_t*>(r.data()), r.stride());
@@ -32,8 +32,9 @@ double opencv_stereo(const ImageU8& l, const ImageU8& r, int ndisp, const std::s
     m = bm;
   } else {
     int bs = 5;
-    int cvmode = mode == "HH" ? cv::StereoSGBM::MODE_HH : mode == "3WAY" ? cv::StereoSGBM::MODE_SGBM_3WAY
-                                                                          : cv::StereoSGBM::MODE_SGBM;
+    int cvmode = mode == "HH"     ? cv::StereoSGBM::MODE_HH
+                 : mode == "3WAY" ? cv::StereoSGBM::MODE_SGBM_3WAY
+                                  : cv::StereoSGBM::MODE_SGBM;
     if (mode != "HH" && mode != "3WAY" && mode != "SGBM") throw Error("opencv_stereo: unknown mode " + mode);
     m = cv::StereoSGBM::create(0, nd, bs, 8 * bs * bs, 32 * bs * bs, 1, 63, 10, 100, 2, cvmode);
   }

@@ -41,14 +41,21 @@ double best_ms(int reps, F&& f) {
 // The perturbation of bench/points_open3d.py: 60 deg about (0.3, 0.2, 1), 5.8 m.
 Eigen::Matrix4d perturbation() {
   Eigen::Matrix4d P = Eigen::Matrix4d::Identity();
-  P.block<3, 3>(0, 0) = Eigen::AngleAxisd(60.0 * M_PI / 180.0, Eigen::Vector3d(0.3, 0.2, 1.0).normalized()).toRotationMatrix();
+  P.block<3, 3>(0, 0) =
+      Eigen::AngleAxisd(60.0 * M_PI / 180.0, Eigen::Vector3d(0.3, 0.2, 1.0).normalized()).toRotationMatrix();
   P.block<3, 1>(0, 3) = Eigen::Vector3d(4.0, -3.0, 2.5).normalized() * 5.8;
   return P;
 }
 
-json reg_json(double ms, const points::RegistrationResult& r, const Eigen::Matrix4d& T, const Eigen::Matrix4d& gt) {
+json reg_json(double ms, const points::RegistrationResult& r, const Eigen::Matrix4d& T,
+              const Eigen::Matrix4d& gt) {
   auto [rot, tr] = points::pose_error(T, gt);
-  return {{"ms", ms}, {"rot_deg", rot}, {"trans_m", tr}, {"fitness", r.fitness}, {"inlier_rmse", r.inlier_rmse}, {"iterations", r.iterations}};
+  return {{"ms", ms},
+          {"rot_deg", rot},
+          {"trans_m", tr},
+          {"fitness", r.fitness},
+          {"inlier_rmse", r.inlier_rmse},
+          {"iterations", r.iterations}};
 }
 
 // Runs a peer script; its stdout is one JSON object (null when it fails).
@@ -69,7 +76,8 @@ json run_json(const std::string& cmd) {
 }
 
 json open3d(const std::string& dir, int reps) {
-  return run_json(std::string("/usr/bin/python3 ") + PX_BENCH_DIR + "/points_open3d.py '" + dir + "' " + std::to_string(reps) + " 2>/dev/null");
+  return run_json(std::string("/usr/bin/python3 ") + PX_BENCH_DIR + "/points_open3d.py '" + dir + "' " +
+                  std::to_string(reps) + " 2>/dev/null");
 }
 
 // TSDF scene: a room corner (floor, two walls) with a sphere and a box,
@@ -88,12 +96,15 @@ std::vector<TsdfFrame> tsdf_scene() {
   for (int i = 0; i < 10; ++i) {
     double a = M_PI / 4 + (i - 4.5) * 0.08;
     Eigen::Vector3d eye = look + Eigen::Vector3d(2.6 * std::cos(a), 2.6 * std::sin(a), 1.0 + 0.05 * i);
-    Eigen::Vector3d z = (look - eye).normalized(), x = z.cross(Eigen::Vector3d::UnitZ()).normalized(), y = z.cross(x);
+    Eigen::Vector3d z = (look - eye).normalized(), x = z.cross(Eigen::Vector3d::UnitZ()).normalized(),
+                    y = z.cross(x);
     TsdfFrame f{ImageF(kTsdfW, kTsdfH, 1), ImageF(kTsdfW, kTsdfH, 3), Eigen::Matrix4d::Identity()};
-    f.T.block<3, 1>(0, 0) = x, f.T.block<3, 1>(0, 1) = y, f.T.block<3, 1>(0, 2) = z, f.T.block<3, 1>(0, 3) = eye;
+    f.T.block<3, 1>(0, 0) = x, f.T.block<3, 1>(0, 1) = y, f.T.block<3, 1>(0, 2) = z,
+                       f.T.block<3, 1>(0, 3) = eye;
     for (int v = 0; v < kTsdfH; ++v)
       for (int u = 0; u < kTsdfW; ++u) {
-        Eigen::Vector3d ray = x * ((u - kTsdfK.cx) / kTsdfK.fx) + y * ((v - kTsdfK.cy) / kTsdfK.fy) + z;  // unit camera z
+        Eigen::Vector3d ray =
+            x * ((u - kTsdfK.cx) / kTsdfK.fx) + y * ((v - kTsdfK.cy) / kTsdfK.fy) + z;  // unit camera z
         double best = 1e30;
         Eigen::Vector3f col(0, 0, 0);
         auto hit = [&](double t, Eigen::Vector3f c) {
@@ -104,7 +115,8 @@ std::vector<TsdfFrame> tsdf_scene() {
           if (std::abs(ray[k]) < 1e-12) continue;
           double t = -eye[k] / ray[k];
           Eigen::Vector3d p = eye + t * ray;
-          if (p.maxCoeff() <= 4 && p.minCoeff() >= -1e-9) hit(t, Eigen::Vector3f(0.3f + 0.2f * float(k), 0.5f, float(int(std::floor(4 * p.sum())) & 1)));
+          if (p.maxCoeff() <= 4 && p.minCoeff() >= -1e-9)
+            hit(t, Eigen::Vector3f(0.3f + 0.2f * float(k), 0.5f, float(int(std::floor(4 * p.sum())) & 1)));
         }
         Eigen::Vector3d oc = eye - sc;
         double b = ray.dot(oc), aa = ray.squaredNorm(), disc = b * b - aa * (oc.squaredNorm() - sr * sr);
@@ -128,19 +140,25 @@ std::vector<TsdfFrame> tsdf_scene() {
 // Open3D's ScalableTSDFVolume on the same frames, written as raw float32
 // files for bench/tsdf_open3d.py.
 json open3d_tsdf(const std::vector<TsdfFrame>& frames, const points::TsdfOptions& o, int reps) {
-  std::string dir = (std::filesystem::temp_directory_path() / strf("px-tsdf-bench-%d", int(getpid()))).string();
+  std::string dir =
+      (std::filesystem::temp_directory_path() / strf("px-tsdf-bench-%d", int(getpid()))).string();
   std::filesystem::create_directories(dir);
-  json meta = {{"width", kTsdfW}, {"height", kTsdfH}, {"fx", kTsdfK.fx}, {"fy", kTsdfK.fy}, {"cx", kTsdfK.cx}, {"cy", kTsdfK.cy},
-               {"voxel", o.voxel}, {"trunc", o.trunc}, {"max_depth", o.max_depth}, {"frames", json::array()}};
+  json meta = {{"width", kTsdfW},          {"height", kTsdfH},       {"fx", kTsdfK.fx},  {"fy", kTsdfK.fy},
+               {"cx", kTsdfK.cx},          {"cy", kTsdfK.cy},        {"voxel", o.voxel}, {"trunc", o.trunc},
+               {"max_depth", o.max_depth}, {"frames", json::array()}};
   for (size_t i = 0; i < frames.size(); ++i) {
-    std::ofstream(dir + strf("/depth_%zu.f32", i), std::ios::binary).write(reinterpret_cast<const char*>(frames[i].depth.data()), 4ll * kTsdfW * kTsdfH);
-    std::ofstream(dir + strf("/color_%zu.f32", i), std::ios::binary).write(reinterpret_cast<const char*>(frames[i].color.data()), 12ll * kTsdfW * kTsdfH);
+    std::ofstream(dir + strf("/depth_%zu.f32", i), std::ios::binary)
+        .write(reinterpret_cast<const char*>(frames[i].depth.data()), 4ll * kTsdfW * kTsdfH);
+    std::ofstream(dir + strf("/color_%zu.f32", i), std::ios::binary)
+        .write(reinterpret_cast<const char*>(frames[i].color.data()), 12ll * kTsdfW * kTsdfH);
     json T = json::array();
-    for (int r = 0; r < 4; ++r) T.push_back({frames[i].T(r, 0), frames[i].T(r, 1), frames[i].T(r, 2), frames[i].T(r, 3)});
+    for (int r = 0; r < 4; ++r)
+      T.push_back({frames[i].T(r, 0), frames[i].T(r, 1), frames[i].T(r, 2), frames[i].T(r, 3)});
     meta["frames"].push_back(T);
   }
   std::ofstream(dir + "/meta.json") << meta.dump();
-  std::string cmd = std::string("/usr/bin/python3 ") + PX_BENCH_DIR + "/tsdf_open3d.py '" + dir + "' " + std::to_string(reps) + " 2>/dev/null";
+  std::string cmd = std::string("/usr/bin/python3 ") + PX_BENCH_DIR + "/tsdf_open3d.py '" + dir + "' " +
+                    std::to_string(reps) + " 2>/dev/null";
   json r = run_json(cmd);
   std::filesystem::remove_all(dir);
   return r;
@@ -160,7 +178,8 @@ void tsdf_bench(json& ours, json& peer, int reps, bool with_peers) {
   ours["tsdf"] = {{"ms", best_ms(reps, [&] { vol.emplace(fuse_cpu()); })}, {"frames", frames.size()}};
   ours["tsdf"]["blocks"] = vol->block_count();
   io::PointCloud mesh;
-  ours["tsdf_mesh"] = {{"ms", best_ms(reps, [&] { mesh = vol->extract_mesh(); })}, {"triangles", mesh.triangles.size()}};
+  ours["tsdf_mesh"] = {{"ms", best_ms(reps, [&] { mesh = vol->extract_mesh(); })},
+                       {"triangles", mesh.triangles.size()}};
   try {
     auto& ctx = gpu::default_context();
     auto fuse_gpu = [&] {
@@ -170,9 +189,12 @@ void tsdf_bench(json& ours, json& peer, int reps, bool with_peers) {
     };
     fuse_gpu();  // builds the pipelines
     std::unique_ptr<points::TsdfVolumeGpu> g;
-    ours["tsdf_gpu"] = {{"ms", best_ms(reps, [&] { g = fuse_gpu(); })}, {"blocks", g->block_count()}, {"device", ctx.features().name}};
+    ours["tsdf_gpu"] = {{"ms", best_ms(reps, [&] { g = fuse_gpu(); })},
+                        {"blocks", g->block_count()},
+                        {"device", ctx.features().name}};
     io::PointCloud gm;
-    ours["tsdf_gpu_mesh"] = {{"ms", best_ms(reps, [&] { gm = g->extract_mesh(); })}, {"triangles", gm.triangles.size()}};
+    ours["tsdf_gpu_mesh"] = {{"ms", best_ms(reps, [&] { gm = g->extract_mesh(); })},
+                             {"triangles", gm.triangles.size()}};
   } catch (const std::exception& e) {
     log::warn("bench points: GPU TSDF skipped: %s", e.what());
   }
@@ -199,7 +221,9 @@ json run_points_bench(const std::string& dir, int reps, bool with_peers) {
     auto& ctx = gpu::default_context();
     points::voxel_downsample_gpu(ctx, src, 0.25);
     size_t n = 0;
-    ours["voxel_gpu"] = {{"ms", best_ms(4 * reps, [&] { n = points::voxel_downsample_gpu(ctx, src, 0.25).size(); })}, {"points", 0}};
+    ours["voxel_gpu"] = {
+        {"ms", best_ms(4 * reps, [&] { n = points::voxel_downsample_gpu(ctx, src, 0.25).size(); })},
+        {"points", 0}};
     ours["voxel_gpu"]["points"] = n;
     ours["voxel_gpu"]["device"] = ctx.features().name;
   } catch (const std::exception& e) {
@@ -249,12 +273,16 @@ json run_points_bench(const std::string& dir, int reps, bool with_peers) {
 }
 
 std::string format_points_bench(const json& r) {
-  std::string s = strf("%-13s %10s %10s %8s   %-22s %-22s\n", "step", "ours ms", "open3d ms", "speedup", "ours err (deg, cm)", "open3d err (deg, cm)");
-  for (const char* k : {"voxel", "voxel_gpu", "normals", "icp", "p2plane", "gicp", "ndt", "fpfh", "ransac", "tsdf", "tsdf_gpu", "tsdf_mesh", "tsdf_gpu_mesh"}) {
+  std::string s = strf("%-13s %10s %10s %8s   %-22s %-22s\n", "step", "ours ms", "open3d ms", "speedup",
+                       "ours err (deg, cm)", "open3d err (deg, cm)");
+  for (const char* k : {"voxel", "voxel_gpu", "normals", "icp", "p2plane", "gicp", "ndt", "fpfh", "ransac",
+                        "tsdf", "tsdf_gpu", "tsdf_mesh", "tsdf_gpu_mesh"}) {
     if (!r["steps"].contains(k)) continue;
     const json& st = r["steps"][k];
     auto err = [](const json& v) {
-      return v.contains("rot_deg") ? strf("%.3f, %.1f", v["rot_deg"].get<double>(), 100 * v["trans_m"].get<double>()) : std::string("-");
+      return v.contains("rot_deg")
+                 ? strf("%.3f, %.1f", v["rot_deg"].get<double>(), 100 * v["trans_m"].get<double>())
+                 : std::string("-");
     };
     bool peer = st.contains("open3d");
     s += strf("%-13s %10.2f %10s %8s   %-22s %-22s\n", k, st["ours"]["ms"].get<double>(),

@@ -45,7 +45,8 @@ inline io::CameraSet write_camera_scene(const std::filesystem::path& dir, const 
           xu = (xd - t) / rad;
         }
         double c[3] = {0.5 + 0.4 * xu.x(), 0.5 + 0.4 * xu.y(), 0.5 + 0.02 * i};
-        for (int ch = 0; ch < 3; ++ch) im.at(px, py, ch) = uint8_t(std::lround(255 * std::clamp(c[ch], 0.0, 1.0)));
+        for (int ch = 0; ch < 3; ++ch)
+          im.at(px, py, ch) = uint8_t(std::lround(255 * std::clamp(c[ch], 0.0, 1.0)));
       }
     io::write_png((dir / "images" / v.name).string(), im);
   }

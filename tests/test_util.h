@@ -2,12 +2,12 @@
 // Helpers shared by the tests.
 #include <catch2/catch.hpp>
 
+#include <unistd.h>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <iterator>
 #include <string>
-#include <unistd.h>
 
 namespace px::test {
 
@@ -43,7 +43,7 @@ void expect_near(const A& gpu, const B& ref, double tol, double rel = 0) {
   }
   if (bad) {
     INFO(bad << " of " << n << " differ by more than " << tol << " + " << rel << " |ref|; first at [" << first
-              << "]: gpu " << double(g[first]) << ", ref " << double(r[first]));
+             << "]: gpu " << double(g[first]) << ", ref " << double(r[first]));
     CHECK(bad == 0);
   } else {
     SUCCEED();

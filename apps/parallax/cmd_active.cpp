@@ -80,7 +80,8 @@ void finish(const Written& w, bool as_json, json extra) {
     std::printf("%s\n", extra.dump(2).c_str());
     return;
   }
-  for (auto it = extra.begin(); it != extra.end(); ++it) std::printf("%s: %s\n", it.key().c_str(), it.value().dump().c_str());
+  for (auto it = extra.begin(); it != extra.end(); ++it)
+    std::printf("%s: %s\n", it.key().c_str(), it.value().dump().c_str());
   std::printf("wrote %zu files\n", w.files.size());
 }
 
@@ -106,7 +107,8 @@ void add_active(Families& fam) {
     Written w;
     for (size_t i = 0; i < ims.size(); ++i) {
       const bool phase = int(i) < po->steps;
-      const std::string p = *pout + strf("/%s_%02zu.png", phase ? "phase" : "gray", phase ? i : i - po->steps);
+      const std::string p =
+          *pout + strf("/%s_%02zu.png", phase ? "phase" : "gray", phase ? i : i - po->steps);
       ImageU8 u(ims[i].width(), ims[i].height(), 1);
       for (int y = 0; y < u.height(); ++y)
         for (int x = 0; x < u.width(); ++x) u.at(x, y) = uint8_t(std::lround(255 * ims[i].at(x, y)));
@@ -121,12 +123,15 @@ void add_active(Families& fam) {
   auto phase_glob = std::make_shared<std::string>(), gray_glob = std::make_shared<std::string>();
   auto dout = std::make_shared<std::string>(), rig = std::make_shared<std::string>();
   auto djson = std::make_shared<bool>(false);
-  dec->add_option("--phase", *phase_glob, "Phase captures glob, in step order (e.g. 'DIR/phase_*.png')")->required();
+  dec->add_option("--phase", *phase_glob, "Phase captures glob, in step order (e.g. 'DIR/phase_*.png')")
+      ->required();
   dec->add_option("--gray", *gray_glob, "Gray-code captures glob, MSB first (omit: no unwrapping)");
   dec->add_option("--period", dopt->period, "Fringe period in projector px (default 32)");
-  dec->add_option("--min-modulation", dopt->min_modulation, "Invalid below this fringe amplitude (default 0.02)");
-  dec->add_option("--rig", *rig,
-                  "Camera-projector calibration JSON (stereo format: left = camera, right = projector): adds depth");
+  dec->add_option("--min-modulation", dopt->min_modulation,
+                  "Invalid below this fringe amplitude (default 0.02)");
+  dec->add_option(
+      "--rig", *rig,
+      "Camera-projector calibration JSON (stereo format: left = camera, right = projector): adds depth");
   dec->add_option("--out", *dout, "Output folder")->required();
   dec->add_flag("--json", *djson, "Machine-readable results on stdout");
   dec->callback([=] {
@@ -281,7 +286,8 @@ void demo_active(const std::string& out_dir) {
     }
   std::sort(abs_err.begin(), abs_err.end());
   const double median = abs_err.empty() ? NAN : abs_err[abs_err.size() / 2];
-  const double mean = abs_err.empty() ? NAN : std::accumulate(abs_err.begin(), abs_err.end(), 0.0) / abs_err.size();
+  const double mean =
+      abs_err.empty() ? NAN : std::accumulate(abs_err.begin(), abs_err.end(), 0.0) / abs_err.size();
 
   const std::string dir = out_dir + "/active";
   std::filesystem::create_directories(dir);
@@ -300,11 +306,12 @@ void demo_active(const std::string& out_dir) {
     for (size_t j = 0; j < c.size(); ++j) c.data()[j] = std::clamp(c.data()[j], 0.f, 1.f);
     io::write_image(dir + strf("/capture_%02d.png", i), c);
   }
-  std::printf("[active]  %s, projector 0.25 m beside the camera, N=%d + %d Gray bits, %dx%d, noise 0.005: depth "
-              "abs error median %.2f mm, mean %.2f mm, %.1f %% of surface pixels valid, %d with a 2pi error; "
-              "render %.1f s, GPU decode + triangulation %.0f ms\n",
-              sc.name.c_str(), po.steps, po.gray_bits(), w, h, 1e3 * median, 1e3 * mean,
-              100.0 * abs_err.size() / std::max(surface, 1), jumps, render_s, decode_ms);
+  std::printf(
+      "[active]  %s, projector 0.25 m beside the camera, N=%d + %d Gray bits, %dx%d, noise 0.005: depth "
+      "abs error median %.2f mm, mean %.2f mm, %.1f %% of surface pixels valid, %d with a 2pi error; "
+      "render %.1f s, GPU decode + triangulation %.0f ms\n",
+      sc.name.c_str(), po.steps, po.gray_bits(), w, h, 1e3 * median, 1e3 * mean,
+      100.0 * abs_err.size() / std::max(surface, 1), jumps, render_s, decode_ms);
 }
 
 }  // namespace px::cli

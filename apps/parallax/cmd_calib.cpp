@@ -77,15 +77,15 @@ void run_mono(const std::string& images, const CalibArgs& a) {
   const auto board = board_of(a);
   const auto d = calib::detect_views(expand(images), board, a.square);
   if (d.left.size() < 3)
-    throw Error(strf("%s: board %s found in %zu images; at least 3 are needed", images.c_str(), a.board.c_str(),
-                     d.left.size()));
+    throw Error(strf("%s: board %s found in %zu images; at least 3 are needed", images.c_str(),
+                     a.board.c_str(), d.left.size()));
   const auto c = calib::calibrate_mono(d.left, d.width, d.height, a.flags);
   calib::write_mono_calib(a.out, c, {board.cols, board.rows, a.square, d.used, d.rejected});
   if (a.json) {
     json views = json::array();
     for (size_t v = 0; v < d.used.size(); ++v) views.push_back({{"file", d.used[v]}, {"rms", c.view_rms[v]}});
-    json j = {{"rms", c.rms},       {"camera", camera_json(c.camera)}, {"views", views},
-              {"rejected", d.rejected}, {"iterations", c.iterations},   {"out", a.out}};
+    json j = {{"rms", c.rms},           {"camera", camera_json(c.camera)}, {"views", views},
+              {"rejected", d.rejected}, {"iterations", c.iterations},      {"out", a.out}};
     std::printf("%s\n", j.dump(2).c_str());
     return;
   }
@@ -115,9 +115,10 @@ void run_stereo(const std::string& left, const std::string& right, const CalibAr
   calib::write_stereo_calib(a.out, s, r, {board.cols, board.rows, a.square, d.used, d.rejected});
   // X_right = R X_left + T: a usual rig (right camera to the right, or below) has T.x (T.y) < 0.
   if ((r.vertical ? s.T.y() : s.T.x()) > 0)
-    log::warn("calib stereo: T.%s = %+.5f > 0: the --right camera sits %s the --left one, so rectified disparities "
-              "are negative (stereo match --min-disp < 0); swap --left and --right for positive ones",
-              r.vertical ? "y" : "x", r.vertical ? s.T.y() : s.T.x(), r.vertical ? "above" : "left of");
+    log::warn(
+        "calib stereo: T.%s = %+.5f > 0: the --right camera sits %s the --left one, so rectified disparities "
+        "are negative (stereo match --min-disp < 0); swap --left and --right for positive ones",
+        r.vertical ? "y" : "x", r.vertical ? s.T.y() : s.T.x(), r.vertical ? "above" : "left of");
   if (a.json) {
     json views = json::array();
     for (size_t v = 0; v < d.used.size(); ++v)
@@ -141,15 +142,15 @@ void run_stereo(const std::string& left, const std::string& right, const CalibAr
     std::printf("%s\n", j.dump(2).c_str());
     return;
   }
-  std::printf("stereo RMS reprojection error: %.4f px over %zu pairs (%zu rejected); mono %.4f / %.4f px\n", s.rms,
-              d.used.size(), d.rejected.size(), ml.rms, mr.rms);
+  std::printf("stereo RMS reprojection error: %.4f px over %zu pairs (%zu rejected); mono %.4f / %.4f px\n",
+              s.rms, d.used.size(), d.rejected.size(), ml.rms, mr.rms);
   print_camera("left ", s.left);
   print_camera("right", s.right);
   std::printf("T: %.5f %.5f %.5f (baseline %.5f)\n", s.T.x(), s.T.y(), s.T.z(), s.T.norm());
   std::printf("rectified corners differ by %.4f px %s on average\n", row_err, r.vertical ? "in x" : "in y");
   for (size_t v = 0; v < d.used.size(); ++v)
-    std::printf("  %.4f px (left %.4f, right %.4f)  %s\n", s.view_rms[v], s.view_rms_left[v], s.view_rms_right[v],
-                d.used[v].c_str());
+    std::printf("  %.4f px (left %.4f, right %.4f)  %s\n", s.view_rms[v], s.view_rms_left[v],
+                s.view_rms_right[v], d.used[v].c_str());
   for (const auto& r2 : d.rejected) std::printf("  rejected (no board)  %s\n", r2.c_str());
   std::printf("wrote %s\n", a.out.c_str());
 }
@@ -202,15 +203,19 @@ void run_rectify(const std::string& calib_path, const std::string& left, const s
   }
   io::write_png(pp, pair);
   if (as_json) {
-    json j = {{"left", lp}, {"right", rp}, {"pair", pp}, {"width", rc.width}, {"height", rc.height},
+    json j = {{"left", lp},
+              {"right", rp},
+              {"pair", pp},
+              {"width", rc.width},
+              {"height", rc.height},
               {"roi1", {rc.roi1.x, rc.roi1.y, rc.roi1.width, rc.roi1.height}},
               {"roi2", {rc.roi2.x, rc.roi2.y, rc.roi2.width, rc.roi2.height}}};
     std::printf("%s\n", j.dump(2).c_str());
     return;
   }
-  std::printf("wrote %s, %s and %s (valid regions: left %dx%d+%d+%d, right %dx%d+%d+%d)\n", lp.c_str(), rp.c_str(),
-              pp.c_str(), rc.roi1.width, rc.roi1.height, rc.roi1.x, rc.roi1.y, rc.roi2.width, rc.roi2.height,
-              rc.roi2.x, rc.roi2.y);
+  std::printf("wrote %s, %s and %s (valid regions: left %dx%d+%d+%d, right %dx%d+%d+%d)\n", lp.c_str(),
+              rp.c_str(), pp.c_str(), rc.roi1.width, rc.roi1.height, rc.roi1.x, rc.roi1.y, rc.roi2.width,
+              rc.roi2.height, rc.roi2.x, rc.roi2.y);
 }
 
 bool is_yaml(const std::string& p) {
@@ -236,7 +241,8 @@ void run_convert(const std::string& in, const std::string& out) {
   const std::string e = std::filesystem::path(out).extension().string();
   if (!is_yaml(out) && e != ".json") fail(out, "extension: expected .json, .yml or .yaml");
   if (stereo) {
-    const calib::StereoCalib c = is_yaml(in) ? calib::read_opencv_yaml_stereo(in) : calib::load_stereo_calib(in);
+    const calib::StereoCalib c =
+        is_yaml(in) ? calib::read_opencv_yaml_stereo(in) : calib::load_stereo_calib(in);
     if (is_yaml(out)) calib::write_opencv_yaml(out, c);
     else calib::write_stereo_calib(out, c);
   } else {
@@ -274,7 +280,8 @@ void add_calib(Families& fam) {
   stereo->add_option("--left", *left, "Left image glob (quote it)")->required();
   stereo->add_option("--right", *right, "Right image glob, paired with --left in sorted order")->required();
   stereo->add_flag("--fix-intrinsics", *fix, "Keep each camera's mono intrinsics (else refined jointly)");
-  stereo->add_option("--alpha", *alpha, "Rectification scaling: -1 keep focal (default), 0 all valid, 1 all kept");
+  stereo->add_option("--alpha", *alpha,
+                     "Rectification scaling: -1 keep focal (default), 0 all valid, 1 all kept");
   add_common(stereo, *sa);
   stereo->callback([=] { run_stereo(*left, *right, *sa, *fix, *alpha); });
 

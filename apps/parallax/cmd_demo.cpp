@@ -66,8 +66,9 @@ void stage_scene(Demo& d) {
   Timer t;
   auto mv = scene::write_multiview(*d.ctx, s, (d.out / "scene" / "views").string(), o);
   auto st = scene::write_stereo(*d.ctx, s, (d.out / "scene" / "stereo").string(), o);
-  std::printf("[scene]   %s: %d views + stereo pair at %dx%d, %zu triangles, max disparity %.1f px, in %.1f s\n",
-              s.name.c_str(), mv.views, mv.width, mv.height, s.triangle_count(), st.max_disparity, t.seconds());
+  std::printf(
+      "[scene]   %s: %d views + stereo pair at %dx%d, %zu triangles, max disparity %.1f px, in %.1f s\n",
+      s.name.c_str(), mv.views, mv.width, mv.height, s.triangle_count(), st.max_disparity, t.seconds());
 }
 
 // SGM on the rendered stereo pair, scored against its exact disparity.
@@ -80,9 +81,10 @@ void stage_stereo(Demo& d) {
     if (!std::isfinite(gt.data()[i])) gt.data()[i] = NAN;
   stereo::Calib calib = stereo::read_middlebury_calib((dir / "calib.txt").string());
   auto r = stereo::run_demo(*d.ctx, left, right, gt, &calib, (d.out / "stereo").string());
-  std::printf("[stereo]  SGM 8 paths on %dx%d: bad-2.0 %.2f %% (invalid counted as bad), %zu points, %.0f ms; "
-              "disparity.png and points.ply in %s\n",
-              left.width(), left.height(), 100 * r.bad2, r.points, r.ms, (d.out / "stereo").c_str());
+  std::printf(
+      "[stereo]  SGM 8 paths on %dx%d: bad-2.0 %.2f %% (invalid counted as bad), %zu points, %.0f ms; "
+      "disparity.png and points.ply in %s\n",
+      left.width(), left.height(), 100 * r.bad2, r.points, r.ms, (d.out / "stereo").c_str());
 }
 
 // Brief splat training on the default scene's views; a held-out view is
@@ -91,8 +93,8 @@ void stage_splat(Demo& d) {
   Timer t;
   const uint32_t iters = 500;
   double psnr = splat::run_demo((d.out / "scene" / "views").string(), (d.out / "splat").string(), iters);
-  std::printf("[splat]   %u iterations on the default scene: held-out PSNR %.2f dB in %.1f s; %s\n", iters, psnr,
-              t.seconds(), (d.out / "splat" / "demo_splat.png").c_str());
+  std::printf("[splat]   %u iterations on the default scene: held-out PSNR %.2f dB in %.1f s; %s\n", iters,
+              psnr, t.seconds(), (d.out / "splat" / "demo_splat.png").c_str());
 }
 
 // Brief hash-grid NeRF training on the same views.
@@ -100,8 +102,8 @@ void stage_nerf(Demo& d) {
   Timer t;
   const int steps = 20;
   double psnr = nerf::run_demo((d.out / "scene" / "views").string(), d.out / "nerf", steps);
-  std::printf("[nerf]    %d steps on the default scene: held-out PSNR %.2f dB in %.1f s; outputs in %s\n", steps, psnr,
-              t.seconds(), (d.out / "nerf").c_str());
+  std::printf("[nerf]    %d steps on the default scene: held-out PSNR %.2f dB in %.1f s; outputs in %s\n",
+              steps, psnr, t.seconds(), (d.out / "nerf").c_str());
 }
 
 }  // namespace

@@ -12,10 +12,10 @@
 #include "core/log.h"
 #include "core/timer.h"
 #include "gpu/context.h"
+#include "gpu/gpu_interface.h"
 #include "gpu/probe.h"
 #include "gpu/radix_sort.h"
 #include "gpu/stream.h"
-#include "gpu/gpu_interface.h"
 
 namespace px::cli {
 namespace {
@@ -98,13 +98,15 @@ Row bench_case(gpu::Context& ctx, uint64_t n, bool key64, bool with_values, int 
 
 void add_gpu_bench(Families& fam) {
   {
-    auto* mem = fam.bench.add_subcommand("memory", "Cost of storage-buffer bindings vs buffer addresses (ns/element)");
+    auto* mem = fam.bench.add_subcommand("memory",
+                                         "Cost of storage-buffer bindings vs buffer addresses (ns/element)");
     auto n = std::make_shared<uint32_t>(1u << 22);
     mem->add_option("--n", *n, "Elements (default 4194304)")->check(CLI::Range(1u << 10, 1u << 23));
     mem->callback([n] {
       gpu::Context& ctx = gpu::default_context();
       std::printf("device: %s, %u elements\n", ctx.features().name.c_str(), *n);
-      const char* names[] = {"uvec4 RMW, binding", "uvec4 RMW, address", "uint RMW, binding", "uint RMW, address"};
+      const char* names[] = {"uvec4 RMW, binding", "uvec4 RMW, address", "uint RMW, binding",
+                             "uint RMW, address"};
       const auto ns = gpu::memory_costs(ctx, *n, 5);
       for (int m = 0; m < 4; ++m)
         std::printf("%-22s %8.2f ns/element %8.2f ns/word\n", names[m], ns[m], ns[m] / (m < 2 ? 4 : 1));
@@ -137,8 +139,11 @@ void add_gpu_bench(Families& fam) {
       nlohmann::json j;
       j["device"] = ctx.features().name;
       for (auto& r : rows)
-        j["results"].push_back({{"case", r.what}, {"n", r.n}, {"ours_mkeys_s", mk(r.n, r.ours_ms)},
-                                {"ours_gpu_mkeys_s", mk(r.n, r.ours_gpu_ms)}, {"std_sort_mkeys_s", mk(r.n, r.sort_ms)},
+        j["results"].push_back({{"case", r.what},
+                                {"n", r.n},
+                                {"ours_mkeys_s", mk(r.n, r.ours_ms)},
+                                {"ours_gpu_mkeys_s", mk(r.n, r.ours_gpu_ms)},
+                                {"std_sort_mkeys_s", mk(r.n, r.sort_ms)},
                                 {"std_stable_sort_mkeys_s", mk(r.n, r.stable_ms)},
                                 {"ratio_vs_std_sort", r.sort_ms / r.ours_ms}});
       std::printf("%s\n", j.dump(2).c_str());
@@ -148,9 +153,9 @@ void add_gpu_bench(Families& fam) {
     std::printf("%-22s %10s %12s %12s %12s %14s %9s\n", "case", "n", "ours Mk/s", "(gpu time)", "std::sort",
                 "std::stable", "ours/sort");
     for (auto& r : rows)
-      std::printf("%-22s %10llu %12.1f %12.1f %12.1f %14.1f %8.2fx\n", r.what.c_str(), (unsigned long long)r.n,
-                  mk(r.n, r.ours_ms), mk(r.n, r.ours_gpu_ms), mk(r.n, r.sort_ms), mk(r.n, r.stable_ms),
-                  r.sort_ms / r.ours_ms);
+      std::printf("%-22s %10llu %12.1f %12.1f %12.1f %14.1f %8.2fx\n", r.what.c_str(),
+                  (unsigned long long)r.n, mk(r.n, r.ours_ms), mk(r.n, r.ours_gpu_ms), mk(r.n, r.sort_ms),
+                  mk(r.n, r.stable_ms), r.sort_ms / r.ours_ms);
   });
 }
 

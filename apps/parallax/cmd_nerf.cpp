@@ -9,9 +9,6 @@
 #include <map>
 
 #include "commands.h"
-#include "training_args.h"
-#include "learn/metrics.h"
-#include "run_files.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -20,10 +17,13 @@
 #include "geometry/orbit.h"
 #include "gpu/context.h"
 #include "io/image_io.h"
+#include "learn/metrics.h"
 #include "nerf/dataset.h"
 #include "nerf/gpu_field.h"
 #include "nerf/synthetic.h"
 #include "nerf/tools.h"
+#include "run_files.h"
+#include "training_args.h"
 
 namespace px::cli {
 namespace fs = std::filesystem;
@@ -38,7 +38,8 @@ ImageF ground_truth(const Dataset& d, size_t i, const std::array<float, 3>& bg) 
     for (uint32_t x = 0; x < c.width; ++x) {
       uint32_t w = d.pixels[c.image_offset + y * c.width + x];
       float a = float(w >> 24) / 255.f;
-      for (int k = 0; k < 3; ++k) gt.at(int(x), int(y), k) = float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a);
+      for (int k = 0; k < 3; ++k)
+        gt.at(int(x), int(y), k) = float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a);
     }
   return gt;
 }
@@ -110,8 +111,8 @@ void train(const TrainArgs& a) {
       throw Error(strf("%s: aabb_scale: the model has %g, --aabb-scale asks for %g", a.train.resume.c_str(),
                        double(start.config.aabb_scale), double(a.aabb_scale)));
     if (start.step >= uint32_t(a.steps))
-      throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to", a.train.resume.c_str(),
-                       start.step, a.steps));
+      throw Error(strf("%s: step: the model is at step %u; --steps %d is the total to train to",
+                       a.train.resume.c_str(), start.step, a.steps));
     move_to(d, start.world_to_grid);  // the model's grid wins, as its config does
   }
   for (int e : a.train.eval_at)
@@ -140,7 +141,9 @@ void train(const TrainArgs& a) {
   const fs::path state = fs::path(a.train.resume).parent_path() / "checkpoint_adam.bin";
   const bool with_state = !a.train.resume.empty() && fs::exists(state);
   if (with_state) f.load_state(state);
-  else if (!a.train.resume.empty()) log::warn("nerf train: no checkpoint_adam.bin beside %s: Adam restarts from zero moments", a.train.resume.c_str());
+  else if (!a.train.resume.empty())
+    log::warn("nerf train: no checkpoint_adam.bin beside %s: Adam restarts from zero moments",
+              a.train.resume.c_str());
   fs::create_directories(a.out);
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
@@ -148,7 +151,8 @@ void train(const TrainArgs& a) {
   // A resumed run keeps the scores its checkpoint's run recorded up to the resume.
   nlohmann::json evals = earlier_evaluations(a.train.resume, "step", uint64_t(first));
   auto record = [&](int step, const EvalScore& e, double train_s) {
-    evals.push_back({{"step", step}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", train_s}});
+    evals.push_back(
+        {{"step", step}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", train_s}});
     if (first) evals.back()["resumed_at_step"] = first;  // train_seconds counts from there
   };
   double rays = 0, samples = 0, marched = 0, loss_ema = 0;
@@ -163,7 +167,8 @@ void train(const TrainArgs& a) {
     loss_ema = i == first ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
     double secs = t.seconds() - eval_s;
     // PSNR from the loss only where the loss is L2.
-    std::string psnr = o.loss == Loss::l2 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
+    std::string psnr =
+        o.loss == Loss::l2 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
     if (a.train.checkpoint_every && ((i + 1) % a.train.checkpoint_every == 0 || i + 1 == a.steps)) {
@@ -172,7 +177,8 @@ void train(const TrainArgs& a) {
     }
     // The last step's score, when --eval asks for one, comes from the final evaluation below.
     const bool final_one = a.eval && i + 1 == a.steps;
-    if (!final_one && std::find(a.train.eval_at.begin(), a.train.eval_at.end(), i + 1) != a.train.eval_at.end()) {
+    if (!final_one &&
+        std::find(a.train.eval_at.begin(), a.train.eval_at.end(), i + 1) != a.train.eval_at.end()) {
       Timer et;
       EvalScore e = evaluate(f, v, n_eval, {});
       eval_s += et.seconds();
@@ -210,19 +216,22 @@ void train(const TrainArgs& a) {
   j["infer_prefix"] = a.infer_prefix;
   if (a.eval) {
     EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
-    if (std::find(a.train.eval_at.begin(), a.train.eval_at.end(), a.steps) != a.train.eval_at.end()) record(a.steps, e, wall);
+    if (std::find(a.train.eval_at.begin(), a.train.eval_at.end(), a.steps) != a.train.eval_at.end())
+      record(a.steps, e, wall);
     j["eval_split"] = split;
     j["eval_images"] = n_eval;
     j["eval_psnr"] = e.psnr;
     j["eval_ssim"] = e.ssim;
     j["eval_psnr_per_image"] = e.per_image;
-    log::info("eval: %zu %s images, mean PSNR %.2f dB, SSIM %.4f (white background)", n_eval, split.c_str(), e.psnr,
-              e.ssim);
+    log::info("eval: %zu %s images, mean PSNR %.2f dB, SSIM %.4f (white background)", n_eval, split.c_str(),
+              e.psnr, e.ssim);
   }
   if (!evals.empty()) j["evaluations"] = evals;
   write_json(fs::path(a.out) / "metrics.json", j);
   if (a.json) std::printf("%s\n", j.dump().c_str());
-  else std::printf("trained %d steps in %.1f s; model %s\n", run, wall, (fs::path(a.out) / "model.pxnerf").c_str());
+  else
+    std::printf("trained %d steps in %.1f s; model %s\n", run, wall,
+                (fs::path(a.out) / "model.pxnerf").c_str());
 }
 
 }  // namespace
@@ -233,12 +242,16 @@ void add_nerf(Families& fam) {
 
   auto ta = std::make_shared<TrainArgs>();
   auto* tr = nerf->add_subcommand("train", "Train a NeRF on a transforms.json or COLMAP dataset");
-  tr->add_option("--data", ta->data, "Dataset folder (transforms_train.json, transforms.json, or COLMAP sparse/0 + images/)")->required();
+  tr->add_option("--data", ta->data,
+                 "Dataset folder (transforms_train.json, transforms.json, or COLMAP sparse/0 + images/)")
+      ->required();
   tr->add_option("--out", ta->out, "Output folder (model.pxnerf, metrics.json)")->required();
-  tr->add_option("--steps", ta->steps, "Training steps in total (default 1000)")->check(CLI::Range(1, 1000000));
+  tr->add_option("--steps", ta->steps, "Training steps in total (default 1000)")
+      ->check(CLI::Range(1, 1000000));
   tr->add_option("--split", ta->split, "Training split (default train)");
   tr->add_option("--downscale", ta->downscale, "Shrink images by this factor")->check(CLI::Range(1, 16));
-  tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")->check(CLI::Range(256, 419430));
+  tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")
+      ->check(CLI::Range(256, 419430));
   tr->add_option("--log2-table", ta->log2_table, "log2 of hash-table entries per level (default 19)")
       ->check(CLI::Range(10, 22))
       ->each([ta](const std::string&) { ta->log2_given = true; });
@@ -249,13 +262,17 @@ void add_nerf(Families& fam) {
                         .checkpoint = "checkpoint.pxnerf and checkpoint_adam.bin",
                         .resume = "Continue from a model (e.g. checkpoint.pxnerf) up to --steps in total",
                         .deterministic = "int64 fixed-point grid gradients"});
-  tr->add_option("--eval-images", ta->eval_images, "With --eval or --eval-at: how many val images (default 10)");
+  tr->add_option("--eval-images", ta->eval_images,
+                 "With --eval or --eval-at: how many val images (default 10)");
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
-  tr->add_flag("--fp16-grid", ta->fp16_grid, "Training reads the hash grid from an fp16 copy (fp32 master weights)");
-  tr->add_option("--infer-prefix", ta->infer_prefix,
-                 "Two-phase density inference: samples per ray in the first phase (default -1: chosen each step; "
-                 "0 = one pass; exact either way)")->check(CLI::Range(-1, 4096));
+  tr->add_flag("--fp16-grid", ta->fp16_grid,
+               "Training reads the hash grid from an fp16 copy (fp32 master weights)");
+  tr->add_option(
+        "--infer-prefix", ta->infer_prefix,
+        "Two-phase density inference: samples per ray in the first phase (default -1: chosen each step; "
+        "0 = one pass; exact either way)")
+      ->check(CLI::Range(-1, 4096));
   tr->add_option("--aabb-scale", ta->aabb_scale,
                  "Scene box in unit cubes, a power of two (default: the dataset's; COLMAP 16, else 1)")
       ->check(CLI::Range(1.0, 128.0));
@@ -270,11 +287,13 @@ void add_nerf(Families& fam) {
     bool depth = false, alpha = false;
   };
   auto ra = std::make_shared<RenderArgs>();
-  auto* rd = nerf->add_subcommand("render", "Render a trained model from the cameras of a transforms file or dataset");
+  auto* rd = nerf->add_subcommand("render",
+                                  "Render a trained model from the cameras of a transforms file or dataset");
   rd->add_option("--model", ra->model, "model.pxnerf")->required();
   rd->add_option("--cameras", ra->cameras,
                  "transforms_X.json, or a dataset folder (as nerf train --data) with --split; cameras in the "
-                 "training data's world")->required();
+                 "training data's world")
+      ->required();
   rd->add_option("--split", ra->split, "With a dataset folder: train, val or test (default: every image)");
   rd->add_option("--out", ra->out, "Output folder for PNGs")->required();
   rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
@@ -320,7 +339,8 @@ void add_nerf(Families& fam) {
   orb->add_option("--radius", oa->radius,
                   "Orbit radius, world units (default: the occupied region's robust radius fills the view)");
   orb->add_option("--elevation", oa->elevation, "Degrees above the horizon (default 30)");
-  orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")->check(CLI::Range(1.0, 179.0));
+  orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")
+      ->check(CLI::Range(1.0, 179.0));
   orb->add_option("--up", oa->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
   orb->add_flag("--alpha", oa->alpha, "RGBA PNGs: alpha = opacity, no background (default: over white)");
   orb->callback([oa] {
@@ -351,8 +371,8 @@ void add_nerf(Families& fam) {
       prog.update(i + 1);
     }
     prog.finish();
-    std::printf("rendered %d orbit frames (radius %.3g around %.3g %.3g %.3g) into %s\n", oa->frames, rad, c[0], c[1],
-                c[2], oa->out.c_str());
+    std::printf("rendered %d orbit frames (radius %.3g around %.3g %.3g %.3g) into %s\n", oa->frames, rad,
+                c[0], c[1], c[2], oa->out.c_str());
   });
 
   struct MeshArgs {
@@ -371,7 +391,8 @@ void add_nerf(Families& fam) {
     GpuField f(gpu::default_context(), m);
     Mesh mesh = extract_mesh(f, ma->res, ma->threshold);
     write_ply(ma->out, mesh, m.world_to_grid);  // in the training data's world
-    std::printf("mesh: %zu vertices, %zu triangles -> %s\n", mesh.vertices.size(), mesh.triangles.size(), ma->out.c_str());
+    std::printf("mesh: %zu vertices, %zu triangles -> %s\n", mesh.vertices.size(), mesh.triangles.size(),
+                ma->out.c_str());
   });
 
   struct BenchArgs {
@@ -381,9 +402,11 @@ void add_nerf(Families& fam) {
     uint32_t log2_table = 19;
   };
   auto ba = std::make_shared<BenchArgs>();
-  auto* be = fam.bench.add_subcommand("nerf", "NeRF training samples/s, rendering rays/s, MLP GFLOP/s vs peak FMA");
+  auto* be =
+      fam.bench.add_subcommand("nerf", "NeRF training samples/s, rendering rays/s, MLP GFLOP/s vs peak FMA");
   be->add_flag("--json", ba->json, "JSON on stdout");
-  be->add_option("--target-samples", ba->target, "Samples per step (default 2^16)")->check(CLI::Range(1024, 419430));
+  be->add_option("--target-samples", ba->target, "Samples per step (default 2^16)")
+      ->check(CLI::Range(1024, 419430));
   be->add_option("--steps", ba->steps, "Timed steps (default 8)")->check(CLI::Range(1, 1000));
   be->add_option("--log2-table", ba->log2_table, "log2 of hash-table entries per level (default 19)")
       ->check(CLI::Range(10, 22));
@@ -406,12 +429,15 @@ void add_nerf(Families& fam) {
       std::printf("%s\n", j.dump().c_str());
       return;
     }
-    std::printf("nerf bench on %s (%u samples/step, %u steps, T = 2^%u)\n", r.device.c_str(), r.samples_per_step, r.steps,
-                ba->log2_table);
-    std::printf("  training   %.0f samples/s, %.0f rays/s, %.1f ms/step\n", r.train_samples_per_s, r.train_rays_per_s, r.step_ms);
+    std::printf("nerf bench on %s (%u samples/step, %u steps, T = 2^%u)\n", r.device.c_str(),
+                r.samples_per_step, r.steps, ba->log2_table);
+    std::printf("  training   %.0f samples/s, %.0f rays/s, %.1f ms/step\n", r.train_samples_per_s,
+                r.train_rays_per_s, r.step_ms);
     std::printf("  rendering  %.0f rays/s (128x128 view)\n", r.render_rays_per_s);
-    std::printf("  MLP        forward %.2f GFLOP/s, backward %.2f GFLOP/s; peak FMA microkernel %.1f GFLOP/s (ratio %.3f)\n",
-                r.mlp_gflops_fwd, r.mlp_gflops_bwd, r.peak_gflops, r.mlp_gflops_fwd / std::max(1e-9, r.peak_gflops));
+    std::printf(
+        "  MLP        forward %.2f GFLOP/s, backward %.2f GFLOP/s; peak FMA microkernel %.1f GFLOP/s (ratio "
+        "%.3f)\n",
+        r.mlp_gflops_fwd, r.mlp_gflops_bwd, r.peak_gflops, r.mlp_gflops_fwd / std::max(1e-9, r.peak_gflops));
     for (auto& [k, v] : r.stage_ms) std::printf("  stage %-10s %.2f ms\n", k.c_str(), v);
     std::printf("  limit: %s\n", r.limit.c_str());
   });

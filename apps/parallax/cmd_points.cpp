@@ -13,21 +13,21 @@
 
 #include "commands.h"
 #include "core/error.h"
+#include "core/fs.h"
 #include "core/log.h"
 #include "core/progress.h"
 #include "core/timer.h"
+#include "gpu/context.h"
+#include "io/cameras.h"
+#include "io/image_io.h"
 #include "io/points_io.h"
 #include "points/features.h"
-#include "points/fusion.h"
 #include "points/filters.h"
+#include "points/fusion.h"
 #include "points/normals.h"
 #include "points/registration.h"
 #include "points/tsdf.h"
 #include "points/tsdf_gpu.h"
-#include "gpu/context.h"
-#include "io/cameras.h"
-#include "core/fs.h"
-#include "io/image_io.h"
 #ifdef PX_BENCH_POINTS
 #include "points_bench.h"
 #endif
@@ -50,7 +50,9 @@ std::vector<double> numbers(const std::string& s, size_t n, const char* option) 
       throw Error(strf("invalid option %s: '%s' is not a number", option, tok.c_str()));
     }
   }
-  if (v.size() != n) throw Error(strf("invalid option %s: expected %zu comma-separated numbers, got %zu", option, n, v.size()));
+  if (v.size() != n)
+    throw Error(
+        strf("invalid option %s: expected %zu comma-separated numbers, got %zu", option, n, v.size()));
   return v;
 }
 
@@ -74,9 +76,16 @@ json cloud_json(const std::string& path, const io::PointCloud& pc) {
   auto [lo, hi] = pc.bounds();
   size_t finite = 0;
   for (auto& p : pc.positions) finite += p.allFinite();
-  json j = {{"file", path}, {"format", io::points_format_of(path)}, {"points", pc.size()}, {"finite_points", finite},
-            {"organised", pc.organised()}, {"width", pc.width}, {"height", pc.height},
-            {"colors", pc.has_colors()}, {"normals", pc.has_normals()}, {"intensity", pc.has_intensity()},
+  json j = {{"file", path},
+            {"format", io::points_format_of(path)},
+            {"points", pc.size()},
+            {"finite_points", finite},
+            {"organised", pc.organised()},
+            {"width", pc.width},
+            {"height", pc.height},
+            {"colors", pc.has_colors()},
+            {"normals", pc.has_normals()},
+            {"intensity", pc.has_intensity()},
             {"triangles", pc.triangles.size()}};
   j["fields"] = json::array();
   for (auto& f : pc.fields) j["fields"].push_back(f.name);
@@ -98,36 +107,47 @@ void add_info(CLI::App& pts) {
   cmd->add_flag("--json", *js, "Machine-readable output on stdout");
   cmd->callback([file, js] {
     io::LasInfo las;
-    io::PointCloud pc = io::points_format_of(*file) == "las" ? io::read_las(*file, &las) : io::read_points(*file);
+    io::PointCloud pc =
+        io::points_format_of(*file) == "las" ? io::read_las(*file, &las) : io::read_points(*file);
     json j = cloud_json(*file, pc);
     if (io::points_format_of(*file) == "las")
-      j["las"] = {{"version", strf("%d.%d", las.version_major, las.version_minor)}, {"point_format", las.point_format},
-                  {"record_length", las.record_length}, {"scale", {las.scale.x(), las.scale.y(), las.scale.z()}},
-                  {"offset", {las.offset.x(), las.offset.y(), las.offset.z()}}, {"vlrs", las.vlr_count}, {"evlrs", las.evlr_count},
+      j["las"] = {{"version", strf("%d.%d", las.version_major, las.version_minor)},
+                  {"point_format", las.point_format},
+                  {"record_length", las.record_length},
+                  {"scale", {las.scale.x(), las.scale.y(), las.scale.z()}},
+                  {"offset", {las.offset.x(), las.offset.y(), las.offset.z()}},
+                  {"vlrs", las.vlr_count},
+                  {"evlrs", las.evlr_count},
                   {"extra_bytes", las.extra_bytes}};
     if (*js) {
       std::printf("%s\n", j.dump(2).c_str());
       return;
     }
-    std::printf("%s: %s, %zu points (%zu finite)%s\n", file->c_str(), j["format"].get<std::string>().c_str(), pc.size(),
-                j["finite_points"].get<size_t>(), pc.organised() ? strf(", organised %ux%u", pc.width, pc.height).c_str() : "");
-    std::printf("attributes: xyz%s%s%s", pc.has_colors() ? " rgb" : "", pc.has_normals() ? " normals" : "", pc.has_intensity() ? " intensity" : "");
+    std::printf("%s: %s, %zu points (%zu finite)%s\n", file->c_str(), j["format"].get<std::string>().c_str(),
+                pc.size(), j["finite_points"].get<size_t>(),
+                pc.organised() ? strf(", organised %ux%u", pc.width, pc.height).c_str() : "");
+    std::printf("attributes: xyz%s%s%s", pc.has_colors() ? " rgb" : "", pc.has_normals() ? " normals" : "",
+                pc.has_intensity() ? " intensity" : "");
     for (auto& f : pc.fields) std::printf(" %s", f.name.c_str());
     std::printf("\n");
     if (j.contains("bounds"))
-      std::printf("bounds: [%.6g %.6g %.6g] - [%.6g %.6g %.6g]\n", j["bounds"]["min"][0].get<double>(), j["bounds"]["min"][1].get<double>(),
-                  j["bounds"]["min"][2].get<double>(), j["bounds"]["max"][0].get<double>(), j["bounds"]["max"][1].get<double>(),
+      std::printf("bounds: [%.6g %.6g %.6g] - [%.6g %.6g %.6g]\n", j["bounds"]["min"][0].get<double>(),
+                  j["bounds"]["min"][1].get<double>(), j["bounds"]["min"][2].get<double>(),
+                  j["bounds"]["max"][0].get<double>(), j["bounds"]["max"][1].get<double>(),
                   j["bounds"]["max"][2].get<double>());
     if (!pc.triangles.empty()) std::printf("triangles: %zu\n", pc.triangles.size());
     if (j.contains("las"))
-      std::printf("LAS %s, point format %d, %d VLRs, %d EVLRs, %d extra bytes\n", j["las"]["version"].get<std::string>().c_str(), las.point_format,
-                  las.vlr_count, las.evlr_count, las.extra_bytes);
+      std::printf("LAS %s, point format %d, %d VLRs, %d EVLRs, %d extra bytes\n",
+                  j["las"]["version"].get<std::string>().c_str(), las.point_format, las.vlr_count,
+                  las.evlr_count, las.extra_bytes);
   });
 }
 
 void add_convert(CLI::App& pts) {
   auto* cmd = pts.add_subcommand("convert", "Convert between PLY, PCD, LAS and E57 (by extension)");
-  struct O { std::string in, out, encoding; };
+  struct O {
+    std::string in, out, encoding;
+  };
   auto o = std::make_shared<O>();
   cmd->add_option("IN", o->in, "Input cloud")->required();
   cmd->add_option("OUT", o->out, "Output cloud")->required();
@@ -140,7 +160,8 @@ void add_convert(CLI::App& pts) {
 }
 
 void add_filter(CLI::App& pts) {
-  auto* cmd = pts.add_subcommand("filter", "Crop, downsample and remove outliers (applied in the order listed below)");
+  auto* cmd = pts.add_subcommand("filter",
+                                 "Crop, downsample and remove outliers (applied in the order listed below)");
   struct O {
     std::string in, out, crop, obb, pass, sor, radius, encoding;
     double voxel = 0, random = -1;
@@ -151,8 +172,10 @@ void add_filter(CLI::App& pts) {
   cmd->add_option("IN", o->in, "Input cloud")->required();
   cmd->add_option("OUT", o->out, "Output cloud")->required();
   cmd->add_option("--crop", o->crop, "1. Axis-aligned box: xmin,ymin,zmin,xmax,ymax,zmax");
-  cmd->add_option("--crop-obb", o->obb, "2. Oriented box: cx,cy,cz,rx,ry,rz,hx,hy,hz (rotation vector in degrees, half-extents)");
-  cmd->add_option("--pass", o->pass, "3. Pass-through: FIELD,MIN,MAX (x y z r g b nx ny nz intensity or a scalar field)");
+  cmd->add_option("--crop-obb", o->obb,
+                  "2. Oriented box: cx,cy,cz,rx,ry,rz,hx,hy,hz (rotation vector in degrees, half-extents)");
+  cmd->add_option("--pass", o->pass,
+                  "3. Pass-through: FIELD,MIN,MAX (x y z r g b nx ny nz intensity or a scalar field)");
   cmd->add_option("--voxel", o->voxel, "4. Voxel downsample with this cell size");
   cmd->add_option("--sor", o->sor, "5. Statistical outlier removal: K,STD_RATIO");
   cmd->add_option("--radius-outlier", o->radius, "6. Radius outlier removal: R,MIN_POINTS");
@@ -173,7 +196,9 @@ void add_filter(CLI::App& pts) {
     };
     if (!o->crop.empty()) {
       auto v = numbers(o->crop, 6, "--crop");
-      step("crop", [&](const io::PointCloud& c) { return points::crop_aabb(c, {v[0], v[1], v[2]}, {v[3], v[4], v[5]}); });
+      step("crop", [&](const io::PointCloud& c) {
+        return points::crop_aabb(c, {v[0], v[1], v[2]}, {v[3], v[4], v[5]});
+      });
     }
     if (!o->obb.empty()) {
       auto v = numbers(o->obb, 9, "--crop-obb");
@@ -191,20 +216,27 @@ void add_filter(CLI::App& pts) {
       auto v = numbers(o->pass.substr(c1 + 1), 2, "--pass");
       step("pass", [&](const io::PointCloud& c) { return points::pass_through(c, field, v[0], v[1]); });
     }
-    if (o->voxel != 0) step("voxel", [&](const io::PointCloud& c) { return points::voxel_downsample(c, o->voxel); });
+    if (o->voxel != 0)
+      step("voxel", [&](const io::PointCloud& c) { return points::voxel_downsample(c, o->voxel); });
     if (!o->sor.empty()) {
       auto v = numbers(o->sor, 2, "--sor");
-      step("sor", [&](const io::PointCloud& c) { return points::statistical_outlier_removal(c, int(v[0]), v[1]); });
+      step("sor",
+           [&](const io::PointCloud& c) { return points::statistical_outlier_removal(c, int(v[0]), v[1]); });
     }
     if (!o->radius.empty()) {
       auto v = numbers(o->radius, 2, "--radius-outlier");
-      step("radius-outlier", [&](const io::PointCloud& c) { return points::radius_outlier_removal(c, v[0], int(v[1])); });
+      step("radius-outlier",
+           [&](const io::PointCloud& c) { return points::radius_outlier_removal(c, v[0], int(v[1])); });
     }
-    if (o->random >= 0) step("random", [&](const io::PointCloud& c) { return points::random_downsample(c, o->random); });
-    if (o->uniform) step("uniform", [&](const io::PointCloud& c) { return points::uniform_downsample(c, o->uniform); });
-    if (o->fps) step("fps", [&](const io::PointCloud& c) { return points::farthest_point_sample(c, o->fps); });
+    if (o->random >= 0)
+      step("random", [&](const io::PointCloud& c) { return points::random_downsample(c, o->random); });
+    if (o->uniform)
+      step("uniform", [&](const io::PointCloud& c) { return points::uniform_downsample(c, o->uniform); });
+    if (o->fps)
+      step("fps", [&](const io::PointCloud& c) { return points::farthest_point_sample(c, o->fps); });
     write_cloud(o->out, pc, o->encoding);
-    if (o->json) std::printf("%s\n", json{{"out", o->out}, {"points", pc.size()}, {"steps", steps}}.dump(2).c_str());
+    if (o->json)
+      std::printf("%s\n", json{{"out", o->out}, {"points", pc.size()}, {"steps", steps}}.dump(2).c_str());
   });
 }
 
@@ -216,7 +248,11 @@ points::Neighbourhood neighbourhood(int knn, double radius) {
 
 void add_normals(CLI::App& pts) {
   auto* cmd = pts.add_subcommand("normals", "PCA normals and curvature, optionally oriented");
-  struct O { std::string in, out, orient = "none", encoding; int knn = 0; double radius = 0; };
+  struct O {
+    std::string in, out, orient = "none", encoding;
+    int knn = 0;
+    double radius = 0;
+  };
   auto o = std::make_shared<O>();
   cmd->add_option("IN", o->in, "Input cloud")->required();
   cmd->add_option("OUT", o->out, "Output cloud (normals + a curvature field)")->required();
@@ -227,7 +263,8 @@ void add_normals(CLI::App& pts) {
   cmd->callback([o] {
     // Validate before the (possibly long) estimate.
     std::string kind = o->orient.substr(0, o->orient.find(':'));
-    std::string arg = o->orient.find(':') == std::string::npos ? "" : o->orient.substr(o->orient.find(':') + 1);
+    std::string arg =
+        o->orient.find(':') == std::string::npos ? "" : o->orient.substr(o->orient.find(':') + 1);
     if (kind != "none" && kind != "viewpoint" && kind != "direction" && kind != "consistent")
       throw Error("invalid option --orient: '" + kind + "' is not none, viewpoint, direction or consistent");
     io::PointCloud pc = io::read_points(o->in);
@@ -246,7 +283,8 @@ void add_normals(CLI::App& pts) {
 }
 
 void add_register(CLI::App& pts) {
-  auto* cmd = pts.add_subcommand("register", "Align SOURCE onto TARGET; prints T (target <- source), fitness and inlier RMSE");
+  auto* cmd = pts.add_subcommand(
+      "register", "Align SOURCE onto TARGET; prints T (target <- source), fitness and inlier RMSE");
   struct O {
     std::string src, tgt, method = "gicp", init, out, kernel = "none";
     double voxel = 0, max_dist = 0;
@@ -259,14 +297,17 @@ void add_register(CLI::App& pts) {
   cmd->add_option("TARGET", o->tgt, "Target cloud")->required();
   cmd->add_option("--method", o->method, "icp | p2plane | gicp | ndt | fpfh-ransac (default gicp)");
   cmd->add_option("--voxel", o->voxel, "Voxel downsample both clouds first (also sets neighbourhood radii)");
-  cmd->add_option("--max-dist", o->max_dist, "Correspondence distance (default 4*voxel, else 1.0; NDT resolution)");
+  cmd->add_option("--max-dist", o->max_dist,
+                  "Correspondence distance (default 4*voxel, else 1.0; NDT resolution)");
   cmd->add_option("--init", o->init, "Initial 4x4 transform (16 numbers, row-major)");
   cmd->add_option("--kernel", o->kernel, "Robust kernel: none | huber[:k] | cauchy[:k] | tukey[:k]");
   cmd->add_option("--max-iter", o->max_iter, "Iteration limit (ICP variants, NDT)");
-  cmd->add_option("--ndt-step", o->ndt.step_size, "NDT: longest line-search step (PCL setStepSize; default 0.1)");
+  cmd->add_option("--ndt-step", o->ndt.step_size,
+                  "NDT: longest line-search step (PCL setStepSize; default 0.1)");
   cmd->add_option("--ndt-epsilon", o->ndt.transformation_epsilon,
                   "NDT: stop once a step moves less than this (PCL setTransformationEpsilon; default 1e-4)");
-  cmd->add_option("--ndt-outlier-ratio", o->ndt.outlier_ratio, "NDT: outlier ratio of the score (default 0.55)");
+  cmd->add_option("--ndt-outlier-ratio", o->ndt.outlier_ratio,
+                  "NDT: outlier ratio of the score (default 0.55)");
   cmd->add_option("--out", o->out, "Write the 4x4 transform here");
   cmd->add_flag("--json", o->json, "Machine-readable output on stdout");
   cmd->callback([o] {
@@ -279,7 +320,8 @@ void add_register(CLI::App& pts) {
     check_option(o->voxel >= 0, "--voxel", "must be non-negative");
     check_option(o->ndt.step_size > 0, "--ndt-step", "must be positive");
     check_option(o->ndt.transformation_epsilon >= 0, "--ndt-epsilon", "must be non-negative");
-    check_option(o->ndt.outlier_ratio > 0 && o->ndt.outlier_ratio < 1, "--ndt-outlier-ratio", "must be in (0, 1)");
+    check_option(o->ndt.outlier_ratio > 0 && o->ndt.outlier_ratio < 1, "--ndt-outlier-ratio",
+                 "must be in (0, 1)");
     double unit = o->voxel > 0 ? o->voxel : 0.25;  // neighbourhood scale
     opt.max_dist = o->max_dist > 0 ? o->max_dist : o->voxel > 0 ? 4 * o->voxel : 1.0;
     Eigen::Matrix4d init = o->init.empty() ? Eigen::Matrix4d::Identity() : points::read_matrix4(o->init);
@@ -314,25 +356,42 @@ void add_register(CLI::App& pts) {
     double ms = total.ms();
     if (!o->out.empty()) points::write_matrix4(o->out, r.T);
     if (o->json) {
-      std::printf("%s\n", json{{"method", m}, {"transformation", matrix_json(r.T)}, {"fitness", r.fitness}, {"inlier_rmse", r.inlier_rmse},
-                               {"correspondences", r.correspondences}, {"iterations", r.iterations}, {"converged", r.converged},
-                               {"source_points", s.size()}, {"target_points", t.size()}, {"ms", ms}}.dump(2).c_str());
+      std::printf("%s\n", json{{"method", m},
+                               {"transformation", matrix_json(r.T)},
+                               {"fitness", r.fitness},
+                               {"inlier_rmse", r.inlier_rmse},
+                               {"correspondences", r.correspondences},
+                               {"iterations", r.iterations},
+                               {"converged", r.converged},
+                               {"source_points", s.size()},
+                               {"target_points", t.size()},
+                               {"ms", ms}}
+                              .dump(2)
+                              .c_str());
       return;
     }
-    for (int i = 0; i < 4; ++i) std::printf("%12.8f %12.8f %12.8f %12.8f\n", r.T(i, 0), r.T(i, 1), r.T(i, 2), r.T(i, 3));
-    std::printf("fitness %.6f  inlier_rmse %.6f  iterations %d  (%.1f ms)\n", r.fitness, r.inlier_rmse, r.iterations, ms);
+    for (int i = 0; i < 4; ++i)
+      std::printf("%12.8f %12.8f %12.8f %12.8f\n", r.T(i, 0), r.T(i, 1), r.T(i, 2), r.T(i, 3));
+    std::printf("fitness %.6f  inlier_rmse %.6f  iterations %d  (%.1f ms)\n", r.fitness, r.inlier_rmse,
+                r.iterations, ms);
   });
 }
 
-
 void add_keypoints(CLI::App& pts) {
   auto* cmd = pts.add_subcommand("keypoints", "ISS keypoints (Zhong 2009, Open3D's detector and defaults)");
-  struct O { std::string in, out, encoding; double salient = 0, nms = 0, g21 = 0.975, g32 = 0.975; int min_nb = 5; bool json = false; };
+  struct O {
+    std::string in, out, encoding;
+    double salient = 0, nms = 0, g21 = 0.975, g32 = 0.975;
+    int min_nb = 5;
+    bool json = false;
+  };
   auto o = std::make_shared<O>();
   cmd->add_option("IN", o->in, "Input cloud")->required();
   cmd->add_option("OUT", o->out, "Output cloud: the keypoints with their attributes")->required();
-  cmd->add_option("--salient-radius", o->salient, "Scatter-matrix radius (default 6x the model resolution, as Open3D)");
-  cmd->add_option("--non-max-radius", o->nms, "Non-maximum suppression radius (default 6x the model resolution)");
+  cmd->add_option("--salient-radius", o->salient,
+                  "Scatter-matrix radius (default 6x the model resolution, as Open3D)");
+  cmd->add_option("--non-max-radius", o->nms,
+                  "Non-maximum suppression radius (default 6x the model resolution)");
   cmd->add_option("--gamma21", o->g21, "Keep points with l2/l1 below this (default 0.975)");
   cmd->add_option("--gamma32", o->g32, "Keep points with l3/l2 below this (default 0.975)");
   cmd->add_option("--min-neighbors", o->min_nb, "Fewest neighbours within the salient radius (default 5)");
@@ -347,15 +406,25 @@ void add_keypoints(CLI::App& pts) {
     Timer t;
     double res = o->salient > 0 && o->nms > 0 ? 0 : points::model_resolution(pc);
     double r = o->salient > 0 ? o->salient : 6 * res, nms = o->nms > 0 ? o->nms : 6 * res;
-    if (!(r > 0 && nms > 0)) throw Error(o->in + ": too few distinct points to derive the ISS radii; give --salient-radius and --non-max-radius");
+    if (!(r > 0 && nms > 0))
+      throw Error(
+          o->in +
+          ": too few distinct points to derive the ISS radii; give --salient-radius and --non-max-radius");
     auto idx = points::iss_keypoints(pc, r, nms, o->g21, o->g32, o->min_nb);
     double ms = t.ms();
     io::PointCloud kp = pc.select(idx);
     write_cloud(o->out, kp, o->encoding);
-    log::info("ISS: %zu of %zu points (salient %.4g, non-max %.4g) in %.1f ms -> %s", kp.size(), pc.size(), r, nms, ms, o->out.c_str());
+    log::info("ISS: %zu of %zu points (salient %.4g, non-max %.4g) in %.1f ms -> %s", kp.size(), pc.size(), r,
+              nms, ms, o->out.c_str());
     if (o->json)
-      std::printf("%s\n", json{{"out", o->out}, {"points", pc.size()}, {"keypoints", kp.size()}, {"salient_radius", r}, {"non_max_radius", nms}, {"ms", ms}}
-                              .dump(2).c_str());
+      std::printf("%s\n", json{{"out", o->out},
+                               {"points", pc.size()},
+                               {"keypoints", kp.size()},
+                               {"salient_radius", r},
+                               {"non_max_radius", nms},
+                               {"ms", ms}}
+                              .dump(2)
+                              .c_str());
   });
 }
 
@@ -366,8 +435,10 @@ void add_fuse(CLI::App& pts) {
     std::string out, backend = "cpu";
   };
   auto o = std::make_shared<O>();
-  cmd->add_option("--depth", o->f.depth, "Depth maps, a glob such as 'DIR/*.exr' (z-depth; 0 = none)")->required();
-  cmd->add_option("--cameras", o->f.cameras, "transforms.json with intrinsics and camera-to-world poses")->required();
+  cmd->add_option("--depth", o->f.depth, "Depth maps, a glob such as 'DIR/*.exr' (z-depth; 0 = none)")
+      ->required();
+  cmd->add_option("--cameras", o->f.cameras, "transforms.json with intrinsics and camera-to-world poses")
+      ->required();
   cmd->add_option("--color", o->f.color, "Colour images, a glob matched to the depth maps by order");
   cmd->add_option("--voxel", o->f.tsdf.voxel, "Voxel size in scene units (default 0.01)");
   cmd->add_option("--trunc", o->f.tsdf.trunc, "Truncation distance (default 4 voxels)");
@@ -375,9 +446,11 @@ void add_fuse(CLI::App& pts) {
   cmd->add_option("--depth-scale", o->f.depth_scale, "Multiply stored depth by this to get scene units");
   cmd->add_option("--out", o->out, "Output mesh (.ply)")->required();
   // Not --device: that global option picks the Vulkan device.
-  cmd->add_option("--backend", o->backend, "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
+  cmd->add_option("--backend", o->backend,
+                  "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
   cmd->callback([o] {
-    if (io::points_format_of(o->out) != "ply") throw Error("invalid option --out: meshes are written as .ply");
+    if (io::points_format_of(o->out) != "ply")
+      throw Error("invalid option --out: meshes are written as .ply");
     o->f.backend = points::tsdf_backend(o->backend);
     std::unique_ptr<Progress> bar;
     const points::FuseResult r = points::fuse_depth_maps(
@@ -387,18 +460,20 @@ void add_fuse(CLI::App& pts) {
           bar->update(done, strf("%zu blocks", blocks));
         });
     if (bar) bar->finish();
-    log::info("fuse (%s): %zu frames in %.0f ms, extraction %.0f ms", o->backend.c_str(), r.frames, r.integrate_ms,
-              r.extract_ms);
-    if (r.mesh.triangles.empty()) log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
+    log::info("fuse (%s): %zu frames in %.0f ms, extraction %.0f ms", o->backend.c_str(), r.frames,
+              r.integrate_ms, r.extract_ms);
+    if (r.mesh.triangles.empty())
+      log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
     io::write_ply(o->out, r.mesh);
-    log::info("mesh: %zu vertices, %zu triangles -> %s", r.mesh.size(), r.mesh.triangles.size(), o->out.c_str());
+    log::info("mesh: %zu vertices, %zu triangles -> %s", r.mesh.size(), r.mesh.triangles.size(),
+              o->out.c_str());
   });
 }
 
 // Exact surface samples of one rendered view: every `step`-th pixel's depth
 // (camera z, 0 = background) back-projected into world space, with colour.
-io::PointCloud view_cloud(const ImageF& depth, const ImageF& color, const io::Intrinsics& k, const Eigen::Matrix4d& c2w,
-                          int step) {
+io::PointCloud view_cloud(const ImageF& depth, const ImageF& color, const io::Intrinsics& k,
+                          const Eigen::Matrix4d& c2w, int step) {
   io::PointCloud pc;
   for (int y = 0; y < depth.height(); y += step)
     for (int x = 0; x < depth.width(); x += step) {
@@ -457,15 +532,18 @@ void demo_points(const std::filesystem::path& out) {
   if (err.empty()) throw std::runtime_error("demo: TSDF fusion produced no surface");
   std::sort(err.begin(), err.end());
   double median = err[err.size() / 2], p95 = err[err.size() * 95 / 100];
-  std::printf("[points]  TSDF fusion of %zu depth maps (1 cm voxels): %zu vertices, %zu triangles, distance to the "
-              "true surface median %.2f mm, 95%% %.2f mm, %.0f ms\n",
-              cams.views.size(), mesh.size(), mesh.triangles.size(), median * 1e3, p95 * 1e3, fuse_ms);
-  if (median > to.voxel) throw std::runtime_error(strf("demo: fused mesh is %.1f mm from the surface", median * 1e3));
+  std::printf(
+      "[points]  TSDF fusion of %zu depth maps (1 cm voxels): %zu vertices, %zu triangles, distance to the "
+      "true surface median %.2f mm, 95%% %.2f mm, %.0f ms\n",
+      cams.views.size(), mesh.size(), mesh.triangles.size(), median * 1e3, p95 * 1e3, fuse_ms);
+  if (median > to.voxel)
+    throw std::runtime_error(strf("demo: fused mesh is %.1f mm from the surface", median * 1e3));
 
   // The pair's clouds in world coordinates; the source moved by the inverse
   // of a known transform, which GICP must recover.
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
-  T.block<3, 3>(0, 0) = Eigen::AngleAxisd(5 * M_PI / 180, Eigen::Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
+  T.block<3, 3>(0, 0) =
+      Eigen::AngleAxisd(5 * M_PI / 180, Eigen::Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
   T.block<3, 1>(0, 3) = Eigen::Vector3d(0.3, -0.2, 0.15).normalized() * 0.1;
   io::PointCloud src = views[1], tgt = views[0];
   const Eigen::Matrix4d inv = T.inverse();
@@ -483,20 +561,30 @@ void demo_points(const std::filesystem::path& out) {
   auto r = points::gicp(s, g, Eigen::Matrix4d::Identity(), o);
   auto [rot, tr] = points::pose_error(r.T, T);
   points::write_matrix4((pd / "T.txt").string(), r.T);
-  std::printf("[points]  GICP of views %zu and %zu from a 5 deg / 10 cm start: error %.4f deg, %.3f cm, fitness %.3f, "
-              "%zu+%zu points, %.0f ms\n",
-              pb, pa, rot, tr * 100, r.fitness, s.size(), g.size(), t.ms());
-  if (rot > 0.5 || tr > 0.02) throw std::runtime_error(strf("demo: GICP missed the known pose (%.2f deg, %.1f cm)", rot, tr * 100));
+  std::printf(
+      "[points]  GICP of views %zu and %zu from a 5 deg / 10 cm start: error %.4f deg, %.3f cm, fitness "
+      "%.3f, "
+      "%zu+%zu points, %.0f ms\n",
+      pb, pa, rot, tr * 100, r.fitness, s.size(), g.size(), t.ms());
+  if (rot > 0.5 || tr > 0.02)
+    throw std::runtime_error(strf("demo: GICP missed the known pose (%.2f deg, %.1f cm)", rot, tr * 100));
 }
 
 namespace {
 
 #ifdef PX_BENCH_POINTS
 void add_bench(Families& fam) {
-  auto* cmd = fam.bench.add_subcommand("points", "Lidar-pair pipeline: ours vs Open3D (when python3-open3d is installed)");
-  struct O { std::string data; int reps = 5; bool json = false, no_peers = false; };
+  auto* cmd = fam.bench.add_subcommand(
+      "points", "Lidar-pair pipeline: ours vs Open3D (when python3-open3d is installed)");
+  struct O {
+    std::string data;
+    int reps = 5;
+    bool json = false, no_peers = false;
+  };
   auto o = std::make_shared<O>();
-  cmd->add_option("--data", o->data, "Folder with source.ply, target.ply, T_target_source.txt (default ../shared/data/points/lidar-pair)");
+  cmd->add_option(
+      "--data", o->data,
+      "Folder with source.ply, target.ply, T_target_source.txt (default ../shared/data/points/lidar-pair)");
   cmd->add_option("--reps", o->reps, "Repetitions per step (best of)")->check(CLI::Range(1, 100));
   cmd->add_flag("--no-peers", o->no_peers, "Skip Open3D");
   cmd->add_flag("--json", o->json, "Machine-readable output on stdout");

@@ -38,20 +38,20 @@ void add_common(CLI::App* c, SceneArgs& a) {
 
 void report(const SceneArgs& a, const scene::DatasetStats& st, const char* kind) {
   if (a.json) {
-    nlohmann::json j = {{"kind", kind},       {"out", a.out},          {"views", st.views},
-                        {"width", st.width},  {"height", st.height},   {"train", st.counts[0]},
-                        {"val", st.counts[1]}, {"test", st.counts[2]}, {"points", st.points},
-                        {"seconds", st.seconds}, {"gpu_ms", st.gpu_ms}, {"max_disparity", st.max_disparity}};
+    nlohmann::json j = {{"kind", kind},          {"out", a.out},         {"views", st.views},
+                        {"width", st.width},     {"height", st.height},  {"train", st.counts[0]},
+                        {"val", st.counts[1]},   {"test", st.counts[2]}, {"points", st.points},
+                        {"seconds", st.seconds}, {"gpu_ms", st.gpu_ms},  {"max_disparity", st.max_disparity}};
     std::printf("%s\n", j.dump().c_str());
     return;
   }
   if (std::string(kind) == "stereo")
-    std::printf("stereo pair %dx%d, max disparity %.1f px, in %.2f s (GPU %.0f ms) -> %s\n", st.width, st.height,
-                st.max_disparity, st.seconds, st.gpu_ms, a.out.c_str());
+    std::printf("stereo pair %dx%d, max disparity %.1f px, in %.2f s (GPU %.0f ms) -> %s\n", st.width,
+                st.height, st.max_disparity, st.seconds, st.gpu_ms, a.out.c_str());
   else
     std::printf("%d views (%d/%d/%d) %dx%d, %zu COLMAP points, in %.2f s (GPU %.0f ms) -> %s\n", st.views,
-                st.counts[0], st.counts[1], st.counts[2], st.width, st.height, st.points, st.seconds, st.gpu_ms,
-                a.out.c_str());
+                st.counts[0], st.counts[1], st.counts[2], st.width, st.height, st.points, st.seconds,
+                st.gpu_ms, a.out.c_str());
 }
 
 }  // namespace
@@ -61,7 +61,8 @@ void add_scene(Families& fam) {
   cmd->require_subcommand(1);
 
   auto ra = std::make_shared<SceneArgs>();
-  auto* render = cmd->add_subcommand("render", "Multi-view dataset: NeRF transforms_*.json + COLMAP + depth/normals/masks");
+  auto* render = cmd->add_subcommand(
+      "render", "Multi-view dataset: NeRF transforms_*.json + COLMAP + depth/normals/masks");
   add_common(render, *ra);
   render->add_option("--views", ra->o.views, "Number of views (default: the rig's)");
   render->add_option("--split", ra->split, "train/val/test percentages (default 80/10/10)");
@@ -74,7 +75,8 @@ void add_scene(Families& fam) {
   });
 
   auto sa = std::make_shared<SceneArgs>();
-  auto* stereo = cmd->add_subcommand("stereo", "Stereo pair: left/right, disp_left.pfm, mask_occ.png, calib.txt");
+  auto* stereo =
+      cmd->add_subcommand("stereo", "Stereo pair: left/right, disp_left.pfm, mask_occ.png, calib.txt");
   add_common(stereo, *sa);
   stereo->callback([sa] {
     sa->o.check();

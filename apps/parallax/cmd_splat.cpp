@@ -11,7 +11,6 @@
 #include <random>
 
 #include "commands.h"
-#include "training_args.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -25,6 +24,7 @@
 #include "splat/model.h"
 #include "splat/renderer.h"
 #include "splat/trainer.h"
+#include "training_args.h"
 
 namespace px::cli {
 namespace fs = std::filesystem;
@@ -48,14 +48,17 @@ void add_train(CLI::App& splat) {
     TrainingArgs train;  // --eval-at, --checkpoint-every, --resume, --deterministic
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("--data", o->data, "Dataset folder: transforms_train.json (and _val/_test), or COLMAP sparse/0 + images/")->required();
+  cmd->add_option("--data", o->data,
+                  "Dataset folder: transforms_train.json (and _val/_test), or COLMAP sparse/0 + images/")
+      ->required();
   cmd->add_option("--out", o->out, "Output folder")->required();
   cmd->add_option("--iters", o->t.iters, "Iterations (default 7000)");
   cmd->add_option("--sh-degree", o->t.sh_degree, "Maximum SH degree 0-3 (default 3)");
   cmd->add_option("--scale", o->scale, "Image downscale factor in (0, 1] (default 1)");
   cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
   cmd->add_option("--max-gaussians", o->t.max_gaussians, "Budget: densification never exceeds N Gaussians");
-  cmd->add_flag("--mcmc", o->t.mcmc, "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
+  cmd->add_flag("--mcmc", o->t.mcmc,
+                "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
   cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
   cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
   cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
@@ -68,16 +71,19 @@ void add_train(CLI::App& splat) {
                         .checkpoint = "checkpoint.ply",
                         .resume = "Start from a PLY (e.g. a checkpoint)",
                         .deterministic = "no float atomics"});
-  cmd->add_option("--init-cloud", o->init_cloud,
-                  "Start from a point cloud (PLY, PCD, LAS, E57; its colours if any) instead of COLMAP's points or "
-                  "random ones")->excludes("--resume");
+  cmd->add_option(
+         "--init-cloud", o->init_cloud,
+         "Start from a point cloud (PLY, PCD, LAS, E57; its colours if any) instead of COLMAP's points or "
+         "random ones")
+      ->excludes("--resume");
   cmd->add_option("--start-iter", o->start_iter, "With --resume: iteration to continue schedules from");
   cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
   cmd->callback([o] {
     o->t.deterministic = o->train.deterministic;
     o->t.check();
     for (uint32_t e : o->train.eval_at)
-      if (e == 0 || e > o->t.iters) fail("--eval-at", strf("iteration %u is outside 1..%u (--iters)", e, o->t.iters));
+      if (e == 0 || e > o->t.iters)
+        fail("--eval-at", strf("iteration %u is outside 1..%u (--iters)", e, o->t.iters));
     splat::Dataset d = splat::load_dataset(o->data, o->scale, o->white, true);
     if ((o->eval || !o->train.eval_at.empty()) && d.test.empty())
       fail(o->data, "--eval: no transforms_val.json or transforms_test.json");
@@ -99,7 +105,8 @@ void add_train(CLI::App& splat) {
     // A checkpoint.ply has its iteration (checkpoint.json) and Adam's state beside it; any other PLY starts
     // with fresh moments at --start-iter.
     const fs::path ck_dir = fs::path(o->train.resume).parent_path();
-    const bool checkpoint = !o->train.resume.empty() && fs::path(o->train.resume).filename() == "checkpoint.ply";
+    const bool checkpoint =
+        !o->train.resume.empty() && fs::path(o->train.resume).filename() == "checkpoint.ply";
     if (checkpoint && !start && fs::exists(ck_dir / "checkpoint.json"))
       start = nlohmann::json::parse(read_text(ck_dir / "checkpoint.json")).value("iteration", 0u);
     gpu::Context& ctx = gpu::default_context();
@@ -110,17 +117,24 @@ void add_train(CLI::App& splat) {
       start = t.iteration();  // the state's own iteration
     }
     if (start >= o->t.iters)
-      fail(o->train.resume, strf("iteration: the run is at iteration %u; --iters %u is the total to train to", start,
-                           o->t.iters));
+      fail(o->train.resume, strf("iteration: the run is at iteration %u; --iters %u is the total to train to",
+                                 start, o->t.iters));
     for (uint32_t e : o->train.eval_at)
       if (e <= start) fail("--eval-at", strf("iteration %u is not after the resumed iteration %u", e, start));
-    nlohmann::json cfg = {{"data", o->data},          {"iters", o->t.iters},
-                          {"sh_degree", o->t.sh_degree}, {"scale", o->scale},
-                          {"white_bg", o->white},     {"max_gaussians", o->t.max_gaussians}, {"mcmc", o->t.mcmc},
-                          {"init_points", o->t.init_points}, {"antialiased", o->t.antialiased},
-                          {"deterministic", o->t.deterministic}, {"seed", o->t.seed},
+    nlohmann::json cfg = {{"data", o->data},
+                          {"iters", o->t.iters},
+                          {"sh_degree", o->t.sh_degree},
+                          {"scale", o->scale},
+                          {"white_bg", o->white},
+                          {"max_gaussians", o->t.max_gaussians},
+                          {"mcmc", o->t.mcmc},
+                          {"init_points", o->t.init_points},
+                          {"antialiased", o->t.antialiased},
+                          {"deterministic", o->t.deterministic},
+                          {"seed", o->t.seed},
                           {"ssim_weight", o->t.ssim_weight},
-                          {"device", ctx.features().name}, {"train_views", d.train.size()},
+                          {"device", ctx.features().name},
+                          {"train_views", d.train.size()},
                           {"extent", d.extent}};
     fs::create_directories(o->out);  // only once the inputs have loaded: bad input leaves nothing behind
     write_json(fs::path(o->out) / "config.json", cfg);
@@ -128,7 +142,8 @@ void add_train(CLI::App& splat) {
     Timer timer;
     double eval_secs = 0;  // kept out of the training time
     // A resumed checkpoint keeps the scores its run recorded up to the resume.
-    nlohmann::json evals = checkpoint ? earlier_evaluations(o->train.resume, "iteration", start) : nlohmann::json::array();
+    nlohmann::json evals =
+        checkpoint ? earlier_evaluations(o->train.resume, "iteration", start) : nlohmann::json::array();
     splat::StepStats st;
     double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
     std::map<std::string, double> stage_sum;  // GPU ms per stage, summed over steps
@@ -149,11 +164,15 @@ void add_train(CLI::App& splat) {
         auto [p, s] = t.evaluate(d.test);
         eval_secs += et.seconds();
         const double train_s = timer.seconds() - eval_secs;
-        evals.push_back({{"iteration", i + 1}, {"psnr", p}, {"ssim", s}, {"views", d.test.size()},
-                         {"gaussians", st.gaussians}, {"train_seconds", train_s}});
+        evals.push_back({{"iteration", i + 1},
+                         {"psnr", p},
+                         {"ssim", s},
+                         {"views", d.test.size()},
+                         {"gaussians", st.gaussians},
+                         {"train_seconds", train_s}});
         if (start) evals.back()["resumed_at_iteration"] = start;  // train_seconds counts from there
-        bar.note(strf("eval at %u: val PSNR %.3f dB SSIM %.4f (%zu views, %zu Gaussians, %.0f s of training)", i + 1,
-                      p, s, d.test.size(), st.gaussians, train_s));
+        bar.note(strf("eval at %u: val PSNR %.3f dB SSIM %.4f (%zu views, %zu Gaussians, %.0f s of training)",
+                      i + 1, p, s, d.test.size(), st.gaussians, train_s));
         write_json(fs::path(o->out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short
       }
     }
@@ -174,7 +193,8 @@ void add_train(CLI::App& splat) {
     if (!evals.empty()) m["evaluations"] = evals;
     if (o->eval) {
       const bool have = !evals.empty() && evals.back()["iteration"] == o->t.iters;
-      auto [p, s] = have ? std::pair<double, double>(evals.back()["psnr"], evals.back()["ssim"]) : t.evaluate(d.test);
+      auto [p, s] =
+          have ? std::pair<double, double>(evals.back()["psnr"], evals.back()["ssim"]) : t.evaluate(d.test);
       m["val"] = {{"psnr", p}, {"ssim", s}, {"views", d.test.size()}};
     }
     write_json(fs::path(o->out) / "metrics.json", m);
@@ -185,7 +205,9 @@ void add_train(CLI::App& splat) {
       std::string ph;
       for (auto& [k, v] : stage_sum) ph += strf(" %s %.1f", k.c_str(), v / steps);
       std::printf("GPU ms per iteration:%s; %.0f intersections\n", ph.c_str(), isect_sum / steps);
-      if (o->eval) std::printf("val: PSNR %.3f dB  SSIM %.4f\n", m["val"]["psnr"].get<double>(), m["val"]["ssim"].get<double>());
+      if (o->eval)
+        std::printf("val: PSNR %.3f dB  SSIM %.4f\n", m["val"]["psnr"].get<double>(),
+                    m["val"]["ssim"].get<double>());
     }
   });
 }
@@ -272,7 +294,8 @@ void add_orbit(CLI::App& splat) {
     geometry::robust_centre(means, c, r90);
     float rad = o->radius > 0 ? o->radius : geometry::orbit_radius(std::max(1e-3f, r90), o->fov);
     float fx = 0.5f * o->width / std::tan(0.5f * o->fov * 3.14159265f / 180.f);
-    const std::array<float, 3> up = o->up == "z" ? std::array<float, 3>{0, 0, 1} : std::array<float, 3>{0, 1, 0};
+    const std::array<float, 3> up =
+        o->up == "z" ? std::array<float, 3>{0, 0, 1} : std::array<float, 3>{0, 1, 0};
     std::vector<splat::View> views;
     const auto eyes = geometry::orbit_eyes(c, rad, o->elevation, o->frames, o->up == "z" ? 2 : 1);
     for (int k = 0; k < o->frames; ++k) {
@@ -320,7 +343,8 @@ void add_bench(CLI::App& bench) {
   cmd->add_flag("--small", o->small, "Only 400x400");
   cmd->callback([o] {
     gpu::Context& ctx = gpu::default_context();
-    std::vector<uint64_t> ns = o->quick ? std::vector<uint64_t>{100000} : std::vector<uint64_t>{100000, 1000000, 3000000};
+    std::vector<uint64_t> ns =
+        o->quick ? std::vector<uint64_t>{100000} : std::vector<uint64_t>{100000, 1000000, 3000000};
     if (o->n) ns = {o->n};
     std::vector<std::pair<int, int>> res = {{400, 400}, {1920, 1080}};
     if (o->small) res.resize(1);
@@ -366,10 +390,12 @@ void add_bench(CLI::App& bench) {
                               {"bytes_per_gaussian", double(r.bytes_allocated()) / double(n)}};
         rows.push_back(row);
         if (!o->json)
-          std::printf("%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f blend %.1f bwd %.1f + project_bwd %.1f)  sort %.1f Mkeys/s  %.0f B/gaussian\n",
-                      (unsigned long long)n, w, h, (unsigned long long)r.intersections(), tf[tf.size() / 2],
-                      tb[tb.size() / 2], pb["projection"], pb["sort"], pb["blend"], pb["backward"],
-                      pb["project_bwd"], sort_mkeys, double(r.bytes_allocated()) / double(n));
+          std::printf(
+              "%8llu gaussians %4dx%-4d  isect %9llu  fwd %8.1f ms  fwd+bwd %8.1f ms  (proj %.1f sort %.1f "
+              "blend %.1f bwd %.1f + project_bwd %.1f)  sort %.1f Mkeys/s  %.0f B/gaussian\n",
+              (unsigned long long)n, w, h, (unsigned long long)r.intersections(), tf[tf.size() / 2],
+              tb[tb.size() / 2], pb["projection"], pb["sort"], pb["blend"], pb["backward"], pb["project_bwd"],
+              sort_mkeys, double(r.bytes_allocated()) / double(n));
       }
     }
     if (o->json) {

@@ -1,6 +1,6 @@
 // `parallax stereo match|eval` and `parallax bench stereo`.
-#include <nlohmann/json.hpp>
 #include <stb/stb_image.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -68,7 +68,8 @@ ImageF load_gt(const std::string& path, double scale) {
     g = io::read_pfm(path);
   } else {
     if (!(scale > 0)) fail(path, "--gt-scale: must be > 0");
-    ImageU16 u = stbi_is_16_bit(path.c_str()) ? io::read_image_u16(path, 1) : stereo::widen(io::read_image_u8(path, 1));
+    ImageU16 u = stbi_is_16_bit(path.c_str()) ? io::read_image_u16(path, 1)
+                                              : stereo::widen(io::read_image_u8(path, 1));
     g = ImageF(u.width(), u.height(), 1);
     for (size_t i = 0; i < u.pixels(); ++i) g.data()[i] = u.data()[i] ? float(u.data()[i] / scale) : NAN;
   }
@@ -79,8 +80,14 @@ ImageF load_gt(const std::string& path, double scale) {
 }
 
 nlohmann::json stats_json(const stereo::EvalStats& s) {
-  return {{"n", s.n},           {"bad0.5", 100 * s.bad[0]}, {"bad1", 100 * s.bad[1]}, {"bad2", 100 * s.bad[2]},
-          {"bad4", 100 * s.bad[3]}, {"invalid", 100 * s.invalid}, {"avgerr", s.avgerr}, {"rms", s.rms},
+  return {{"n", s.n},
+          {"bad0.5", 100 * s.bad[0]},
+          {"bad1", 100 * s.bad[1]},
+          {"bad2", 100 * s.bad[2]},
+          {"bad4", 100 * s.bad[3]},
+          {"invalid", 100 * s.invalid},
+          {"avgerr", s.avgerr},
+          {"rms", s.rms},
           {"d1", 100 * s.d1}};
 }
 
@@ -89,8 +96,8 @@ void print_eval(const stereo::Eval& e) {
               "avgerr", "rms", "D1%");
   auto row = [](const char* name, const stereo::EvalStats& s, bool inv) {
     std::printf("%-22s %8.2f %8.2f %8.2f %8.2f %8s %8.3f %8.3f %8.2f\n", name, 100 * s.bad[0], 100 * s.bad[1],
-                100 * s.bad[2], 100 * s.bad[3], inv ? strf("%.2f", 100 * s.invalid).c_str() : "-", s.avgerr, s.rms,
-                100 * s.d1);
+                100 * s.bad[2], 100 * s.bad[3], inv ? strf("%.2f", 100 * s.invalid).c_str() : "-", s.avgerr,
+                s.rms, 100 * s.d1);
   };
   row("all (invalid = bad)", e.all, true);
   row("valid estimates only", e.valid, false);
@@ -127,18 +134,24 @@ void run_match(const MatchOpts& m) {
   stereo::Result r = matcher.match(L.im, R.im, L.bits, o);
   size_t pts = stereo::write_outputs(m.out, r, o, L.colour, calib ? &*calib : nullptr);
   if (m.json) {
-    nlohmann::json j{{"width", L.im.width()}, {"height", L.im.height()}, {"ndisp", o.ndisp()},
-                     {"gpu_ms", r.gpu_ms}, {"refine_ms", r.refine_ms}, {"total_ms", r.total_ms},
+    nlohmann::json j{{"width", L.im.width()},
+                     {"height", L.im.height()},
+                     {"ndisp", o.ndisp()},
+                     {"gpu_ms", r.gpu_ms},
+                     {"refine_ms", r.refine_ms},
+                     {"total_ms", r.total_ms},
                      {"invalid_before_fill", r.invalid_before_fill},
-                     {"points", pts}, {"out", m.out}};
+                     {"points", pts},
+                     {"out", m.out}};
     for (auto& [k, v] : r.timings) j["stages_ms"][k] = v;
     std::printf("%s\n", j.dump(2).c_str());
   } else {
-    std::printf("stereo match: %dx%d, disparities %d..%d, %s/%s, %d paths: GPU %.1f ms, host refinement "
-                "%.1f ms, total %.1f ms, invalid before fill %.1f %%%s\n",
-                L.im.width(), L.im.height(), o.min_disp, o.max_disp - 1, m.method.c_str(), m.cost.c_str(), o.paths,
-                r.gpu_ms, r.refine_ms, r.total_ms, 100 * r.invalid_before_fill,
-                calib ? strf(", %zu points", pts).c_str() : "");
+    std::printf(
+        "stereo match: %dx%d, disparities %d..%d, %s/%s, %d paths: GPU %.1f ms, host refinement "
+        "%.1f ms, total %.1f ms, invalid before fill %.1f %%%s\n",
+        L.im.width(), L.im.height(), o.min_disp, o.max_disp - 1, m.method.c_str(), m.cost.c_str(), o.paths,
+        r.gpu_ms, r.refine_ms, r.total_ms, 100 * r.invalid_before_fill,
+        calib ? strf(", %zu points", pts).c_str() : "");
   }
 }
 
@@ -250,7 +263,9 @@ void run_bench(const BenchOpts& b) {
     std::sort(gpu.begin(), gpu.end());
     std::sort(wall.begin(), wall.end());
     double ours_gpu = gpu[gpu.size() / 2], ours_wall = wall[wall.size() / 2];
-    row["ours_sgm8"] = {{"gpu_ms", ours_gpu}, {"wall_ms", ours_wall}, {"mde_s", mde / ours_wall * 1e3},
+    row["ours_sgm8"] = {{"gpu_ms", ours_gpu},
+                        {"wall_ms", ours_wall},
+                        {"mde_s", mde / ours_wall * 1e3},
                         {"gpu_mde_s", mde / ours_gpu * 1e3}};
     for (auto& [k, v] : matcher.last_timings()) row["ours_sgm8"]["stages_ms"][k] = v;
     std::string sz = strf("%dx%d/%d", s.w, s.h, s.d);
@@ -267,12 +282,15 @@ void run_bench(const BenchOpts& b) {
     }
     std::sort(bw.begin(), bw.end());
     double ours_bm = bw[bw.size() / 2];
-    row["ours_bm"] = {{"wall_ms", ours_bm}, {"mde_s", mde / ours_bm * 1e3}, {"gpu_ms", matcher.last_gpu_ms()}};
+    row["ours_bm"] = {
+        {"wall_ms", ours_bm}, {"mde_s", mde / ours_bm * 1e3}, {"gpu_ms", matcher.last_gpu_ms()}};
     if (!b.json) {
       std::printf("%-14s %-26s %10.1f %10.1f\n", sz.c_str(), "ours SGM-8 census (wall)", ours_wall,
                   mde / ours_wall * 1e3);
-      std::printf("%-14s %-26s %10.1f %10.1f\n", "", "ours SGM-8 census (GPU)", ours_gpu, mde / ours_gpu * 1e3);
-      std::printf("%-14s %-26s %10.1f %10.1f\n", "", "ours BM census 7x7 (wall)", ours_bm, mde / ours_bm * 1e3);
+      std::printf("%-14s %-26s %10.1f %10.1f\n", "", "ours SGM-8 census (GPU)", ours_gpu,
+                  mde / ours_gpu * 1e3);
+      std::printf("%-14s %-26s %10.1f %10.1f\n", "", "ours BM census 7x7 (wall)", ours_bm,
+                  mde / ours_bm * 1e3);
     }
 #ifdef PX_HAVE_OPENCV
     for (const char* mode : modes) {
@@ -281,8 +299,8 @@ void run_bench(const BenchOpts& b) {
       double ratio = ms / (std::string(mode) == "BM" ? ours_bm : ours_wall);
       row[std::string("opencv_") + mode] = {{"ms", ms}, {"mde_s", mde / ms * 1e3}, {"ours_over_peer", ratio}};
       if (!b.json)
-        std::printf("%-14s %-26s %10.1f %10.1f %9.2fx\n", "", (std::string("OpenCV ") + mode + " (2 thr)").c_str(),
-                    ms, mde / ms * 1e3, ratio);
+        std::printf("%-14s %-26s %10.1f %10.1f %9.2fx\n", "",
+                    (std::string("OpenCV ") + mode + " (2 thr)").c_str(), ms, mde / ms * 1e3, ratio);
     }
 #endif
     j["sizes"].push_back(row);
@@ -291,7 +309,9 @@ void run_bench(const BenchOpts& b) {
   // Accuracy on Middlebury 2003 (when the data is there).
   std::string dir = b.data;
   if (!b.no_accuracy && !dir.empty() && std::filesystem::exists(dir + "/teddy/im2.png")) {
-    if (!b.json) std::printf("\nAccuracy, Middlebury 2003, max-disp 64 (bad-2.0 %%: all pixels, invalid = bad | valid only)\n");
+    if (!b.json)
+      std::printf(
+          "\nAccuracy, Middlebury 2003, max-disp 64 (bad-2.0 %%: all pixels, invalid = bad | valid only)\n");
     for (const char* scene : {"teddy", "cones"}) {
       std::string p = dir + "/" + scene;
       View L = load_view(p + "/im2.png"), R = load_view(p + "/im6.png");
@@ -303,10 +323,11 @@ void run_bench(const BenchOpts& b) {
         stereo::Eval e = stereo::evaluate(d, gt);
         j["accuracy"][scene][name] = {{"all", stats_json(e.all)}, {"valid", stats_json(e.valid)}};
         if (!b.json)
-          std::printf("%-6s %-24s bad0.5 %6.2f bad1 %6.2f bad2 %6.2f bad4 %6.2f invalid %6.2f | valid: bad1 %6.2f "
-                      "bad2 %6.2f\n",
-                      scene, name.c_str(), 100 * e.all.bad[0], 100 * e.all.bad[1], 100 * e.all.bad[2],
-                      100 * e.all.bad[3], 100 * e.all.invalid, 100 * e.valid.bad[1], 100 * e.valid.bad[2]);
+          std::printf(
+              "%-6s %-24s bad0.5 %6.2f bad1 %6.2f bad2 %6.2f bad4 %6.2f invalid %6.2f | valid: bad1 %6.2f "
+              "bad2 %6.2f\n",
+              scene, name.c_str(), 100 * e.all.bad[0], 100 * e.all.bad[1], 100 * e.all.bad[2],
+              100 * e.all.bad[3], 100 * e.all.invalid, 100 * e.valid.bad[1], 100 * e.valid.bad[2]);
       };
       report("ours (default, dense)", r.disparity);
       stereo::Options o2 = o;
@@ -346,8 +367,10 @@ stereo::Calib calib_from_json(const std::string& path) {
   o.height = r.height;
   if (!(o.baseline > 0)) fail(path, "rect.P2: zero baseline");
   if (r.P2(0, 3) > 0)
-    log::warn("%s: the calibration's right camera lies left of its left camera (Tx > 0): disparities "
-              "x_left - x_right are negative for this pair; pass the images swapped", path.c_str());
+    log::warn(
+        "%s: the calibration's right camera lies left of its left camera (Tx > 0): disparities "
+        "x_left - x_right are negative for this pair; pass the images swapped",
+        path.c_str());
   return o;
 }
 
@@ -377,16 +400,20 @@ void add_stereo(Families& f) {
     c->add_option("--p1", m->o.p1, "SGM P1 (default: 10 census, 8 bt)");
     c->add_option("--p2", m->o.p2, "SGM P2 (default: 120 census, 64 bt)");
     c->add_flag("--no-subpixel", m->no_subpixel, "Integer disparities");
-    c->add_option("--lr-check", m->o.lr_check, "Left-right check threshold in px (default 1; negative = off)");
+    c->add_option("--lr-check", m->o.lr_check,
+                  "Left-right check threshold in px (default 1; negative = off)");
     c->add_option("--uniqueness", m->o.uniqueness, "Uniqueness ratio in percent (default 5; 0 = off)");
     c->add_option("--median", m->o.median, "Median filter size 0, 3 (default) or 5");
-    c->add_option("--speckle-size", m->o.speckle_size, "Remove components smaller than this (default 200; 0 = off)");
+    c->add_option("--speckle-size", m->o.speckle_size,
+                  "Remove components smaller than this (default 200; 0 = off)");
     c->add_option("--speckle-diff", m->o.speckle_diff, "Max disparity step inside a component (default 1)");
-    c->add_option("--bm-texture", m->o.bm_texture, "BM: minimum summed |x-gradient| over the window (0 = off)");
+    c->add_option("--bm-texture", m->o.bm_texture,
+                  "BM: minimum summed |x-gradient| over the window (0 = off)");
     c->add_option("--bm-window", m->o.bm_window, "BM: texture window size (odd, default 9)");
     c->add_flag("--fill", m->fill, "Fill invalid pixels (the default)");
     c->add_flag("--no-fill", m->no_fill, "Leave invalid pixels NaN");
-    c->add_option("--calib", m->calib, "Middlebury calib.txt (or calibration JSON): also depth.exr and points.ply");
+    c->add_option("--calib", m->calib,
+                  "Middlebury calib.txt (or calibration JSON): also depth.exr and points.ply");
     c->add_flag("--json", m->json, "Machine-readable summary on stdout");
     c->callback([m] { run_match(*m); });
   }
@@ -394,7 +421,8 @@ void add_stereo(Families& f) {
     auto e = std::make_shared<EvalOpts>();
     auto* c = st->add_subcommand("eval", "Disparity error against ground truth");
     c->add_option("--disp", e->disp, "Disparity PFM (NaN = invalid)")->required();
-    c->add_option("--gt", e->gt, "Ground truth: PFM, or PNG/PGM divided by --gt-scale (0 = unknown)")->required();
+    c->add_option("--gt", e->gt, "Ground truth: PFM, or PNG/PGM divided by --gt-scale (0 = unknown)")
+        ->required();
     c->add_option("--gt-scale", e->gt_scale, "Divide PNG/PGM ground truth by this (Middlebury 2003: 4)");
     c->add_option("--mask", e->mask, "Evaluate only where this image is non-zero");
     c->add_flag("--json", e->json, "Machine-readable output on stdout");
@@ -405,15 +433,18 @@ void add_stereo(Families& f) {
 #ifdef PX_DATA_DIR_DEFAULT
     b->data = PX_DATA_DIR_DEFAULT;
 #endif
-    auto* c = f.bench.add_subcommand("stereo", "SGM/BM MDE/s against OpenCV StereoSGBM/StereoBM, plus accuracy");
+    auto* c =
+        f.bench.add_subcommand("stereo", "SGM/BM MDE/s against OpenCV StereoSGBM/StereoBM, plus accuracy");
     c->add_flag("--json", b->json, "Machine-readable output on stdout");
     c->add_option("--reps", b->reps, "Repetitions (median)")->check(CLI::Range(1, 50));
     c->add_option("--sizes", b->sizes, "Cases as WxH/D (default 640x480/64 1242x375/128 1280x720/128)");
     c->add_flag("--no-peer", b->no_peer, "Skip OpenCV");
-    c->add_option("--sgm-kernel", b->sgm_kernel, "SGM kernel: 0 auto, 1 lanes over disparities, 2 lane per line")
+    c->add_option("--sgm-kernel", b->sgm_kernel,
+                  "SGM kernel: 0 auto, 1 lanes over disparities, 2 lane per line")
         ->check(CLI::Range(0, 2));
     c->add_flag("--no-accuracy", b->no_accuracy, "Skip the Middlebury accuracy table");
-    c->add_option("--middlebury", b->data, "Middlebury 2003 folder with teddy/ and cones/ for the accuracy table");
+    c->add_option("--middlebury", b->data,
+                  "Middlebury 2003 folder with teddy/ and cones/ for the accuracy table");
     c->callback([b] { run_bench(*b); });
   }
 }

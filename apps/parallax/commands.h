@@ -24,8 +24,8 @@ void add_info(Families& f);
 void add_gpu_bench(Families& f);
 void add_demo(Families& f);
 void add_eval(Families& f);
-void add_calib(Families& f);   // calib mono|stereo, stereo rectify
-void add_active(Families& f);  // sl patterns|decode, tof decode
+void add_calib(Families& f);                   // calib mono|stereo, stereo rectify
+void add_active(Families& f);                  // sl patterns|decode, tof decode
 void demo_active(const std::string& out_dir);  // demo stage: structured-light depth
 void add_scene(Families& f);
 void add_points(Families& f);  // points ... and bench points

@@ -13,6 +13,7 @@ void write_json(const std::filesystem::path& p, const nlohmann::json& j);
 // it) up to and including step `upto`, so that a resumed run's metrics.json
 // keeps the scores before the resume. `key` names the step field. Missing
 // or unreadable: none (a warning for the latter).
-nlohmann::json earlier_evaluations(const std::filesystem::path& checkpoint, const std::string& key, uint64_t upto);
+nlohmann::json earlier_evaluations(const std::filesystem::path& checkpoint, const std::string& key,
+                                   uint64_t upto);
 
 }  // namespace px::cli

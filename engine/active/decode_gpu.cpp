@@ -43,11 +43,10 @@ uint64_t binding_limit(gpu::Context& ctx, uint64_t max_binding) {
   return max_binding ? std::min(max_binding, range) : range;
 }
 
-
 }  // namespace
 
-SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o, const SlGeometry& geo,
-                    uint64_t max_binding) {
+SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const DecodeOptions& o,
+                    const SlGeometry& geo, uint64_t max_binding) {
   o.check();
   if (int(cap.size()) != o.steps + o.gray_bits)
     throw Error(strf("sl decode: expected %d captures (%d phase + %d Gray), got %zu", o.steps + o.gray_bits,
@@ -60,7 +59,8 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
   if (geo.rig) {
     const ProjectorCamera& r = *geo.rig;
     if (r.camera.width != w || r.camera.height != h)
-      throw Error(strf("sl decode: rig camera is %dx%d, the captures %dx%d", r.camera.width, r.camera.height, w, h));
+      throw Error(
+          strf("sl decode: rig camera is %dx%d, the captures %dx%d", r.camera.width, r.camera.height, w, h));
     const double cam[4] = {r.camera.k.fx, r.camera.k.fy, r.camera.k.cx, r.camera.k.cy};
     for (int i = 0; i < 4; ++i) prm[PX_SL_CAM + i] = float(cam[i]);
     for (int i = 0; i < 8; ++i) prm[PX_SL_DIST + i] = float(r.camera.d.c[size_t(i)]);
@@ -85,12 +85,14 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
   const uint64_t lim = binding_limit(ctx, max_binding);
   const uint64_t row_bytes = uint64_t(w) * 4 * std::max<size_t>(K, 4);
   if (row_bytes > lim)
-    throw Error(strf("sl decode: one row (%d pixels x %zu captures) exceeds the GPU's storage-buffer range (%.0f MiB)",
-                     w, K, lim / 1048576.0));
+    throw Error(strf(
+        "sl decode: one row (%d pixels x %zu captures) exceeds the GPU's storage-buffer range (%.0f MiB)", w,
+        K, lim / 1048576.0));
   const int rows = int(std::min<uint64_t>(uint64_t(h), lim / row_bytes));
   const uint64_t cn_max = uint64_t(rows) * w;
   gpu::Buffer bc(ctx, cn_max * K * 4), bp(ctx, cn_max * 16);
-  gpu::Buffer br(ctx, geo.reference ? cn_max * 4 : 16), bg(ctx, flags ? cn_max * 8 : 16), bprm(ctx, prm.size() * 4);
+  gpu::Buffer br(ctx, geo.reference ? cn_max * 4 : 16), bg(ctx, flags ? cn_max * 8 : 16),
+      bprm(ctx, prm.size() * 4);
   bprm.upload(prm);
   auto k = ctx.kernel(shaderio::kSlDecode);
   std::vector<float> ph(size_t(n) * 4), g(flags ? size_t(n) * 2 : 0);
@@ -100,7 +102,8 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
     if (geo.reference) br.upload(std::span<const float>(geo.reference->data() + p0, cn));
     gpu::Stream s(ctx);
     s.dispatch(k, cn,
-               {gpu::Bind(bc, 0, cn * K * 4), gpu::Bind(bp, 0, cn * 16), gpu::Bind(br), gpu::Bind(bg), gpu::Bind(bprm)},
+               {gpu::Bind(bc, 0, cn * K * 4), gpu::Bind(bp, 0, cn * 16), gpu::Bind(br), gpu::Bind(bg),
+                gpu::Bind(bprm)},
                shaderio::SlDecodePush{.n = uint32_t(cn),
                                       .width = uint32_t(w),
                                       .steps = uint32_t(o.steps),
@@ -113,8 +116,10 @@ SlResult decode_gpu(gpu::Context& ctx, const std::vector<ImageF>& cap, const Dec
     bp.read(ph.data() + p0 * 4, cn * 16);
     if (flags) bg.read(g.data() + p0 * 2, cn * 8);
   }
-  SlResult res{{channel(ph, 4, 0, w, h), channel(ph, 4, 1, w, h), channel(ph, 4, 2, w, h), channel(ph, 4, 3, w, h)},
-               {}, {}};
+  SlResult res{
+      {channel(ph, 4, 0, w, h), channel(ph, 4, 1, w, h), channel(ph, 4, 2, w, h), channel(ph, 4, 3, w, h)},
+      {},
+      {}};
   if (flags) {
     if (geo.rig) res.depth = channel(g, 2, 0, w, h);
     if (geo.reference) res.height = channel(g, 2, 1, w, h);
@@ -133,8 +138,8 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
   std::vector<ImageF> all = q1;
   if (dual) all.insert(all.end(), q2.begin(), q2.end());
   if (q1.size() != 4 || (dual && q2.size() != 4))
-    throw Error(strf("tof decode: expected 4 phase images (0/90/180/270) per frequency, got %zu and %zu", q1.size(),
-                     q2.size()));
+    throw Error(strf("tof decode: expected 4 phase images (0/90/180/270) per frequency, got %zu and %zu",
+                     q1.size(), q2.size()));
   check_images(all, "tof decode");
   const int w = all[0].width(), h = all[0].height();
   const size_t n = all[0].pixels();
@@ -146,20 +151,21 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
   const uint64_t row_bytes = uint64_t(w) * 16 * freqs;
   const int halo = o.flying ? 2 : 0;
   if (uint64_t(1 + halo) * row_bytes > lim)
-    throw Error(strf("tof decode: %d rows of %d pixels exceed the GPU's storage-buffer range (%.0f MiB)", 1 + halo,
-                     w, lim / 1048576.0));
+    throw Error(strf("tof decode: %d rows of %d pixels exceed the GPU's storage-buffer range (%.0f MiB)",
+                     1 + halo, w, lim / 1048576.0));
   const int rows = int(std::min<uint64_t>(uint64_t(h), lim / row_bytes - halo));  // output rows per chunk
   const uint64_t in_max = uint64_t(std::min(h, rows + halo)) * w;
   gpu::Buffer bq(ctx, in_max * 16 * freqs), bf(ctx, in_max * 16), bd(ctx, in_max * 4);
   gpu::Buffer out(ctx, o.flying ? uint64_t(rows) * w * 4 : 16), count(ctx, 16);
-  const shaderio::TofDecodePush base{.n = 0,
-                                     .freqs = freqs,
-                                     .scale1 = float(kLightSpeed / (4 * M_PI * o.f1)),
-                                     .scale2 = float(dual ? kLightSpeed / (4 * M_PI * o.f2) : 0),
-                                     .r1 = float(unambiguous_range(o.f1)),
-                                     .r2 = float(dual ? unambiguous_range(o.f2) : 0),
-                                     .range = float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
-                                     .min_amplitude = o.min_amplitude};
+  const shaderio::TofDecodePush base{
+      .n = 0,
+      .freqs = freqs,
+      .scale1 = float(kLightSpeed / (4 * M_PI * o.f1)),
+      .scale2 = float(dual ? kLightSpeed / (4 * M_PI * o.f2) : 0),
+      .r1 = float(unambiguous_range(o.f1)),
+      .r2 = float(dual ? unambiguous_range(o.f2) : 0),
+      .range = float(dual ? DualFreqOptions{o.f1, o.f2, o.max_range}.range() : 0),
+      .min_amplitude = o.min_amplitude};
   std::vector<float> f(n * 4), d(n);
   for (int r0 = 0; r0 < h; r0 += rows) {
     const int r1 = std::min(h, r0 + rows);
@@ -172,7 +178,8 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
     gpu::Stream s(ctx);
     if (r0 == 0) s.fill(count, 0);
     s.dispatch(ctx.kernel(shaderio::kTofDecode), cn,
-               {gpu::Bind(bq, 0, cn * 16 * freqs), gpu::Bind(bf, 0, cn * 16), gpu::Bind(bd, 0, cn * 4)}, push);
+               {gpu::Bind(bq, 0, cn * 16 * freqs), gpu::Bind(bf, 0, cn * 16), gpu::Bind(bd, 0, cn * 4)},
+               push);
     const size_t on = size_t(r1 - r0) * w;
     if (o.flying)
       s.dispatch(ctx.kernel(shaderio::kTofFlying), on,
@@ -193,11 +200,13 @@ ToFDepth tof_depth_gpu(gpu::Context& ctx, const std::vector<ImageF>& q1, const s
     else bd.read(d.data() + size_t(r0) * w, on * 4, own * 4);
   }
   return {{channel(f, 4, 0, w, h), channel(f, 4, 1, w, h), channel(f, 4, 2, w, h), channel(f, 4, 3, w, h)},
-          channel(d, 1, 0, w, h), o.flying ? int(count.download<uint32_t>(1)[0]) : 0};
+          channel(d, 1, 0, w, h),
+          o.flying ? int(count.download<uint32_t>(1)[0]) : 0};
 }
 
 ToFFrame demodulate4_gpu(gpu::Context& ctx, const std::vector<ImageF>& q, double f) {
-  if (q.size() != 4) throw Error(strf("tof decode: expected 4 phase images (0/90/180/270), got %zu", q.size()));
+  if (q.size() != 4)
+    throw Error(strf("tof decode: expected 4 phase images (0/90/180/270), got %zu", q.size()));
   check_option(f > 0, "freq", "must be positive");
   ToFDepthOptions o;
   o.f1 = f;

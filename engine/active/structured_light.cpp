@@ -49,7 +49,8 @@ std::vector<ImageF> make_patterns(const PatternOptions& o) {
   for (int n = 0; n < o.steps; ++n) {
     ImageF im(o.width, o.height, 1);
     for (int x = 0; x < o.width; ++x) {
-      const float v = float(o.offset + o.amplitude * std::cos(2 * M_PI * x / o.period + 2 * M_PI * n / o.steps));
+      const float v =
+          float(o.offset + o.amplitude * std::cos(2 * M_PI * x / o.period + 2 * M_PI * n / o.steps));
       for (int y = 0; y < o.height; ++y) im.at(x, y) = v;
     }
     out.push_back(std::move(im));
@@ -76,7 +77,8 @@ Decoded decode(const std::vector<ImageF>& cap, const DecodeOptions& o) {
   const int w = cap[0].width(), h = cap[0].height();
   Decoded d{ImageF(w, h, 1), ImageF(w, h, 1), ImageF(w, h, 1), ImageF(w, h, 1)};
   std::vector<double> cs(o.steps), sn(o.steps);
-  for (int n = 0; n < o.steps; ++n) cs[n] = std::cos(2 * M_PI * n / o.steps), sn[n] = std::sin(2 * M_PI * n / o.steps);
+  for (int n = 0; n < o.steps; ++n)
+    cs[n] = std::cos(2 * M_PI * n / o.steps), sn[n] = std::sin(2 * M_PI * n / o.steps);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       double C = 0, S = 0, A = 0;
@@ -125,7 +127,9 @@ double triangulate_column(const geometry::Vec3& ray, double col, const Projector
     const geometry::Vec2 w(rd.z() * rig.T.x() - rig.T.z() * rd.x(), rd.z() * rig.T.y() - rig.T.z() * rd.y());
     if (std::abs(w.x()) < 1e-12 * w.norm() || w.norm() == 0) return nan;  // epipolar line along the columns
     const double m = w.y() / w.x(), xd = a;
-    auto g = [&](double x) { return rig.projector_distortion.distort({x, v.y() + (x - v.x()) * m}).x() - xd; };
+    auto g = [&](double x) {
+      return rig.projector_distortion.distort({x, v.y() + (x - v.x()) * m}).x() - xd;
+    };
     double x = xd;
     for (int it = 0; it < 20; ++it) {
       const double h = 1e-7, dg = (g(x + h) - g(x - h)) / (2 * h);

@@ -36,8 +36,8 @@ struct Decoded {
 struct DecodeOptions {
   int steps = 4;
   double period = 32;
-  int gray_bits = 0;            // 0: no unwrapping (unwrapped = wrapped)
-  float min_modulation = 0.02f; // below this a pixel is invalid (NaN)
+  int gray_bits = 0;             // 0: no unwrapping (unwrapped = wrapped)
+  float min_modulation = 0.02f;  // below this a pixel is invalid (NaN)
   void check() const;
 };
 

@@ -15,7 +15,8 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 }
 
 ToFFrame demodulate4(const std::vector<ImageF>& q, double f) {
-  if (q.size() != 4) throw Error(strf("tof decode: expected 4 phase images (0/90/180/270), got %zu", q.size()));
+  if (q.size() != 4)
+    throw Error(strf("tof decode: expected 4 phase images (0/90/180/270), got %zu", q.size()));
   check_option(f > 0, "freq", "must be positive");
   for (size_t i = 0; i < 4; ++i)
     if (q[i].channels() != 1 || q[i].width() != q[0].width() || q[i].height() != q[0].height())
@@ -49,7 +50,8 @@ double DualFreqOptions::range() const {
 
 ImageF unwrap_dual(const ImageF& d1, const ImageF& d2, const DualFreqOptions& o) {
   o.check();
-  if (d1.width() != d2.width() || d1.height() != d2.height()) throw Error("tof unwrap: depth maps differ in size");
+  if (d1.width() != d2.width() || d1.height() != d2.height())
+    throw Error("tof unwrap: depth maps differ in size");
   const double r1 = unambiguous_range(o.f1), r2 = unambiguous_range(o.f2);
   const double range = o.range();
   const int n1max = int(std::ceil(range / r1));

@@ -28,10 +28,10 @@ ToFFrame demodulate4(const std::vector<ImageF>& q, double freq_hz);
 inline double unambiguous_range(double freq_hz) { return kLightSpeed / (2 * freq_hz); }
 
 struct DualFreqOptions {
-  double f1 = 0, f2 = 0;   // Hz
-  double max_range = 0;    // metres; 0 = c / (2 gcd(f1, f2)) (frequencies rounded to 1 kHz)
+  double f1 = 0, f2 = 0;  // Hz
+  double max_range = 0;   // metres; 0 = c / (2 gcd(f1, f2)) (frequencies rounded to 1 kHz)
   void check() const;
-  double range() const;    // max_range, or the gcd rule when 0
+  double range() const;  // max_range, or the gcd rule when 0
 };
 
 // Unwraps two wrapped depth maps of the same scene; NaN where either is NaN.
@@ -50,16 +50,16 @@ int filter_flying_pixels(ImageF& depth, float abs_m = 0.05f, float rel = 0.02f);
 // The whole per-pixel iToF chain: demodulate one or two frequencies, unwrap,
 // mask low amplitude (the first frequency's), remove flying pixels.
 struct ToFDepthOptions {
-  double f1 = 0, f2 = 0;       // Hz; f2 = 0: one frequency, no unwrapping
-  double max_range = 0;        // two frequencies: as DualFreqOptions
-  float min_amplitude = 0;     // 0: no mask
+  double f1 = 0, f2 = 0;    // Hz; f2 = 0: one frequency, no unwrapping
+  double max_range = 0;     // two frequencies: as DualFreqOptions
+  float min_amplitude = 0;  // 0: no mask
   bool flying = false;
   float flying_abs = 0.05f, flying_rel = 0.02f;
   void check() const;
 };
 struct ToFDepth {
-  ToFFrame first;        // the first frequency's demodulation
-  ImageF depth;          // metres, NaN where masked or removed
+  ToFFrame first;  // the first frequency's demodulation
+  ImageF depth;    // metres, NaN where masked or removed
   int flying_removed = 0;
 };
 // CPU reference for tof_depth_gpu (decode_gpu.h); q2 empty with one frequency.
@@ -72,10 +72,10 @@ struct Histogram {
 };
 
 struct DToFResult {
-  double depth = 0;      // metres; NaN when no return stands above the ambient
-  double time_s = 0;     // round-trip time of the peak
-  double signal = 0;     // counts above ambient near the peak
-  double ambient = 0;    // median counts per bin
+  double depth = 0;    // metres; NaN when no return stands above the ambient
+  double time_s = 0;   // round-trip time of the peak
+  double signal = 0;   // counts above ambient near the peak
+  double ambient = 0;  // median counts per bin
 };
 
 // Peak above the ambient (median) level, refined by an iterated centroid

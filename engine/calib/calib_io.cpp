@@ -3,8 +3,8 @@
 #include <cmath>
 #include <fstream>
 #include <map>
-#include <sstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -57,7 +57,8 @@ struct Reader {
     if (!o.is_object() || !o.contains(key)) fail(path, where + key + ": missing");
     return o.at(key);
   }
-  std::vector<double> numbers(const json& o, const std::string& key, const std::string& where, size_t n) const {
+  std::vector<double> numbers(const json& o, const std::string& key, const std::string& where,
+                              size_t n) const {
     const json& a = get(o, key, where);
     if (!a.is_array() || a.size() != n) fail(path, where + key + strf(": expected %zu numbers", n));
     std::vector<double> v;
@@ -128,11 +129,16 @@ void write_stereo_calib(const std::string& path, const StereoCalibration& c, con
   json j = {{"format", kFormat}, {"version", 1}};
   j["left"] = camera_json(c.left, -1, c.view_rms_left);
   j["right"] = camera_json(c.right, -1, c.view_rms_right);
-  j["stereo"] = {{"R", mat(c.R)}, {"T", mat(c.T)}, {"E", mat(c.E)}, {"F", mat(c.F)},
-                 {"rms", c.rms}, {"view_rms", c.view_rms}};
-  j["rectification"] = {{"width", r.width},   {"height", r.height}, {"R1", mat(r.R1)},
-                        {"R2", mat(r.R2)},    {"P1", mat(r.P1)},    {"P2", mat(r.P2)},
-                        {"Q", mat(r.Q)},      {"roi1", {r.roi1.x, r.roi1.y, r.roi1.width, r.roi1.height}},
+  j["stereo"] = {{"R", mat(c.R)}, {"T", mat(c.T)}, {"E", mat(c.E)},
+                 {"F", mat(c.F)}, {"rms", c.rms},  {"view_rms", c.view_rms}};
+  j["rectification"] = {{"width", r.width},
+                        {"height", r.height},
+                        {"R1", mat(r.R1)},
+                        {"R2", mat(r.R2)},
+                        {"P1", mat(r.P1)},
+                        {"P2", mat(r.P2)},
+                        {"Q", mat(r.Q)},
+                        {"roi1", {r.roi1.x, r.roi1.y, r.roi1.width, r.roi1.height}},
                         {"roi2", {r.roi2.x, r.roi2.y, r.roi2.width, r.roi2.height}},
                         {"vertical", r.vertical}};
   j.update(record_json(rec));
@@ -190,7 +196,8 @@ namespace {
 
 template <class M>
 void yaml_matrix(std::ostream& o, const char* name, const M& m) {
-  o << name << ": !!opencv-matrix\n   rows: " << m.rows() << "\n   cols: " << m.cols() << "\n   dt: d\n   data: [ ";
+  o << name << ": !!opencv-matrix\n   rows: " << m.rows() << "\n   cols: " << m.cols()
+    << "\n   dt: d\n   data: [ ";
   for (int r = 0; r < m.rows(); ++r)
     for (int c = 0; c < m.cols(); ++c) o << (r || c ? ", " : "") << strf("%.17g", m(r, c));
   o << " ]\n";
@@ -362,7 +369,8 @@ StereoCalib read_opencv_yaml_stereo(const std::string& path) {
   s.R = y.mat("R", 3, 3);
   if ((s.R * s.R.transpose() - Mat3::Identity()).norm() > 1e-6 || s.R.determinant() < 0)
     fail(path, "R: not a rotation matrix");
-  s.T = y.has("T") && y.mats.at("T").first.rows() == 1 ? Vec3(y.mat("T", 1, 3).transpose()) : Vec3(y.mat("T", 3, 1));
+  s.T = y.has("T") && y.mats.at("T").first.rows() == 1 ? Vec3(y.mat("T", 1, 3).transpose())
+                                                       : Vec3(y.mat("T", 3, 1));
   Mat3 Tx;
   Tx << 0, -s.T.z(), s.T.y(), s.T.z(), 0, -s.T.x(), -s.T.y(), s.T.x(), 0;
   s.E = y.has("E") ? Mat3(y.mat("E", 3, 3)) : Mat3(Tx * s.R);
@@ -381,7 +389,8 @@ StereoCalib read_opencv_yaml_stereo(const std::string& path) {
 
 Camera read_opencv_yaml_camera(const std::string& path) {
   const Yaml y(path);
-  return y.camera(y.has("K") ? "K" : "K1", y.has("K") ? "D" : "D1", y.integer("image_width"), y.integer("image_height"));
+  return y.camera(y.has("K") ? "K" : "K1", y.has("K") ? "D" : "D1", y.integer("image_width"),
+                  y.integer("image_height"));
 }
 
 void write_stereo_calib(const std::string& path, const StereoCalib& c) {

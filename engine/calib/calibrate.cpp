@@ -212,7 +212,8 @@ bool zhang_intrinsics(const std::vector<Mat3>& Hs, int w, int h, geometry::Intri
   const double gamma = -B12 * alpha * alpha * beta / lam;
   const double u0 = gamma * v0 / beta - B13 * alpha * alpha / lam;
   out = {alpha / s, beta / s, u0 / s + 0.5 * w, v0 / s + 0.5 * h};
-  return std::isfinite(out.fx) && std::isfinite(out.fy) && out.cx > 0 && out.cx < w && out.cy > 0 && out.cy < h;
+  return std::isfinite(out.fx) && std::isfinite(out.fy) && out.cx > 0 && out.cx < w && out.cy > 0 &&
+         out.cy < h;
 }
 
 // OpenCV's initialisation: principal point at the centre, focal lengths from
@@ -287,7 +288,8 @@ std::vector<double> reprojection_errors(const Camera& cam, const Pose& pose, con
   return e;
 }
 
-MonoCalibration calibrate_mono(const std::vector<View>& views, int width, int height, const CalibFlags& flags) {
+MonoCalibration calibrate_mono(const std::vector<View>& views, int width, int height,
+                               const CalibFlags& flags) {
   check_views(views, "calib mono");
   if (width <= 0 || height <= 0) throw Error("calib mono: image size must be positive");
   std::vector<Mat3> Hs;

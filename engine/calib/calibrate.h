@@ -49,10 +49,10 @@ struct StereoCalibration {
   Mat3 R = Mat3::Identity();
   Vec3 T = Vec3::Zero();
   Mat3 E = Mat3::Zero(), F = Mat3::Zero();
-  std::vector<Pose> poses;             // left camera, per view
-  std::vector<double> view_rms;        // per view, both cameras together
+  std::vector<Pose> poses;       // left camera, per view
+  std::vector<double> view_rms;  // per view, both cameras together
   std::vector<double> view_rms_left, view_rms_right;
-  double rms = 0;                      // over all points of both cameras
+  double rms = 0;  // over all points of both cameras
   int iterations = 0;
 };
 

@@ -80,7 +80,8 @@ ImageF chess_response(const ImageF& s, int r) {
       float sr = 0, dr = 0;
       for (int n = 0; n < 4; ++n) sr += std::abs(I[n] + I[n + 8] - I[n + 4] - I[n + 12]);
       for (int n = 0; n < 8; ++n) dr += std::abs(I[n] - I[n + 8]);
-      const float local = (s.at(x, y) + s.at(x - 1, y) + s.at(x + 1, y) + s.at(x, y - 1) + s.at(x, y + 1)) / 5;
+      const float local =
+          (s.at(x, y) + s.at(x - 1, y) + s.at(x + 1, y) + s.at(x, y - 1) + s.at(x, y + 1)) / 5;
       out.at(x, y) = sr - dr - 16 * std::abs(ring / 16 - local);
     }
   return out;
@@ -114,7 +115,10 @@ std::vector<Candidate> find_candidates(const ImageF& resp, int nms) {
         for (int dx = -nms; dx <= nms; ++dx) {
           const float u = resp.at(x + dx, y + dy);
           // Ties broken by position so a plateau yields one peak.
-          if (u > v || (u == v && (dy < 0 || (dy == 0 && dx < 0)))) { peak = false; break; }
+          if (u > v || (u == v && (dy < 0 || (dy == 0 && dx < 0)))) {
+            peak = false;
+            break;
+          }
         }
       if (!peak) continue;
       // Parabolic subpixel offset of the response peak.
@@ -133,7 +137,8 @@ std::vector<Candidate> find_candidates(const ImageF& resp, int nms) {
 
 class Detector {
  public:
-  Detector(const ImageF& smooth, std::vector<Candidate> cand) : s_(smooth), c_(std::move(cand)), used_(c_.size(), 0) {}
+  Detector(const ImageF& smooth, std::vector<Candidate> cand)
+      : s_(smooth), c_(std::move(cand)), used_(c_.size(), 0) {}
 
   // Is p an X-junction for grid steps u, v: the four squares around it alternate.
   bool is_x(const Vec2& p, const Vec2& u, const Vec2& v) const {
@@ -155,7 +160,10 @@ class Detector {
     for (size_t i = 0; i < c_.size(); ++i) {
       if (used_[i]) continue;
       const double d = (c_[i].p - p).squaredNorm();
-      if (d < bd) { bd = d; best = int(i); }
+      if (d < bd) {
+        bd = d;
+        best = int(i);
+      }
     }
     return best;
   }
@@ -166,8 +174,9 @@ class Detector {
     const Vec2 s = c_[seed].p;
     std::vector<int> order(c_.size());
     std::iota(order.begin(), order.end(), 0);
-    std::partial_sort(order.begin(), order.begin() + std::min<size_t>(12, order.size()), order.end(),
-                      [&](int a, int b) { return (c_[a].p - s).squaredNorm() < (c_[b].p - s).squaredNorm(); });
+    std::partial_sort(
+        order.begin(), order.begin() + std::min<size_t>(12, order.size()), order.end(),
+        [&](int a, int b) { return (c_[a].p - s).squaredNorm() < (c_[b].p - s).squaredNorm(); });
     if (order.size() < 4) return {};
     const int n1 = order[1];
     const Vec2 u = c_[n1].p - s;
@@ -177,7 +186,10 @@ class Detector {
     for (size_t k = 2; k < std::min<size_t>(12, order.size()); ++k) {
       const Vec2 w = c_[order[k]].p - s;
       if (w.norm() > 2.0 * d) break;
-      if (std::abs(u.dot(w)) / (d * w.norm()) < 0.55) { n2 = order[k]; break; }
+      if (std::abs(u.dot(w)) / (d * w.norm()) < 0.55) {
+        n2 = order[k];
+        break;
+      }
     }
     if (n2 < 0) return {};
     const Vec2 v = c_[n2].p - s;
@@ -211,8 +223,13 @@ class Detector {
     const int n = horiz ? H : W, depth = horiz ? W : H;
     auto at = [&](int line, int k) -> const Vec2& {  // k: 0 = the edge element, 1 = one inward...
       int i, j;
-      if (horiz) { j = line; i = side == 0 ? W - 1 - k : k; }
-      else { i = line; j = side == 2 ? H - 1 - k : k; }
+      if (horiz) {
+        j = line;
+        i = side == 0 ? W - 1 - k : k;
+      } else {
+        i = line;
+        j = side == 2 ? H - 1 - k : k;
+      }
       return c_[g[j][i]].p;
     };
     std::vector<int> found(n, -1);
@@ -336,7 +353,8 @@ Chessboard detect_chessboard(const ImageU8& gray, const ChessboardOptions& opt) 
         for (int id : row) tried[id] = 1;
       int H = int(g.size()), W = int(g[0].size());
       if (std::max(W, H) > big || std::min(W, H) > small) {
-        log::debug("chessboard: grid %dx%d is larger than the board %dx%d: rejected", W, H, opt.cols, opt.rows);
+        log::debug("chessboard: grid %dx%d is larger than the board %dx%d: rejected", W, H, opt.cols,
+                   opt.rows);
         return out;
       }
       if (!((W == big && H == small) || (W == small && H == big))) continue;
@@ -367,7 +385,8 @@ Chessboard detect_chessboard(const ImageU8& gray, const ChessboardOptions& opt) 
       double even = 0, odd = 0;
       for (int j = 0; j + 1 < H; ++j)
         for (int i = 0; i + 1 < W; ++i) ((i + j) % 2 ? odd : even) += cell[j * (W - 1) + i];
-      const bool even_dark = even / std::ceil((W - 1) * (H - 1) / 2.0) < odd / std::floor((W - 1) * (H - 1) / 2.0);
+      const bool even_dark =
+          even / std::ceil((W - 1) * (H - 1) / 2.0) < odd / std::floor((W - 1) * (H - 1) / 2.0);
       double max_dark = -1e9, min_bright = 1e9;
       for (int j = 0; j + 1 < H; ++j)
         for (int i = 0; i + 1 < W; ++i) {
@@ -384,8 +403,7 @@ Chessboard detect_chessboard(const ImageU8& gray, const ChessboardOptions& opt) 
         log::debug("chessboard: grid does not fit a homography: rejected");
         continue;
       }
-      const bool flip = (W + H) % 2 == 1 ? !even_dark
-                                         : P(0, 0).squaredNorm() > P(W - 1, H - 1).squaredNorm();
+      const bool flip = (W + H) % 2 == 1 ? !even_dark : P(0, 0).squaredNorm() > P(W - 1, H - 1).squaredNorm();
       if (flip) std::reverse(p.begin(), p.end());
       double min_step = 1e9;
       for (int j = 0; j < H; ++j)

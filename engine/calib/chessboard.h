@@ -17,9 +17,9 @@ namespace px::calib {
 using geometry::Vec2;
 
 struct ChessboardOptions {
-  int cols = 9;            // inner corners along the board's long side
-  int rows = 6;            // inner corners along the short side
-  int subpix_half = 5;     // refinement window (2*half+1)^2, like cv::cornerSubPix winSize 11x11
+  int cols = 9;         // inner corners along the board's long side
+  int rows = 6;         // inner corners along the short side
+  int subpix_half = 5;  // refinement window (2*half+1)^2, like cv::cornerSubPix winSize 11x11
   bool refine = true;
   void check() const;
 };

@@ -20,7 +20,8 @@ Chessboard detect_file(const std::string& path, const ChessboardOptions& board, 
 
 }  // namespace
 
-DetectedViews detect_views(const std::vector<std::string>& paths, const ChessboardOptions& board, double square) {
+DetectedViews detect_views(const std::vector<std::string>& paths, const ChessboardOptions& board,
+                           double square) {
   board.check();
   check_option(square > 0, "square", "must be positive");
   DetectedViews out;

@@ -12,13 +12,14 @@ namespace px::calib {
 
 struct DetectedViews {
   int width = 0, height = 0;
-  std::vector<View> left, right;     // right stays empty for mono
-  std::vector<std::string> used;     // file names (stereo: "left|right") per view
-  std::vector<std::string> rejected; // no board found (in either image, for stereo)
+  std::vector<View> left, right;      // right stays empty for mono
+  std::vector<std::string> used;      // file names (stereo: "left|right") per view
+  std::vector<std::string> rejected;  // no board found (in either image, for stereo)
 };
 
 // Throws px::Error for unreadable files or images of differing sizes.
-DetectedViews detect_views(const std::vector<std::string>& paths, const ChessboardOptions& board, double square);
+DetectedViews detect_views(const std::vector<std::string>& paths, const ChessboardOptions& board,
+                           double square);
 // Pairs by position in the two lists, which must have the same length.
 DetectedViews detect_stereo_views(const std::vector<std::string>& left, const std::vector<std::string>& right,
                                   const ChessboardOptions& board, double square);

@@ -27,7 +27,8 @@ void get_rectangles(const Camera& cam, const Mat3& Rr, const Mat34& P, RectF& in
   double ox0 = DBL_MAX, ox1 = -DBL_MAX, oy0 = DBL_MAX, oy1 = -DBL_MAX;
   for (int y = 0; y < N; ++y)
     for (int x = 0; x < N; ++x) {
-      const Vec2 p = rectify_point(cam, Rr, P, Vec2(x * (cam.width - 1.0) / (N - 1), y * (cam.height - 1.0) / (N - 1)));
+      const Vec2 p =
+          rectify_point(cam, Rr, P, Vec2(x * (cam.width - 1.0) / (N - 1), y * (cam.height - 1.0) / (N - 1)));
       ox0 = std::min(ox0, p.x()), ox1 = std::max(ox1, p.x());
       oy0 = std::min(oy0, p.y()), oy1 = std::max(oy1, p.y());
       if (x == 0) ix0 = std::max(ix0, p.x());
@@ -120,12 +121,12 @@ Rectification stereo_rectify(const Camera& left, const Camera& right, const Mat3
   const double nW = out.width, nH = out.height;
   if (opt.alpha >= 0) {
     auto fit = [&](const Vec2& cn, const Vec2& c0, const RectF& r) {
-      return std::max({cn.x() / (c0.x() - r.x), cn.y() / (c0.y() - r.y), (nW - 1 - cn.x()) / (r.x + r.w - c0.x()),
-                       (nH - 1 - cn.y()) / (r.y + r.h - c0.y())});
+      return std::max({cn.x() / (c0.x() - r.x), cn.y() / (c0.y() - r.y),
+                       (nW - 1 - cn.x()) / (r.x + r.w - c0.x()), (nH - 1 - cn.y()) / (r.y + r.h - c0.y())});
     };
     auto cover = [&](const Vec2& cn, const Vec2& c0, const RectF& r) {
-      return std::min({cn.x() / (c0.x() - r.x), cn.y() / (c0.y() - r.y), (nW - 1 - cn.x()) / (r.x + r.w - c0.x()),
-                       (nH - 1 - cn.y()) / (r.y + r.h - c0.y())});
+      return std::min({cn.x() / (c0.x() - r.x), cn.y() / (c0.y() - r.y),
+                       (nW - 1 - cn.x()) / (r.x + r.w - c0.x()), (nH - 1 - cn.y()) / (r.y + r.h - c0.y())});
     };
     const double s0 = std::max(fit(c1, cc[0], in1), fit(c2, cc[1], in2));
     const double s1 = std::min(cover(c1, cc[0], out1), cover(c2, cc[1], out2));

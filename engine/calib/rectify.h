@@ -19,12 +19,13 @@ struct Roi {
 };
 
 struct Rectification {
-  int width = 0, height = 0;  // rectified image size
+  int width = 0, height = 0;                          // rectified image size
   Mat3 R1 = Mat3::Identity(), R2 = Mat3::Identity();  // camera -> rectified camera rotations
   Mat34 P1 = Mat34::Zero(), P2 = Mat34::Zero();       // rectified projections; P2(0,3) = f * Tx
-  Eigen::Matrix4d Q = Eigen::Matrix4d::Zero();         // (u, v, disparity, 1) -> homogeneous 3D, left rectified frame
-  Roi roi1, roi2;                                      // rectangles holding only valid pixels
-  bool vertical = false;                               // cameras stacked vertically: epipolar lines are columns
+  Eigen::Matrix4d Q =
+      Eigen::Matrix4d::Zero();  // (u, v, disparity, 1) -> homogeneous 3D, left rectified frame
+  Roi roi1, roi2;               // rectangles holding only valid pixels
+  bool vertical = false;        // cameras stacked vertically: epipolar lines are columns
 };
 
 struct RectifyOptions {

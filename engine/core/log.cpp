@@ -49,12 +49,12 @@ void emit(Level l, const char* tag, const char* fmt, va_list ap) {
 void set_level(Level l) { g_level = l; }
 Level level() { return g_level; }
 
-#define PX_LOG_FN(name, lvl, tag)          \
-  void name(const char* fmt, ...) {        \
-    va_list ap;                            \
-    va_start(ap, fmt);                     \
-    emit(lvl, tag, fmt, ap);               \
-    va_end(ap);                            \
+#define PX_LOG_FN(name, lvl, tag)   \
+  void name(const char* fmt, ...) { \
+    va_list ap;                     \
+    va_start(ap, fmt);              \
+    emit(lvl, tag, fmt, ap);        \
+    va_end(ap);                     \
   }
 PX_LOG_FN(debug, Level::debug, "[debug] ")
 PX_LOG_FN(info, Level::info, "")

@@ -35,12 +35,18 @@ void parallel_chunks(size_t n, F&& f, size_t min_per_chunk = 512) {
 
 // Number of chunks parallel_chunks will use, to size per-chunk accumulators.
 inline int chunk_count(size_t n, size_t min_per_chunk = 512) {
-  return int(std::max<size_t>(1, std::min<size_t>(size_t(thread_count()), std::max<size_t>(1, n / min_per_chunk))));
+  return int(
+      std::max<size_t>(1, std::min<size_t>(size_t(thread_count()), std::max<size_t>(1, n / min_per_chunk))));
 }
 
 template <class F>
 void parallel_for(size_t n, F&& f, size_t min_per_chunk = 512) {
-  parallel_chunks(n, [&](size_t b, size_t e, int) { for (size_t i = b; i < e; ++i) f(i); }, min_per_chunk);
+  parallel_chunks(
+      n,
+      [&](size_t b, size_t e, int) {
+        for (size_t i = b; i < e; ++i) f(i);
+      },
+      min_per_chunk);
 }
 
 }  // namespace px

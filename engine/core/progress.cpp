@@ -10,9 +10,16 @@
 namespace px {
 
 Progress::Progress(std::string label, uint64_t total, std::string unit, uint64_t first)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total), first_(first), done_(first),
-      tty_(isatty(STDERR_FILENO)), quiet_(log::level() > log::Level::info),
-      start_(std::chrono::steady_clock::now()), last_draw_(start_), exceptions_(std::uncaught_exceptions()) {}
+    : label_(std::move(label)),
+      unit_(std::move(unit)),
+      total_(total),
+      first_(first),
+      done_(first),
+      tty_(isatty(STDERR_FILENO)),
+      quiet_(log::level() > log::Level::info),
+      start_(std::chrono::steady_clock::now()),
+      last_draw_(start_),
+      exceptions_(std::uncaught_exceptions()) {}
 
 Progress::~Progress() {
   if (finished_) return;
@@ -69,8 +76,8 @@ void Progress::draw(bool final) {
   } else {
     line = label_ + " ";
   }
-  line += strf("%llu/%llu %.1f %s/s elapsed %s eta %s", (unsigned long long)done_,
-               (unsigned long long)total_, rate, unit_.c_str(), hms(el).c_str(), eta.c_str());
+  line += strf("%llu/%llu %.1f %s/s elapsed %s eta %s", (unsigned long long)done_, (unsigned long long)total_,
+               rate, unit_.c_str(), hms(el).c_str(), eta.c_str());
   if (!status_.empty()) line += "  " + status_;
   if (tty_) line += "\033[K";
   if (final || !tty_) line += "\n";

@@ -8,7 +8,9 @@ class Timer {
  public:
   Timer() : t0_(std::chrono::steady_clock::now()) {}
   void reset() { t0_ = std::chrono::steady_clock::now(); }
-  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(); }
+  double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+  }
   double ms() const { return seconds() * 1e3; }
 
  private:

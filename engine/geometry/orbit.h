@@ -21,6 +21,7 @@ float orbit_radius(float r, float fov_deg);
 // `frames` eyes evenly around `centre` at `radius`, `elevation_deg` above the
 // plane normal to the world up axis (`up_axis` 1 = y, 2 = z). Frame 0 sits on
 // the +x side; z-up turns from +x towards +y, y-up from +x towards +z.
-std::vector<Point3f> orbit_eyes(const Point3f& centre, float radius, float elevation_deg, int frames, int up_axis);
+std::vector<Point3f> orbit_eyes(const Point3f& centre, float radius, float elevation_deg, int frames,
+                                int up_axis);
 
 }  // namespace px::geometry

@@ -124,5 +124,4 @@ void Buffer::read(void* dst, uint64_t bytes, uint64_t offset) const {
   std::memcpy(dst, staging.mapped(), bytes);
 }
 
-
 }  // namespace px::gpu

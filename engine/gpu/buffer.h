@@ -72,5 +72,4 @@ class Buffer {
   void* mapped_ = nullptr;
 };
 
-
 }  // namespace px::gpu

@@ -15,9 +15,8 @@
 
 namespace px {
 
-GpuError::GpuError(const std::string& call, VkResult r)
-    : std::runtime_error("Vulkan call failed: " + call + " returned " + vk_result_name(r)), result_(r) {}
-
+// One case per macro call, several to a line.
+// clang-format off
 const char* vk_result_name(VkResult r) {
   switch (r) {
 #define C(x) case x: return #x;
@@ -30,6 +29,10 @@ const char* vk_result_name(VkResult r) {
     default: return "VkResult(other)";
   }
 }
+// clang-format on
+
+GpuError::GpuError(const std::string& call, VkResult r)
+    : std::runtime_error("Vulkan call failed: " + call + " returned " + vk_result_name(r)), result_(r) {}
 
 namespace gpu {
 
@@ -105,11 +108,15 @@ VkInstance create_instance(bool validation, VkDebugUtilsMessengerEXT* messenger)
     throw GpuError("vkCreateInstance (no Vulkan 1.2 driver; install mesa-vulkan-drivers for lavapipe)", r);
   PX_VK(r);
   if (validation) {
-    auto mi = vk_struct<VkDebugUtilsMessengerCreateInfoEXT>(VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT);
-    mi.messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT | VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT;
-    mi.messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT | VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT;
+    auto mi = vk_struct<VkDebugUtilsMessengerCreateInfoEXT>(
+        VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT);
+    mi.messageSeverity =
+        VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT | VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT;
+    mi.messageType =
+        VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT | VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT;
     mi.pfnUserCallback = on_validation;
-    auto create = (PFN_vkCreateDebugUtilsMessengerEXT)vkGetInstanceProcAddr(inst, "vkCreateDebugUtilsMessengerEXT");
+    auto create =
+        (PFN_vkCreateDebugUtilsMessengerEXT)vkGetInstanceProcAddr(inst, "vkCreateDebugUtilsMessengerEXT");
     if (create) PX_VK(create(inst, &mi, nullptr, messenger));
   }
   return inst;
@@ -117,8 +124,10 @@ VkInstance create_instance(bool validation, VkDebugUtilsMessengerEXT* messenger)
 
 Features query_features(VkPhysicalDevice pd) {
   Features f;
-  auto sg = vk_struct<VkPhysicalDeviceSubgroupProperties>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_PROPERTIES);
-  auto sgc = vk_struct<VkPhysicalDeviceSubgroupSizeControlProperties>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_SIZE_CONTROL_PROPERTIES);
+  auto sg =
+      vk_struct<VkPhysicalDeviceSubgroupProperties>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_PROPERTIES);
+  auto sgc = vk_struct<VkPhysicalDeviceSubgroupSizeControlProperties>(
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_SIZE_CONTROL_PROPERTIES);
   auto drv = vk_struct<VkPhysicalDeviceDriverProperties>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES);
   auto p2 = vk_struct<VkPhysicalDeviceProperties2>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2);
   p2.pNext = &sg;
@@ -137,11 +146,20 @@ Features query_features(VkPhysicalDevice pd) {
   f.api_version = p2.properties.apiVersion;
   f.is_lavapipe = drv.driverID == VK_DRIVER_ID_MESA_LLVMPIPE;
   switch (p2.properties.deviceType) {
-    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU: f.type = "discrete"; break;
-    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU: f.type = "integrated"; break;
-    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU: f.type = "virtual"; break;
-    case VK_PHYSICAL_DEVICE_TYPE_CPU: f.type = "cpu"; break;
-    default: f.type = "other";
+    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU:
+      f.type = "discrete";
+      break;
+    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU:
+      f.type = "integrated";
+      break;
+    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU:
+      f.type = "virtual";
+      break;
+    case VK_PHYSICAL_DEVICE_TYPE_CPU:
+      f.type = "cpu";
+      break;
+    default:
+      f.type = "other";
   }
   f.subgroup_size = sg.subgroupSize;
   f.subgroup_ops = sg.supportedOperations;
@@ -158,11 +176,16 @@ Features query_features(VkPhysicalDevice pd) {
   f.timestamps = L.timestampComputeAndGraphics;
   f.timestamp_period_ns = L.timestampPeriod;
 
-  auto af = vk_struct<VkPhysicalDeviceShaderAtomicFloatFeaturesEXT>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_FLOAT_FEATURES_EXT);
-  auto f13 = vk_struct<VkPhysicalDeviceVulkan13Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_3_FEATURES);
-  auto sgf = vk_struct<VkPhysicalDeviceSubgroupSizeControlFeatures>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_SIZE_CONTROL_FEATURES);
-  auto f12 = vk_struct<VkPhysicalDeviceVulkan12Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_2_FEATURES);
-  auto f11 = vk_struct<VkPhysicalDeviceVulkan11Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_1_FEATURES);
+  auto af = vk_struct<VkPhysicalDeviceShaderAtomicFloatFeaturesEXT>(
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_FLOAT_FEATURES_EXT);
+  auto f13 =
+      vk_struct<VkPhysicalDeviceVulkan13Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_3_FEATURES);
+  auto sgf = vk_struct<VkPhysicalDeviceSubgroupSizeControlFeatures>(
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_SIZE_CONTROL_FEATURES);
+  auto f12 =
+      vk_struct<VkPhysicalDeviceVulkan12Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_2_FEATURES);
+  auto f11 =
+      vk_struct<VkPhysicalDeviceVulkan11Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_1_FEATURES);
   auto f2 = vk_struct<VkPhysicalDeviceFeatures2>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2);
   f2.pNext = &f12;
   f12.pNext = &f11;
@@ -191,7 +214,8 @@ Features query_features(VkPhysicalDevice pd) {
   VkPhysicalDeviceMemoryProperties mp;
   vkGetPhysicalDeviceMemoryProperties(pd, &mp);
   for (uint32_t i = 0; i < mp.memoryHeapCount; ++i)
-    if (mp.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) f.device_local_bytes += mp.memoryHeaps[i].size;
+    if (mp.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT)
+      f.device_local_bytes += mp.memoryHeaps[i].size;
   // Host-visible device-local memory that covers the device-local heap: skip staging.
   for (uint32_t i = 0; i < mp.memoryTypeCount; ++i) {
     auto fl = mp.memoryTypes[i].propertyFlags;
@@ -200,7 +224,8 @@ Features query_features(VkPhysicalDevice pd) {
         mp.memoryHeaps[mp.memoryTypes[i].heapIndex].size >= f.device_local_bytes / 2)
       f.host_visible_device_memory = true;
   }
-  auto m3 = vk_struct<VkPhysicalDeviceMaintenance3Properties>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_MAINTENANCE_3_PROPERTIES);
+  auto m3 = vk_struct<VkPhysicalDeviceMaintenance3Properties>(
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_MAINTENANCE_3_PROPERTIES);
   auto p3 = vk_struct<VkPhysicalDeviceProperties2>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2);
   p3.pNext = &m3;
   vkGetPhysicalDeviceProperties2(pd, &p3);
@@ -225,9 +250,9 @@ size_t choose(const std::vector<DeviceInfo>& devs, const std::string& selector) 
     for (size_t i = 0; i < devs.size(); ++i) {
       const Features& f = devs[i].features;
       if (numeric ? std::stoul(selector) == devs[i].index
-                  : (lower(selector) == "lavapipe" || lower(selector) == "llvmpipe")
-                        ? f.is_lavapipe
-                        : lower(f.name).find(lower(selector)) != std::string::npos)
+          : (lower(selector) == "lavapipe" || lower(selector) == "llvmpipe")
+              ? f.is_lavapipe
+              : lower(f.name).find(lower(selector)) != std::string::npos)
         return i;
     }
     std::string names;
@@ -329,17 +354,22 @@ Context::Context(const std::string& selector_in) {
   auto f2 = vk_struct<VkPhysicalDeviceFeatures2>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2);
   f2.features.shaderInt64 = features_.int64;
   f2.features.shaderInt16 = features_.int16;
-  auto f11 = vk_struct<VkPhysicalDeviceVulkan11Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_1_FEATURES);
+  auto f11 =
+      vk_struct<VkPhysicalDeviceVulkan11Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_1_FEATURES);
   f11.storageBuffer16BitAccess = features_.storage16;
-  auto f12 = vk_struct<VkPhysicalDeviceVulkan12Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_2_FEATURES);
+  auto f12 =
+      vk_struct<VkPhysicalDeviceVulkan12Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_2_FEATURES);
   f12.bufferDeviceAddress = VK_TRUE;
   f12.shaderFloat16 = features_.float16;
   f12.shaderBufferInt64Atomics = features_.int64_atomics;
   f12.scalarBlockLayout = VK_TRUE;
   f12.hostQueryReset = VK_TRUE;
-  auto f13 = vk_struct<VkPhysicalDeviceVulkan13Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_3_FEATURES);
-  auto sgf = vk_struct<VkPhysicalDeviceSubgroupSizeControlFeatures>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_SIZE_CONTROL_FEATURES);
-  auto af = vk_struct<VkPhysicalDeviceShaderAtomicFloatFeaturesEXT>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_FLOAT_FEATURES_EXT);
+  auto f13 =
+      vk_struct<VkPhysicalDeviceVulkan13Features>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_3_FEATURES);
+  auto sgf = vk_struct<VkPhysicalDeviceSubgroupSizeControlFeatures>(
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_SIZE_CONTROL_FEATURES);
+  auto af = vk_struct<VkPhysicalDeviceShaderAtomicFloatFeaturesEXT>(
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_FLOAT_FEATURES_EXT);
   af.shaderBufferFloat32AtomicAdd = features_.float_atomic_add;
   af.shaderBufferFloat32Atomics = features_.float_atomic_add;
   af.shaderSharedFloat32AtomicAdd = features_.shared_float_atomic_add;
@@ -397,7 +427,8 @@ Context::~Context() {
     vkDestroyDevice(device_, nullptr);
   }
   if (messenger_) {
-    auto destroy = (PFN_vkDestroyDebugUtilsMessengerEXT)vkGetInstanceProcAddr(instance_, "vkDestroyDebugUtilsMessengerEXT");
+    auto destroy = (PFN_vkDestroyDebugUtilsMessengerEXT)vkGetInstanceProcAddr(
+        instance_, "vkDestroyDebugUtilsMessengerEXT");
     if (destroy) destroy(instance_, messenger_, nullptr);
   }
   if (instance_) vkDestroyInstance(instance_, nullptr);
@@ -427,7 +458,8 @@ void Context::load_pipeline_cache() {
     vkGetPhysicalDeviceProperties(phys_, &p);
     std::string uuid;
     for (uint8_t b : p.pipelineCacheUUID) uuid += strf("%02x", b);
-    pipeline_cache_path_ = strf("%s/pipelines-%04x-%04x-%s.bin", dir.c_str(), p.vendorID, p.deviceID, uuid.c_str());
+    pipeline_cache_path_ =
+        strf("%s/pipelines-%04x-%04x-%s.bin", dir.c_str(), p.vendorID, p.deviceID, uuid.c_str());
     std::error_code ec;
     if (std::filesystem::exists(pipeline_cache_path_, ec)) {
       try {

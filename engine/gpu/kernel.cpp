@@ -14,8 +14,8 @@ namespace {
 }  // namespace
 
 std::string KernelDesc::key() const {
-  std::string k = name + strf("|b%u|p%u|s%u|l%ux%ux%u", buffers, push_size, subgroup_size, local[0], local[1],
-                              local[2]);
+  std::string k =
+      name + strf("|b%u|p%u|s%u|l%ux%ux%u", buffers, push_size, subgroup_size, local[0], local[1], local[2]);
   for (auto& [id, v] : spec) k += strf("|%u=%u", id, v);
   return k;
 }
@@ -23,15 +23,17 @@ std::string KernelDesc::key() const {
 void check_interface(const Reflection& r, const KernelDesc& d) {
   const std::string& where = d.name;
   if (r.push_size != d.push_size)
-    mismatch(where, strf("push constants: shader block is %u bytes, host declares %u", r.push_size, d.push_size));
+    mismatch(where,
+             strf("push constants: shader block is %u bytes, host declares %u", r.push_size, d.push_size));
   std::string have;
   for (auto& b : r.bindings) have += strf(" %u.%u%s", b.set, b.binding, b.storage ? "" : "(uniform)");
   bool ok = r.bindings.size() == d.buffers;
   for (uint32_t i = 0; ok && i < r.bindings.size(); ++i)
     ok = r.bindings[i].set == 0 && r.bindings[i].binding == i && r.bindings[i].storage;
   if (!ok)
-    mismatch(where, strf("bindings: host declares %u storage buffers at set 0, bindings 0..%d; shader has [%s ]",
-                     d.buffers, int(d.buffers) - 1, have.c_str()));
+    mismatch(where,
+             strf("bindings: host declares %u storage buffers at set 0, bindings 0..%d; shader has [%s ]",
+                  d.buffers, int(d.buffers) - 1, have.c_str()));
   for (int i = 0; i < 3; ++i) {
     bool from_spec = r.local_size_spec[i] >= 0;
     if (d.local[i] == 0 && !from_spec)
@@ -56,8 +58,8 @@ Kernel::Kernel(Context& ctx, const KernelDesc& desc)
   }
   const Features& f = ctx.features();
   if (desc.push_size > f.max_push_constants)
-    fail("kernel " + desc.name, strf("push constants: %u bytes exceed the device's %u", desc.push_size,
-                                     f.max_push_constants));
+    fail("kernel " + desc.name,
+         strf("push constants: %u bytes exceed the device's %u", desc.push_size, f.max_push_constants));
 
   std::vector<VkDescriptorSetLayoutBinding> binds(desc.buffers);
   for (uint32_t i = 0; i < desc.buffers; ++i)

@@ -30,7 +30,8 @@ class Primitives {
   void scan(Stream& s, const Buffer& src, const Buffer& dst, uint64_t n, Scalar type, bool inclusive);
 
  private:
-  void scan_level(Stream& s, uint64_t src, uint64_t dst, uint64_t n, Scalar type, bool inclusive, size_t level);
+  void scan_level(Stream& s, uint64_t src, uint64_t dst, uint64_t n, Scalar type, bool inclusive,
+                  size_t level);
   Buffer& scratch(Stream& s, size_t level, uint64_t words);
   Context& ctx_;
   std::vector<Buffer> scratch_;  // per recursion level; reused by later calls

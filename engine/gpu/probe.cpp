@@ -70,7 +70,8 @@ bool use_bindings(Context& ctx, int bindings, uint64_t largest, const char* what
 }
 
 Bind clamped_bind(Context& ctx, const Buffer& b, uint64_t bytes) {
-  return Bind(b, 0, std::min({std::max<uint64_t>(bytes, 4), b.size(), ctx.features().max_storage_buffer_range}));
+  return Bind(b, 0,
+              std::min({std::max<uint64_t>(bytes, 4), b.size(), ctx.features().max_storage_buffer_range}));
 }
 
 }  // namespace px::gpu

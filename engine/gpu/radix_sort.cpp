@@ -63,7 +63,8 @@ void RadixSort::sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool k
     const Bind h = b(&hist_, hist_bytes);
     s.dispatch_groups(up, grid, {b(kin, key_bytes), h}, p);
     s.dispatch_groups(scan, {PX_RADIX_BINS, 1, 1}, {h}, p);
-    s.dispatch_groups(scatter, grid, {b(kin, key_bytes), b(kout, key_bytes), b(vin, n * 4), b(vout, n * 4), h}, p);
+    s.dispatch_groups(scatter, grid,
+                      {b(kin, key_bytes), b(kout, key_bytes), b(vin, n * 4), b(vout, n * 4), h}, p);
     std::swap(kin, kout);
     std::swap(vin, vout);
   }

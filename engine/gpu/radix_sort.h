@@ -20,7 +20,8 @@ class RadixSort {
   // `values` (uint32 per key) is permuted alongside, or nullptr.
   // bindings: 1 or 0 forces the kernels' binding or address variant (the
   // same result); -1 takes prefer_bindings (gpu/probe.h) where the arrays fit.
-  void sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits, int bindings = -1);
+  void sort(Stream& s, Buffer& keys, Buffer* values, uint64_t n, bool key64, uint32_t key_bits,
+            int bindings = -1);
 
   uint32_t block_keys() const { return block_keys_; }
 

@@ -11,12 +11,31 @@ namespace px::gpu {
 namespace {
 
 enum Op : uint32_t {
-  OpExecutionMode = 16, OpTypeInt = 21, OpTypeFloat = 22, OpTypeVector = 23, OpTypeMatrix = 24,
-  OpTypeArray = 28, OpTypeStruct = 30, OpTypePointer = 32, OpConstant = 43, OpSpecConstant = 50,
-  OpSpecConstantComposite = 51, OpVariable = 59, OpDecorate = 71, OpMemberDecorate = 72,
+  OpExecutionMode = 16,
+  OpTypeInt = 21,
+  OpTypeFloat = 22,
+  OpTypeVector = 23,
+  OpTypeMatrix = 24,
+  OpTypeArray = 28,
+  OpTypeStruct = 30,
+  OpTypePointer = 32,
+  OpConstant = 43,
+  OpSpecConstant = 50,
+  OpSpecConstantComposite = 51,
+  OpVariable = 59,
+  OpDecorate = 71,
+  OpMemberDecorate = 72,
 };
-enum Decoration : uint32_t { DecBufferBlock = 3, DecArrayStride = 6, DecMatrixStride = 7, DecBuiltIn = 11, DecSpecId = 1,
-                             DecBinding = 33, DecSet = 34, DecOffset = 35 };
+enum Decoration : uint32_t {
+  DecBufferBlock = 3,
+  DecArrayStride = 6,
+  DecMatrixStride = 7,
+  DecBuiltIn = 11,
+  DecSpecId = 1,
+  DecBinding = 33,
+  DecSet = 34,
+  DecOffset = 35
+};
 enum StorageClass : uint32_t { SCUniform = 2, SCPushConstant = 9, SCStorageBuffer = 12, SCPhysical = 5349 };
 
 struct Id {
@@ -65,14 +84,22 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
       case OpExecutionMode:
         if (len >= 6 && a[1] == 17) std::copy(a + 2, a + 5, r.local_size);
         break;
-      case OpTypeInt: case OpTypeFloat: case OpTypeVector: case OpTypeMatrix: case OpTypeArray:
-      case OpTypeStruct: case OpTypePointer: {
+      case OpTypeInt:
+      case OpTypeFloat:
+      case OpTypeVector:
+      case OpTypeMatrix:
+      case OpTypeArray:
+      case OpTypeStruct:
+      case OpTypePointer: {
         Id& t = id(a[0]);
         t.op = op;
         t.args.assign(a + 1, a + len - 1);
         break;
       }
-      case OpConstant: case OpSpecConstant: case OpSpecConstantComposite: case OpVariable: {
+      case OpConstant:
+      case OpSpecConstant:
+      case OpSpecConstantComposite:
+      case OpVariable: {
         if (len < 3) bad("short instruction");
         Id& t = id(a[1]);
         t.op = op;
@@ -91,10 +118,15 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
     if (depth > 16) bad("type nesting too deep");
     const Id& t = id(tid);
     switch (t.op) {
-      case OpTypeInt: case OpTypeFloat: return t.args.empty() ? 0 : t.args[0] / 8;
-      case OpTypeVector: return t.args.size() < 2 ? 0 : size_of(t.args[0], depth + 1) * t.args[1];
-      case OpTypeMatrix: return t.args.size() < 2 ? 0 : size_of(t.args[0], depth + 1) * t.args[1];
-      case OpTypePointer: return t.args.size() >= 1 && t.args[0] == SCPhysical ? 8 : 0;
+      case OpTypeInt:
+      case OpTypeFloat:
+        return t.args.empty() ? 0 : t.args[0] / 8;
+      case OpTypeVector:
+        return t.args.size() < 2 ? 0 : size_of(t.args[0], depth + 1) * t.args[1];
+      case OpTypeMatrix:
+        return t.args.size() < 2 ? 0 : size_of(t.args[0], depth + 1) * t.args[1];
+      case OpTypePointer:
+        return t.args.size() >= 1 && t.args[0] == SCPhysical ? 8 : 0;
       case OpTypeArray: {
         if (t.args.size() < 2) return 0;
         const Id& n = id(t.args[1]);
@@ -111,7 +143,8 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
         }
         return end;
       }
-      default: return 0;
+      default:
+        return 0;
     }
   };
 
@@ -142,9 +175,8 @@ Reflection reflect_spirv(std::span<const uint32_t> w, const std::string& name) {
       r.bindings.push_back({var.set == ~0u ? 0 : var.set, var.binding, storage});
     }
   }
-  std::sort(r.bindings.begin(), r.bindings.end(), [](auto& a, auto& b) {
-    return a.set != b.set ? a.set < b.set : a.binding < b.binding;
-  });
+  std::sort(r.bindings.begin(), r.bindings.end(),
+            [](auto& a, auto& b) { return a.set != b.set ? a.set < b.set : a.binding < b.binding; });
   return r;
 }
 

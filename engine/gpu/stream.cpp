@@ -12,7 +12,8 @@ Groups grid_1d(const Context& ctx, uint64_t groups) {
   uint64_t xmax = std::min<uint32_t>(ctx.features().max_workgroup_count[0], 65535u);
   if (groups <= xmax) return {uint32_t(std::max<uint64_t>(groups, 1)), 1, 1};
   uint64_t y = (groups + xmax - 1) / xmax;
-  if (y > ctx.features().max_workgroup_count[1]) throw Error(strf("dispatch of %llu workgroups is too large", (unsigned long long)groups));
+  if (y > ctx.features().max_workgroup_count[1])
+    throw Error(strf("dispatch of %llu workgroups is too large", (unsigned long long)groups));
   return {uint32_t(xmax), uint32_t(y), 1};
 }
 
@@ -83,7 +84,8 @@ void Stream::record_dispatch(const Kernel& k, Groups g, std::initializer_list<Bi
                              uint32_t push_size) {
   const KernelDesc& d = k.desc();
   if (bufs.size() != d.buffers)
-    throw InternalError("dispatch " + d.name + strf(": %zu buffers bound, kernel declares %u", bufs.size(), d.buffers));
+    throw InternalError("dispatch " + d.name +
+                        strf(": %zu buffers bound, kernel declares %u", bufs.size(), d.buffers));
   if (push_size != d.push_size)
     throw InternalError("dispatch " + d.name +
                         strf(": push constants are %u bytes, kernel declares %u", push_size, d.push_size));
@@ -102,9 +104,9 @@ void Stream::record_dispatch(const Kernel& k, Groups g, std::initializer_list<Bi
       uint64_t range = b.range == VK_WHOLE_SIZE ? b.buf->size() - std::min(b.offset, b.buf->size()) : b.range;
       b.buf->check_range(b.offset, range);
       if (range > f.max_storage_buffer_range)
-        fail("dispatch " + d.name, strf("binding %zu spans %llu bytes, over the device's %llu-byte storage range",
-                                        infos.size(), (unsigned long long)range,
-                                        (unsigned long long)f.max_storage_buffer_range));
+        fail("dispatch " + d.name,
+             strf("binding %zu spans %llu bytes, over the device's %llu-byte storage range", infos.size(),
+                  (unsigned long long)range, (unsigned long long)f.max_storage_buffer_range));
       infos.push_back({b.buf->handle(), b.offset, std::max<uint64_t>(range, 4)});
     }
     for (uint32_t i = 0; i < infos.size(); ++i) {
@@ -187,7 +189,8 @@ void Stream::submit_and_wait() {
     PX_VK(vkGetQueryPoolResults(ctx_.device(), queries_, 0, nq, nq * 8, ts.data(), 8,
                                 VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT));
     double period = ctx_.features().timestamp_period_ns * 1e-6;
-    for (uint32_t i = 0; i + 1 < nq; ++i) timings_.push_back({stage_names_[i], double(ts[i + 1] - ts[i]) * period});
+    for (uint32_t i = 0; i + 1 < nq; ++i)
+      timings_.push_back({stage_names_[i], double(ts[i + 1] - ts[i]) * period});
   }
 }
 

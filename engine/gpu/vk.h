@@ -51,7 +51,10 @@ class Owned {
   Owned(const Owned&) = delete;
   Owned& operator=(const Owned&) = delete;
   H get() const { return h_; }
-  H* out() { reset(); return &h_; }  // for vkCreate*(..., out())
+  H* out() {
+    reset();
+    return &h_;
+  }  // for vkCreate*(..., out())
   void reset() {
     if (h_ != VK_NULL_HANDLE) Destroy(device_, h_, nullptr);
     h_ = VK_NULL_HANDLE;
@@ -65,8 +68,8 @@ class Owned {
 
 }  // namespace px
 
-#define PX_VK(call)                                          \
-  do {                                                       \
-    VkResult px_vk_r_ = (call);                              \
+#define PX_VK(call)                                                    \
+  do {                                                                 \
+    VkResult px_vk_r_ = (call);                                        \
     if (px_vk_r_ != VK_SUCCESS) throw ::px::GpuError(#call, px_vk_r_); \
   } while (0)

@@ -85,7 +85,9 @@ struct Writer {
     for (size_t i = 0; i < n; ++i) buf.push_back(i < s.size() ? uint8_t(s[i]) : 0);
   }
   template <class T>
-  void put_at(size_t at, T v) { std::memcpy(buf.data() + at, &v, sizeof(T)); }
+  void put_at(size_t at, T v) {
+    std::memcpy(buf.data() + at, &v, sizeof(T));
+  }
 };
 
 void save_bytes(const std::string& path, const std::vector<uint8_t>& bytes);

@@ -58,15 +58,17 @@ bool parse_intrinsics(const json& j, const std::string& path, Intrinsics& k) {
   if (j.contains("fl_y")) k.fy = num(j, path, "fl_y"), any = true;
   if (j.contains("cx")) k.cx = num(j, path, "cx"), any = true;
   if (j.contains("cy")) k.cy = num(j, path, "cy"), any = true;
-  for (auto [name, dst] : {std::pair{"k1", &k.dist.k1}, {"k2", &k.dist.k2}, {"k3", &k.dist.k3},
-                           {"p1", &k.dist.p1}, {"p2", &k.dist.p2}}) {
+  for (auto [name, dst] : {std::pair{"k1", &k.dist.k1},
+                           {"k2", &k.dist.k2},
+                           {"k3", &k.dist.k3},
+                           {"p1", &k.dist.p1},
+                           {"p2", &k.dist.p2}}) {
     if (j.contains(name)) *dst = num(j, path, name), any = true;
   }
   return any;
 }
 
-void image_size(const std::string& path, const std::string& root, const std::string& name, int& w,
-                int& h) {
+void image_size(const std::string& path, const std::string& root, const std::string& name, int& w, int& h) {
   std::vector<std::string> tries = {name, name + ".png", name + ".jpg"};
   for (auto& t : tries) {
     fs::path p = fs::path(root) / t;
@@ -183,8 +185,8 @@ struct Model {
   const char* name;
   int params;
 };
-constexpr Model kModels[] = {{0, "SIMPLE_PINHOLE", 3}, {1, "PINHOLE", 4}, {2, "SIMPLE_RADIAL", 4},
-                             {3, "RADIAL", 5},         {4, "OPENCV", 8}};
+constexpr Model kModels[] = {
+    {0, "SIMPLE_PINHOLE", 3}, {1, "PINHOLE", 4}, {2, "SIMPLE_RADIAL", 4}, {3, "RADIAL", 5}, {4, "OPENCV", 8}};
 
 const Model* model_by_name(const std::string& n) {
   for (auto& m : kModels)
@@ -202,10 +204,18 @@ Intrinsics from_params(const Model& m, int w, int h, const std::vector<double>& 
   k.width = w;
   k.height = h;
   switch (m.id) {
-    case 0: k.fx = k.fy = p[0], k.cx = p[1], k.cy = p[2]; break;
-    case 1: k.fx = p[0], k.fy = p[1], k.cx = p[2], k.cy = p[3]; break;
-    case 2: k.fx = k.fy = p[0], k.cx = p[1], k.cy = p[2], k.dist.k1 = p[3]; break;
-    case 3: k.fx = k.fy = p[0], k.cx = p[1], k.cy = p[2], k.dist.k1 = p[3], k.dist.k2 = p[4]; break;
+    case 0:
+      k.fx = k.fy = p[0], k.cx = p[1], k.cy = p[2];
+      break;
+    case 1:
+      k.fx = p[0], k.fy = p[1], k.cx = p[2], k.cy = p[3];
+      break;
+    case 2:
+      k.fx = k.fy = p[0], k.cx = p[1], k.cy = p[2], k.dist.k1 = p[3];
+      break;
+    case 3:
+      k.fx = k.fy = p[0], k.cx = p[1], k.cy = p[2], k.dist.k1 = p[3], k.dist.k2 = p[4];
+      break;
     case 4:
       k.fx = p[0], k.fy = p[1], k.cx = p[2], k.cy = p[3];
       k.dist.k1 = p[4], k.dist.k2 = p[5], k.dist.p1 = p[6], k.dist.p2 = p[7];
@@ -250,12 +260,14 @@ CameraSet read_colmap_text(const std::string& dir) {
     int id, w, h;
     std::string model;
     std::string where = "line " + std::to_string(ln);
-    if (!(ss >> id >> model >> w >> h)) fail(cpath, where + ": expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]");
+    if (!(ss >> id >> model >> w >> h))
+      fail(cpath, where + ": expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]");
     const Model* m = model_by_name(model);
     if (!m) fail(cpath, where + ": MODEL: unsupported camera model " + model);
     std::vector<double> p(size_t(m->params));
     for (auto& x : p)
-      if (!(ss >> x)) fail(cpath, where + ": PARAMS: expected " + std::to_string(m->params) + " numbers for " + model);
+      if (!(ss >> x))
+        fail(cpath, where + ": PARAMS: expected " + std::to_string(m->params) + " numbers for " + model);
     cam_index[id] = int(set.intrinsics.size());
     set.intrinsics.push_back(from_params(*m, w, h, p));
   }
@@ -272,7 +284,8 @@ CameraSet read_colmap_text(const std::string& dir) {
     if (!(ss >> id >> qw >> qx >> qy >> qz >> tx >> ty >> tz >> cam >> name))
       fail(ipath, where + ": expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
     auto it = cam_index.find(cam);
-    if (it == cam_index.end()) fail(ipath, where + ": CAMERA_ID: " + std::to_string(cam) + " not in cameras.txt");
+    if (it == cam_index.end())
+      fail(ipath, where + ": CAMERA_ID: " + std::to_string(cam) + " not in cameras.txt");
     CameraView v;
     v.id = id;
     v.name = name;
@@ -286,7 +299,8 @@ CameraSet read_colmap_text(const std::string& dir) {
       double b[7];
       int c;
       std::string nm;
-      bool image_like = bool(s2 >> a >> b[0] >> b[1] >> b[2] >> b[3] >> b[4] >> b[5] >> b[6] >> c >> nm) && !(s2 >> nm);
+      bool image_like =
+          bool(s2 >> a >> b[0] >> b[1] >> b[2] >> b[3] >> b[4] >> b[5] >> b[6] >> c >> nm) && !(s2 >> nm);
       if (!image_like) ++i;
     }
   }
@@ -447,17 +461,19 @@ void write_colmap_text(const std::string& dir, const CameraSet& set,
       if (!f) fail(p.string(), "write failed");
     });
   };
-  std::string cams = "# Camera list with one line of data per camera:\n"
-                     "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n";
+  std::string cams =
+      "# Camera list with one line of data per camera:\n"
+      "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n";
   cams += strf("# Number of cameras: %zu\n", set.intrinsics.size());
   for (size_t i = 0; i < set.intrinsics.size(); ++i) {
     const Intrinsics& k = set.intrinsics[i];
     if (k.dist.k3 != 0) log::warn("%s: k3 is dropped by COLMAP's OPENCV model", dir.c_str());
     if (k.dist.any())
-      cams += strf("%zu OPENCV %d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n", i + 1, k.width, k.height,
-                   k.fx, k.fy, k.cx, k.cy, k.dist.k1, k.dist.k2, k.dist.p1, k.dist.p2);
+      cams += strf("%zu OPENCV %d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n", i + 1, k.width,
+                   k.height, k.fx, k.fy, k.cx, k.cy, k.dist.k1, k.dist.k2, k.dist.p1, k.dist.p2);
     else
-      cams += strf("%zu PINHOLE %d %d %.17g %.17g %.17g %.17g\n", i + 1, k.width, k.height, k.fx, k.fy, k.cx, k.cy);
+      cams += strf("%zu PINHOLE %d %d %.17g %.17g %.17g %.17g\n", i + 1, k.width, k.height, k.fx, k.fy, k.cx,
+                   k.cy);
   }
   put("cameras.txt", cams);
   // Per-view 2D observations, in point order.
@@ -469,9 +485,10 @@ void write_colmap_text(const std::string& dir, const CameraSet& set,
       point_tracks[p].emplace_back(o.view, pv.size());
       pv.emplace_back(p, &o);
     }
-  std::string imgs = "# Image list with two lines of data per image:\n"
-                     "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
-                     "#   POINTS2D[] as (X, Y, POINT3D_ID)\n";
+  std::string imgs =
+      "# Image list with two lines of data per image:\n"
+      "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
+      "#   POINTS2D[] as (X, Y, POINT3D_ID)\n";
   imgs += strf("# Number of images: %zu\n", set.views.size());
   for (size_t i = 0; i < set.views.size(); ++i) {
     const CameraView& v = set.views[i];
@@ -480,20 +497,22 @@ void write_colmap_text(const std::string& dir, const CameraSet& set,
     q.normalize();
     if (q.w() < 0) q.coeffs() *= -1;
     Eigen::Vector3d t = w2c.topRightCorner<3, 1>();
-    imgs += strf("%zu %.17g %.17g %.17g %.17g %.17g %.17g %.17g %d %s\n", i + 1, q.w(), q.x(), q.y(), q.z(), t.x(),
-                 t.y(), t.z(), v.intrinsics + 1, v.name.c_str());
+    imgs += strf("%zu %.17g %.17g %.17g %.17g %.17g %.17g %.17g %d %s\n", i + 1, q.w(), q.x(), q.y(), q.z(),
+                 t.x(), t.y(), t.z(), v.intrinsics + 1, v.name.c_str());
     std::string pts;
-    for (auto& [p, o] : per_view[i]) pts += strf("%s%.6f %.6f %zu", pts.empty() ? "" : " ", o->x, o->y, p + 1);
+    for (auto& [p, o] : per_view[i])
+      pts += strf("%s%.6f %.6f %zu", pts.empty() ? "" : " ", o->x, o->y, p + 1);
     imgs += pts + "\n";
   }
   put("images.txt", imgs);
-  std::string p3 = "# 3D point list with one line of data per point:\n"
-                   "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n";
+  std::string p3 =
+      "# 3D point list with one line of data per point:\n"
+      "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n";
   p3 += strf("# Number of points: %zu\n", set.points.size());
   for (size_t p = 0; p < set.points.size(); ++p) {
     const Point3& pt = set.points[p];
-    p3 += strf("%zu %.9g %.9g %.9g %d %d %d %.6g", p + 1, pt.xyz.x(), pt.xyz.y(), pt.xyz.z(), pt.rgb[0], pt.rgb[1],
-               pt.rgb[2], pt.error);
+    p3 += strf("%zu %.9g %.9g %.9g %d %d %d %.6g", p + 1, pt.xyz.x(), pt.xyz.y(), pt.xyz.z(), pt.rgb[0],
+               pt.rgb[1], pt.rgb[2], pt.error);
     for (auto& [view, idx2] : point_tracks[p]) p3 += strf(" %d %zu", view + 1, idx2);
     p3 += "\n";
   }

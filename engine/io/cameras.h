@@ -33,10 +33,10 @@ struct Intrinsics {
 };
 
 struct CameraView {
-  std::string name;      // image path as stored in the file (relative to CameraSet::root)
-  int intrinsics = 0;    // index into CameraSet::intrinsics
+  std::string name;    // image path as stored in the file (relative to CameraSet::root)
+  int intrinsics = 0;  // index into CameraSet::intrinsics
   Eigen::Matrix4d c2w = Eigen::Matrix4d::Identity();  // camera-to-world, OpenCV axes
-  int id = 0;            // COLMAP IMAGE_ID, or the frame index for transforms.json
+  int id = 0;  // COLMAP IMAGE_ID, or the frame index for transforms.json
 };
 
 struct Point3 {
@@ -53,7 +53,7 @@ struct CameraSet {
   // instant-ngp scene normalisation, kept as read (defaults when absent).
   // has_scale/has_offset say whether the file gave them (instant-ngp's own
   // defaults when absent are scale 0.33, offset (0.5, 0.5, 0.5)).
-  double aabb_scale = 0;       // 0 = absent
+  double aabb_scale = 0;  // 0 = absent
   double scale = 1;
   bool has_scale = false, has_offset = false;
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();

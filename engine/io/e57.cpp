@@ -67,7 +67,8 @@ std::unique_ptr<Node> to_node(const tinyxml2::XMLElement& e) {
   std::string nm = e.Name();
   auto colon = nm.find(':');
   node->name = colon == std::string::npos ? nm : nm.substr(colon + 1);
-  for (const tinyxml2::XMLAttribute* a = e.FirstAttribute(); a; a = a->Next()) node->attr[a->Name()] = a->Value();
+  for (const tinyxml2::XMLAttribute* a = e.FirstAttribute(); a; a = a->Next())
+    node->attr[a->Name()] = a->Value();
   for (const tinyxml2::XMLNode* c = e.FirstChild(); c; c = c->NextSibling()) {
     if (const tinyxml2::XMLText* t = c->ToText()) node->text += t->Value();
     else if (const tinyxml2::XMLElement* k = c->ToElement()) node->kids.push_back(to_node(*k));
@@ -77,7 +78,8 @@ std::unique_ptr<Node> to_node(const tinyxml2::XMLElement& e) {
 
 std::unique_ptr<Node> parse_xml(const std::string& path, const char* p, size_t n) {
   tinyxml2::XMLDocument doc;
-  if (doc.Parse(p, n) != tinyxml2::XML_SUCCESS) fail(path, strf("xml: %s at line %d", doc.ErrorName(), doc.ErrorLineNum()));
+  if (doc.Parse(p, n) != tinyxml2::XML_SUCCESS)
+    fail(path, strf("xml: %s at line %d", doc.ErrorName(), doc.ErrorLineNum()));
   const tinyxml2::XMLElement* root = doc.RootElement();
   if (!root) fail(path, "xml: no root element");
   return to_node(*root);
@@ -124,7 +126,8 @@ struct Stream {
     uint64_t raw = 0;
     if (bits) {
       uint64_t bit = uint64_t(i) * bits;
-      if ((bit + bits + 7) / 8 > bytes.size()) fail(path, "points: " + name + ": bytestream shorter than recordCount");
+      if ((bit + bits + 7) / 8 > bytes.size())
+        fail(path, "points: " + name + ": bytestream shorter than recordCount");
       for (int b = 0; b < bits; ++b, ++bit) raw |= uint64_t((bytes[bit >> 3] >> (bit & 7)) & 1) << b;
     }
     return (min + double(raw)) * scale + offset;
@@ -135,7 +138,8 @@ struct Stream {
 
 PointCloud read_e57(const std::string& path) {
   auto file = read_file(path);
-  if (file.size() < 48 || std::memcmp(file.data(), "ASTM-E57", 8)) fail(path, "header: signature is not ASTM-E57");
+  if (file.size() < 48 || std::memcmp(file.data(), "ASTM-E57", 8))
+    fail(path, "header: signature is not ASTM-E57");
   Reader h{file.data(), file.size(), 8, path};
   uint32_t major = h.get<uint32_t>("header: version");
   h.get<uint32_t>("header: version");
@@ -145,19 +149,24 @@ PointCloud read_e57(const std::string& path) {
   uint64_t page = h.get<uint64_t>("header: page size");
   if (major != 1) fail(path, strf("header: version %u is not 1", major));
   if (page != kPage) fail(path, strf("header: page size %llu is not 1024", (unsigned long long)page));
-  if (phys_len != file.size()) fail(path, strf("header: physical length %llu != file size %zu (truncated?)", (unsigned long long)phys_len, file.size()));
+  if (phys_len != file.size())
+    fail(path, strf("header: physical length %llu != file size %zu (truncated?)",
+                    (unsigned long long)phys_len, file.size()));
   if (file.size() % kPage) fail(path, "file size is not a whole number of 1024-byte pages");
   size_t pages = file.size() / kPage;
   std::vector<uint8_t> log(pages * kPayload);
   for (size_t p = 0; p < pages; ++p) {
     const uint8_t* pg = file.data() + p * kPage;
-    uint32_t want = (uint32_t(pg[1020]) << 24) | (uint32_t(pg[1021]) << 16) | (uint32_t(pg[1022]) << 8) | pg[1023];
+    uint32_t want =
+        (uint32_t(pg[1020]) << 24) | (uint32_t(pg[1021]) << 16) | (uint32_t(pg[1022]) << 8) | pg[1023];
     uint32_t got = crc32c(pg, kPayload);
-    if (got != want) fail(path, strf("page %zu: CRC-32C mismatch (stored %08x, computed %08x)", p, want, got));
+    if (got != want)
+      fail(path, strf("page %zu: CRC-32C mismatch (stored %08x, computed %08x)", p, want, got));
     std::memcpy(log.data() + p * kPayload, pg, kPayload);
   }
   uint64_t xl = logical_of(xml_off);
-  if (xl > log.size() || log.size() - xl < xml_len) fail(path, "header: xml section lies past the end of the file");
+  if (xl > log.size() || log.size() - xl < xml_len)
+    fail(path, "header: xml section lies past the end of the file");
   auto root = parse_xml(path, reinterpret_cast<const char*>(log.data() + xl), xml_len);
   const Node* data3d = root->child("data3D");
   if (!data3d) fail(path, "xml: data3D: missing");
@@ -167,7 +176,8 @@ PointCloud read_e57(const std::string& path) {
   bool any_color = false, any_int = false;
   for (auto& scan : data3d->kids) {
     const Node* pts = scan->child("points");
-    if (!pts || pts->type() != "CompressedVector") fail(path, "xml: data3D/" + scan->name + "/points: missing CompressedVector");
+    if (!pts || pts->type() != "CompressedVector")
+      fail(path, "xml: data3D/" + scan->name + "/points: missing CompressedVector");
     uint64_t count = uint64_t(attr_num(path, *pts, "recordCount", 0));
     uint64_t off = uint64_t(attr_num(path, *pts, "fileOffset", 0));
     const Node* proto = pts->child("prototype");
@@ -183,7 +193,8 @@ PointCloud read_e57(const std::string& path) {
         s.kind = it != f->attr.end() && it->second == "single" ? Stream::f32 : Stream::f64;
       } else if (t == "Integer" || t == "ScaledInteger") {
         s.kind = Stream::integer;
-        double mn = attr_num(path, *f, "minimum", -9.2233720368547758e18), mx = attr_num(path, *f, "maximum", 9.2233720368547758e18);
+        double mn = attr_num(path, *f, "minimum", -9.2233720368547758e18),
+               mx = attr_num(path, *f, "maximum", 9.2233720368547758e18);
         if (mx < mn) fail(path, "xml: prototype/" + s.name + ": maximum < minimum");
         s.min = mn;
         double range = mx - mn;
@@ -202,7 +213,8 @@ PointCloud read_e57(const std::string& path) {
     uint64_t sec = logical_of(off);
     Reader r{log.data(), log.size(), 0, path};
     r.seek(sec, "points: section header");
-    if (r.get<uint8_t>("points: section id") != 1) fail(path, "points: section id is not 1 (CompressedVector)");
+    if (r.get<uint8_t>("points: section id") != 1)
+      fail(path, "points: section id is not 1 (CompressedVector)");
     r.skip(7, "points: section header");
     uint64_t sec_len = r.get<uint64_t>("points: section length");
     uint64_t data_phys = r.get<uint64_t>("points: data offset");
@@ -217,7 +229,9 @@ PointCloud read_e57(const std::string& path) {
       if (start + len > sec_end) fail(path, "points: packet runs past the section end");
       if (type == 1) {
         uint16_t nstreams = r.get<uint16_t>("points: bytestream count");
-        if (nstreams != st.size()) fail(path, strf("points: packet has %u bytestreams, prototype has %zu fields", nstreams, st.size()));
+        if (nstreams != st.size())
+          fail(path,
+               strf("points: packet has %u bytestreams, prototype has %zu fields", nstreams, st.size()));
         std::vector<uint16_t> lens(nstreams);
         for (auto& l : lens) l = r.get<uint16_t>("points: bytestream length");
         for (size_t k = 0; k < nstreams; ++k) {
@@ -239,7 +253,8 @@ PointCloud read_e57(const std::string& path) {
     int cx = idx("cartesianX"), cy = idx("cartesianY"), cz = idx("cartesianZ");
     int sr = idx("sphericalRange"), sa = idx("sphericalAzimuth"), se = idx("sphericalElevation");
     bool cart = cx >= 0 && cy >= 0 && cz >= 0;
-    if (!cart && !(sr >= 0 && sa >= 0 && se >= 0)) fail(path, "xml: prototype: neither cartesianX/Y/Z nor sphericalRange/Azimuth/Elevation");
+    if (!cart && !(sr >= 0 && sa >= 0 && se >= 0))
+      fail(path, "xml: prototype: neither cartesianX/Y/Z nor sphericalRange/Azimuth/Elevation");
     int inv = idx(cart ? "cartesianInvalidState" : "sphericalInvalidState");
     int cr = idx("colorRed"), cg = idx("colorGreen"), cb = idx("colorBlue"), in = idx("intensity");
     // Colour normalisation: colorLimits when given, else the field's own range.
@@ -263,10 +278,15 @@ PointCloud read_e57(const std::string& path) {
     Eigen::Vector3d t = Eigen::Vector3d::Zero();
     if (const Node* pose = scan->child("pose")) {
       if (const Node* rot = pose->child("rotation"))
-        q = Eigen::Quaterniond(num(path, rot->child("w"), "pose/rotation/w", 1), num(path, rot->child("x"), "pose/rotation/x", 0),
-                               num(path, rot->child("y"), "pose/rotation/y", 0), num(path, rot->child("z"), "pose/rotation/z", 0)).normalized();
+        q = Eigen::Quaterniond(num(path, rot->child("w"), "pose/rotation/w", 1),
+                               num(path, rot->child("x"), "pose/rotation/x", 0),
+                               num(path, rot->child("y"), "pose/rotation/y", 0),
+                               num(path, rot->child("z"), "pose/rotation/z", 0))
+                .normalized();
       if (const Node* tr = pose->child("translation"))
-        t = {num(path, tr->child("x"), "pose/translation/x", 0), num(path, tr->child("y"), "pose/translation/y", 0), num(path, tr->child("z"), "pose/translation/z", 0)};
+        t = {num(path, tr->child("x"), "pose/translation/x", 0),
+             num(path, tr->child("y"), "pose/translation/y", 0),
+             num(path, tr->child("z"), "pose/translation/z", 0)};
     }
     Eigen::Matrix3d R = q.toRotationMatrix();
     bool col = cr >= 0 && cg >= 0 && cb >= 0;
@@ -282,7 +302,8 @@ PointCloud read_e57(const std::string& path) {
       if (cart) {
         p = {st[size_t(cx)].value(i, path), st[size_t(cy)].value(i, path), st[size_t(cz)].value(i, path)};
       } else {
-        double rr = st[size_t(sr)].value(i, path), az = st[size_t(sa)].value(i, path), el = st[size_t(se)].value(i, path);
+        double rr = st[size_t(sr)].value(i, path), az = st[size_t(sa)].value(i, path),
+               el = st[size_t(se)].value(i, path);
         p = {rr * std::cos(el) * std::cos(az), rr * std::cos(el) * std::sin(az), rr * std::sin(el)};
       }
       pc.positions.push_back(R * p + t);
@@ -290,7 +311,8 @@ PointCloud read_e57(const std::string& path) {
         Eigen::Vector3f c = Eigen::Vector3f::Zero();
         if (col) {
           int ks[3] = {cr, cg, cb};
-          for (int k = 0; k < 3; ++k) c[k] = float((st[size_t(ks[k])].value(i, path) - c0[k]) / (c1[k] - c0[k]));
+          for (int k = 0; k < 3; ++k)
+            c[k] = float((st[size_t(ks[k])].value(i, path) - c0[k]) / (c1[k] - c0[k]));
         }
         pc.colors.push_back(c);
       }
@@ -346,9 +368,15 @@ void write_e57(const std::string& path, const PointCloud& pc) {
 
   auto [lo, hi] = pc.bounds();
   std::mt19937_64 rng(std::random_device{}());
-  auto guid = [&] { return strf("{%08llX-%04llX-%04llX-%04llX-%012llX}", (unsigned long long)(rng() & 0xffffffff), (unsigned long long)(rng() & 0xffff),
-                                (unsigned long long)((rng() & 0x0fff) | 0x4000), (unsigned long long)((rng() & 0x3fff) | 0x8000), (unsigned long long)(rng() & 0xffffffffffffULL)); };
-  std::string x = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<e57Root type=\"Structure\" xmlns=\"http://www.astm.org/COMMIT/E57/2010-e57-v1.0\">\n";
+  auto guid = [&] {
+    return strf("{%08llX-%04llX-%04llX-%04llX-%012llX}", (unsigned long long)(rng() & 0xffffffff),
+                (unsigned long long)(rng() & 0xffff), (unsigned long long)((rng() & 0x0fff) | 0x4000),
+                (unsigned long long)((rng() & 0x3fff) | 0x8000),
+                (unsigned long long)(rng() & 0xffffffffffffULL));
+  };
+  std::string x =
+      "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<e57Root type=\"Structure\" "
+      "xmlns=\"http://www.astm.org/COMMIT/E57/2010-e57-v1.0\">\n";
   x += "<formatName type=\"String\"><![CDATA[ASTM E57 3D Imaging Data File]]></formatName>\n";
   x += "<guid type=\"String\"><![CDATA[" + guid() + "]]></guid>\n";
   x += "<versionMajor type=\"Integer\">1</versionMajor>\n<versionMinor type=\"Integer\">0</versionMinor>\n";
@@ -360,21 +388,30 @@ void write_e57(const std::string& path, const PointCloud& pc) {
     x += "<cartesianBounds type=\"Structure\">";
     const char* ax[3] = {"x", "y", "z"};
     for (int k = 0; k < 3; ++k)
-      x += strf("<%sMinimum type=\"Float\">%.17g</%sMinimum><%sMaximum type=\"Float\">%.17g</%sMaximum>", ax[k], lo[k], ax[k], ax[k], hi[k], ax[k]);
+      x += strf("<%sMinimum type=\"Float\">%.17g</%sMinimum><%sMaximum type=\"Float\">%.17g</%sMaximum>",
+                ax[k], lo[k], ax[k], ax[k], hi[k], ax[k]);
     x += "</cartesianBounds>\n";
   }
   if (col) {
     x += "<colorLimits type=\"Structure\">";
     for (const char* c : {"Red", "Green", "Blue"})
-      x += strf("<color%sMinimum type=\"Integer\">0</color%sMinimum><color%sMaximum type=\"Integer\">255</color%sMaximum>", c, c, c, c);
+      x += strf(
+          "<color%sMinimum type=\"Integer\">0</color%sMinimum><color%sMaximum "
+          "type=\"Integer\">255</color%sMaximum>",
+          c, c, c, c);
     x += "</colorLimits>\n";
   }
-  x += strf("<points type=\"CompressedVector\" fileOffset=\"%llu\" recordCount=\"%zu\">\n<prototype type=\"Structure\">\n", (unsigned long long)physical_of(sec), n);
+  x += strf(
+      "<points type=\"CompressedVector\" fileOffset=\"%llu\" recordCount=\"%zu\">\n<prototype "
+      "type=\"Structure\">\n",
+      (unsigned long long)physical_of(sec), n);
   for (const char* c : {"cartesianX", "cartesianY", "cartesianZ"}) x += strf("<%s type=\"Float\"/>\n", c);
   if (col)
-    for (const char* c : {"colorRed", "colorGreen", "colorBlue"}) x += strf("<%s type=\"Integer\" minimum=\"0\" maximum=\"255\"/>\n", c);
+    for (const char* c : {"colorRed", "colorGreen", "colorBlue"})
+      x += strf("<%s type=\"Integer\" minimum=\"0\" maximum=\"255\"/>\n", c);
   if (in) x += "<intensity type=\"Float\" precision=\"single\"/>\n";
-  x += "</prototype>\n<codecs type=\"Vector\" allowHeterogeneousChildren=\"1\"></codecs>\n</points>\n</vectorChild>\n</data3D>\n";
+  x += "</prototype>\n<codecs type=\"Vector\" "
+       "allowHeterogeneousChildren=\"1\"></codecs>\n</points>\n</vectorChild>\n</data3D>\n";
   x += "<images2D type=\"Vector\" allowHeterogeneousChildren=\"1\"></images2D>\n</e57Root>\n";
   size_t xml_at = L.buf.size();
   L.buf.insert(L.buf.end(), x.begin(), x.end());
@@ -392,7 +429,8 @@ void write_e57(const std::string& path, const PointCloud& pc) {
     uint8_t* pg = out.data() + p * kPage;
     std::memcpy(pg, L.buf.data() + p * kPayload, kPayload);
     uint32_t c = crc32c(pg, kPayload);
-    pg[1020] = uint8_t(c >> 24), pg[1021] = uint8_t(c >> 16), pg[1022] = uint8_t(c >> 8), pg[1023] = uint8_t(c);
+    pg[1020] = uint8_t(c >> 24), pg[1021] = uint8_t(c >> 16), pg[1022] = uint8_t(c >> 8),
+    pg[1023] = uint8_t(c);
   }
   detail::save_bytes(path, out);
 }

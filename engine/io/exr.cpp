@@ -34,10 +34,11 @@ ImageF read_exr(const std::string& path) {
     int c = int(names.size());
     ImageF im(w, h, c);
     Imf::FrameBuffer fb;
-    char* base = reinterpret_cast<char*>(im.data()) - (size_t(dw.min.x) + size_t(dw.min.y) * w) * c * sizeof(float);
+    char* base =
+        reinterpret_cast<char*>(im.data()) - (size_t(dw.min.x) + size_t(dw.min.y) * w) * c * sizeof(float);
     for (int i = 0; i < c; ++i)
-      fb.insert(names[i], Imf::Slice(Imf::FLOAT, base + i * sizeof(float), sizeof(float) * c,
-                                     sizeof(float) * c * w));
+      fb.insert(names[i],
+                Imf::Slice(Imf::FLOAT, base + i * sizeof(float), sizeof(float) * c, sizeof(float) * c * w));
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
     return im;
@@ -62,7 +63,7 @@ void write_exr(const std::string& path, const ImageF& im) {
       char* base = const_cast<char*>(reinterpret_cast<const char*>(im.data()));
       for (int i = 0; i < c; ++i)
         fb.insert(kNames[c - 1][i], Imf::Slice(Imf::FLOAT, base + i * sizeof(float), sizeof(float) * c,
-                                              sizeof(float) * im.stride()));
+                                               sizeof(float) * im.stride()));
       file.setFrameBuffer(fb);
       file.writePixels(im.height());
     } catch (const std::exception& e) {

@@ -87,8 +87,7 @@ ImageF read_image_f(const std::string& path) {
 void write_png(const std::string& path, const ImageU8& im) {
   check_channels(path, im.channels());
   write_atomic(path, [&](const std::filesystem::path& tmp) {
-    if (!stbi_write_png(tmp.c_str(), im.width(), im.height(), im.channels(), im.data(),
-                        int(im.stride())))
+    if (!stbi_write_png(tmp.c_str(), im.width(), im.height(), im.channels(), im.data(), int(im.stride())))
       fail(path, "cannot write PNG");
   });
 }
@@ -225,7 +224,8 @@ void write_pfm(const std::string& path, const ImageF& im) {
   if (im.channels() != 1 && im.channels() != 3) fail(path, "channels: PFM holds 1 or 3");
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
-    f << (im.channels() == 1 ? "Pf" : "PF") << "\n" << im.width() << " " << im.height() << "\n"
+    f << (im.channels() == 1 ? "Pf" : "PF") << "\n"
+      << im.width() << " " << im.height() << "\n"
       << (std::endian::native == std::endian::little ? "-1.0" : "1.0") << "\n";
     for (int y = im.height() - 1; y >= 0; --y)
       f.write(reinterpret_cast<const char*>(im.row(y)), std::streamsize(4) * im.width() * im.channels());

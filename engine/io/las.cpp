@@ -32,16 +32,50 @@ int extra_type_size(int t) {
 
 double extra_value(const uint8_t* p, int t) {
   switch (t) {
-    case 1: return *p;
-    case 2: return int8_t(*p);
-    case 3: { uint16_t v; std::memcpy(&v, p, 2); return v; }
-    case 4: { int16_t v; std::memcpy(&v, p, 2); return v; }
-    case 5: { uint32_t v; std::memcpy(&v, p, 4); return v; }
-    case 6: { int32_t v; std::memcpy(&v, p, 4); return v; }
-    case 7: { uint64_t v; std::memcpy(&v, p, 8); return double(v); }
-    case 8: { int64_t v; std::memcpy(&v, p, 8); return double(v); }
-    case 9: { float v; std::memcpy(&v, p, 4); return v; }
-    default: { double v; std::memcpy(&v, p, 8); return v; }
+    case 1:
+      return *p;
+    case 2:
+      return int8_t(*p);
+    case 3: {
+      uint16_t v;
+      std::memcpy(&v, p, 2);
+      return v;
+    }
+    case 4: {
+      int16_t v;
+      std::memcpy(&v, p, 2);
+      return v;
+    }
+    case 5: {
+      uint32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case 6: {
+      int32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case 7: {
+      uint64_t v;
+      std::memcpy(&v, p, 8);
+      return double(v);
+    }
+    case 8: {
+      int64_t v;
+      std::memcpy(&v, p, 8);
+      return double(v);
+    }
+    case 9: {
+      float v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    default: {
+      double v;
+      std::memcpy(&v, p, 8);
+      return v;
+    }
   }
 }
 
@@ -72,7 +106,8 @@ void parse_extra_vlr(Reader& r, size_t len, std::vector<Extra>& out) {
       int dim = (type - 1) / 10 + 1, base_t = (type - 1) % 10 + 1;
       e.size = dim * extra_type_size(base_t);
       for (int d = 0; d < dim; ++d) {
-        Extra c{name + "_" + std::to_string(d), base_t, extra_type_size(base_t), off + d * extra_type_size(base_t)};
+        Extra c{name + "_" + std::to_string(d), base_t, extra_type_size(base_t),
+                off + d * extra_type_size(base_t)};
         out.push_back(c);
       }
       off += e.size;
@@ -94,7 +129,8 @@ PointCloud read_las(const std::string& path, LasInfo* info_out) {
   LasInfo info;
   info.version_major = r.get_at<uint8_t>(24, "header: version");
   info.version_minor = r.get_at<uint8_t>(25, "header: version");
-  if (info.version_major != 1 || info.version_minor > 4) fail(path, strf("header: version %d.%d is not LAS 1.0-1.4", info.version_major, info.version_minor));
+  if (info.version_major != 1 || info.version_minor > 4)
+    fail(path, strf("header: version %d.%d is not LAS 1.0-1.4", info.version_major, info.version_minor));
   uint16_t header_size = r.get_at<uint16_t>(94, "header: header size");
   uint32_t data_offset = r.get_at<uint32_t>(96, "header: offset to point data");
   info.vlr_count = int(r.get_at<uint32_t>(100, "header: number of VLRs"));
@@ -116,10 +152,13 @@ PointCloud read_las(const std::string& path, LasInfo* info_out) {
     if (n64) info.point_count = n64;
   }
   int std_len = kRecord[info.point_format];
-  if (info.record_length < std_len) fail(path, strf("header: point record length %d < %d for format %d", info.record_length, std_len, info.point_format));
+  if (info.record_length < std_len)
+    fail(path, strf("header: point record length %d < %d for format %d", info.record_length, std_len,
+                    info.point_format));
   info.extra_bytes = info.record_length - std_len;
   for (int k = 0; k < 3; ++k)
-    if (!(info.scale[k] != 0) || !std::isfinite(info.scale[k])) fail(path, "header: scale factor is zero or not finite");
+    if (!(info.scale[k] != 0) || !std::isfinite(info.scale[k]))
+      fail(path, "header: scale factor is zero or not finite");
 
   // VLRs (after the header) and EVLRs (after the points): only extra-bytes descriptors matter here.
   std::vector<Extra> extras;
@@ -147,11 +186,15 @@ PointCloud read_las(const std::string& path, LasInfo* info_out) {
       r.pos += len;
     }
   }
-  extras.erase(std::remove_if(extras.begin(), extras.end(), [&](const Extra& e) { return e.type == 0 || e.offset + e.size > info.extra_bytes; }), extras.end());
+  extras.erase(
+      std::remove_if(extras.begin(), extras.end(),
+                     [&](const Extra& e) { return e.type == 0 || e.offset + e.size > info.extra_bytes; }),
+      extras.end());
 
   if (data_offset > bytes.size()) fail(path, "header: offset to point data is past the end");
   if ((bytes.size() - data_offset) / info.record_length < info.point_count)
-    fail(path, strf("points: truncated: %llu records of %d bytes need %llu bytes, %zu present", (unsigned long long)info.point_count, info.record_length,
+    fail(path, strf("points: truncated: %llu records of %d bytes need %llu bytes, %zu present",
+                    (unsigned long long)info.point_count, info.record_length,
                     (unsigned long long)(info.point_count * info.record_length), bytes.size() - data_offset));
 
   size_t n = info.point_count;
@@ -163,7 +206,9 @@ PointCloud read_las(const std::string& path, LasInfo* info_out) {
   PointCloud pc;
   pc.positions.resize(n);
   pc.intensity.resize(n);
-  auto add = [&](const char* name) { return &pc.fields.emplace_back(ScalarField{name, std::vector<double>(n)}).values; };
+  auto add = [&](const char* name) {
+    return &pc.fields.emplace_back(ScalarField{name, std::vector<double>(n)}).values;
+  };
   pc.fields.reserve(10 + extras.size());
   auto* cls = add("classification");
   auto* ret = add("return_number");
@@ -179,7 +224,11 @@ PointCloud read_las(const std::string& path, LasInfo* info_out) {
   uint16_t max_rgb = 0;
   for (size_t i = 0; i < n; ++i) {
     const uint8_t* p = bytes.data() + data_offset + i * info.record_length;
-    auto u16 = [&](int o) { uint16_t v; std::memcpy(&v, p + o, 2); return v; };
+    auto u16 = [&](int o) {
+      uint16_t v;
+      std::memcpy(&v, p + o, 2);
+      return v;
+    };
     int32_t xyz[3];
     std::memcpy(xyz, p, 12);
     for (int k = 0; k < 3; ++k) pc.positions[i][k] = xyz[k] * info.scale[k] + info.offset[k];
@@ -208,7 +257,8 @@ PointCloud read_las(const std::string& path, LasInfo* info_out) {
     }
     if (nir) (*nir)[i] = u16(36);
     for (size_t e = 0; e < extras.size(); ++e)
-      (*ex[e])[i] = extra_value(p + std_len + extras[e].offset, extras[e].type) * extras[e].scale + extras[e].add;
+      (*ex[e])[i] =
+          extra_value(p + std_len + extras[e].offset, extras[e].type) * extras[e].scale + extras[e].add;
   }
   // The spec asks for 16-bit colour, but many writers store 8-bit values; scale those by 255.
   float cs = max_rgb <= 255 ? 1.f / 255.f : 1.f / 65535.f;
@@ -225,14 +275,18 @@ void write_las(const std::string& path, const PointCloud& pc, double scale) {
   if (!pc.empty() && !lo.allFinite()) fail(path, "positions: LAS cannot store non-finite coordinates");
   Eigen::Vector3d offset = pc.empty() ? Eigen::Vector3d::Zero() : Eigen::Vector3d(lo.array().floor());
   for (int k = 0; k < 3; ++k)
-    if (!pc.empty() && (hi[k] - offset[k]) / scale > 2147483647.0) fail(path, strf("positions: extent %.1f does not fit int32 at scale %g", hi[k] - offset[k], scale));
+    if (!pc.empty() && (hi[k] - offset[k]) / scale > 2147483647.0)
+      fail(path, strf("positions: extent %.1f does not fit int32 at scale %g", hi[k] - offset[k], scale));
   bool rgb = pc.has_colors();
   int fmt = rgb ? 7 : 6, std_len = kRecord[fmt];
-  static const char* known[] = {"classification", "return_number", "number_of_returns", "user_data", "scan_angle", "point_source_id", "gps_time"};
+  static const char* known[] = {"classification", "return_number",   "number_of_returns", "user_data",
+                                "scan_angle",     "point_source_id", "gps_time"};
   std::vector<const ScalarField*> extra;
   for (auto& f : pc.fields)
-    if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return f.name == k; }) == std::end(known)) {
-      if (f.name.size() > 32) fail(path, "field " + f.name + ": LAS extra-byte names are at most 32 characters");
+    if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return f.name == k; }) ==
+        std::end(known)) {
+      if (f.name.size() > 32)
+        fail(path, "field " + f.name + ": LAS extra-byte names are at most 32 characters");
       extra.push_back(&f);
     }
   int rec_len = std_len + 8 * int(extra.size());
@@ -277,7 +331,8 @@ void write_las(const std::string& path, const PointCloud& pc, double scale) {
   auto fv = [&](int k, size_t i) { return fs[k] ? fs[k]->values[i] : 0.0; };
   std::vector<uint64_t> by_return(15, 0);
   for (size_t i = 0; i < pc.size(); ++i) {
-    for (int k = 0; k < 3; ++k) w.put<int32_t>(int32_t(std::llround((pc.positions[i][k] - offset[k]) / scale)));
+    for (int k = 0; k < 3; ++k)
+      w.put<int32_t>(int32_t(std::llround((pc.positions[i][k] - offset[k]) / scale)));
     w.put<uint16_t>(pc.has_intensity() ? uint16_t(std::clamp(pc.intensity[i], 0.f, 65535.f)) : 0);
     int rn = std::clamp(int(fv(1, i)), 0, 15), nr = std::clamp(int(fv(2, i)), 0, 15);
     if (rn >= 1) by_return[rn - 1]++;
@@ -289,7 +344,8 @@ void write_las(const std::string& path, const PointCloud& pc, double scale) {
     w.put<uint16_t>(uint16_t(std::clamp(fv(5, i), 0.0, 65535.0)));
     w.put<double>(fv(6, i));
     if (rgb)
-      for (int k = 0; k < 3; ++k) w.put<uint16_t>(uint16_t(std::lround(std::clamp(pc.colors[i][k], 0.f, 1.f) * 65535.f)));
+      for (int k = 0; k < 3; ++k)
+        w.put<uint16_t>(uint16_t(std::lround(std::clamp(pc.colors[i][k], 0.f, 1.f) * 65535.f)));
     for (auto* f : extra) w.put<double>(f->values[i]);
   }
   for (int k = 0; k < 15; ++k) w.put_at<uint64_t>(255 + 8 * k, by_return[k]);

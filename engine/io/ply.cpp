@@ -20,12 +20,15 @@ enum class T { i8, u8, i16, u16, i32, u32, f32, f64 };
 
 bool parse_type(const std::string& s, T& t) {
   static const std::pair<const char*, T> names[] = {
-      {"char", T::i8},   {"int8", T::i8},    {"uchar", T::u8},   {"uint8", T::u8},    {"short", T::i16},
-      {"int16", T::i16}, {"ushort", T::u16}, {"uint16", T::u16}, {"int", T::i32},     {"int32", T::i32},
-      {"uint", T::u32},  {"uint32", T::u32}, {"float", T::f32},  {"float32", T::f32}, {"double", T::f64},
-      {"float64", T::f64}};
+      {"char", T::i8},   {"int8", T::i8},     {"uchar", T::u8},   {"uint8", T::u8},
+      {"short", T::i16}, {"int16", T::i16},   {"ushort", T::u16}, {"uint16", T::u16},
+      {"int", T::i32},   {"int32", T::i32},   {"uint", T::u32},   {"uint32", T::u32},
+      {"float", T::f32}, {"float32", T::f32}, {"double", T::f64}, {"float64", T::f64}};
   for (auto& [n, v] : names)
-    if (s == n) { t = v; return true; }
+    if (s == n) {
+      t = v;
+      return true;
+    }
   return false;
 }
 
@@ -54,19 +57,29 @@ struct Source {
       if (p >= end) fail(r.file, strf("%s: truncated ascii data", what));
       double v;
       auto res = std::from_chars(p, end, v);
-      if (res.ec != std::errc()) fail(r.file, strf("%s: bad number near byte %zu", what, size_t(p - reinterpret_cast<const char*>(r.data))));
+      if (res.ec != std::errc())
+        fail(r.file,
+             strf("%s: bad number near byte %zu", what, size_t(p - reinterpret_cast<const char*>(r.data))));
       p = res.ptr;
       return v;
     }
     switch (t) {
-      case T::i8: return r.get<int8_t>(what);
-      case T::u8: return r.get<uint8_t>(what);
-      case T::i16: return r.get<int16_t>(what);
-      case T::u16: return r.get<uint16_t>(what);
-      case T::i32: return r.get<int32_t>(what);
-      case T::u32: return r.get<uint32_t>(what);
-      case T::f32: return r.get<float>(what);
-      case T::f64: return r.get<double>(what);
+      case T::i8:
+        return r.get<int8_t>(what);
+      case T::u8:
+        return r.get<uint8_t>(what);
+      case T::i16:
+        return r.get<int16_t>(what);
+      case T::u16:
+        return r.get<uint16_t>(what);
+      case T::i32:
+        return r.get<int32_t>(what);
+      case T::u32:
+        return r.get<uint32_t>(what);
+      case T::f32:
+        return r.get<float>(what);
+      case T::f64:
+        return r.get<double>(what);
     }
     return 0;
   }
@@ -74,10 +87,17 @@ struct Source {
 
 double colour_scale(T t) {
   switch (t) {
-    case T::u8: case T::i8: return 1.0 / 255.0;
-    case T::u16: case T::i16: return 1.0 / 65535.0;
-    case T::u32: case T::i32: return 1.0 / 4294967295.0;
-    default: return 1.0;
+    case T::u8:
+    case T::i8:
+      return 1.0 / 255.0;
+    case T::u16:
+    case T::i16:
+      return 1.0 / 65535.0;
+    case T::u32:
+    case T::i32:
+      return 1.0 / 4294967295.0;
+    default:
+      return 1.0;
   }
 }
 
@@ -115,7 +135,8 @@ PointCloud read_ply(const std::string& path) {
         std::string ct, it;
         ls >> ct >> it >> pr.name;
         pr.list = true;
-        if (!parse_type(ct, pr.count_type) || !parse_type(it, pr.type)) fail(path, "header: property: bad list type in '" + line + "'");
+        if (!parse_type(ct, pr.count_type) || !parse_type(it, pr.type))
+          fail(path, "header: property: bad list type in '" + line + "'");
       } else {
         ls >> pr.name;
         if (!parse_type(a, pr.type)) fail(path, "header: property: unknown type '" + a + "'");
@@ -124,7 +145,8 @@ PointCloud read_ply(const std::string& path) {
       els.back().props.push_back(pr);
     }
   }
-  Source src{fmt == "ascii", Reader{bytes.data(), bytes.size(), data_start, path, fmt == "binary_big_endian"}};
+  Source src{fmt == "ascii",
+             Reader{bytes.data(), bytes.size(), data_start, path, fmt == "binary_big_endian"}};
   if (fmt != "ascii" && fmt != "binary_little_endian" && fmt != "binary_big_endian")
     fail(path, "header: format: '" + fmt + "' is not ascii/binary_little_endian/binary_big_endian");
   src.p = all.data() + data_start;
@@ -133,7 +155,9 @@ PointCloud read_ply(const std::string& path) {
   PointCloud pc;
   for (auto& e : els) {
     // Guard against absurd counts before reserving: every record needs at least one byte.
-    if (e.count > bytes.size()) fail(path, strf("element %s: count %llu exceeds file size", e.name.c_str(), (unsigned long long)e.count));
+    if (e.count > bytes.size())
+      fail(path,
+           strf("element %s: count %llu exceeds file size", e.name.c_str(), (unsigned long long)e.count));
     bool vertex = e.name == "vertex", face = e.name == "face";
     if (vertex) {
       enum Sink { X, Y, Z, NX, NY, NZ, R, G, B, I, F, SKIP };
@@ -145,8 +169,11 @@ PointCloud read_ply(const std::string& path) {
         auto& n = e.props[k].name;
         int s = SKIP;
         if (e.props[k].list) s = SKIP;
-        else if (n == "x") s = X; else if (n == "y") s = Y; else if (n == "z") s = Z;
-        else if (n == "nx" || n == "normal_x") s = NX; else if (n == "ny" || n == "normal_y") s = NY;
+        else if (n == "x") s = X;
+        else if (n == "y") s = Y;
+        else if (n == "z") s = Z;
+        else if (n == "nx" || n == "normal_x") s = NX;
+        else if (n == "ny" || n == "normal_y") s = NY;
         else if (n == "nz" || n == "normal_z") s = NZ;
         else if (n == "red" || n == "r" || n == "diffuse_red") s = R;
         else if (n == "green" || n == "g" || n == "diffuse_green") s = G;
@@ -159,7 +186,10 @@ PointCloud read_ply(const std::string& path) {
         }
         if (s <= Z) have[s] = true;
         if (s >= NX && s <= NZ) nrm = true;
-        if (s >= R && s <= B) { col = true; cscale[k] = colour_scale(e.props[k].type); }
+        if (s >= R && s <= B) {
+          col = true;
+          cscale[k] = colour_scale(e.props[k].type);
+        }
         if (s == I) inten = true;
         sink[k] = s;
       }
@@ -181,12 +211,29 @@ PointCloud read_ply(const std::string& path) {
           }
           double v = src.next(pr.type, "element vertex");
           switch (sink[k]) {
-            case X: case Y: case Z: pc.positions[i][sink[k] - X] = v; break;
-            case NX: case NY: case NZ: pc.normals[i][sink[k] - NX] = float(v); break;
-            case R: case G: case B: pc.colors[i][sink[k] - R] = float(v * cscale[k]); break;
-            case I: pc.intensity[i] = float(v); break;
-            case F: pc.fields[field_of[k]].values[i] = v; break;
-            default: break;
+            case X:
+            case Y:
+            case Z:
+              pc.positions[i][sink[k] - X] = v;
+              break;
+            case NX:
+            case NY:
+            case NZ:
+              pc.normals[i][sink[k] - NX] = float(v);
+              break;
+            case R:
+            case G:
+            case B:
+              pc.colors[i][sink[k] - R] = float(v * cscale[k]);
+              break;
+            case I:
+              pc.intensity[i] = float(v);
+              break;
+            case F:
+              pc.fields[field_of[k]].values[i] = v;
+              break;
+            default:
+              break;
           }
         }
       }
@@ -194,13 +241,17 @@ PointCloud read_ply(const std::string& path) {
       int idx_prop = -1;
       if (face)
         for (size_t k = 0; k < e.props.size(); ++k)
-          if (e.props[k].list && (e.props[k].name == "vertex_indices" || e.props[k].name == "vertex_index")) idx_prop = int(k);
+          if (e.props[k].list && (e.props[k].name == "vertex_indices" || e.props[k].name == "vertex_index"))
+            idx_prop = int(k);
       std::string what = "element " + e.name;
       std::vector<uint32_t> poly;
       for (uint64_t i = 0; i < e.count; ++i) {
         for (size_t k = 0; k < e.props.size(); ++k) {
           const Prop& pr = e.props[k];
-          if (!pr.list) { src.next(pr.type, what.c_str()); continue; }
+          if (!pr.list) {
+            src.next(pr.type, what.c_str());
+            continue;
+          }
           double c = src.next(pr.count_type, what.c_str());
           if (c < 0 || c > 1e6) fail(path, what + ": bad list count");
           poly.clear();
@@ -211,7 +262,8 @@ PointCloud read_ply(const std::string& path) {
               poly.push_back(uint32_t(v));
             }
           }
-          for (size_t j = 2; int(k) == idx_prop && j < poly.size(); ++j) pc.triangles.push_back({poly[0], poly[j - 1], poly[j]});
+          for (size_t j = 2; int(k) == idx_prop && j < poly.size(); ++j)
+            pc.triangles.push_back({poly[0], poly[j - 1], poly[j]});
         }
       }
     }
@@ -224,17 +276,21 @@ PointCloud read_ply(const std::string& path) {
 void write_ply(const std::string& path, const PointCloud& pc, PlyFormat fmt) {
   pc.validate(path);
   std::string h = "ply\nformat ";
-  h += fmt == PlyFormat::ascii ? "ascii" : fmt == PlyFormat::binary_le ? "binary_little_endian" : "binary_big_endian";
+  h += fmt == PlyFormat::ascii       ? "ascii"
+       : fmt == PlyFormat::binary_le ? "binary_little_endian"
+                                     : "binary_big_endian";
   h += " 1.0\ncomment written by parallax\n";
   h += strf("element vertex %zu\nproperty double x\nproperty double y\nproperty double z\n", pc.size());
   if (pc.has_normals()) h += "property float nx\nproperty float ny\nproperty float nz\n";
   if (pc.has_colors()) h += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
   if (pc.has_intensity()) h += "property float intensity\n";
   for (auto& f : pc.fields) {
-    if (f.name.find_first_of(" \t\n") != std::string::npos) fail(path, "field '" + f.name + "': name contains whitespace");
+    if (f.name.find_first_of(" \t\n") != std::string::npos)
+      fail(path, "field '" + f.name + "': name contains whitespace");
     h += "property double " + f.name + "\n";
   }
-  if (!pc.triangles.empty()) h += strf("element face %zu\nproperty list uchar int vertex_indices\n", pc.triangles.size());
+  if (!pc.triangles.empty())
+    h += strf("element face %zu\nproperty list uchar int vertex_indices\n", pc.triangles.size());
   h += "end_header\n";
 
   std::vector<uint8_t> out(h.begin(), h.end());
@@ -251,17 +307,29 @@ void write_ply(const std::string& path, const PointCloud& pc, PlyFormat fmt) {
     const auto& p = pc.positions[i];
     if (fmt == PlyFormat::ascii) {
       line = strf("%.17g %.17g %.17g", p.x(), p.y(), p.z());
-      if (pc.has_normals()) line += strf(" %.9g %.9g %.9g", pc.normals[i].x(), pc.normals[i].y(), pc.normals[i].z());
-      if (pc.has_colors()) line += strf(" %d %d %d", q8(pc.colors[i].x()), q8(pc.colors[i].y()), q8(pc.colors[i].z()));
+      if (pc.has_normals())
+        line += strf(" %.9g %.9g %.9g", pc.normals[i].x(), pc.normals[i].y(), pc.normals[i].z());
+      if (pc.has_colors())
+        line += strf(" %d %d %d", q8(pc.colors[i].x()), q8(pc.colors[i].y()), q8(pc.colors[i].z()));
       if (pc.has_intensity()) line += strf(" %.9g", pc.intensity[i]);
       for (auto& f : pc.fields) line += strf(" %.17g", f.values[i]);
       line += '\n';
       out.insert(out.end(), line.begin(), line.end());
       continue;
     }
-    put(p.x()); put(p.y()); put(p.z());
-    if (pc.has_normals()) { put(pc.normals[i].x()); put(pc.normals[i].y()); put(pc.normals[i].z()); }
-    if (pc.has_colors()) { put(q8(pc.colors[i].x())); put(q8(pc.colors[i].y())); put(q8(pc.colors[i].z())); }
+    put(p.x());
+    put(p.y());
+    put(p.z());
+    if (pc.has_normals()) {
+      put(pc.normals[i].x());
+      put(pc.normals[i].y());
+      put(pc.normals[i].z());
+    }
+    if (pc.has_colors()) {
+      put(q8(pc.colors[i].x()));
+      put(q8(pc.colors[i].y()));
+      put(q8(pc.colors[i].z()));
+    }
     if (pc.has_intensity()) put(pc.intensity[i]);
     for (auto& f : pc.fields) put(f.values[i]);
   }
@@ -270,7 +338,10 @@ void write_ply(const std::string& path, const PointCloud& pc, PlyFormat fmt) {
       line = strf("3 %u %u %u\n", t[0], t[1], t[2]);
       out.insert(out.end(), line.begin(), line.end());
     } else {
-      put(uint8_t(3)); put(int32_t(t[0])); put(int32_t(t[1])); put(int32_t(t[2]));
+      put(uint8_t(3));
+      put(int32_t(t[0]));
+      put(int32_t(t[1]));
+      put(int32_t(t[2]));
     }
   }
   detail::save_bytes(path, out);

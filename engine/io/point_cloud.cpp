@@ -36,7 +36,8 @@ void PointCloud::validate(const std::string& where) const {
   chk(normals.size(), "normals");
   chk(intensity.size(), "intensity");
   for (auto& f : fields)
-    if (f.values.size() != n) fail(where, strf("field %s: %zu values for %zu points", f.name.c_str(), f.values.size(), n));
+    if (f.values.size() != n)
+      fail(where, strf("field %s: %zu values for %zu points", f.name.c_str(), f.values.size(), n));
   if (height > 1 && uint64_t(width) * height != n)
     fail(where, strf("organised grid %ux%u does not match %zu points", width, height, n));
   for (auto& t : triangles)
@@ -48,9 +49,12 @@ PointCloud PointCloud::select(const std::vector<size_t>& idx) const {
   PointCloud o;
   o.positions.reserve(idx.size());
   for (size_t i : idx) o.positions.push_back(positions[i]);
-  if (has_colors()) for (size_t i : idx) o.colors.push_back(colors[i]);
-  if (has_normals()) for (size_t i : idx) o.normals.push_back(normals[i]);
-  if (has_intensity()) for (size_t i : idx) o.intensity.push_back(intensity[i]);
+  if (has_colors())
+    for (size_t i : idx) o.colors.push_back(colors[i]);
+  if (has_normals())
+    for (size_t i : idx) o.normals.push_back(normals[i]);
+  if (has_intensity())
+    for (size_t i : idx) o.intensity.push_back(intensity[i]);
   for (auto& f : fields) {
     ScalarField g{f.name, {}};
     g.values.reserve(idx.size());
@@ -106,7 +110,8 @@ double attribute(const PointCloud& pc, const std::string& n, size_t i) {
     if (n == "g") return pc.colors[i][1];
     if (n == "b") return pc.colors[i][2];
   }
-  if (pc.has_normals() && n.size() == 2 && n[0] == 'n' && n[1] >= 'x' && n[1] <= 'z') return pc.normals[i][n[1] - 'x'];
+  if (pc.has_normals() && n.size() == 2 && n[0] == 'n' && n[1] >= 'x' && n[1] <= 'z')
+    return pc.normals[i][n[1] - 'x'];
   if (n == "intensity" && pc.has_intensity()) return pc.intensity[i];
   if (auto* f = pc.field(n)) return f->values[i];
   throw Error("no attribute named " + n);

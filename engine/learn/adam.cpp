@@ -26,7 +26,8 @@ Adam::Adam(gpu::Context& ctx, uint64_t n, AdamOptions opt)
 }
 
 void Adam::step(gpu::Stream& s, gpu::Buffer& params, gpu::Buffer& grads, bool zero_grads, float lr) {
-  if (n_ >= (1ull << 32)) throw Error(strf("adam: %llu parameters (at most 2^32 - 1)", (unsigned long long)n_));
+  if (n_ >= (1ull << 32))
+    throw Error(strf("adam: %llu parameters (at most 2^32 - 1)", (unsigned long long)n_));
   params.check_range(0, n_ * 4);
   grads.check_range(0, n_ * 4);
   const AdamStep c = next_step();
@@ -67,7 +68,8 @@ void Adam::resize(gpu::Stream& s, uint64_t n) {
 
 void Adam::reset(uint64_t n, std::span<const float> m, std::span<const float> v) {
   if ((!m.empty() && m.size() != n) || (!v.empty() && v.size() != n))
-    throw Error(strf("adam: reset to %llu parameters with %zu / %zu moments", (unsigned long long)n, m.size(), v.size()));
+    throw Error(strf("adam: reset to %llu parameters with %zu / %zu moments", (unsigned long long)n, m.size(),
+                     v.size()));
   m_ = gpu::Buffer(ctx_, std::max<uint64_t>(n, 1) * 4);
   v_ = gpu::Buffer(ctx_, std::max<uint64_t>(n, 1) * 4);
   gpu::Stream s(ctx_);

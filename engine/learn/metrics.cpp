@@ -15,8 +15,8 @@ namespace {
 
 void check_same(const ImageF& a, const ImageF& b, const char* what) {
   if (a.width() != b.width() || a.height() != b.height() || a.channels() != b.channels())
-    throw Error(strf("%s: image sizes differ (%dx%dx%d vs %dx%dx%d)", what, a.width(), a.height(), a.channels(),
-                     b.width(), b.height(), b.channels()));
+    throw Error(strf("%s: image sizes differ (%dx%dx%d vs %dx%dx%d)", what, a.width(), a.height(),
+                     a.channels(), b.width(), b.height(), b.channels()));
 }
 
 // Separable 11-tap Gaussian, sigma 1.5, over the valid region of one channel.
@@ -81,11 +81,13 @@ double ssim(const ImageF& a, const ImageF& b) {
       }
     int ow, oh;
     auto mx = blur_valid(x, w, h, ow, oh), my = blur_valid(y, w, h, ow, oh);
-    auto sxx = blur_valid(xx, w, h, ow, oh), syy = blur_valid(yy, w, h, ow, oh), sxy = blur_valid(xy, w, h, ow, oh);
+    auto sxx = blur_valid(xx, w, h, ow, oh), syy = blur_valid(yy, w, h, ow, oh),
+         sxy = blur_valid(xy, w, h, ow, oh);
     double sum = 0;
     for (size_t i = 0; i < mx.size(); ++i) {
       double vx = sxx[i] - mx[i] * mx[i], vy = syy[i] - my[i] * my[i], cxy = sxy[i] - mx[i] * my[i];
-      sum += ((2 * mx[i] * my[i] + c1) * (2 * cxy + c2)) / ((mx[i] * mx[i] + my[i] * my[i] + c1) * (vx + vy + c2));
+      sum += ((2 * mx[i] * my[i] + c1) * (2 * cxy + c2)) /
+             ((mx[i] * mx[i] + my[i] * my[i] + c1) * (vx + vy + c2));
     }
     total += sum / mx.size();
   }
@@ -138,13 +140,15 @@ std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::
     if (!fs::exists(g)) {
       // Same stem with another extension (renders as PNG, ground truth as PNG/JPG/EXR).
       for (const char* ext : {".png", ".jpg", ".exr"})
-        if (fs::exists(fs::path(gt_dir) / (p.stem().string() + ext))) g = fs::path(gt_dir) / (p.stem().string() + ext);
+        if (fs::exists(fs::path(gt_dir) / (p.stem().string() + ext)))
+          g = fs::path(gt_dir) / (p.stem().string() + ext);
     }
-    if (!fs::exists(g)) throw Error(p.string() + ": no ground-truth image named " + p.stem().string() + " in " + gt_dir);
+    if (!fs::exists(g))
+      throw Error(p.string() + ": no ground-truth image named " + p.stem().string() + " in " + gt_dir);
     ImageF a = to_rgb(io::read_image_f(p.string()), bg), b = to_rgb(io::read_image_f(g.string()), bg);
     if (a.width() != b.width() || a.height() != b.height())
-      throw Error(strf("%s: size %dx%d differs from ground truth %s (%dx%d)", p.c_str(), a.width(), a.height(),
-                       g.c_str(), b.width(), b.height()));
+      throw Error(strf("%s: size %dx%d differs from ground truth %s (%dx%d)", p.c_str(), a.width(),
+                       a.height(), g.c_str(), b.width(), b.height()));
     out.push_back({p.filename().string(), psnr(a, b), ssim(a, b)});
     if (!error_dir.empty())
       maps.emplace_back(p.stem().string() + "_error.png", colorize(abs_error(a, b), 0.f, kErrorMapMax));

@@ -31,8 +31,8 @@ struct ImageScore {
 // the channels, colour-mapped over [0, kErrorMapMax]; nothing is written
 // unless every pair scores.
 inline constexpr float kErrorMapMax = 0.25f;
-std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float background,
-                                        const std::string& error_dir = {});
+std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir,
+                                        float background, const std::string& error_dir = {});
 
 // Per-pixel mean |a - b| over the channels (same sizes).
 ImageF abs_error(const ImageF& a, const ImageF& b);

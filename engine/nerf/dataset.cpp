@@ -33,7 +33,8 @@ Dataset from_set(const io::CameraSet& set, const std::string& where, const World
   if (set.aabb_scale != 0) d.aabb_scale = float(set.aabb_scale);
   {
     float l = std::log2(d.aabb_scale);
-    if (d.aabb_scale < 1 || l != std::floor(l) || d.aabb_scale > 128) fail(where, "aabb_scale: must be a power of two in [1, 128]");
+    if (d.aabb_scale < 1 || l != std::floor(l) || d.aabb_scale > 128)
+      fail(where, "aabb_scale: must be a power of two in [1, 128]");
   }
   if (w2g) {
     d.world_to_grid = *w2g;
@@ -41,13 +42,15 @@ Dataset from_set(const io::CameraSet& set, const std::string& where, const World
     if (set.has_scale) d.world_to_grid.s = float(set.scale);
     if (set.has_offset)
       for (int k = 0; k < 3; ++k) d.world_to_grid.t[k] = float(set.offset[k]);
-    if (!(d.world_to_grid.s > 0) || !std::isfinite(d.world_to_grid.s)) fail(where, "scale: must be finite and > 0");
+    if (!(d.world_to_grid.s > 0) || !std::isfinite(d.world_to_grid.s))
+      fail(where, "scale: must be finite and > 0");
   }
   if (set.views.empty()) fail(where, "frames: missing or empty");
   for (const io::CameraView& v : set.views) {
     const io::Intrinsics& k = set.of(v);
     // The ray generator models k1, k2, p1, p2 only.
-    if (k.dist.k3 != 0) fail(where, strf("%s: k3: not supported by the NeRF camera (k1, k2, p1, p2 only)", v.name.c_str()));
+    if (k.dist.k3 != 0)
+      fail(where, strf("%s: k3: not supported by the NeRF camera (k1, k2, p1, p2 only)", v.name.c_str()));
     NerfCamera c{};
     std::array<float, 12> m = gl_c2w(v);
     d.world_to_grid.c2w_to_grid(m.data());
@@ -112,7 +115,8 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
     base = fs::is_directory(fs::path(dir) / "images") ? fs::path(dir) / "images" : fs::path(dir);
     json_path = model;
   } else {
-    fail(dir, "transforms_" + split + ".json / transforms.json: not found (and no COLMAP sparse/0 or sparse)");
+    fail(dir,
+         "transforms_" + split + ".json / transforms.json: not found (and no COLMAP sparse/0 or sparse)");
   }
   // Frames whose image file is missing are skipped (instant-ngp's fox lists
   // 67 frames for 50 photos), with a warning.
@@ -125,8 +129,8 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
       files.push_back(d.files[i]);
     }
     if (cams.size() != d.cameras.size())
-      log::warn("%s: %zu of %zu frames have no image file; skipped", json_path.c_str(), d.cameras.size() - cams.size(),
-                d.cameras.size());
+      log::warn("%s: %zu of %zu frames have no image file; skipped", json_path.c_str(),
+                d.cameras.size() - cams.size(), d.cameras.size());
     if (cams.empty()) fail(json_path.string(), "frames: no frame has an existing image file");
     d.cameras = std::move(cams);
     d.files = std::move(files);
@@ -158,7 +162,8 @@ Dataset load_dataset(const std::string& dir, const std::string& split, bool load
           for (int dx = 0; dx < downscale; ++dx)
             for (int k = 0; k < src_c; ++k) acc[k] += im.at(x * downscale + dx, y * downscale + dy, k);
         uint32_t n = uint32_t(downscale * downscale);
-        d.pixels.push_back(pack_rgba(uint8_t(acc[0] / n), uint8_t(acc[1] / n), uint8_t(acc[2] / n), uint8_t(acc[3] / n)));
+        d.pixels.push_back(
+            pack_rgba(uint8_t(acc[0] / n), uint8_t(acc[1] / n), uint8_t(acc[2] / n), uint8_t(acc[3] / n)));
       }
   }
   return d;
@@ -208,7 +213,8 @@ WorldToGrid normalize_cameras(const std::vector<std::array<float, 12>>& c2w, con
       sum += w * 0.5 * (pos[a] + ta * fwd[a] + pos[b] + tb * fwd[b]);
       wsum += w;
     }
-  if (wsum <= 0) fail(where, "cameras: the optical axes are all parallel; no centre to normalise the scene by");
+  if (wsum <= 0)
+    fail(where, "cameras: the optical axes are all parallel; no centre to normalise the scene by");
   V centre = sum / wsum;
   double dist = 0;
   for (const V& p : pos) dist += (p - centre).norm();

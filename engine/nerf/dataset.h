@@ -18,7 +18,7 @@ namespace px::nerf {
 struct Dataset {
   std::vector<NerfCamera> cameras;  // image_offset = first pixel of each image in `pixels`
   std::vector<std::string> files;
-  std::vector<uint32_t> pixels;     // RGBA8 packed, all images back to back (empty if !load_images)
+  std::vector<uint32_t> pixels;  // RGBA8 packed, all images back to back (empty if !load_images)
   float aabb_scale = 1.f;
   WorldToGrid world_to_grid;
   bool has_alpha = false;
@@ -40,7 +40,8 @@ void move_to(Dataset& d, const WorldToGrid& to);
 // A COLMAP model is normalised over all its images, so every split shares one
 // grid, with aabb_scale 16. `downscale` (1, 2, 4, ...) shrinks images and
 // intrinsics.
-Dataset load_dataset(const std::string& dir, const std::string& split, bool load_images = true, int downscale = 1);
+Dataset load_dataset(const std::string& dir, const std::string& split, bool load_images = true,
+                     int downscale = 1);
 // Only the cameras (for `nerf render`) of a transforms file, or of a dataset
 // folder's split as load_dataset reads it; sized w x h if non-zero.
 Dataset load_cameras(const std::string& path, const std::string& split = "", int width = 0, int height = 0);

@@ -27,15 +27,19 @@ void TrainOptions::check() const {
   check_option(loss == Loss::l2 || loss == Loss::huber, "loss", "must be L2 or Huber");
   check_option(occ_interval >= 1, "occ_interval", "must be >= 1");
   check_option(occ_decay > 0 && occ_decay < 1, "occ_decay", "must be in (0, 1)");
-  check_option(max_steps_per_ray >= 1 && max_steps_per_ray <= 4096, "max_steps_per_ray", "must be in [1, 4096]");
+  check_option(max_steps_per_ray >= 1 && max_steps_per_ray <= 4096, "max_steps_per_ray",
+               "must be in [1, 4096]");
   check_option(decay_interval >= 1, "decay_interval", "must be >= 1");
   check_option(ema_decay >= 0 && ema_decay < 1, "ema_decay", "must be in [0, 1)");
-  check_option(infer_prefix >= -1 && infer_prefix <= 4096, "infer_prefix", "must be in [-1, 4096] (-1 auto, 0 one pass)");
+  check_option(infer_prefix >= -1 && infer_prefix <= 4096, "infer_prefix",
+               "must be in [-1, 4096] (-1 auto, 0 one pass)");
 }
 
-GpuField::GpuField(gpu::Context& ctx, const Model& model) : ctx_(ctx), prim_(ctx), model_(model), b_(new Bufs) {
+GpuField::GpuField(gpu::Context& ctx, const Model& model)
+    : ctx_(ctx), prim_(ctx), model_(model), b_(new Bufs) {
   auto& b = *b_;
-  if (model_.params.size() != grid_floats(model_.grid) + PX_NERF_MLP_PARAMS) throw Error("GpuField: model params do not match its grid");
+  if (model_.params.size() != grid_floats(model_.grid) + PX_NERF_MLP_PARAMS)
+    throw Error("GpuField: model params do not match its grid");
   uint64_t pbytes = model_.params.size() * 4;
   if (pbytes > ctx.features().max_storage_buffer_range)
     throw Error("GpuField: parameters exceed the device's storage-buffer range; lower log2_table");
@@ -85,11 +89,12 @@ uint16_t to_half(float f) {
   uint32_t sign = (x >> 16) & 0x8000u, e = (x >> 23) & 0xffu, m = x & 0x7fffffu;
   if (e == 0xff) return uint16_t(sign | 0x7c00u | (m ? 0x200u : 0));  // inf, nan
   int ex = int(e) - 127 + 15;
-  if (ex >= 31) return uint16_t(sign | 0x7c00u);                      // overflow
-  if (ex <= 0) {                                                       // subnormal or zero
+  if (ex >= 31) return uint16_t(sign | 0x7c00u);  // overflow
+  if (ex <= 0) {                                  // subnormal or zero
     if (ex < -10) return uint16_t(sign);
     m |= 0x800000u;
-    uint32_t shift = uint32_t(14 - ex), h = m >> shift, rem = m & ((1u << shift) - 1), half = 1u << (shift - 1);
+    uint32_t shift = uint32_t(14 - ex), h = m >> shift, rem = m & ((1u << shift) - 1),
+             half = 1u << (shift - 1);
     if (rem > half || (rem == half && (h & 1u))) ++h;
     return uint16_t(sign | h);
   }
@@ -103,11 +108,14 @@ void GpuField::refresh_half() {
   const uint32_t gf = grid_floats(model_.grid);
   auto p = b_->params.download<float>(gf);
   std::vector<uint32_t> h(gf / 2);
-  for (uint32_t i = 0; i < gf / 2; ++i) h[i] = uint32_t(to_half(p[2 * i])) | uint32_t(to_half(p[2 * i + 1])) << 16;
+  for (uint32_t i = 0; i < gf / 2; ++i)
+    h[i] = uint32_t(to_half(p[2 * i])) | uint32_t(to_half(p[2 * i + 1])) << 16;
   b_->half_grid.upload(h);
 }
 
-std::vector<float> GpuField::trained_params() const { return b_->params.download<float>(model_.params.size()); }
+std::vector<float> GpuField::trained_params() const {
+  return b_->params.download<float>(model_.params.size());
+}
 
 const Model& GpuField::sync() {
   auto& b = *b_;
@@ -206,7 +214,8 @@ StepStats GpuField::step() {
   Stream s(ctx_);
   if (prefix_ == 0) {
     s.stage("infer");
-    record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live, {.save = false, .density_only = true, .half = half_on_});
+    record_field(s, b.params, b.m_samples, b.m_raw, b.m_total.address(), live,
+                 {.save = false, .density_only = true, .half = half_on_});
     s.stage("compact");
     record_count(s, b.m_rays, b.m_samples, b.m_raw, n_rays, seed, false, false);
   } else {
@@ -216,7 +225,8 @@ StepStats GpuField::step() {
         s, n_rays, prefix_, b.m_rays, b.m_samples,
         [&](Stream& st, uint32_t n) {
           st.stage("infer");
-          record_field(st, b.params, b.s_samples, b.s_raw, b.s_total.address(), n, {.save = false, .density_only = true, .half = half_on_});
+          record_field(st, b.params, b.s_samples, b.s_raw, b.s_total.address(), n,
+                       {.save = false, .density_only = true, .half = half_on_});
         },
         [&](Stream& st, bool carry_out, bool carry_in) {
           st.stage("compact");
@@ -234,7 +244,8 @@ StepStats GpuField::step() {
                                    .n_rays = n_rays,
                                    .cap = cap});
   s.stage("field_fwd");
-  record_field(s, b.params, b.samples, b.raw, b.total.address(), cap, {.save = true, .density_only = false, .half = half_on_});
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), cap,
+               {.save = true, .density_only = false, .half = half_on_});
   s.stage("composite");
   const shaderio::CompositePush cp{.rays = b.rays.address(),
                                    .samples = b.samples.address(),
@@ -270,8 +281,8 @@ StepStats GpuField::step() {
   st.samples = b.total.download<uint32_t>(1)[0];
   // The used samples per ray (an inclusive scan): their total, and with an
   // automatic prefix the next step's, from these rays.
-  std::vector<uint32_t> used = opt_.infer_prefix < 0 ? b.used.download<uint32_t>(n_rays)
-                                                     : b.used.download<uint32_t>(1, n_rays - 1);
+  std::vector<uint32_t> used =
+      opt_.infer_prefix < 0 ? b.used.download<uint32_t>(n_rays) : b.used.download<uint32_t>(1, n_rays - 1);
   const uint32_t wanted = used.back();
   auto loss = b.loss.download<float>(n_rays);
   double l = 0;

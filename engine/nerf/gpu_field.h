@@ -38,7 +38,7 @@ struct TrainOptions {
   // (instant-ngp's Ema optimizer, decay 0.95); 0 = the trained weights.
   float ema_decay = 0.95f;
   Loss loss = Loss::l2;
-  bool random_bg = true;   // for RGBA data
+  bool random_bg = true;  // for RGBA data
   std::array<float, 3> bg = {1, 1, 1};
   bool deterministic = false;
   // Occupancy: updated after every step at first, the gap growing by one
@@ -121,7 +121,8 @@ class GpuField {
   // Runs the occupancy passes once with CPU-provided densities at the cell
   // samples: `density_at` maps grid-space points to sigma; `all` = false
   // takes the sparse set of the updates from kOccDenseSteps on.
-  void occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed, bool all = true);
+  void occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed,
+                             bool all = true);
   void upload_model();
   // The weights being trained (sync() gives the inference weights: their EMA).
   std::vector<float> trained_params() const;
@@ -137,7 +138,7 @@ class GpuField {
   struct Bufs;
   void ensure_capacity(uint32_t cap, uint32_t rays);
   uint64_t weights_address(const gpu::Buffer& params) const;  // the MLP part of params
-  const gpu::Buffer& inference() const;                      // weights for render/density/sync
+  const gpu::Buffer& inference() const;                       // weights for render/density/sync
   void refresh_half();  // the fp16 grid copy from the trained weights (TrainOptions::half_grid)
   // What a field pass computes and reads.
   struct FieldPass {
@@ -145,8 +146,8 @@ class GpuField {
     bool density_only = false;  // sigma only (occupancy, density queries, the inference pass)
     bool half = false;          // read the grid's fp16 copy (training passes with half_grid)
   };
-  void record_field(gpu::Stream& s, const gpu::Buffer& params, gpu::Bind samples, gpu::Bind out, uint64_t count,
-                    uint32_t n, FieldPass pass);
+  void record_field(gpu::Stream& s, const gpu::Buffer& params, gpu::Bind samples, gpu::Bind out,
+                    uint64_t count, uint32_t n, FieldPass pass);
   void record_backward(gpu::Stream& s, uint32_t cap, GradMode mode, bool stages);
   void record_adam(gpu::Stream& s, uint32_t step);
   void record_occupancy(gpu::Stream& s, uint32_t seed, bool use_field, bool all);
@@ -158,20 +159,21 @@ class GpuField {
   // composite(s, carry_out, carry_in). Two submits of their own; the last
   // field pass and composite are recorded into s.
   void ensure_split(uint32_t cap, uint32_t rays);
-  void record_split(gpu::Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix, const gpu::Buffer& src_rays,
-                    const gpu::Buffer& src_samples);
+  void record_split(gpu::Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix,
+                    const gpu::Buffer& src_rays, const gpu::Buffer& src_samples);
   void record_two_phase(gpu::Stream& s, uint32_t n_rays, uint32_t prefix, const gpu::Buffer& rays,
                         const gpu::Buffer& samples, const std::function<void(gpu::Stream&, uint32_t)>& field,
                         const std::function<void(gpu::Stream&, bool, bool)>& composite);
   // COUNT: each ray's used samples into b.used, from the marched samples'
   // densities (segments: through the carry).
-  void record_count(gpu::Stream& s, const gpu::Buffer& rays, const gpu::Buffer& samples, const gpu::Buffer& raw,
-                    uint32_t n_rays, uint32_t seed, bool carry_out, bool carry_in);
+  void record_count(gpu::Stream& s, const gpu::Buffer& rays, const gpu::Buffer& samples,
+                    const gpu::Buffer& raw, uint32_t n_rays, uint32_t seed, bool carry_out, bool carry_in);
   struct MarchOut {
     const gpu::Buffer &rays, &samples, &counts, &total;
   };
-  void record_march(gpu::Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel, uint32_t n_cams,
-                    const gpu::Buffer& cams, uint32_t cap, bool use_occ, const MarchOut& out);
+  void record_march(gpu::Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel,
+                    uint32_t n_cams, const gpu::Buffer& cams, uint32_t cap, bool use_occ,
+                    const MarchOut& out);
 
   gpu::Context& ctx_;
   gpu::Primitives prim_;

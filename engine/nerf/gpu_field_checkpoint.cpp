@@ -60,13 +60,12 @@ void GpuField::load_state(const std::filesystem::path& path) {
     fail(p, strf("n: %llu parameters, the model has %zu (another model's state?)", (unsigned long long)n,
                  model_.params.size()));
   if (step != model_.step)
-    fail(p, strf("step: %llu, the model is at step %u (files from different checkpoints?)", (unsigned long long)step,
-                 model_.step));
+    fail(p, strf("step: %llu, the model is at step %u (files from different checkpoints?)",
+                 (unsigned long long)step, model_.step));
   if (rays < 1 || rays > opt_.max_rays) fail(p, strf("n_rays: %u is outside [1, %u]", rays, opt_.max_rays));
   const uint64_t gf = grid_floats(model_.grid);
   const uint64_t size = kStateHeader + 12 * n + (v1 ? 0 : 2 * gf);
-  if (b.size() != size)
-    fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)size));
+  if (b.size() != size) fail(p, strf("size: %zu bytes, expected %llu", b.size(), (unsigned long long)size));
   b_->mv.write(b.data() + kStateHeader, 8 * n);
   b_->params.write(b.data() + kStateHeader + 8 * n, 4 * n);  // the model holds the inference (EMA) weights
   if (v1) b_->steps.upload(std::vector<uint16_t>(gf, uint16_t(std::min<uint64_t>(step, 65535))));

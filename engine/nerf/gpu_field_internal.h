@@ -10,13 +10,14 @@
 namespace px::nerf {
 
 // Activation rows per sample (floats): enc, hd, cin, hc1, hc2, then the deltas.
-inline constexpr uint32_t kActWidth[10] = {PX_NERF_ENC, PX_NERF_HIDDEN, PX_NERF_CIN, PX_NERF_HIDDEN, PX_NERF_HIDDEN,
-                                    PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_COUT};
+inline constexpr uint32_t kActWidth[10] = {PX_NERF_ENC,    PX_NERF_HIDDEN, PX_NERF_CIN,  PX_NERF_HIDDEN,
+                                           PX_NERF_HIDDEN, PX_NERF_HIDDEN, PX_NERF_DOUT, PX_NERF_HIDDEN,
+                                           PX_NERF_HIDDEN, PX_NERF_COUT};
 
 struct GpuField::Bufs {
   gpu::Buffer grid, params, mv, grad_grid, grad_mlp, partials;
-  gpu::Buffer steps;  // u16 per grid float: its Adam step count (bias correction)
-  gpu::Buffer ema;  // inference weights: EMA of params (TrainOptions::ema_decay)
+  gpu::Buffer steps;      // u16 per grid float: its Adam step count (bias correction)
+  gpu::Buffer ema;        // inference weights: EMA of params (TrainOptions::ema_decay)
   gpu::Buffer half_grid;  // fp16 copy of the grid part of params (TrainOptions::half_grid)
   gpu::Buffer acts[10];
   gpu::Buffer samples, raw, d_raw, rays, counts, total, loss;

@@ -18,7 +18,8 @@ using gpu::Buffer;
 using gpu::Stream;
 
 void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t seed, uint32_t first_pixel,
-                            uint32_t n_cams, const Buffer& cams, uint32_t cap, bool use_occ, const MarchOut& out) {
+                            uint32_t n_cams, const Buffer& cams, uint32_t cap, bool use_occ,
+                            const MarchOut& out) {
   auto& b = *b_;
   const Config& c = model_.config;
   const shaderio::MarchPush p{.cameras = cams.address(),
@@ -39,9 +40,11 @@ void GpuField::record_march(Stream& s, bool train, uint32_t n_rays, uint32_t see
                               .min_step = c.min_step(),
                               .near = 0.f,
                               .aabb_scale = c.aabb_scale};
-  s.dispatch(ctx_.kernel(shaderio::kMarch, {{PX_NERF_SPEC_PASS, 0}, {PX_NERF_SPEC_TRAIN, train}}), n_rays, {}, p);
+  s.dispatch(ctx_.kernel(shaderio::kMarch, {{PX_NERF_SPEC_PASS, 0}, {PX_NERF_SPEC_TRAIN, train}}), n_rays, {},
+             p);
   prim_.scan(s, out.counts, out.counts, n_rays, gpu::Scalar::u32, true);
-  s.dispatch(ctx_.kernel(shaderio::kMarch, {{PX_NERF_SPEC_PASS, 1}, {PX_NERF_SPEC_TRAIN, train}}), n_rays, {}, p);
+  s.dispatch(ctx_.kernel(shaderio::kMarch, {{PX_NERF_SPEC_PASS, 1}, {PX_NERF_SPEC_TRAIN, train}}), n_rays, {},
+             p);
 }
 
 void GpuField::ensure_split(uint32_t cap, uint32_t rays) {
@@ -60,8 +63,8 @@ void GpuField::ensure_split(uint32_t cap, uint32_t rays) {
   if (!b.s_total.size()) b.s_total = Buffer(ctx_, 16);
 }
 
-void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix, const Buffer& src_rays,
-                            const Buffer& src_samples) {
+void GpuField::record_split(Stream& s, uint32_t phase, uint32_t n_rays, uint32_t prefix,
+                            const Buffer& src_rays, const Buffer& src_samples) {
   auto& b = *b_;
   const shaderio::SplitPush p{.src_rays = src_rays.address(),
                               .src_samples = src_samples.address(),
@@ -104,8 +107,8 @@ void GpuField::record_two_phase(Stream& s, uint32_t n_rays, uint32_t prefix, con
   composite(s, false, true);
 }
 
-void GpuField::record_count(Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, uint32_t n_rays,
-                            uint32_t seed, bool carry_out, bool carry_in) {
+void GpuField::record_count(Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw,
+                            uint32_t n_rays, uint32_t seed, bool carry_out, bool carry_in) {
   auto& b = *b_;
   const shaderio::CompositePush p{.rays = rays.address(),
                                   .samples = samples.address(),

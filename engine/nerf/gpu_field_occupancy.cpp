@@ -58,8 +58,9 @@ void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field, bool a
     // One dispatch per cascade keeps each binding under maxStorageBufferRange.
     uint64_t per = uint64_t(c.occ_res) * c.occ_res * c.occ_res, n = all ? per : per / 2;
     for (uint32_t k = 0; k < c.cascades(); ++k)
-      record_field(s, b.params, Bind(b.occ_samples, k * per * 32, n * 32), Bind(b.occ_values, k * per * 4, n * 4), 0,
-                   uint32_t(n), {.save = false, .density_only = true, .half = half_on_});
+      record_field(s, b.params, Bind(b.occ_samples, k * per * 32, n * 32),
+                   Bind(b.occ_values, k * per * 4, n * 4), 0, uint32_t(n),
+                   {.save = false, .density_only = true, .half = half_on_});
   }
   s.dispatch(k(1), cells, {}, p);
   if (!all) s.dispatch(k(2), cells, {}, p);
@@ -67,7 +68,8 @@ void GpuField::record_occupancy(Stream& s, uint32_t seed, bool use_field, bool a
   s.dispatch(k(3), cells / 32, {}, p);  // one invocation per word of bits
 }
 
-void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed, bool all) {
+void GpuField::occupancy_update_with(const std::function<float(const Vec3&)>& density_at, uint32_t seed,
+                                     bool all) {
   auto& b = *b_;
   const Config& c = model_.config;
   uint32_t cells = uint32_t(model_.occ_density.size());

@@ -17,8 +17,8 @@ using gpu::Bind;
 using gpu::Buffer;
 using gpu::Stream;
 
-void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind out, uint64_t count, uint32_t n,
-                            FieldPass pass) {
+void GpuField::record_field(Stream& s, const Buffer& params, Bind samples, Bind out, uint64_t count,
+                            uint32_t n, FieldPass pass) {
   auto& b = *b_;
   if (pass.save && !b.acts_ok) {
     for (int k = 0; k < 10; ++k) {
@@ -54,8 +54,8 @@ void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stag
                                  .grid_floats = grid_floats(model_.grid)};
   auto& A = b.acts;
   s.dispatch(kb, cap,
-             {Bind(b.grid), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]),
-              Bind(A[5]), Bind(A[6]), Bind(A[7]), Bind(A[8]), Bind(A[9])},
+             {Bind(b.grid), Bind(b.samples), Bind(b.d_raw), Bind(A[1]), Bind(A[3]), Bind(A[4]), Bind(A[5]),
+              Bind(A[6]), Bind(A[7]), Bind(A[8]), Bind(A[9])},
              p);
   if (stages) s.stage("wgrad");
   // 16x16 dW tiles; the 4-output layer uses 4x16 (TILE = 1).
@@ -86,7 +86,8 @@ void GpuField::record_backward(Stream& s, uint32_t cap, GradMode mode, bool stag
                               .w_offset = 0,
                               .pass = 1,
                               .scale = 1.f};
-  s.dispatch(kw(4), PX_NERF_MLP_PARAMS / 4, {Bind(A[5]), Bind(A[0]), Bind(b.partials)}, w);  // one lane per vec4
+  s.dispatch(kw(4), PX_NERF_MLP_PARAMS / 4, {Bind(A[5]), Bind(A[0]), Bind(b.partials)},
+             w);  // one lane per vec4
 }
 
 void GpuField::record_adam(Stream& s, uint32_t step) {
@@ -98,7 +99,8 @@ void GpuField::record_adam(Stream& s, uint32_t step) {
   // Debiased EMA (tiny-cuda-nn's): e_t = (e_{t-1} d (1 - d^(t-1)) + p_t (1 - d)) / (1 - d^t), so e_1 = p_1.
   const double d = opt_.ema_decay;
   float lr = opt_.lr;
-  if (step >= opt_.decay_start) lr *= std::pow(opt_.decay_base, float((step - opt_.decay_start) / opt_.decay_interval));
+  if (step >= opt_.decay_start)
+    lr *= std::pow(opt_.decay_base, float((step - opt_.decay_start) / opt_.decay_interval));
   const shaderio::NerfAdamPush p{.params = b.params.address(),
                                  .grad_grid = b.grad_grid.address(),
                                  .grad_mlp = b.grad_mlp.address(),

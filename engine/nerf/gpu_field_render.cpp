@@ -17,7 +17,8 @@ using gpu::Bind;
 using gpu::Buffer;
 using gpu::Stream;
 
-ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth, ImageF* opacity) {
+ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, ImageF* depth,
+                        ImageF* opacity) {
   auto& b = *b_;
   const uint32_t W = cam.width, H = cam.height, npix = W * H;
   if (!W || !H) throw Error("nerf render: camera has no size");
@@ -34,15 +35,16 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
     uint32_t n = std::min(chunk, npix - first);
     for (;;) {
       Stream s(ctx_);
-      record_march(s, false, n, 0, first, 1, b.rcam, b.cap, occ_valid_, {b.rays, b.samples, b.counts, b.total});
+      record_march(s, false, n, 0, first, 1, b.rcam, b.cap, occ_valid_,
+                   {b.rays, b.samples, b.counts, b.total});
       s.submit_and_wait();
       uint32_t total = b.counts.download<uint32_t>(1, n - 1)[0];
       if (total <= b.cap || n == 1) break;
       n = std::max(1u, n / 2);
     }
     auto kc = ctx_.kernel(shaderio::kComposite, {{PX_NERF_SPEC_TRAIN, 0}});
-    auto composite = [&](Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw, bool carry_out,
-                         bool carry_in) {
+    auto composite = [&](Stream& s, const Buffer& rays, const Buffer& samples, const Buffer& raw,
+                         bool carry_out, bool carry_in) {
       s.dispatch(kc, n, {Bind(b.rcam)},
                  shaderio::CompositePush{.rays = rays.address(),
                                          .samples = samples.address(),
@@ -64,7 +66,8 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
     const uint32_t marched = b.total.download<uint32_t>(1)[0];
     if (prefix == 0) {
       Stream s(ctx_);
-      record_field(s, inference(), b.samples, b.raw, b.total.address(), std::max(1u, marched), {.save = false, .density_only = false});
+      record_field(s, inference(), b.samples, b.raw, b.total.address(), std::max(1u, marched),
+                   {.save = false, .density_only = false});
       composite(s, b.rays, b.samples, b.raw, false, false);
       s.submit_and_wait();
     } else {
@@ -74,7 +77,8 @@ ImageF GpuField::render(const NerfCamera& cam, const std::array<float, 3>& bg, I
       record_two_phase(
           s, n, prefix, b.rays, b.samples,
           [&](Stream& st, uint32_t count) {
-            record_field(st, inference(), b.s_samples, b.s_raw, b.s_total.address(), count, {.save = false, .density_only = false});
+            record_field(st, inference(), b.s_samples, b.s_raw, b.s_total.address(), count,
+                         {.save = false, .density_only = false});
           },
           [&](Stream& st, bool carry_out, bool carry_in) {
             composite(st, b.s_rays, b.s_samples, b.s_raw, carry_out, carry_in);

@@ -24,7 +24,8 @@ std::vector<float> GpuField::forward(const std::vector<std::array<float, 8>>& sa
   b.samples.write(samples.data(), uint64_t(n) * 32);
   b.total.write(&n, 4);
   Stream s(ctx_);
-  record_field(s, b.params, b.samples, b.raw, b.total.address(), b.cap, {.save = true, .density_only = false});
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), b.cap,
+               {.save = true, .density_only = false});
   s.submit_and_wait();
   return b.raw.download<float>(uint64_t(n) * 4);
 }
@@ -34,14 +35,16 @@ std::vector<float> GpuField::backward(const std::vector<std::array<float, 8>>& s
   auto& b = *b_;
   uint32_t n = uint32_t(samples.size());
   if (mode == GradMode::fixed && !ctx_.features().int64_atomics) throw Error("device lacks int64 atomics");
-  if (mode == GradMode::atomic && !ctx_.features().float_atomic_add) throw Error("device lacks float atomics");
+  if (mode == GradMode::atomic && !ctx_.features().float_atomic_add)
+    throw Error("device lacks float atomics");
   ensure_capacity(std::max<uint32_t>(n, 64), 64);
   b.samples.write(samples.data(), uint64_t(n) * 32);
   b.d_raw.write(d_raw.data(), uint64_t(n) * 16);
   b.total.write(&n, 4);
   Stream s(ctx_);
   s.fill(b.grad_grid, 0);
-  record_field(s, b.params, b.samples, b.raw, b.total.address(), b.cap, {.save = true, .density_only = false});
+  record_field(s, b.params, b.samples, b.raw, b.total.address(), b.cap,
+               {.save = true, .density_only = false});
   record_backward(s, b.cap, mode, false);
   s.submit_and_wait();
   uint32_t gf = grid_floats(model_.grid);
@@ -62,7 +65,8 @@ std::vector<float> GpuField::activations(int k, uint32_t n) const {
 }
 
 std::vector<float> GpuField::composite_train(const std::vector<std::vector<RaySample>>& rays,
-                                             const std::vector<Vec3>& gt, const Vec3& bg, std::vector<float>& loss) {
+                                             const std::vector<Vec3>& gt, const Vec3& bg,
+                                             std::vector<float>& loss) {
   auto& b = *b_;
   uint32_t n_rays = uint32_t(rays.size()), total = 0;
   for (auto& r : rays) total += uint32_t(r.size());

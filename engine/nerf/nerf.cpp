@@ -18,7 +18,8 @@ void Config::check() const {
   float l = std::log2(aabb_scale);
   check_option(aabb_scale >= 1.f && aabb_scale <= 128.f && l == std::floor(l), "aabb_scale",
                "must be a power of two in [1, 128]");
-  check_option(occ_res >= 8 && occ_res <= 256 && occ_res % 8 == 0, "occ_res", "must be a multiple of 8 in [8, 256]");
+  check_option(occ_res >= 8 && occ_res <= 256 && occ_res % 8 == 0, "occ_res",
+               "must be a multiple of 8 in [8, 256]");
   check_option(cone_angle >= 0.f && cone_angle < 0.1f, "cone_angle", "must be in [0, 0.1)");
 }
 
@@ -95,7 +96,8 @@ Vec3 WorldToGrid::to_world(const Vec3& g) const {
 void WorldToGrid::c2w_to_grid(float m[12]) const {
   float o[12];
   for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) o[4 * r + c] = R[3 * r] * m[c] + R[3 * r + 1] * m[4 + c] + R[3 * r + 2] * m[8 + c];
+    for (int c = 0; c < 3; ++c)
+      o[4 * r + c] = R[3 * r] * m[c] + R[3 * r + 1] * m[4 + c] + R[3 * r + 2] * m[8 + c];
   Vec3 p = to_grid({m[3], m[7], m[11]});
   for (int r = 0; r < 3; ++r) o[4 * r + 3] = p[r];
   std::copy(o, o + 12, m);
@@ -184,7 +186,8 @@ void Model::save(const std::filesystem::path& path) const {
 Model Model::load(const std::filesystem::path& path) {
   std::vector<uint8_t> bytes = read_file(path);
   const std::string p = path.string();
-  if (bytes.size() < kHeaderV1) fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
+  if (bytes.size() < kHeaderV1)
+    fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
   FileHeader h{};
   std::memcpy(&h, bytes.data(), kHeaderV1);
   if (std::memcmp(h.magic, kMagic, 8) != 0) fail(p, "magic: not a .pxnerf model");
@@ -192,7 +195,8 @@ Model Model::load(const std::filesystem::path& path) {
     fail(p, "version: " + std::to_string(h.version) + " is not supported (want 1 or 2)");
   const size_t header = h.version == 1 ? kHeaderV1 : sizeof(FileHeader);
   if (h.header_bytes != header) fail(p, "header_bytes: unexpected header size");
-  if (bytes.size() < header) fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
+  if (bytes.size() < header)
+    fail(p, "header: file is truncated (" + std::to_string(bytes.size()) + " bytes)");
   std::memcpy(&h, bytes.data(), header);
   WorldToGrid w2g;
   if (h.version >= 2) {
@@ -221,11 +225,13 @@ Model Model::load(const std::filesystem::path& path) {
   m.world_to_grid = w2g;
   uint64_t want_params = grid_floats(m.grid) + PX_NERF_MLP_PARAMS;
   uint64_t want_cells = uint64_t(c.occ_res) * c.occ_res * c.occ_res * c.cascades();
-  if (h.n_params != want_params) fail(p, "n_params: " + std::to_string(h.n_params) + " does not match the config");
+  if (h.n_params != want_params)
+    fail(p, "n_params: " + std::to_string(h.n_params) + " does not match the config");
   if (h.n_cells != want_cells) fail(p, "n_cells: does not match the config");
   uint64_t need = header + want_params * 4 + want_cells * 4 + want_cells / 8;
   if (bytes.size() != need)
-    fail(p, "size: " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(need) + " (truncated?)");
+    fail(p, "size: " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(need) +
+                " (truncated?)");
   const uint8_t* q = bytes.data() + header;
   if (fnv1a(q, bytes.size() - header) != h.checksum) fail(p, "checksum: the file is corrupted");
   m.params.resize(want_params);
@@ -314,7 +320,8 @@ std::array<float, PX_NERF_ENC> encode(const Model& m, const Vec3& p) {
   return e;
 }
 
-void encode_backward(const Model& m, const Vec3& p, const std::array<float, PX_NERF_ENC>& d, std::vector<float>& grad) {
+void encode_backward(const Model& m, const Vec3& p, const std::array<float, PX_NERF_ENC>& d,
+                     std::vector<float>& grad) {
   for_corners(m, p, [&](int l, uint32_t idx, float w) {
     grad[2 * idx] += w * d[2 * l];
     grad[2 * idx + 1] += w * d[2 * l + 1];
@@ -323,12 +330,22 @@ void encode_backward(const Model& m, const Vec3& p, const std::array<float, PX_N
 
 std::array<float, PX_NERF_SH> sh4(const Vec3& d) {
   float x = d[0], y = d[1], z = d[2], xx = x * x, yy = y * y, zz = z * z;
-  return {0.28209479177387814f, -0.48860251190291987f * y, 0.48860251190291987f * z, -0.48860251190291987f * x,
-          1.0925484305920792f * x * y, -1.0925484305920792f * y * z, 0.94617469575755997f * zz - 0.31539156525251999f,
-          -1.0925484305920792f * x * z, 0.54627421529603959f * (xx - yy), 0.59004358992664352f * y * (yy - 3 * xx),
-          2.8906114426405538f * x * y * z, 0.45704579946446572f * y * (1 - 5 * zz),
-          0.3731763325901154f * z * (5 * zz - 3), 0.45704579946446572f * x * (1 - 5 * zz),
-          1.4453057213202769f * z * (xx - yy), 0.59004358992664352f * x * (3 * yy - xx)};
+  return {0.28209479177387814f,
+          -0.48860251190291987f * y,
+          0.48860251190291987f * z,
+          -0.48860251190291987f * x,
+          1.0925484305920792f * x * y,
+          -1.0925484305920792f * y * z,
+          0.94617469575755997f * zz - 0.31539156525251999f,
+          -1.0925484305920792f * x * z,
+          0.54627421529603959f * (xx - yy),
+          0.59004358992664352f * y * (yy - 3 * xx),
+          2.8906114426405538f * x * y * z,
+          0.45704579946446572f * y * (1 - 5 * zz),
+          0.3731763325901154f * z * (5 * zz - 3),
+          0.45704579946446572f * x * (1 - 5 * zz),
+          1.4453057213202769f * z * (xx - yy),
+          0.59004358992664352f * x * (3 * yy - xx)};
 }
 
 FieldEval field_forward(const Model& m, const Vec3& p, const Vec3& dir) {

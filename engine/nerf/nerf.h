@@ -58,7 +58,7 @@ struct Model {
   std::vector<float> occ_density;  // cascades * res^3 optical thickness (EMA)
   std::vector<uint32_t> occ_bits;  // cascades * res^3 / 32
   uint32_t step = 0;
-  WorldToGrid world_to_grid;       // of the training data (render, mesh and depth map back with it)
+  WorldToGrid world_to_grid;  // of the training data (render, mesh and depth map back with it)
 
   static Model create(const Config& c);  // random init (seeded)
   uint32_t mlp_offset() const { return grid_floats(grid); }

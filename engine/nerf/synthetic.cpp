@@ -122,7 +122,8 @@ Dataset make_sphere_scene(int n_views, int size, uint32_t seed) {
     float zf = 1.f - 2.f * (i + 0.5f) / n_views;
     float phi = 2.399963f * i + 0.3f * u(rng);
     float rr = std::sqrt(std::max(0.f, 1.f - zf * zf));
-    std::array<float, 3> eye = {0.5f + 1.2f * rr * std::cos(phi), 0.5f + 1.2f * rr * std::sin(phi), 0.5f + 1.2f * zf};
+    std::array<float, 3> eye = {0.5f + 1.2f * rr * std::cos(phi), 0.5f + 1.2f * rr * std::sin(phi),
+                                0.5f + 1.2f * zf};
     NerfCamera c = look_at_camera(eye, size, size, 0.9f);
     c.image_offset = off;
     ImageF im = render_sphere_scene(c, {-1.f, 0, 0});

@@ -38,7 +38,8 @@ std::vector<Vec3> occupied_world_points(const Model& m) {
   return pts;
 }
 
-NerfCamera look_at(const Vec3& eye, const Vec3& target, const Vec3& up, float fx, uint32_t width, uint32_t height) {
+NerfCamera look_at(const Vec3& eye, const Vec3& target, const Vec3& up, float fx, uint32_t width,
+                   uint32_t height) {
   auto sub = [](const Vec3& a, const Vec3& b) { return Vec3{a[0] - b[0], a[1] - b[1], a[2] - b[2]}; };
   auto cross = [](const Vec3& a, const Vec3& b) {
     return Vec3{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
@@ -78,7 +79,9 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
     for (uint32_t y = 0; y < R; ++y)
       for (uint32_t x = 0; x < R; ++x) pts.push_back(pos(x, y, z));
   std::vector<float> sigma = f.density(pts);
-  auto id = [&](uint32_t x, uint32_t y, uint32_t z) { return uint64_t(x) + uint64_t(y) * R + uint64_t(z) * R * R; };
+  auto id = [&](uint32_t x, uint32_t y, uint32_t z) {
+    return uint64_t(x) + uint64_t(y) * R + uint64_t(z) * R * R;
+  };
   Mesh m;
   std::unordered_map<uint64_t, uint32_t> edge_vertex;
   auto vertex = [&](uint64_t a, uint64_t b) {
@@ -96,7 +99,8 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
     return v;
   };
   // Six tetrahedra around the cube diagonal 0-7 (corner bits x, y, z).
-  static const int tets[6][4] = {{0, 1, 3, 7}, {0, 3, 2, 7}, {0, 2, 6, 7}, {0, 6, 4, 7}, {0, 4, 5, 7}, {0, 5, 1, 7}};
+  static const int tets[6][4] = {{0, 1, 3, 7}, {0, 3, 2, 7}, {0, 2, 6, 7},
+                                 {0, 6, 4, 7}, {0, 4, 5, 7}, {0, 5, 1, 7}};
   for (uint32_t z = 0; z + 1 < R; ++z)
     for (uint32_t y = 0; y + 1 < R; ++y)
       for (uint32_t x = 0; x + 1 < R; ++x) {
@@ -129,7 +133,8 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
           if (in.size() == 1 || in.size() == 3) {
             auto& one = in.size() == 1 ? in : out;
             auto& three = in.size() == 1 ? out : in;
-            emit(vertex(v[one[0]], v[three[0]]), vertex(v[one[0]], v[three[1]]), vertex(v[one[0]], v[three[2]]));
+            emit(vertex(v[one[0]], v[three[0]]), vertex(v[one[0]], v[three[1]]),
+                 vertex(v[one[0]], v[three[2]]));
           } else {
             uint32_t a = vertex(v[in[0]], v[out[0]]), b = vertex(v[in[0]], v[out[1]]);
             uint32_t cc = vertex(v[in[1]], v[out[1]]), d = vertex(v[in[1]], v[out[0]]);
@@ -178,7 +183,8 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
 void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGrid& w2g) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
-    f << "ply\nformat binary_little_endian 1.0\ncomment parallax nerf mesh\nelement vertex " << m.vertices.size()
+    f << "ply\nformat binary_little_endian 1.0\ncomment parallax nerf mesh\nelement vertex "
+      << m.vertices.size()
       << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\n"
          "property uchar blue\nelement face "
       << m.triangles.size() << "\nproperty list uchar uint vertex_indices\nend_header\n";
@@ -217,7 +223,8 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
     train = load_dataset(dataset_dir, "train");
     Dataset val = load_dataset(dataset_dir, "val", true);
     c.aabb_scale = train.aabb_scale;
-    c.occ_res = 64;  // the first 20 steps each update the grid: 64^3 cells keep that an eighth of 128^3's cost
+    c.occ_res =
+        64;  // the first 20 steps each update the grid: 64^3 cells keep that an eighth of 128^3's cost
     o.target_samples = 1u << 16;
     // The held-out view at half resolution against the 2x2 box-filtered
     // ground truth: after a few steps the occupancy grid has pruned little,
@@ -232,7 +239,8 @@ double run_demo(const std::string& dataset_dir, const std::filesystem::path& out
         uint32_t w = val.pixels[v.image_offset + y * v.width + x];
         float a = float(w >> 24) / 255.f;
         for (int k = 0; k < 3; ++k)
-          gt.at(int(x / 2), int(y / 2), k) += 0.25f * (float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a));
+          gt.at(int(x / 2), int(y / 2), k) +=
+              0.25f * (float((w >> (8 * k)) & 255) / 255.f * a + bg[k] * (1 - a));
       }
   }
   GpuField f(ctx, Model::create(c));
@@ -319,10 +327,13 @@ BenchResult run_bench(gpu::Context& ctx, uint32_t target_samples, int steps, uin
   std::sort(sorted.begin(), sorted.end(), [](auto& a, auto& b) { return a.second > b.second; });
   std::string top;
   for (size_t i = 0; i < std::min<size_t>(2, sorted.size()); ++i)
-    top += (i ? ", " : "") + sorted[i].first + " " + std::to_string(int(100 * sorted[i].second / r.step_ms)) + "%";
-  r.limit = frac > 0.5 ? "FMA throughput (MLP near the microkernel peak)"
-                       : "memory operations (per-lane loads/stores, hash-grid gathers and atomics), not FMA: " + top +
-                             " of the step; field_fwd at " + std::to_string(int(frac * 100)) + "% of peak FMA";
+    top += (i ? ", " : "") + sorted[i].first + " " + std::to_string(int(100 * sorted[i].second / r.step_ms)) +
+           "%";
+  r.limit =
+      frac > 0.5
+          ? "FMA throughput (MLP near the microkernel peak)"
+          : "memory operations (per-lane loads/stores, hash-grid gathers and atomics), not FMA: " + top +
+                " of the step; field_fwd at " + std::to_string(int(frac * 100)) + "% of peak FMA";
   return r;
 }
 

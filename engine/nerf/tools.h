@@ -27,7 +27,8 @@ void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGr
 std::vector<Vec3> occupied_world_points(const Model& m);
 // A pinhole looking from `eye` at `target` with `up` roughly up, all in world
 // space (OpenGL axes, centred principal point, square pixels).
-NerfCamera look_at(const Vec3& eye, const Vec3& target, const Vec3& up, float fx, uint32_t width, uint32_t height);
+NerfCamera look_at(const Vec3& eye, const Vec3& target, const Vec3& up, float fx, uint32_t width,
+                   uint32_t height);
 
 // Demo stage: trains briefly (on dataset_dir, or the analytic two-sphere
 // scene when it is empty), renders one held-out view into out_dir and

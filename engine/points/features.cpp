@@ -14,7 +14,8 @@ namespace px::points {
 namespace {
 
 // Open3D's ComputePairFeatures: (theta, alpha, phi, distance).
-Eigen::Vector4d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1, const Eigen::Vector3d& p2, const Eigen::Vector3d& n2) {
+Eigen::Vector4d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1, const Eigen::Vector3d& p2,
+                              const Eigen::Vector3d& n2) {
   Eigen::Vector4d r = Eigen::Vector4d::Zero();
   Eigen::Vector3d dp = p2 - p1;
   r(3) = dp.norm();
@@ -45,9 +46,12 @@ struct FeatAdaptor {
   size_t kdtree_get_point_count() const { return f->size(); }
   float kdtree_get_pt(size_t i, size_t d) const { return (*f)[i][d]; }
   template <class B>
-  bool kdtree_get_bbox(B&) const { return false; }
+  bool kdtree_get_bbox(B&) const {
+    return false;
+  }
 };
-using FeatTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, FeatAdaptor>, FeatAdaptor, 33, uint32_t>;
+using FeatTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, FeatAdaptor>,
+                                                     FeatAdaptor, 33, uint32_t>;
 
 // Nearest feature in `in` for every feature of `q`.
 std::vector<uint32_t> nearest_features(const std::vector<Fpfh>& q, const std::vector<Fpfh>& in) {
@@ -55,14 +59,17 @@ std::vector<uint32_t> nearest_features(const std::vector<Fpfh>& q, const std::ve
   FeatTree tree(33, a, nanoflann::KDTreeSingleIndexAdaptorParams(15));
   tree.buildIndex();
   std::vector<uint32_t> out(q.size());
-  parallel_for(q.size(), [&](size_t i) {
-    uint32_t j = 0;
-    float d;
-    nanoflann::KNNResultSet<float, uint32_t> rs(1);
-    rs.init(&j, &d);
-    tree.findNeighbors(rs, q[i].data(), nanoflann::SearchParams(32, 0, false));
-    out[i] = j;
-  }, 64);
+  parallel_for(
+      q.size(),
+      [&](size_t i) {
+        uint32_t j = 0;
+        float d;
+        nanoflann::KNNResultSet<float, uint32_t> rs(1);
+        rs.init(&j, &d);
+        tree.findNeighbors(rs, q[i].data(), nanoflann::SearchParams(32, 0, false));
+        out[i] = j;
+      },
+      64);
   return out;
 }
 
@@ -92,45 +99,51 @@ std::vector<Fpfh> compute_fpfh(const io::PointCloud& pc, const Neighbourhood& nb
   std::vector<std::vector<uint32_t>> nbr(n);
   std::vector<std::vector<float>> dist(n);
   std::vector<Fpfh> spfh(n);
-  parallel_chunks(n, [&](size_t b, size_t e, int) {
-    std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) {
-      int m = nb.search(tree, pc.positions[i], nbr[i], d2);
-      dist[i].assign(d2.begin(), d2.end());
-      Fpfh& h = spfh[i];
-      h.fill(0.f);
-      if (m <= 1) continue;
-      double inc = 100.0 / (m - 1);
-      Eigen::Vector3d p = pc.positions[i], np = pc.normals[i].cast<double>();
-      // The first result is the point itself (distance 0).
-      for (int k = 1; k < m; ++k) {
-        uint32_t j = nbr[i][size_t(k)];
-        Eigen::Vector4d f = pair_features(p, np, pc.positions[j], pc.normals[j].cast<double>());
-        h[size_t(bin(11 * (f(0) + M_PI) / (2 * M_PI)))] += float(inc);
-        h[size_t(11 + bin(11 * (f(1) + 1) * 0.5))] += float(inc);
-        h[size_t(22 + bin(11 * (f(2) + 1) * 0.5))] += float(inc);
-      }
-    }
-  }, 64);
-  std::vector<Fpfh> out(n);
-  parallel_chunks(n, [&](size_t b, size_t e, int) {
-    for (size_t i = b; i < e; ++i) {
-      double acc[33] = {}, sum[3] = {};
-      for (size_t k = 1; k < nbr[i].size(); ++k) {
-        double d = dist[i][k];
-        if (d == 0) continue;
-        const Fpfh& s = spfh[nbr[i][k]];
-        for (int j = 0; j < 33; ++j) {
-          double v = s[size_t(j)] / d;
-          sum[j / 11] += v;
-          acc[j] += v;
+  parallel_chunks(
+      n,
+      [&](size_t b, size_t e, int) {
+        std::vector<double> d2;
+        for (size_t i = b; i < e; ++i) {
+          int m = nb.search(tree, pc.positions[i], nbr[i], d2);
+          dist[i].assign(d2.begin(), d2.end());
+          Fpfh& h = spfh[i];
+          h.fill(0.f);
+          if (m <= 1) continue;
+          double inc = 100.0 / (m - 1);
+          Eigen::Vector3d p = pc.positions[i], np = pc.normals[i].cast<double>();
+          // The first result is the point itself (distance 0).
+          for (int k = 1; k < m; ++k) {
+            uint32_t j = nbr[i][size_t(k)];
+            Eigen::Vector4d f = pair_features(p, np, pc.positions[j], pc.normals[j].cast<double>());
+            h[size_t(bin(11 * (f(0) + M_PI) / (2 * M_PI)))] += float(inc);
+            h[size_t(11 + bin(11 * (f(1) + 1) * 0.5))] += float(inc);
+            h[size_t(22 + bin(11 * (f(2) + 1) * 0.5))] += float(inc);
+          }
         }
-      }
-      for (double& s : sum)
-        if (s != 0) s = 100.0 / s;
-      for (int j = 0; j < 33; ++j) out[i][size_t(j)] = float(acc[j] * sum[j / 11] + spfh[i][size_t(j)]);
-    }
-  }, 64);
+      },
+      64);
+  std::vector<Fpfh> out(n);
+  parallel_chunks(
+      n,
+      [&](size_t b, size_t e, int) {
+        for (size_t i = b; i < e; ++i) {
+          double acc[33] = {}, sum[3] = {};
+          for (size_t k = 1; k < nbr[i].size(); ++k) {
+            double d = dist[i][k];
+            if (d == 0) continue;
+            const Fpfh& s = spfh[nbr[i][k]];
+            for (int j = 0; j < 33; ++j) {
+              double v = s[size_t(j)] / d;
+              sum[j / 11] += v;
+              acc[j] += v;
+            }
+          }
+          for (double& s : sum)
+            if (s != 0) s = 100.0 / s;
+          for (int j = 0; j < 33; ++j) out[i][size_t(j)] = float(acc[j] * sum[j / 11] + spfh[i][size_t(j)]);
+        }
+      },
+      64);
   return out;
 }
 
@@ -143,11 +156,14 @@ void RansacOptions::check() const {
   check_option(confidence > 0 && confidence < 1, "confidence", "must be in (0, 1)");
 }
 
-RegistrationResult ransac_registration(const io::PointCloud& src, const io::PointCloud& tgt, const std::vector<Fpfh>& fs,
-                                       const std::vector<Fpfh>& ft, const RansacOptions& o) {
+RegistrationResult ransac_registration(const io::PointCloud& src, const io::PointCloud& tgt,
+                                       const std::vector<Fpfh>& fs, const std::vector<Fpfh>& ft,
+                                       const RansacOptions& o) {
   o.check();
-  if (fs.size() != src.size() || ft.size() != tgt.size()) throw Error("ransac: one feature per point is required");
-  if (src.size() < size_t(o.ransac_n) || tgt.size() < size_t(o.ransac_n)) throw Error("ransac: too few points");
+  if (fs.size() != src.size() || ft.size() != tgt.size())
+    throw Error("ransac: one feature per point is required");
+  if (src.size() < size_t(o.ransac_n) || tgt.size() < size_t(o.ransac_n))
+    throw Error("ransac: too few points");
   std::vector<uint32_t> ij = nearest_features(fs, ft);
   std::vector<std::pair<uint32_t, uint32_t>> corr;
   if (o.mutual_filter) {
@@ -174,7 +190,8 @@ RegistrationResult ransac_registration(const io::PointCloud& src, const io::Poin
   auto better = [](const Hyp& a, const Hyp& b) {  // Open3D's IsBetterRANSACThan, on counts
     if (!b.valid) return a.valid;
     if (!a.valid) return false;
-    return a.inliers > b.inliers || (a.inliers == b.inliers && a.err2 * double(b.inliers) < b.err2 * double(a.inliers));
+    return a.inliers > b.inliers ||
+           (a.inliers == b.inliers && a.err2 * double(b.inliers) < b.err2 * double(a.inliers));
   };
   Hyp best;
   std::atomic<size_t> best_inliers{0};
@@ -217,7 +234,8 @@ RegistrationResult ransac_registration(const io::PointCloud& src, const io::Poin
   std::vector<Hyp> hs(static_cast<size_t>(batch));
   for (int start = 0; start < est_k; start += batch) {
     int m = std::min(batch, est_k - start);
-    parallel_for(size_t(m), [&](size_t k) { hs[k] = run(start + int(k)); }, 1);
+    parallel_for(
+        size_t(m), [&](size_t k) { hs[k] = run(start + int(k)); }, 1);
     // Reduce in iteration order; the early-stop bound follows Open3D.
     for (int k = 0; k < m && start + k < est_k; ++k) {
       if (!better(hs[size_t(k)], best)) continue;
@@ -241,7 +259,8 @@ RegistrationResult ransac_registration(const io::PointCloud& src, const io::Poin
       Eigen::Matrix3d R = T.block<3, 3>(0, 0);
       Eigen::Vector3d t = T.block<3, 1>(0, 3);
       for (auto& c : corr)
-        if ((R * P[c.first] + t - Q[c.second]).squaredNorm() < md2) a.push_back(P[c.first]), b.push_back(Q[c.second]);
+        if ((R * P[c.first] + t - Q[c.second]).squaredNorm() < md2)
+          a.push_back(P[c.first]), b.push_back(Q[c.second]);
       if (a.size() < size_t(o.ransac_n)) break;
       T = kabsch(a, b);
     }
@@ -257,46 +276,56 @@ RegistrationResult ransac_registration(const io::PointCloud& src, const io::Poin
   return r;
 }
 
-std::vector<size_t> iss_keypoints(const io::PointCloud& pc, double r, double nms_r, double g21, double g32, int min_nb) {
+std::vector<size_t> iss_keypoints(const io::PointCloud& pc, double r, double nms_r, double g21, double g32,
+                                  int min_nb) {
   check_option(r > 0, "iss radius", "must be positive");
   check_option(nms_r > 0, "iss non-max radius", "must be positive");
   size_t n = pc.size();
   KdTree tree(pc.positions);
   std::vector<double> l3(n, -1);
-  parallel_chunks(n, [&](size_t b, size_t e, int) {
-    std::vector<uint32_t> idx;
-    std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) {
-      int m = tree.radius(pc.positions[i], r, idx, d2);
-      if (m < min_nb) continue;
-      Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d mu = Eigen::Vector3d::Zero();
-      for (uint32_t j : idx) mu += pc.positions[j] - pc.positions[i];
-      mu /= m;
-      for (uint32_t j : idx) {
-        Eigen::Vector3d d = pc.positions[j] - pc.positions[i] - mu;
-        C += d * d.transpose();
-      }
-      C /= m;
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-      es.computeDirect(C);
-      double e1 = es.eigenvalues()[2], e2 = es.eigenvalues()[1], e3 = es.eigenvalues()[0];
-      if (e1 > 0 && e2 > 0 && e2 / e1 < g21 && e3 / e2 < g32) l3[i] = e3;
-    }
-  }, 256);
+  parallel_chunks(
+      n,
+      [&](size_t b, size_t e, int) {
+        std::vector<uint32_t> idx;
+        std::vector<double> d2;
+        for (size_t i = b; i < e; ++i) {
+          int m = tree.radius(pc.positions[i], r, idx, d2);
+          if (m < min_nb) continue;
+          Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+          Eigen::Vector3d mu = Eigen::Vector3d::Zero();
+          for (uint32_t j : idx) mu += pc.positions[j] - pc.positions[i];
+          mu /= m;
+          for (uint32_t j : idx) {
+            Eigen::Vector3d d = pc.positions[j] - pc.positions[i] - mu;
+            C += d * d.transpose();
+          }
+          C /= m;
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+          es.computeDirect(C);
+          double e1 = es.eigenvalues()[2], e2 = es.eigenvalues()[1], e3 = es.eigenvalues()[0];
+          if (e1 > 0 && e2 > 0 && e2 / e1 < g21 && e3 / e2 < g32) l3[i] = e3;
+        }
+      },
+      256);
   std::vector<char> keep(n, 0);
-  parallel_chunks(n, [&](size_t b, size_t e, int) {
-    std::vector<uint32_t> idx;
-    std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) {
-      if (l3[i] <= 0) continue;
-      tree.radius(pc.positions[i], nms_r, idx, d2);
-      bool mx = true;
-      for (uint32_t j : idx)
-        if (l3[j] > l3[i] || (l3[j] == l3[i] && j < i)) { mx = false; break; }
-      keep[i] = mx;
-    }
-  }, 256);
+  parallel_chunks(
+      n,
+      [&](size_t b, size_t e, int) {
+        std::vector<uint32_t> idx;
+        std::vector<double> d2;
+        for (size_t i = b; i < e; ++i) {
+          if (l3[i] <= 0) continue;
+          tree.radius(pc.positions[i], nms_r, idx, d2);
+          bool mx = true;
+          for (uint32_t j : idx)
+            if (l3[j] > l3[i] || (l3[j] == l3[i] && j < i)) {
+              mx = false;
+              break;
+            }
+          keep[i] = mx;
+        }
+      },
+      256);
   std::vector<size_t> out;
   for (size_t i = 0; i < n; ++i)
     if (keep[i]) out.push_back(i);
@@ -309,14 +338,17 @@ double model_resolution(const io::PointCloud& pc) {
   KdTree tree(pc.positions);
   int nc = chunk_count(n, 1024);
   std::vector<double> sums(size_t(nc), 0.0);
-  parallel_chunks(n, [&](size_t b, size_t e, int c) {
-    std::vector<uint32_t> idx;
-    std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) {
-      int m = tree.knn(pc.positions[i], 2, idx, d2);
-      sums[size_t(c)] += std::sqrt(d2[size_t(m - 1)]);  // [0] is the point itself
-    }
-  }, 1024);
+  parallel_chunks(
+      n,
+      [&](size_t b, size_t e, int c) {
+        std::vector<uint32_t> idx;
+        std::vector<double> d2;
+        for (size_t i = b; i < e; ++i) {
+          int m = tree.knn(pc.positions[i], 2, idx, d2);
+          sums[size_t(c)] += std::sqrt(d2[size_t(m - 1)]);  // [0] is the point itself
+        }
+      },
+      1024);
   double s = 0;
   for (double v : sums) s += v;
   return s / double(n);

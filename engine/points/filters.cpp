@@ -7,8 +7,8 @@
 
 #include "core/error.h"
 #include "core/log.h"
-#include "points/kdtree.h"
 #include "core/parallel.h"
+#include "points/kdtree.h"
 
 namespace px::points {
 namespace {
@@ -43,7 +43,8 @@ PointCloud voxel_downsample(const PointCloud& pc, double voxel) {
   if (!lo.allFinite()) return out;
   Eigen::Vector3d origin = lo - Eigen::Vector3d::Constant(voxel * 0.5);
   Eigen::Vector3d ext = ((hi - origin) / voxel).array().floor() + 1;
-  if (ext.prod() >= 9.0e18) fail("voxel_downsample", strf("voxel %g is too small for the cloud's extent", voxel));
+  if (ext.prod() >= 9.0e18)
+    fail("voxel_downsample", strf("voxel %g is too small for the cloud's extent", voxel));
   // Dense linear key x + nx (y + ny z): few distinct bits, so few radix passes.
   uint64_t nx = uint64_t(ext.x()), nxy = nx * uint64_t(ext.y());
   double inv = 1.0 / voxel;
@@ -53,7 +54,8 @@ PointCloud voxel_downsample(const PointCloud& pc, double voxel) {
   for (size_t i = 0; i < pc.size(); ++i) {
     const auto& p = pc.positions[i];
     if (!p.allFinite()) continue;
-    uint64_t x = uint64_t((p.x() - origin.x()) * inv), y = uint64_t((p.y() - origin.y()) * inv), z = uint64_t((p.z() - origin.z()) * inv);
+    uint64_t x = uint64_t((p.x() - origin.x()) * inv), y = uint64_t((p.y() - origin.y()) * inv),
+             z = uint64_t((p.z() - origin.z()) * inv);
     keys.push_back({x + nx * y + nxy * z, uint32_t(i)});
   }
   radix_sort(keys);
@@ -74,7 +76,9 @@ PointCloud voxel_downsample(const PointCloud& pc, double voxel) {
     double w = 1.0 / double(b - a);
     out.positions.push_back(p * w);
     if (col) out.colors.push_back((c * w).cast<float>());
-    if (nrm) out.normals.push_back(n.norm() > 0 ? Eigen::Vector3f(n.normalized().cast<float>()) : Eigen::Vector3f::Zero());
+    if (nrm)
+      out.normals.push_back(n.norm() > 0 ? Eigen::Vector3f(n.normalized().cast<float>())
+                                         : Eigen::Vector3f::Zero());
     if (inten) out.intensity.push_back(float(in * w));
     for (size_t k = 0; k < pc.fields.size(); ++k) {
       double s = 0;
@@ -97,30 +101,41 @@ static PointCloud keep_if(const PointCloud& pc, Keep keep, std::vector<size_t>* 
   return out;
 }
 
-PointCloud crop_aabb(const PointCloud& pc, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, std::vector<size_t>* kept) {
+PointCloud crop_aabb(const PointCloud& pc, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
+                     std::vector<size_t>* kept) {
   check_option((lo.array() <= hi.array()).all(), "crop", "box minimum must not exceed its maximum");
-  return keep_if(pc, [&](size_t i) {
-    const auto& p = pc.positions[i];
-    return (p.array() >= lo.array()).all() && (p.array() <= hi.array()).all();
-  }, kept);
+  return keep_if(
+      pc,
+      [&](size_t i) {
+        const auto& p = pc.positions[i];
+        return (p.array() >= lo.array()).all() && (p.array() <= hi.array()).all();
+      },
+      kept);
 }
 
 PointCloud crop_obb(const PointCloud& pc, const Obb& box, std::vector<size_t>* kept) {
   check_option((box.half.array() >= 0).all(), "crop-obb", "half-extents must be non-negative");
   Eigen::Matrix3d Rt = box.R.transpose();
-  return keep_if(pc, [&](size_t i) {
-    Eigen::Vector3d l = Rt * (pc.positions[i] - box.center);
-    return (l.cwiseAbs().array() <= box.half.array()).all();
-  }, kept);
+  return keep_if(
+      pc,
+      [&](size_t i) {
+        Eigen::Vector3d l = Rt * (pc.positions[i] - box.center);
+        return (l.cwiseAbs().array() <= box.half.array()).all();
+      },
+      kept);
 }
 
-PointCloud pass_through(const PointCloud& pc, const std::string& field, double lo, double hi, bool negative, std::vector<size_t>* kept) {
+PointCloud pass_through(const PointCloud& pc, const std::string& field, double lo, double hi, bool negative,
+                        std::vector<size_t>* kept) {
   if (!io::has_attribute(pc, field)) throw Error("pass-through: the cloud has no attribute '" + field + "'");
-  return keep_if(pc, [&](size_t i) {
-    double v = io::attribute(pc, field, i);
-    bool in = v >= lo && v <= hi;
-    return in != negative;
-  }, kept);
+  return keep_if(
+      pc,
+      [&](size_t i) {
+        double v = io::attribute(pc, field, i);
+        bool in = v >= lo && v <= hi;
+        return in != negative;
+      },
+      kept);
 }
 
 PointCloud random_downsample(const PointCloud& pc, double ratio, uint64_t seed) {
@@ -154,14 +169,17 @@ PointCloud farthest_point_sample(const PointCloud& pc, size_t m, std::vector<siz
     for (size_t s = 0; s < m; ++s) {
       idx.push_back(cur);
       const Eigen::Vector3d c = pc.positions[cur];
-      parallel_chunks(pc.size(), [&](size_t b, size_t e, int t) {
-        std::pair<double, size_t> bb{-1, 0};
-        for (size_t i = b; i < e; ++i) {
-          d[i] = std::min(d[i], (pc.positions[i] - c).squaredNorm());
-          if (d[i] > bb.first) bb = {d[i], i};
-        }
-        best[size_t(t)] = bb;
-      }, 4096);
+      parallel_chunks(
+          pc.size(),
+          [&](size_t b, size_t e, int t) {
+            std::pair<double, size_t> bb{-1, 0};
+            for (size_t i = b; i < e; ++i) {
+              d[i] = std::min(d[i], (pc.positions[i] - c).squaredNorm());
+              if (d[i] > bb.first) bb = {d[i], i};
+            }
+            best[size_t(t)] = bb;
+          },
+          4096);
       // Ties go to the lowest index, independent of the chunking.
       std::pair<double, size_t> win{-1, 0};
       for (auto& b : best)
@@ -174,7 +192,8 @@ PointCloud farthest_point_sample(const PointCloud& pc, size_t m, std::vector<siz
   return out;
 }
 
-PointCloud statistical_outlier_removal(const PointCloud& pc, int k, double std_ratio, std::vector<size_t>* kept) {
+PointCloud statistical_outlier_removal(const PointCloud& pc, int k, double std_ratio,
+                                       std::vector<size_t>* kept) {
   check_option(k >= 1, "sor k", "must be at least 1");
   check_option(std_ratio > 0, "sor std_ratio", "must be positive");
   if (pc.empty()) return pc;
@@ -201,7 +220,8 @@ PointCloud statistical_outlier_removal(const PointCloud& pc, int k, double std_r
   for (double a : avg)
     if (a > 0) sq += (a - mean) * (a - mean);
   double thr = mean + std_ratio * std::sqrt(sq / double(valid - 1));
-  return keep_if(fin, [&](size_t i) { return avg[i] > 0 && avg[i] < thr; }, kept);
+  return keep_if(
+      fin, [&](size_t i) { return avg[i] > 0 && avg[i] < thr; }, kept);
 }
 
 PointCloud radius_outlier_removal(const PointCloud& pc, double r, int min_points, std::vector<size_t>* kept) {
@@ -213,9 +233,11 @@ PointCloud radius_outlier_removal(const PointCloud& pc, double r, int min_points
   parallel_chunks(fin.size(), [&](size_t b, size_t e, int) {
     std::vector<uint32_t> idx;
     std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) ok[i] = tree.hybrid(fin.positions[i], r, min_points, idx, d2) >= min_points;
+    for (size_t i = b; i < e; ++i)
+      ok[i] = tree.hybrid(fin.positions[i], r, min_points, idx, d2) >= min_points;
   });
-  return keep_if(fin, [&](size_t i) { return ok[i] != 0; }, kept);
+  return keep_if(
+      fin, [&](size_t i) { return ok[i] != 0; }, kept);
 }
 
 }  // namespace px::points

@@ -19,7 +19,8 @@ using io::PointCloud;
 // key, so the result is deterministic. Non-finite points are ignored.
 PointCloud voxel_downsample(const PointCloud& pc, double voxel);
 
-PointCloud crop_aabb(const PointCloud& pc, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, std::vector<size_t>* kept = nullptr);
+PointCloud crop_aabb(const PointCloud& pc, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
+                     std::vector<size_t>* kept = nullptr);
 // Oriented box: centre, rotation whose columns are the box axes, and
 // half-extents along those axes.
 struct Obb {
@@ -30,8 +31,8 @@ struct Obb {
 PointCloud crop_obb(const PointCloud& pc, const Obb& box, std::vector<size_t>* kept = nullptr);
 // Keeps points whose attribute (see io::attribute) lies in [lo, hi]
 // (outside it with `negative`).
-PointCloud pass_through(const PointCloud& pc, const std::string& field, double lo, double hi, bool negative = false,
-                        std::vector<size_t>* kept = nullptr);
+PointCloud pass_through(const PointCloud& pc, const std::string& field, double lo, double hi,
+                        bool negative = false, std::vector<size_t>* kept = nullptr);
 
 // Keeps round(ratio * n) points drawn without replacement, in input order.
 PointCloud random_downsample(const PointCloud& pc, double ratio, uint64_t seed = 0);
@@ -43,8 +44,10 @@ PointCloud farthest_point_sample(const PointCloud& pc, size_t m, std::vector<siz
 // Open3D's statistical outlier removal: for each point the mean distance to
 // its k nearest (the point itself included), then keep points whose mean is
 // > 0 and < mean + std_ratio * std (std Bessel-corrected over all points).
-PointCloud statistical_outlier_removal(const PointCloud& pc, int k, double std_ratio, std::vector<size_t>* kept = nullptr);
+PointCloud statistical_outlier_removal(const PointCloud& pc, int k, double std_ratio,
+                                       std::vector<size_t>* kept = nullptr);
 // Keeps points whose r-ball (the point included) holds at least min_points.
-PointCloud radius_outlier_removal(const PointCloud& pc, double r, int min_points, std::vector<size_t>* kept = nullptr);
+PointCloud radius_outlier_removal(const PointCloud& pc, double r, int min_points,
+                                  std::vector<size_t>* kept = nullptr);
 
 }  // namespace px::points

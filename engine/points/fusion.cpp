@@ -21,13 +21,15 @@ TsdfBackend tsdf_backend(const std::string& name, const std::string& option) {
 const char* name_of(TsdfBackend b) { return b == TsdfBackend::gpu ? "gpu" : "cpu"; }
 
 Tsdf::Tsdf(TsdfBackend backend, const TsdfOptions& o, gpu::Context* ctx) : backend_(backend) {
-  if (backend == TsdfBackend::gpu) gpu_ = std::make_unique<TsdfVolumeGpu>(ctx ? *ctx : gpu::default_context(), o);
+  if (backend == TsdfBackend::gpu)
+    gpu_ = std::make_unique<TsdfVolumeGpu>(ctx ? *ctx : gpu::default_context(), o);
   else cpu_ = std::make_unique<TsdfVolume>(o);
 }
 
 Tsdf::~Tsdf() = default;
 
-void Tsdf::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
+void Tsdf::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K,
+                     const Eigen::Matrix4d& cam_to_world) {
   if (gpu_) gpu_->integrate(depth, color, K, cam_to_world);
   else cpu_->integrate(depth, color, K, cam_to_world);
 }
@@ -36,7 +38,8 @@ size_t Tsdf::block_count() const { return gpu_ ? gpu_->block_count() : cpu_->blo
 
 io::PointCloud Tsdf::extract_mesh() const { return gpu_ ? gpu_->extract_mesh() : cpu_->extract_mesh(); }
 
-FuseResult fuse_depth_maps(const FuseOptions& o, gpu::Context* ctx, const std::function<void(size_t, size_t, size_t)>& progress) {
+FuseResult fuse_depth_maps(const FuseOptions& o, gpu::Context* ctx,
+                           const std::function<void(size_t, size_t, size_t)>& progress) {
   namespace fs = std::filesystem;
   auto depths = glob_paths(o.depth);
   std::vector<fs::path> colors;
@@ -59,7 +62,8 @@ FuseResult fuse_depth_maps(const FuseOptions& o, gpu::Context* ctx, const std::f
     }
     if (best) return *best;
     if (cams.views.size() != depths.size())
-      throw Error(o.cameras + ": cannot match " + depths[i].string() + " to a frame by name, and the counts differ");
+      throw Error(o.cameras + ": cannot match " + depths[i].string() +
+                  " to a frame by name, and the counts differ");
     return cams.views[i];
   };
   // io::Intrinsics put pixel centres at +0.5, the TSDF at integers; depth

@@ -31,7 +31,8 @@ class Tsdf {
   Tsdf(const Tsdf&) = delete;
   Tsdf& operator=(const Tsdf&) = delete;
 
-  void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world);
+  void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K,
+                 const Eigen::Matrix4d& cam_to_world);
   size_t block_count() const;
   io::PointCloud extract_mesh() const;
   TsdfBackend backend() const { return backend_; }
@@ -43,9 +44,9 @@ class Tsdf {
 };
 
 struct FuseOptions {
-  std::string depth;    // depth maps, a glob ('DIR/*.exr'); z-depth, 0 = none
-  std::string color;    // optional colour images, a glob matched by order
-  std::string cameras;  // transforms.json: intrinsics and camera-to-world poses
+  std::string depth;       // depth maps, a glob ('DIR/*.exr'); z-depth, 0 = none
+  std::string color;       // optional colour images, a glob matched by order
+  std::string cameras;     // transforms.json: intrinsics and camera-to-world poses
   double depth_scale = 1;  // stored depth * this = scene units
   TsdfOptions tsdf;
   TsdfBackend backend = TsdfBackend::cpu;

@@ -24,7 +24,8 @@ class KdTree {
   // All points with distance < r.
   int radius(const Eigen::Vector3d& q, double r, std::vector<uint32_t>& idx, std::vector<double>& d2) const;
   // Open3D's hybrid search: at most k nearest, all within distance < r.
-  int hybrid(const Eigen::Vector3d& q, double r, int k, std::vector<uint32_t>& idx, std::vector<double>& d2) const;
+  int hybrid(const Eigen::Vector3d& q, double r, int k, std::vector<uint32_t>& idx,
+             std::vector<double>& d2) const;
   // Nearest point within max_d (infinite by default); false when none.
   bool nearest(const Eigen::Vector3d& q, uint32_t& idx, double& d2, double max_d = -1) const;
 
@@ -42,7 +43,8 @@ struct Neighbourhood {
   static Neighbourhood Knn(int k) { return {knn, k, 0}; }
   static Neighbourhood Radius(double r) { return {radius, 0, r}; }
   static Neighbourhood Hybrid(double r, int k) { return {hybrid, k, r}; }
-  int search(const KdTree& t, const Eigen::Vector3d& q, std::vector<uint32_t>& idx, std::vector<double>& d2) const;
+  int search(const KdTree& t, const Eigen::Vector3d& q, std::vector<uint32_t>& idx,
+             std::vector<double>& d2) const;
   void check() const;
 };
 

@@ -69,7 +69,8 @@ using detail::skew;
 // (at, ft, gt): cubic, quadratic and secant steps picked by the paper's four
 // cases. Until a minimum is bracketed, cases 3 and 4 extrapolate (at most
 // 4x the last move, as MINPACK's dcstep).
-double mt_trial(double al, double fl, double gl, double au, double fu, double gu, double at, double ft, double gt, bool& bracketed) {
+double mt_trial(double al, double fl, double gl, double au, double fu, double gu, double at, double ft,
+                double gt, bool& bracketed) {
   // Minimiser of the cubic through (a0, f0, g0) and (a1, f1, g1).
   auto cubic = [](double a0, double f0, double g0, double a1, double f1, double g1) {
     double z = 3 * (f1 - f0) / (a1 - a0) - g0 - g1, w = std::sqrt(std::max(0.0, z * z - g0 * g1));
@@ -97,7 +98,8 @@ double mt_trial(double al, double fl, double gl, double au, double fu, double gu
 
 // The paper's interval update with trial (at, ft, gt); true when the
 // interval has collapsed (gt == 0 at the best point).
-bool mt_update(double& al, double& fl, double& gl, double& au, double& fu, double& gu, double at, double ft, double gt) {
+bool mt_update(double& al, double& fl, double& gl, double& au, double& fu, double& gu, double at, double ft,
+               double gt) {
   if (ft > fl) {
     au = at, fu = ft, gu = gt;
   } else if (gt * (al - at) > 0) {
@@ -118,7 +120,8 @@ bool mt_update(double& al, double& fl, double& gl, double& au, double& fu, doubl
 // phi(0) - mu phi'(0) a. A non-descent dir is reversed (as PCL). Returns
 // the step.
 template <class Phi>
-double more_thuente(Phi&& phi, Vector6d& dir, double f0, double g0, double a_init, double a_max, double a_min) {
+double more_thuente(Phi&& phi, Vector6d& dir, double f0, double g0, double a_init, double a_max,
+                    double a_min) {
   if (g0 == 0) return 0;
   if (g0 > 0) dir = -dir, g0 = -g0;
   const double mu = 1e-4, nu = 0.9;
@@ -156,7 +159,8 @@ void NdtOptions::check() const {
   check_option(outlier_ratio > 0 && outlier_ratio < 1, "outlier_ratio", "must be in (0, 1)");
 }
 
-RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const NdtOptions& o) {
+RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init,
+                       const NdtOptions& o) {
   o.check();
   if (src.empty() || tgt.empty()) throw Error("ndt: source and target must not be empty");
   Grid grid = build(tgt.positions, o.resolution);
@@ -166,7 +170,8 @@ RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, con
   double d3 = -std::log(c2);
   double d1 = -std::log(c1 + c2) - d3;
   double d2 = -2 * std::log((-std::log(c1 * std::exp(-0.5) + c2) - d3) / d1);
-  static const Eigen::Vector3i nb7[7] = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  static const Eigen::Vector3i nb7[7] = {{0, 0, 0},  {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
+                                         {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   const auto& P = src.positions;
 
   // Score to minimise (PCL's score negated: d1 < 0), its gradient and full
@@ -180,34 +185,38 @@ RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, con
     std::vector<Matrix6d> hs(size_t(nc), Matrix6d::Zero());
     Eigen::Matrix3d R = T.block<3, 3>(0, 0);
     Eigen::Vector3d t = T.block<3, 1>(0, 3);
-    parallel_chunks(P.size(), [&](size_t b, size_t e, int c) {
-      for (size_t i = b; i < e; ++i) {
-        Eigen::Vector3d y = R * P[i] + t;
-        Eigen::Vector3i k = key_of(y, o.resolution);
-        for (auto& dk : nb7) {
-          auto it = grid.find(k + dk);
-          if (it == grid.end()) continue;
-          Eigen::Vector3d x = y - it->second.mean;
-          const Eigen::Matrix3d& A = it->second.icov;
-          Eigen::Vector3d Ax = A * x;
-          double q = x.dot(Ax);
-          double ex = std::exp(-0.5 * d2 * q);
-          if (!(ex > 0) || !std::isfinite(ex)) continue;
-          f[size_t(c)] += d1 * ex;
-          if (!g) continue;
-          Eigen::Matrix<double, 3, 6> J;
-          J.block<3, 3>(0, 0) = -skew(y);
-          J.block<3, 3>(0, 3).setIdentity();
-          Vector6d gi = J.transpose() * Ax;
-          double s = -d1 * d2 * ex;  // > 0
-          gs[size_t(c)] += s * gi;
-          if (!H) continue;
-          Matrix6d Hi = J.transpose() * A * J - d2 * gi * gi.transpose();
-          Hi.block<3, 3>(0, 0) += 0.5 * (y * Ax.transpose() + Ax * y.transpose()) - Ax.dot(y) * Eigen::Matrix3d::Identity();
-          hs[size_t(c)] += s * Hi;
-        }
-      }
-    }, 256);
+    parallel_chunks(
+        P.size(),
+        [&](size_t b, size_t e, int c) {
+          for (size_t i = b; i < e; ++i) {
+            Eigen::Vector3d y = R * P[i] + t;
+            Eigen::Vector3i k = key_of(y, o.resolution);
+            for (auto& dk : nb7) {
+              auto it = grid.find(k + dk);
+              if (it == grid.end()) continue;
+              Eigen::Vector3d x = y - it->second.mean;
+              const Eigen::Matrix3d& A = it->second.icov;
+              Eigen::Vector3d Ax = A * x;
+              double q = x.dot(Ax);
+              double ex = std::exp(-0.5 * d2 * q);
+              if (!(ex > 0) || !std::isfinite(ex)) continue;
+              f[size_t(c)] += d1 * ex;
+              if (!g) continue;
+              Eigen::Matrix<double, 3, 6> J;
+              J.block<3, 3>(0, 0) = -skew(y);
+              J.block<3, 3>(0, 3).setIdentity();
+              Vector6d gi = J.transpose() * Ax;
+              double s = -d1 * d2 * ex;  // > 0
+              gs[size_t(c)] += s * gi;
+              if (!H) continue;
+              Matrix6d Hi = J.transpose() * A * J - d2 * gi * gi.transpose();
+              Hi.block<3, 3>(0, 0) +=
+                  0.5 * (y * Ax.transpose() + Ax * y.transpose()) - Ax.dot(y) * Eigen::Matrix3d::Identity();
+              hs[size_t(c)] += s * Hi;
+            }
+          }
+        },
+        256);
     double F = 0;
     for (int c = 0; c < nc; ++c) {
       F += f[size_t(c)];

@@ -16,35 +16,38 @@ void estimate_normals(io::PointCloud& pc, const Neighbourhood& nb) {
   KdTree tree(pc.positions);
   pc.normals.assign(pc.size(), Eigen::Vector3f(0, 0, 1));
   auto& curv = pc.add_field("curvature").values;
-  parallel_chunks(pc.size(), [&](size_t b, size_t e, int) {
-    std::vector<uint32_t> idx;
-    std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) {
-      curv[i] = 0;
-      if (!pc.positions[i].allFinite()) continue;
-      int n = nb.search(tree, pc.positions[i], idx, d2);
-      if (n < 3) continue;
-      // Covariance about the neighbourhood mean, in coordinates relative to
-      // the query so georeferenced values do not cancel catastrophically.
-      Eigen::Vector3d m = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-      for (int j = 0; j < n; ++j) {
-        Eigen::Vector3d d = pc.positions[idx[size_t(j)]] - pc.positions[i];
-        m += d;
-        S += d * d.transpose();
-      }
-      m /= n;
-      Eigen::Matrix3d C = S / n - m * m.transpose();
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-      es.computeDirect(C);
-      Eigen::Vector3d ev = es.eigenvalues();
-      Eigen::Vector3d nrm = es.eigenvectors().col(0);
-      if (!nrm.allFinite()) continue;
-      pc.normals[i] = nrm.normalized().cast<float>();
-      double s = ev.sum();
-      curv[i] = s > 0 ? std::max(0.0, ev[0]) / s : 0;
-    }
-  }, 256);
+  parallel_chunks(
+      pc.size(),
+      [&](size_t b, size_t e, int) {
+        std::vector<uint32_t> idx;
+        std::vector<double> d2;
+        for (size_t i = b; i < e; ++i) {
+          curv[i] = 0;
+          if (!pc.positions[i].allFinite()) continue;
+          int n = nb.search(tree, pc.positions[i], idx, d2);
+          if (n < 3) continue;
+          // Covariance about the neighbourhood mean, in coordinates relative to
+          // the query so georeferenced values do not cancel catastrophically.
+          Eigen::Vector3d m = Eigen::Vector3d::Zero();
+          Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+          for (int j = 0; j < n; ++j) {
+            Eigen::Vector3d d = pc.positions[idx[size_t(j)]] - pc.positions[i];
+            m += d;
+            S += d * d.transpose();
+          }
+          m /= n;
+          Eigen::Matrix3d C = S / n - m * m.transpose();
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+          es.computeDirect(C);
+          Eigen::Vector3d ev = es.eigenvalues();
+          Eigen::Vector3d nrm = es.eigenvectors().col(0);
+          if (!nrm.allFinite()) continue;
+          pc.normals[i] = nrm.normalized().cast<float>();
+          double s = ev.sum();
+          curv[i] = s > 0 ? std::max(0.0, ev[0]) / s : 0;
+        }
+      },
+      256);
 }
 
 void orient_towards_viewpoint(io::PointCloud& pc, const Eigen::Vector3d& view) {
@@ -79,7 +82,8 @@ void orient_consistent(io::PointCloud& pc, int k) {
   std::vector<char> done(n, 0);
   std::vector<size_t> order(n);
   std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return pc.positions[a].z() > pc.positions[b].z(); });
+  std::sort(order.begin(), order.end(),
+            [&](size_t a, size_t b) { return pc.positions[a].z() > pc.positions[b].z(); });
   using Item = std::tuple<double, uint32_t, uint32_t>;  // weight, node, parent
   for (size_t seed : order) {
     if (done[seed]) continue;

@@ -40,23 +40,27 @@ struct Acc {
 // Runs f(i, x = T*src[i], j, d2) for each source point with a target
 // neighbour within max_dist, chunked over threads, and sums the accumulators.
 template <class F>
-Acc linearise(const std::vector<Eigen::Vector3d>& src, const KdTree& tgt, const Eigen::Matrix4d& T, double max_dist, F&& f) {
+Acc linearise(const std::vector<Eigen::Vector3d>& src, const KdTree& tgt, const Eigen::Matrix4d& T,
+              double max_dist, F&& f) {
   int nc = chunk_count(src.size(), 256);
   std::vector<Acc> acc(static_cast<size_t>(nc));
   Eigen::Matrix3d R = T.block<3, 3>(0, 0);
   Eigen::Vector3d t = T.block<3, 1>(0, 3);
-  parallel_chunks(src.size(), [&](size_t b, size_t e, int c) {
-    Acc& a = acc[size_t(c)];
-    for (size_t i = b; i < e; ++i) {
-      Eigen::Vector3d x = R * src[i] + t;
-      uint32_t j;
-      double d2;
-      if (!tgt.nearest(x, j, d2, max_dist)) continue;
-      a.err2 += d2;
-      a.n++;
-      f(a, i, x, j, d2);
-    }
-  }, 256);
+  parallel_chunks(
+      src.size(),
+      [&](size_t b, size_t e, int c) {
+        Acc& a = acc[size_t(c)];
+        for (size_t i = b; i < e; ++i) {
+          Eigen::Vector3d x = R * src[i] + t;
+          uint32_t j;
+          double d2;
+          if (!tgt.nearest(x, j, d2, max_dist)) continue;
+          a.err2 += d2;
+          a.n++;
+          f(a, i, x, j, d2);
+        }
+      },
+      256);
   for (int c = 1; c < nc; ++c) acc[0].add(acc[size_t(c)]);
   return acc[0];
 }
@@ -69,7 +73,8 @@ void fill_result(RegistrationResult& r, const Acc& a, size_t n_src) {
 
 // The Open3D loop: score T, update, rescore, stop on small changes.
 template <class Step>
-RegistrationResult iterate(const std::vector<Eigen::Vector3d>& src, const Eigen::Matrix4d& init, const IcpOptions& o, Step&& step) {
+RegistrationResult iterate(const std::vector<Eigen::Vector3d>& src, const Eigen::Matrix4d& init,
+                           const IcpOptions& o, Step&& step) {
   RegistrationResult r;
   r.T = init;
   auto a = step(r.T);
@@ -83,7 +88,8 @@ RegistrationResult iterate(const std::vector<Eigen::Vector3d>& src, const Eigen:
     a = step(r.T);
     fill_result(r, a, src.size());
     r.iterations = it + 1;
-    if (std::abs(prev.fitness - r.fitness) < o.relative_fitness && std::abs(prev.inlier_rmse - r.inlier_rmse) < o.relative_rmse) {
+    if (std::abs(prev.fitness - r.fitness) < o.relative_fitness &&
+        std::abs(prev.inlier_rmse - r.inlier_rmse) < o.relative_rmse) {
       r.converged = true;
       break;
     }
@@ -96,10 +102,14 @@ RegistrationResult iterate(const std::vector<Eigen::Vector3d>& src, const Eigen:
 double RobustKernel::weight(double r) const {
   double a = std::abs(r);
   switch (kind) {
-    case huber: return a <= k ? 1.0 : k / a;
-    case cauchy: return 1.0 / (1.0 + (r / k) * (r / k));
-    case tukey: return a <= k ? std::pow(1.0 - (r / k) * (r / k), 2) : 0.0;
-    default: return 1.0;
+    case huber:
+      return a <= k ? 1.0 : k / a;
+    case cauchy:
+      return 1.0 / (1.0 + (r / k) * (r / k));
+    case tukey:
+      return a <= k ? std::pow(1.0 - (r / k) * (r / k), 2) : 0.0;
+    default:
+      return 1.0;
   }
 }
 
@@ -129,7 +139,8 @@ void IcpOptions::check() const {
   check_option(cov_epsilon > 0 && cov_epsilon <= 1, "cov_epsilon", "must be in (0, 1]");
 }
 
-RegistrationResult evaluate_registration(const std::vector<Eigen::Vector3d>& src, const KdTree& tgt, const Eigen::Matrix4d& T, double max_dist) {
+RegistrationResult evaluate_registration(const std::vector<Eigen::Vector3d>& src, const KdTree& tgt,
+                                         const Eigen::Matrix4d& T, double max_dist) {
   Acc a = linearise(src, tgt, T, max_dist, [](Acc&, size_t, const Eigen::Vector3d&, uint32_t, double) {});
   RegistrationResult r;
   r.T = T;
@@ -167,7 +178,8 @@ struct Solver : Acc {
 };
 
 template <class F>
-Solver run_pass(Solver::Mode mode, const Eigen::Vector3d& ref, const std::vector<Eigen::Vector3d>& src, const KdTree& tgt, const Eigen::Matrix4d& T, double max_dist, F&& f) {
+Solver run_pass(Solver::Mode mode, const Eigen::Vector3d& ref, const std::vector<Eigen::Vector3d>& src,
+                const KdTree& tgt, const Eigen::Matrix4d& T, double max_dist, F&& f) {
   Solver s;
   static_cast<Acc&>(s) = linearise(src, tgt, T, max_dist, f);
   s.mode = mode;
@@ -181,7 +193,8 @@ void need_points(const io::PointCloud& src, const io::PointCloud& tgt) {
 }
 }  // namespace
 
-RegistrationResult icp_point_to_point(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const IcpOptions& o) {
+RegistrationResult icp_point_to_point(const io::PointCloud& src, const io::PointCloud& tgt,
+                                      const Eigen::Matrix4d& init, const IcpOptions& o) {
   o.check();
   need_points(src, tgt);
   KdTree tree(tgt.positions);
@@ -189,62 +202,71 @@ RegistrationResult icp_point_to_point(const io::PointCloud& src, const io::Point
   Eigen::Vector3d ref = 0.5 * (lo + hi);
   const auto& q = tgt.positions;
   return iterate(src.positions, init, o, [&](const Eigen::Matrix4d& T) {
-    return run_pass(Solver::p2p, ref, src.positions, tree, T, o.max_dist, [&](Acc& a, size_t, const Eigen::Vector3d& x, uint32_t j, double d2) {
-      double w = o.kernel.weight(std::sqrt(d2));
-      Eigen::Vector3d p = x - ref, y = q[j] - ref;
-      a.w += w, a.sp += w * p, a.sq += w * y, a.spq += w * p * y.transpose();
-    });
+    return run_pass(Solver::p2p, ref, src.positions, tree, T, o.max_dist,
+                    [&](Acc& a, size_t, const Eigen::Vector3d& x, uint32_t j, double d2) {
+                      double w = o.kernel.weight(std::sqrt(d2));
+                      Eigen::Vector3d p = x - ref, y = q[j] - ref;
+                      a.w += w, a.sp += w * p, a.sq += w * y, a.spq += w * p * y.transpose();
+                    });
   });
 }
 
-RegistrationResult icp_point_to_plane(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const IcpOptions& o) {
+RegistrationResult icp_point_to_plane(const io::PointCloud& src, const io::PointCloud& tgt,
+                                      const Eigen::Matrix4d& init, const IcpOptions& o) {
   o.check();
   need_points(src, tgt);
-  if (!tgt.has_normals()) throw Error("point-to-plane ICP: the target cloud has no normals (estimate them first)");
+  if (!tgt.has_normals())
+    throw Error("point-to-plane ICP: the target cloud has no normals (estimate them first)");
   KdTree tree(tgt.positions);
   const auto& q = tgt.positions;
   return iterate(src.positions, init, o, [&](const Eigen::Matrix4d& T) {
-    return run_pass(Solver::gauss_newton_left, Eigen::Vector3d::Zero(), src.positions, tree, T, o.max_dist, [&](Acc& a, size_t, const Eigen::Vector3d& x, uint32_t j, double) {
-      Eigen::Vector3d n = tgt.normals[j].cast<double>();
-      double r = (x - q[j]).dot(n);
-      double w = o.kernel.weight(r);
-      Vector6d J;
-      J << x.cross(n), n;
-      a.H.noalias() += w * J * J.transpose();
-      a.b.noalias() += w * r * J;
-    });
+    return run_pass(Solver::gauss_newton_left, Eigen::Vector3d::Zero(), src.positions, tree, T, o.max_dist,
+                    [&](Acc& a, size_t, const Eigen::Vector3d& x, uint32_t j, double) {
+                      Eigen::Vector3d n = tgt.normals[j].cast<double>();
+                      double r = (x - q[j]).dot(n);
+                      double w = o.kernel.weight(r);
+                      Vector6d J;
+                      J << x.cross(n), n;
+                      a.H.noalias() += w * J * J.transpose();
+                      a.b.noalias() += w * r * J;
+                    });
   });
 }
 
-std::vector<Eigen::Matrix3d> estimate_covariances(const std::vector<Eigen::Vector3d>& pts, const KdTree& tree, int k, double eps) {
+std::vector<Eigen::Matrix3d> estimate_covariances(const std::vector<Eigen::Vector3d>& pts, const KdTree& tree,
+                                                  int k, double eps) {
   std::vector<Eigen::Matrix3d> cov(pts.size());
-  parallel_chunks(pts.size(), [&](size_t b, size_t e, int) {
-    std::vector<uint32_t> idx;
-    std::vector<double> d2;
-    for (size_t i = b; i < e; ++i) {
-      int n = tree.knn(pts[i], k, idx, d2);
-      if (n < 3) {
-        cov[i] = Eigen::Matrix3d::Identity();
-        continue;
-      }
-      Eigen::Vector3d m = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-      for (int j = 0; j < n; ++j) {
-        Eigen::Vector3d d = pts[idx[size_t(j)]] - pts[i];
-        m += d;
-        S += d * d.transpose();
-      }
-      m /= n;
-      Eigen::Matrix3d C = S / n - m * m.transpose();
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
-      Eigen::Matrix3d V = es.eigenvectors();
-      cov[i] = V * Eigen::Vector3d(eps, 1, 1).asDiagonal() * V.transpose();
-    }
-  }, 256);
+  parallel_chunks(
+      pts.size(),
+      [&](size_t b, size_t e, int) {
+        std::vector<uint32_t> idx;
+        std::vector<double> d2;
+        for (size_t i = b; i < e; ++i) {
+          int n = tree.knn(pts[i], k, idx, d2);
+          if (n < 3) {
+            cov[i] = Eigen::Matrix3d::Identity();
+            continue;
+          }
+          Eigen::Vector3d m = Eigen::Vector3d::Zero();
+          Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+          for (int j = 0; j < n; ++j) {
+            Eigen::Vector3d d = pts[idx[size_t(j)]] - pts[i];
+            m += d;
+            S += d * d.transpose();
+          }
+          m /= n;
+          Eigen::Matrix3d C = S / n - m * m.transpose();
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+          Eigen::Matrix3d V = es.eigenvectors();
+          cov[i] = V * Eigen::Vector3d(eps, 1, 1).asDiagonal() * V.transpose();
+        }
+      },
+      256);
   return cov;
 }
 
-RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const IcpOptions& o) {
+RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init,
+                        const IcpOptions& o) {
   o.check();
   need_points(src, tgt);
   KdTree ttree(tgt.positions);
@@ -260,7 +282,9 @@ RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, co
     for (size_t i = 0; i < pc.size(); ++i) {
       Eigen::Vector3d n = pc.normals[i].cast<double>();
       double l = n.norm();
-      c[i] = l > 0 ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() - (1 - o.cov_epsilon) * (n / l) * (n / l).transpose()) : Eigen::Matrix3d::Identity();
+      c[i] = l > 0 ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() -
+                                     (1 - o.cov_epsilon) * (n / l) * (n / l).transpose())
+                   : Eigen::Matrix3d::Identity();
     }
     return c;
   };
@@ -269,18 +293,19 @@ RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, co
   const auto& p = src.positions;
   return iterate(p, init, o, [&](const Eigen::Matrix4d& T) {
     Eigen::Matrix3d R = T.block<3, 3>(0, 0);
-    return run_pass(Solver::gauss_newton_right, Eigen::Vector3d::Zero(), p, ttree, T, o.max_dist, [&](Acc& a, size_t i, const Eigen::Vector3d& x, uint32_t j, double) {
-      // e = q - T p; M = (C_q + R C_p R^T)^-1; right perturbation T <- T exp(d).
-      Eigen::Matrix3d M = (ct[j] + R * cs[i] * R.transpose()).inverse();
-      Eigen::Vector3d e = q[j] - x;
-      double w = o.kernel.weight(std::sqrt(std::max(0.0, e.dot(M * e))));
-      Eigen::Matrix<double, 3, 6> J;
-      J.block<3, 3>(0, 0) = R * skew(p[i]);
-      J.block<3, 3>(0, 3) = -R;
-      Eigen::Matrix<double, 6, 3> JtM = J.transpose() * M;
-      a.H.noalias() += w * JtM * J;
-      a.b.noalias() += w * JtM * e;
-    });
+    return run_pass(Solver::gauss_newton_right, Eigen::Vector3d::Zero(), p, ttree, T, o.max_dist,
+                    [&](Acc& a, size_t i, const Eigen::Vector3d& x, uint32_t j, double) {
+                      // e = q - T p; M = (C_q + R C_p R^T)^-1; right perturbation T <- T exp(d).
+                      Eigen::Matrix3d M = (ct[j] + R * cs[i] * R.transpose()).inverse();
+                      Eigen::Vector3d e = q[j] - x;
+                      double w = o.kernel.weight(std::sqrt(std::max(0.0, e.dot(M * e))));
+                      Eigen::Matrix<double, 3, 6> J;
+                      J.block<3, 3>(0, 0) = R * skew(p[i]);
+                      J.block<3, 3>(0, 3) = -R;
+                      Eigen::Matrix<double, 6, 3> JtM = J.transpose() * M;
+                      a.H.noalias() += w * JtM * J;
+                      a.b.noalias() += w * JtM * e;
+                    });
   });
 }
 

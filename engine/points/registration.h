@@ -32,7 +32,7 @@ struct IcpOptions {
   int max_iterations = 30;
   double relative_fitness = 1e-6, relative_rmse = 1e-6;
   RobustKernel kernel;
-  int cov_neighbours = 20;  // GICP covariance neighbourhood
+  int cov_neighbours = 20;    // GICP covariance neighbourhood
   double cov_epsilon = 1e-3;  // GICP plane regularisation: eigenvalues (1, 1, eps)
   void check() const;
 };
@@ -46,20 +46,25 @@ struct RegistrationResult {
 };
 
 // Fitness and inlier RMSE of T without changing it.
-RegistrationResult evaluate_registration(const std::vector<Eigen::Vector3d>& src, const KdTree& tgt, const Eigen::Matrix4d& T, double max_dist);
+RegistrationResult evaluate_registration(const std::vector<Eigen::Vector3d>& src, const KdTree& tgt,
+                                         const Eigen::Matrix4d& T, double max_dist);
 
-RegistrationResult icp_point_to_point(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const IcpOptions& o);
+RegistrationResult icp_point_to_point(const io::PointCloud& src, const io::PointCloud& tgt,
+                                      const Eigen::Matrix4d& init, const IcpOptions& o);
 // Needs target normals.
-RegistrationResult icp_point_to_plane(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const IcpOptions& o);
+RegistrationResult icp_point_to_plane(const io::PointCloud& src, const io::PointCloud& tgt,
+                                      const Eigen::Matrix4d& init, const IcpOptions& o);
 // Generalized-ICP (Segal et al. 2009) in small_gicp's form: Gauss-Newton
 // on the se(3) right perturbation, multi-threaded linearisation. Per-point
 // covariances are plane-regularised (eigenvalues eps, 1, 1): from the
 // normals when the cloud has them (as Open3D does), else from
 // cov_neighbours nearest points.
-RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const IcpOptions& o);
+RegistrationResult gicp(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init,
+                        const IcpOptions& o);
 
 // Plane-regularised covariances, one per point.
-std::vector<Eigen::Matrix3d> estimate_covariances(const std::vector<Eigen::Vector3d>& pts, const KdTree& tree, int k, double eps);
+std::vector<Eigen::Matrix3d> estimate_covariances(const std::vector<Eigen::Vector3d>& pts, const KdTree& tree,
+                                                  int k, double eps);
 
 // NDT (Biber & Strasser; Magnusson's formulation as PCL implements it): the
 // target is summarised by per-voxel Gaussians (>= 6 points, covariance
@@ -77,12 +82,13 @@ std::vector<Eigen::Matrix3d> estimate_covariances(const std::vector<Eigen::Vecto
 struct NdtOptions {
   double resolution = 1.0;
   int max_iterations = 35;
-  double step_size = 0.1;  // longest line-search step (PCL setStepSize)
+  double step_size = 0.1;                // longest line-search step (PCL setStepSize)
   double transformation_epsilon = 1e-4;  // PCL's tutorial uses 0.01
   double outlier_ratio = 0.55;
   void check() const;
 };
-RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init, const NdtOptions& o);
+RegistrationResult ndt(const io::PointCloud& src, const io::PointCloud& tgt, const Eigen::Matrix4d& init,
+                       const NdtOptions& o);
 
 // Rotation angle (degrees) and translation distance between two poses.
 std::pair<double, double> pose_error(const Eigen::Matrix4d& est, const Eigen::Matrix4d& truth);

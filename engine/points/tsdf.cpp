@@ -33,7 +33,9 @@ struct Key {
   bool operator<(const Key& o) const { return std::tie(z, y, x) < std::tie(o.z, o.y, o.x); }
 };
 struct KeyHash {
-  size_t operator()(const Key& k) const { return size_t(k.x) * 73856093u ^ size_t(k.y) * 19349669u ^ size_t(k.z) * 83492791u; }
+  size_t operator()(const Key& k) const {
+    return size_t(k.x) * 73856093u ^ size_t(k.y) * 19349669u ^ size_t(k.z) * 83492791u;
+  }
 };
 
 int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
@@ -51,7 +53,9 @@ struct McTables {
     }
     auto edge_of = [&](int c0, int c1) {
       for (int e = 0; e < 12; ++e)
-        if ((edge[size_t(e)].first == c0 && edge[size_t(e)].second == c1) || (edge[size_t(e)].first == c1 && edge[size_t(e)].second == c0)) return e;
+        if ((edge[size_t(e)].first == c0 && edge[size_t(e)].second == c1) ||
+            (edge[size_t(e)].first == c1 && edge[size_t(e)].second == c0))
+          return e;
       return -1;
     };
     auto pos = [](int c) { return Eigen::Vector3d(c & 1, (c >> 1) & 1, (c >> 2) & 1); };
@@ -71,7 +75,9 @@ struct McTables {
             cross[i] = in(c[i]) != in(c[(i + 1) % 4]);
           }
           int n = cross[0] + cross[1] + cross[2] + cross[3];
-          auto link = [&](int i, int j) { adj[size_t(fe[i])].push_back(fe[j]), adj[size_t(fe[j])].push_back(fe[i]); };
+          auto link = [&](int i, int j) {
+            adj[size_t(fe[i])].push_back(fe[j]), adj[size_t(fe[j])].push_back(fe[i]);
+          };
           if (n == 2) {
             int i = -1, j = -1;
             for (int k = 0; k < 4; ++k)
@@ -125,11 +131,16 @@ struct McTables {
           for (size_t i = 1; i + 1 < n && good; ++i) {
             int e0 = loop[s0], e1 = loop[(s0 + i) % n], e2 = loop[(s0 + i + 1) % n];
             Eigen::Vector3d a = mid(e0), b = mid(e1), c = mid(e2);
-            good = (b - a).cross(c - a).dot(N.dot(d) < 0 ? -N : N) > 1e-9 && !(faces(e0) & faces(e1) & faces(e2));
+            good = (b - a).cross(c - a).dot(N.dot(d) < 0 ? -N : N) > 1e-9 &&
+                   !(faces(e0) & faces(e1) & faces(e2));
           }
-          if (good) { start = s0; break; }
+          if (good) {
+            start = s0;
+            break;
+          }
         }
-        for (size_t i = 1; i + 1 < n; ++i) tri[size_t(cfg)].push_back({loop[start], loop[(start + i) % n], loop[(start + i + 1) % n]});
+        for (size_t i = 1; i + 1 < n; ++i)
+          tri[size_t(cfg)].push_back({loop[start], loop[(start + i) % n], loop[(start + i + 1) % n]});
       }
     }
   }
@@ -183,9 +194,11 @@ TsdfVolume& TsdfVolume::operator=(TsdfVolume&&) noexcept = default;
 size_t TsdfVolume::block_count() const { return impl_->blocks.size(); }
 const TsdfOptions& TsdfVolume::options() const { return impl_->o; }
 
-void TsdfVolume::set_block(const Eigen::Vector3i& key, std::span<const float> tsdf, std::span<const float> weight, std::span<const float> rgb) {
+void TsdfVolume::set_block(const Eigen::Vector3i& key, std::span<const float> tsdf,
+                           std::span<const float> weight, std::span<const float> rgb) {
   constexpr size_t N = B * B * B;
-  if (tsdf.size() != N || weight.size() != N || (!rgb.empty() && rgb.size() != 3 * N)) throw Error("tsdf: set_block: expected 512 voxels (and 3 x 512 colours)");
+  if (tsdf.size() != N || weight.size() != N || (!rgb.empty() && rgb.size() != 3 * N))
+    throw Error("tsdf: set_block: expected 512 voxels (and 3 x 512 colours)");
   auto& b = impl_->blocks[{key.x(), key.y(), key.z()}];
   if (!b) b = std::make_unique<Block>();
   std::copy(tsdf.begin(), tsdf.end(), b->tsdf);
@@ -216,12 +229,14 @@ bool TsdfVolume::voxel(const Eigen::Vector3i& g, float& tsdf, float& weight, Eig
 
 void check_frame(const ImageF& depth, const ImageF* color, const Intrinsics& K) {
   if (depth.channels() < 1 || depth.width() < 1) throw Error("tsdf: empty depth map");
-  if (color && (color->width() != depth.width() || color->height() != depth.height() || color->channels() < 3))
+  if (color &&
+      (color->width() != depth.width() || color->height() != depth.height() || color->channels() < 3))
     throw Error("tsdf: colour image must match the depth size and have 3+ channels");
   if (!(K.fx > 0 && K.fy > 0)) throw Error("tsdf: focal lengths must be positive");
 }
 
-void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
+void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K,
+                           const Eigen::Matrix4d& cam_to_world) {
   Impl& m = *impl_;
   check_frame(depth, color, K);
   m.colored |= color != nullptr;
@@ -237,7 +252,8 @@ void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intri
       double d = depth.at(x, y);
       if (!(d > 0) || d > m.o.max_depth) continue;
       Eigen::Vector3d p = R * Eigen::Vector3d((x - K.cx) * d / K.fx, (y - K.cy) * d / K.fy, d) + t;
-      Eigen::Vector3i lo = ((p.array() - tr) / bs).floor().cast<int>(), hi = ((p.array() + tr) / bs).floor().cast<int>();
+      Eigen::Vector3i lo = ((p.array() - tr) / bs).floor().cast<int>(),
+                      hi = ((p.array() + tr) / bs).floor().cast<int>();
       if (lo == plo && hi == phi) continue;
       plo = lo, phi = hi;
       for (int bz = lo.z(); bz <= hi.z(); ++bz)
@@ -255,32 +271,39 @@ void TsdfVolume::integrate(const ImageF& depth, const ImageF* color, const Intri
   Eigen::Vector3d tc = -Rt * t;
   // Voxel centres along x step by a constant in camera space.
   const Eigen::Vector3d step = Rt.col(0) * m.o.voxel;
-  parallel_for(work.size(), [&](size_t wi) {
-    auto [k, b] = work[wi];
-    for (int lz = 0; lz < B; ++lz)
-      for (int ly = 0; ly < B; ++ly) {
-        Eigen::Vector3d row = Rt * Eigen::Vector3d((k.x * B + 0.5) * m.o.voxel, (k.y * B + ly + 0.5) * m.o.voxel, (k.z * B + lz + 0.5) * m.o.voxel) + tc;
-        for (int lx = 0; lx < B; ++lx) {
-          Eigen::Vector3d pc = row + double(lx) * step;
-          if (pc.z() <= 0) continue;
-          // Nearest pixel, halves rounded up (lround for the pixels inside).
-          double uf = K.fx * pc.x() / pc.z() + K.cx, vf = K.fy * pc.y() / pc.z() + K.cy;
-          if (!(uf > -0.5 && vf > -0.5 && uf < depth.width() - 0.5 && vf < depth.height() - 0.5)) continue;
-          int u = int(std::floor(uf + 0.5)), v = int(std::floor(vf + 0.5));
-          double d = depth.at(u, v);
-          if (!(d > 0) || d > m.o.max_depth) continue;
-          double sdf = d - pc.z();
-          if (sdf < -tr) continue;
-          int i = lx + B * (ly + B * lz);
-          float ts = float(std::min(1.0, sdf / tr));
-          float w = b->w[i];
-          b->tsdf[i] = (b->tsdf[i] * w + ts) / (w + 1);
-          if (color)
-            for (int c = 0; c < 3; ++c) b->rgb[i][c] = (b->rgb[i][c] * w + color->at(u, v, c)) / (w + 1);
-          b->w[i] = w + 1;
-        }
-      }
-  }, 4);
+  parallel_for(
+      work.size(),
+      [&](size_t wi) {
+        auto [k, b] = work[wi];
+        for (int lz = 0; lz < B; ++lz)
+          for (int ly = 0; ly < B; ++ly) {
+            Eigen::Vector3d row =
+                Rt * Eigen::Vector3d((k.x * B + 0.5) * m.o.voxel, (k.y * B + ly + 0.5) * m.o.voxel,
+                                     (k.z * B + lz + 0.5) * m.o.voxel) +
+                tc;
+            for (int lx = 0; lx < B; ++lx) {
+              Eigen::Vector3d pc = row + double(lx) * step;
+              if (pc.z() <= 0) continue;
+              // Nearest pixel, halves rounded up (lround for the pixels inside).
+              double uf = K.fx * pc.x() / pc.z() + K.cx, vf = K.fy * pc.y() / pc.z() + K.cy;
+              if (!(uf > -0.5 && vf > -0.5 && uf < depth.width() - 0.5 && vf < depth.height() - 0.5))
+                continue;
+              int u = int(std::floor(uf + 0.5)), v = int(std::floor(vf + 0.5));
+              double d = depth.at(u, v);
+              if (!(d > 0) || d > m.o.max_depth) continue;
+              double sdf = d - pc.z();
+              if (sdf < -tr) continue;
+              int i = lx + B * (ly + B * lz);
+              float ts = float(std::min(1.0, sdf / tr));
+              float w = b->w[i];
+              b->tsdf[i] = (b->tsdf[i] * w + ts) / (w + 1);
+              if (color)
+                for (int c = 0; c < 3; ++c) b->rgb[i][c] = (b->rgb[i][c] * w + color->at(u, v, c)) / (w + 1);
+              b->w[i] = w + 1;
+            }
+          }
+      },
+      4);
 }
 
 io::PointCloud TsdfVolume::extract_mesh() const {
@@ -293,7 +316,10 @@ io::PointCloud TsdfVolume::extract_mesh() const {
   // Vertex per (voxel of the edge's first corner, axis).
   std::unordered_map<uint64_t, uint32_t> vid;
   auto ekey = [](int gx, int gy, int gz, int axis) {
-    return (uint64_t(uint32_t(gx) & 0x1fffff) | (uint64_t(uint32_t(gy) & 0x1fffff) << 21) | (uint64_t(uint32_t(gz) & 0x1fffff) << 42)) * 3 + uint64_t(axis);
+    return (uint64_t(uint32_t(gx) & 0x1fffff) | (uint64_t(uint32_t(gy) & 0x1fffff) << 21) |
+            (uint64_t(uint32_t(gz) & 0x1fffff) << 42)) *
+               3 +
+           uint64_t(axis);
   };
   for (const Key& k : keys) {
     for (int lz = 0; lz < B; ++lz)
@@ -325,7 +351,8 @@ io::PointCloud TsdfVolume::extract_mesh() const {
                 dir[e / 4] = m.o.voxel;
                 mesh.positions.push_back(p0 + a * dir);
                 if (m.colored)
-                  mesh.colors.push_back(Eigen::Vector3f(float((1 - a) * cv[c0][0] + a * cv[c1][0]), float((1 - a) * cv[c0][1] + a * cv[c1][1]),
+                  mesh.colors.push_back(Eigen::Vector3f(float((1 - a) * cv[c0][0] + a * cv[c1][0]),
+                                                        float((1 - a) * cv[c0][1] + a * cv[c1][1]),
                                                         float((1 - a) * cv[c0][2] + a * cv[c1][2])));
                 it = vid.emplace(key, uint32_t(mesh.positions.size() - 1)).first;
               }
@@ -338,7 +365,8 @@ io::PointCloud TsdfVolume::extract_mesh() const {
   }
   mesh.normals.assign(mesh.size(), Eigen::Vector3f::Zero());
   for (auto& t : mesh.triangles) {
-    Eigen::Vector3d n = (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
+    Eigen::Vector3d n =
+        (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
     for (uint32_t v : t) mesh.normals[v] += n.cast<float>();
   }
   for (auto& n : mesh.normals)

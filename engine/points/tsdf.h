@@ -42,7 +42,8 @@ class TsdfVolume {
   // 3+ channel image of the same size, [0,1]. cam_to_world: OpenCV camera.
   // Open3D's update: sdf = depth - z, tsdf = min(1, sdf / trunc) where
   // sdf >= -trunc, running weighted mean with weight 1 per frame.
-  void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world);
+  void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K,
+                 const Eigen::Matrix4d& cam_to_world);
 
   // Zero level set as an indexed triangle mesh with per-vertex colours
   // and area-weighted vertex normals. Cubes with any
@@ -58,7 +59,8 @@ class TsdfVolume {
   // bz) holds voxels [8 * b, 8 * b + 8) per axis, voxel g centred at
   // (g + 0.5) * voxel). set_block replaces or adds a block; rgb, when not
   // empty, is 3 planes of 512 and marks the volume coloured.
-  void set_block(const Eigen::Vector3i& key, std::span<const float> tsdf, std::span<const float> weight, std::span<const float> rgb);
+  void set_block(const Eigen::Vector3i& key, std::span<const float> tsdf, std::span<const float> weight,
+                 std::span<const float> rgb);
   std::vector<Eigen::Vector3i> block_keys() const;  // sorted by z, y, x
   // Voxel g's values; false (and weight 0) when unobserved.
   bool voxel(const Eigen::Vector3i& g, float& tsdf, float& weight, Eigen::Vector3f& rgb) const;

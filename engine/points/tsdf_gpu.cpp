@@ -70,12 +70,14 @@ TsdfVolumeGpu::TsdfVolumeGpu(gpu::Context& ctx, const TsdfOptions& o) : impl_(st
 TsdfVolumeGpu::~TsdfVolumeGpu() = default;
 size_t TsdfVolumeGpu::block_count() const { return impl_->blocks; }
 
-void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world) {
+void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K,
+                              const Eigen::Matrix4d& cam_to_world) {
   Impl& m = *impl_;
   check_frame(depth, color, K);
   uint32_t W = uint32_t(depth.width()), H = uint32_t(depth.height());
   uint64_t px = uint64_t(W) * H;
-  if (12 * px > m.ctx.features().max_storage_buffer_range) throw Error(strf("tsdf: a %ux%u depth map exceeds the GPU's binding range; use the CPU volume", W, H));
+  if (12 * px > m.ctx.features().max_storage_buffer_range)
+    throw Error(strf("tsdf: a %ux%u depth map exceeds the GPU's binding range; use the CPU volume", W, H));
   m.colored |= color != nullptr;
   double bs = PX_TSDF_BLOCK * m.o.voxel;
   Eigen::Matrix3d R = cam_to_world.block<3, 3>(0, 0);
@@ -104,7 +106,8 @@ void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const In
     for (int j = 0; j < 3; ++j) ap.r[4 * i + j] = float(R(i, j)), ip.r[4 * i + j] = float(Rt(i, j));
     ap.r[4 * i + 3] = float(trel[i]), ip.r[4 * i + 3] = float(tc[i]);
   }
-  ap.fx = ip.fx = float(K.fx), ap.fy = ip.fy = float(K.fy), ap.cx = ip.cx = float(K.cx), ap.cy = ip.cy = float(K.cy);
+  ap.fx = ip.fx = float(K.fx), ap.fy = ip.fy = float(K.fy), ap.cx = ip.cx = float(K.cx),
+  ap.cy = ip.cy = float(K.cy);
   ap.trunc = ip.trunc = float(m.trunc), ap.max_depth = ip.max_depth = float(m.o.max_depth);
   ap.block_size = float(bs), ip.voxel = float(m.o.voxel);
   ap.width = ip.width = W, ap.height = ip.height = H;
@@ -113,16 +116,21 @@ void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const In
   gpu::Stream s(m.ctx);
   s.fill(m.counters, 0, 4, 8);  // list and out-of-range counts; the block count persists
   s.dispatch(m.ctx.kernel(shaderio::kTsdfAlloc), px,
-             {gpu::Bind(m.depth), gpu::Bind(m.keys), gpu::Bind(m.slot_block), gpu::Bind(m.stamp), gpu::Bind(m.list), gpu::Bind(m.counters),
-              gpu::Bind(m.block_key)},
+             {gpu::Bind(m.depth), gpu::Bind(m.keys), gpu::Bind(m.slot_block), gpu::Bind(m.stamp),
+              gpu::Bind(m.list), gpu::Bind(m.counters), gpu::Bind(m.block_key)},
              ap);
   s.submit_and_wait();
   auto cnt = m.counters.download<uint32_t>(3);
   if (cnt[PX_TSDF_COUNT_RANGE])
-    throw Error(strf("tsdf: %u block insertions fall outside the GPU hash's key range (+-1023 x/y, +-511 z blocks of the first camera); "
-                     "use a larger voxel, a smaller max_depth or the CPU volume", cnt[PX_TSDF_COUNT_RANGE]));
+    throw Error(
+        strf("tsdf: %u block insertions fall outside the GPU hash's key range (+-1023 x/y, +-511 z blocks of "
+             "the first camera); "
+             "use a larger voxel, a smaller max_depth or the CPU volume",
+             cnt[PX_TSDF_COUNT_RANGE]));
   if (cnt[PX_TSDF_COUNT_BLOCKS] > m.max_blocks)
-    throw Error(strf("tsdf: the volume needs %u blocks, more than the GPU's %u; use a larger voxel or the CPU volume", cnt[PX_TSDF_COUNT_BLOCKS], m.max_blocks));
+    throw Error(
+        strf("tsdf: the volume needs %u blocks, more than the GPU's %u; use a larger voxel or the CPU volume",
+             cnt[PX_TSDF_COUNT_BLOCKS], m.max_blocks));
   m.blocks = cnt[PX_TSDF_COUNT_BLOCKS];
   uint32_t n_list = cnt[PX_TSDF_COUNT_LIST];
   if (n_list == 0) return;
@@ -131,8 +139,9 @@ void TsdfVolumeGpu::integrate(const ImageF& depth, const ImageF* color, const In
   m.reserve(s2, m.blocks);
   ip.n_list = n_list, ip.colored = color ? 1u : 0u;
   s2.dispatch(m.ctx.kernel(shaderio::kTsdfIntegrate), uint64_t(n_list) * kVoxels,
-              {gpu::Bind(m.slot_block), gpu::Bind(m.list), gpu::Bind(m.block_key), gpu::Bind(m.depth), gpu::Bind(color ? m.color : m.depth),
-               gpu::Bind(m.planes[0]), gpu::Bind(m.planes[1]), gpu::Bind(m.planes[2]), gpu::Bind(m.planes[3]), gpu::Bind(m.planes[4])},
+              {gpu::Bind(m.slot_block), gpu::Bind(m.list), gpu::Bind(m.block_key), gpu::Bind(m.depth),
+               gpu::Bind(color ? m.color : m.depth), gpu::Bind(m.planes[0]), gpu::Bind(m.planes[1]),
+               gpu::Bind(m.planes[2]), gpu::Bind(m.planes[3]), gpu::Bind(m.planes[4])},
               ip);
   s2.submit_and_wait();
 }
@@ -147,10 +156,12 @@ TsdfVolume TsdfVolumeGpu::download() const {
   std::vector<float> rgb(m.colored ? 3 * kVoxels : 0);
   for (uint32_t b = 0; b < m.blocks; ++b) {
     uint32_t k = keys[b];
-    Eigen::Vector3i key(int(k & 2047u) - PX_TSDF_BIAS_XY, int((k >> 11) & 2047u) - PX_TSDF_BIAS_XY, int(k >> 22) - PX_TSDF_BIAS_Z);
+    Eigen::Vector3i key(int(k & 2047u) - PX_TSDF_BIAS_XY, int((k >> 11) & 2047u) - PX_TSDF_BIAS_XY,
+                        int(k >> 22) - PX_TSDF_BIAS_Z);
     auto plane = [&](int p) { return std::span<const float>(planes[p].data() + b * kVoxels, kVoxels); };
     if (m.colored)
-      for (int c = 0; c < 3; ++c) std::copy_n(planes[2 + c].data() + b * kVoxels, kVoxels, rgb.data() + c * kVoxels);
+      for (int c = 0; c < 3; ++c)
+        std::copy_n(planes[2 + c].data() + b * kVoxels, kVoxels, rgb.data() + c * kVoxels);
     vol.set_block(key + m.origin, plane(0), plane(1), rgb);
   }
   return vol;

@@ -27,7 +27,8 @@ class TsdfVolumeGpu {
   TsdfVolumeGpu& operator=(const TsdfVolumeGpu&) = delete;
 
   // As TsdfVolume::integrate: two submits (allocate, then integrate).
-  void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K, const Eigen::Matrix4d& cam_to_world);
+  void integrate(const ImageF& depth, const ImageF* color, const Intrinsics& K,
+                 const Eigen::Matrix4d& cam_to_world);
   size_t block_count() const;
   // The blocks as a CPU volume (same keys and voxel values).
   TsdfVolume download() const;

@@ -19,7 +19,8 @@ std::vector<Eigen::Vector3d> voxel_downsample_gpu(gpu::Context& ctx, const io::P
   if (fin.empty()) return {};
   Eigen::Vector3d origin = lo - Eigen::Vector3d::Constant(voxel * 0.5);
   Eigen::Vector3d ext = ((hi - origin) / voxel).array().floor() + 1;
-  if (ext.prod() > 4294967295.0) fail("voxel_downsample_gpu", strf("voxel %g needs more than 2^32 cells for this extent", voxel));
+  if (ext.prod() > 4294967295.0)
+    fail("voxel_downsample_gpu", strf("voxel %g needs more than 2^32 cells for this extent", voxel));
   uint32_t n = uint32_t(fin.size());
   if (fin.size() > 0xffffffffu) fail("voxel_downsample_gpu", "more than 2^32 points");
   std::vector<float> rel(3 * size_t(n));
@@ -28,7 +29,8 @@ std::vector<Eigen::Vector3d> voxel_downsample_gpu(gpu::Context& ctx, const io::P
   uint32_t bits = 1;
   while (bits < 32 && std::ldexp(1.0, int(bits)) < ext.prod()) ++bits;
 
-  gpu::Buffer pos(ctx, 12ull * n), keys(ctx, 4ull * n), vals(ctx, 4ull * n), flags(ctx, 4ull * n), seg(ctx, 4ull * n), out(ctx, 12ull * n);
+  gpu::Buffer pos(ctx, 12ull * n), keys(ctx, 4ull * n), vals(ctx, 4ull * n), flags(ctx, 4ull * n),
+      seg(ctx, 4ull * n), out(ctx, 12ull * n);
   pos.upload(rel);
   gpu::Stream s(ctx);
   s.stage("voxel keys");
@@ -60,7 +62,8 @@ std::vector<Eigen::Vector3d> voxel_downsample_gpu(gpu::Context& ctx, const io::P
   uint32_t voxels = seg.download<uint32_t>(1, n - 1)[0] + flags.download<uint32_t>(1, n - 1)[0];
   std::vector<float> c = out.download<float>(3ull * voxels);
   std::vector<Eigen::Vector3d> res(voxels);
-  for (uint32_t v = 0; v < voxels; ++v) res[v] = origin + Eigen::Vector3d(c[3 * v], c[3 * v + 1], c[3 * v + 2]);
+  for (uint32_t v = 0; v < voxels; ++v)
+    res[v] = origin + Eigen::Vector3d(c[3 * v], c[3 * v + 1], c[3 * v + 2]);
   return res;
 }
 

@@ -20,10 +20,11 @@ namespace px::scene {
 
 void DatasetOptions::check() const {
   check_option(views >= 0 && views <= 100000, "--views", "must be 0..100000");
-  check_option(width >= 0 && width <= 8192 && height >= 0 && height <= 8192, "--width/--height", "must be 1..8192");
+  check_option(width >= 0 && width <= 8192 && height >= 0 && height <= 8192, "--width/--height",
+               "must be 1..8192");
   check_option((width == 0) == (height == 0), "--width/--height", "give both or neither");
-  check_option(split[0] >= 0 && split[1] >= 0 && split[2] >= 0 && split[0] + split[1] + split[2] == 100, "--split",
-               "three non-negative percentages summing to 100, e.g. 80/10/10");
+  check_option(split[0] >= 0 && split[1] >= 0 && split[2] >= 0 && split[0] + split[1] + split[2] == 100,
+               "--split", "three non-negative percentages summing to 100, e.g. 80/10/10");
   check_option(split[0] > 0, "--split", "the train split must not be empty");
   check_option(points >= 0 && points <= 10000000, "--points", "must be 0..10000000");
   check_option(supersample == 0 || supersample == 1 || supersample == 3 || supersample == 5, "--supersample",
@@ -99,7 +100,8 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
   std::vector<ViewImages> im;
   for (size_t i = 0; i < poses.size(); ++i) {
     if (i % batch == 0) {
-      std::vector<Eigen::Matrix4d> chunk(poses.begin() + long(i), poses.begin() + long(std::min(poses.size(), i + batch)));
+      std::vector<Eigen::Matrix4d> chunk(poses.begin() + long(i),
+                                         poses.begin() + long(std::min(poses.size(), i + batch)));
       im = r.render(k, chunk, sc.supersample | 1);
       gpu_ms += r.gpu_ms();
     }
@@ -141,8 +143,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
     if (z <= 0) continue;
     io::Point3 pt;
     pt.xyz = unproject(k, poses[size_t(v)], x + 0.5, y + 0.5, z);
-    for (int c = 0; c < 3; ++c)
-      pt.rgb[c] = color[size_t(v)].at(x, y, c);
+    for (int c = 0; c < 3; ++c) pt.rgb[c] = color[size_t(v)].at(x, y, c);
     std::vector<io::Observation> tr;
     for (size_t j = 0; j < poses.size(); ++j) {
       Eigen::Vector3d pc = (w2c[j] * pt.xyz.homogeneous()).head<3>();
@@ -228,7 +229,8 @@ DatasetStats write_stereo(gpu::Context& ctx, Scene sc, const std::string& dir, c
   std::string calib = strf(
       "cam0=[%.10g 0 %.10g; 0 %.10g %.10g; 0 0 1]\ncam1=[%.10g 0 %.10g; 0 %.10g %.10g; 0 0 1]\n"
       "doffs=0\nbaseline=%.10g\nwidth=%d\nheight=%d\nndisp=%d\nvmin=0\nvmax=%d\n",
-      k.fx, k.cx, k.fy, k.cy, k.fx, k.cx, k.fy, k.cy, B * 1000.0, k.width, k.height, ndisp, int(std::ceil(dmax)));
+      k.fx, k.cx, k.fy, k.cy, k.fx, k.cx, k.fy, k.cy, B * 1000.0, k.width, k.height, ndisp,
+      int(std::ceil(dmax)));
   write_atomic(d / "calib.txt", [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << calib;

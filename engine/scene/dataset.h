@@ -23,12 +23,12 @@ class Context;
 namespace px::scene {
 
 struct DatasetOptions {
-  int views = 0;                  // 0: the rig's count
-  int width = 0, height = 0;      // 0: the scene's camera
-  int split[3] = {80, 10, 10};    // train/val/test percentages (sum 100)
-  int points = 20000;             // COLMAP points3D sampled from the views
-  int supersample = 0;            // 0: the scene's
-  void check() const;             // throws px::Error naming the option
+  int views = 0;                // 0: the rig's count
+  int width = 0, height = 0;    // 0: the scene's camera
+  int split[3] = {80, 10, 10};  // train/val/test percentages (sum 100)
+  int points = 20000;           // COLMAP points3D sampled from the views
+  int supersample = 0;          // 0: the scene's
+  void check() const;           // throws px::Error naming the option
 };
 
 struct DatasetStats {

@@ -14,8 +14,12 @@ inline geometry::Distortion lens(const io::Distortion& d) {
 }
 
 // Normalised undistorted -> distorted, and its inverse.
-inline Eigen::Vector2d distort(const Eigen::Vector2d& x, const io::Distortion& d) { return lens(d).distort(x); }
-inline Eigen::Vector2d undistort(const Eigen::Vector2d& xd, const io::Distortion& d) { return lens(d).undistort(xd); }
+inline Eigen::Vector2d distort(const Eigen::Vector2d& x, const io::Distortion& d) {
+  return lens(d).distort(x);
+}
+inline Eigen::Vector2d undistort(const Eigen::Vector2d& xd, const io::Distortion& d) {
+  return lens(d).undistort(xd);
+}
 
 // Pixel of a camera-space point (z > 0), with distortion.
 inline Eigen::Vector2d project(const io::Intrinsics& k, const Eigen::Vector3d& pc) {

@@ -8,10 +8,10 @@
 #include <cstring>
 #include <functional>
 
+#include <algorithm>
+#include <string_view>
 #include "core/error.h"
 #include "core/fs.h"
-#include <string_view>
-#include <algorithm>
 
 #define TINYGLTF_IMPLEMENTATION
 #define TINYGLTF_NO_STB_IMAGE
@@ -44,7 +44,8 @@ struct Reader {
   std::string path;
   // Float vector accessor (n components), or normalised integer types.
   std::vector<float> floats(int acc_index, int n, const char* what) const {
-    if (acc_index < 0 || acc_index >= int(m.accessors.size())) fail(path, std::string(what) + ": bad accessor");
+    if (acc_index < 0 || acc_index >= int(m.accessors.size()))
+      fail(path, std::string(what) + ": bad accessor");
     const auto& a = m.accessors[size_t(acc_index)];
     int comps = tinygltf::GetNumComponentsInType(uint32_t(a.type));
     if (comps != n) fail(path, std::string(what) + ": expected " + std::to_string(n) + " components");
@@ -62,15 +63,20 @@ struct Reader {
         const unsigned char* p = buf.data.data() + off + i * stride + size_t(k * csize);
         float v = 0;
         switch (a.componentType) {
-          case TINYGLTF_COMPONENT_TYPE_FLOAT: std::memcpy(&v, p, 4); break;
-          case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: v = *p / 255.f; break;
+          case TINYGLTF_COMPONENT_TYPE_FLOAT:
+            std::memcpy(&v, p, 4);
+            break;
+          case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+            v = *p / 255.f;
+            break;
           case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
             uint16_t s;
             std::memcpy(&s, p, 2);
             v = s / 65535.f;
             break;
           }
-          default: fail(path, std::string(what) + ": unsupported component type");
+          default:
+            fail(path, std::string(what) + ": unsupported component type");
         }
         out[i * size_t(n) + size_t(k)] = v;
       }
@@ -108,9 +114,12 @@ Eigen::Matrix4d node_matrix(const tinygltf::Node& n) {
     return m;
   }
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity(), R = T, S = T;
-  if (n.translation.size() == 3) T.topRightCorner<3, 1>() = Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
+  if (n.translation.size() == 3)
+    T.topRightCorner<3, 1>() = Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
   if (n.rotation.size() == 4)
-    R.topLeftCorner<3, 3>() = Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2]).normalized().toRotationMatrix();
+    R.topLeftCorner<3, 3>() = Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2])
+                                  .normalized()
+                                  .toRotationMatrix();
   if (n.scale.size() == 3) S.diagonal().head<3>() = Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]);
   return T * R * S;
 }
@@ -122,7 +131,8 @@ GltfMesh load_gltf(const std::string& path) {
     // tinygltf has no Draco decoder and fails on such files with an obscure
     // accessor error: name the real cause instead.
     std::vector<uint8_t> bytes = read_file(path);
-    std::string_view head(reinterpret_cast<const char*>(bytes.data()), std::min<size_t>(bytes.size(), 1 << 20));
+    std::string_view head(reinterpret_cast<const char*>(bytes.data()),
+                          std::min<size_t>(bytes.size(), 1 << 20));
     if (head.find("\"KHR_draco_mesh_compression\"") != std::string_view::npos)
       fail(path, "meshes: KHR_draco_mesh_compression is not supported (decompress the file first)");
   }
@@ -130,12 +140,14 @@ GltfMesh load_gltf(const std::string& path) {
   loader.SetImageLoader(load_image, nullptr);
   tinygltf::Model model;
   std::string err, warn;
-  bool glb = path.size() >= 4 && (path.substr(path.size() - 4) == ".glb" || path.substr(path.size() - 4) == ".GLB");
+  bool glb =
+      path.size() >= 4 && (path.substr(path.size() - 4) == ".glb" || path.substr(path.size() - 4) == ".GLB");
   bool ok = glb ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
                 : loader.LoadASCIIFromFile(&model, &err, &warn, path);
   if (!ok) fail(path, "glTF: " + (err.empty() ? std::string("cannot load") : err));
   for (const std::string& e : model.extensionsRequired)
-    if (e == "KHR_draco_mesh_compression") fail(path, "extensionsRequired: KHR_draco_mesh_compression is not supported");
+    if (e == "KHR_draco_mesh_compression")
+      fail(path, "extensionsRequired: KHR_draco_mesh_compression is not supported");
   for (const auto& mesh : model.meshes)
     for (const auto& prim : mesh.primitives)
       if (prim.extensions.count("KHR_draco_mesh_compression"))
@@ -176,8 +188,10 @@ GltfMesh load_gltf(const std::string& path) {
         std::vector<float> P = rd.floats(pit->second, 3, "POSITION");
         size_t nv = P.size() / 3;
         std::vector<float> Nn, UV;
-        if (auto it = prim.attributes.find("NORMAL"); it != prim.attributes.end()) Nn = rd.floats(it->second, 3, "NORMAL");
-        if (auto it = prim.attributes.find("TEXCOORD_0"); it != prim.attributes.end()) UV = rd.floats(it->second, 2, "TEXCOORD_0");
+        if (auto it = prim.attributes.find("NORMAL"); it != prim.attributes.end())
+          Nn = rd.floats(it->second, 3, "NORMAL");
+        if (auto it = prim.attributes.find("TEXCOORD_0"); it != prim.attributes.end())
+          UV = rd.floats(it->second, 2, "TEXCOORD_0");
         std::vector<uint32_t> idx;
         if (prim.indices >= 0) idx = rd.indices(prim.indices);
         else {
@@ -190,7 +204,8 @@ GltfMesh load_gltf(const std::string& path) {
           Eigen::Vector4d q = M * Eigen::Vector4d(P[3 * k], P[3 * k + 1], P[3 * k + 2], 1);
           v.p = q.head<3>().cast<float>();
           v.n = Eigen::Vector3f::Zero();
-          if (!Nn.empty()) v.n = (N * Eigen::Vector3d(Nn[3 * k], Nn[3 * k + 1], Nn[3 * k + 2])).normalized().cast<float>();
+          if (!Nn.empty())
+            v.n = (N * Eigen::Vector3d(Nn[3 * k], Nn[3 * k + 1], Nn[3 * k + 2])).normalized().cast<float>();
           v.uv = UV.empty() ? Eigen::Vector2f::Zero() : Eigen::Vector2f(UV[2 * k], UV[2 * k + 1]);
           out.vertices.push_back(v);
         }

@@ -39,12 +39,12 @@ void make_box(MeshBuilder& m, Eigen::Vector3d s) {
   auto q = [&](Eigen::Vector3f o, Eigen::Vector3f du, Eigen::Vector3f dv) {
     m.quad(o, du, dv, segs(du.norm(), 0.25), segs(dv.norm(), 0.25));
   };
-  q({-x, -y, z}, {2 * x, 0, 0}, {0, 2 * y, 0});    // top +z
-  q({-x, y, -z}, {2 * x, 0, 0}, {0, -2 * y, 0});   // bottom -z
-  q({-x, -y, -z}, {2 * x, 0, 0}, {0, 0, 2 * z});   // front -y
-  q({x, y, -z}, {-2 * x, 0, 0}, {0, 0, 2 * z});    // back +y
-  q({x, -y, -z}, {0, 2 * y, 0}, {0, 0, 2 * z});    // right +x
-  q({-x, y, -z}, {0, -2 * y, 0}, {0, 0, 2 * z});   // left -x
+  q({-x, -y, z}, {2 * x, 0, 0}, {0, 2 * y, 0});   // top +z
+  q({-x, y, -z}, {2 * x, 0, 0}, {0, -2 * y, 0});  // bottom -z
+  q({-x, -y, -z}, {2 * x, 0, 0}, {0, 0, 2 * z});  // front -y
+  q({x, y, -z}, {-2 * x, 0, 0}, {0, 0, 2 * z});   // back +y
+  q({x, -y, -z}, {0, 2 * y, 0}, {0, 0, 2 * z});   // right +x
+  q({-x, y, -z}, {0, -2 * y, 0}, {0, 0, 2 * z});  // left -x
 }
 
 void make_sphere(MeshBuilder& m, double r, int seg) {
@@ -54,7 +54,8 @@ void make_sphere(MeshBuilder& m, double r, int seg) {
     double th = kPi * j / nl;  // from the south pole
     for (int i = 0; i <= nu; ++i) {
       double ph = 2 * kPi * i / nu;
-      Eigen::Vector3f n(float(std::sin(th) * std::cos(ph)), float(std::sin(th) * std::sin(ph)), float(-std::cos(th)));
+      Eigen::Vector3f n(float(std::sin(th) * std::cos(ph)), float(std::sin(th) * std::sin(ph)),
+                        float(-std::cos(th)));
       m.v.push_back({n * float(r), n, {float(ph * r), float(th * r)}});
     }
   }
@@ -74,7 +75,8 @@ void make_cylinder(MeshBuilder& m, double r, double h, int seg) {
       double ph = 2 * kPi * i / seg;
       Eigen::Vector3f n(float(std::cos(ph)), float(std::sin(ph)), 0);
       float z = float(-h / 2 + h * j / nh);
-      m.v.push_back({Eigen::Vector3f(n.x() * float(r), n.y() * float(r), z), n, {float(ph * r), float(z + h / 2)}});
+      m.v.push_back(
+          {Eigen::Vector3f(n.x() * float(r), n.y() * float(r), z), n, {float(ph * r), float(z + h / 2)}});
     }
   for (int j = 0; j < nh; ++j)
     for (int i = 0; i < seg; ++i) {

@@ -43,8 +43,8 @@ Renderer::Renderer(gpu::Context& ctx, const Scene& sc) : ctx_(ctx), scene_(sc) {
       verts.insert(verts.end(), {v.p.x(), v.p.y(), v.p.z(), v.uv.x(), v.n.x(), v.n.y(), v.n.z(), v.uv.y()});
     for (size_t t = 0; t * 3 < ob.indices.size(); ++t) {
       uint32_t mat = uint32_t(ob.tri_material.empty() ? ob.material : ob.tri_material[t]);
-      tris.insert(tris.end(), {base + ob.indices[3 * t], base + ob.indices[3 * t + 1], base + ob.indices[3 * t + 2],
-                               (mat << 16) | uint32_t(o + 1)});
+      tris.insert(tris.end(), {base + ob.indices[3 * t], base + ob.indices[3 * t + 1],
+                               base + ob.indices[3 * t + 2], (mat << 16) | uint32_t(o + 1)});
     }
     base += uint32_t(ob.vertices.size());
   }
@@ -54,9 +54,9 @@ Renderer::Renderer(gpu::Context& ctx, const Scene& sc) : ctx_(ctx), scene_(sc) {
   for (const Material& m : sc.materials) {
     auto f = [](float x) { return std::bit_cast<uint32_t>(x); };
     float scale = m.scale;
-    mats.insert(mats.end(), {f(m.color.x()), f(m.color.y()), f(m.color.z()), 0, f(m.color2.x()), f(m.color2.y()),
-                             f(m.color2.z()), 0, f(scale), f(m.detail), 0, 0, uint32_t(m.type),
-                             uint32_t(std::max(m.texture, 0)), 0, 0});
+    mats.insert(mats.end(), {f(m.color.x()), f(m.color.y()), f(m.color.z()), 0, f(m.color2.x()),
+                             f(m.color2.y()), f(m.color2.z()), 0, f(scale), f(m.detail), 0, 0,
+                             uint32_t(m.type), uint32_t(std::max(m.texture, 0)), 0, 0});
   }
   std::vector<uint32_t> info, texels;
   for (const ImageU8& t : sc.textures) {
@@ -94,7 +94,8 @@ void Renderer::set_projector(const std::optional<Projector>& p) {
   std::vector<float> color(4, 0.f);
   if (p) {
     const io::Intrinsics& k = p->intrinsics;
-    if (k.width < 1 || k.height < 1 || k.fx <= 0 || k.fy <= 0) throw Error("projector: intrinsics: empty or invalid");
+    if (k.width < 1 || k.height < 1 || k.fx <= 0 || k.fy <= 0)
+      throw Error("projector: intrinsics: empty or invalid");
     if (k.dist.any()) throw Error("projector: intrinsics: the projector is distortion-free");
     if (!p->pattern.empty()) {
       if (p->pattern.channels() != 1 || p->pattern.width() != k.width || p->pattern.height() != k.height)
@@ -110,7 +111,8 @@ void Renderer::set_projector(const std::optional<Projector>& p) {
   projector_ = p;
 }
 
-std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vector<Eigen::Matrix4d>& c2w, int ss) {
+std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vector<Eigen::Matrix4d>& c2w,
+                                         int ss) {
   if (ss <= 0) ss = scene_.supersample | 1;
   if (ss != 1 && ss != 3 && ss != 5) throw Error(strf("supersample: %d is not 1, 3 or 5", ss));
   if (k.width < 1 || k.height < 1) throw Error("render: empty image size");
@@ -124,7 +126,8 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
   base.misc[0] = float(k.dist.k3), base.misc[1] = kZNear;
   base.opts[0] = uint32_t(ss), base.opts[1] = k.dist.any() ? 1u : 0u;
   uint32_t rw = uint32_t(w * ss), rh = uint32_t(h * ss);
-  base.rk[0] = float(k.fx * ss), base.rk[1] = float(k.fy * ss), base.rk[2] = float(k.cx * ss), base.rk[3] = float(k.cy * ss);
+  base.rk[0] = float(k.fx * ss), base.rk[1] = float(k.fy * ss), base.rk[2] = float(k.cx * ss),
+  base.rk[3] = float(k.cy * ss);
   if (k.dist.any()) {
     double x0 = 1e30, x1 = -1e30, y0 = 1e30, y1 = -1e30;
     auto add = [&](double u, double v) {
@@ -174,7 +177,8 @@ std::vector<ViewImages> Renderer::render(const io::Intrinsics& k, const std::vec
     gpu::Buffer views(ctx_, vps.size() * sizeof(shaderio::ViewParams));
     views.upload(vps);
     gpu::Buffer zbuf(ctx_, nr * 4), idbuf(ctx_, nr * 4);
-    gpu::Buffer color(ctx_, n * npx * 16, gpu::Memory::device), geom(ctx_, n * npx * 16), inst(ctx_, n * npx * 4);
+    gpu::Buffer color(ctx_, n * npx * 16, gpu::Memory::device), geom(ctx_, n * npx * 16),
+        inst(ctx_, n * npx * 4);
     gpu::Stream s(ctx_);
     if (projector_) {  // its triangle ids, for shadows
       s.stage("raster");

@@ -19,9 +19,9 @@ class Context;
 namespace px::scene {
 
 struct ViewImages {
-  ImageF color;     // RGBA, straight alpha, 0..1 (alpha = coverage; 1 unless transparent)
-  ImageF depth;     // camera-space z in metres, 0 = background
-  ImageF normal;    // world-space unit normal facing the camera, 0 = background
+  ImageF color;       // RGBA, straight alpha, 0..1 (alpha = coverage; 1 unless transparent)
+  ImageF depth;       // camera-space z in metres, 0 = background
+  ImageF normal;      // world-space unit normal facing the camera, 0 = background
   ImageU16 instance;  // 1-based object index, 0 = background
 };
 
@@ -34,7 +34,8 @@ class Renderer {
 
   // Renders views sharing intrinsics `k`; c2w in OpenCV axes. ss: odd colour
   // supersampling 1, 3 or 5 (0 = the scene's setting rounded up to odd).
-  std::vector<ViewImages> render(const io::Intrinsics& k, const std::vector<Eigen::Matrix4d>& c2w, int ss = 0);
+  std::vector<ViewImages> render(const io::Intrinsics& k, const std::vector<Eigen::Matrix4d>& c2w,
+                                 int ss = 0);
 
   // Replaces the scene's projector for later renders (nullopt: none). Swapping
   // patterns between renders costs one upload.

@@ -31,7 +31,9 @@ constexpr double kPi = 3.14159265358979323846;
 // JSON access that names the file and the field on every failure.
 struct Ctx {
   std::string src, base;
-  [[noreturn]] void bad(const std::string& field, const std::string& what) const { fail(src, field + ": " + what); }
+  [[noreturn]] void bad(const std::string& field, const std::string& what) const {
+    fail(src, field + ": " + what);
+  }
   const json& req(const json& j, const std::string& path, const char* key) const {
     if (!j.is_object() || !j.contains(key)) bad(path + key, "missing");
     return j[key];
@@ -75,7 +77,8 @@ struct Ctx {
     return vec3(c, path + key).cast<float>();
   }
   void check_keys(const json& j, const std::string& path, std::initializer_list<const char*> allowed) const {
-    if (!j.is_object()) bad(path.empty() ? "top level" : path.substr(0, path.size() - 1), "expected an object");
+    if (!j.is_object())
+      bad(path.empty() ? "top level" : path.substr(0, path.size() - 1), "expected an object");
     for (auto it = j.begin(); it != j.end(); ++it) {
       bool ok = false;
       for (const char* a : allowed) ok = ok || it.key() == a;
@@ -109,10 +112,12 @@ Material parse_material(const Ctx& c, const json& j, const std::string& name, Sc
   m.name = name;
   std::string t = c.str(j, p, "type", "noise");
   static const std::map<std::string, MaterialType> types = {
-      {"constant", MaterialType::constant}, {"texture", MaterialType::texture}, {"checker", MaterialType::checker},
-      {"noise", MaterialType::noise},       {"bricks", MaterialType::bricks},   {"speckle", MaterialType::speckle}};
+      {"constant", MaterialType::constant}, {"texture", MaterialType::texture},
+      {"checker", MaterialType::checker},   {"noise", MaterialType::noise},
+      {"bricks", MaterialType::bricks},     {"speckle", MaterialType::speckle}};
   auto it = types.find(t);
-  if (it == types.end()) c.bad(p + "type", "'" + t + "' is not constant|texture|checker|noise|bricks|speckle");
+  if (it == types.end())
+    c.bad(p + "type", "'" + t + "' is not constant|texture|checker|noise|bricks|speckle");
   m.type = it->second;
   m.color = c.color(j, p, "color", m.color);
   m.color2 = c.color(j, p, "color2", m.color2);
@@ -131,8 +136,8 @@ Material parse_material(const Ctx& c, const json& j, const std::string& name, Sc
 
 Rig parse_rig(const Ctx& c, const json& j, const std::string& p, bool stereo) {
   c.check_keys(j, p,
-               {"type", "views", "target", "radius", "elevation", "min_elevation", "max_elevation", "position",
-                "baseline", "keyframes"});
+               {"type", "views", "target", "radius", "elevation", "min_elevation", "max_elevation",
+                "position", "baseline", "keyframes"});
   Rig r;
   std::string t = c.str(j, p, "type", stereo ? "stereo" : "orbit");
   if (t == "orbit") r.type = Rig::Type::orbit;
@@ -155,7 +160,8 @@ Rig parse_rig(const Ctx& c, const json& j, const std::string& p, bool stereo) {
   if (r.type == Rig::Type::stereo) r.views = 2;
   if (r.type == Rig::Type::path) {
     const json& k = c.req(j, p, "keyframes");
-    if (!k.is_array() || k.size() < 2) c.bad(p + "keyframes", "expected an array of at least 2 {position, target}");
+    if (!k.is_array() || k.size() < 2)
+      c.bad(p + "keyframes", "expected an array of at least 2 {position, target}");
     for (size_t i = 0; i < k.size(); ++i) {
       std::string kp = p + "keyframes[" + std::to_string(i) + "].";
       c.check_keys(k[i], kp, {"position", "target"});
@@ -238,8 +244,8 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     fail(source, std::string("not valid JSON: ") + e.what());
   }
   c.check_keys(j, "",
-               {"name", "description", "materials", "objects", "lights", "ambient", "background", "camera", "views",
-                "stereo", "supersample", "projector"});
+               {"name", "description", "materials", "objects", "lights", "ambient", "background", "camera",
+                "views", "stereo", "supersample", "projector"});
   Scene sc;
   sc.source = source;
   sc.name = c.str(j, "", "name", fs::path(source).stem().string());
@@ -268,8 +274,8 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     const json& o = objs[i];
     std::string p = "objects[" + std::to_string(i) + "].";
     c.check_keys(o, p,
-                 {"name", "shape", "material", "position", "rotate", "scale", "size", "radius", "height", "segments",
-                  "file"});
+                 {"name", "shape", "material", "position", "rotate", "scale", "size", "radius", "height",
+                  "segments", "file"});
     std::string shape = c.req_str(o, p, "shape");
     Object obj;
     obj.name = c.str(o, p, "name", shape + std::to_string(i));
@@ -292,7 +298,8 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     } else if (shape == "sphere") {
       make_sphere(mb, c.num(o, p, "radius", 0.5), c.integer(o, p, "segments", 24));
     } else if (shape == "cylinder") {
-      make_cylinder(mb, c.num(o, p, "radius", 0.5), c.num(o, p, "height", 1.0), c.integer(o, p, "segments", 32));
+      make_cylinder(mb, c.num(o, p, "radius", 0.5), c.num(o, p, "height", 1.0),
+                    c.integer(o, p, "segments", 32));
     } else if (shape == "mesh") {
       std::string file = c.req_str(o, p, "file");
       fs::path fp = fs::path(base_dir) / file;
@@ -350,7 +357,8 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
       sc.lights.push_back(l);
     }
   } else {
-    sc.lights.push_back(Light{Eigen::Vector3f(-0.4f, -0.3f, -1.0f).normalized(), Eigen::Vector3f::Constant(0.8f)});
+    sc.lights.push_back(
+        Light{Eigen::Vector3f(-0.4f, -0.3f, -1.0f).normalized(), Eigen::Vector3f::Constant(0.8f)});
   }
   sc.ambient = c.color(j, "", "ambient", sc.ambient);
   if (j.contains("background")) {
@@ -384,7 +392,8 @@ void set_resolution(Scene& s, int width, int height) {
   k.width = width, k.height = height;
 }
 
-Eigen::Matrix4d look_at(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, const Eigen::Vector3d& up) {
+Eigen::Matrix4d look_at(const Eigen::Vector3d& eye, const Eigen::Vector3d& target,
+                        const Eigen::Vector3d& up) {
   Eigen::Vector3d z = (target - eye).normalized();
   Eigen::Vector3d x = z.cross(up);
   if (x.norm() < 1e-9) x = z.cross(Eigen::Vector3d::UnitY());
@@ -401,7 +410,8 @@ Eigen::Matrix4d look_at(const Eigen::Vector3d& eye, const Eigen::Vector3d& targe
 std::vector<Eigen::Matrix4d> rig_poses(const Rig& r) {
   std::vector<Eigen::Matrix4d> out;
   auto sph = [&](double az, double el) -> Eigen::Vector3d {
-    return r.target + r.radius * Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+    return r.target +
+           r.radius * Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
   };
   switch (r.type) {
     case Rig::Type::orbit:

@@ -13,16 +13,23 @@
 
 namespace px::scene {
 
-enum class MaterialType : uint32_t { constant = 0, texture = 1, checker = 2, noise = 3, bricks = 4, speckle = 5 };
+enum class MaterialType : uint32_t {
+  constant = 0,
+  texture = 1,
+  checker = 2,
+  noise = 3,
+  bricks = 4,
+  speckle = 5
+};
 
 struct Material {
   std::string name;
   MaterialType type = MaterialType::noise;
   Eigen::Vector3f color{0.8f, 0.8f, 0.8f};   // base / first colour (linear 0..1)
   Eigen::Vector3f color2{0.2f, 0.2f, 0.2f};  // second colour of patterns
-  float scale = 8.0f;    // pattern repeats per uv unit
-  float detail = 0.35f;  // amount of fine multiplicative noise (stereo texture)
-  int texture = -1;      // index into Scene::textures (type texture)
+  float scale = 8.0f;                        // pattern repeats per uv unit
+  float detail = 0.35f;                      // amount of fine multiplicative noise (stereo texture)
+  int texture = -1;                          // index into Scene::textures (type texture)
 };
 
 struct Vertex {
@@ -51,9 +58,9 @@ struct Light {
 // pattern's contrast does not depend on range.
 struct Projector {
   Eigen::Matrix4d c2w = Eigen::Matrix4d::Identity();  // projector-to-world, OpenCV axes
-  io::Intrinsics intrinsics;         // pattern pixels (centres at integer + 0.5)
-  ImageF pattern;                    // 1 channel, 0..1, intrinsics' size; empty = uniform white
-  Eigen::Vector3f color{1, 1, 1};    // colour * intensity
+  io::Intrinsics intrinsics;                          // pattern pixels (centres at integer + 0.5)
+  ImageF pattern;                  // 1 channel, 0..1, intrinsics' size; empty = uniform white
+  Eigen::Vector3f color{1, 1, 1};  // colour * intensity
 };
 
 enum class BackgroundType { color, transparent, gradient };
@@ -69,7 +76,7 @@ struct Rig {
   int views = 24;
   Eigen::Vector3d target = Eigen::Vector3d::Zero();
   double radius = 4.0;
-  double elevation_deg = 30.0;                 // orbit: fixed elevation
+  double elevation_deg = 30.0;                                // orbit: fixed elevation
   double min_elevation_deg = 10.0, max_elevation_deg = 80.0;  // hemisphere
   // stereo: left camera position, looking at target; right = left + baseline * x_cam.
   Eigen::Vector3d position{0, -4, 1};
@@ -81,7 +88,7 @@ struct Rig {
 struct Scene {
   std::string name, description, source;  // source: file it came from
   std::vector<Material> materials;
-  std::vector<ImageU8> textures;          // RGBA8
+  std::vector<ImageU8> textures;  // RGBA8
   std::vector<Object> objects;
   std::vector<Light> lights;
   Eigen::Vector3f ambient{0.3f, 0.3f, 0.3f};

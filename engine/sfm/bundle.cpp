@@ -58,19 +58,26 @@ struct Reprojection {
 
 template <CameraModel M>
 ceres::CostFunction* make_cost(const Vec2& obs) {
-  constexpr int N = M == CameraModel::simple_pinhole ? 3
+  constexpr int N = M == CameraModel::simple_pinhole                               ? 3
                     : M == CameraModel::pinhole || M == CameraModel::simple_radial ? 4
-                    : M == CameraModel::radial ? 5 : 8;
-  return new ceres::AutoDiffCostFunction<Reprojection<M>, 2, 4, 3, 3, N>(new Reprojection<M>{obs.x(), obs.y()});
+                    : M == CameraModel::radial                                     ? 5
+                                                                                   : 8;
+  return new ceres::AutoDiffCostFunction<Reprojection<M>, 2, 4, 3, 3, N>(
+      new Reprojection<M>{obs.x(), obs.y()});
 }
 
 ceres::CostFunction* cost_for(CameraModel m, const Vec2& obs) {
   switch (m) {
-    case CameraModel::simple_pinhole: return make_cost<CameraModel::simple_pinhole>(obs);
-    case CameraModel::pinhole: return make_cost<CameraModel::pinhole>(obs);
-    case CameraModel::simple_radial: return make_cost<CameraModel::simple_radial>(obs);
-    case CameraModel::radial: return make_cost<CameraModel::radial>(obs);
-    case CameraModel::opencv: return make_cost<CameraModel::opencv>(obs);
+    case CameraModel::simple_pinhole:
+      return make_cost<CameraModel::simple_pinhole>(obs);
+    case CameraModel::pinhole:
+      return make_cost<CameraModel::pinhole>(obs);
+    case CameraModel::simple_radial:
+      return make_cost<CameraModel::simple_radial>(obs);
+    case CameraModel::radial:
+      return make_cost<CameraModel::radial>(obs);
+    case CameraModel::opencv:
+      return make_cost<CameraModel::opencv>(obs);
   }
   throw InternalError("bundle: unknown camera model");
 }
@@ -81,11 +88,16 @@ struct ParamKinds {
 };
 ParamKinds kinds(CameraModel m) {
   switch (m) {
-    case CameraModel::simple_pinhole: return {{0}, {1, 2}, {}};
-    case CameraModel::pinhole: return {{0, 1}, {2, 3}, {}};
-    case CameraModel::simple_radial: return {{0}, {1, 2}, {3}};
-    case CameraModel::radial: return {{0}, {1, 2}, {3, 4}};
-    case CameraModel::opencv: return {{0, 1}, {2, 3}, {4, 5, 6, 7}};
+    case CameraModel::simple_pinhole:
+      return {{0}, {1, 2}, {}};
+    case CameraModel::pinhole:
+      return {{0, 1}, {2, 3}, {}};
+    case CameraModel::simple_radial:
+      return {{0}, {1, 2}, {3}};
+    case CameraModel::radial:
+      return {{0}, {1, 2}, {3, 4}};
+    case CameraModel::opencv:
+      return {{0, 1}, {2, 3}, {4, 5, 6, 7}};
   }
   throw InternalError("bundle: unknown camera model");
 }
@@ -141,8 +153,8 @@ BundleReport bundle_adjust(Reconstruction& rec, const BundleSet& set, const Bund
       double err = reprojection_error(rec, im, pt.xyz, e.point2D_idx);
       if (!std::isfinite(err)) continue;  // behind the camera: leave it to the filters
       sq0 += err * err;
-      problem.AddResidualBlock(cost_for(cam.model, im.points2D[e.point2D_idx]), loss, im.pose.q.coeffs().data(),
-                               im.pose.t.data(), pt.xyz.data(), cam.params.data());
+      problem.AddResidualBlock(cost_for(cam.model, im.points2D[e.point2D_idx]), loss,
+                               im.pose.q.coeffs().data(), im.pose.t.data(), pt.xyz.data(), cam.params.data());
       posed.insert(im.id);
       cams.insert(cam.id);
       ++rep.residuals;

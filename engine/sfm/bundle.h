@@ -14,11 +14,11 @@ namespace px::sfm {
 struct BundleOptions {
   bool refine_focal = true;
   bool refine_principal_point = false;
-  bool refine_extra = true;     // distortion coefficients
-  double loss_scale = 1.0;      // Cauchy loss scale, pixels; 0 = plain squared error
+  bool refine_extra = true;  // distortion coefficients
+  double loss_scale = 1.0;   // Cauchy loss scale, pixels; 0 = plain squared error
   int max_iterations = 100;
   double function_tolerance = 1e-6;
-  int threads = 0;              // 0 = hardware threads; 1 is deterministic
+  int threads = 0;  // 0 = hardware threads; 1 is deterministic
   void check() const;
 };
 

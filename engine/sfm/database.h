@@ -35,7 +35,6 @@ constexpr uint64_t kMaxImageId = 2147483647;  // COLMAP's pair_id multiplier (2^
 uint64_t pair_id(uint32_t image_id1, uint32_t image_id2);
 std::pair<uint32_t, uint32_t> pair_images(uint64_t pair_id);  // (smaller, larger)
 
-
 class Database {
  public:
   static Database create(const std::string& path);

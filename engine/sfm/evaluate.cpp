@@ -33,8 +33,8 @@ PoseErrors compare_poses(const Reconstruction& rec, const std::map<std::string, 
   PoseErrors e;
   e.truth = int(truth.size());
   e.registered = int(both.size());
-  if (both.size() < 3) throw Error(strf("compare poses: %zu registered images in common with the truth (need 3)",
-                                        both.size()));
+  if (both.size() < 3)
+    throw Error(strf("compare poses: %zu registered images in common with the truth (need 3)", both.size()));
   Eigen::Matrix3Xd a(3, both.size()), b(3, both.size());
   for (size_t i = 0; i < both.size(); ++i) {
     a.col(long(i)) = both[i].first->pose.center();
@@ -74,7 +74,8 @@ std::map<std::string, TruePose> read_strecha_cameras(const std::string& dir) {
     std::istringstream in(read_text(entry.path()));
     double v[3 * 3 + 3 + 3 * 3 + 3];
     for (double& x : v)
-      if (!(in >> x) || !std::isfinite(x)) fail(entry.path().string(), "expected K, distortion, R and C (24 numbers)");
+      if (!(in >> x) || !std::isfinite(x))
+        fail(entry.path().string(), "expected K, distortion, R and C (24 numbers)");
     TruePose t;
     if (!(in >> t.width >> t.height) || t.width <= 0 || t.height <= 0)
       fail(entry.path().string(), "image size: expected 'W H' after C");

@@ -18,7 +18,7 @@ struct TruePose {
 };
 
 struct PoseErrors {
-  int truth = 0, registered = 0;  // images in the truth; of those, registered by us
+  int truth = 0, registered = 0;               // images in the truth; of those, registered by us
   double rot_median_deg = 0, rot_max_deg = 0;  // over image pairs
   double center_median = 0, center_max = 0, center_rms = 0;
   double scene_extent = 0;  // the largest distance between two true centres

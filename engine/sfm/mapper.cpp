@@ -15,7 +15,8 @@ namespace px::sfm {
 
 void MapperOptions::check() const {
   check_option(init_min_inliers >= 8, "init_min_inliers", "must be >= 8");
-  check_option(init_min_tri_angle > 0 && init_min_tri_angle < 90, "init_min_tri_angle", "must be in (0, 90) degrees");
+  check_option(init_min_tri_angle > 0 && init_min_tri_angle < 90, "init_min_tri_angle",
+               "must be in (0, 90) degrees");
   check_option(abs_pose_max_error > 0, "abs_pose_max_error", "must be > 0 pixels");
   check_option(abs_pose_min_inliers >= 4, "abs_pose_min_inliers", "must be >= 4");
   check_option(abs_pose_min_inlier_ratio >= 0 && abs_pose_min_inlier_ratio <= 1, "abs_pose_min_inlier_ratio",
@@ -35,7 +36,11 @@ constexpr double kDeg = M_PI / 180;
 class Mapper {
  public:
   Mapper(Reconstruction& rec, const std::vector<VerifiedPair>& pairs, const MapperOptions& opt)
-      : rec_(rec), pairs_(pairs), opt_(opt), tracks_(build_tracks(pairs)), point_of_(tracks_.tracks.size(), kNoPoint) {
+      : rec_(rec),
+        pairs_(pairs),
+        opt_(opt),
+        tracks_(build_tracks(pairs)),
+        point_of_(tracks_.tracks.size(), kNoPoint) {
     for (auto& [id, im] : rec_.images) im.point3D_ids.assign(im.points2D.size(), kNoPoint);
   }
 
@@ -106,8 +111,9 @@ class Mapper {
         if (try_initial_pair(*p, angle)) {
           rep.init_image1 = p->image1;
           rep.init_image2 = p->image2;
-          log::info("sfm: initial pair %s / %s (%zu inliers, %zu points)", rec_.images.at(p->image1).name.c_str(),
-                    rec_.images.at(p->image2).name.c_str(), p->inliers.size(), rec_.points.size());
+          log::info("sfm: initial pair %s / %s (%zu inliers, %zu points)",
+                    rec_.images.at(p->image1).name.c_str(), rec_.images.at(p->image2).name.c_str(),
+                    p->inliers.size(), rec_.points.size());
           return true;
         }
       if (angle > 4) log::info("sfm: no initial pair with a %.0f degree baseline; relaxing", angle);
@@ -189,7 +195,8 @@ class Mapper {
     ao.ransac.seed = uint32_t(opt_.seed + id);
     ao.min_num_inliers = opt_.abs_pose_min_inliers;
     AbsolutePose fit = estimate_absolute_pose(camera(im), px, X, ao);
-    if (!fit.success || double(fit.num_inliers) < opt_.abs_pose_min_inlier_ratio * double(px.size())) return false;
+    if (!fit.success || double(fit.num_inliers) < opt_.abs_pose_min_inlier_ratio * double(px.size()))
+      return false;
     im.pose = fit.pose;
     im.registered = true;
     for (size_t i = 0; i < kps.size(); ++i)
@@ -371,8 +378,8 @@ class Mapper {
 
 }  // namespace
 
-MapperReport map_incremental(Reconstruction& rec, const std::vector<VerifiedPair>& pairs, const MapperOptions& opt,
-                             const std::function<void(int, int)>& progress) {
+MapperReport map_incremental(Reconstruction& rec, const std::vector<VerifiedPair>& pairs,
+                             const MapperOptions& opt, const std::function<void(int, int)>& progress) {
   opt.check();
   return Mapper(rec, pairs, opt).run(progress);
 }

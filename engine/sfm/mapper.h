@@ -16,17 +16,17 @@ namespace px::sfm {
 
 struct MapperOptions {
   int init_min_inliers = 100;
-  double init_min_tri_angle = 16;   // degrees, relaxed by halves down to 4 when no pair qualifies
-  double abs_pose_max_error = 12;   // pixels (RANSAC threshold)
+  double init_min_tri_angle = 16;  // degrees, relaxed by halves down to 4 when no pair qualifies
+  double abs_pose_max_error = 12;  // pixels (RANSAC threshold)
   int abs_pose_min_inliers = 30;
   double abs_pose_min_inlier_ratio = 0.25;
-  double max_reproj_error = 4;      // pixels: triangulation, continuation and filtering
-  double min_tri_angle = 1.5;       // degrees: a point must be seen from at least this angle
-  int local_ba_images = 6;          // the new image and its best-connected registered neighbours
-  double global_ba_ratio = 1.1;     // global adjustment when the registered count grows by this factor
-  int global_ba_every = 10;         // ... or by this many images
+  double max_reproj_error = 4;   // pixels: triangulation, continuation and filtering
+  double min_tri_angle = 1.5;    // degrees: a point must be seen from at least this angle
+  int local_ba_images = 6;       // the new image and its best-connected registered neighbours
+  double global_ba_ratio = 1.1;  // global adjustment when the registered count grows by this factor
+  int global_ba_every = 10;      // ... or by this many images
   BundleOptions ba;
-  uint64_t seed = 1;                // RANSAC
+  uint64_t seed = 1;  // RANSAC
   void check() const;
 };
 
@@ -40,7 +40,7 @@ struct MapperReport {
 // pairs are the verified matches (their inliers). On return the images that
 // could be registered are, with the triangulated points. `progress` (may be
 // empty) is called after each registration with (registered, total).
-MapperReport map_incremental(Reconstruction& rec, const std::vector<VerifiedPair>& pairs, const MapperOptions& opt,
-                             const std::function<void(int, int)>& progress = {});
+MapperReport map_incremental(Reconstruction& rec, const std::vector<VerifiedPair>& pairs,
+                             const MapperOptions& opt, const std::function<void(int, int)>& progress = {});
 
 }  // namespace px::sfm

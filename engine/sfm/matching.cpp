@@ -99,10 +99,8 @@ std::vector<Neighbours> neighbours_cpu(const FeatureSet& query, const FeatureSet
     for (size_t j = 0; j < db.size(); ++j) {
       uint32_t dot = 0;
       for (int k = 0; k < 128; ++k) dot += uint32_t(query.descriptor(i)[k]) * db.descriptor(j)[k];
-      if (dot > n.best)
-        n.second = n.best, n.best = dot, n.index = uint32_t(j);
-      else if (dot > n.second)
-        n.second = dot;
+      if (dot > n.best) n.second = n.best, n.best = dot, n.index = uint32_t(j);
+      else if (dot > n.second) n.second = dot;
     }
   }
   return out;

@@ -73,7 +73,8 @@ void write_preview(const std::string& path, const Reconstruction& rec, int size)
   double cx = 0.5 * (x0 + x1), cy = 0.5 * (y0 + y1);
   auto pixel = [&](const Vec3& p) {
     auto c = coord(p);
-    return Eigen::Vector2i(int((c.x() - cx) / span * size + size / 2), int((c.y() - cy) / span * size + size / 2));
+    return Eigen::Vector2i(int((c.x() - cx) / span * size + size / 2),
+                           int((c.y() - cy) / span * size + size / 2));
   };
   auto dot = [&](Eigen::Vector2i q, int r, const uint8_t* rgb) {
     for (int dy = -r; dy <= r; ++dy)

@@ -87,10 +87,8 @@ RansacReport<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     inliers = 0;
     for (size_t i = 0; i < n && cost <= bound; ++i) {
       const double r2 = est.residual2(i, m);
-      if (r2 <= thr2)
-        ++inliers, cost += r2;
-      else
-        cost += thr2;
+      if (r2 <= thr2) ++inliers, cost += r2;
+      else cost += thr2;
     }
     return cost;
   };

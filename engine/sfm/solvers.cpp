@@ -214,10 +214,8 @@ State levenberg_marquardt(State x, Eval eval, Plus plus, int max_iterations) {
       eval(candidate, r_new, nullptr);
       new_cost = r_new.squaredNorm();
       stepped = new_cost < cost;
-      if (stepped)
-        x = candidate, lambda = std::max(lambda / 10, 1e-12);
-      else
-        lambda *= 10;
+      if (stepped) x = candidate, lambda = std::max(lambda / 10, 1e-12);
+      else lambda *= 10;
     }
     if (!stepped) break;
     const bool converged = cost - new_cost <= 1e-10 * cost;

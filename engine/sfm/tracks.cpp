@@ -44,7 +44,8 @@ Tracks build_tracks(const std::vector<VerifiedPair>& pairs) {
       i = j;
     }
     if (track.size() < 2) continue;
-    for (const TrackElement& e : track) out.of[Tracks::key(e.image_id, e.point2D_idx)] = uint32_t(out.tracks.size());
+    for (const TrackElement& e : track)
+      out.of[Tracks::key(e.image_id, e.point2D_idx)] = uint32_t(out.tracks.size());
     out.tracks.push_back(std::move(track));
   }
   return out;

@@ -139,12 +139,17 @@ void estimate_pose(const Camera& c1, const Camera& c2, std::span<const Vec2> x1,
   std::vector<Pose> candidates;
   const Mat3 K1 = calibration(c1), K2 = calibration(c2);
   switch (g.config) {
-    case TwoViewConfig::calibrated: candidates = decompose_essential(g.E); break;
-    case TwoViewConfig::uncalibrated: candidates = decompose_essential(K2.transpose() * g.F * K1); break;
+    case TwoViewConfig::calibrated:
+      candidates = decompose_essential(g.E);
+      break;
+    case TwoViewConfig::uncalibrated:
+      candidates = decompose_essential(K2.transpose() * g.F * K1);
+      break;
     case TwoViewConfig::planar_or_panoramic:
       candidates = decompose_homography(K2.inverse() * g.H * K1);
       break;
-    default: return;
+    default:
+      return;
   }
   std::vector<Vec3> points;
   const auto pose = choose_by_cheirality(candidates, x1, x2, &points);
@@ -176,15 +181,24 @@ TwoViewGeometry TwoViewGeometry::inverted() const {
 
 const char* config_name(TwoViewConfig c) {
   switch (c) {
-    case TwoViewConfig::undefined: return "undefined";
-    case TwoViewConfig::multiple: return "multiple";
-    case TwoViewConfig::degenerate: return "degenerate";
-    case TwoViewConfig::calibrated: return "calibrated";
-    case TwoViewConfig::uncalibrated: return "uncalibrated";
-    case TwoViewConfig::planar: return "planar";
-    case TwoViewConfig::panoramic: return "panoramic";
-    case TwoViewConfig::planar_or_panoramic: return "planar_or_panoramic";
-    case TwoViewConfig::watermark: return "watermark";
+    case TwoViewConfig::undefined:
+      return "undefined";
+    case TwoViewConfig::multiple:
+      return "multiple";
+    case TwoViewConfig::degenerate:
+      return "degenerate";
+    case TwoViewConfig::calibrated:
+      return "calibrated";
+    case TwoViewConfig::uncalibrated:
+      return "uncalibrated";
+    case TwoViewConfig::planar:
+      return "planar";
+    case TwoViewConfig::panoramic:
+      return "panoramic";
+    case TwoViewConfig::planar_or_panoramic:
+      return "planar_or_panoramic";
+    case TwoViewConfig::watermark:
+      return "watermark";
   }
   return "?";
 }

@@ -11,10 +11,11 @@ struct ModelInfo {
   const char* name;
   int params;
 };
-constexpr ModelInfo kModels[] = {
-    {CameraModel::simple_pinhole, "SIMPLE_PINHOLE", 3}, {CameraModel::pinhole, "PINHOLE", 4},
-    {CameraModel::simple_radial, "SIMPLE_RADIAL", 4},   {CameraModel::radial, "RADIAL", 5},
-    {CameraModel::opencv, "OPENCV", 8}};
+constexpr ModelInfo kModels[] = {{CameraModel::simple_pinhole, "SIMPLE_PINHOLE", 3},
+                                 {CameraModel::pinhole, "PINHOLE", 4},
+                                 {CameraModel::simple_radial, "SIMPLE_RADIAL", 4},
+                                 {CameraModel::radial, "RADIAL", 5},
+                                 {CameraModel::opencv, "OPENCV", 8}};
 
 const ModelInfo& info(CameraModel m) {
   for (auto& i : kModels)
@@ -25,10 +26,14 @@ const ModelInfo& info(CameraModel m) {
 geometry::Distortion distortion(const Camera& c) {
   const auto& p = c.params;
   switch (c.model) {
-    case CameraModel::simple_radial: return geometry::Distortion::opencv(p[3], 0, 0, 0);
-    case CameraModel::radial: return geometry::Distortion::opencv(p[3], p[4], 0, 0);
-    case CameraModel::opencv: return geometry::Distortion::opencv(p[4], p[5], p[6], p[7]);
-    default: return {};
+    case CameraModel::simple_radial:
+      return geometry::Distortion::opencv(p[3], 0, 0, 0);
+    case CameraModel::radial:
+      return geometry::Distortion::opencv(p[3], p[4], 0, 0);
+    case CameraModel::opencv:
+      return geometry::Distortion::opencv(p[4], p[5], p[6], p[7]);
+    default:
+      return {};
   }
 }
 }  // namespace
@@ -39,7 +44,8 @@ int model_params(CameraModel m) { return info(m).params; }
 CameraModel parse_model(const std::string& name, const std::string& where) {
   for (auto& i : kModels)
     if (name == i.name) return i.model;
-  fail(where, "camera model '" + name + "': expected SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV");
+  fail(where,
+       "camera model '" + name + "': expected SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV");
 }
 
 Camera Camera::make(CameraModel model, int width, int height, double f) {
@@ -49,11 +55,21 @@ Camera Camera::make(CameraModel model, int width, int height, double f) {
   c.height = height;
   double cx = width / 2.0, cy = height / 2.0;
   switch (model) {
-    case CameraModel::simple_pinhole: c.params = {f, cx, cy}; break;
-    case CameraModel::pinhole: c.params = {f, f, cx, cy}; break;
-    case CameraModel::simple_radial: c.params = {f, cx, cy, 0}; break;
-    case CameraModel::radial: c.params = {f, cx, cy, 0, 0}; break;
-    case CameraModel::opencv: c.params = {f, f, cx, cy, 0, 0, 0, 0}; break;
+    case CameraModel::simple_pinhole:
+      c.params = {f, cx, cy};
+      break;
+    case CameraModel::pinhole:
+      c.params = {f, f, cx, cy};
+      break;
+    case CameraModel::simple_radial:
+      c.params = {f, cx, cy, 0};
+      break;
+    case CameraModel::radial:
+      c.params = {f, cx, cy, 0, 0};
+      break;
+    case CameraModel::opencv:
+      c.params = {f, f, cx, cy, 0, 0, 0, 0};
+      break;
   }
   return c;
 }

@@ -77,8 +77,8 @@ struct Image {
   std::string name;  // relative to the image folder
   bool registered = false;
   Pose pose;
-  std::vector<Vec2> points2D;       // the keypoints' pixel positions
-  std::vector<int64_t> point3D_ids; // per point2D, kNoPoint when not triangulated
+  std::vector<Vec2> points2D;        // the keypoints' pixel positions
+  std::vector<int64_t> point3D_ids;  // per point2D, kNoPoint when not triangulated
 };
 
 struct TrackElement {

@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <filesystem>
+#include <fstream>
 #include <numeric>
 #include <optional>
 #include <sstream>
@@ -40,7 +40,9 @@ void Trainer::save_optimizer(const std::string& path) const {
   const uint32_t head[4] = {it_, uint32_t(order_pos_), uint32_t(order_.size()), uint32_t(rs.size())};
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
-    auto put = [&](const void* p, size_t bytes) { f.write(static_cast<const char*>(p), std::streamsize(bytes)); };
+    auto put = [&](const void* p, size_t bytes) {
+      f.write(static_cast<const char*>(p), std::streamsize(bytes));
+    };
     put(kStateMagic, 8);
     put(&n, 8);
     put(&t, 8);
@@ -68,7 +70,8 @@ void Trainer::load_optimizer(const std::string& path) {
                     (unsigned long long)adam_.size()));
   const uint64_t moments_end = 24 + 8 * n;
   if (b.size() < moments_end || (v1 && b.size() != moments_end))
-    fail(path, strf("size: %zu bytes, the moments alone need %llu", b.size(), (unsigned long long)moments_end));
+    fail(path,
+         strf("size: %zu bytes, the moments alone need %llu", b.size(), (unsigned long long)moments_end));
   size_t at = moments_end;
   auto take = [&](void* dst, size_t bytes, const char* field) {
     if (b.size() - at < bytes) fail(path, strf("%s: the file is truncated", field));
@@ -83,13 +86,15 @@ void Trainer::load_optimizer(const std::string& path) {
     uint64_t nd;
     take(&nd, 8, "densify_count");
     if (nd != 2 * r_.size())
-      fail(path, strf("densify_count: %llu, expected %zu (2 per Gaussian)", (unsigned long long)nd, 2 * r_.size()));
+      fail(path,
+           strf("densify_count: %llu, expected %zu (2 per Gaussian)", (unsigned long long)nd, 2 * r_.size()));
     dens.resize(nd);
     take(dens.data(), nd * 4, "densify");
     take(head, sizeof head, "schedule");
     if (head[2] != data_.train.size())
       fail(path, strf("views: %u training views, this dataset has %zu", head[2], data_.train.size()));
-    if (head[2] && head[1] >= head[2]) fail(path, strf("order_pos: %u is past the %u views", head[1], head[2]));
+    if (head[2] && head[1] >= head[2])
+      fail(path, strf("order_pos: %u is past the %u views", head[1], head[2]));
     order.resize(head[2]);
     take(order.data(), order.size() * 4, "order");
     for (uint32_t k : order)

@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <filesystem>
+#include <fstream>
 #include <numeric>
 #include <optional>
 #include <sstream>
@@ -76,7 +76,8 @@ ImageF undistort(const ImageF& im, const io::Intrinsics& k) {
       double fu = u - x0, fv = v - y0;
       auto sample = [&](int c) {
         auto at = [&](int xx, int yy) { return double(im.at(xx, yy, std::min(c, C - 1))); };
-        return float((1 - fv) * ((1 - fu) * at(x0, y0) + fu * at(x1, y0)) + fv * ((1 - fu) * at(x0, y1) + fu * at(x1, y1)));
+        return float((1 - fv) * ((1 - fu) * at(x0, y0) + fu * at(x1, y0)) +
+                     fv * ((1 - fu) * at(x0, y1) + fu * at(x1, y1)));
       };
       for (int c = 0; c < 3; ++c) out.at(x, y, c) = sample(c);
       out.at(x, y, 3) = C == 4 ? sample(3) : 1.f;
@@ -91,7 +92,8 @@ Camera to_camera(const io::CameraView& v, const io::Intrinsics& k, int w, int h)
   for (int r = 0; r < 4; ++r)
     for (int c = 0; c < 4; ++c) m[r * 4 + c] = float(gl(r, c));
   double sx = double(w) / k.width, sy = double(h) / k.height;
-  return Camera::from_c2w_opengl(m, float(k.fx * sx), float(k.fy * sy), float(k.cx * sx), float(k.cy * sy), w, h);
+  return Camera::from_c2w_opengl(m, float(k.fx * sx), float(k.fy * sy), float(k.cx * sx), float(k.cy * sy), w,
+                                 h);
 }
 
 // Loads, undistorts, composites over `bg` and resizes one view's image.
@@ -124,12 +126,14 @@ View load_view(const io::CameraSet& set, const io::CameraView& cv, const std::ve
   return v;
 }
 
-std::vector<View> load_split(const fs::path& dir, const std::string& file, float scale, const std::array<float, 3>& bg) {
+std::vector<View> load_split(const fs::path& dir, const std::string& file, float scale,
+                             const std::array<float, 3>& bg) {
   std::string path = (dir / file).string();
   io::CameraSet set = io::read_transforms_json(path);
   std::vector<View> views;
   for (size_t i = 0; i < set.views.size(); ++i)
-    views.push_back(load_view(set, set.views[i], {dir}, strf("%s: frames[%zu].file_path", path.c_str(), i), scale, bg));
+    views.push_back(
+        load_view(set, set.views[i], {dir}, strf("%s: frames[%zu].file_path", path.c_str(), i), scale, bg));
   return views;
 }
 
@@ -140,7 +144,6 @@ Dataset start(float scale, bool white_bg) {
   return d;
 }
 
-
 void set_extent(Dataset& d) {
   std::array<double, 3> c = {0, 0, 0};
   for (auto& v : d.train) {
@@ -150,7 +153,8 @@ void set_extent(Dataset& d) {
   double r = 0;
   for (auto& v : d.train) {
     auto e = v.cam.center();
-    r = std::max(r, std::sqrt((e[0] - c[0]) * (e[0] - c[0]) + (e[1] - c[1]) * (e[1] - c[1]) + (e[2] - c[2]) * (e[2] - c[2])));
+    r = std::max(r, std::sqrt((e[0] - c[0]) * (e[0] - c[0]) + (e[1] - c[1]) * (e[1] - c[1]) +
+                              (e[2] - c[2]) * (e[2] - c[2])));
   }
   d.extent = float(1.1 * std::max(r, 1e-3));
 }
@@ -184,7 +188,8 @@ Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool
   if (!fs::exists(p / "transforms_train.json")) fail(dir, "transforms_train.json: missing");
   d.train = load_split(p, "transforms_train.json", scale, d.background);
   if (load_test) {
-    if (fs::exists(p / "transforms_val.json")) d.test = load_split(p, "transforms_val.json", scale, d.background);
+    if (fs::exists(p / "transforms_val.json"))
+      d.test = load_split(p, "transforms_val.json", scale, d.background);
     else if (fs::exists(p / "transforms_test.json"))
       d.test = load_split(p, "transforms_test.json", scale, d.background);
   }
@@ -202,8 +207,8 @@ Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool loa
   std::sort(views.begin(), views.end(), [](auto& a, auto& b) { return a.name < b.name; });
   std::vector<fs::path> roots = {fs::path(dir) / "images", fs::path(dir)};
   for (size_t i = 0; i < views.size(); ++i) {
-    View v = load_view(set, views[i], roots, strf("%s: images: %s", model.c_str(), views[i].name.c_str()), scale,
-                       d.background);
+    View v = load_view(set, views[i], roots, strf("%s: images: %s", model.c_str(), views[i].name.c_str()),
+                       scale, d.background);
     (load_test && i % 8 == 0 ? d.test : d.train).push_back(std::move(v));
   }
   if (d.train.empty()) fail(model, "images: too few images for a train split");
@@ -213,7 +218,8 @@ Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool loa
 }
 
 Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool load_test) {
-  if (fs::exists(fs::path(dir) / "transforms_train.json")) return load_transforms(dir, scale, white_bg, load_test);
+  if (fs::exists(fs::path(dir) / "transforms_train.json"))
+    return load_transforms(dir, scale, white_bg, load_test);
   if (fs::is_directory(fs::path(dir) / "sparse")) return load_colmap(dir, scale, white_bg, load_test);
   fail(dir, "transforms_train.json: missing (and no COLMAP sparse/0 or sparse)");
 }

@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <filesystem>
+#include <fstream>
 #include <numeric>
 #include <optional>
 #include <sstream>
@@ -69,9 +69,9 @@ void Trainer::densify() {
       float w = p.quats[i * 4], x = p.quats[i * 4 + 1], y = p.quats[i * 4 + 2], z = p.quats[i * 4 + 3];
       float qn = std::sqrt(w * w + x * x + y * y + z * z);
       w /= qn, x /= qn, y /= qn, z /= qn;
-      float R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                    2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                    2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
+      float R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+                    2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                    2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
       for (int k = 0; k < 2; ++k) {
         float s[3];
         for (int a = 0; a < 3; ++a) s[a] = nd(rng_) * std::exp(p.scales[i * 3 + a]);

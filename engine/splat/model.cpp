@@ -96,11 +96,14 @@ std::vector<float> knn3_mean(const std::vector<float>& xyz) {
   if (n < 2) return out;
   float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
   for (size_t i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], xyz[i * 3 + a]), hi[a] = std::max(hi[a], xyz[i * 3 + a]);
+    for (int a = 0; a < 3; ++a)
+      lo[a] = std::min(lo[a], xyz[i * 3 + a]), hi[a] = std::max(hi[a], xyz[i * 3 + a]);
   double vol = 1;
   for (int a = 0; a < 3; ++a) vol *= std::max(1e-6f, hi[a] - lo[a]);
   float cell = float(std::cbrt(vol / double(n) * 4.0));
-  auto key = [&](int x, int y, int z) { return (int64_t(x) * 73856093) ^ (int64_t(y) * 19349663) ^ (int64_t(z) * 83492791); };
+  auto key = [&](int x, int y, int z) {
+    return (int64_t(x) * 73856093) ^ (int64_t(y) * 19349663) ^ (int64_t(z) * 83492791);
+  };
   std::unordered_multimap<int64_t, uint32_t> grid;
   grid.reserve(n);
   auto cellof = [&](size_t i, int a) { return int(std::floor((xyz[i * 3 + a] - lo[a]) / cell)); };
@@ -118,7 +121,8 @@ std::vector<float> knn3_mean(const std::vector<float>& xyz) {
               size_t j = it->second;
               if (j == i) continue;
               float d2 = 0;
-              for (int a = 0; a < 3; ++a) d2 += (xyz[i * 3 + a] - xyz[j * 3 + a]) * (xyz[i * 3 + a] - xyz[j * 3 + a]);
+              for (int a = 0; a < 3; ++a)
+                d2 += (xyz[i * 3 + a] - xyz[j * 3 + a]) * (xyz[i * 3 + a] - xyz[j * 3 + a]);
               if (d2 < best[2]) {
                 best[2] = d2;
                 std::sort(best, best + 3);
@@ -196,13 +200,33 @@ double read_value(const uint8_t* p, const std::string& t, int sz, bool swap) {
   uint8_t b[8];
   std::memcpy(b, p, sz);
   if (swap) std::reverse(b, b + sz);
-  if (t == "float" || t == "float32") { float f; std::memcpy(&f, b, 4); return f; }
-  if (t == "double" || t == "float64") { double d; std::memcpy(&d, b, 8); return d; }
+  if (t == "float" || t == "float32") {
+    float f;
+    std::memcpy(&f, b, 4);
+    return f;
+  }
+  if (t == "double" || t == "float64") {
+    double d;
+    std::memcpy(&d, b, 8);
+    return d;
+  }
   if (t == "uchar" || t == "uint8") return b[0];
   if (t == "char" || t == "int8") return int8_t(b[0]);
-  if (t == "ushort" || t == "uint16") { uint16_t v; std::memcpy(&v, b, 2); return v; }
-  if (t == "short" || t == "int16") { int16_t v; std::memcpy(&v, b, 2); return v; }
-  if (t == "uint" || t == "uint32") { uint32_t v; std::memcpy(&v, b, 4); return v; }
+  if (t == "ushort" || t == "uint16") {
+    uint16_t v;
+    std::memcpy(&v, b, 2);
+    return v;
+  }
+  if (t == "short" || t == "int16") {
+    int16_t v;
+    std::memcpy(&v, b, 2);
+    return v;
+  }
+  if (t == "uint" || t == "uint32") {
+    uint32_t v;
+    std::memcpy(&v, b, 4);
+    return v;
+  }
   int32_t v;
   std::memcpy(&v, b, 4);
   return v;
@@ -268,8 +292,8 @@ Model read_ply(const std::string& path) {
   m.resize(count);
   const uint32_t K = m.coeffs();
   std::vector<size_t> col(17 + rest);
-  const char* fixed[] = {"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
-                         "rot_0", "rot_1", "rot_2", "rot_3"};
+  const char* fixed[] = {"x",       "y",       "z",       "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
+                         "scale_0", "scale_1", "scale_2", "rot_0",  "rot_1",  "rot_2",  "rot_3"};
   for (int i = 0; i < 14; ++i) col[i] = need(fixed[i]);
   for (size_t r = 0; r < rest; ++r) col[14 + r] = need("f_rest_" + std::to_string(r));
   std::vector<size_t> offs(props.size());
@@ -280,14 +304,16 @@ Model read_ply(const std::string& path) {
   std::istringstream as;
   if (ascii) as.str(std::string(reinterpret_cast<const char*>(bytes.data()) + pos, bytes.size() - pos));
   else if (bytes.size() - pos < stride * count)
-    fail(path, strf("truncated: %zu vertices need %zu bytes, %zu present", count, stride * count, bytes.size() - pos));
+    fail(path, strf("truncated: %zu vertices need %zu bytes, %zu present", count, stride * count,
+                    bytes.size() - pos));
   for (size_t v = 0; v < count; ++v) {
     if (ascii) {
       for (auto& x : row)
         if (!(as >> x)) fail(path, strf("vertex %zu: truncated or bad number", v));
     } else {
       const uint8_t* p = bytes.data() + pos + v * stride;
-      for (size_t i = 0; i < props.size(); ++i) row[i] = read_value(p + offs[i], props[i].type, props[i].size, big);
+      for (size_t i = 0; i < props.size(); ++i)
+        row[i] = read_value(p + offs[i], props[i].type, props[i].size, big);
     }
     for (int a = 0; a < 3; ++a) {
       m.means[v * 3 + a] = float(row[col[a]]);
@@ -297,7 +323,8 @@ Model read_ply(const std::string& path) {
     for (int a = 0; a < 4; ++a) m.quats[v * 4 + a] = float(row[col[10 + a]]);
     m.opacities[v] = float(row[col[6]]);
     for (uint32_t c = 0; c < 3; ++c)
-      for (uint32_t k = 1; k < K; ++k) m.sh[(v * K + k) * 3 + c] = float(row[col[14 + c * (K - 1) + (k - 1)]]);
+      for (uint32_t k = 1; k < K; ++k)
+        m.sh[(v * K + k) * 3 + c] = float(row[col[14 + c * (K - 1) + (k - 1)]]);
   }
   return m;
 }
@@ -307,7 +334,8 @@ void write_ply(const std::string& path, const Model& m) {
   const uint32_t K = m.coeffs();
   const size_t n = m.size(), rest = 3 * (K - 1);
   std::string h = "ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string(n) + "\n";
-  for (const char* p : {"x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"}) h += std::string("property float ") + p + "\n";
+  for (const char* p : {"x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"})
+    h += std::string("property float ") + p + "\n";
   for (size_t r = 0; r < rest; ++r) h += "property float f_rest_" + std::to_string(r) + "\n";
   for (const char* p : {"opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"})
     h += std::string("property float ") + p + "\n";

@@ -40,18 +40,20 @@ Camera Camera::look_at(const std::array<float, 3>& eye, const std::array<float, 
                        const std::array<float, 3>& up, float fx, int w, int h) {
   auto sub = [](auto a, auto b) { return std::array<float, 3>{a[0] - b[0], a[1] - b[1], a[2] - b[2]}; };
   auto cross = [](auto a, auto b) {
-    return std::array<float, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return std::array<float, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                                a[0] * b[1] - a[1] * b[0]};
   };
   auto norm = [](std::array<float, 3> a) {
     float l = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
     return std::array<float, 3>{a[0] / l, a[1] / l, a[2] / l};
   };
-  auto z = norm(sub(target, eye));        // forward
-  auto x = norm(cross(z, up));             // right (y down = -up)
+  auto z = norm(sub(target, eye));  // forward
+  auto x = norm(cross(z, up));      // right (y down = -up)
   auto y = cross(z, x);
   Camera c;
   for (int k = 0; k < 3; ++k) c.R[k] = x[k], c.R[3 + k] = y[k], c.R[6 + k] = z[k];
-  for (int r = 0; r < 3; ++r) c.t[r] = -(c.R[r * 3] * eye[0] + c.R[r * 3 + 1] * eye[1] + c.R[r * 3 + 2] * eye[2]);
+  for (int r = 0; r < 3; ++r)
+    c.t[r] = -(c.R[r * 3] * eye[0] + c.R[r * 3 + 1] * eye[1] + c.R[r * 3 + 2] * eye[2]);
   c.fx = c.fy = fx, c.cx = w * 0.5f, c.cy = h * 0.5f, c.width = w, c.height = h;
   return c;
 }
@@ -98,7 +100,9 @@ uint32_t Renderer::tile_bits() const {
 }
 // At most 16384^2 pixels (prepare): 2^20 tiles leave 12 bits for the depth.
 static_assert(32 - 20 >= PX_SPLAT_DEPTH_MIN_BITS);
-uint32_t Renderer::depth_key_bits() const { return std::min<uint32_t>(PX_SPLAT_DEPTH_SPAN, 32 - tile_bits()); }
+uint32_t Renderer::depth_key_bits() const {
+  return std::min<uint32_t>(PX_SPLAT_DEPTH_SPAN, 32 - tile_bits());
+}
 uint32_t Renderer::key_bits() const { return tile_bits() + depth_key_bits(); }
 
 void Renderer::write_frame() {
@@ -141,7 +145,8 @@ void Renderer::write_frame() {
   f.tiles_y = (f.height + PX_SPLAT_TILE - 1) / PX_SPLAT_TILE;
   f.sh_degree = std::min(opt_.sh_degree, degree_);
   f.sh_coeffs = K_;
-  f.flags = opt_.antialiased ? PX_SPLAT_ANTIALIASED : 0u;  // deterministic mode: spec constant PX_SPEC_SPLAT_DET
+  f.flags =
+      opt_.antialiased ? PX_SPLAT_ANTIALIASED : 0u;  // deterministic mode: spec constant PX_SPEC_SPLAT_DET
   f.n_isect = uint32_t(m_);
   f.key_depth_bits = depth_key_bits();
   frame_.write(&f, sizeof f);
@@ -171,10 +176,11 @@ uint64_t Renderer::prepare(const Camera& cam, const RenderOptions& o) {
   s.stage("projection");
   const uint64_t pbytes = param_floats() * 4;
   const bool bind = gpu::use_bindings(ctx_, opt_.bindings, pbytes, "splat project_fwd");
-  s.dispatch(ctx_.kernel(shaderio::kProjectFwd, {{PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}), n_,
-             {gpu::clamped_bind(ctx_, params_, pbytes), gpu::clamped_bind(ctx_, proj_, n_ * sizeof(ProjectedSplat)),
-              gpu::clamped_bind(ctx_, counts_, n_ * 4)},
-             push);
+  s.dispatch(
+      ctx_.kernel(shaderio::kProjectFwd, {{PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}), n_,
+      {gpu::clamped_bind(ctx_, params_, pbytes), gpu::clamped_bind(ctx_, proj_, n_ * sizeof(ProjectedSplat)),
+       gpu::clamped_bind(ctx_, counts_, n_ * 4)},
+      push);
   prim_.scan(s, counts_, offsets_, n_, gpu::Scalar::u32, true);
   s.submit_and_wait();
   prepare_ms_ = s.timings();
@@ -208,19 +214,21 @@ void Renderer::record_forward(gpu::Stream& s) {
   }
   s.stage("blend");
   push.n = tiles;
-  s.dispatch_groups(raster_kernel(shaderio::kRasterizeFwd), gpu::grid_1d(ctx_, tiles), {}, push);  // a tile per group
+  s.dispatch_groups(raster_kernel(shaderio::kRasterizeFwd), gpu::grid_1d(ctx_, tiles), {},
+                    push);  // a tile per group
 }
 
 void Renderer::record_l1(gpu::Stream& s, float weight) {
   // l1_weight lives in the frame: patch that one float.
   frame_.write(&weight, 4, offsetof(SplatFrame, l1_weight));
   s.stage("loss");
-  s.dispatch(ctx_.kernel(shaderio::kLossL1), pixels(), {}, SplatPush{.frame = frame_.address(), .n = pixels()});
+  s.dispatch(ctx_.kernel(shaderio::kLossL1), pixels(), {},
+             SplatPush{.frame = frame_.address(), .n = pixels()});
 }
 
 void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, const gpu::Buffer& target,
-                  gpu::Buffer& grad, gpu::Buffer& tmp, gpu::Buffer& mom, gpu::Buffer& parts, uint32_t w, uint32_t h,
-                  float weight, int bindings) {
+                  gpu::Buffer& grad, gpu::Buffer& tmp, gpu::Buffer& mom, gpu::Buffer& parts, uint32_t w,
+                  uint32_t h, float weight, int bindings) {
   uint64_t P = uint64_t(w) * h;
   pred.check_range(0, P * 16);
   target.check_range(0, P * 16);
@@ -239,11 +247,15 @@ void record_dssim(gpu::Context& ctx, gpu::Stream& s, const gpu::Buffer& pred, co
                                      .weight = weight};
   const uint32_t bind = gpu::use_bindings(ctx, bindings, P * 60, strf("splat D-SSIM at %ux%u", w, h).c_str());
   auto b = [&](const gpu::Buffer& x, uint64_t bytes) { return gpu::clamped_bind(ctx, x, bytes); };
-  auto runs = [](uint64_t len, uint64_t lines) { return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN); };
+  auto runs = [](uint64_t len, uint64_t lines) {
+    return lines * ((len + PX_SPLAT_SSIM_RUN - 1) / PX_SPLAT_SSIM_RUN);
+  };
   for (uint32_t pass = 0; pass < 4; ++pass) {
     uint64_t threads = pass == 1 || pass == 3 ? runs(h, w) : runs(w, h);
-    s.dispatch(ctx.kernel(shaderio::kLossSsim, {{PX_SPEC_SSIM_PASS, pass}, {PX_SPEC_SSIM_BIND, bind}}), threads,
-               {b(pred, P * 16), b(target, P * 16), b(tmp, P * 60), b(mom, P * 60), b(grad, P * 16), b(parts, P * 4)},
+    s.dispatch(ctx.kernel(shaderio::kLossSsim, {{PX_SPEC_SSIM_PASS, pass}, {PX_SPEC_SSIM_BIND, bind}}),
+               threads,
+               {b(pred, P * 16), b(target, P * 16), b(tmp, P * 60), b(mom, P * 60), b(grad, P * 16),
+                b(parts, P * 4)},
                push);
   }
 }
@@ -254,8 +266,8 @@ void Renderer::record_dssim(gpu::Stream& s, float weight) {
   gpu::ensure_size(s, ssim_mom_, P * 60);
   gpu::ensure_size(s, ssim_parts_, P * 4);
   s.stage("loss");
-  splat::record_dssim(ctx_, s, out_color_, target_, grad_image_, ssim_tmp_, ssim_mom_, ssim_parts_, cam_.width,
-                      cam_.height, weight, opt_.bindings);
+  splat::record_dssim(ctx_, s, out_color_, target_, grad_image_, ssim_tmp_, ssim_mom_, ssim_parts_,
+                      cam_.width, cam_.height, weight, opt_.bindings);
 }
 
 // Blending kernels: one workgroup = one full subgroup per tile.
@@ -291,7 +303,8 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
     o.v->check_range(0, param_floats() * 4);
     p.m = o.m->address();
     p.v = o.v->address();
-    p.beta1 = o.adam.beta1, p.beta2 = o.adam.beta2, p.eps = o.adam.eps, p.bias1 = o.adam.bias1, p.bias2 = o.adam.bias2;
+    p.beta1 = o.adam.beta1, p.beta2 = o.adam.beta2, p.eps = o.adam.eps, p.bias1 = o.adam.bias1,
+    p.bias2 = o.adam.bias2;
     p.lr_means = o.lr_means, p.lr_scales = o.lr_scales, p.lr_quats = o.lr_quats;
     p.lr_opacities = o.lr_opacities, p.lr_dc = o.lr_dc, p.lr_rest = o.lr_rest;
   }
@@ -300,13 +313,15 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
   const gpu::Buffer& g2d = opt_.deterministic ? g2d_isect_ : g2d_;
   const uint64_t g2d_bytes = opt_.deterministic ? m_ * 4 * PX_SPLAT_G2D : n_ * 4 * PX_SPLAT_G2D;
   const bool bind = gpu::use_bindings(ctx_, opt_.bindings, std::max(pbytes, g2d_bytes), "splat project_bwd");
-  auto b = [&](const gpu::Buffer* x, uint64_t bytes) { return gpu::clamped_bind(ctx_, x && x->valid() ? *x : params_, bytes); };
+  auto b = [&](const gpu::Buffer* x, uint64_t bytes) {
+    return gpu::clamped_bind(ctx_, x && x->valid() ? *x : params_, bytes);
+  };
   s.stage(adam ? "project_bwd+adam" : "project_bwd");
   s.dispatch(ctx_.kernel(shaderio::kProjectBwd, {{PX_SPEC_SPLAT_K, K_},
-                                                  {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u},
-                                                  {PX_SPEC_SPLAT_ADAM, adam ? 1u : 0u},
-                                                  {PX_SPEC_SPLAT_KA, ka},
-                                                  {PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}),
+                                                 {PX_SPEC_SPLAT_DET, opt_.deterministic ? 1u : 0u},
+                                                 {PX_SPEC_SPLAT_ADAM, adam ? 1u : 0u},
+                                                 {PX_SPEC_SPLAT_KA, ka},
+                                                 {PX_SPEC_SPLAT_BIND, bind ? 1u : 0u}}),
              n_,
              {b(&params_, pbytes), b(o.m, pbytes), b(o.v, pbytes), b(&grads_, pbytes), b(&g2d, g2d_bytes),
               b(&counts_, n_ * 4), b(&offsets_, n_ * 4), b(&densify_, n_ * 8)},
@@ -316,8 +331,9 @@ void Renderer::record_backward(gpu::Stream& s, const BackwardOptions& o) {
 void Renderer::record_mcmc(gpu::Stream& s, uint32_t seed, float noise) {
   if (n_ == 0) return;
   s.stage("mcmc");
-  s.dispatch(ctx_.kernel(shaderio::kMcmc), n_, {},
-             shaderio::SplatMcmcPush{.frame = frame_.address(), .n = uint32_t(n_), .seed = seed, .noise = noise});
+  s.dispatch(
+      ctx_.kernel(shaderio::kMcmc), n_, {},
+      shaderio::SplatMcmcPush{.frame = frame_.address(), .n = uint32_t(n_), .seed = seed, .noise = noise});
 }
 
 RenderImages Renderer::download_images() const {
@@ -371,9 +387,9 @@ std::vector<uint32_t> Renderer::tile_ranges() const { return ranges_.download<ui
 
 uint64_t Renderer::bytes_allocated() const {
   uint64_t b = 0;
-  for (const gpu::Buffer* x : {&frame_, &params_, &grads_, &proj_, &counts_, &offsets_, &densify_, &g2d_, &keys_,
-                               &vals_, &gid_, &g2d_isect_, &ranges_, &out_color_, &out_depth_, &out_last_,
-                               &grad_image_, &target_, &loss_parts_})
+  for (const gpu::Buffer* x :
+       {&frame_, &params_, &grads_, &proj_, &counts_, &offsets_, &densify_, &g2d_, &keys_, &vals_, &gid_,
+        &g2d_isect_, &ranges_, &out_color_, &out_depth_, &out_last_, &grad_image_, &target_, &loss_parts_})
     b += x->valid() ? x->size() : 0;
   return b;
 }

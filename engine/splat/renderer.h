@@ -39,10 +39,10 @@ struct Camera {
 
 struct RenderOptions {
   std::array<float, 3> background = {0, 0, 0};
-  uint32_t sh_degree = 3;     // active degree (<= model degree)
-  bool antialiased = false;   // Mip-Splatting opacity compensation
-  bool deterministic = false; // bit-identical backward (no atomics)
-  bool force_cas = false;     // use the compare-and-swap kernel even with float atomics
+  uint32_t sh_degree = 3;      // active degree (<= model degree)
+  bool antialiased = false;    // Mip-Splatting opacity compensation
+  bool deterministic = false;  // bit-identical backward (no atomics)
+  bool force_cas = false;      // use the compare-and-swap kernel even with float atomics
   // Kernels with a binding variant: 1 or 0 forces bindings or device
   // addresses (bit-identical results); -1 takes gpu::prefer_bindings where
   // the arrays fit one binding.
@@ -138,7 +138,8 @@ class Renderer {
   uint64_t bytes_allocated() const;
 
  private:
-  gpu::TypedKernel<shaderio::SplatPush> raster_kernel(const shaderio::KernelDecl<shaderio::SplatPush>& decl) const;
+  gpu::TypedKernel<shaderio::SplatPush> raster_kernel(
+      const shaderio::KernelDecl<shaderio::SplatPush>& decl) const;
   uint32_t tile_bits() const;
   uint64_t param_floats() const { return n_ * (11 + 3 * uint64_t(K_)); }  // the params / grads layout
   void write_frame();

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <filesystem>
+#include <fstream>
 #include <numeric>
 #include <optional>
 #include <sstream>
@@ -26,7 +26,8 @@ void TrainOptions::check() const {
   check_option(iters >= 1, "--iters", "must be >= 1");
   check_option(sh_degree <= 3, "--sh-degree", "must be 0..3");
   check_option(init_points >= 1, "--init-points", "must be >= 1");
-  check_option(max_gaussians == 0 || max_gaussians >= init_points, "--max-gaussians", "must be 0 or >= the initial count");
+  check_option(max_gaussians == 0 || max_gaussians >= init_points, "--max-gaussians",
+               "must be 0 or >= the initial count");
   check_option(densify_every >= 1, "densify_every", "must be >= 1");
   check_option(ssim_weight >= 0 && ssim_weight <= 1, "--ssim-weight", "must be in [0, 1]");
   check_option(!mcmc || max_gaussians > 0, "--mcmc", "needs --max-gaussians (the cap it grows to)");
@@ -101,7 +102,8 @@ StepStats Trainer::step() {
   // The Adam step runs inside the backward pass (BackwardOptions); position
   // lr decays log-linearly (the reference's schedule).
   double tfrac = std::min(1.0, double(it_) / double(std::max(1u, opt_.iters)));
-  float lr_pos = float(std::exp(std::log(opt_.lr_pos) * (1 - tfrac) + std::log(opt_.lr_pos_final) * tfrac)) * data_.extent;
+  float lr_pos = float(std::exp(std::log(opt_.lr_pos) * (1 - tfrac) + std::log(opt_.lr_pos_final) * tfrac)) *
+                 data_.extent;
   if (r_.size() > 0) {
     BackwardOptions bo;
     if (opt_.mcmc) bo.opacity_reg = opt_.mcmc_opacity_reg, bo.scale_reg = opt_.mcmc_scale_reg;
@@ -134,8 +136,10 @@ StepStats Trainer::step() {
 
   if (opt_.mcmc) {
     if (it_ > opt_.densify_from && it_ < opt_.mcmc_until && it_ % opt_.densify_every == 0) relocate();
-  } else if (it_ >= opt_.densify_from && it_ <= opt_.densify_until && it_ % opt_.densify_every == 0) densify();
-  else if (opt_.opacity_reset_every && it_ % opt_.opacity_reset_every == 0 && it_ <= opt_.densify_until) densify();
+  } else if (it_ >= opt_.densify_from && it_ <= opt_.densify_until && it_ % opt_.densify_every == 0)
+    densify();
+  else if (opt_.opacity_reset_every && it_ % opt_.opacity_reset_every == 0 && it_ <= opt_.densify_until)
+    densify();
   st.gaussians = r_.size();
   return st;
 }
@@ -186,7 +190,8 @@ double run_demo(const std::string& dataset_dir, const std::string& out_dir, uint
   ImageF side(im.width() * 2, im.height(), 3);
   for (int y = 0; y < im.height(); ++y)
     for (int x = 0; x < im.width(); ++x)
-      for (int c = 0; c < 3; ++c) side.at(x, y, c) = im.at(x, y, c), side.at(x + im.width(), y, c) = d.test[0].rgb.at(x, y, c);
+      for (int c = 0; c < 3; ++c)
+        side.at(x, y, c) = im.at(x, y, c), side.at(x + im.width(), y, c) = d.test[0].rgb.at(x, y, c);
   std::filesystem::create_directories(out_dir);
   io::write_image((std::filesystem::path(out_dir) / "demo_splat.png").string(), side);
   return psnr;

@@ -15,8 +15,8 @@
 
 #include "core/image.h"
 #include "gpu/buffer.h"
-#include "splat/model.h"
 #include "learn/adam.h"
+#include "splat/model.h"
 #include "splat/renderer.h"
 
 namespace px::gpu {
@@ -65,17 +65,17 @@ ImageF resize(const ImageF& im, int w, int h);
 struct TrainOptions {
   uint32_t iters = 7000;
   uint32_t sh_degree = 3;
-  uint32_t sh_every = 1000;         // raise the active degree every N steps
-  uint32_t init_points = 100000;    // random initialisation in the init box
-  float init_box = 1.3f;            // half edge of the random init cube (NeRF-synthetic)
-  uint64_t max_gaussians = 0;       // 0 = no budget
+  uint32_t sh_every = 1000;       // raise the active degree every N steps
+  uint32_t init_points = 100000;  // random initialisation in the init box
+  float init_box = 1.3f;          // half edge of the random init cube (NeRF-synthetic)
+  uint64_t max_gaussians = 0;     // 0 = no budget
   // Learning rates (the reference's); position is scaled by the scene extent.
   float lr_pos = 1.6e-4f, lr_pos_final = 1.6e-6f;
   float lr_dc = 2.5e-3f, lr_rest = 2.5e-3f / 20.f, lr_opacity = 0.05f, lr_scale = 5e-3f, lr_rot = 1e-3f;
   // Densification schedule (the reference's).
   uint32_t densify_from = 500, densify_until = 15000, densify_every = 100, opacity_reset_every = 3000;
   float densify_grad = 2e-4f, percent_dense = 0.01f, prune_opacity = 0.005f;
-  float ssim_weight = 0.2f;         // loss = (1 - w) L1 + w D-SSIM
+  float ssim_weight = 0.2f;  // loss = (1 - w) L1 + w D-SSIM
   // MCMC densification (3DGS-MCMC, Kheradmand et al. 2024) instead of
   // clone/split/prune/reset: needs max_gaussians (the cap). Every
   // densify_every steps in (densify_from, mcmc_until) Gaussians with opacity
@@ -91,8 +91,8 @@ struct TrainOptions {
 };
 
 struct StepStats {
-  double loss = 0;   // (1 - w) L1 + w D-SSIM
-  double psnr = 0;   // of this step's training view
+  double loss = 0;  // (1 - w) L1 + w D-SSIM
+  double psnr = 0;  // of this step's training view
   size_t gaussians = 0;
   size_t intersections = 0;
   std::vector<std::pair<std::string, double>> stage_ms;  // GPU time per stage of this step

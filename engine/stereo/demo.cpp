@@ -21,7 +21,8 @@ size_t write_outputs(const std::string& dir, const Result& r, const Options& o, 
   }
   io::write_png(dir + "/confidence.png", conf);
   if (!calib) return 0;
-  io::write_exr(dir + "/depth.exr", disparity_to_depth(r.disparity, calib->f(), calib->baseline, calib->doffs));
+  io::write_exr(dir + "/depth.exr",
+                disparity_to_depth(r.disparity, calib->f(), calib->baseline, calib->doffs));
   return write_ply_points(dir + "/points.ply", reproject(r.disparity, calib->Q()), left);
 }
 

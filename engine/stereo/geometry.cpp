@@ -54,7 +54,8 @@ Calib read_middlebury_calib(const std::string& path) {
     std::string key = trim(line.substr(0, eq)), v = trim(line.substr(eq + 1));
     if (key == "cam0" || key == "cam1") {
       std::string s = v;
-      if (s.size() < 2 || s.front() != '[' || s.back() != ']') fail(path, key + ": expected [a b c; d e f; g h i]");
+      if (s.size() < 2 || s.front() != '[' || s.back() != ']')
+        fail(path, key + ": expected [a b c; d e f; g h i]");
       s = s.substr(1, s.size() - 2);
       std::replace(s.begin(), s.end(), ';', ' ');
       std::istringstream ms(s);
@@ -90,7 +91,8 @@ void set_json_calib_reader(JsonCalibReader reader) { json_reader() = std::move(r
 
 Calib read_calibration(const std::string& path) {
   if (path.size() >= 5 && path.substr(path.size() - 5) == ".json") {
-    if (!json_reader()) fail(path, "JSON calibration is not supported yet (the calibration module provides it)");
+    if (!json_reader())
+      fail(path, "JSON calibration is not supported yet (the calibration module provides it)");
     return json_reader()(path);
   }
   return read_middlebury_calib(path);
@@ -154,8 +156,8 @@ size_t write_ply_points(const std::string& path, const ImageF& xyz, const ImageU
 
 Eval evaluate(const ImageF& disp, const ImageF& gt, const ImageU8* mask) {
   if (disp.width() != gt.width() || disp.height() != gt.height())
-    throw Error(strf("eval: disparity %dx%d and ground truth %dx%d differ in size", disp.width(), disp.height(),
-                     gt.width(), gt.height()));
+    throw Error(strf("eval: disparity %dx%d and ground truth %dx%d differ in size", disp.width(),
+                     disp.height(), gt.width(), gt.height()));
   if (mask && (mask->width() != gt.width() || mask->height() != gt.height()))
     throw Error("eval: mask size differs from the ground truth");
   const double th[4] = {0.5, 1, 2, 4};

@@ -45,9 +45,9 @@ size_t write_ply_points(const std::string& path, const ImageF& xyz, const ImageU
 // pixel 0 = skip). "all": invalid estimates count as bad (errors are over
 // valid estimates); "valid": only pixels with an estimate.
 struct EvalStats {
-  size_t n = 0;            // pixels evaluated
-  double bad[4] = {};      // bad-0.5, 1, 2, 4 (fractions)
-  double invalid = 0;      // fraction of n without an estimate
+  size_t n = 0;                        // pixels evaluated
+  double bad[4] = {};                  // bad-0.5, 1, 2, 4 (fractions)
+  double invalid = 0;                  // fraction of n without an estimate
   double avgerr = 0, rms = 0, d1 = 0;  // d1: KITTI (> 3 px and > 5 %)
 };
 struct Eval {

@@ -14,7 +14,7 @@ namespace {
 
 struct Features {
   int W, H;
-  std::vector<uint32_t> gray;                  // 8-bit scale
+  std::vector<uint32_t> gray;                    // 8-bit scale
   std::vector<std::pair<uint32_t, uint32_t>> f;  // census words or BT packs
 };
 
@@ -38,7 +38,8 @@ Features features(const ImageU16& im, int bits, const Options& o) {
     uint32_t hl = (c + l) >> 1, hr = (c + r) >> 1;
     return c | (std::min({c, hl, hr}) << 8) | (std::max({c, hl, hr}) << 16);
   };
-  Features F{W, H, std::vector<uint32_t>(size_t(W) * H), std::vector<std::pair<uint32_t, uint32_t>>(size_t(W) * H)};
+  Features F{W, H, std::vector<uint32_t>(size_t(W) * H),
+             std::vector<std::pair<uint32_t, uint32_t>>(size_t(W) * H)};
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
       size_t i = size_t(y) * W + x;
@@ -86,8 +87,9 @@ std::vector<uint16_t> reference_sgm(const ImageU16& left, const ImageU16& right,
         uint32_t c = o.cost_max();
         if (xr >= 0 && xr < W) {
           auto fl = L.f[size_t(y) * W + x], fr = R.f[size_t(y) * W + xr];
-          c = o.cost == Cost::census ? __builtin_popcount(fl.first ^ fr.first) + __builtin_popcount(fl.second ^ fr.second)
-                                     : bt(fl.second, fr.second) + (bt(fl.first, fr.first) >> 2);
+          c = o.cost == Cost::census
+                  ? __builtin_popcount(fl.first ^ fr.first) + __builtin_popcount(fl.second ^ fr.second)
+                  : bt(fl.second, fr.second) + (bt(fl.first, fr.first) >> 2);
         }
         cost[(size_t(y) * W + x) * D + k] = c;
       }

@@ -35,11 +35,13 @@ int Options::p2_value() const {
 }
 
 void Options::check() const {
-  check_option(max_disp > min_disp, "--max-disp", strf("must be greater than --min-disp (%d), got %d", min_disp, max_disp));
+  check_option(max_disp > min_disp, "--max-disp",
+               strf("must be greater than --min-disp (%d), got %d", min_disp, max_disp));
   check_option(max_disp > 0, "--max-disp", strf("must be > 0, got %d", max_disp));
   check_option(ndisp() <= 1024, "--max-disp", "at most 1024 disparities");
   check_option(paths == 4 || paths == 8 || paths == 16, "--paths", strf("must be 4, 8 or 16, got %d", paths));
-  bool cw = (census_w == 5 && census_h == 5) || (census_w == 7 && census_h == 7) || (census_w == 9 && census_h == 7);
+  bool cw = (census_w == 5 && census_h == 5) || (census_w == 7 && census_h == 7) ||
+            (census_w == 9 && census_h == 7);
   check_option(cw, "--census", "window must be 5x5, 7x7 or 9x7");
   check_option(bt_cap >= 1 && bt_cap <= 95, "--bt-cap", "must be 1..95");
   int q1 = p1_value(), q2 = p2_value();
@@ -79,7 +81,8 @@ struct Matcher::Impl {
 
 Matcher::Matcher(gpu::Context& ctx) : impl_(std::make_unique<Impl>(ctx)) {
   // The kernels move 8 and 16 bytes as 64-bit components (common/px_wide.glsl).
-  if (!ctx.features().int64) throw Error("stereo: the device lacks shaderInt64, which the stereo kernels need");
+  if (!ctx.features().int64)
+    throw Error("stereo: the device lacks shaderInt64, which the stereo kernels need");
 }
 Matcher::~Matcher() = default;
 
@@ -129,8 +132,8 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   const uint64_t npix = uint64_t(W) * H;
   const uint64_t sum_bytes = npix * sh.dp * 2;
   if (npix * sh.dp >= (1ull << 32) || sum_bytes > ctx.features().max_allocation)
-    throw Error(strf("stereo: %ux%u with %d disparities needs a %.0f MB cost volume, over the device limit", W, H,
-                     D, sum_bytes / 1e6));
+    throw Error(strf("stereo: %ux%u with %d disparities needs a %.0f MB cost volume, over the device limit",
+                     W, H, D, sum_bytes / 1e6));
 
   const uint32_t stride = (W + 2 * PX_STEREO_PAD + 3) & ~3u;
   const ImageU16* ims[2] = {&left, &right};
@@ -163,11 +166,15 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   auto ksgm = [&](bool first, bool last) {
     if (sh.lines)
       return ctx.kernel(shaderio::kSgmLines,
-                        {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_FIRST, first},
+                        {{PX_SPEC_STEREO_SG, sh.sg},
+                         {PX_SPEC_STEREO_KD, sh.kd},
+                         {PX_SPEC_STEREO_FIRST, first},
                          {PX_SPEC_STEREO_LAST, last && fuse}},
                         sh.sg);
     return ctx.kernel(shaderio::kSgm,
-                      {{PX_SPEC_STEREO_SG, sh.sg}, {PX_SPEC_STEREO_KD, sh.kd}, {PX_SPEC_STEREO_COST, cost},
+                      {{PX_SPEC_STEREO_SG, sh.sg},
+                       {PX_SPEC_STEREO_KD, sh.kd},
+                       {PX_SPEC_STEREO_COST, cost},
                        {PX_SPEC_STEREO_FIRST, first}},
                       sh.sg);
   };
@@ -219,7 +226,8 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
   for (size_t i = 0; i < dirs.size(); ++i) {
     auto [dx, dy] = dirs[i];
     int adx = std::abs(dx), ady = std::abs(dy);
-    uint32_t lines = H * std::min<uint32_t>(adx, W) + (W > uint32_t(adx) ? (W - adx) * std::min<uint32_t>(ady, H) : 0);
+    uint32_t lines =
+        H * std::min<uint32_t>(adx, W) + (W > uint32_t(adx) ? (W - adx) * std::min<uint32_t>(ady, H) : 0);
     const shaderio::StereoSgmPush p{.cost = I.cost.address(),
                                     .gray_l = I.gray[0].address(),
                                     .sum = I.sum.address(),
@@ -240,7 +248,7 @@ Raw Matcher::run_raw(const ImageU16& left, const ImageU16& right, int bits, cons
                                     .uniqueness = uint32_t(o.uniqueness),
                                     .subpixel = o.subpixel ? 1u : 0u};
     auto k = ksgm(i == 0, i + 1 == dirs.size());
-    if (sh.lines) s.dispatch(k, lines, {}, p);                          // one lane per line
+    if (sh.lines) s.dispatch(k, lines, {}, p);                   // one lane per line
     else s.dispatch_groups(k, gpu::grid_1d(ctx, lines), {}, p);  // one workgroup per line
   }
   if (bm || !fuse) {
@@ -300,14 +308,16 @@ void texture_filter(ImageF& disp, const ImageU16& left, int bits, int win, int t
   std::vector<int64_t> integ(size_t(W + 1) * (H + 1), 0);
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x)
-      integ[size_t(y + 1) * (W + 1) + x + 1] = std::abs(g(x + 1, y) - g(x - 1, y)) + integ[size_t(y) * (W + 1) + x + 1] +
-                                               integ[size_t(y + 1) * (W + 1) + x] - integ[size_t(y) * (W + 1) + x];
+      integ[size_t(y + 1) * (W + 1) + x + 1] =
+          std::abs(g(x + 1, y) - g(x - 1, y)) + integ[size_t(y) * (W + 1) + x + 1] +
+          integ[size_t(y + 1) * (W + 1) + x] - integ[size_t(y) * (W + 1) + x];
   const int r = win / 2;
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
-      int x0 = std::max(0, x - r), x1 = std::min(W, x + r + 1), y0 = std::max(0, y - r), y1 = std::min(H, y + r + 1);
-      int64_t s = integ[size_t(y1) * (W + 1) + x1] - integ[size_t(y0) * (W + 1) + x1] - integ[size_t(y1) * (W + 1) + x0] +
-                  integ[size_t(y0) * (W + 1) + x0];
+      int x0 = std::max(0, x - r), x1 = std::min(W, x + r + 1), y0 = std::max(0, y - r),
+          y1 = std::min(H, y + r + 1);
+      int64_t s = integ[size_t(y1) * (W + 1) + x1] - integ[size_t(y0) * (W + 1) + x1] -
+                  integ[size_t(y1) * (W + 1) + x0] + integ[size_t(y0) * (W + 1) + x0];
       if (s < thresh) disp.at(x, y) = kNaN;
     }
 }
@@ -316,7 +326,8 @@ void texture_filter(ImageF& disp, const ImageU16& left, int bits, int win, int t
 Result Matcher::match(const ImageU16& left, const ImageU16& right, int bits, const Options& o) {
   auto t0 = std::chrono::steady_clock::now();
   Raw raw = run_raw(left, right, bits, o);
-  if (o.method == Method::bm && o.bm_texture > 0) texture_filter(raw.disp, left, bits, o.bm_window, o.bm_texture);
+  if (o.method == Method::bm && o.bm_texture > 0)
+    texture_filter(raw.disp, left, bits, o.bm_window, o.bm_texture);
   Result r;
   r.raw = raw.disp;
   r.disparity = std::move(raw.disp);
@@ -341,17 +352,20 @@ Result Matcher::match(const ImageU8& left, const ImageU8& right, const Options& 
 // filter's flood fill stays serial.
 void lr_check(ImageF& disp, const Image<int32_t>& disp_r, float thresh) {
   const int W = disp.width(), H = disp.height();
-  parallel_for(size_t(H), [&](size_t yy) {
-    const int y = int(yy);
-    for (int x = 0; x < W; ++x) {
-      float d = disp.at(x, y);
-      if (std::isnan(d)) continue;
-      int xr = x - int(std::lround(d));
-      bool ok = xr >= 0 && xr < W && disp_r.at(xr, y) != std::numeric_limits<int32_t>::min() &&
-                std::fabs(float(disp_r.at(xr, y)) - d) <= thresh;
-      if (!ok) disp.at(x, y) = kNaN;
-    }
-  }, 16);
+  parallel_for(
+      size_t(H),
+      [&](size_t yy) {
+        const int y = int(yy);
+        for (int x = 0; x < W; ++x) {
+          float d = disp.at(x, y);
+          if (std::isnan(d)) continue;
+          int xr = x - int(std::lround(d));
+          bool ok = xr >= 0 && xr < W && disp_r.at(xr, y) != std::numeric_limits<int32_t>::min() &&
+                    std::fabs(float(disp_r.at(xr, y)) - d) <= thresh;
+          if (!ok) disp.at(x, y) = kNaN;
+        }
+      },
+      16);
 }
 
 void median_filter(ImageF& disp, int k) {
@@ -359,23 +373,26 @@ void median_filter(ImageF& disp, int k) {
   if (k > 5) throw Error(strf("stereo: median window %d; 3 or 5 supported", k));
   const int W = disp.width(), H = disp.height(), r = k / 2;
   ImageF out = disp;
-  parallel_for(size_t(H), [&](size_t yy) {
-    const int y = int(yy);
-    float v[25];  // k <= 5: the valid window values, kept sorted by insertion
-    for (int x = 0; x < W; ++x) {
-      if (std::isnan(disp.at(x, y))) continue;
-      int n = 0;
-      for (int j = std::max(0, y - r); j <= std::min(H - 1, y + r); ++j)
-        for (int i = std::max(0, x - r); i <= std::min(W - 1, x + r); ++i) {
-          float e = disp.at(i, j);
-          if (std::isnan(e)) continue;
-          int q = n++;
-          for (; q > 0 && v[q - 1] > e; --q) v[q] = v[q - 1];
-          v[q] = e;
+  parallel_for(
+      size_t(H),
+      [&](size_t yy) {
+        const int y = int(yy);
+        float v[25];  // k <= 5: the valid window values, kept sorted by insertion
+        for (int x = 0; x < W; ++x) {
+          if (std::isnan(disp.at(x, y))) continue;
+          int n = 0;
+          for (int j = std::max(0, y - r); j <= std::min(H - 1, y + r); ++j)
+            for (int i = std::max(0, x - r); i <= std::min(W - 1, x + r); ++i) {
+              float e = disp.at(i, j);
+              if (std::isnan(e)) continue;
+              int q = n++;
+              for (; q > 0 && v[q - 1] > e; --q) v[q] = v[q - 1];
+              v[q] = e;
+            }
+          out.at(x, y) = v[n / 2];
         }
-      out.at(x, y) = v[n / 2];
-    }
-  }, 16);
+      },
+      16);
   disp = std::move(out);
 }
 
@@ -413,21 +430,24 @@ void speckle_filter(ImageF& disp, int min_size, float max_diff) {
 void fill_invalid(ImageF& disp) {
   const int W = disp.width(), H = disp.height();
   ImageF out = disp;
-  parallel_for(size_t(H), [&](size_t yy) {
-    const int y = int(yy);
-    int x = 0;
-    while (x < W) {
-      if (!std::isnan(disp.at(x, y))) {
-        ++x;
-        continue;
-      }
-      int a = x;
-      while (x < W && std::isnan(disp.at(x, y))) ++x;
-      float l = a > 0 ? disp.at(a - 1, y) : kNaN, r = x < W ? disp.at(x, y) : kNaN;
-      float v = std::isnan(l) ? r : std::isnan(r) ? l : std::min(l, r);
-      for (int i = a; i < x; ++i) out.at(i, y) = v;
-    }
-  }, 16);
+  parallel_for(
+      size_t(H),
+      [&](size_t yy) {
+        const int y = int(yy);
+        int x = 0;
+        while (x < W) {
+          if (!std::isnan(disp.at(x, y))) {
+            ++x;
+            continue;
+          }
+          int a = x;
+          while (x < W && std::isnan(disp.at(x, y))) ++x;
+          float l = a > 0 ? disp.at(a - 1, y) : kNaN, r = x < W ? disp.at(x, y) : kNaN;
+          float v = std::isnan(l) ? r : std::isnan(r) ? l : std::min(l, r);
+          for (int i = a; i < x; ++i) out.at(i, y) = v;
+        }
+      },
+      16);
   // Rows with no valid pixel: take the nearest filled row.
   for (int pass = 0; pass < 2; ++pass)
     for (int yy = 0; yy < H; ++yy) {

@@ -41,28 +41,28 @@ struct Options {
   Method method = Method::sgm;
   Cost cost = Cost::census;
   int min_disp = 0;
-  int max_disp = 64;  // exclusive
-  int paths = 8;      // 4, 8 or 16
+  int max_disp = 64;               // exclusive
+  int paths = 8;                   // 4, 8 or 16
   int census_w = 9, census_h = 7;  // 5x5, 7x7 or 9x7
   int p1 = -1, p2 = -1;            // -1: defaults for the cost (see defaults())
   bool adaptive_p2 = true;         // P2' = max(P1, P2 / (|dI| + 1))
   int bt_cap = 15;                 // x-Sobel clip for the BT gradient cost
   bool subpixel = true;
-  int uniqueness = 5;       // percent; 0 = off
-  float lr_check = 1.0f;    // max |dL - dR| in pixels; < 0 = off
-  int median = 3;           // 0, 3 or 5
-  int speckle_size = 200;   // components smaller than this become invalid; 0 = off
+  int uniqueness = 5;      // percent; 0 = off
+  float lr_check = 1.0f;   // max |dL - dR| in pixels; < 0 = off
+  int median = 3;          // 0, 3 or 5
+  int speckle_size = 200;  // components smaller than this become invalid; 0 = off
   float speckle_diff = 1.0f;
-  bool fill = true;         // background-favouring fill: dense output
+  bool fill = true;  // background-favouring fill: dense output
   // Block matching (method bm): the census window is the matching block
   // (census Hamming cost, no aggregation), then the same WTA/refinement.
-  int bm_window = 9;        // texture window, odd, 3..21
-  int bm_texture = 0;       // minimum summed |x-gradient| over bm_window^2; 0 = off
+  int bm_window = 9;   // texture window, odd, 3..21
+  int bm_texture = 0;  // minimum summed |x-gradient| over bm_window^2; 0 = off
 
   SgmKernel sgm_kernel = SgmKernel::automatic;
 
   int ndisp() const { return max_disp - min_disp; }
-  int cost_max() const;      // largest per-pixel matching cost
+  int cost_max() const;  // largest per-pixel matching cost
   int p1_value() const;
   int p2_value() const;
   // Throws px::Error naming the bad option.
@@ -84,10 +84,10 @@ struct Result {
 
 // Intermediate GPU outputs (for tests and the benchmark).
 struct Raw {
-  ImageF disp;                 // WTA, NaN where not unique
-  Image<int32_t> disp_r;       // right-view integer disparity, INT32_MIN none
+  ImageF disp;            // WTA, NaN where not unique
+  Image<int32_t> disp_r;  // right-view integer disparity, INT32_MIN none
   ImageF conf;
-  std::vector<uint16_t> sum;   // aggregated costs [H][W][D] (only when requested)
+  std::vector<uint16_t> sum;  // aggregated costs [H][W][D] (only when requested)
 };
 
 class Matcher {

@@ -166,7 +166,9 @@ TEST_CASE("sl height: reference-plane phase-to-height") {
   ref.rig.camera.d = {};
   ref.rig.projector = {fxp, fxp, 255.5, 191.5};
   Scene obj = ref;
-  auto hgt = [](int x, int y) { return 0.1 * std::exp(-std::pow((x - 80) / 30.0, 2) - std::pow((y - 60) / 25.0, 2)); };
+  auto hgt = [](int x, int y) {
+    return 0.1 * std::exp(-std::pow((x - 80) / 30.0, 2) - std::pow((y - 60) / 25.0, 2));
+  };
   ref.set_depth([&](int, int, const Vec2&) { return L; });
   obj.set_depth([&](int x, int y, const Vec2&) { return L - hgt(x, y); });
   ImageF truth(ref.w, ref.h, 1);
@@ -186,7 +188,8 @@ TEST_CASE("sl height: reference-plane phase-to-height") {
 }
 
 namespace {
-std::vector<ImageF> tof_capture(const ImageF& depth, double f, const ImageF& amp, double noise, unsigned seed) {
+std::vector<ImageF> tof_capture(const ImageF& depth, double f, const ImageF& amp, double noise,
+                                unsigned seed) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> nd(0, noise);
   std::vector<ImageF> q(4, ImageF(depth.width(), depth.height(), 1));
@@ -277,7 +280,8 @@ TEST_CASE("dtof: histogram peak to depth") {
     const double t = 2 * d / kLightSpeed, sig = 200e-12;
     for (size_t i = 0; i < h.counts.size(); ++i) {
       const double tc = (i + 0.5) * bin;
-      const double mean = 2.0 + 300 * bin / (sig * std::sqrt(2 * M_PI)) * std::exp(-0.5 * std::pow((tc - t) / sig, 2));
+      const double mean =
+          2.0 + 300 * bin / (sig * std::sqrt(2 * M_PI)) * std::exp(-0.5 * std::pow((tc - t) / sig, 2));
       h.counts[i] = std::poisson_distribution<int>(mean)(rng);
     }
     const DToFResult r = dtof_depth(h);

@@ -4,9 +4,9 @@
 #include <cstring>
 #include <random>
 
-#include "test_util.h"
 #include "active/decode_gpu.h"
 #include "core/error.h"
+#include "test_util.h"
 
 using namespace px;
 using namespace px::active;
@@ -30,9 +30,11 @@ TEST_CASE("sl decode: GPU matches CPU", "[gpu]") {
     for (int x = 0; x < n; ++x) {
       const double col = 0.3 + x * 0.61;
       for (int k = 0; k < steps; ++k)
-        cap[k].at(x, 0) = float(0.5 + 0.4 * std::cos(2 * M_PI * col / period + 2 * M_PI * k / steps)) + noise(rng);
+        cap[k].at(x, 0) =
+            float(0.5 + 0.4 * std::cos(2 * M_PI * col / period + 2 * M_PI * k / steps)) + noise(rng);
       const unsigned h = unsigned(std::floor(2 * col / period));
-      for (int b = 0; b < bits; ++b) cap[steps + b].at(x, 0) = ((h ^ (h >> 1)) >> (bits - 1 - b)) & 1u ? 0.9f : 0.1f;
+      for (int b = 0; b < bits; ++b)
+        cap[steps + b].at(x, 0) = ((h ^ (h >> 1)) >> (bits - 1 - b)) & 1u ? 0.9f : 0.1f;
     }
     if (n > 3)
       for (int k = 0; k < steps; ++k) cap[k].at(3, 0) = 0.2f + 0.001f * k;
@@ -82,56 +84,62 @@ TEST_CASE("sl decode: fused GPU depth and height match the CPU references", "[gp
   // Without and with projector distortion (curved columns).
   const geometry::Distortion pdist[2] = {{}, geometry::Distortion::opencv(-0.12, 0.05, 0.002, -0.0015, 0.01)};
   for (const geometry::Distortion& pd : pdist)
-  for (auto [w, h] : {std::pair{1, 1}, {7, 1}, {33, 31}, {257, 255}}) {
-    ProjectorCamera rig;
-    rig.projector_distortion = pd;
-    rig.camera.width = w, rig.camera.height = h;
-    rig.camera.k = {0.8 * w + 1, 0.8 * w + 1, 0.5 * (w - 1), 0.5 * (h - 1)};
-    rig.camera.d.c = {-0.05, 0.01, 0.001, -0.001, 0, 0, 0, 0};
-    rig.projector = {400, 400, 255.5, 191.5};
-    rig.R = geometry::rodrigues(geometry::Vec3(0.01, 0.15, 0.005));
-    rig.T = geometry::Vec3(-0.2, 0.01, 0.02);
-    // A tilted plane at about 1 m; captures of its exact projector columns.
-    std::vector<ImageF> cap(steps + bits, ImageF(w, h, 1));
-    ImageF ref(w, h, 1), truth(w, h, 1);
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        const geometry::Vec2 n = rig.camera.unproject(geometry::Vec2(x, y));
-        const double z = 1 + 0.2 * n.x();
-        const geometry::Vec3 q = rig.R * geometry::Vec3(n.x() * z, n.y() * z, z) + rig.T;
-        const double col = rig.projector.fx * pd.distort({q.x() / q.z(), q.y() / q.z()}).x() + rig.projector.cx;
-        truth.at(x, y) = float(z);
-        for (int k = 0; k < steps; ++k)
-          cap[k].at(x, y) = float(0.5 + 0.4 * std::cos(2 * M_PI * col / period + 2 * M_PI * k / steps));
-        const unsigned hh = unsigned(std::floor(2 * col / period));
-        for (int b = 0; b < bits; ++b) cap[steps + b].at(x, y) = ((hh ^ (hh >> 1)) >> (bits - 1 - b)) & 1u ? 0.9f : 0.1f;
-        ref.at(x, y) = float(2 * M_PI * (col - 3 - 0.01 * x) / period);
+    for (auto [w, h] : {std::pair{1, 1}, {7, 1}, {33, 31}, {257, 255}}) {
+      ProjectorCamera rig;
+      rig.projector_distortion = pd;
+      rig.camera.width = w, rig.camera.height = h;
+      rig.camera.k = {0.8 * w + 1, 0.8 * w + 1, 0.5 * (w - 1), 0.5 * (h - 1)};
+      rig.camera.d.c = {-0.05, 0.01, 0.001, -0.001, 0, 0, 0, 0};
+      rig.projector = {400, 400, 255.5, 191.5};
+      rig.R = geometry::rodrigues(geometry::Vec3(0.01, 0.15, 0.005));
+      rig.T = geometry::Vec3(-0.2, 0.01, 0.02);
+      // A tilted plane at about 1 m; captures of its exact projector columns.
+      std::vector<ImageF> cap(steps + bits, ImageF(w, h, 1));
+      ImageF ref(w, h, 1), truth(w, h, 1);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const geometry::Vec2 n = rig.camera.unproject(geometry::Vec2(x, y));
+          const double z = 1 + 0.2 * n.x();
+          const geometry::Vec3 q = rig.R * geometry::Vec3(n.x() * z, n.y() * z, z) + rig.T;
+          const double col =
+              rig.projector.fx * pd.distort({q.x() / q.z(), q.y() / q.z()}).x() + rig.projector.cx;
+          truth.at(x, y) = float(z);
+          for (int k = 0; k < steps; ++k)
+            cap[k].at(x, y) = float(0.5 + 0.4 * std::cos(2 * M_PI * col / period + 2 * M_PI * k / steps));
+          const unsigned hh = unsigned(std::floor(2 * col / period));
+          for (int b = 0; b < bits; ++b)
+            cap[steps + b].at(x, y) = ((hh ^ (hh >> 1)) >> (bits - 1 - b)) & 1u ? 0.9f : 0.1f;
+          ref.at(x, y) = float(2 * M_PI * (col - 3 - 0.01 * x) / period);
+        }
+      const ReferencePlane plane{1.0, 0.2, 12.5};
+      const SlResult g = decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane});
+      const ImageF cd = depth_from_phase(g.phase.unwrapped, period, rig);
+      const ImageF ch = height_from_phase(g.phase.unwrapped, ref, plane);
+      INFO(w << "x" << h << ", projector k1 " << pd.c[0]);
+      for (size_t i = 0; i < cd.size(); ++i) {
+        REQUIRE(std::isnan(g.depth.data()[i]) == std::isnan(cd.data()[i]));
+        REQUIRE(std::isfinite(cd.data()[i]));
+        REQUIRE(std::abs(cd.data()[i] - truth.data()[i]) <
+                2e-5 * truth.data()[i]);  // the phase's float rounding
+        REQUIRE(std::abs(g.depth.data()[i] - cd.data()[i]) < 1e-5 * cd.data()[i]);
+        REQUIRE(std::isfinite(ch.data()[i]));
+        REQUIRE(std::abs(g.height.data()[i] - ch.data()[i]) < 1e-5 * std::abs(ch.data()[i]) + 1e-6);
       }
-    const ReferencePlane plane{1.0, 0.2, 12.5};
-    const SlResult g = decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane});
-    const ImageF cd = depth_from_phase(g.phase.unwrapped, period, rig);
-    const ImageF ch = height_from_phase(g.phase.unwrapped, ref, plane);
-    INFO(w << "x" << h << ", projector k1 " << pd.c[0]);
-    for (size_t i = 0; i < cd.size(); ++i) {
-      REQUIRE(std::isnan(g.depth.data()[i]) == std::isnan(cd.data()[i]));
-      REQUIRE(std::isfinite(cd.data()[i]));
-      REQUIRE(std::abs(cd.data()[i] - truth.data()[i]) < 2e-5 * truth.data()[i]);  // the phase's float rounding
-      REQUIRE(std::abs(g.depth.data()[i] - cd.data()[i]) < 1e-5 * cd.data()[i]);
-      REQUIRE(std::isfinite(ch.data()[i]));
-      REQUIRE(std::abs(g.height.data()[i] - ch.data()[i]) < 1e-5 * std::abs(ch.data()[i]) + 1e-6);
+      // Cut into row chunks (as images beyond one binding are): the same bits.
+      const uint64_t row = uint64_t(w) * (steps + bits) * 4;
+      const SlResult ch7 =
+          decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane}, 7 * row + 5);
+      for (const auto& [a, b] : {std::pair{&ch7.depth, &g.depth},
+                                 {&ch7.height, &g.height},
+                                 {&ch7.phase.unwrapped, &g.phase.unwrapped},
+                                 {&ch7.phase.modulation, &g.phase.modulation}})
+        CHECK(std::memcmp(a->data(), b->data(), a->size() * sizeof(float)) == 0);
+      CHECK_THROWS_WITH(decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane}, row - 4),
+                        Catch::Contains("one row"));
+      // Without geometry the fused outputs stay empty and the phase is the same.
+      const Decoded plain = decode_gpu(ctx, cap, {steps, period, bits, 0.05f});
+      CHECK(std::memcmp(plain.unwrapped.data(), g.phase.unwrapped.data(), cd.size() * sizeof(float)) == 0);
     }
-    // Cut into row chunks (as images beyond one binding are): the same bits.
-    const uint64_t row = uint64_t(w) * (steps + bits) * 4;
-    const SlResult ch7 = decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane}, 7 * row + 5);
-    for (const auto& [a, b] : {std::pair{&ch7.depth, &g.depth}, {&ch7.height, &g.height},
-                               {&ch7.phase.unwrapped, &g.phase.unwrapped}, {&ch7.phase.modulation, &g.phase.modulation}})
-      CHECK(std::memcmp(a->data(), b->data(), a->size() * sizeof(float)) == 0);
-    CHECK_THROWS_WITH(decode_gpu(ctx, cap, {steps, period, bits, 0.05f}, {&rig, &ref, plane}, row - 4),
-                      Catch::Contains("one row"));
-    // Without geometry the fused outputs stay empty and the phase is the same.
-    const Decoded plain = decode_gpu(ctx, cap, {steps, period, bits, 0.05f});
-    CHECK(std::memcmp(plain.unwrapped.data(), g.phase.unwrapped.data(), cd.size() * sizeof(float)) == 0);
-  }
 }
 
 TEST_CASE("tof depth: fused GPU chain matches the CPU references", "[gpu]") {
@@ -149,8 +157,10 @@ TEST_CASE("tof depth: fused GPU chain matches the CPU references", "[gpu]") {
         if (x == w / 2) z = 3.5;  // flying pixel between the two
         const double amp = (x + y) % 11 == 0 ? 0.01 : 0.3;
         for (int k = 0; k < 4; ++k) {
-          q1[k].at(x, y) = float(0.5 + amp * std::cos(4 * M_PI * f1 * z / kLightSpeed - k * M_PI / 2) + noise(rng));
-          q2[k].at(x, y) = float(0.5 + amp * std::cos(4 * M_PI * f2 * z / kLightSpeed - k * M_PI / 2) + noise(rng));
+          q1[k].at(x, y) =
+              float(0.5 + amp * std::cos(4 * M_PI * f1 * z / kLightSpeed - k * M_PI / 2) + noise(rng));
+          q2[k].at(x, y) =
+              float(0.5 + amp * std::cos(4 * M_PI * f2 * z / kLightSpeed - k * M_PI / 2) + noise(rng));
         }
       }
     ToFDepthOptions o;
@@ -165,7 +175,8 @@ TEST_CASE("tof depth: fused GPU chain matches the CPU references", "[gpu]") {
     const ToFDepth ch = tof_depth_gpu(ctx, q1, q2, o, uint64_t(w) * 32 * 6 + 3);
     CHECK(ch.flying_removed == g.flying_removed);
     CHECK(std::memcmp(ch.depth.data(), g.depth.data(), g.depth.size() * sizeof(float)) == 0);
-    CHECK(std::memcmp(ch.first.amplitude.data(), g.first.amplitude.data(), g.depth.size() * sizeof(float)) == 0);
+    CHECK(std::memcmp(ch.first.amplitude.data(), g.first.amplitude.data(), g.depth.size() * sizeof(float)) ==
+          0);
     CHECK_THROWS_WITH(tof_depth_gpu(ctx, q1, q2, o, uint64_t(w) * 32 * 3 - 1), Catch::Contains("exceed"));
     // One frequency, no mask or filter: the wrapped depth.
     o.f2 = 0, o.min_amplitude = 0, o.flying = false;

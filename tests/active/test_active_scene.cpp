@@ -1,14 +1,14 @@
 // Structured light through the scene renderer's projector: shading and
 // shadows against an analytic check, and decoded depth against the exact depth.
-#include <catch2/catch.hpp>
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 
-#include "test_util.h"
 #include "active/decode_gpu.h"
 #include "core/log.h"
 #include "scene/renderer.h"
 #include "scene/scene.h"
+#include "test_util.h"
 
 using namespace px;
 using namespace px::active;
@@ -40,7 +40,8 @@ Eigen::Vector3d world(const io::Intrinsics& k, int x, int y, double z) {
 }
 
 // Does the segment from p towards `to` pass through the axis-aligned box [lo, hi]?
-bool hits_box(const Eigen::Vector3d& p, const Eigen::Vector3d& to, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+bool hits_box(const Eigen::Vector3d& p, const Eigen::Vector3d& to, const Eigen::Vector3d& lo,
+              const Eigen::Vector3d& hi) {
   double t0 = 1e-6, t1 = 1;
   const Eigen::Vector3d d = to - p;
   for (int a = 0; a < 3; ++a) {
@@ -106,9 +107,10 @@ TEST_CASE("scene projector: bad pattern and projector fields", "[gpu]") {
   scene::Projector p = *sc.projector;
   p.pattern = ImageF(3, 3, 1);
   CHECK_THROWS_AS(r.set_projector(p), Error);
-  CHECK_THROWS_WITH(scene::parse_scene(R"({"objects": [{"shape": "box"}], "projector": {"position": [0, 0, 1]}})",
-                                       "p.json", "."),
-                    Catch::Contains("p.json: projector.target: missing"));
+  CHECK_THROWS_WITH(
+      scene::parse_scene(R"({"objects": [{"shape": "box"}], "projector": {"position": [0, 0, 1]}})", "p.json",
+                         "."),
+      Catch::Contains("p.json: projector.target: missing"));
   CHECK_THROWS_WITH(scene::parse_scene(R"({"objects": [{"shape": "box"}], "projector": {"position": [0, 0, 1],
                                           "target": [0, 0, 0], "pattern": "none.png"}})",
                                        "p.json", "."),
@@ -137,7 +139,8 @@ TEST_CASE("sl through the scene renderer: depth within the predicted bound, no 2
     auto v = r.render(k, {kCam}, 1)[0];
     ImageF c(k.width, k.height, 1);
     for (int y = 0; y < k.height; ++y)
-      for (int x = 0; x < k.width; ++x) c.at(x, y) = (v.color.at(x, y, 0) + v.color.at(x, y, 1) + v.color.at(x, y, 2)) / 3;
+      for (int x = 0; x < k.width; ++x)
+        c.at(x, y) = (v.color.at(x, y, 0) + v.color.at(x, y, 1) + v.color.at(x, y, 2)) / 3;
     caps.push_back(std::move(c));
     truth = v.depth;
   }

@@ -11,16 +11,17 @@
 namespace px::test {
 
 struct BoardScene {
-  int cols = 9, rows = 6;     // inner corners
-  double square = 1.0;        // board units
-  double margin = 1.0;        // white paper around the squares, in squares
+  int cols = 9, rows = 6;  // inner corners
+  double square = 1.0;     // board units
+  double margin = 1.0;     // white paper around the squares, in squares
   uint8_t dark = 40, bright = 200, background = 90;
 };
 
 // Per-pixel sample rays of a camera, shared by all views rendered with it.
 class RayCache {
  public:
-  RayCache(const calib::Camera& cam, int ss) : cam_(cam), ss_(ss), rays_(size_t(cam.width) * cam.height * ss * ss) {
+  RayCache(const calib::Camera& cam, int ss)
+      : cam_(cam), ss_(ss), rays_(size_t(cam.width) * cam.height * ss * ss) {
     size_t k = 0;
     for (int y = 0; y < cam.height; ++y)
       for (int x = 0; x < cam.width; ++x)
@@ -79,7 +80,8 @@ inline calib::Camera test_camera(int w = 320, int h = 240) {
 // centred on the board.
 inline calib::Pose board_pose(const BoardScene& b, double z, double rx, double ry, double rz, double dx = 0,
                               double dy = 0) {
-  const calib::Mat3 R = geometry::rodrigues(calib::Vec3(rx, 0, 0)) * geometry::rodrigues(calib::Vec3(0, ry, 0)) *
+  const calib::Mat3 R = geometry::rodrigues(calib::Vec3(rx, 0, 0)) *
+                        geometry::rodrigues(calib::Vec3(0, ry, 0)) *
                         geometry::rodrigues(calib::Vec3(0, 0, rz));
   const calib::Vec3 centre((b.cols - 1) * b.square / 2, (b.rows - 1) * b.square / 2, 0);
   calib::Pose p;

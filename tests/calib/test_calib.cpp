@@ -269,7 +269,8 @@ TEST_CASE("calibration JSON round trip and bad files") {
     return std::string("no error");
   };
   const std::string good = read_text(path);
-  CHECK_THAT(message(write("trunc.json", good.substr(0, good.size() / 2))), Catch::Contains("not valid JSON"));
+  CHECK_THAT(message(write("trunc.json", good.substr(0, good.size() / 2))),
+             Catch::Contains("not valid JSON"));
   std::string k8 = good;
   const auto at = k8.find("\"K\"");
   k8.insert(k8.find('[', at) + 1, "1,");
@@ -339,10 +340,8 @@ TEST_CASE("chessboard: blur, low contrast, steep tilt, uneven light, small squar
   test::BoardScene low;
   low.dark = 100, low.bright = 140, low.background = 120;
   const std::vector<Case> cases = {
-      {"blur 1.5 px", {}, 15, 0.2, 0.2, 1.5, 0},
-      {"contrast 40", low, 15, 0.2, -0.2, 0, 0},
-      {"tilt 55 deg", {}, 13, 0.95, 0.1, 0, 0},
-      {"light 0.3-1.0", {}, 15, -0.1, 0.3, 0, 0.7},
+      {"blur 1.5 px", {}, 15, 0.2, 0.2, 1.5, 0},  {"contrast 40", low, 15, 0.2, -0.2, 0, 0},
+      {"tilt 55 deg", {}, 13, 0.95, 0.1, 0, 0},   {"light 0.3-1.0", {}, 15, -0.1, 0.3, 0, 0.7},
       {"squares ~11 px", {}, 26, 0.1, 0.2, 0, 0},
   };
   for (const Case& c : cases) {
@@ -371,7 +370,8 @@ TEST_CASE("chessboard: blur, low contrast, steep tilt, uneven light, small squar
       f = t;
     }
     for (int y = 0; y < im.height(); ++y)
-      for (int x = 0; x < im.width(); ++x) im.at(x, y) = uint8_t(std::lround(std::clamp(f.at(x, y), 0.f, 255.f)));
+      for (int x = 0; x < im.width(); ++x)
+        im.at(x, y) = uint8_t(std::lround(std::clamp(f.at(x, y), 0.f, 255.f)));
     const Chessboard det = detect_chessboard(im);
     INFO(c.name);
     REQUIRE(det.found);

@@ -12,7 +12,8 @@ using namespace px::calib;
 namespace {
 std::vector<std::string> files(const std::string& pattern) {
   std::vector<std::string> out;
-  for (const auto& p : glob_paths(test::data("stereo/calib-chessboard/" + pattern))) out.push_back(p.string());
+  for (const auto& p : glob_paths(test::data("stereo/calib-chessboard/" + pattern)))
+    out.push_back(p.string());
   return out;
 }
 }  // namespace

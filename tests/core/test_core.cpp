@@ -51,8 +51,8 @@ TEST_CASE("colorize ramps over [lo, hi], clamps outside and leaves non-finite va
   px::ImageF v(5, 1, 1, 0.f);
   v.at(0, 0) = -1.f;  // below lo: the first stop
   v.at(1, 0) = 0.f;
-  v.at(2, 0) = 2.f;   // hi: the last stop
-  v.at(3, 0) = 9.f;   // above hi
+  v.at(2, 0) = 2.f;  // hi: the last stop
+  v.at(3, 0) = 9.f;  // above hi
   v.at(4, 0) = std::numeric_limits<float>::quiet_NaN();
   px::ImageU8 c = px::colorize(v, 0.f, 2.f);
   REQUIRE(c.channels() == 3);

@@ -12,7 +12,8 @@ TEST_CASE("robust_centre ignores a few outliers and a dense part", "[geometry]")
   for (int i = 0; i <= 10; ++i)
     for (int j = 0; j <= 10; ++j)
       for (int k = 0; k <= 10; ++k)
-        for (int rep = 0; rep < (k == 0 ? 5 : 1); ++rep) pts.push_back({0.f + 0.2f * i, 1.f + 0.2f * j, 2.f + 0.2f * k});
+        for (int rep = 0; rep < (k == 0 ? 5 : 1); ++rep)
+          pts.push_back({0.f + 0.2f * i, 1.f + 0.2f * j, 2.f + 0.2f * k});
   for (int f = 0; f < 20; ++f) pts.push_back({100.f, -50.f, 80.f});  // floaters
   Point3f c;
   float r90;

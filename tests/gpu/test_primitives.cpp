@@ -144,7 +144,8 @@ void check_sort(Context& ctx, RadixSort& sorter, const std::vector<K>& keys, uin
   // Reference: std::stable_sort on the masked key, carrying the index.
   const K mask = bits >= 8 * sizeof(K) ? K(~K(0)) : K((K(1) << bits) - 1);
   std::vector<uint32_t> ref(idx);
-  std::stable_sort(ref.begin(), ref.end(), [&](uint32_t a, uint32_t b) { return (keys[a] & mask) < (keys[b] & mask); });
+  std::stable_sort(ref.begin(), ref.end(),
+                   [&](uint32_t a, uint32_t b) { return (keys[a] & mask) < (keys[b] & mask); });
   for (int bindings : {0, 1}) {  // the kernels' address and binding variants
     INFO("bindings " << bindings);
     Buffer kb(ctx, n * sizeof(K)), vb(ctx, n * 4);
@@ -175,10 +176,10 @@ TEST_CASE("radix sort is stable on duplicate keys and partial key bits", "[gpu][
   RadixSort sorter(ctx);
   for (uint64_t n : {7ull, 1023ull, 65537ull}) {
     INFO("n = " << n);
-    check_sort(ctx, sorter, random_words(n, 77, 0x7), 32, true);    // 8 distinct keys
-    check_sort(ctx, sorter, random_words(n, 78), 12, true);         // sort on 12 bits only
+    check_sort(ctx, sorter, random_words(n, 77, 0x7), 32, true);       // 8 distinct keys
+    check_sort(ctx, sorter, random_words(n, 78), 12, true);            // sort on 12 bits only
     check_sort(ctx, sorter, std::vector<uint32_t>(n, 42u), 32, true);  // all equal
-    check_sort(ctx, sorter, random_words(n, 79), 32, false);        // keys only
+    check_sort(ctx, sorter, random_words(n, 79), 32, false);           // keys only
   }
 }
 
@@ -205,4 +206,3 @@ TEST_CASE("radix sort rejects bad arguments", "[gpu][sort]") {
   REQUIRE_THROWS_AS(sorter.sort(s, kb, nullptr, 16, false, 33), Error);
   REQUIRE_THROWS_AS(sorter.sort(s, kb, nullptr, 17, false, 32), Error);  // buffer too small
 }
-

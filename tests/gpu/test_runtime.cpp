@@ -22,7 +22,8 @@ TEST_CASE("Tests run on lavapipe with its features queried", "[gpu]") {
   REQUIRE(f.subgroup_size >= 4);
   // The *_sg16 ctest entries rerun the kernels at llvmpipe's 512-bit width:
   // they must really get subgroups of 16 (PX_EXPECT_SUBGROUP, tests/CMakeLists.txt).
-  if (const char* want = std::getenv("PX_EXPECT_SUBGROUP")) REQUIRE(f.subgroup_size == uint32_t(std::atoi(want)));
+  if (const char* want = std::getenv("PX_EXPECT_SUBGROUP"))
+    REQUIRE(f.subgroup_size == uint32_t(std::atoi(want)));
   REQUIRE(f.max_storage_buffer_range >= (64u << 20));
   REQUIRE(f.max_workgroup_count[0] >= 65535);
   REQUIRE(f.max_shared_memory >= 16384);
@@ -58,11 +59,13 @@ TEST_CASE("Kernel creation checks the host declaration against reflection", "[gp
     return w;
   };
   REQUIRE_THROWS_AS(ctx.kernel(wrong([](KernelDesc& w) { w.push_size -= 8; })), InternalError);
-  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.push_size -= 8; })), Catch::Contains("push constants"));
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.push_size -= 8; })),
+                      Catch::Contains("push constants"));
   REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.buffers = 2; })), Catch::Contains("bindings"));
   REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.local[0] = 128; })),
                       Catch::Contains("workgroup size"));
-  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.local[0] = 0; })), Catch::Contains("specialised"));
+  REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.local[0] = 0; })),
+                      Catch::Contains("specialised"));
   REQUIRE_THROWS_WITH(ctx.kernel(wrong([](KernelDesc& w) { w.name = "gpu/nonexistent"; })),
                       Catch::Contains("not embedded"));
   // And the check itself, on a synthetic reflection with two bindings.
@@ -152,7 +155,8 @@ TEST_CASE("Dispatch refuses mismatched buffers; items give the group count", "[g
   REQUIRE(probe->local_size()[0] == PX_MEM_PROBE_WG);
   Buffer a(ctx, 4096 * 4), c(ctx, 16);
   s.fill(a, 0);
-  s.dispatch(probe, 0, {c, a}, shaderio::GpuMemProbePush{.addr4 = c.address(), .addr1 = a.address(), .n = 4096});  // no-op
+  s.dispatch(probe, 0, {c, a},
+             shaderio::GpuMemProbePush{.addr4 = c.address(), .addr1 = a.address(), .n = 4096});  // no-op
   s.submit_and_wait();
   REQUIRE(a.download<uint32_t>(4096) == std::vector<uint32_t>(4096, 0));
 }

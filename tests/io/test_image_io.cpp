@@ -22,7 +22,8 @@ ImageF ramp(int w, int h, int c) {
 void truncate_file(const std::filesystem::path& p, size_t keep) {
   auto b = read_file(p);
   b.resize(std::min(keep, b.size()));
-  std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+  std::ofstream(p, std::ios::binary)
+      .write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
 }
 }  // namespace
 

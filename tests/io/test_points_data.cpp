@@ -54,6 +54,7 @@ TEST_CASE("Dataset spot checks", "[io][dataset]") {
   REQUIRE(e57.size() == e57i.size());
   // The scaled-integer copy must agree with the double one to its quantum.
   double worst = 0;
-  for (size_t i = 0; i < e57.size(); ++i) worst = std::max(worst, (e57.positions[i] - e57i.positions[i]).norm());
+  for (size_t i = 0; i < e57.size(); ++i)
+    worst = std::max(worst, (e57.positions[i] - e57i.positions[i]).norm());
   REQUIRE(worst < 1e-3);
 }

@@ -19,7 +19,8 @@ PointCloud sample(size_t n, bool attrs) {
   for (size_t i = 0; i < n; ++i) {
     pc.positions.push_back({512345.125 + 0.01 * i, 4123456.5 - 0.02 * i, 100.0 + 0.001 * double(i * i % 97)});
     if (attrs) {
-      pc.colors.push_back(Eigen::Vector3f(float(i % 256), float((3 * i) % 256), 255.f - float(i % 256)) / 255.f);
+      pc.colors.push_back(Eigen::Vector3f(float(i % 256), float((3 * i) % 256), 255.f - float(i % 256)) /
+                          255.f);
       pc.normals.push_back(Eigen::Vector3f(0.f, std::sin(0.1f * i), std::cos(0.1f * i)));
       pc.intensity.push_back(float(i * 7 % 1000));
     }
@@ -29,7 +30,8 @@ PointCloud sample(size_t n, bool attrs) {
   return pc;
 }
 void write_bytes(const std::filesystem::path& p, const std::vector<uint8_t>& b) {
-  std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+  std::ofstream(p, std::ios::binary)
+      .write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
 }
 // Every prefix shorter than the file must be rejected with px::Error, never a crash.
 void check_truncations(const std::filesystem::path& p, size_t step) {
@@ -76,16 +78,18 @@ TEST_CASE("PLY round-trips in all three encodings with attributes and faces", "[
 TEST_CASE("PLY skips unknown elements and splits polygons into fans", "[io][ply]") {
   auto dir = test::scratch("ply2");
   auto p = (dir / "q.ply").string();
-  std::ofstream(p) << "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-                      "property uchar quality\nelement range_grid 3\nproperty list uchar int vertex_indices\n"
-                      "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-                      "0 0 0 1\n1 0 0 2\n1 1 0 3\n0 1 0 4\n1 0\n0\n2 1 2\n4 0 1 2 3\n";
+  std::ofstream(p)
+      << "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+         "property uchar quality\nelement range_grid 3\nproperty list uchar int vertex_indices\n"
+         "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+         "0 0 0 1\n1 0 0 2\n1 1 0 3\n0 1 0 4\n1 0\n0\n2 1 2\n4 0 1 2 3\n";
   PointCloud q = io::read_ply(p);
   REQUIRE(q.size() == 4);
   REQUIRE(q.field("quality")->values[3] == 4);
   REQUIRE(q.triangles.size() == 2);
   REQUIRE(q.triangles[1] == std::array<uint32_t, 3>{0, 2, 3});
-  std::ofstream(p) << "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n0 0\n";
+  std::ofstream(p)
+      << "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n0 0\n";
   REQUIRE_THROWS_WITH(io::read_ply(p), Catch::Contains("x, y and z"));
 }
 
@@ -118,7 +122,8 @@ TEST_CASE("PCD header errors name the field", "[io][pcd]") {
   auto p = (dir / "b.pcd").string();
   std::ofstream(p) << "VERSION 0.7\nSIZE 4\nTYPE F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1\n";
   REQUIRE_THROWS_WITH(io::read_pcd(p), Catch::Contains("FIELDS"));
-  std::ofstream(p) << "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 3\nDATA ascii\n1 2 3\n";
+  std::ofstream(p) << "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 3\nDATA "
+                      "ascii\n1 2 3\n";
   REQUIRE_THROWS_WITH(io::read_pcd(p), Catch::Contains("POINTS"));
 }
 
@@ -202,14 +207,16 @@ std::vector<uint8_t> make_las(int fmt, int minor) {
     pp(18, uint16_t(42));
     if (fmt == 1 || fmt >= 3) pp(20, 98765.25);
     int rgb = fmt == 2 ? 20 : 28;
-    if (fmt == 2 || fmt == 3 || fmt == 5) pp(rgb, uint16_t(65535)), pp(rgb + 2, uint16_t(32768)), pp(rgb + 4, uint16_t(0));
+    if (fmt == 2 || fmt == 3 || fmt == 5)
+      pp(rgb, uint16_t(65535)), pp(rgb + 2, uint16_t(32768)), pp(rgb + 4, uint16_t(0));
   } else {
     p[14] = uint8_t(2 | (3 << 4));
     p[16] = 6;
     pp(18, int16_t(-2000));  // -12 degrees at 0.006
     pp(20, uint16_t(42));
     pp(22, 98765.25);
-    if (fmt == 7 || fmt == 8 || fmt == 10) pp(30, uint16_t(65535)), pp(32, uint16_t(32768)), pp(34, uint16_t(0));
+    if (fmt == 7 || fmt == 8 || fmt == 10)
+      pp(30, uint16_t(65535)), pp(32, uint16_t(32768)), pp(34, uint16_t(0));
     if (fmt == 8 || fmt == 10) pp(36, uint16_t(1234));
   }
   return b;
@@ -234,7 +241,8 @@ TEST_CASE("LAS point formats 0-10 decode every standard field", "[io][las]") {
     REQUIRE(pc.field("classification")->values[0] == 6);
     REQUIRE(pc.field("point_source_id")->values[0] == 42);
     REQUIRE(pc.field("scan_angle")->values[0] == Approx(-12));
-    bool gps = fmt == 1 || fmt >= 3, rgb = fmt == 2 || fmt == 3 || fmt == 5 || fmt == 7 || fmt == 8 || fmt == 10;
+    bool gps = fmt == 1 || fmt >= 3,
+         rgb = fmt == 2 || fmt == 3 || fmt == 5 || fmt == 7 || fmt == 8 || fmt == 10;
     REQUIRE((pc.field("gps_time") != nullptr) == gps);
     if (gps) REQUIRE(pc.field("gps_time")->values[0] == 98765.25);
     REQUIRE(pc.has_colors() == rgb);
@@ -272,7 +280,8 @@ std::vector<uint8_t> pack(const std::vector<uint64_t>& v, int bits) {
 }
 // One-scan E57 with the given prototype XML and bytestreams; data packet
 // placed so that it straddles a page boundary.
-std::vector<uint8_t> make_e57(const std::string& proto, const std::string& pose, const std::vector<std::vector<uint8_t>>& streams, size_t n) {
+std::vector<uint8_t> make_e57(const std::string& proto, const std::string& pose,
+                              const std::vector<std::vector<uint8_t>>& streams, size_t n) {
   std::vector<uint8_t> L(48 + 32 + 1000, 0);  // padding pushes the packet across page 0/1
   size_t sec = 48, pkt = L.size();
   std::vector<uint8_t> p = {1, 0, 0, 0, uint8_t(streams.size()), 0};
@@ -288,10 +297,13 @@ std::vector<uint8_t> make_e57(const std::string& proto, const std::string& pose,
   std::memcpy(L.data() + sec + 8, &v, 8);
   v = phys(pkt);
   std::memcpy(L.data() + sec + 16, &v, 8);
-  std::string x = "<?xml version=\"1.0\"?><e57Root type=\"Structure\" xmlns=\"http://www.astm.org/COMMIT/E57/2010-e57-v1.0\">"
-                  "<data3D type=\"Vector\"><vectorChild type=\"Structure\">" + pose +
-                  "<points type=\"CompressedVector\" fileOffset=\"" + std::to_string(phys(sec)) + "\" recordCount=\"" + std::to_string(n) +
-                  "\"><prototype type=\"Structure\">" + proto + "</prototype><codecs type=\"Vector\"/></points></vectorChild></data3D></e57Root>";
+  std::string x =
+      "<?xml version=\"1.0\"?><e57Root type=\"Structure\" "
+      "xmlns=\"http://www.astm.org/COMMIT/E57/2010-e57-v1.0\">"
+      "<data3D type=\"Vector\"><vectorChild type=\"Structure\">" +
+      pose + "<points type=\"CompressedVector\" fileOffset=\"" + std::to_string(phys(sec)) +
+      "\" recordCount=\"" + std::to_string(n) + "\"><prototype type=\"Structure\">" + proto +
+      "</prototype><codecs type=\"Vector\"/></points></vectorChild></data3D></e57Root>";
   size_t xat = L.size();
   L.insert(L.end(), x.begin(), x.end());
   size_t pages = (L.size() + 1019) / 1020;
@@ -311,22 +323,31 @@ std::vector<uint8_t> make_e57(const std::string& proto, const std::string& pose,
 }
 }  // namespace
 
-TEST_CASE("E57 spherical scans with scaled-integer, integer and float fields, invalid points and a pose", "[io][e57]") {
+TEST_CASE("E57 spherical scans with scaled-integer, integer and float fields, invalid points and a pose",
+          "[io][e57]") {
   auto dir = test::scratch("e57s");
-  std::vector<double> range = {1.0, 2.5, 10.0, 7.0, 0.5}, az = {0, 0.5 * M_PI, M_PI, 1.0, -0.3}, el = {0, 0, 0.25 * M_PI, 0.1, -0.2};
+  std::vector<double> range = {1.0, 2.5, 10.0, 7.0, 0.5}, az = {0, 0.5 * M_PI, M_PI, 1.0, -0.3},
+                      el = {0, 0, 0.25 * M_PI, 0.1, -0.2};
   std::vector<uint64_t> rq, inten = {0, 100, 4095, 7, 9}, state = {0, 0, 0, 2, 0};
   for (double r : range) rq.push_back(uint64_t(std::llround(r / 0.001)));
   std::vector<uint8_t> fa, fe;
-  for (double a : az) { float f = float(a); fa.insert(fa.end(), (uint8_t*)&f, (uint8_t*)&f + 4); }
+  for (double a : az) {
+    float f = float(a);
+    fa.insert(fa.end(), (uint8_t*)&f, (uint8_t*)&f + 4);
+  }
   for (double e : el) fe.insert(fe.end(), (uint8_t*)&e, (uint8_t*)&e + 8);
   std::string proto =
       "<sphericalRange type=\"ScaledInteger\" minimum=\"0\" maximum=\"100000\" scale=\"0.001\"/>"
       "<sphericalAzimuth type=\"Float\" precision=\"single\"/><sphericalElevation type=\"Float\"/>"
-      "<intensity type=\"Integer\" minimum=\"0\" maximum=\"4095\"/><sphericalInvalidState type=\"Integer\" minimum=\"0\" maximum=\"2\"/>";
+      "<intensity type=\"Integer\" minimum=\"0\" maximum=\"4095\"/><sphericalInvalidState type=\"Integer\" "
+      "minimum=\"0\" maximum=\"2\"/>";
   // Pose: 90 deg about z, then translate (10, 20, 30).
-  std::string pose = "<pose type=\"Structure\"><rotation type=\"Structure\"><w type=\"Float\">0.70710678118654752</w><x type=\"Float\"/>"
-                     "<y type=\"Float\"/><z type=\"Float\">0.70710678118654752</z></rotation><translation type=\"Structure\">"
-                     "<x type=\"Float\">10</x><y type=\"Float\">20</y><z type=\"Float\">30</z></translation></pose>";
+  std::string pose =
+      "<pose type=\"Structure\"><rotation type=\"Structure\"><w type=\"Float\">0.70710678118654752</w><x "
+      "type=\"Float\"/>"
+      "<y type=\"Float\"/><z type=\"Float\">0.70710678118654752</z></rotation><translation "
+      "type=\"Structure\">"
+      "<x type=\"Float\">10</x><y type=\"Float\">20</y><z type=\"Float\">30</z></translation></pose>";
   auto p = dir / "s.e57";
   write_bytes(p, make_e57(proto, pose, {pack(rq, 17), fa, fe, pack(inten, 12), pack(state, 2)}, 5));
   PointCloud pc = io::read_e57(p.string());
@@ -335,7 +356,8 @@ TEST_CASE("E57 spherical scans with scaled-integer, integer and float fields, in
   for (size_t i = 0; i < 5; ++i) {
     if (state[i]) continue;
     double a = double(float(az[i]));
-    Eigen::Vector3d local(range[i] * std::cos(el[i]) * std::cos(a), range[i] * std::cos(el[i]) * std::sin(a), range[i] * std::sin(el[i]));
+    Eigen::Vector3d local(range[i] * std::cos(el[i]) * std::cos(a), range[i] * std::cos(el[i]) * std::sin(a),
+                          range[i] * std::sin(el[i]));
     Eigen::Vector3d world(-local.y() + 10, local.x() + 20, local.z() + 30);
     REQUIRE((pc.positions[j] - world).norm() < 1e-6);
     REQUIRE(pc.intensity[j] == float(inten[i]));
@@ -384,6 +406,8 @@ TEST_CASE("Corrupted bytes give a cloud or px::Error, never a crash or a huge al
 TEST_CASE("E57 with malformed XML names the file and the XML error", "[io][e57]") {
   auto dir = test::scratch("e57x");
   auto p = dir / "x.e57";
-  write_bytes(p, make_e57("<cartesianX type=\"Float\"><cartesianY type=\"Float\"/>", "", {}, 0));  // cartesianX never closed
-  REQUIRE_THROWS_WITH(io::read_e57(p.string()), Catch::Contains("x.e57") && Catch::Contains("xml: ") && Catch::Contains("line"));
+  write_bytes(p, make_e57("<cartesianX type=\"Float\"><cartesianY type=\"Float\"/>", "", {},
+                          0));  // cartesianX never closed
+  REQUIRE_THROWS_WITH(io::read_e57(p.string()),
+                      Catch::Contains("x.e57") && Catch::Contains("xml: ") && Catch::Contains("line"));
 }

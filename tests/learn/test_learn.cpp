@@ -131,8 +131,9 @@ TEST_CASE("eval_image_dirs composites RGBA and pairs by name", "[learn]") {
   for (int c = 0; c < 3; ++c) REQUIRE(m.at(7, 9, c) == top.at(0, 0, c));
   std::filesystem::remove_all(maps);
   io::write_png((dir / "pred/r_1.png").string(), pred);
-  REQUIRE_THROWS_WITH(learn::eval_image_dirs((dir / "pred").string(), (dir / "gt").string(), 1.f, maps.string()),
-                      Catch::Contains("r_1"));
+  REQUIRE_THROWS_WITH(
+      learn::eval_image_dirs((dir / "pred").string(), (dir / "gt").string(), 1.f, maps.string()),
+      Catch::Contains("r_1"));
   REQUIRE(!std::filesystem::exists(maps));  // no partial output
   std::filesystem::remove_all(dir);
 }

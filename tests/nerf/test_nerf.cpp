@@ -7,13 +7,13 @@
 #include <random>
 
 #include "core/error.h"
-#include "learn/metrics.h"
 #include "core/fs.h"
 #include "core/log.h"
 #include "core/timer.h"
 #include "gpu/context.h"
 #include "io/cameras.h"
 #include "io/image_io.h"
+#include "learn/metrics.h"
 #include "nerf/dataset.h"
 #include "nerf/gpu_field.h"
 #include "nerf/nerf.h"
@@ -104,8 +104,11 @@ TEST_CASE("hash encoding and field forward match the CPU reference", "[nerf]") {
     for (uint32_t i = 0; i < n; ++i) {
       Vec3 p{s[i][0], s[i][1], s[i][2]}, d{s[i][4], s[i][5], s[i][6]};
       FieldEval e = field_forward(m, p, d);
-      for (int k = 0; k < PX_NERF_ENC; ++k) max_err_enc = std::max(max_err_enc, double(std::abs(e.enc[k] - enc[i * 32 + k])));
-      for (int k = 0; k < 4; ++k) max_err_raw = std::max(max_err_raw, double(std::abs(e.raw[k] - raw[i * 4 + k])) / (1 + std::abs(e.raw[k])));
+      for (int k = 0; k < PX_NERF_ENC; ++k)
+        max_err_enc = std::max(max_err_enc, double(std::abs(e.enc[k] - enc[i * 32 + k])));
+      for (int k = 0; k < 4; ++k)
+        max_err_raw =
+            std::max(max_err_raw, double(std::abs(e.raw[k] - raw[i * 4 + k])) / (1 + std::abs(e.raw[k])));
     }
     REQUIRE(max_err_enc < 1e-5);
     REQUIRE(max_err_raw < 1e-4);
@@ -128,15 +131,20 @@ TEST_CASE("CPU reference gradients match finite differences", "[nerf]") {
     return l;
   };
   std::vector<float> g(m.params.size(), 0.f);
-  for (size_t i = 0; i < s.size(); ++i) field_backward(m, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]}, dr[i], g);
+  for (size_t i = 0; i < s.size(); ++i)
+    field_backward(m, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]}, dr[i], g);
   // Probe the largest-gradient entries of each matrix and of the grid.
   const uint32_t mo = m.mlp_offset();
-  const uint32_t ranges[6][2] = {{0, mo}, {mo + PX_NERF_WD1, mo + PX_NERF_WD2}, {mo + PX_NERF_WD2, mo + PX_NERF_WC1},
-                                 {mo + PX_NERF_WC1, mo + PX_NERF_WC2}, {mo + PX_NERF_WC2, mo + PX_NERF_WC3},
+  const uint32_t ranges[6][2] = {{0, mo},
+                                 {mo + PX_NERF_WD1, mo + PX_NERF_WD2},
+                                 {mo + PX_NERF_WD2, mo + PX_NERF_WC1},
+                                 {mo + PX_NERF_WC1, mo + PX_NERF_WC2},
+                                 {mo + PX_NERF_WC2, mo + PX_NERF_WC3},
                                  {mo + PX_NERF_WC3, mo + PX_NERF_MLP_PARAMS}};
   for (auto& r : ranges) {
     std::vector<uint32_t> idx;
-    for (uint32_t i = r[0]; i < r[1]; ++i) if (g[i] != 0.f) idx.push_back(i);
+    for (uint32_t i = r[0]; i < r[1]; ++i)
+      if (g[i] != 0.f) idx.push_back(i);
     REQUIRE(!idx.empty());
     std::partial_sort(idx.begin(), idx.begin() + std::min<size_t>(4, idx.size()), idx.end(),
                       [&](uint32_t a, uint32_t b) { return std::abs(g[a]) > std::abs(g[b]); });
@@ -164,7 +172,8 @@ TEST_CASE("GPU backward (grid atomics and weight gradients) matches the CPU refe
   std::vector<std::array<float, 4>> dr(n);
   for (auto& d : dr) d = {u(rng), u(rng), u(rng), u(rng)};
   std::vector<float> ref(m.params.size(), 0.f);
-  for (uint32_t i = 0; i < n; ++i) field_backward(m, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]}, dr[i], ref);
+  for (uint32_t i = 0; i < n; ++i)
+    field_backward(m, {s[i][0], s[i][1], s[i][2]}, {s[i][4], s[i][5], s[i][6]}, dr[i], ref);
   double scale = max_abs(ref);
   REQUIRE(scale > 0);
   std::vector<GradMode> modes = {GradMode::cas};
@@ -174,7 +183,8 @@ TEST_CASE("GPU backward (grid atomics and weight gradients) matches the CPU refe
     INFO("mode " << int(mode));
     auto g = f.backward(s, dr, mode);
     double err_grid = 0, err_mlp = 0, mlp_scale = 0;
-    for (uint32_t i = 0; i < m.mlp_offset(); ++i) err_grid = std::max(err_grid, double(std::abs(g[i] - ref[i])));
+    for (uint32_t i = 0; i < m.mlp_offset(); ++i)
+      err_grid = std::max(err_grid, double(std::abs(g[i] - ref[i])));
     for (uint32_t i = m.mlp_offset(); i < g.size(); ++i) {
       err_mlp = std::max(err_mlp, double(std::abs(g[i] - ref[i])));
       mlp_scale = std::max(mlp_scale, double(std::abs(ref[i])));
@@ -255,7 +265,8 @@ TEST_CASE("volume rendering gradients match finite differences, CPU and GPU", "[
   }
 }
 
-TEST_CASE("occupancy updates follow instant-ngp's schedule: every step, then every clamp(step / 16, 1, 16)", "[nerf]") {
+TEST_CASE("occupancy updates follow instant-ngp's schedule: every step, then every clamp(step / 16, 1, 16)",
+          "[nerf]") {
   std::vector<uint32_t> due;
   for (uint32_t s = 1; s <= 300; ++s)
     if (occupancy_update_due(s, 16)) due.push_back(s);
@@ -295,8 +306,9 @@ TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "
     // Later updates see an empty scene part of the time: EMA must keep occupied
     // cells. From update 12 on, instant-ngp's sparse set (a cell left out only decays).
     bool empty_pass = it >= 4 && it % 2 == 1, all = it < 12;
-    f.occupancy_update_with(empty_pass ? std::function<float(const Vec3&)>([](const Vec3&) { return 0.f; }) : density, it + 1,
-                            all);
+    f.occupancy_update_with(
+        empty_pass ? std::function<float(const Vec3&)>([](const Vec3&) { return 0.f; }) : density, it + 1,
+        all);
     const Model& mm = f.model();
     uint32_t pruned_inside = 0, kept_far = 0, inside = 0;
     double sum = 0;
@@ -313,7 +325,8 @@ TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "
             // Cell fully inside a sphere: all corners inside.
             bool all_in = true, far = true;
             for (int k = 0; k < 8; ++k) {
-              Vec3 p = {((x + (k & 1)) / float(R) - 0.5f) * side + 0.5f, ((y + ((k >> 1) & 1)) / float(R) - 0.5f) * side + 0.5f,
+              Vec3 p = {((x + (k & 1)) / float(R) - 0.5f) * side + 0.5f,
+                        ((y + ((k >> 1) & 1)) / float(R) - 0.5f) * side + 0.5f,
                         ((z + ((k >> 2) & 1)) / float(R) - 0.5f) * side + 0.5f};
               all_in = all_in && sphere_scene_inside(p);
               far = far && !sphere_scene_inside(p, 2.f * side / R);
@@ -331,7 +344,8 @@ TEST_CASE("occupancy grid never prunes an occupied cell of a synthetic scene", "
   }
 }
 
-TEST_CASE("a sparse occupancy update decays the cells it leaves out and refreshes the occupied ones", "[nerf]") {
+TEST_CASE("a sparse occupancy update decays the cells it leaves out and refreshes the occupied ones",
+          "[nerf]") {
   gpu::Context& ctx = gpu::default_context();
   Config c = small_config();  // 32^3 cells
   Model m = Model::create(c);
@@ -366,7 +380,7 @@ TEST_CASE("orbit helpers: look_at aims the camera, occupied cells map to world p
   // OpenGL axes: -z looks at the target, x right, y up, the eye in the last column.
   REQUIRE(-cam.c2w[2] == Approx(-1.f));
   REQUIRE(cam.c2w[10] == Approx(0.f).margin(1e-6));
-  REQUIRE(cam.c2w[9] == Approx(1.f));   // camera y is world z
+  REQUIRE(cam.c2w[9] == Approx(1.f));  // camera y is world z
   REQUIRE(cam.c2w[4] == Approx(1.f));  // camera x (right) is world +y when looking down -x with z up
   REQUIRE(cam.c2w[3] == 3.f);
   REQUIRE(cam.cx == 32.f);
@@ -379,17 +393,17 @@ TEST_CASE("orbit helpers: look_at aims the camera, occupied cells map to world p
   std::fill(m.occ_bits.begin(), m.occ_bits.end(), 0u);
   const uint32_t R = c.occ_res, per = R * R * R;
   auto set = [&](uint32_t idx) { m.occ_bits[idx >> 5] |= 1u << (idx & 31); };
-  set(0 + 0 * R + 0 * R * R);              // cascade 0, the corner cell at grid (0, 0, 0)
+  set(0 + 0 * R + 0 * R * R);                    // cascade 0, the corner cell at grid (0, 0, 0)
   set(per + R / 2 + R / 2 * R + R / 2 * R * R);  // cascade 1's middle: inside cascade 0, left out
-  set(per + 0);                            // cascade 1's corner, outside cascade 0
+  set(per + 0);                                  // cascade 1's corner, outside cascade 0
   m.world_to_grid.s = 0.5f;
   m.world_to_grid.t = {0.5f, 0.5f, 0.5f};
   auto pts = occupied_world_points(m);
   REQUIRE(pts.size() == 2);
   const float h = 0.5f / float(R);  // half a cascade-0 cell, grid units
   for (int a = 0; a < 3; ++a) {
-    REQUIRE(pts[0][a] == Approx((h - 0.5f) / 0.5f));      // grid h -> world (h - 0.5) / s
-    REQUIRE(pts[1][a] == Approx((2 * h - 1.f) / 0.5f));   // cascade 1 spans [-0.5, 1.5]
+    REQUIRE(pts[0][a] == Approx((h - 0.5f) / 0.5f));     // grid h -> world (h - 0.5) / s
+    REQUIRE(pts[1][a] == Approx((2 * h - 1.f) / 0.5f));  // cascade 1 spans [-0.5, 1.5]
   }
 }
 
@@ -414,7 +428,8 @@ TEST_CASE("the .pxnerf model round-trips and bad files raise px::Error", "[nerf]
   REQUIRE(r.occ_bits == m.occ_bits);
   std::vector<uint8_t> bytes = read_file(path);
   auto write = [&](const std::vector<uint8_t>& b) {
-    std::ofstream(dir / "bad.pxnerf", std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+    std::ofstream(dir / "bad.pxnerf", std::ios::binary)
+        .write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
     return dir / "bad.pxnerf";
   };
   REQUIRE_THROWS_AS(Model::load(write(std::vector<uint8_t>(bytes.begin(), bytes.begin() + 40))), Error);
@@ -472,7 +487,8 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   ImageF im = f.render(held, {1, 1, 1});
   double p = learn::psnr(im, gt);
   WARN("synthetic fit: " << steps << " steps in " << secs << " s, last loss " << st.loss << ", " << st.rays
-                         << " rays, " << st.marched << " marched, " << st.samples << " samples, held-out PSNR " << p << " dB");
+                         << " rays, " << st.marched << " marched, " << st.samples
+                         << " samples, held-out PSNR " << p << " dB");
   // Compaction: rays stop in the opaque sphere, so fewer samples are trained
   // than marched, and the ray count adapts the trained ones to the target.
   REQUIRE(st.samples < st.marched);
@@ -487,7 +503,8 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
   for (int y = 0; y < im.height(); ++y)
     for (int x = 0; x < im.width(); ++x) {
       amin = std::min(amin, a.at(x, y)), amax = std::max(amax, a.at(x, y));
-      for (int k = 0; k < 3; ++k) worst = std::max(worst, std::abs(black.at(x, y, k) + 1 - a.at(x, y) - im.at(x, y, k)));
+      for (int k = 0; k < 3; ++k)
+        worst = std::max(worst, std::abs(black.at(x, y, k) + 1 - a.at(x, y) - im.at(x, y, k)));
     }
   REQUIRE(worst < 1e-5f);
   REQUIRE(amax > 0.99f);
@@ -505,7 +522,7 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
     REQUIRE(std::memcmp(v.data(), im.data(), im.size() * 4) == 0);
   }
   if (o.deterministic) {
-    o.occ_interval = 4;  // the reruns cover occupancy updates too
+    o.occ_interval = 4;   // the reruns cover occupancy updates too
     o.ema_decay = 0.95f;  // and the EMA, so the checkpoint must carry the trained weights
     GpuField g(ctx, Model::create(c));
     g.set_data(d, o);
@@ -568,12 +585,14 @@ TEST_CASE("training fits a small synthetic scene; deterministic reruns are bit-i
       auto v1 = st;
       std::memcpy(v1.data(), "PXNADAM1", 8);
       v1.resize(32 + 12 * n);
-      std::ofstream(dir / "v1.bin", std::ios::binary).write(reinterpret_cast<const char*>(v1.data()), std::streamsize(v1.size()));
+      std::ofstream(dir / "v1.bin", std::ios::binary)
+          .write(reinterpret_cast<const char*>(v1.data()), std::streamsize(v1.size()));
       GpuField r1(ctx, Model::load(dir / "checkpoint.pxnerf"));
       r1.set_data(d, o);
       REQUIRE_NOTHROW(r1.load_state(dir / "v1.bin"));
       st.resize(st.size() - 2);
-      std::ofstream(dir / "cut.bin", std::ios::binary).write(reinterpret_cast<const char*>(st.data()), std::streamsize(st.size()));
+      std::ofstream(dir / "cut.bin", std::ios::binary)
+          .write(reinterpret_cast<const char*>(st.data()), std::streamsize(st.size()));
       REQUIRE_THROWS_WITH(r1.load_state(dir / "cut.bin"), Catch::Contains("size:"));
     }
     // A state from another step is refused, naming the field.
@@ -595,10 +614,10 @@ TEST_CASE("profile one training step", "[.profile]") {
     StepStats st = f.step();
     std::string line;
     for (auto& [k, v] : f.timings()) line += k + " " + std::to_string(v) + " ";
-    WARN("step " << i << " wall " << t.ms() << " ms, rays " << st.rays << " samples " << st.samples << ": " << line);
+    WARN("step " << i << " wall " << t.ms() << " ms, rays " << st.rays << " samples " << st.samples << ": "
+                 << line);
   }
 }
-
 
 TEST_CASE("fp16 grid storage: training follows the fp32 run within half precision", "[nerf][train]") {
   gpu::Context& ctx = gpu::default_context();
@@ -629,7 +648,8 @@ TEST_CASE("a COLMAP scene in any world is normalised into the grid and trains", 
   // The sphere scene (built in grid space) written as a COLMAP model in a
   // world 9x larger, turned and far from the origin.
   Dataset g = make_sphere_scene(24, 32);
-  const Eigen::Matrix3d Q = Eigen::AngleAxisd(1.1, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d Q =
+      Eigen::AngleAxisd(1.1, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
   const Eigen::Vector3d C(30, -4, 12);
   const double k = 9;
   auto to_world = [&](const float c2w[12]) {
@@ -654,7 +674,8 @@ TEST_CASE("a COLMAP scene in any world is normalised into the grid and trains", 
     set.views.push_back(v);
     ImageU8 im(int(c.width), int(c.height), 4);
     for (uint32_t p = 0; p < c.width * c.height; ++p)
-      for (int ch = 0; ch < 4; ++ch) im.data()[4 * p + ch] = uint8_t(g.pixels[c.image_offset + p] >> (8 * ch));
+      for (int ch = 0; ch < 4; ++ch)
+        im.data()[4 * p + ch] = uint8_t(g.pixels[c.image_offset + p] >> (8 * ch));
     io::write_png((dir / "images" / v.name).string(), im);
   }
   io::write_colmap_text((dir / "sparse" / "0").string(), set);

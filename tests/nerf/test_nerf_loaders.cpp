@@ -37,8 +37,14 @@ TEST_CASE("nerf: a COLMAP model loads the same cameras as transforms.json, norma
     const NerfCamera &a = t.cameras[i], &b = c.cameras[i];
     INFO("camera " << i);
     for (int k = 0; k < 12; ++k) CHECK(std::abs(a.c2w[k] - b.c2w[k]) <= 1e-5);
-    for (auto [x, y] : {std::pair{a.fx, b.fx}, {a.fy, b.fy}, {a.cx, b.cx}, {a.cy, b.cy}, {a.k1, b.k1},
-                        {a.k2, b.k2}, {a.p1, b.p1}, {a.p2, b.p2}})
+    for (auto [x, y] : {std::pair{a.fx, b.fx},
+                        {a.fy, b.fy},
+                        {a.cx, b.cx},
+                        {a.cy, b.cy},
+                        {a.k1, b.k1},
+                        {a.k2, b.k2},
+                        {a.p1, b.p1},
+                        {a.p2, b.p2}})
       CHECK(std::abs(x - y) <= 1e-6);
     CHECK(a.width == 32);
     CHECK(b.width == 32);
@@ -65,7 +71,9 @@ namespace {
 std::array<float, 12> look(const Eigen::Vector3d& eye, const Eigen::Vector3d& at, const Eigen::Vector3d& up) {
   Eigen::Vector3d z = (eye - at).normalized(), x = up.cross(z).normalized(), y = z.cross(x);
   std::array<float, 12> m;
-  for (int r = 0; r < 3; ++r) m[4 * r] = float(x[r]), m[4 * r + 1] = float(y[r]), m[4 * r + 2] = float(z[r]), m[4 * r + 3] = float(eye[r]);
+  for (int r = 0; r < 3; ++r)
+    m[4 * r] = float(x[r]), m[4 * r + 1] = float(y[r]), m[4 * r + 2] = float(z[r]),
+          m[4 * r + 3] = float(eye[r]);
   return m;
 }
 Eigen::Vector3d grid_pos(const WorldToGrid& w, const std::array<float, 12>& m) {
@@ -74,7 +82,8 @@ Eigen::Vector3d grid_pos(const WorldToGrid& w, const std::array<float, 12>& m) {
 }
 }  // namespace
 
-TEST_CASE("nerf: COLMAP normalisation centres, scales and turns the cameras upright, whatever the world", "[nerf][io]") {
+TEST_CASE("nerf: COLMAP normalisation centres, scales and turns the cameras upright, whatever the world",
+          "[nerf][io]") {
   // Cameras on a dome looking at C, in a world turned by Q (up = Q z), scaled and moved.
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> U(-1, 1);
@@ -83,13 +92,15 @@ TEST_CASE("nerf: COLMAP normalisation centres, scales and turns the cameras upri
     for (int i = 0; i < 14; ++i) {
       double a = 0.45 * i, h = 0.3 + 0.05 * i, r = 3.0 + 0.1 * (i % 3);
       Eigen::Vector3d local(r * std::cos(a), r * std::sin(a), r * h);
-      cams.push_back(look(C + scale * (Q * local), C + scale * (Q * Eigen::Vector3d(0.1 * U(rng), 0.1 * U(rng), 0)),
+      cams.push_back(look(C + scale * (Q * local),
+                          C + scale * (Q * Eigen::Vector3d(0.1 * U(rng), 0.1 * U(rng), 0)),
                           Q * Eigen::Vector3d(0, 0, 1)));
     }
     return cams;
   };
   const Eigen::Matrix3d Q1 = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
-  const Eigen::Matrix3d Q2 = Eigen::AngleAxisd(2.1, Eigen::Vector3d(-3, 1, 0.5).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d Q2 =
+      Eigen::AngleAxisd(2.1, Eigen::Vector3d(-3, 1, 0.5).normalized()).toRotationMatrix();
   rng.seed(3);
   auto a = make(Q1, 1.0, {2, -1, 5});
   rng.seed(3);
@@ -122,6 +133,8 @@ TEST_CASE("nerf: COLMAP normalisation centres, scales and turns the cameras upri
   Vec3 c = wa.to_grid({2, -1, 5});
   CHECK(Eigen::Vector3d(c[0], c[1], c[2]).isApprox(mid, 0.05));
   // Degenerate sets name the problem.
-  std::vector<std::array<float, 12>> parallel = {look({0, 0, 0}, {0, 0, -1}, {0, 1, 0}), look({1, 0, 0}, {1, 0, -1}, {0, 1, 0})};
-  CHECK_THROWS_WITH(normalize_cameras(parallel, "p.bin"), Catch::Contains("p.bin") && Catch::Contains("parallel"));
+  std::vector<std::array<float, 12>> parallel = {look({0, 0, 0}, {0, 0, -1}, {0, 1, 0}),
+                                                 look({1, 0, 0}, {1, 0, -1}, {0, 1, 0})};
+  CHECK_THROWS_WITH(normalize_cameras(parallel, "p.bin"),
+                    Catch::Contains("p.bin") && Catch::Contains("parallel"));
 }

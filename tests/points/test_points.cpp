@@ -34,11 +34,21 @@ PointCloud room(uint32_t seed, size_t n = 4000) {
   for (size_t i = 0; i < n; ++i) {
     double a = u(rng) * 4, b = u(rng) * 3;
     switch (i % 5) {
-      case 0: pc.positions.push_back({a, b, 0}); break;
-      case 1: pc.positions.push_back({a, 0, b * 0.8}); break;
-      case 2: pc.positions.push_back({0, b, a * 0.6}); break;
-      case 3: pc.positions.push_back({1.5 + 0.5 * u(rng), 1.0 + 0.7 * u(rng), 0.9}); break;
-      default: pc.positions.push_back({1.5 + 0.5 * u(rng), 1.0, 0.9 * u(rng)}); break;
+      case 0:
+        pc.positions.push_back({a, b, 0});
+        break;
+      case 1:
+        pc.positions.push_back({a, 0, b * 0.8});
+        break;
+      case 2:
+        pc.positions.push_back({0, b, a * 0.6});
+        break;
+      case 3:
+        pc.positions.push_back({1.5 + 0.5 * u(rng), 1.0 + 0.7 * u(rng), 0.9});
+        break;
+      default:
+        pc.positions.push_back({1.5 + 0.5 * u(rng), 1.0, 0.9 * u(rng)});
+        break;
     }
   }
   pc.width = uint32_t(pc.size());
@@ -70,7 +80,8 @@ TEST_CASE("kd-tree kNN, radius and hybrid match brute force", "[points][search]"
     std::sort(all.begin(), all.end());
     REQUIRE(tree.knn(x, 7, idx, d2) == 7);
     for (int k = 0; k < 7; ++k) REQUIRE(idx[size_t(k)] == all[size_t(k)].second);
-    size_t inside = size_t(std::count_if(all.begin(), all.end(), [](auto& e) { return e.first < 0.3 * 0.3; }));
+    size_t inside =
+        size_t(std::count_if(all.begin(), all.end(), [](auto& e) { return e.first < 0.3 * 0.3; }));
     REQUIRE(size_t(tree.radius(x, 0.3, idx, d2)) == inside);
     REQUIRE(std::is_sorted(d2.begin(), d2.end()));
     REQUIRE(size_t(tree.hybrid(x, 0.3, 5, idx, d2)) == std::min<size_t>(5, inside));
@@ -113,7 +124,8 @@ TEST_CASE("Crops, pass-through and sampling keep the right points", "[points][fi
   REQUIRE(kept.front() == 10);
   points::Obb box;
   box.center = {50, 0, 0};
-  box.R = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();  // box x-axis along world y
+  box.R =
+      Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();  // box x-axis along world y
   box.half = {1, 4.5, 1};
   REQUIRE(points::crop_obb(pc, box).size() == 9);
   REQUIRE(points::pass_through(pc, "f", 0, 0).size() == 10);
@@ -184,9 +196,9 @@ TEST_CASE("ICP variants recover a known pose; fitness and RMSE as Open3D", "[poi
   o.max_dist = 0.5;
   o.max_iterations = 60;
   for (int m = 0; m < 3; ++m) {
-    auto r = m == 0 ? points::icp_point_to_point(src, tgt, Eigen::Matrix4d::Identity(), o)
-           : m == 1 ? points::icp_point_to_plane(src, tgt, Eigen::Matrix4d::Identity(), o)
-                    : points::gicp(src, tgt, Eigen::Matrix4d::Identity(), o);
+    auto r = m == 0   ? points::icp_point_to_point(src, tgt, Eigen::Matrix4d::Identity(), o)
+             : m == 1 ? points::icp_point_to_plane(src, tgt, Eigen::Matrix4d::Identity(), o)
+                      : points::gicp(src, tgt, Eigen::Matrix4d::Identity(), o);
     auto [rot, tr] = points::pose_error(r.T, T);
     INFO("method " << m << " rot " << rot << " tr " << tr);
     REQUIRE(rot < (m == 0 ? 0.3 : 0.1));
@@ -241,7 +253,8 @@ TEST_CASE("NDT converges on the room", "[points][registration]") {
   REQUIRE(tr < 0.03);
 }
 
-TEST_CASE("FPFH is rigid-invariant with Open3D's block sums; RANSAC finds a large pose", "[points][features]") {
+TEST_CASE("FPFH is rigid-invariant with Open3D's block sums; RANSAC finds a large pose",
+          "[points][features]") {
   PointCloud tgt = points::voxel_downsample(room(8, 30000), 0.08);
   points::estimate_normals(tgt, points::Neighbourhood::Hybrid(0.3, 30));
   points::orient_towards_viewpoint(tgt, {2, 1.5, 2});
@@ -251,7 +264,8 @@ TEST_CASE("FPFH is rigid-invariant with Open3D's block sums; RANSAC finds a larg
   auto ft = points::compute_fpfh(tgt, nb), fs = points::compute_fpfh(src, nb);
   double worst = 0;
   for (size_t i = 0; i < ft.size(); ++i)
-    for (int j = 0; j < 33; ++j) worst = std::max(worst, double(std::abs(ft[i][size_t(j)] - fs[i][size_t(j)])));
+    for (int j = 0; j < 33; ++j)
+      worst = std::max(worst, double(std::abs(ft[i][size_t(j)] - fs[i][size_t(j)])));
   REQUIRE(worst < 0.05);
   // SPFH blocks sum to 100 and the weighted neighbour sum adds 100 more.
   for (int b = 0; b < 3; ++b) {
@@ -277,5 +291,6 @@ TEST_CASE("ISS keypoints are separated by the non-max radius", "[points][feature
   REQUIRE(!k.empty());
   REQUIRE(k.size() < pc.size() / 10);
   for (size_t a = 0; a < k.size(); ++a)
-    for (size_t b = a + 1; b < k.size(); ++b) REQUIRE((pc.positions[k[a]] - pc.positions[k[b]]).norm() >= 0.3);
+    for (size_t b = a + 1; b < k.size(); ++b)
+      REQUIRE((pc.positions[k[a]] - pc.positions[k[b]]).norm() >= 0.3);
 }

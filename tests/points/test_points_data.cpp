@@ -80,19 +80,23 @@ TEST_CASE("Lidar pair: local registration meets the issue's accuracy", "[points]
   check("ndt", points::ndt(L.s, L.t, I, points::NdtOptions{}), 0.25, 0.015);
 }
 
-TEST_CASE("Lidar pair: NDT's More-Thuente line search converges from identity and from an offset start", "[points][dataset]") {
+TEST_CASE("Lidar pair: NDT's More-Thuente line search converges from identity and from an offset start",
+          "[points][dataset]") {
   const Lidar& L = lidar();
   // Resolution 1.0, step 0.1, 35 iterations as PCL's tutorial; its epsilon
   // 0.01 stops 1.3 deg short from the offset start, so the default 1e-4.
   points::NdtOptions o;
   Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
-  off.block<3, 3>(0, 0) = Eigen::AngleAxisd(4 * M_PI / 180, Eigen::Vector3d(0.2, -0.3, 1).normalized()).toRotationMatrix();
+  off.block<3, 3>(0, 0) =
+      Eigen::AngleAxisd(4 * M_PI / 180, Eigen::Vector3d(0.2, -0.3, 1).normalized()).toRotationMatrix();
   off.block<3, 1>(0, 3) = Eigen::Vector3d(0.5, -0.4, 0.1);
-  for (const Eigen::Matrix4d& init : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), Eigen::Matrix4d(off * L.gt)}) {
+  for (const Eigen::Matrix4d& init :
+       {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), Eigen::Matrix4d(off * L.gt)}) {
     auto r = points::ndt(L.s, L.t, init, o);
     auto [rot, tr] = points::pose_error(r.T, L.gt);
     auto [rot0, tr0] = points::pose_error(init, L.gt);
-    INFO("start " << rot0 << " deg, " << tr0 * 100 << " cm -> " << rot << " deg, " << tr * 100 << " cm in " << r.iterations << " iterations");
+    INFO("start " << rot0 << " deg, " << tr0 * 100 << " cm -> " << rot << " deg, " << tr * 100 << " cm in "
+                  << r.iterations << " iterations");
     REQUIRE(r.converged);
     REQUIRE(r.iterations < o.max_iterations);
     REQUIRE(rot <= 0.3);
@@ -103,7 +107,8 @@ TEST_CASE("Lidar pair: NDT's More-Thuente line search converges from identity an
 TEST_CASE("Lidar pair: FPFH + RANSAC from a 60 deg / 5.8 m perturbation", "[points][dataset]") {
   const Lidar& L = lidar();
   Eigen::Matrix4d P = Eigen::Matrix4d::Identity();
-  P.block<3, 3>(0, 0) = Eigen::AngleAxisd(M_PI / 3, Eigen::Vector3d(0.3, 0.2, 1.0).normalized()).toRotationMatrix();
+  P.block<3, 3>(0, 0) =
+      Eigen::AngleAxisd(M_PI / 3, Eigen::Vector3d(0.3, 0.2, 1.0).normalized()).toRotationMatrix();
   P.block<3, 1>(0, 3) = Eigen::Vector3d(4.0, -3.0, 2.5).normalized() * 5.8;
   io::PointCloud sp = L.s;
   for (auto& p : sp.positions) p = P.block<3, 3>(0, 0) * p + P.block<3, 1>(0, 3);
@@ -119,7 +124,8 @@ TEST_CASE("Lidar pair: FPFH + RANSAC from a 60 deg / 5.8 m perturbation", "[poin
 
 TEST_CASE("Bunny: bun045 onto bun000 from the raw scans matches bun.conf", "[points][dataset]") {
   std::string d = test::data("points/bunny-scans/");
-  Eigen::Matrix4d gt = bun_pose(d + "bun.conf", "bun000.ply").inverse() * bun_pose(d + "bun.conf", "bun045.ply");
+  Eigen::Matrix4d gt =
+      bun_pose(d + "bun.conf", "bun000.ply").inverse() * bun_pose(d + "bun.conf", "bun045.ply");
   double v = 0.003;
   auto s = points::voxel_downsample(io::read_points(d + "bun045.ply"), v);
   auto t = points::voxel_downsample(io::read_points(d + "bun000.ply"), v);

@@ -65,19 +65,24 @@ TEST_CASE("TSDF fusion of a sphere gives a watertight mesh on the surface", "[po
   points::Intrinsics K{80, 80, (W - 1) / 2.0, (H - 1) / 2.0};
   // Cameras on a ring plus top and bottom, looking at the centre.
   std::vector<Eigen::Vector3d> eyes;
-  for (int i = 0; i < 8; ++i) eyes.push_back(c + 1.6 * Eigen::Vector3d(std::cos(i * M_PI / 4), std::sin(i * M_PI / 4), 0.3 * ((i % 2) ? 1 : -1)));
+  for (int i = 0; i < 8; ++i)
+    eyes.push_back(
+        c + 1.6 * Eigen::Vector3d(std::cos(i * M_PI / 4), std::sin(i * M_PI / 4), 0.3 * ((i % 2) ? 1 : -1)));
   eyes.push_back(c + Eigen::Vector3d(0.01, 0, 1.6));
   eyes.push_back(c + Eigen::Vector3d(0.01, 0, -1.6));
   for (auto& eye : eyes) {
-    Eigen::Vector3d z = (c - eye).normalized(), x = z.cross(Eigen::Vector3d::UnitZ()).normalized(), y = z.cross(x);
+    Eigen::Vector3d z = (c - eye).normalized(), x = z.cross(Eigen::Vector3d::UnitZ()).normalized(),
+                    y = z.cross(x);
     Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
     T.block<3, 1>(0, 0) = x, T.block<3, 1>(0, 1) = y, T.block<3, 1>(0, 2) = z, T.block<3, 1>(0, 3) = eye;
     ImageF depth(W, H, 1), col(W, H, 3);
     for (int v = 0; v < H; ++v)
       for (int u = 0; u < W; ++u) {
-        Eigen::Vector3d ray = (x * ((u - K.cx) / K.fx) + y * ((v - K.cy) / K.fy) + z);  // z-component 1 in camera
+        Eigen::Vector3d ray =
+            (x * ((u - K.cx) / K.fx) + y * ((v - K.cy) / K.fy) + z);  // z-component 1 in camera
         Eigen::Vector3d oc = eye - c;
-        double a = ray.squaredNorm(), b = 2 * ray.dot(oc), cc = oc.squaredNorm() - r * r, disc = b * b - 4 * a * cc;
+        double a = ray.squaredNorm(), b = 2 * ray.dot(oc), cc = oc.squaredNorm() - r * r,
+               disc = b * b - 4 * a * cc;
         depth.at(u, v) = disc > 0 ? float((-b - std::sqrt(disc)) / (2 * a)) : 0.f;  // z-depth: ray has unit z
         col.at(u, v, 0) = 0.8f, col.at(u, v, 1) = 0.4f, col.at(u, v, 2) = 0.2f;
       }
@@ -96,7 +101,8 @@ TEST_CASE("TSDF fusion of a sphere gives a watertight mesh on the surface", "[po
   size_t outward = 0;
   for (auto& t : mesh.triangles) {
     for (int k = 0; k < 3; ++k) edges[{t[size_t(k)], t[size_t((k + 1) % 3)]}]++;
-    Eigen::Vector3d n = (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
+    Eigen::Vector3d n =
+        (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
     outward += n.dot(mesh.positions[t[0]] - c) > 0;
   }
   size_t bad = 0;

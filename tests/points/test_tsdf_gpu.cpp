@@ -22,7 +22,9 @@ struct Scene {
   Eigen::Vector3d c{0.1037, -0.0531, 0.0123};
   double r = 0.5, floor_z = -0.55;
   // Distance from p to the true surface (sphere or floor, whichever is nearer).
-  double distance(const Eigen::Vector3d& p) const { return std::min(std::abs((p - c).norm() - r), std::abs(p.z() - floor_z)); }
+  double distance(const Eigen::Vector3d& p) const {
+    return std::min(std::abs((p - c).norm() - r), std::abs(p.z() - floor_z));
+  }
 };
 
 struct View {
@@ -35,20 +37,25 @@ std::vector<View> render(const Scene& sc, const points::Intrinsics& K, int W, in
   for (int i = 0; i < 8; ++i) {
     double a = i * M_PI / 4 + 0.13;
     Eigen::Vector3d eye = sc.c + 1.6 * Eigen::Vector3d(std::cos(a), std::sin(a), 0.2 + 0.3 * (i % 2));
-    Eigen::Vector3d z = (sc.c - eye).normalized(), x = z.cross(Eigen::Vector3d::UnitZ()).normalized(), y = z.cross(x);
+    Eigen::Vector3d z = (sc.c - eye).normalized(), x = z.cross(Eigen::Vector3d::UnitZ()).normalized(),
+                    y = z.cross(x);
     View v{ImageF(W, H, 1), ImageF(W, H, 3), Eigen::Matrix4d::Identity()};
-    v.T.block<3, 1>(0, 0) = x, v.T.block<3, 1>(0, 1) = y, v.T.block<3, 1>(0, 2) = z, v.T.block<3, 1>(0, 3) = eye;
+    v.T.block<3, 1>(0, 0) = x, v.T.block<3, 1>(0, 1) = y, v.T.block<3, 1>(0, 2) = z,
+                       v.T.block<3, 1>(0, 3) = eye;
     for (int py = 0; py < H; ++py)
       for (int px_ = 0; px_ < W; ++px_) {
-        Eigen::Vector3d ray = x * ((px_ - K.cx) / K.fx) + y * ((py - K.cy) / K.fy) + z;  // unit camera z: t is z-depth
+        Eigen::Vector3d ray =
+            x * ((px_ - K.cx) / K.fx) + y * ((py - K.cy) / K.fy) + z;  // unit camera z: t is z-depth
         Eigen::Vector3d oc = eye - sc.c;
-        double a = ray.squaredNorm(), b = 2 * ray.dot(oc), cc = oc.squaredNorm() - sc.r * sc.r, disc = b * b - 4 * a * cc;
+        double a = ray.squaredNorm(), b = 2 * ray.dot(oc), cc = oc.squaredNorm() - sc.r * sc.r,
+               disc = b * b - 4 * a * cc;
         double ts = disc > 0 ? (-b - std::sqrt(disc)) / (2 * a) : 1e30;
         double tf = ray.z() < 0 ? (sc.floor_z - eye.z()) / ray.z() : 1e30;
         double t = std::min(ts, tf);
         v.depth.at(px_, py) = t < 2.6 ? float(t) : 0.f;
         float red = ts < tf ? 0.8f : 0.2f;
-        v.color.at(px_, py, 0) = red, v.color.at(px_, py, 1) = 0.4f, v.color.at(px_, py, 2) = float(py) / float(H);
+        v.color.at(px_, py, 0) = red, v.color.at(px_, py, 1) = 0.4f,
+                            v.color.at(px_, py, 2) = float(py) / float(H);
       }
     views.push_back(std::move(v));
   }
@@ -90,8 +97,7 @@ TEST_CASE("GPU TSDF matches the CPU volume and fuses onto the true surface", "[p
       ++observed;
       if (a != b || w0 != w1 || std::abs(t0 - t1) > 1e-4f || (c0 - c1).norm() > 1e-4f) {
         ++differ;
-      }
-      else worst = std::max(worst, double(std::abs(t0 - t1)));
+      } else worst = std::max(worst, double(std::abs(t0 - t1)));
     }
   INFO("observed " << observed << ", differing " << differ << ", worst agreeing |dtsdf| " << worst);
   REQUIRE(observed > 20000);
@@ -100,7 +106,8 @@ TEST_CASE("GPU TSDF matches the CPU volume and fuses onto the true surface", "[p
   io::PointCloud mc = cpu.extract_mesh(), mg = gpu.extract_mesh();
   REQUIRE(mg.has_colors());
   REQUIRE(mg.triangles.size() > 3000);
-  REQUIRE(std::abs(double(mg.triangles.size()) - double(mc.triangles.size())) <= 0.005 * double(mc.triangles.size()));
+  REQUIRE(std::abs(double(mg.triangles.size()) - double(mc.triangles.size())) <=
+          0.005 * double(mc.triangles.size()));
   // GPU vertices coincide with CPU vertices (within 1 um) save a few near
   // differing voxels or near-zero tsdf differences; on the true surface the
   // error is the method's (projective distances at grazing angles on the
@@ -118,7 +125,8 @@ TEST_CASE("GPU TSDF matches the CPU volume and fuses onto the true surface", "[p
   std::sort(err.begin(), err.end());
   double mean = 0;
   for (double e : err) mean += e / double(err.size());
-  INFO("vertices off the CPU mesh " << off << " of " << mg.size() << "; surface error mean " << mean << ", p99 " << err[err.size() * 99 / 100] << ", max " << err.back());
+  INFO("vertices off the CPU mesh " << off << " of " << mg.size() << "; surface error mean " << mean
+                                    << ", p99 " << err[err.size() * 99 / 100] << ", max " << err.back());
   REQUIRE(off <= mg.size() / 200);
   REQUIRE(mean < 0.15 * o.voxel);
   REQUIRE(err[err.size() * 99 / 100] < 0.6 * o.voxel);
@@ -168,6 +176,6 @@ TEST_CASE("GPU TSDF refuses blocks beyond its key range", "[points][tsdf][gpu]")
   for (int y = 0; y < 4; ++y)
     for (int x = 0; x < 4; ++x) depth.at(x, y) = 6.f;
   points::TsdfVolumeGpu v(ctx, o);
-  REQUIRE_THROWS_WITH(v.integrate(depth, nullptr, {4, 4, 1.5, 1.5}, Eigen::Matrix4d::Identity()), Catch::Contains("key range"));
+  REQUIRE_THROWS_WITH(v.integrate(depth, nullptr, {4, 4, 1.5, 1.5}, Eigen::Matrix4d::Identity()),
+                      Catch::Contains("key range"));
 }
-

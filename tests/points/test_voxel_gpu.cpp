@@ -16,7 +16,8 @@ TEST_CASE("GPU voxel downsample matches the CPU path on awkward sizes", "[points
     std::uniform_real_distribution<double> u(-3, 5);
     io::PointCloud pc;
     // Offset like georeferenced data: the GPU works relative to the grid origin.
-    for (size_t i = 0; i < n; ++i) pc.positions.push_back({512000 + u(rng), 4100000 + u(rng), 100 + 0.3 * u(rng)});
+    for (size_t i = 0; i < n; ++i)
+      pc.positions.push_back({512000 + u(rng), 4100000 + u(rng), 100 + 0.3 * u(rng)});
     io::PointCloud cpu = points::voxel_downsample(pc, 0.25);
     auto gpu_pts = points::voxel_downsample_gpu(ctx, pc, 0.25);
     REQUIRE(gpu_pts.size() == cpu.size());

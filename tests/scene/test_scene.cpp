@@ -327,7 +327,8 @@ TEST_CASE("NeRF-synthetic transforms without w/h take the size from the image", 
   CHECK(s.of(s.views[0]).height == 30);
   CHECK(std::abs(s.of(s.views[0]).fx - 20.0 / std::tan(0.5 * 0.6911112070083618)) < 1e-9);
   CHECK(s.views[0].c2w(2, 2) == -1.0);  // OpenGL -> OpenCV flips y and z
-  std::ofstream(dir / "bad.json") << R"({"camera_angle_x": 0.7, "frames": [{"file_path": "x", "transform_matrix": 3}]})";
+  std::ofstream(dir / "bad.json")
+      << R"({"camera_angle_x": 0.7, "frames": [{"file_path": "x", "transform_matrix": 3}]})";
   CHECK_THROWS_WITH(io::read_transforms_json((dir / "bad.json").string()),
                     Catch::Contains("bad.json") && Catch::Contains("frames[0].transform_matrix"));
   std::ofstream(dir / "trunc.json") << R"({"camera_angle_x": 0.7, "frames": [{"file_pa)";
@@ -365,7 +366,8 @@ TEST_CASE("bad scene JSON gives one px::Error naming the file and the field", "[
   CHECK(e == "my_scene.json: views.keyframes: missing");
   e = bad(R"({"objects": )");
   CHECK(e.find("my_scene.json: not valid JSON") == 0);
-  CHECK_THROWS_WITH(scene::load_scene_or_shipped("/no/such/scene.json"), Catch::Contains("/no/such/scene.json"));
+  CHECK_THROWS_WITH(scene::load_scene_or_shipped("/no/such/scene.json"),
+                    Catch::Contains("/no/such/scene.json"));
 }
 
 TEST_CASE("shipped scenes parse and the splits are spread", "[scene]") {
@@ -426,8 +428,10 @@ TEST_CASE("a textured glTF quad renders with its base-colour texture", "[scene][
     "indices": 3, "material": 0}]}],
     "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
     "textures": [{"source": 0, "sampler": 0}], "samplers": [{}],
-    "images": [{"uri": "data:image/png;base64,)" + base64(png) + R"("}],
-    "buffers": [{"byteLength": 140, "uri": "data:application/octet-stream;base64,)" + base64(buf) + R"("}],
+    "images": [{"uri": "data:image/png;base64,)" +
+                     base64(png) + R"("}],
+    "buffers": [{"byteLength": 140, "uri": "data:application/octet-stream;base64,)" +
+                     base64(buf) + R"("}],
     "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 48},
       {"buffer": 0, "byteOffset": 96, "byteLength": 32}, {"buffer": 0, "byteOffset": 128, "byteLength": 12}],
     "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-0.5, -0.5, 0], "max": [0.5, 0.5, 0]},
@@ -461,8 +465,10 @@ TEST_CASE("a textured glTF quad renders with its base-colour texture", "[scene][
 TEST_CASE("COLMAP binary and text models read the same cameras", "[cameras]") {
   auto dir = test::scratch("colmap");
   // Text.
-  std::ofstream(dir / "cameras.txt") << "# c\n1 OPENCV 640 480 500 510 320 240 -0.1 0.02 0.001 -0.002\n2 SIMPLE_PINHOLE 100 80 90 50 40\n";
-  std::ofstream(dir / "images.txt") << "# i\n7 0.9238795 0 0.3826834 0 1 2 3 1 a.png\n10 20 -1\n8 1 0 0 0 0 0 0 2 b.png\n\n";
+  std::ofstream(dir / "cameras.txt")
+      << "# c\n1 OPENCV 640 480 500 510 320 240 -0.1 0.02 0.001 -0.002\n2 SIMPLE_PINHOLE 100 80 90 50 40\n";
+  std::ofstream(dir / "images.txt")
+      << "# i\n7 0.9238795 0 0.3826834 0 1 2 3 1 a.png\n10 20 -1\n8 1 0 0 0 0 0 0 2 b.png\n\n";
   std::ofstream(dir / "points3D.txt") << "1 0.5 0.25 2 10 20 30 0.5 7 0\n";
   io::CameraSet t = io::read_colmap_text(dir.string());
   // Binary, same content.
@@ -497,7 +503,8 @@ TEST_CASE("COLMAP binary and text models read the same cameras", "[cameras]") {
   put(uint64_t(0));
   save("images.bin");
   put(uint64_t(1)), put(uint64_t(1)), put(0.5), put(0.25), put(2.0);
-  put(uint8_t(10)), put(uint8_t(20)), put(uint8_t(30)), put(0.5), put(uint64_t(1)), put(int32_t(7)), put(int32_t(0));
+  put(uint8_t(10)), put(uint8_t(20)), put(uint8_t(30)), put(0.5), put(uint64_t(1)), put(int32_t(7)),
+      put(int32_t(0));
   save("points3D.bin");
   io::CameraSet bin = io::read_colmap_binary(dir.string());
   for (const io::CameraSet* s : {&t, &bin}) {
@@ -522,7 +529,8 @@ TEST_CASE("COLMAP binary and text models read the same cameras", "[cameras]") {
     std::ofstream f(dir / "images.bin", std::ios::binary | std::ios::trunc);
     f.write(reinterpret_cast<const char*>(all.data()), 30);
   }
-  CHECK_THROWS_WITH(io::read_colmap_binary(dir.string()), Catch::Contains("images.bin") && Catch::Contains("truncated"));
+  CHECK_THROWS_WITH(io::read_colmap_binary(dir.string()),
+                    Catch::Contains("images.bin") && Catch::Contains("truncated"));
   std::ofstream(dir / "cameras.txt") << "1 FISHEYE 10 10 1 2 3\n";
   CHECK_THROWS_WITH(io::read_colmap_text(dir.string()), Catch::Contains("cameras.txt: line 1: MODEL"));
   fs::remove_all(dir);
@@ -537,9 +545,9 @@ TEST_CASE("camera rigs: orbit, hemisphere, path and stereo poses", "[scene]") {
   r.elevation_deg = 30;
   auto check_look = [&](const Eigen::Matrix4d& m) {
     Eigen::Vector3d c = m.topRightCorner<3, 1>(), z = m.block<3, 1>(0, 2);
-    CHECK((z - (r.target - c).normalized()).norm() < 1e-9);            // looks at the target
+    CHECK((z - (r.target - c).normalized()).norm() < 1e-9);             // looks at the target
     CHECK(std::abs(m.topLeftCorner<3, 3>().determinant() - 1) < 1e-9);  // a rotation
-    CHECK(m(2, 0) == Approx(0).margin(1e-12));                         // x stays horizontal (up = +Z)
+    CHECK(m(2, 0) == Approx(0).margin(1e-12));                          // x stays horizontal (up = +Z)
   };
   for (auto& m : scene::rig_poses(r)) {
     check_look(m);

@@ -39,10 +39,8 @@ void write_image(const fs::path& p, int w, int h) {
   ImageU8 im(w, h, 3);
   for (size_t i = 0; i < im.size(); ++i) im.data()[i] = uint8_t(i * 7);
   std::string e = p.extension().string();
-  if (e == ".png")
-    io::write_png(p.string(), im);
-  else
-    io::write_jpg(p.string(), im);
+  if (e == ".png") io::write_png(p.string(), im);
+  else io::write_jpg(p.string(), im);
 }
 
 void write_bytes(const fs::path& p, const std::vector<uint8_t>& b) {

@@ -67,7 +67,8 @@ Synthetic make_scene(int n_images, int n_points, double noise_px, double outlier
     for (int j = i + 1; j < n_images; ++j) {
       VerifiedPair vp{uint32_t(i + 1), uint32_t(j + 1), {}};
       for (int p = 0; p < n_points; ++p)
-        if (kp_of[i][p] >= 0 && kp_of[j][p] >= 0) vp.inliers.push_back({uint32_t(kp_of[i][p]), uint32_t(kp_of[j][p])});
+        if (kp_of[i][p] >= 0 && kp_of[j][p] >= 0)
+          vp.inliers.push_back({uint32_t(kp_of[i][p]), uint32_t(kp_of[j][p])});
       int wrong = int(outliers * double(vp.inliers.size()));
       std::uniform_int_distribution<size_t> k(0, vp.inliers.size() - 1);
       for (int w = 0; w < wrong; ++w) std::swap(vp.inliers[k(rng)].i2, vp.inliers[k(rng)].i2);

@@ -67,9 +67,9 @@ inline std::vector<Proj> project(const std::vector<double>& P, size_t N, int K, 
     const double* q = quats + 4 * g;
     double qn = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
     double w = q[0] / qn, x = q[1] / qn, y = q[2] / qn, z = q[3] / qn;
-    double Rq[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                    2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                    2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
+    double Rq[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+                    2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                    2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
     double s[3] = {std::exp(scales[3 * g]), std::exp(scales[3 * g + 1]), std::exp(scales[3 * g + 2])};
     double S3[9] = {};
     for (int i = 0; i < 3; ++i)
@@ -132,14 +132,16 @@ struct Image4 {
   std::vector<double> rgba, depth;
 };
 
-inline Image4 render(const std::vector<double>& P, size_t N, int K, const Camera& cam, const RenderOptions& o) {
+inline Image4 render(const std::vector<double>& P, size_t N, int K, const Camera& cam,
+                     const RenderOptions& o) {
   auto pr = project(P, N, K, cam, o);
   std::vector<size_t> order(N);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
     return float(pr[a].depth) < float(pr[b].depth);  // the kernel sorts float depths
   });
-  Image4 im{cam.width, cam.height, std::vector<double>(size_t(cam.width) * cam.height * 4), std::vector<double>(size_t(cam.width) * cam.height)};
+  Image4 im{cam.width, cam.height, std::vector<double>(size_t(cam.width) * cam.height * 4),
+            std::vector<double>(size_t(cam.width) * cam.height)};
   for (int py = 0; py < cam.height; ++py)
     for (int px = 0; px < cam.width; ++px) {
       int tx = px / 16, ty = py / 16;

@@ -8,7 +8,8 @@
 namespace px::splat::sc {
 
 // N Gaussians in front of the camera at the origin looking down +z.
-inline Model random_scene(size_t n, uint32_t degree, uint32_t seed, float scale_lo = -2.6f, float scale_hi = -1.4f) {
+inline Model random_scene(size_t n, uint32_t degree, uint32_t seed, float scale_lo = -2.6f,
+                          float scale_hi = -1.4f) {
   std::mt19937 rng(seed);
   auto U = [&](float a, float b) { return std::uniform_real_distribution<float>(a, b)(rng); };
   Model m;
@@ -24,7 +25,8 @@ inline Model random_scene(size_t n, uint32_t degree, uint32_t seed, float scale_
     m.quats[i * 4] += 1.5f;
     m.opacities[i] = U(-1.5f, 1.5f);
     for (uint32_t k = 0; k < m.coeffs(); ++k)
-      for (int c = 0; c < 3; ++c) m.sh[(i * m.coeffs() + k) * 3 + c] = k == 0 ? U(-1.2f, 1.2f) : U(-0.3f, 0.3f);
+      for (int c = 0; c < 3; ++c)
+        m.sh[(i * m.coeffs() + k) * 3 + c] = k == 0 ? U(-1.2f, 1.2f) : U(-0.3f, 0.3f);
   }
   return m;
 }
@@ -38,6 +40,8 @@ inline Camera test_camera(int w = 70, int h = 45) {
   return c;
 }
 
-inline std::vector<double> to_double(const std::vector<float>& v) { return std::vector<double>(v.begin(), v.end()); }
+inline std::vector<double> to_double(const std::vector<float>& v) {
+  return std::vector<double>(v.begin(), v.end());
+}
 
 }  // namespace px::splat::sc

@@ -45,8 +45,8 @@ TEST_CASE("splat loads lego-400 transforms and a short training run improves val
 TEST_CASE("splat transforms loader names the file and field on bad input", "[splat][dataset]") {
   auto dir = px::test::scratch("splat-bad-transforms");
   std::ofstream(dir / "transforms_train.json") << R"({"frames": [{"file_path": "./nope"}]})";
-  CHECK_THROWS_WITH(load_transforms(dir.string(), 1.f, false), Catch::Contains("transforms_train.json") &&
-                                                                   Catch::Contains("transform_matrix"));
+  CHECK_THROWS_WITH(load_transforms(dir.string(), 1.f, false),
+                    Catch::Contains("transforms_train.json") && Catch::Contains("transform_matrix"));
   std::ofstream(dir / "transforms_train.json") << "{ not json";
   CHECK_THROWS_WITH(load_transforms(dir.string(), 1.f, false), Catch::Contains("not valid JSON"));
   std::filesystem::remove_all(dir);

@@ -30,7 +30,8 @@ void check_same(const View& a, const View& b) {
 }
 }  // namespace
 
-TEST_CASE("splat: a COLMAP model loads the same cameras as transforms.json; every 8th is test", "[splat][io]") {
+TEST_CASE("splat: a COLMAP model loads the same cameras as transforms.json; every 8th is test",
+          "[splat][io]") {
   auto dir = test::scratch("splat-colmap");
   test::write_camera_scene(dir);
   Dataset t = load_transforms(dir.string(), 0.5f, true, false);
@@ -80,7 +81,8 @@ TEST_CASE("splat: distorted cameras are undistorted on load to the same pinhole"
   ImageF raw = io::read_image_f((dir / "images" / "v_03.png").string());
   double moved = 0;
   for (int y = 0; y < raw.height(); ++y)
-    for (int x = 0; x < raw.width(); ++x) moved = std::max<double>(moved, std::abs(raw.at(x, y, 0) - c.train[3].rgb.at(x, y, 0)));
+    for (int x = 0; x < raw.width(); ++x)
+      moved = std::max<double>(moved, std::abs(raw.at(x, y, 0) - c.train[3].rgb.at(x, y, 0)));
   CHECK(moved > 0.03);
   std::filesystem::remove_all(dir);
 }

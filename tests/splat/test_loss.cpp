@@ -31,7 +31,8 @@ double dssim_ref(const std::vector<double>& x, const std::vector<double>& y, int
           }
         double sxx = m[2] - m[0] * m[0], syy = m[3] - m[1] * m[1], sxy = m[4] - m[0] * m[1];
         const double C1 = 1e-4, C2 = 9e-4;
-        total += (2 * m[0] * m[1] + C1) * (2 * sxy + C2) / ((m[0] * m[0] + m[1] * m[1] + C1) * (sxx + syy + C2));
+        total +=
+            (2 * m[0] * m[1] + C1) * (2 * sxy + C2) / ((m[0] * m[0] + m[1] * m[1] + C1) * (sxx + syy + C2));
       }
   return weight * (1 - total / (3.0 * W * H));
 }
@@ -48,7 +49,8 @@ TEST_CASE("splat D-SSIM gradient matches finite differences of a CPU reference",
     y[i] = U(rng);
     x[i] = std::clamp(y[i] + 0.3f * (U(rng) - 0.5f), 0.f, 1.f);
   }
-  gpu::Buffer bx(ctx, P * 16), by(ctx, P * 16), bg(ctx, P * 16), tmp(ctx, P * 60), mom(ctx, P * 60), parts(ctx, P * 4);
+  gpu::Buffer bx(ctx, P * 16), by(ctx, P * 16), bg(ctx, P * 16), tmp(ctx, P * 60), mom(ctx, P * 60),
+      parts(ctx, P * 4);
   bx.upload(x);
   by.upload(y);
   // Both kernel variants (arrays by binding, by address) give the same bits.

@@ -6,8 +6,8 @@
 
 #include "core/error.h"
 #include "core/fs.h"
-#include "scenes.h"
 #include "io/points_io.h"
+#include "scenes.h"
 #include "splat/model.h"
 #include "test_util.h"
 
@@ -41,8 +41,10 @@ TEST_CASE("splat PLY header is the standard 3DGS layout, f_rest channel-major", 
   std::string s(bytes.begin(), bytes.end());
   size_t hdr = s.find("end_header\n") + 11;
   std::string head = s.substr(0, hdr);
-  CHECK(head.find("property float x\nproperty float y\nproperty float z\nproperty float nx\n") != std::string::npos);
-  CHECK(head.find("property float f_rest_44\nproperty float opacity\nproperty float scale_0") != std::string::npos);
+  CHECK(head.find("property float x\nproperty float y\nproperty float z\nproperty float nx\n") !=
+        std::string::npos);
+  CHECK(head.find("property float f_rest_44\nproperty float opacity\nproperty float scale_0") !=
+        std::string::npos);
   CHECK(head.find("property float rot_3\nend_header") != std::string::npos);
   // Vertex 0: 62 floats; f_rest_0 is (k = 1, red), f_rest_15 is (k = 1, green).
   const float* v = reinterpret_cast<const float*>(bytes.data() + hdr);
@@ -83,8 +85,8 @@ TEST_CASE("splat PLY reads ascii files with double properties", "[splat][ply]") 
   std::string p = (dir / "a.ply").string();
   std::ofstream f(p);
   f << "ply\nformat ascii 1.0\nelement vertex 1\n";
-  for (const char* n : {"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0",
-                        "rot_1", "rot_2", "rot_3"})
+  for (const char* n : {"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1",
+                        "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"})
     f << "property double " << n << "\n";
   f << "end_header\n1 2 3 0.1 0.2 0.3 -1 -2 -3 -4 1 0 0 0\n";
   f.close();
@@ -138,7 +140,9 @@ TEST_CASE("splat initialisation from a point-cloud file keeps positions and colo
   for (size_t i = 0; i < 20; ++i) {
     for (int a = 0; a < 3; ++a) REQUIRE(m.means[3 * i + a] == Approx(pc.positions[i][a]).margin(1e-6));
     // DC coefficient: colour = 0.5 + C0 * f_dc (the PLY stores 8-bit colours)
-    for (int c = 0; c < 3; ++c) REQUIRE(0.5f + 0.28209479f * m.sh[i * m.coeffs() * 3 + c] == Approx(pc.colors[i][c]).margin(0.5 / 255 + 1e-5));
+    for (int c = 0; c < 3; ++c)
+      REQUIRE(0.5f + 0.28209479f * m.sh[i * m.coeffs() * 3 + c] ==
+              Approx(pc.colors[i][c]).margin(0.5 / 255 + 1e-5));
   }
   io::PointCloud empty;
   io::write_ply((dir / "e.ply").string(), empty);

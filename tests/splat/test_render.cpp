@@ -6,13 +6,13 @@
 #include <map>
 #include <set>
 
-#include "test_util.h"
 #include "core/error.h"
 #include "cpu_reference.h"
 #include "gpu/context.h"
 #include "scenes.h"
 #include "splat/renderer.h"
 #include "splat/splat_interface.h"
+#include "test_util.h"
 
 using namespace px;
 using namespace px::splat;
@@ -23,7 +23,8 @@ double max_abs_diff(const ImageF& a, const ref::Image4& b) {
   double m = 0;
   for (int y = 0; y < a.height(); ++y)
     for (int x = 0; x < a.width(); ++x)
-      for (int c = 0; c < 4; ++c) m = std::max(m, std::abs(double(a.at(x, y, c)) - b.rgba[(size_t(y) * b.w + x) * 4 + c]));
+      for (int c = 0; c < 4; ++c)
+        m = std::max(m, std::abs(double(a.at(x, y, c)) - b.rgba[(size_t(y) * b.w + x) * 4 + c]));
   return m;
 }
 
@@ -55,7 +56,8 @@ TEST_CASE("splat forward matches the CPU reference on small random scenes", "[sp
                              {300, 3, true, sc::test_camera(33, 17), {0, 0, 0}}};
   uint32_t seed = 1;
   for (auto& c : cases) {
-    INFO("n = " << c.n << " degree = " << c.deg << " aa = " << c.aa << " size " << c.cam.width << "x" << c.cam.height);
+    INFO("n = " << c.n << " degree = " << c.deg << " aa = " << c.aa << " size " << c.cam.width << "x"
+                << c.cam.height);
     Model m = sc::random_scene(c.n, c.deg, seed++);
     r.set_model(m);
     RenderOptions o;
@@ -76,7 +78,8 @@ TEST_CASE("splat forward matches the CPU reference on small random scenes", "[sp
   }
 }
 
-TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in depth order", "[splat][binning]") {
+TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in depth order",
+          "[splat][binning]") {
   gpu::Context& ctx = gpu::default_context();
   Renderer r(ctx);
   Model m = sc::random_scene(500, 0, 77, -2.8f, -1.2f);
@@ -126,8 +129,10 @@ TEST_CASE("splat binning: each Gaussian once in every tile it can blend in, in d
     for (size_t g = 0; g < m.size(); ++g) {
       if (!counts[g]) continue;
       float x = proj[g].x, y = proj[g].y, rx = proj[g].rx, ry = proj[g].ry;
-      int x0 = std::clamp(int(std::floor((x - rx) / 16.f)), 0, tiles_x), x1 = std::clamp(int(std::ceil((x + rx) / 16.f)), 0, tiles_x);
-      int y0 = std::clamp(int(std::floor((y - ry) / 16.f)), 0, tiles_y), y1 = std::clamp(int(std::ceil((y + ry) / 16.f)), 0, tiles_y);
+      int x0 = std::clamp(int(std::floor((x - rx) / 16.f)), 0, tiles_x),
+          x1 = std::clamp(int(std::ceil((x + rx) / 16.f)), 0, tiles_x);
+      int y0 = std::clamp(int(std::floor((y - ry) / 16.f)), 0, tiles_y),
+          y1 = std::clamp(int(std::ceil((y + ry) / 16.f)), 0, tiles_y);
       if (!(tx >= x0 && tx < x1 && ty >= y0 && ty < y1)) continue;
       double tau = 2 * std::log(255.0 * proj[g].opacity), q = tile_min(g, tx, ty);
       if (q <= tau - 1e-2) want.insert(uint32_t(g));
@@ -167,9 +172,9 @@ TEST_CASE("splat invariance: Gaussians outside the view change nothing", "[splat
   RenderImages a = r.render(cam, o);
   Model m2 = m;
   Model extra = sc::random_scene(3, 3, 99);
-  extra.means[2] = -3.f;                            // behind the camera
-  extra.means[3] = 40.f, extra.means[5] = 3.f;      // far right of the frustum
-  extra.means[7] = -30.f, extra.means[8] = 2.f;     // far above
+  extra.means[2] = -3.f;                         // behind the camera
+  extra.means[3] = 40.f, extra.means[5] = 3.f;   // far right of the frustum
+  extra.means[7] = -30.f, extra.means[8] = 2.f;  // far above
   for (size_t i = 0; i < 3; ++i) m2.push_from(extra, i);
   r.set_model(m2);
   RenderImages b = r.render(cam, o);
@@ -321,7 +326,9 @@ TEST_CASE("splat fused Adam step equals the gradient pass then Adam; regulariser
   r.forward_backward(cam, o, w, reg);
   const auto g = r.gradients();
   // (float sums: the difference carries the rounding of the larger gradient)
-  auto added = [&](size_t i) { return Approx(double(g[i]) - g0[i]).epsilon(1e-3).margin(1e-6 * std::abs(g0[i])); };
+  auto added = [&](size_t i) {
+    return Approx(double(g[i]) - g0[i]).epsilon(1e-3).margin(1e-6 * std::abs(g0[i]));
+  };
   for (size_t i = 0; i < N; ++i) {
     double sg = 1 / (1 + std::exp(-double(P[10 * N + i])));
     REQUIRE(0.3 / N * sg * (1 - sg) == added(10 * N + i));
@@ -360,10 +367,15 @@ TEST_CASE("splat fused Adam step equals the gradient pass then Adam; regulariser
       REQUIRE(v1[i] == 0.f);
       continue;
     }
-    double lr = i < 3 * N ? bo.lr_means : i < 6 * N ? bo.lr_scales : i < 10 * N ? bo.lr_quats
-              : i < 11 * N ? bo.lr_opacities : ((i - 11 * N) / 3) % K == 0 ? bo.lr_dc : bo.lr_rest;
+    double lr = i < 3 * N                     ? bo.lr_means
+                : i < 6 * N                   ? bo.lr_scales
+                : i < 10 * N                  ? bo.lr_quats
+                : i < 11 * N                  ? bo.lr_opacities
+                : ((i - 11 * N) / 3) % K == 0 ? bo.lr_dc
+                                              : bo.lr_rest;
     const float b1 = bo.adam.beta1, b2 = bo.adam.beta2;  // 1 - b in float, as the kernel
-    double mm = double(b1) * m0[i] + double(1.f - b1) * g[i], vv = double(b2) * v0[i] + double(1.f - b2) * g[i] * g[i];
+    double mm = double(b1) * m0[i] + double(1.f - b1) * g[i],
+           vv = double(b2) * v0[i] + double(1.f - b2) * g[i] * g[i];
     double pp = P[i] - lr * (mm / bo.adam.bias1) / (std::sqrt(vv / bo.adam.bias2) + 1e-15);
     // (margins: the float rounding of the terms, which may cancel)
     REQUIRE(m1[i] == Approx(mm).epsilon(1e-5).margin(1e-6 * (std::abs(m0[i]) + std::abs(g[i]))));

@@ -39,7 +39,8 @@ Dataset synthetic_dataset(gpu::Context& ctx, int views, int size) {
   for (int k = 0; k < views + 2; ++k) {
     float a = 6.2831853f * (k + (k >= views ? 0.5f : 0.f)) / views;
     float el = 0.4f * std::sin(3.f * a);
-    std::array<float, 3> eye = {3.f * std::cos(a) * std::cos(el), 3.f * std::sin(el), 3.f * std::sin(a) * std::cos(el)};
+    std::array<float, 3> eye = {3.f * std::cos(a) * std::cos(el), 3.f * std::sin(el),
+                                3.f * std::sin(a) * std::cos(el)};
     View v;
     v.cam = Camera::look_at(eye, {0, 0, 0}, {0, 1, 0}, float(size), size, size);
     RenderImages im = r.render(v.cam, o);
@@ -86,12 +87,13 @@ TEST_CASE("splat training recovers a small synthetic scene", "[splat][train]") {
   CHECK(p1 > 25.0);  // 41 dB after 600 iterations when this was written
   CHECK(p1 > p0 + 10.0);
   CHECK(s1 > 0.9);
-  CHECK(st.gaussians > 400);   // densification grew the model
-  CHECK(st.gaussians <= 3000); // within the budget
+  CHECK(st.gaussians > 400);    // densification grew the model
+  CHECK(st.gaussians <= 3000);  // within the budget
   CHECK(t.active_sh() == 1);
 }
 
-TEST_CASE("splat MCMC densification: dead Gaussians move onto live ones; growth stops at the cap", "[splat][train]") {
+TEST_CASE("splat MCMC densification: dead Gaussians move onto live ones; growth stops at the cap",
+          "[splat][train]") {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = synthetic_dataset(ctx, 4, 32);
   // 100 live Gaussians near the origin and 100 dead ones far behind the cameras.
@@ -115,7 +117,8 @@ TEST_CASE("splat MCMC densification: dead Gaussians move onto live ones; growth 
   for (size_t i = 0; i < m.size(); ++i) {
     INFO("Gaussian " << i);
     CHECK(1 / (1 + std::exp(-m.opacities[i])) > o.prune_opacity);
-    for (int a = 0; a < 3; ++a) CHECK(std::abs(m.means[i * 3 + a]) < 1.f);  // on a live one (plus a step's noise)
+    for (int a = 0; a < 3; ++a)
+      CHECK(std::abs(m.means[i * 3 + a]) < 1.f);  // on a live one (plus a step's noise)
   }
   TrainOptions bad = o;
   bad.max_gaussians = 0;
@@ -176,7 +179,8 @@ TEST_CASE("splat checkpoint: the Adam state round-trips; bad files are refused",
   CHECK(resumed.iteration() == 20);
   // The moments are not all zero: there is something to keep.
   size_t nonzero = 0;
-  for (size_t i = 24; i + 4 <= 24 + 8 * m.param_floats(); i += 4) nonzero += a[i] | a[i + 1] | a[i + 2] | a[i + 3];
+  for (size_t i = 24; i + 4 <= 24 + 8 * m.param_floats(); i += 4)
+    nonzero += a[i] | a[i + 1] | a[i + 2] | a[i + 3];
   CHECK(nonzero > m.param_floats() / 2);
   resumed.step();
 

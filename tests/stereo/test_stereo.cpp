@@ -86,41 +86,41 @@ TEST_CASE("GPU SGM matches the CPU reference exactly", "[stereo]") {
     int cw, ch;
   };
   const Case cases[] = {
-      {37, 23, 1, 8, 0, 16, 8, Cost::census, 9, 7},  {100, 7, 1, 8, 0, 13, 8, Cost::bt, 9, 7},
-      {37, 23, 3, 8, 2, 21, 4, Cost::census, 5, 5},  {29, 31, 1, 16, -3, 9, 16, Cost::census, 7, 7},
-      {41, 9, 3, 16, 0, 40, 16, Cost::bt, 9, 7},     {1, 5, 1, 8, 0, 3, 8, Cost::census, 9, 7},
+      {37, 23, 1, 8, 0, 16, 8, Cost::census, 9, 7}, {100, 7, 1, 8, 0, 13, 8, Cost::bt, 9, 7},
+      {37, 23, 3, 8, 2, 21, 4, Cost::census, 5, 5}, {29, 31, 1, 16, -3, 9, 16, Cost::census, 7, 7},
+      {41, 9, 3, 16, 0, 40, 16, Cost::bt, 9, 7},    {1, 5, 1, 8, 0, 3, 8, Cost::census, 9, 7},
       {64, 3, 1, 8, 5, 70, 8, Cost::census, 9, 7},
   };
   uint32_t seed = 1;
   for (SgmKernel kernel : {SgmKernel::disparity_lanes, SgmKernel::line_lanes})
-  for (const Case& c : cases) {
-    Options o;
-    o.sgm_kernel = kernel;
-    o.cost = c.cost;
-    o.min_disp = c.min_d;
-    o.max_disp = c.max_d;
-    o.paths = c.paths;
-    o.census_w = c.cw;
-    o.census_h = c.ch;
-    int maxv = c.bits == 16 ? 65535 : 255;
-    ImageU16 L = random_image(c.w, c.h, c.c, maxv, seed++), R = random_image(c.w, c.h, c.c, maxv, seed++);
-    INFO("kernel " << int(kernel) << " " << c.w << "x" << c.h << "x" << c.c << " bits " << c.bits << " d " << c.min_d << ".." << c.max_d << " paths "
-              << c.paths << " cost " << int(c.cost));
-    Image<int32_t> wta;
-    auto ref = reference_sgm(L, R, c.bits, o, &wta);
-    Raw raw = m.run_raw(L, R, c.bits, o, true);
-    REQUIRE(raw.sum.size() == ref.size());
-    size_t diff = 0;
-    for (size_t i = 0; i < ref.size(); ++i) diff += raw.sum[i] != ref[i];
-    CHECK(diff == 0);
-    // WTA (ties -> smallest d) on the same sums: integer part agrees where unique.
-    o.subpixel = false;
-    o.uniqueness = 0;
-    Raw r2 = m.run_raw(L, R, c.bits, o);
-    size_t wdiff = 0;
-    for (size_t p = 0; p < wta.pixels(); ++p) wdiff += int(r2.disp.data()[p]) != wta.data()[p];
-    CHECK(wdiff == 0);
-  }
+    for (const Case& c : cases) {
+      Options o;
+      o.sgm_kernel = kernel;
+      o.cost = c.cost;
+      o.min_disp = c.min_d;
+      o.max_disp = c.max_d;
+      o.paths = c.paths;
+      o.census_w = c.cw;
+      o.census_h = c.ch;
+      int maxv = c.bits == 16 ? 65535 : 255;
+      ImageU16 L = random_image(c.w, c.h, c.c, maxv, seed++), R = random_image(c.w, c.h, c.c, maxv, seed++);
+      INFO("kernel " << int(kernel) << " " << c.w << "x" << c.h << "x" << c.c << " bits " << c.bits << " d "
+                     << c.min_d << ".." << c.max_d << " paths " << c.paths << " cost " << int(c.cost));
+      Image<int32_t> wta;
+      auto ref = reference_sgm(L, R, c.bits, o, &wta);
+      Raw raw = m.run_raw(L, R, c.bits, o, true);
+      REQUIRE(raw.sum.size() == ref.size());
+      size_t diff = 0;
+      for (size_t i = 0; i < ref.size(); ++i) diff += raw.sum[i] != ref[i];
+      CHECK(diff == 0);
+      // WTA (ties -> smallest d) on the same sums: integer part agrees where unique.
+      o.subpixel = false;
+      o.uniqueness = 0;
+      Raw r2 = m.run_raw(L, R, c.bits, o);
+      size_t wdiff = 0;
+      for (size_t p = 0; p < wta.pixels(); ++p) wdiff += int(r2.disp.data()[p]) != wta.data()[p];
+      CHECK(wdiff == 0);
+    }
   CHECK(ctx.validation_errors() == 0);
 }
 
@@ -244,7 +244,8 @@ TEST_CASE("Calibration, depth, Q reprojection and PLY", "[stereo]") {
   auto dir = test::scratch("stereo-geom");
   {
     std::ofstream f(dir / "calib.txt");
-    f << "cam0=[1000 0 300; 0 1000 200; 0 0 1]\ncam1=[1000 0 310; 0 1000 200; 0 0 1]\ndoffs=10\nbaseline=100\n"
+    f << "cam0=[1000 0 300; 0 1000 200; 0 0 1]\ncam1=[1000 0 310; 0 1000 200; 0 0 "
+         "1]\ndoffs=10\nbaseline=100\n"
          "width=640\nheight=480\nndisp=64\n";
   }
   Calib c = read_calibration((dir / "calib.txt").string());

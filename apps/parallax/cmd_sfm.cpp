@@ -26,29 +26,15 @@ struct RunArgs {
   bool json = false, matcher_given = false;
 };
 
-json report_json(const sfm::PipelineReport& r) {
-  return {{"images", r.images},
-          {"cameras", r.cameras},
-          {"registered", r.mapper.registered},
-          {"points", r.mapper.points},
-          {"features", r.features},
-          {"pairs", r.pairs},
-          {"verified_pairs", r.verified_pairs},
-          {"matches", r.matches},
-          {"inlier_matches", r.inlier_matches},
-          {"mean_reprojection_error_px", r.mapper.mean_reproj_error},
-          {"mean_track_length", r.mapper.mean_track_length},
-          {"global_bundle_adjustments", r.mapper.global_bas},
-          {"seconds", {{"features", r.features_s}, {"matching", r.matching_s}, {"geometry", r.geometry_s},
-                       {"mapping", r.mapping_s}}}};
-}
+json report_of(const sfm::PipelineReport& r) { return json::parse(sfm::report_json(r)); }
 
 void run(RunArgs& a) {
-  if (a.video.empty() == a.p.images.empty()) throw Error("sfm run: give exactly one of --images DIR or --video FILE");
+  if (a.video.empty() == a.p.images.empty())
+    throw Error("sfm run: give exactly one of --images DIR or --video FILE");
   a.p.input.model = sfm::parse_model(a.camera_model, "invalid option --camera-model");
   a.p.pairs.mode = a.matcher == "exhaustive"   ? sfm::PairMode::exhaustive
-                  : a.matcher == "sequential" ? sfm::PairMode::sequential
-                                              : sfm::PairMode::list;
+                   : a.matcher == "sequential" ? sfm::PairMode::sequential
+                                               : sfm::PairMode::list;
   if (!a.video.empty()) {
     // Frames of a video are one camera, matched in sequence unless told otherwise.
     sfm::VideoOptions vo;
@@ -59,10 +45,9 @@ void run(RunArgs& a) {
     if (a.matcher == "exhaustive" && !a.matcher_given) a.p.pairs.mode = sfm::PairMode::sequential;
   }
   sfm::PipelineReport r = sfm::run_pipeline(a.p);
-  json j = report_json(r);
-  if (a.json) std::printf("%s\n", j.dump(2).c_str());
-  log::info("sfm: %d / %d images registered, %d points, %.2f px mean reprojection error -> %s", r.mapper.registered,
-            r.images, r.mapper.points, r.mapper.mean_reproj_error, a.p.out.c_str());
+  if (a.json) std::printf("%s\n", sfm::report_json(r).c_str());
+  log::info("sfm: %d / %d images registered, %d points, %.2f px mean reprojection error -> %s",
+            r.mapper.registered, r.images, r.mapper.points, r.mapper.mean_reproj_error, a.p.out.c_str());
 }
 
 json errors_json(const sfm::PoseErrors& e) {
@@ -102,16 +87,15 @@ void run_bench(const BenchArgs& b) {
     p.sift.max_image_size = b.max_image_size;
     p.sift.max_num_features = b.max_features;
     sfm::PipelineReport r = sfm::run_pipeline(p);
-    json ours = report_json(r);
+    json ours = report_of(r);
     ours["errors"] = errors_json(sfm::compare_poses(sfm::read_model(p.out + "/sparse/0"), truth));
-    ours["seconds"]["total"] = r.features_s + r.matching_s + r.geometry_s + r.mapping_s;
     row["parallax"] = ours;
 
     if (peer) {
       std::string out = (fs::path(b.out) / scene / "colmap").string();
       fs::remove_all(out);
-      std::string cmd = strf("%s/colmap_sfm.sh '%s' '%s' %d %d 1", PX_BENCH_DIR, p.images.c_str(), out.c_str(),
-                             b.max_image_size, b.max_features);
+      std::string cmd = strf("%s/colmap_sfm.sh '%s' '%s' %d %d 1", PX_BENCH_DIR, p.images.c_str(),
+                             out.c_str(), b.max_image_size, b.max_features);
       FILE* f = popen(cmd.c_str(), "r");
       if (!f) throw Error("bench sfm: cannot run " + cmd);
       json peer_j = {{"seconds", json::object()}};
@@ -155,7 +139,8 @@ void run_bench(const BenchArgs& b) {
 void add_sfm(Families& f) {
   {
     auto b = std::make_shared<BenchArgs>();
-    auto* c = f.bench.add_subcommand("sfm", "SfM on Strecha scenes against the ground truth, and COLMAP's CPU pipeline");
+    auto* c = f.bench.add_subcommand(
+        "sfm", "SfM on Strecha scenes against the ground truth, and COLMAP's CPU pipeline");
     c->add_option("--data", b->data, "Folder of Strecha scenes (default: ../shared/data/sfm/strecha)");
     c->add_option("--out", b->out, "Scratch folder for both pipelines' outputs (default bench-sfm)");
     c->add_option("--scenes", b->scenes, "Scene folders (default fountain-P11 Herz-Jesus-P8)");
@@ -167,26 +152,33 @@ void add_sfm(Families& f) {
   sfm->require_subcommand(1);
   {
     auto a = std::make_shared<RunArgs>();
-    auto* cmd = sfm->add_subcommand("run", "Features, matching, two-view geometry, mapping and bundle adjustment");
+    auto* cmd =
+        sfm->add_subcommand("run", "Features, matching, two-view geometry, mapping and bundle adjustment");
     cmd->add_option("--images", a->p.images, "Folder of photos (JPG/PNG, searched recursively)");
     cmd->add_option("--video", a->video, "A video instead of --images: frames at --fps go to OUT/frames");
     cmd->add_option("--fps", a->fps, "With --video: frames kept per second (default 2)");
-    cmd->add_option("--out", a->p.out, "Output folder: database.db, sparse/0, transforms.json, sparse.ply, sparse.png")
+    cmd->add_option("--out", a->p.out,
+                    "Output folder: database.db, sparse/0, transforms.json, sparse.ply, sparse.png")
         ->required();
     cmd->add_option("--masks", a->p.input.mask_dir, "Folder of masks MASKS/<image name>.png (0 = ignore)");
     cmd->add_flag("--single-camera", a->p.input.single_camera, "One camera for every image");
     cmd->add_option("--camera-model", a->camera_model, "SIMPLE_PINHOLE|PINHOLE|SIMPLE_RADIAL|RADIAL|OPENCV");
     cmd->add_option("--camera-params", a->p.input.camera_params,
                     "Known intrinsics in the model's COLMAP order, e.g. f,cx,cy,k");
-    cmd->add_option("--max-features", a->p.sift.max_num_features, "SIFT features kept per image (default 8192)");
-    cmd->add_option("--max-image-size", a->p.sift.max_image_size, "Longer side SIFT sees, pixels (default 3200)");
+    cmd->add_option("--max-features", a->p.sift.max_num_features,
+                    "SIFT features kept per image (default 8192)");
+    cmd->add_option("--max-image-size", a->p.sift.max_image_size,
+                    "Longer side SIFT sees, pixels (default 3200)");
     cmd->add_flag("--upright", a->p.sift.upright, "No orientation: for upright photo sets");
-    auto* matcher = cmd->add_option("--matcher", a->matcher,
-                                    "exhaustive (default for photos), sequential (default for --video) or pairs")
-                        ->check(CLI::IsMember({"exhaustive", "sequential", "pairs"}));
-    cmd->add_option("--overlap", a->p.pairs.overlap, "Sequential: match each image with the next N (default 10)");
+    auto* matcher =
+        cmd->add_option("--matcher", a->matcher,
+                        "exhaustive (default for photos), sequential (default for --video) or pairs")
+            ->check(CLI::IsMember({"exhaustive", "sequential", "pairs"}));
+    cmd->add_option("--overlap", a->p.pairs.overlap,
+                    "Sequential: match each image with the next N (default 10)");
     cmd->add_option("--pairs", a->p.pairs.list, "With --matcher pairs: text file of 'NAME1 NAME2' per line");
-    cmd->add_flag("--deterministic", a->p.deterministic, "Bit-identical reruns (single-threaded bundle adjustment)");
+    cmd->add_flag("--deterministic", a->p.deterministic,
+                  "Bit-identical reruns (single-threaded bundle adjustment)");
     cmd->add_flag("--json", a->json, "Print the report as JSON on stdout");
     cmd->callback([a, matcher] {
       a->matcher_given = matcher->count() > 0;
@@ -198,16 +190,18 @@ void add_sfm(Families& f) {
     auto as_json = std::make_shared<bool>(false);
     auto* cmd = sfm->add_subcommand("eval", "Pose errors of a model against Strecha-format ground truth");
     cmd->add_option("--model", *model, "COLMAP model folder (e.g. OUT/sparse/0)")->required();
-    cmd->add_option("--truth", *truth, "Folder of NAME.camera files (Strecha's gt_dense_cameras)")->required();
+    cmd->add_option("--truth", *truth, "Folder of NAME.camera files (Strecha's gt_dense_cameras)")
+        ->required();
     cmd->add_flag("--json", *as_json, "Print the errors as JSON on stdout");
     cmd->callback([model, truth, as_json] {
       sfm::PoseErrors e = sfm::compare_poses(sfm::read_model(*model), sfm::read_strecha_cameras(*truth));
       if (*as_json) std::printf("%s\n", errors_json(e).dump(2).c_str());
       else
-        std::printf("%d / %d registered; rotation median %.3f max %.3f deg; centre median %.4f max %.4f "
-                    "(scene extent %.2f)\n",
-                    e.registered, e.truth, e.rot_median_deg, e.rot_max_deg, e.center_median, e.center_max,
-                    e.scene_extent);
+        std::printf(
+            "%d / %d registered; rotation median %.3f max %.3f deg; centre median %.4f max %.4f "
+            "(scene extent %.2f)\n",
+            e.registered, e.truth, e.rot_median_deg, e.rot_max_deg, e.center_median, e.center_max,
+            e.scene_extent);
     });
   }
 }

@@ -12,4 +12,4 @@ add_library(px_sfm STATIC types.cpp image_set.cpp video.cpp database.cpp model_i
             matching.cpp solvers.cpp two_view.cpp absolute_pose.cpp bundle.cpp tracks.cpp mapper.cpp evaluate.cpp
             preview.cpp pipeline.cpp)
 target_link_libraries(px_sfm PUBLIC px_io px_gpu px_geometry Eigen3::Eigen
-                      PRIVATE Ceres::ceres PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)
+                      PRIVATE Ceres::ceres nlohmann_json::nlohmann_json PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV)

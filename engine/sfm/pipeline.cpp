@@ -1,7 +1,10 @@
 #include "sfm/pipeline.h"
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <set>
 
@@ -138,9 +141,10 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
   std::vector<std::string> names;
   for (const Image& im : images) names.push_back(im.name);
   const uint32_t n = uint32_t(images.size());
-  std::vector<ImagePair> pairs = opt.pairs.mode == PairMode::exhaustive  ? exhaustive_pairs(n)
-                                 : opt.pairs.mode == PairMode::sequential ? sequential_pairs(n, opt.pairs.overlap)
-                                                                          : read_pair_list(opt.pairs.list, names);
+  std::vector<ImagePair> pairs = opt.pairs.mode == PairMode::exhaustive ? exhaustive_pairs(n)
+                                 : opt.pairs.mode == PairMode::sequential
+                                     ? sequential_pairs(n, opt.pairs.overlap)
+                                     : read_pair_list(opt.pairs.list, names);
   rep.pairs = int(pairs.size());
   {
     Timer t;
@@ -175,9 +179,10 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
         db.write_matches(a.id, c.id, m[k]);
         TwoViewOptions tv = opt.two_view;
         tv.ransac.seed = uint32_t(b + k + 1);
-        db.write_two_view_geometry(a.id, c.id,
-                                   estimate_two_view(cameras.at(a.camera_id), points[batch[k].first],
-                                                     cameras.at(c.camera_id), points[batch[k].second], m[k], tv));
+        db.write_two_view_geometry(
+            a.id, c.id,
+            estimate_two_view(cameras.at(a.camera_id), points[batch[k].first], cameras.at(c.camera_id),
+                              points[batch[k].second], m[k], tv));
       }
       tx.commit();
       geometry_s += tg.seconds();
@@ -223,11 +228,19 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
   color_points(rec, opt.images);
   const fs::path sparse = fs::path(opt.out) / "sparse" / "0";
   write_model_binary(sparse.string(), rec);
+  write_model_text(sparse.string(), rec);
+  for (auto& [id, im] : rec.images)
+    if (!im.registered) rep.unregistered.push_back(im.name);
+  if (!rep.unregistered.empty())
+    log::warn("sfm: %zu images not registered (report.json lists them)", rep.unregistered.size());
   std::set<uint32_t> used;
   for (auto& [id, im] : rec.images)
     if (im.registered) used.insert(im.camera_id);
-  if (used.size() == 1) write_transforms_json((fs::path(opt.out) / "transforms.json").string(), rec, opt.images);
-  else log::info("sfm: %zu cameras: no transforms.json (it holds one); train from the COLMAP model", used.size());
+  if (used.size() == 1)
+    write_transforms_json((fs::path(opt.out) / "transforms.json").string(), rec, opt.images);
+  else
+    log::info("sfm: %zu cameras: no transforms.json (it holds one); train from the COLMAP model",
+              used.size());
   io::PointCloud pc;
   for (auto& [id, p] : rec.points) {
     pc.positions.push_back(p.xyz);
@@ -235,12 +248,41 @@ PipelineReport run_pipeline(const PipelineOptions& opt) {
   }
   io::write_points((fs::path(opt.out) / "sparse.ply").string(), pc);
   write_preview((fs::path(opt.out) / "sparse.png").string(), rec);
+  const std::string report = report_json(rep);
+  write_atomic(fs::path(opt.out) / "report.json", [&](const fs::path& tmp) {
+    std::ofstream f(tmp);
+    f << report << "\n";
+    if (!f.flush()) throw Error(tmp.string() + ": write failed");
+  });
   // OUT/images beside OUT/sparse/0 is the COLMAP dataset layout `splat train --data OUT` reads.
   const fs::path link = fs::path(opt.out) / "images";
   std::error_code ec;
   if (!fs::exists(fs::symlink_status(link)) && fs::absolute(opt.images) != fs::absolute(link))
     fs::create_directory_symlink(fs::absolute(opt.images), link, ec);
   return rep;
+}
+
+std::string report_json(const PipelineReport& r) {
+  nlohmann::json j = {{"images", r.images},
+                      {"cameras", r.cameras},
+                      {"registered", r.mapper.registered},
+                      {"unregistered", r.unregistered},
+                      {"points", r.mapper.points},
+                      {"features", r.features},
+                      {"pairs", r.pairs},
+                      {"verified_pairs", r.verified_pairs},
+                      {"matches", r.matches},
+                      {"inlier_matches", r.inlier_matches},
+                      {"mean_reprojection_error_px", r.mapper.mean_reproj_error},
+                      {"mean_track_length", r.mapper.mean_track_length},
+                      {"global_bundle_adjustments", r.mapper.global_bas},
+                      {"seconds",
+                       {{"features", r.features_s},
+                        {"matching", r.matching_s},
+                        {"geometry", r.geometry_s},
+                        {"mapping", r.mapping_s},
+                        {"total", r.features_s + r.matching_s + r.geometry_s + r.mapping_s}}}};
+  return j.dump(2);
 }
 
 }  // namespace px::sfm

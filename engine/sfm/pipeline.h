@@ -7,9 +7,11 @@
 //   mapping    incremental mapping and bundle adjustment from the database
 //   output     OUT/sparse/0/{cameras,images,points3D}.bin (COLMAP), OUT/transforms.json
 //              (splat/nerf train read it), OUT/sparse.ply (points), OUT/report.json
+//              (counts, errors, seconds per stage, the images left out)
 // A Ctrl-C keeps what the database holds: rerunning the command continues.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "sfm/image_set.h"
 #include "sfm/mapper.h"
@@ -45,9 +47,13 @@ struct PipelineReport {
   int images = 0, cameras = 0, pairs = 0, verified_pairs = 0;
   uint64_t features = 0, matches = 0, inlier_matches = 0;
   MapperReport mapper;
+  std::vector<std::string> unregistered;  // image names left out of the model
   double features_s = 0, matching_s = 0, geometry_s = 0, mapping_s = 0;
 };
 
 PipelineReport run_pipeline(const PipelineOptions& opt);
+
+// The report as JSON (OUT/report.json, and `sfm run --json`).
+std::string report_json(const PipelineReport& r);
 
 }  // namespace px::sfm

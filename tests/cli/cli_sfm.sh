@@ -21,7 +21,8 @@ if [ ! -d "$D" ]; then echo "SKIP: $D absent"; exit 77; fi
 "$P" -q sfm run --images "$D/images" --out "$T/m" --single-camera --max-image-size 512 --deterministic \
   --json > "$T/run.json" || fail "sfm run"
 [ "$(num "$T/run.json" "['registered']")" -eq 8 ] || fail "registered: $(cat "$T/run.json")"
-for f in sparse/0/cameras.bin sparse/0/images.bin sparse/0/points3D.bin transforms.json sparse.ply sparse.png \
+for f in sparse/0/cameras.bin sparse/0/images.bin sparse/0/points3D.bin sparse/0/images.txt transforms.json \
+         sparse.ply sparse.png report.json \
          database.db; do
   [ -s "$T/m/$f" ] || fail "missing $f"
 done

@@ -294,36 +294,28 @@ class Mapper {
     rec_.points.erase(pid);
   }
 
-  // Drops observations beyond max_reproj_error and points left with fewer
-  // than two observations or too narrow a baseline; returns how many points went.
-  int filter(const std::set<int64_t>& pids) {
-    int removed = 0;
+  // Drops observations beyond max_reproj_error, and points left with fewer
+  // than two observations or too narrow a baseline.
+  void filter(const std::set<int64_t>& pids) {
     for (int64_t pid : pids) {
       auto it = rec_.points.find(pid);
       if (it == rec_.points.end()) continue;
       Point3D& p = it->second;
-      std::vector<TrackElement> keep;
+      std::vector<TrackElement> keep, drop;
+      std::vector<const Image*> ims;
       for (const TrackElement& e : p.track) {
         const Image& im = rec_.images.at(e.image_id);
-        if (reprojection_error(rec_, im, p.xyz, e.point2D_idx) <= opt_.max_reproj_error) keep.push_back(e);
-        else rec_.images.at(e.image_id).point3D_ids[e.point2D_idx] = kNoPoint;
+        bool ok = reprojection_error(rec_, im, p.xyz, e.point2D_idx) <= opt_.max_reproj_error;
+        (ok ? keep : drop).push_back(e);
+        if (ok) ims.push_back(&im);
       }
-      if (keep.empty()) {
-        int64_t t = tracks_.track_of(p.track.front().image_id, p.track.front().point2D_idx);
-        if (t >= 0) point_of_[size_t(t)] = kNoPoint;
-        rec_.points.erase(it);
-        ++removed;
-        continue;
-      }
-      p.track = keep;
-      std::vector<const Image*> ims;
-      for (const TrackElement& e : keep) ims.push_back(&rec_.images.at(e.image_id));
       if (keep.size() < 2 || max_angle(ims, p.xyz) < opt_.min_tri_angle * kDeg) {
         delete_point(pid);
-        ++removed;
+        continue;
       }
+      for (const TrackElement& e : drop) rec_.images.at(e.image_id).point3D_ids[e.point2D_idx] = kNoPoint;
+      p.track = std::move(keep);
     }
-    return removed;
   }
 
   std::set<int64_t> points_of(const std::set<uint32_t>& images) const {

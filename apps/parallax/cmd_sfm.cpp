@@ -147,16 +147,42 @@ struct BenchArgs {
   int max_image_size = 1600, max_features = 8192;
 };
 
-// Ours and COLMAP (when `colmap` is on PATH) on Strecha scenes, same image
-// size and feature cap: stage times and pose errors against the ground truth.
+// A bench scene: a folder holding images/ and its truth, either Strecha's
+// gt_dense_cameras/ or a transforms.json (NeRF datasets such as fox). A name
+// that is not a folder is looked up under --data.
+fs::path scene_dir(const BenchArgs& b, const std::string& scene) {
+  fs::path dir = fs::is_directory(scene) ? fs::path(scene) : fs::path(b.data) / scene;
+  if (!fs::is_directory(dir / "images")) throw Error(dir.string() + ": no images/ folder");
+  return dir;
+}
+
+std::map<std::string, sfm::TruePose> scene_truth(const fs::path& dir) {
+  if (fs::is_directory(dir / "gt_dense_cameras"))
+    return sfm::read_strecha_cameras((dir / "gt_dense_cameras").string());
+  if (fs::is_regular_file(dir / "transforms.json"))
+    return sfm::read_transforms_truth((dir / "transforms.json").string());
+  throw Error(dir.string() + ": no truth (gt_dense_cameras/ or transforms.json)");
+}
+
+json model_json(const sfm::Reconstruction& m) {
+  sfm::MapperReport s;
+  sfm::summarize(m, s);
+  return {{"registered", s.registered},
+          {"points", s.points},
+          {"mean_reprojection_error_px", s.mean_reproj_error},
+          {"mean_track_length", s.mean_track_length}};
+}
+
+// Ours and COLMAP (when `colmap` is on PATH) on each scene, same image size
+// and feature cap: stage times, model statistics and pose errors against the truth.
 void run_bench(const BenchArgs& b) {
   json all = json::array();
   bool peer = std::system("command -v colmap > /dev/null 2>&1") == 0;
   if (!peer) log::info("bench sfm: colmap not found on PATH: measuring ours only");
-  for (const std::string& scene : b.scenes) {
-    fs::path dir = fs::path(b.data) / scene;
-    if (!fs::is_directory(dir / "images")) throw Error(dir.string() + ": no images/ folder");
-    auto truth = sfm::read_strecha_cameras((dir / "gt_dense_cameras").string());
+  for (const std::string& scene_arg : b.scenes) {
+    const fs::path dir = scene_dir(b, scene_arg);
+    const std::string scene = dir.filename().string();
+    const auto truth = scene_truth(dir);
     json row = {{"scene", scene}, {"images", truth.size()}, {"max_image_size", b.max_image_size}};
 
     sfm::PipelineOptions p;
@@ -190,8 +216,7 @@ void run_bench(const BenchArgs& b) {
       if (rc == 0) {
         // COLMAP may split the scene into several models; the first is its largest.
         sfm::Reconstruction m = sfm::read_model(out + "/sparse/0");
-        peer_j["registered"] = m.images.size();
-        peer_j["points"] = m.points.size();
+        peer_j.update(model_json(m));
         peer_j["errors"] = errors_json(sfm::compare_poses(m, truth));
       } else {
         peer_j["failed"] = true;
@@ -202,11 +227,14 @@ void run_bench(const BenchArgs& b) {
     auto line = [&](const char* who, const json& j) {
       if (!j.contains("errors")) return std::printf("%-14s %-8s failed\n", scene.c_str(), who), void();
       const json& e = j["errors"];
-      std::printf("%-14s %-8s %2d/%-2d reg  rot med %.3f max %.3f deg  centre med %.4f max %.4f m  %7.1f s\n",
-                  scene.c_str(), who, e["registered"].get<int>(), e["truth_images"].get<int>(),
-                  e["rotation_median_deg"].get<double>(), e["rotation_max_deg"].get<double>(),
-                  e["center_median"].get<double>(), e["center_max"].get<double>(),
-                  j["seconds"]["total"].get<double>());
+      std::printf(
+          "%-14s %-8s %2d/%-2d reg  %6d pts  %.2f px  track %.1f  rot med %.3f max %.3f deg  centre med %.4f "
+          "max %.4f  %7.1f s\n",
+          scene.c_str(), who, e["registered"].get<int>(), e["truth_images"].get<int>(),
+          j["points"].get<int>(), j["mean_reprojection_error_px"].get<double>(),
+          j["mean_track_length"].get<double>(), e["rotation_median_deg"].get<double>(),
+          e["rotation_max_deg"].get<double>(), e["center_median"].get<double>(),
+          e["center_max"].get<double>(), j["seconds"]["total"].get<double>());
     };
     line("parallax", row["parallax"]);
     if (row.contains("colmap")) line("colmap", row["colmap"]);
@@ -220,10 +248,12 @@ void add_sfm(Families& f) {
   {
     auto b = std::make_shared<BenchArgs>();
     auto* c = f.bench.add_subcommand(
-        "sfm", "SfM on Strecha scenes against the ground truth, and COLMAP's CPU pipeline");
+        "sfm", "SfM against the ground truth (Strecha, transforms.json scenes), and COLMAP's CPU pipeline");
     c->add_option("--data", b->data, "Folder of Strecha scenes (default: ../shared/data/sfm/strecha)");
     c->add_option("--out", b->out, "Scratch folder for both pipelines' outputs (default bench-sfm)");
-    c->add_option("--scenes", b->scenes, "Scene folders (default fountain-P11 Herz-Jesus-P8)");
+    c->add_option("--scenes", b->scenes,
+                  "Scene folders holding images/ and gt_dense_cameras/ or transforms.json; names are under "
+                  "--data (default fountain-P11 Herz-Jesus-P8)");
     c->add_option("--max-image-size", b->max_image_size, "Longer image side for both (default 1600)");
     c->add_option("--max-features", b->max_features, "Feature cap for both (default 8192)");
     c->callback([b] { run_bench(*b); });

@@ -49,6 +49,10 @@ struct MapperReport {
   double mean_reproj_error = 0, mean_track_length = 0;
 };
 
+// Registered images, points, and the means over points of their reprojection
+// error and track length (COLMAP's model statistics).
+void summarize(const Reconstruction& rec, MapperReport& rep);
+
 // `rec` holds the cameras and the images (points2D filled, none registered);
 // pairs are the verified matches (their inliers). On return the images that
 // could be registered are, with the triangulated points. `progress` (may be

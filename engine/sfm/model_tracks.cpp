@@ -105,8 +105,9 @@ std::vector<int64_t> TrackedModel::point_ids() const {
   return ids;
 }
 
-void TrackedModel::summarize(MapperReport& rep) const {
-  rep.registered = registered();
+void summarize(const Reconstruction& rec, MapperReport& rep) {
+  rep.registered = 0;
+  for (auto& [id, im] : rec.images) rep.registered += im.registered;
   rep.points = int(rec.points.size());
   double err = 0, len = 0;
   for (auto& [id, p] : rec.points) {
@@ -115,5 +116,7 @@ void TrackedModel::summarize(MapperReport& rep) const {
   }
   if (rep.points) rep.mean_reproj_error = err / rep.points, rep.mean_track_length = len / rep.points;
 }
+
+void TrackedModel::summarize(MapperReport& rep) const { sfm::summarize(rec, rep); }
 
 }  // namespace px::sfm

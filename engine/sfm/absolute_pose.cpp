@@ -20,8 +20,12 @@ struct P3PEstimator {
     for (size_t i : s) bearings.push_back(xn[i].homogeneous());
     out = p3p(bearings, select(world, s));
   }
+  // Local optimisation: EPnP on all the inliers (a fresh estimate, not tied to
+  // the sample, as COLMAP's LO step), then LM; LM alone where EPnP cannot (planar points).
   bool refine(const std::vector<size_t>& inliers, Model& pose) const {
-    pose = refine_absolute_pose(pose, select(xn, inliers), select(world, inliers));
+    const std::vector<Vec2> x = select(xn, inliers);
+    const std::vector<Vec3> X = select(world, inliers);
+    pose = refine_absolute_pose(epnp(x, X).value_or(pose), x, X);
     return true;
   }
   double residual2(size_t i, const Model& pose) const {

@@ -1,6 +1,6 @@
 #pragma once
 // Absolute pose of a calibrated camera from 2D-3D correspondences: Lambda Twist
-// P3P in LO-RANSAC (LO: Levenberg-Marquardt on the inliers), then a final
+// P3P in LO-RANSAC (LO: EPnP and Levenberg-Marquardt on the inliers), then a final
 // refinement on the inliers, as COLMAP's EstimateAbsolutePose + RefineAbsolutePose.
 // The threshold is in pixels, applied in normalised coordinates as
 // max_error / mean focal length; points behind the camera are outliers.

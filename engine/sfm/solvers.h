@@ -74,6 +74,13 @@ bool check_triangulation(const Vec3& X, std::span<const Mat34> poses, double min
 // here). Up to 4 solutions; none for collinear points.
 std::vector<Pose> p3p(std::span<const Vec3> bearings, std::span<const Vec3> world);
 
+// EPnP (Lepetit, Moreno-Noguer & Fua 2009): the world-to-camera pose from
+// n >= 4 points in normalised coordinates, linear in n. Four control points
+// (centroid and principal axes), the best of the paper's three null-space
+// approximations after Gauss-Newton on the betas. nullopt for coplanar or
+// collinear points.
+std::optional<Pose> epnp(std::span<const Vec2> xn, std::span<const Vec3> world);
+
 // Levenberg-Marquardt on the squared reprojection error in normalised
 // coordinates, rotation updated by angle-axis. Needs >= 3 points.
 Pose refine_absolute_pose(const Pose& init, std::span<const Vec2> xn, std::span<const Vec3> world,

@@ -253,6 +253,41 @@ TEST_CASE("sfm P3P recovers the pose from exact data; collinear points fail") {
   CHECK(p3p(line, line).empty());
 }
 
+TEST_CASE("sfm EPnP: exact without noise, bounded with noise, planar and too few points fail") {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::normal_distribution<double> noise(0, 1.0 / 1000);  // 1 px at f = 1000
+  for (int trial = 0; trial < 30; ++trial) {
+    const Pose truth =
+        make_pose(Vec3(u(rng), u(rng), u(rng)), 60 * u(rng), Vec3(u(rng), u(rng), -3 + u(rng)));
+    const size_t n = size_t(4 + trial * 3);
+    std::vector<Vec3> world;
+    std::vector<Vec2> exact, noisy;
+    for (size_t i = 0; i < n; ++i) {
+      const Vec3 Xc(2 * u(rng), 2 * u(rng), 6 + 2 * u(rng));
+      world.push_back(truth.q.conjugate() * (Xc - truth.t));
+      exact.push_back(Xc.hnormalized());
+      noisy.push_back(exact.back() + Vec2(noise(rng), noise(rng)));
+    }
+    INFO("trial " << trial << ", " << n << " points");
+    const auto e = epnp(exact, world);
+    REQUIRE(e);
+    CHECK(rotation_error_deg(e->R(), truth.R()) < 1e-6);
+    CHECK((e->t - truth.t).norm() < 1e-6);
+    if (n >= 20) {
+      const auto p = epnp(noisy, world);
+      REQUIRE(p);
+      CHECK(rotation_error_deg(p->R(), truth.R()) < 1.0);
+      CHECK((p->center() - truth.center()).norm() < 0.05 * truth.center().norm() + 0.05);
+    }
+  }
+  std::vector<Vec3> plane;
+  std::vector<Vec2> x;
+  for (int i = 0; i < 10; ++i) plane.emplace_back(i % 3, i / 3, 5), x.push_back(plane.back().hnormalized());
+  CHECK_FALSE(epnp(x, plane));
+  CHECK_FALSE(epnp(std::span(x).first(3), std::span(plane).first(3)));
+}
+
 TEST_CASE("sfm LM refinements converge to the true absolute and relative poses") {
   std::mt19937 rng(9);
   const Camera cam = test_camera();

@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <iterator>
 #include <string>
+#include <system_error>
+#include <vector>
 
 namespace px::test {
 
@@ -18,10 +20,21 @@ inline std::string data_dir() {
 }
 inline std::string data(const std::string& rel) { return data_dir() + "/" + rel; }
 
-// A fresh scratch folder under the system temp dir, removed by the caller or the OS.
+// A fresh scratch folder under the system temp dir, removed when the test
+// process exits (kept when PX_KEEP_SCRATCH is set, to look at after a failure).
 inline std::filesystem::path scratch(const std::string& name) {
+  struct Registry {
+    std::vector<std::filesystem::path> dirs;
+    ~Registry() {
+      if (std::getenv("PX_KEEP_SCRATCH")) return;
+      std::error_code ec;
+      for (const auto& d : dirs) std::filesystem::remove_all(d, ec);
+    }
+  };
+  static Registry registry;
   auto p = std::filesystem::temp_directory_path() / ("px-test-" + name + "-" + std::to_string(::getpid()));
   std::filesystem::create_directories(p);
+  registry.dirs.push_back(p);
   return p;
 }
 

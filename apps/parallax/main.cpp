@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <exception>
 #include <string>
+#include <vector>
 
 #include "commands.h"
 #include "core/error.h"
@@ -10,13 +11,16 @@
 #include "gpu/context.h"
 
 int main(int argc, char** argv) {
-  CLI::App app{"Parallax: GPU-compute 3D reconstruction on Vulkan"};
+  // Named, so usage lines say `parallax` and not the binary's path.
+  CLI::App app{"Parallax: GPU-compute 3D reconstruction on Vulkan", "parallax"};
   app.set_version_flag("--version", std::string("parallax ") + PX_VERSION);
   app.require_subcommand(1);
   px::cli::Globals g;
   app.add_option("--device", g.device, "GPU by name substring or index (also $PX_DEVICE)");
   app.add_flag("-q,--quiet", g.quiet, "No progress or info on stderr");
   app.add_flag("-v,--verbose", g.verbose, "Debug logging");
+  // Commands inherit this: the global flags are accepted after the command too.
+  app.fallthrough();
   app.parse_complete_callback([&] {
     if (g.quiet) px::log::set_level(px::log::Level::warn);
     if (g.verbose) px::log::set_level(px::log::Level::debug);
@@ -38,21 +42,48 @@ int main(int argc, char** argv) {
   px::cli::add_nerf(f);
   px::cli::add_sfm(f);
   px::cli::add_sfm_bench(f);
+  // `parallax help sfm run`: the help of any command, on stdout.
+  std::vector<std::string> help_path;
+  CLI::App* help = app.add_subcommand("help", "The help of a command: parallax help FAMILY [COMMAND]");
+  help->add_option("command", help_path, "A command, e.g. sfm run");
+  help->callback([&] {
+    const CLI::App* at = &app;
+    std::string parents;  // help() appends the command's own name to these
+    for (const std::string& name : help_path) {
+      const auto subs = at->get_subcommands([&](const CLI::App* s) { return s->get_name() == name; });
+      if (subs.empty()) throw px::Error("help: unknown command '" + name + "'");
+      parents += (parents.empty() ? "" : " ") + at->get_name();
+      at = subs[0];
+    }
+    std::printf("%s", at->help(parents).c_str());
+  });
   // Usage errors are one line, as data errors: "parallax: nerf train: --steps: ... (see --help)".
   app.failure_message([](const CLI::App* a, const CLI::Error& e) {
-    std::string where = "parallax:", what = e.what();
+    std::string where = "parallax:", what = e.what(), parents;
     const CLI::App* last = a;
     for (auto subs = a->get_subcommands(); !subs.empty(); subs = subs[0]->get_subcommands()) {
+      parents += (parents.empty() ? "" : " ") + last->get_name();
       last = subs[0];
       where += " " + last->get_name();
     }
-    // A mistyped command is left over where a subcommand was required: name it.
-    const auto left = last->remaining();
+    // With fallthrough, what no command took is left over at the top.
+    const auto left = a->remaining(true);
     const auto verbs = last->get_subcommands([](const CLI::App*) { return true; });
-    if (!left.empty() && !verbs.empty() && e.get_name() == "RequiredError") {
-      what = "unknown command '" + left[0] + "' (one of:";
-      for (const CLI::App* v : verbs) what += " " + v->get_name();
-      what += ")";
+    if (e.get_name() == "RequiredError") {
+      if (left.empty() && !verbs.empty()) return last->help(parents);  // a family alone: its commands
+      if (!left.empty() && !verbs.empty() && left[0].rfind("-", 0) != 0) {
+        // A mistyped command is left over where a command was required: name it.
+        what = "unknown command '" + left[0] + "' (one of:";
+        for (const CLI::App* v : verbs) what += " " + v->get_name();
+        what += ")";
+      } else {
+        // A mistyped flag is the error to report, not the required flag it hid.
+        for (const std::string& arg : left)
+          if (arg.rfind("-", 0) == 0) {
+            what = "unknown option " + arg;
+            break;
+          }
+      }
     }
     return where + (where.back() == ':' ? " " : ": ") + what + " (see --help)\n";
   });

@@ -68,7 +68,8 @@ std::optional<Pose> epnp(std::span<const Vec2> xn, std::span<const Vec3> world) 
   if (!(ev[0] > 1e-10 * ev[2])) return std::nullopt;
   std::array<Vec3, 4> cw;
   cw[0] = c0;
-  for (int i = 0; i < 3; ++i) cw[size_t(i + 1)] = c0 + std::sqrt(ev[2 - i] / double(n)) * pca.eigenvectors().col(2 - i);
+  for (int i = 0; i < 3; ++i)
+    cw[size_t(i + 1)] = c0 + std::sqrt(ev[2 - i] / double(n)) * pca.eigenvectors().col(2 - i);
   Mat3 B;
   for (int i = 0; i < 3; ++i) B.col(i) = cw[size_t(i + 1)] - c0;
   const Mat3 Binv = B.inverse();
@@ -96,7 +97,8 @@ std::optional<Pose> epnp(std::span<const Vec2> xn, std::span<const Vec3> world) 
   for (int k = 0; k < 6; ++k) {
     const auto [a, b] = kPairs[size_t(k)];
     std::array<Vec3, 4> d;
-    for (int i = 0; i < 4; ++i) d[size_t(i)] = v[size_t(i)].segment<3>(3 * a) - v[size_t(i)].segment<3>(3 * b);
+    for (int i = 0; i < 4; ++i)
+      d[size_t(i)] = v[size_t(i)].segment<3>(3 * a) - v[size_t(i)].segment<3>(3 * b);
     L.row(k) << d[0].dot(d[0]), 2 * d[0].dot(d[1]), d[1].dot(d[1]), 2 * d[0].dot(d[2]), 2 * d[1].dot(d[2]),
         d[2].dot(d[2]), 2 * d[0].dot(d[3]), 2 * d[1].dot(d[3]), 2 * d[2].dot(d[3]), d[3].dot(d[3]);
     rho[k] = (cw[size_t(a)] - cw[size_t(b)]).squaredNorm();
@@ -146,7 +148,8 @@ std::optional<Pose> epnp(std::span<const Vec2> xn, std::span<const Vec3> world) 
     A << L.col(0), L.col(1), L.col(3), L.col(6);
     const Vec4 s = A.colPivHouseholderQr().solve(rho);  // b11 b12 b13 b14
     const double b1 = std::sqrt(std::abs(s[0]));
-    starts[0] = s[0] < 0 ? Vec4(b1, -s[1] / b1, -s[2] / b1, -s[3] / b1) : Vec4(b1, s[1] / b1, s[2] / b1, s[3] / b1);
+    starts[0] =
+        s[0] < 0 ? Vec4(b1, -s[1] / b1, -s[2] / b1, -s[3] / b1) : Vec4(b1, s[1] / b1, s[2] / b1, s[3] / b1);
   }
   {
     Eigen::Matrix<double, 6, 3> A;

@@ -26,6 +26,7 @@ find_package(TinyGLTF REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tinyxml2 REQUIRED)
+find_package(ZLIB REQUIRED)
 
 include(PxShaders)
 add_compile_options(-Wall -Wextra)

@@ -8,7 +8,7 @@ PKGS=(
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers
   libglm-dev libeigen3-dev libtinygltf-dev libopenexr-dev libstb-dev catch2
   libcli11-dev nlohmann-json3-dev libnanoflann-dev liblzf-dev libtinyxml2-dev
-  libceres-dev libexiv2-dev libsqlite3-dev libavformat-dev libavcodec-dev libswscale-dev libavutil-dev
+  libceres-dev libexiv2-dev libsqlite3-dev libavformat-dev libavcodec-dev libswscale-dev libavutil-dev zlib1g-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -56,17 +56,23 @@ std::vector<double> numbers(const std::string& s, size_t n, const char* option) 
   return v;
 }
 
-void write_cloud(const std::string& path, const io::PointCloud& pc, const std::string& encoding) {
+// Returns the number of points written (LAS drops non-finite ones).
+size_t write_cloud(const std::string& path, const io::PointCloud& pc, const std::string& encoding) {
   std::string fmt = io::points_format_of(path);
   if (encoding.empty()) return io::write_points(path, pc);
+  auto done = [&](auto&& write) {
+    write();
+    return pc.size();
+  };
   if (fmt == "ply") {
-    if (encoding == "ascii") return io::write_ply(path, pc, io::PlyFormat::ascii);
-    if (encoding == "binary") return io::write_ply(path, pc, io::PlyFormat::binary_le);
-    if (encoding == "binary_be") return io::write_ply(path, pc, io::PlyFormat::binary_be);
+    if (encoding == "ascii") return done([&] { io::write_ply(path, pc, io::PlyFormat::ascii); });
+    if (encoding == "binary") return done([&] { io::write_ply(path, pc, io::PlyFormat::binary_le); });
+    if (encoding == "binary_be") return done([&] { io::write_ply(path, pc, io::PlyFormat::binary_be); });
   } else if (fmt == "pcd") {
-    if (encoding == "ascii") return io::write_pcd(path, pc, io::PcdFormat::ascii);
-    if (encoding == "binary") return io::write_pcd(path, pc, io::PcdFormat::binary);
-    if (encoding == "compressed") return io::write_pcd(path, pc, io::PcdFormat::binary_compressed);
+    if (encoding == "ascii") return done([&] { io::write_pcd(path, pc, io::PcdFormat::ascii); });
+    if (encoding == "binary") return done([&] { io::write_pcd(path, pc, io::PcdFormat::binary); });
+    if (encoding == "compressed")
+      return done([&] { io::write_pcd(path, pc, io::PcdFormat::binary_compressed); });
   }
   throw Error("invalid option --encoding: '" + encoding + "' does not apply to ." + fmt +
               " (ply: ascii|binary|binary_be, pcd: ascii|binary|compressed)");
@@ -154,8 +160,58 @@ void add_convert(CLI::App& pts) {
   cmd->add_option("--encoding", o->encoding, "ply: ascii|binary|binary_be; pcd: ascii|binary|compressed");
   cmd->callback([o] {
     io::PointCloud pc = io::read_points(o->in);
+    const size_t n = write_cloud(o->out, pc, o->encoding);
+    log::info("wrote %zu points to %s", n, o->out.c_str());
+  });
+}
+
+void add_transform(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("transform", "Apply a 4x4 transform to a cloud (normals turn with it)");
+  struct O {
+    std::string in, out, matrix, encoding;
+    bool inverse = false;
+  };
+  auto o = std::make_shared<O>();
+  cmd->add_option("IN", o->in, "Input cloud")->required();
+  cmd->add_option("OUT", o->out, "Output cloud")->required();
+  cmd->add_option("--matrix", o->matrix,
+                  "File with 16 numbers, row-major, p' = T p (what points register --out writes)")
+      ->required();
+  cmd->add_flag("--inverse", o->inverse, "Apply the inverse of the matrix");
+  cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
+  cmd->callback([o] {
+    Eigen::Matrix4d T = points::read_matrix4(o->matrix);
+    io::PointCloud pc = io::read_points(o->in);
+    if (o->inverse) {
+      if (!(std::abs(T.topLeftCorner<3, 3>().determinant()) > 1e-12))
+        fail(o->matrix, "the 3x3 part is singular: no inverse");
+      T = T.inverse().eval();
+    }
+    pc = points::transformed(pc, T, o->matrix);
     write_cloud(o->out, pc, o->encoding);
-    log::info("wrote %zu points to %s", pc.size(), o->out.c_str());
+    log::info("transformed %zu points -> %s", pc.size(), o->out.c_str());
+  });
+}
+
+void add_merge(CLI::App& pts) {
+  auto* cmd = pts.add_subcommand("merge", "Concatenate clouds (any formats) into one");
+  struct O {
+    std::vector<std::string> in;
+    std::string out, encoding;
+  };
+  auto o = std::make_shared<O>();
+  cmd->add_option("IN", o->in, "Input clouds (two or more)")->required()->expected(2, -1);
+  cmd->add_option("--out", o->out, "Output cloud")->required();
+  cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
+  cmd->callback([o] {
+    io::points_format_of(o->out);  // a bad extension fails before reading
+    std::vector<io::PointCloud> clouds;
+    for (const auto& f : o->in) clouds.push_back(io::read_points(f));
+    std::vector<std::string> dropped;
+    io::PointCloud pc = points::merge(clouds, &dropped);
+    for (const auto& d : dropped) log::warn("points merge: %s: not in every input; dropped", d.c_str());
+    write_cloud(o->out, pc, o->encoding);
+    log::info("merged %zu clouds, %zu points -> %s", clouds.size(), pc.size(), o->out.c_str());
   });
 }
 
@@ -429,7 +485,8 @@ void add_keypoints(CLI::App& pts) {
 }
 
 void add_fuse(CLI::App& pts) {
-  auto* cmd = pts.add_subcommand("fuse", "TSDF-fuse posed depth maps and extract a coloured mesh (PLY)");
+  auto* cmd =
+      pts.add_subcommand("fuse", "TSDF-fuse posed depth maps and extract a coloured mesh (PLY, OBJ, GLB)");
   struct O {
     points::FuseOptions f;
     std::string out, backend = "cpu";
@@ -444,13 +501,12 @@ void add_fuse(CLI::App& pts) {
   cmd->add_option("--trunc", o->f.tsdf.trunc, "Truncation distance (default 4 voxels)");
   cmd->add_option("--max-depth", o->f.tsdf.max_depth, "Ignore depth beyond this (default 10)");
   cmd->add_option("--depth-scale", o->f.depth_scale, "Multiply stored depth by this to get scene units");
-  cmd->add_option("--out", o->out, "Output mesh (.ply)")->required();
+  cmd->add_option("--out", o->out, "Output mesh: .ply, .obj or .glb")->required();
   // Not --device: that global option picks the Vulkan device.
   cmd->add_option("--backend", o->backend,
                   "Where integration runs: cpu | gpu (default cpu, the faster on the test machine)");
   cmd->callback([o] {
-    if (io::points_format_of(o->out) != "ply")
-      throw Error("invalid option --out: meshes are written as .ply");
+    io::mesh_format_of(o->out);  // a bad extension fails before the work
     o->f.backend = points::tsdf_backend(o->backend);
     std::unique_ptr<Progress> bar;
     const points::FuseResult r = points::fuse_depth_maps(
@@ -463,8 +519,8 @@ void add_fuse(CLI::App& pts) {
     log::info("fuse (%s): %zu frames in %.0f ms, extraction %.0f ms", o->backend.c_str(), r.frames,
               r.integrate_ms, r.extract_ms);
     if (r.mesh.triangles.empty())
-      log::warn("fuse: the volume has no surface (check poses, depth scale and --max-depth)");
-    io::write_ply(o->out, r.mesh);
+      fail(o->out, "faces: the fused volume has no surface (check poses, --depth-scale and --max-depth)");
+    io::write_mesh(o->out, r.mesh);
     log::info("mesh: %zu vertices, %zu triangles -> %s", r.mesh.size(), r.mesh.triangles.size(),
               o->out.c_str());
   });
@@ -511,7 +567,7 @@ void demo_points(const std::filesystem::path& out) {
   io::PointCloud truth, views[2];
   for (size_t i = 0; i < cams.views.size(); ++i) {
     const io::CameraView& v = cams.views[i];
-    const std::string base = (std::filesystem::path(cams.root) / v.name).string();
+    const std::string base = (std::filesystem::path(cams.root) / v.name).replace_extension().string();
     ImageF depth = io::read_image_f(base + "_depth.exr"), color = io::read_image_f(base + ".png");
     const io::Intrinsics& k = cams.of(v);
     vol.integrate(depth, &color, points::Intrinsics{k.fx, k.fy, k.cx - 0.5, k.cy - 0.5}, v.c2w);
@@ -607,6 +663,8 @@ void add_points(Families& fam) {
   pts->require_subcommand(1);
   add_info(*pts);
   add_convert(*pts);
+  add_transform(*pts);
+  add_merge(*pts);
   add_filter(*pts);
   add_normals(*pts);
   add_register(*pts);

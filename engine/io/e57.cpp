@@ -326,6 +326,7 @@ PointCloud read_e57(const std::string& path) {
 
 void write_e57(const std::string& path, const PointCloud& pc) {
   pc.validate(path);
+  detail::warn_las_records_dropped(path, pc, "E57");
   size_t n = pc.size();
   bool col = pc.has_colors(), in = pc.has_intensity();
   std::vector<int> width = {8, 8, 8};  // bytes per record per stream; colours are 8-bit integers

@@ -343,6 +343,7 @@ PointCloud read_pcd(const std::string& path) {
 
 void write_pcd(const std::string& path, const PointCloud& pc, PcdFormat fmt) {
   pc.validate(path);
+  detail::warn_las_records_dropped(path, pc, "PCD");
   std::vector<Field> f = {{"x", 4, 'F', 1}, {"y", 4, 'F', 1}, {"z", 4, 'F', 1}};
   if (pc.has_colors()) f.push_back({"rgb", 4, 'U', 1});
   if (pc.has_normals())

@@ -275,6 +275,7 @@ PointCloud read_ply(const std::string& path) {
 
 void write_ply(const std::string& path, const PointCloud& pc, PlyFormat fmt) {
   pc.validate(path);
+  detail::warn_las_records_dropped(path, pc, "PLY");
   std::string h = "ply\nformat ";
   h += fmt == PlyFormat::ascii       ? "ascii"
        : fmt == PlyFormat::binary_le ? "binary_little_endian"

@@ -63,6 +63,8 @@ PointCloud PointCloud::select(const std::vector<size_t>& idx) const {
   }
   o.width = uint32_t(o.size());
   o.height = 1;
+  o.las_records = las_records;
+  o.las_global_encoding = las_global_encoding;
   return o;
 }
 
@@ -118,6 +120,15 @@ double attribute(const PointCloud& pc, const std::string& n, size_t i) {
 }
 
 namespace detail {
+void warn_las_records_dropped(const std::string& path, const PointCloud& pc, const char* format) {
+  if (pc.las_records.empty()) return;
+  bool crs = false;
+  for (auto& r : pc.las_records)
+    crs |= r.user_id == "LASF_Projection" || (r.user_id == "liblas" && r.record_id == 2112);
+  log::warn("%s: %s has no place for LAS records: dropped %zu VLR/EVLRs%s", path.c_str(), format,
+            pc.las_records.size(), crs ? ", including the coordinate system" : "");
+}
+
 void save_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
@@ -143,13 +154,14 @@ PointCloud read_points(const std::string& path) {
   return read_e57(path);
 }
 
-void write_points(const std::string& path, const PointCloud& pc) {
+size_t write_points(const std::string& path, const PointCloud& pc) {
   pc.validate(path);
   std::string f = points_format_of(path);
-  if (f == "ply") return write_ply(path, pc);
-  if (f == "pcd") return write_pcd(path, pc);
   if (f == "las") return write_las(path, pc);
-  write_e57(path, pc);
+  if (f == "ply") write_ply(path, pc);
+  else if (f == "pcd") write_pcd(path, pc);
+  else write_e57(path, pc);
+  return pc.size();
 }
 
 }  // namespace px::io

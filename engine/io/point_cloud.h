@@ -18,6 +18,16 @@ struct ScalarField {
   std::vector<double> values;  // one per point
 };
 
+// A LAS variable-length record (VLR, or EVLR after the points) kept as read
+// so that LAS to LAS keeps the coordinate system (GeoTIFF keys, WKT) and the
+// rest of the file's metadata.
+struct LasRecord {
+  std::string user_id, description;
+  uint16_t record_id = 0;
+  bool extended = false;  // an EVLR
+  std::vector<uint8_t> data;
+};
+
 struct PointCloud {
   std::vector<Eigen::Vector3d> positions;
   std::vector<Eigen::Vector3f> colors;   // empty or one per point, RGB in [0,1]
@@ -29,6 +39,11 @@ struct PointCloud {
   // Organised clouds (PCD WIDTH x HEIGHT, E57 grids) keep their grid:
   // point (col, row) is at index row * width + col. height == 1: unorganised.
   uint32_t width = 0, height = 1;
+  // Metadata of a LAS source: its VLRs/EVLRs (without the extra-bytes
+  // descriptors, which the writer regenerates) and its global encoding
+  // (-1: not from LAS). Kept by select(); only write_las stores it.
+  std::vector<LasRecord> las_records;
+  int las_global_encoding = -1;
 
   size_t size() const { return positions.size(); }
   bool empty() const { return positions.empty(); }

@@ -38,7 +38,9 @@ struct LasInfo {
 PointCloud read_las(const std::string& path, LasInfo* info = nullptr);
 // LAS 1.4 point format 6 (7 with colour); scale 1 mm unless given; scalar
 // fields without a LAS slot are stored as double extra bytes.
-void write_las(const std::string& path, const PointCloud& pc, double scale = 0.001);
+// Non-finite points are dropped (with their count on stderr); returns the
+// number of points written.
+size_t write_las(const std::string& path, const PointCloud& pc, double scale = 0.001);
 
 // All scans of the file are concatenated after applying their poses.
 PointCloud read_e57(const std::string& path);
@@ -47,7 +49,23 @@ void write_e57(const std::string& path, const PointCloud& pc);
 
 // By extension: .ply .pcd .las .e57 (case-insensitive).
 PointCloud read_points(const std::string& path);
-void write_points(const std::string& path, const PointCloud& pc);
+// Returns the number of points written (LAS drops non-finite ones).
+size_t write_points(const std::string& path, const PointCloud& pc);
 std::string points_format_of(const std::string& path);  // "ply", ... or throws
+
+// Meshes (a cloud with triangles; colours and normals when present) by
+// extension: .ply (write_ply), .obj (Wavefront: `v x y z [r g b]`, `vn`,
+// `f a//a ...`, 1-based), .glb (binary glTF 2.0 through tinygltf: POSITION,
+// NORMAL, COLOR_0 as normalised RGBA8, uint32 indices; turned to glTF's +Y
+// up, positions relative to the bounds centre held in the node's
+// translation). A cloud without faces or with a non-finite vertex is refused.
+void write_mesh(const std::string& path, const PointCloud& mesh);
+std::string mesh_format_of(const std::string& path);  // "ply", "obj", "glb" or throws
+
+namespace detail {
+// Writers of formats without a place for LAS records (the coordinate system)
+// say on stderr what they drop.
+void warn_las_records_dropped(const std::string& path, const PointCloud& pc, const char* format);
+}  // namespace detail
 
 }  // namespace px::io

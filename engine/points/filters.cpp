@@ -1,5 +1,7 @@
 #include "points/filters.h"
 
+#include <Eigen/LU>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -40,6 +42,8 @@ PointCloud voxel_downsample(const PointCloud& pc, double voxel) {
   check_option(voxel > 0 && std::isfinite(voxel), "voxel", "must be a positive size");
   auto [lo, hi] = pc.bounds();
   PointCloud out;
+  out.las_records = pc.las_records;
+  out.las_global_encoding = pc.las_global_encoding;
   if (!lo.allFinite()) return out;
   Eigen::Vector3d origin = lo - Eigen::Vector3d::Constant(voxel * 0.5);
   Eigen::Vector3d ext = ((hi - origin) / voxel).array().floor() + 1;
@@ -238,6 +242,84 @@ PointCloud radius_outlier_removal(const PointCloud& pc, double r, int min_points
   });
   return keep_if(
       fin, [&](size_t i) { return ok[i] != 0; }, kept);
+}
+
+PointCloud transformed(const PointCloud& pc, const Eigen::Matrix4d& T, const std::string& where) {
+  if (!T.allFinite() || T.row(3) != Eigen::RowVector4d(0, 0, 0, 1))
+    fail(where, "expected an affine 4x4 transform (finite, last row 0 0 0 1)");
+  const Eigen::Matrix3d A = T.topLeftCorner<3, 3>();
+  if (!(std::abs(A.determinant()) > 1e-12)) fail(where, "the 3x3 part is singular");
+  const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+  PointCloud o = pc;
+  for (auto& p : o.positions) p = A * p + t;
+  const Eigen::Matrix3f N = A.inverse().transpose().cast<float>();
+  for (auto& n : o.normals) {
+    const Eigen::Vector3f m = N * n;
+    if (m.norm() > 0) n = m.normalized();
+  }
+  return o;
+}
+
+PointCloud merge(const std::vector<PointCloud>& clouds, std::vector<std::string>* dropped) {
+  PointCloud o;
+  if (clouds.empty()) return o;
+  bool col = true, nrm = true, inten = true, las = true;
+  for (const auto& c : clouds) {
+    col &= c.has_colors() || c.empty();
+    nrm &= c.has_normals() || c.empty();
+    inten &= c.has_intensity() || c.empty();
+    las &= c.las_records.size() == clouds[0].las_records.size() &&
+           c.las_global_encoding == clouds[0].las_global_encoding;
+    if (las)
+      for (size_t i = 0; i < c.las_records.size(); ++i) {
+        const auto &a = c.las_records[i], &b = clouds[0].las_records[i];
+        las &= a.user_id == b.user_id && a.record_id == b.record_id && a.data == b.data;
+      }
+  }
+  std::vector<std::string> names;
+  for (const auto& f : clouds[0].fields) {
+    bool all = true;
+    for (const auto& c : clouds) all &= c.field(f.name) != nullptr;
+    if (all) names.push_back(f.name);
+  }
+  std::vector<std::string> lost;
+  bool any_col = false, any_nrm = false, any_inten = false, any_las = false;
+  for (const auto& c : clouds) {
+    any_col |= c.has_colors(), any_nrm |= c.has_normals(), any_inten |= c.has_intensity();
+    any_las |= !c.las_records.empty();
+    for (const auto& f : c.fields)
+      if (std::find(names.begin(), names.end(), f.name) == names.end()) lost.push_back("field " + f.name);
+  }
+  if (!col && any_col) lost.push_back("colors");
+  if (!nrm && any_nrm) lost.push_back("normals");
+  if (!inten && any_inten) lost.push_back("intensity");
+  if (!las && any_las) lost.push_back("LAS records (the inputs' differ)");
+  std::sort(lost.begin(), lost.end());
+  lost.erase(std::unique(lost.begin(), lost.end()), lost.end());
+  if (dropped) *dropped = lost;
+  for (const auto& n : names) o.fields.push_back({n, {}});
+  for (const auto& c : clouds) {
+    const uint32_t base = uint32_t(o.size());
+    o.positions.insert(o.positions.end(), c.positions.begin(), c.positions.end());
+    if (col) o.colors.insert(o.colors.end(), c.colors.begin(), c.colors.end());
+    if (nrm) o.normals.insert(o.normals.end(), c.normals.begin(), c.normals.end());
+    if (inten) o.intensity.insert(o.intensity.end(), c.intensity.begin(), c.intensity.end());
+    for (auto& f : o.fields) {
+      const auto& v = c.field(f.name)->values;
+      f.values.insert(f.values.end(), v.begin(), v.end());
+    }
+    for (const auto& t : c.triangles) o.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+  }
+  if (o.size() > 0xffffffffu) fail("merge", "more than 2^32 points");
+  if (!col) o.colors.clear();
+  if (!nrm) o.normals.clear();
+  if (!inten) o.intensity.clear();
+  if (las) {
+    o.las_records = clouds[0].las_records;
+    o.las_global_encoding = clouds[0].las_global_encoding;
+  }
+  o.width = uint32_t(o.size());
+  return o;
 }
 
 }  // namespace px::points

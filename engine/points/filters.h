@@ -50,4 +50,16 @@ PointCloud statistical_outlier_removal(const PointCloud& pc, int k, double std_r
 PointCloud radius_outlier_removal(const PointCloud& pc, double r, int min_points,
                                   std::vector<size_t>* kept = nullptr);
 
+// p' = R p + t for the 4x4 T = [R t; 0 1] (rows 4 must be 0 0 0 1): normals
+// turn by the inverse transpose of R (renormalised), every other attribute,
+// the grid and the faces are kept. Throws px::Error naming `where` for a
+// singular or projective T.
+PointCloud transformed(const PointCloud& pc, const Eigen::Matrix4d& T, const std::string& where = "--matrix");
+
+// The clouds one after another (faces re-indexed, unorganised). Colours,
+// normals, intensity and scalar fields are kept when every input has them;
+// the names of those dropped go to `dropped` ("normals", "field gps_time").
+// LAS records are kept when every input carries the same ones.
+PointCloud merge(const std::vector<PointCloud>& clouds, std::vector<std::string>* dropped = nullptr);
+
 }  // namespace px::points

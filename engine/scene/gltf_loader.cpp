@@ -1,6 +1,7 @@
-// The one TU with TINYGLTF_IMPLEMENTATION. stb_image itself is implemented in
-// engine/io/image_io.cpp, so tinygltf's own stb use is disabled and images are
-// decoded here through a callback that calls the already-linked stbi API.
+// tinygltf's implementation lives in engine/io/mesh_io.cpp (the GLB writer),
+// built without its own stb: stb_image is implemented in
+// engine/io/image_io.cpp, and images are decoded here through a callback that
+// calls the already-linked stbi API.
 #include "scene/gltf_loader.h"
 
 #include <Eigen/Geometry>
@@ -13,7 +14,6 @@
 #include "core/error.h"
 #include "core/fs.h"
 
-#define TINYGLTF_IMPLEMENTATION
 #define TINYGLTF_NO_STB_IMAGE
 #define TINYGLTF_NO_STB_IMAGE_WRITE
 #define TINYGLTF_NO_EXTERNAL_IMAGE

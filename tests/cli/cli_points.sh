@@ -67,7 +67,37 @@ for dev in ("cpu", "gpu"):
     n[dev] = j["triangles"]
 assert abs(n["cpu"] - n["gpu"]) <= 0.01 * n["cpu"], n
 PY
+# The same mesh as OBJ and binary glTF.
+"$P" -q points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --voxel 0.02 --out "$T/mesh.glb" || fail "fuse glb"
+[ "$(head -c 4 "$T/mesh.glb")" = "glTF" ] || fail "fuse: not a GLB"
+"$P" -q points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --voxel 0.02 --out "$T/mesh.obj" || fail "fuse obj"
+grep -q "^f [0-9]*//[0-9]* " "$T/mesh.obj" || fail "fuse: OBJ without faces and normals"
+bad "unknown mesh extension" points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --out "$T/m.stl"
+# transform then merge: the moved copy and the original side by side; a projective matrix is refused.
+printf '1 0 0 0.5\n0 1 0 0\n0 0 1 0\n0 0 0 1\n' > "$T/shift.txt"
+"$P" -q points transform "$D/pcl/bun0.pcd" "$T/moved.ply" --matrix "$T/shift.txt" || fail transform
+"$P" -q points merge "$D/pcl/bun0.pcd" "$T/moved.ply" --out "$T/both.ply" || fail merge
+python3 - "$P" "$T" <<'PY' || fail "transform/merge result"
+import json, subprocess, sys
+info = lambda f: json.loads(subprocess.check_output([sys.argv[1], "points", "info", f"{sys.argv[2]}/{f}", "--json"]))
+a, m, b = info("a.ply"), info("moved.ply"), info("both.ply")
+assert abs(m["bounds"]["min"][0] - a["bounds"]["min"][0] - 0.5) < 1e-6, (a, m)
+assert b["points"] == 2 * a["points"] and abs(b["bounds"]["max"][0] - m["bounds"]["max"][0]) < 1e-6, b
+PY
+"$P" -q points transform "$T/moved.ply" "$T/back.ply" --matrix "$T/shift.txt" --inverse || fail "transform --inverse"
+printf '1 0 0 0\n0 1 0 0\n0 0 1 0\n1 0 0 1\n' > "$T/proj.txt"
+bad "affine" points transform "$T/a.ply" "$T/p.ply" --matrix "$T/proj.txt"
+[ ! -e "$T/p.ply" ] || fail "a refused transform left an output"
 bad "--backend" points fuse --depth "$T/tt/train/r_*_depth.exr" --cameras "$T/tt/transforms_train.json" --backend tpu --out "$T/m.ply"
 bad "--color matches" points fuse --depth "$T/tt/train/r_*_depth.exr" --color "$T/tt/train/r_000.png" --cameras "$T/tt/transforms_train.json" --out "$T/m.ply"
 [ ! -e "$T/m.ply" ] || fail "bad fuse left an output"
+# LAS: the organised mug's 97,920 NaN points are dropped with a count, not stored at the offset;
+# autzen's 4 VLRs (GeoTIFF keys, WKT) survive LAS to LAS, and going to PLY says it drops them.
+"$P" points convert "$D/pcl/table_scene_mug_stereo_textured.pcd" "$T/mug.las" 2> "$T/mug.err" || fail "mug to las"
+grep -q "dropped 97920 of 307200" "$T/mug.err" || fail "mug drop count: $(cat "$T/mug.err")"
+"$P" points info "$T/mug.las" --json | grep -q '"points": 209280' || fail "mug las count"
+"$P" -q points convert "$D/las/autzen.las" "$T/autzen.las" || fail "autzen to las"
+"$P" points info "$T/autzen.las" --json | grep -q '"vlrs": 4' || fail "autzen VLRs lost"
+"$P" points convert "$T/autzen.las" "$T/autzen.ply" 2> "$T/autzen.err" || fail "autzen to ply"
+grep -q "including the coordinate system" "$T/autzen.err" || fail "no CRS warning: $(cat "$T/autzen.err")"
 echo "points CLI: ok"

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -153,6 +154,55 @@ TEST_CASE("LAS round-trips georeferenced coordinates to the scale", "[io][las]")
   REQUIRE(q.field("number_of_returns")->values[5] == 2);
   REQUIRE(q.field("amplitude")->values[7] == 0.25);
   check_truncations(p, 53);
+}
+
+TEST_CASE("LAS drops non-finite points instead of storing them at the offset", "[io][las]") {
+  auto dir = test::scratch("las-nan");
+  PointCloud pc = sample(40, true);
+  pc.normals.clear();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (size_t i = 0; i < pc.size(); i += 4) pc.positions[i] = {nan, nan, nan};
+  pc.positions[1].z() = std::numeric_limits<double>::infinity();
+  pc.width = 8, pc.height = 5;  // organised, as a PCD with holes
+  auto p = (dir / "a.las").string();
+  io::write_las(p, pc);
+  PointCloud q = io::read_las(p);
+  REQUIRE(q.size() == 40 - 10 - 1);
+  auto [lo, hi] = q.bounds();
+  auto [plo, phi] = pc.bounds();
+  REQUIRE((lo - plo).cwiseAbs().maxCoeff() < 1e-3);
+  REQUIRE((hi - phi).cwiseAbs().maxCoeff() < 1e-3);
+  REQUIRE((q.positions[0] - pc.positions[2]).norm() < 1e-3);
+  REQUIRE(q.intensity[0] == pc.intensity[2]);
+}
+
+TEST_CASE("LAS to LAS keeps VLRs, EVLRs and the global encoding", "[io][las]") {
+  auto dir = test::scratch("las-vlr");
+  PointCloud pc = sample(10, true);
+  pc.normals.clear();
+  pc.add_field("amplitude").values.assign(pc.size(), 0.5);  // its extra-bytes VLR sits beside them
+  pc.las_global_encoding = 0x1;                             // GeoTIFF CRS, adjusted GPS time
+  pc.las_records.push_back({"LASF_Projection", "GeoKeyDirectoryTag", 34735, false, {1, 0, 1, 0, 2, 0, 3, 4}});
+  pc.las_records.push_back({"LASF_Projection", "OGC WKT", 2112, true, std::vector<uint8_t>(70000, 'w')});
+  auto p = (dir / "a.las").string();
+  io::write_las(p, pc);
+  io::LasInfo info;
+  PointCloud q = io::read_las(p, &info);
+  REQUIRE(info.vlr_count == 2);  // GeoKey + extra bytes
+  REQUIRE(info.evlr_count == 1);
+  REQUIRE(q.las_global_encoding == 0x1);
+  REQUIRE(q.las_records.size() == 2);
+  REQUIRE(q.las_records[0].user_id == "LASF_Projection");
+  REQUIRE(q.las_records[0].record_id == 34735);
+  REQUIRE(q.las_records[0].description == "GeoKeyDirectoryTag");
+  REQUIRE(q.las_records[0].data == pc.las_records[0].data);
+  REQUIRE(q.las_records[1].extended);
+  REQUIRE(q.las_records[1].data.size() == 70000);
+  REQUIRE(q.field("amplitude")->values[3] == 0.5);
+  // Records survive the filters' select(); a cloud not from LAS gets the WKT bit.
+  REQUIRE(q.select({0, 1}).las_records.size() == 2);
+  io::write_las(p, sample(3, false));
+  REQUIRE(io::read_las(p).las_global_encoding == 0x10);
 }
 
 TEST_CASE("E57 round-trips cartesian doubles with colour and intensity", "[io][e57]") {

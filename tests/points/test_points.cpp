@@ -294,3 +294,40 @@ TEST_CASE("ISS keypoints are separated by the non-max radius", "[points][feature
     for (size_t b = a + 1; b < k.size(); ++b)
       REQUIRE((pc.positions[k[a]] - pc.positions[k[b]]).norm() >= 0.3);
 }
+
+TEST_CASE("transformed moves points and turns normals; merge keeps what every input has", "[points]") {
+  io::PointCloud a;
+  a.positions = {{1, 0, 0}, {0, 2, 0}};
+  a.normals = {{1, 0, 0}, {0, 1, 0}};
+  a.colors = {{1, 0, 0}, {0, 1, 0}};
+  a.add_field("gps_time").values = {5, 6};
+  a.width = 2;
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T.topLeftCorner<3, 3>() = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix() * 2.0;
+  T.topRightCorner<3, 1>() = Eigen::Vector3d(10, 0, 0);
+  io::PointCloud b = points::transformed(a, T);
+  CHECK((b.positions[0] - Eigen::Vector3d(10, 2, 0)).norm() < 1e-12);
+  CHECK((b.positions[1] - Eigen::Vector3d(6, 0, 0)).norm() < 1e-12);
+  CHECK((b.normals[0] - Eigen::Vector3f(0, 1, 0)).norm() < 1e-6);  // unit again despite the scale
+  CHECK(b.field("gps_time")->values[1] == 6);
+  Eigen::Matrix4d P = T;
+  P(3, 0) = 1;
+  CHECK_THROWS_WITH(points::transformed(a, P, "t.txt"),
+                    Catch::Contains("t.txt") && Catch::Contains("affine"));
+  io::PointCloud c;
+  c.positions = {{0, 0, 1}};
+  c.colors = {{0, 0, 1}};
+  c.add_field("intensity_raw").values = {3};
+  c.width = 1;
+  c.triangles = {{0, 0, 0}};
+  a.triangles = {{0, 1, 1}};
+  std::vector<std::string> dropped;
+  io::PointCloud m = points::merge({a, c}, &dropped);
+  REQUIRE(m.size() == 3);
+  CHECK(m.has_colors());
+  CHECK(!m.has_normals());
+  CHECK(m.fields.empty());
+  CHECK(m.triangles.size() == 2);
+  CHECK(m.triangles[1] == std::array<uint32_t, 3>{2, 2, 2});
+  CHECK(dropped == std::vector<std::string>{"field gps_time", "field intensity_raw", "normals"});
+}

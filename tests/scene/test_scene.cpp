@@ -11,8 +11,10 @@
 #include "gpu/context.h"
 #include "io/cameras.h"
 #include "io/image_io.h"
+#include "io/points_io.h"
 #include "scene/dataset.h"
 #include "scene/distortion.h"
+#include "scene/gltf_loader.h"
 #include "scene/renderer.h"
 #include "scene/scene.h"
 #include "test_util.h"
@@ -581,4 +583,35 @@ TEST_CASE("camera rigs: orbit, hemisphere, path and stereo poses", "[scene]") {
   CHECK((st[0].topLeftCorner<3, 3>() - st[1].topLeftCorner<3, 3>()).norm() == 0);
   Eigen::Vector3d in_left = (st[0].inverse() * st[1].col(3)).head<3>();
   CHECK((in_left - Eigen::Vector3d(0.15, 0, 0)).norm() < 1e-12);
+}
+
+TEST_CASE("meshes written as GLB and OBJ read back with positions, normals and faces", "[scene][gltf]") {
+  auto dir = test::scratch("mesh-export");
+  io::PointCloud m;
+  // A tetrahedron far from the origin, as georeferenced meshes are.
+  const Eigen::Vector3d o(512345.0, 4123456.0, 100.0);
+  for (Eigen::Vector3d p : {Eigen::Vector3d(0, 0, 0), {1, 0, 0}, {0, 1, 0}, {0, 0, 1}}) {
+    m.positions.push_back(o + p);
+    m.normals.push_back((p - Eigen::Vector3d::Constant(0.25)).normalized().cast<float>());
+    m.colors.push_back(p.cast<float>());
+  }
+  m.triangles = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
+  io::write_mesh((dir / "t.glb").string(), m);
+  scene::GltfMesh g = scene::load_gltf((dir / "t.glb").string());  // turns glTF's +Y up back to +Z up
+  REQUIRE(g.vertices.size() == 4);
+  REQUIRE(g.indices.size() == 12);
+  for (size_t i = 0; i < 4; ++i) {
+    // The loader's positions are float (0.5 m steps out here); the file keeps the offset as a double.
+    CHECK((g.vertices[i].p.cast<double>() - m.positions[i]).norm() < 0.5);
+    CHECK((g.vertices[i].n - m.normals[i]).norm() < 1e-5);
+  }
+  io::write_mesh((dir / "t.obj").string(), m);
+  std::ifstream f(dir / "t.obj");
+  std::string text((std::istreambuf_iterator<char>(f)), {});
+  CHECK(text.find("v 512345 4123456 100 0 0 0\n") != std::string::npos);
+  CHECK(text.find("f 1//1 3//3 2//2\n") != std::string::npos);
+  m.triangles.clear();
+  CHECK_THROWS_WITH(io::write_mesh((dir / "none.glb").string(), m), Catch::Contains("no triangles"));
+  CHECK(!fs::exists(dir / "none.glb"));
+  fs::remove_all(dir);
 }

@@ -129,7 +129,19 @@ void run_match(const MatchOpts& m) {
   if (L.im.channels() != R.im.channels() || L.bits != R.bits)
     throw Error(m.right + ": channels or bit depth differ from the left image");
   std::optional<stereo::Calib> calib;
-  if (!m.calib.empty()) calib = stereo::read_calibration(m.calib);
+  if (!m.calib.empty()) {
+    calib = stereo::read_calibration(m.calib);
+    // Depth is positive where (d + doffs) has the baseline's sign: say when no searched disparity does.
+    double lo = o.min_disp + calib->doffs, hi = o.max_disp - 1 + calib->doffs;
+    if (calib->baseline > 0 ? hi <= 0 : lo >= 0)
+      log::warn(
+          "%s: %s baseline: depth needs disparities %s %.1f, but --min-disp %d .. --max-disp %d searches "
+          "none; %s",
+          m.calib.c_str(), calib->baseline > 0 ? "positive" : "negative (right camera left of the left one)",
+          calib->baseline > 0 ? ">" : "<", 0.0 - calib->doffs + 0.0, o.min_disp, o.max_disp,
+          calib->baseline > 0 ? "raise --max-disp"
+                              : "search e.g. --min-disp -128 --max-disp 1, or swap the images");
+  }
   stereo::Matcher matcher(gpu::default_context());
   stereo::Result r = matcher.match(L.im, R.im, L.bits, o);
   size_t pts = stereo::write_outputs(m.out, r, o, L.colour, calib ? &*calib : nullptr);
@@ -361,16 +373,13 @@ stereo::Calib calib_from_json(const std::string& path) {
   stereo::Calib o;
   o.cam0 = {f, 0, r.P1(0, 2), 0, r.P1(1, 1), r.P1(1, 2), 0, 0, 1};
   o.cam1 = {f, 0, r.P2(0, 2), 0, r.P2(1, 1), r.P2(1, 2), 0, 0, 1};
-  o.baseline = std::abs(r.P2(0, 3) / f);  // P2(0,3) = f * Tx, Tx = -baseline
+  // P2(0,3) = f * Tx; the signed baseline -Tx is negative when the right
+  // camera lies left of the left one, where disparities are negative too.
+  o.baseline = -r.P2(0, 3) / f;
   o.doffs = r.P2(0, 2) - r.P1(0, 2);
   o.width = r.width;
   o.height = r.height;
-  if (!(o.baseline > 0)) fail(path, "rect.P2: zero baseline");
-  if (r.P2(0, 3) > 0)
-    log::warn(
-        "%s: the calibration's right camera lies left of its left camera (Tx > 0): disparities "
-        "x_left - x_right are negative for this pair; pass the images swapped",
-        path.c_str());
+  if (!(o.baseline != 0) || !std::isfinite(o.baseline)) fail(path, "rect.P2: zero baseline");
   return o;
 }
 

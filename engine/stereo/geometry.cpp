@@ -102,8 +102,8 @@ ImageF disparity_to_depth(const ImageF& disp, double f, double baseline, double 
   ImageF z(disp.width(), disp.height(), 1);
   for (int y = 0; y < disp.height(); ++y)
     for (int x = 0; x < disp.width(); ++x) {
-      double d = disp.at(x, y) + doffs;
-      z.at(x, y) = std::isnan(d) || d <= 0 ? kNaN : float(f * baseline / d);
+      double d = disp.at(x, y) + doffs, zz = f * baseline / d;
+      z.at(x, y) = std::isfinite(zz) && zz > 0 ? float(zz) : kNaN;
     }
   return z;
 }
@@ -114,7 +114,7 @@ ImageF reproject(const ImageF& disp, const std::array<double, 16>& Q) {
     for (int x = 0; x < disp.width(); ++x) {
       double d = disp.at(x, y), v[4];
       for (int r = 0; r < 4; ++r) v[r] = Q[r * 4] * x + Q[r * 4 + 1] * y + Q[r * 4 + 2] * d + Q[r * 4 + 3];
-      bool ok = !std::isnan(d) && v[3] != 0;
+      bool ok = !std::isnan(d) && v[3] > 0;
       for (int c = 0; c < 3; ++c) out.at(x, y, c) = ok ? float(v[c] / v[3]) : kNaN;
     }
   return out;

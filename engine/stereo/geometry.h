@@ -13,7 +13,10 @@ namespace px::stereo {
 // A rectified pair (Middlebury calib.txt fields). doffs = cx1 - cx0.
 struct Calib {
   std::array<double, 9> cam0{}, cam1{};  // row-major 3x3 intrinsics
-  double doffs = 0, baseline = 0;        // baseline in the file's units (mm for Middlebury)
+  // baseline in the file's units (mm for Middlebury), signed: -Tx of the
+  // rectified right camera, negative for a rig whose right camera sits left
+  // of the left one (its disparities d + doffs are negative, and so is B).
+  double doffs = 0, baseline = 0;
   int width = 0, height = 0, ndisp = 0;
   double f() const { return cam0[0]; }
   double cx() const { return cam0[2]; }
@@ -30,9 +33,11 @@ using JsonCalibReader = std::function<Calib(const std::string& path)>;
 void set_json_calib_reader(JsonCalibReader reader);
 Calib read_calibration(const std::string& path);
 
-// Z = f B / (d + doffs); NaN where the disparity is NaN or d + doffs <= 0.
+// Z = f B / (d + doffs) with B signed (see Calib); NaN where the disparity is
+// NaN or Z is not positive (at infinity or behind the camera).
 ImageF disparity_to_depth(const ImageF& disp, double f, double baseline, double doffs);
-// XYZ per pixel (3 channels), NaN where invalid or W == 0.
+// XYZ per pixel (3 channels), NaN where invalid or W <= 0 (for a Q of
+// stereoRectify's form, W > 0 exactly when Z > 0: in front of the camera).
 ImageF reproject(const ImageF& disp, const std::array<double, 16>& Q);
 // Binary little-endian PLY: float x y z, uchar red green blue; points with a
 // NaN coordinate are dropped. `colour` (1 or 3 channels, 8-bit) may be empty.

@@ -37,7 +37,6 @@ int Options::p2_value() const {
 void Options::check() const {
   check_option(max_disp > min_disp, "--max-disp",
                strf("must be greater than --min-disp (%d), got %d", min_disp, max_disp));
-  check_option(max_disp > 0, "--max-disp", strf("must be > 0, got %d", max_disp));
   check_option(ndisp() <= 1024, "--max-disp", "at most 1024 disparities");
   check_option(paths == 4 || paths == 8 || paths == 16, "--paths", strf("must be 4, 8 or 16, got %d", paths));
   bool cw = (census_w == 5 && census_h == 5) || (census_w == 7 && census_h == 7) ||
@@ -427,7 +426,7 @@ void speckle_filter(ImageF& disp, int min_size, float max_diff) {
   }
 }
 
-void fill_invalid(ImageF& disp) {
+void fill_invalid(ImageF& disp, bool far_is_high) {
   const int W = disp.width(), H = disp.height();
   ImageF out = disp;
   parallel_for(
@@ -443,7 +442,7 @@ void fill_invalid(ImageF& disp) {
           int a = x;
           while (x < W && std::isnan(disp.at(x, y))) ++x;
           float l = a > 0 ? disp.at(a - 1, y) : kNaN, r = x < W ? disp.at(x, y) : kNaN;
-          float v = std::isnan(l) ? r : std::isnan(r) ? l : std::min(l, r);
+          float v = std::isnan(l) ? r : std::isnan(r) ? l : far_is_high ? std::max(l, r) : std::min(l, r);
           for (int i = a; i < x; ++i) out.at(i, y) = v;
         }
       },
@@ -470,7 +469,7 @@ void post_process(Result& r, const Image<int32_t>& disp_r, const Options& o) {
     }
   }
   r.invalid_before_fill = r.disparity.pixels() ? double(bad) / r.disparity.pixels() : 0;
-  if (o.fill) fill_invalid(r.disparity);
+  if (o.fill) fill_invalid(r.disparity, -o.min_disp > o.max_disp - 1);
 }
 
 }  // namespace px::stereo

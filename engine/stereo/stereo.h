@@ -122,9 +122,10 @@ void median_filter(ImageF& disp, int k);
 // Connected components (4-neighbours differing by <= max_diff) smaller than
 // min_size become invalid (OpenCV filterSpeckles semantics).
 void speckle_filter(ImageF& disp, int min_size, float max_diff);
-// Fills invalid pixels along the row with the smaller (background) of the
-// nearest valid disparities left and right; then columns for rows with none.
-void fill_invalid(ImageF& disp);
+// Fills invalid pixels along the row with the background (the smaller; with
+// far_is_high, for a negative search range, the larger) of the nearest valid
+// disparities left and right; then columns for rows with none.
+void fill_invalid(ImageF& disp, bool far_is_high = false);
 void post_process(Result& r, const Image<int32_t>& disp_r, const Options& o);
 
 // ---- CPU reference (tests): the same costs and recurrences, plain loops ----

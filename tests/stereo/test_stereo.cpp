@@ -286,6 +286,40 @@ TEST_CASE("Calibration, depth, Q reprojection and PLY", "[stereo]") {
   std::filesystem::remove_all(dir);
 }
 
+TEST_CASE("A negative-disparity rig gives positive depth and points in front", "[stereo]") {
+  // The right camera left of the left one (calib stereo's T.x > 0): x_right = x_left + 8.
+  auto& ctx = gpu::default_context();
+  ImageU16 L, R;
+  ImageF gt;
+  plane_pair(96, 48, -8.0f, 0.0f, 0.0f, L, R, gt);
+  Options o;
+  o.min_disp = -24;
+  o.max_disp = 0;  // the range -24..-1: once refused ("must be > 0")
+  o.speckle_size = 0;
+  Result r = Matcher(ctx).match(L, R, 8, o);
+  size_t near = 0;
+  for (size_t i = 0; i < r.disparity.pixels(); ++i) near += std::fabs(r.disparity.data()[i] + 8) < 0.5f;
+  CHECK(near > 0.9 * r.disparity.pixels());
+  Calib c;
+  c.cam0 = c.cam1 = {200, 0, 48, 0, 200, 24, 0, 0, 1};
+  c.baseline = -0.1;  // -Tx
+  ImageF z = disparity_to_depth(r.disparity, c.f(), c.baseline, c.doffs);
+  ImageF xyz = reproject(r.disparity, c.Q());
+  size_t good = 0;
+  for (int y = 0; y < z.height(); ++y)
+    for (int x = 0; x < z.width(); ++x)
+      if (std::fabs(r.disparity.at(x, y) + 8) < 0.5f) {
+        float want = float(200 * 0.1 / -r.disparity.at(x, y));
+        good += z.at(x, y) == Approx(want).epsilon(1e-5) && xyz.at(x, y, 2) == Approx(want).epsilon(1e-4) &&
+                xyz.at(x, y, 0) == Approx((x - 48) * want / 200).margin(1e-4);
+      }
+  CHECK(good == near);
+  // A disparity on the wrong side of zero is behind the camera: NaN in both outputs.
+  ImageF d(1, 1, 1, 5.0f);
+  CHECK(std::isnan(disparity_to_depth(d, c.f(), c.baseline, c.doffs).at(0, 0)));
+  CHECK(std::isnan(reproject(d, c.Q()).at(0, 0, 2)));
+}
+
 TEST_CASE("Stereo demo stage on a synthetic pair", "[stereo]") {
   auto& ctx = gpu::default_context();
   ImageU16 L, R;

@@ -17,6 +17,7 @@
 #include "geometry/orbit.h"
 #include "gpu/context.h"
 #include "io/image_io.h"
+#include "io/points_io.h"
 #include "learn/metrics.h"
 #include "nerf/dataset.h"
 #include "nerf/gpu_field.h"
@@ -51,6 +52,7 @@ struct TrainArgs {
   int infer_prefix = TrainOptions{}.infer_prefix;
   float ema = 0.95f, aabb_scale = 0;
   bool eval = false, huber = false, json = false, log2_given = false, fp16_grid = false;
+  BackgroundArg bg;    // of the scores: training composites over random backgrounds
   TrainingArgs train;  // --eval-at, --checkpoint-every, --resume, --deterministic
 };
 
@@ -66,17 +68,28 @@ std::string view_name(const Dataset& d, size_t i) {
   return stem.empty() ? strf("%03zu", i) : stem;
 }
 
-// One view over white, or with `alpha` as straight RGBA (rendered over black).
-ImageF render_view(GpuField& f, const NerfCamera& cam, bool alpha, ImageF* depth = nullptr) {
-  if (!alpha) return f.render(cam, {1, 1, 1}, depth);
+// Training composites every step over a random background, so the model
+// renders over any; white is the NeRF-synthetic convention.
+constexpr const char* kNerfBackground = "white; training uses random backgrounds, so any works";
+
+std::string nerf_background(const BackgroundArg& b, bool alpha) {
+  const std::string asked = b.chosen();
+  if (alpha) check_option(asked.empty(), "--alpha", "has no background: drop --bg/--white-bg");
+  return alpha ? "none (straight RGBA)" : asked.empty() ? "white" : asked;
+}
+
+// One view over `bg`, or with `alpha` as straight RGBA (rendered over black).
+ImageF render_view(GpuField& f, const NerfCamera& cam, bool alpha, const std::string& bg,
+                   ImageF* depth = nullptr) {
+  if (!alpha) return f.render(cam, background_rgb(bg), depth);
   ImageF a;
   const ImageF c = f.render(cam, {0, 0, 0}, depth, &a);
   return straight_rgba(c, a);
 }
 
-// Renders the first n views of `v` over white and scores them; PNGs go to `png_dir` when given.
-EvalScore evaluate(GpuField& f, const Dataset& v, size_t n, const fs::path& png_dir) {
-  const std::array<float, 3> bg = {1, 1, 1};
+// Renders the first n views of `v` over `bg` and scores them; PNGs go to `png_dir` when given.
+EvalScore evaluate(GpuField& f, const Dataset& v, size_t n, const fs::path& png_dir,
+                   const std::array<float, 3>& bg) {
   EvalScore e;
   if (!png_dir.empty()) fs::create_directories(png_dir);
   for (size_t i = 0; i < n; ++i) {
@@ -127,6 +140,8 @@ void train(const TrainArgs& a) {
     move_to(v, start.world_to_grid);
   }
   const size_t n_eval = std::min<size_t>(v.cameras.size(), size_t(a.eval_images));
+  const std::string bg_name = nerf_background(a.bg, false);
+  const std::array<float, 3> bg = background_rgb(bg_name);
   TrainOptions o;
   o.target_samples = a.target;
   o.deterministic = a.train.deterministic;
@@ -180,7 +195,7 @@ void train(const TrainArgs& a) {
     if (!final_one &&
         std::find(a.train.eval_at.begin(), a.train.eval_at.end(), i + 1) != a.train.eval_at.end()) {
       Timer et;
-      EvalScore e = evaluate(f, v, n_eval, {});
+      EvalScore e = evaluate(f, v, n_eval, {}, bg);
       eval_s += et.seconds();
       const double train_s = t.seconds() - eval_s;
       record(i + 1, e, train_s);
@@ -214,8 +229,9 @@ void train(const TrainArgs& a) {
   j["ema_decay"] = a.ema;
   j["fp16_grid"] = a.fp16_grid;
   j["infer_prefix"] = a.infer_prefix;
+  if (scoring) j["eval_background"] = bg_name;
   if (a.eval) {
-    EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split);
+    EvalScore e = evaluate(f, v, n_eval, fs::path(a.out) / split, bg);
     if (std::find(a.train.eval_at.begin(), a.train.eval_at.end(), a.steps) != a.train.eval_at.end())
       record(a.steps, e, wall);
     j["eval_split"] = split;
@@ -223,8 +239,8 @@ void train(const TrainArgs& a) {
     j["eval_psnr"] = e.psnr;
     j["eval_ssim"] = e.ssim;
     j["eval_psnr_per_image"] = e.per_image;
-    log::info("eval: %zu %s images, mean PSNR %.2f dB, SSIM %.4f (white background)", n_eval, split.c_str(),
-              e.psnr, e.ssim);
+    log::info("eval: %zu %s images, mean PSNR %.2f dB, SSIM %.4f (%s background)", n_eval, split.c_str(),
+              e.psnr, e.ssim, bg_name.c_str());
   }
   if (!evals.empty()) j["evaluations"] = evals;
   write_json(fs::path(a.out) / "metrics.json", j);
@@ -266,6 +282,7 @@ void add_nerf(Families& fam) {
                  "With --eval or --eval-at: how many val images (default 10)");
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
+  add_background_option(*tr, ta->bg, "white, for --eval and --eval-at; training uses random backgrounds");
   tr->add_flag("--fp16-grid", ta->fp16_grid,
                "Training reads the hash grid from an fp16 copy (fp32 master weights)");
   tr->add_option(
@@ -285,6 +302,7 @@ void add_nerf(Families& fam) {
     std::string model, cameras, out, split;
     int width = 0, height = 0;
     bool depth = false, alpha = false;
+    BackgroundArg bg;
   };
   auto ra = std::make_shared<RenderArgs>();
   auto* rd = nerf->add_subcommand("render",
@@ -298,9 +316,12 @@ void add_nerf(Families& fam) {
   rd->add_option("--out", ra->out, "Output folder for PNGs")->required();
   rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_option("--height", ra->height, "Height (default: the camera's)")->check(CLI::Range(1, 16384));
-  rd->add_flag("--depth", ra->depth, "Also write depth/NAME.exr (world units along the ray)");
-  rd->add_flag("--alpha", ra->alpha, "RGBA PNGs: alpha = opacity, no background (default: over white)");
+  rd->add_flag("--depth", ra->depth,
+               "Also write depth/NAME.exr: camera-space z in world units (what points fuse reads)");
+  rd->add_flag("--alpha", ra->alpha, "RGBA PNGs: alpha = opacity, no background");
+  add_background_option(*rd, ra->bg, kNerfBackground);
   rd->callback([ra] {
+    const std::string bg = nerf_background(ra->bg, ra->alpha);
     Model m = Model::load(ra->model);
     Dataset d = load_cameras(ra->cameras, ra->split, ra->width, ra->height);
     move_to(d, m.world_to_grid);
@@ -310,17 +331,18 @@ void add_nerf(Families& fam) {
     Progress prog("nerf render", d.cameras.size(), "image");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
       ImageF depth;
-      const ImageF im = render_view(f, d.cameras[i], ra->alpha, ra->depth ? &depth : nullptr);
+      const ImageF im = render_view(f, d.cameras[i], ra->alpha, bg, ra->depth ? &depth : nullptr);
       const std::string name = view_name(d, i);
       io::write_png((fs::path(ra->out) / (name + ".png")).string(), to_u8(im));
       if (ra->depth) {
-        for (size_t k = 0; k < depth.size(); ++k) depth.data()[k] /= m.world_to_grid.s;
+        ray_depth_to_camera_z(depth, d.cameras[i], m.world_to_grid.s);
         io::write_exr((fs::path(ra->out) / "depth" / (name + ".exr")).string(), depth);
       }
       prog.update(i + 1);
     }
     prog.finish();
-    std::printf("rendered %zu images into %s\n", d.cameras.size(), ra->out.c_str());
+    std::printf("rendered %zu images into %s (background %s)\n", d.cameras.size(), ra->out.c_str(),
+                bg.c_str());
   });
 
   struct OrbitArgs {
@@ -328,6 +350,7 @@ void add_nerf(Families& fam) {
     int frames = 60, width = 400, height = 400;
     float radius = 0, elevation = 30, fov = 40;
     bool alpha = false;
+    BackgroundArg bg;
   };
   auto oa = std::make_shared<OrbitArgs>();
   auto* orb = nerf->add_subcommand("orbit", "Render a turntable path around a trained model");
@@ -342,8 +365,10 @@ void add_nerf(Families& fam) {
   orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")
       ->check(CLI::Range(1.0, 179.0));
   orb->add_option("--up", oa->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
-  orb->add_flag("--alpha", oa->alpha, "RGBA PNGs: alpha = opacity, no background (default: over white)");
+  orb->add_flag("--alpha", oa->alpha, "RGBA PNGs: alpha = opacity, no background");
+  add_background_option(*orb, oa->bg, kNerfBackground);
   orb->callback([oa] {
+    const std::string bg = nerf_background(oa->bg, oa->alpha);
     check_option(std::abs(oa->elevation) < 90, "--elevation",
                  "must be in (-90, 90) degrees (the eye may not look along --up)");
     Model m = Model::load(oa->model);
@@ -366,13 +391,13 @@ void add_nerf(Families& fam) {
     fs::create_directories(oa->out);
     Progress prog("nerf orbit", d.cameras.size(), "frame");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
-      const ImageF im = render_view(f, d.cameras[i], oa->alpha);
+      const ImageF im = render_view(f, d.cameras[i], oa->alpha, bg);
       io::write_png((fs::path(oa->out) / strf("frame_%04zu.png", i)).string(), to_u8(im));
       prog.update(i + 1);
     }
     prog.finish();
-    std::printf("rendered %d orbit frames (radius %.3g around %.3g %.3g %.3g) into %s\n", oa->frames, rad,
-                c[0], c[1], c[2], oa->out.c_str());
+    std::printf("rendered %d orbit frames (radius %.3g around %.3g %.3g %.3g) into %s (background %s)\n",
+                oa->frames, rad, c[0], c[1], c[2], oa->out.c_str(), bg.c_str());
   });
 
   struct MeshArgs {
@@ -381,18 +406,21 @@ void add_nerf(Families& fam) {
     float threshold = 2.5f;
   };
   auto ma = std::make_shared<MeshArgs>();
-  auto* me = nerf->add_subcommand("mesh", "Extract a coloured mesh (marching tetrahedra on density) as PLY");
+  auto* me =
+      nerf->add_subcommand("mesh", "Extract a coloured mesh (marching tetrahedra on density): PLY, OBJ, GLB");
   me->add_option("--model", ma->model, "model.pxnerf")->required();
-  me->add_option("--out", ma->out, "mesh.ply")->required();
+  me->add_option("--out", ma->out, "Output mesh: .ply, .obj or .glb")->required();
   me->add_option("--res", ma->res, "Grid resolution per axis (default 256)")->check(CLI::Range(2, 1024));
   me->add_option("--threshold", ma->threshold, "Density threshold (default 2.5)");
   me->callback([ma] {
+    io::mesh_format_of(ma->out);  // a bad extension fails before the work
     Model m = Model::load(ma->model);
     GpuField f(gpu::default_context(), m);
     Mesh mesh = extract_mesh(f, ma->res, ma->threshold);
-    write_ply(ma->out, mesh, m.world_to_grid);  // in the training data's world
-    std::printf("mesh: %zu vertices, %zu triangles -> %s\n", mesh.vertices.size(), mesh.triangles.size(),
-                ma->out.c_str());
+    io::write_mesh(ma->out, mesh_to_world(mesh, m.world_to_grid));  // in the training data's world
+    std::printf("mesh: %zu vertices with normals, %zu triangles (density %.3g..%.3g, threshold %g) -> %s\n",
+                mesh.vertices.size(), mesh.triangles.size(), double(mesh.density_min),
+                double(mesh.density_max), double(ma->threshold), ma->out.c_str());
   });
 
   struct BenchArgs {

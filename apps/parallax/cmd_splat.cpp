@@ -43,7 +43,8 @@ void add_train(CLI::App& splat) {
     std::string data, out, init_cloud;
     splat::TrainOptions t;
     float scale = 1;
-    bool white = false, eval = false, json = false;
+    BackgroundArg bg;
+    bool eval = false, json = false;
     uint32_t start_iter = 0;
     TrainingArgs train;  // --eval-at, --checkpoint-every, --resume, --deterministic
   };
@@ -55,7 +56,7 @@ void add_train(CLI::App& splat) {
   cmd->add_option("--iters", o->t.iters, "Iterations (default 7000)");
   cmd->add_option("--sh-degree", o->t.sh_degree, "Maximum SH degree 0-3 (default 3)");
   cmd->add_option("--scale", o->scale, "Image downscale factor in (0, 1] (default 1)");
-  cmd->add_flag("--white-bg", o->white, "Composite RGBA over white (default black)");
+  add_background_option(*cmd, o->bg, "black; recorded in config.json for the renderers");
   cmd->add_option("--max-gaussians", o->t.max_gaussians, "Budget: densification never exceeds N Gaussians");
   cmd->add_flag("--mcmc", o->t.mcmc,
                 "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
@@ -84,7 +85,9 @@ void add_train(CLI::App& splat) {
     for (uint32_t e : o->train.eval_at)
       if (e == 0 || e > o->t.iters)
         fail("--eval-at", strf("iteration %u is outside 1..%u (--iters)", e, o->t.iters));
-    splat::Dataset d = splat::load_dataset(o->data, o->scale, o->white, true);
+    const bool white = o->bg.chosen() == "white";
+    splat::Dataset d = splat::load_dataset(o->data, o->scale, white, true);
+    log::info("splat train: RGBA images composited over %s", white ? "white" : "black");
     if ((o->eval || !o->train.eval_at.empty()) && d.test.empty())
       fail(o->data, "--eval: no transforms_val.json or transforms_test.json");
     splat::Model init;
@@ -125,7 +128,7 @@ void add_train(CLI::App& splat) {
                           {"iters", o->t.iters},
                           {"sh_degree", o->t.sh_degree},
                           {"scale", o->scale},
-                          {"white_bg", o->white},
+                          {"white_bg", white},
                           {"max_gaussians", o->t.max_gaussians},
                           {"mcmc", o->t.mcmc},
                           {"init_points", o->t.init_points},
@@ -214,12 +217,12 @@ void add_train(CLI::App& splat) {
 
 // Over black or white, or with `alpha` as straight RGBA (rendered over black).
 void render_views(const splat::Model& model, const std::vector<splat::View>& views, const std::string& out,
-                  bool white, bool antialiased, bool alpha) {
+                  const std::string& bg, bool antialiased, bool alpha) {
   fs::create_directories(out);
   splat::Renderer r(gpu::default_context());
   r.set_model(model);
   splat::RenderOptions ro;
-  ro.background = white && !alpha ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
+  ro.background = background_rgb(alpha ? "black" : bg);
   ro.sh_degree = model.sh_degree;
   ro.antialiased = antialiased;
   Progress bar("splat render", views.size(), "views");
@@ -233,12 +236,33 @@ void render_views(const splat::Model& model, const std::vector<splat::View>& vie
   bar.finish();
 }
 
+constexpr const char* kModelBackground =
+    "the model's training background, from the config.json beside it; else black";
+
+// The background a render uses and where it came from: the flag, else the
+// training run's config.json beside the model, else black.
+std::pair<std::string, std::string> splat_background(const BackgroundArg& b, bool alpha,
+                                                     const std::string& model) {
+  const std::string asked = b.chosen();
+  if (alpha) {
+    check_option(asked.empty(), "--alpha", "has no background: drop --bg/--white-bg");
+    return {"black", "straight RGBA, no background"};
+  }
+  if (!asked.empty()) return {asked, "over " + asked + ", as asked"};
+  const std::string rec = recorded_background(model);
+  if (!rec.empty())
+    return {rec, "over " + rec + ", the training background in " +
+                     (fs::path(model).parent_path() / "config.json").string()};
+  return {"black", "over black: no config.json beside the model records its training background"};
+}
+
 void add_render(CLI::App& splat) {
   auto* cmd = splat.add_subcommand("render", "Render a splat PLY from the cameras of a transforms.json");
   struct Opts {
     std::string model, cameras, out;
     int width = 0, height = 0;
-    bool white = false, aa = false, alpha = false;
+    BackgroundArg bg;
+    bool aa = false, alpha = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
@@ -246,15 +270,15 @@ void add_render(CLI::App& splat) {
   cmd->add_option("--out", o->out, "Output folder of PNGs")->required();
   cmd->add_option("--width", o->width, "Output width (intrinsics scaled)");
   cmd->add_option("--height", o->height, "Output height (intrinsics scaled)");
-  cmd->add_flag("--white-bg", o->white, "White background");
+  add_background_option(*cmd, o->bg, kModelBackground);
   cmd->add_flag("--antialiased", o->aa, "Mip-Splatting opacity compensation");
   cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
-    check_option(!(o->alpha && o->white), "--alpha", "has no background: drop --white-bg");
+    const auto [bg, from] = splat_background(o->bg, o->alpha, o->model);
     splat::Model m = splat::read_ply(o->model);
     auto views = splat::load_cameras(o->cameras, o->width, o->height);
-    render_views(m, views, o->out, o->white, o->aa, o->alpha);
-    std::printf("rendered %zu views to %s\n", views.size(), o->out.c_str());
+    render_views(m, views, o->out, bg, o->aa, o->alpha);
+    std::printf("rendered %zu views to %s (%s)\n", views.size(), o->out.c_str(), from.c_str());
   });
 }
 
@@ -264,7 +288,8 @@ void add_orbit(CLI::App& splat) {
     std::string model, out, up = "z";
     int frames = 60, width = 400, height = 400;
     float radius = 0, elevation = 30, fov = 40;
-    bool white = false, alpha = false;
+    BackgroundArg bg;
+    bool alpha = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
@@ -276,10 +301,10 @@ void add_orbit(CLI::App& splat) {
   cmd->add_option("--elevation", o->elevation, "Degrees above the horizon (default 30)");
   cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 40)");
   cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
-  cmd->add_flag("--white-bg", o->white, "White background");
+  add_background_option(*cmd, o->bg, kModelBackground);
   cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
-    check_option(!(o->alpha && o->white), "--alpha", "has no background: drop --white-bg");
+    const auto [bg, from] = splat_background(o->bg, o->alpha, o->model);
     check_option(o->frames >= 1, "--frames", "must be >= 1");
     check_option(o->width >= 1 && o->height >= 1, "--width/--height", "must be >= 1");
     check_option(o->fov > 0 && o->fov < 180, "--fov", "must be in (0, 180) degrees");
@@ -306,8 +331,8 @@ void add_orbit(CLI::App& splat) {
       v.cam.fy = fx;
       views.push_back(std::move(v));
     }
-    render_views(m, views, o->out, o->white, false, o->alpha);
-    std::printf("rendered %d orbit frames to %s\n", o->frames, o->out.c_str());
+    render_views(m, views, o->out, bg, false, o->alpha);
+    std::printf("rendered %d orbit frames to %s (%s)\n", o->frames, o->out.c_str(), from.c_str());
   });
 }
 

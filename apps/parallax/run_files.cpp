@@ -9,6 +9,34 @@
 namespace px::cli {
 namespace fs = std::filesystem;
 
+std::string BackgroundArg::chosen() const {
+  if (white && bg == "black") fail("--white-bg", "contradicts --bg black");
+  return white ? "white" : bg;
+}
+
+void add_background_option(CLI::App& cmd, BackgroundArg& b, const std::string& default_text) {
+  cmd.add_option("--bg", b.bg,
+                 "Background RGBA is composited over: black or white (default: " + default_text + ")")
+      ->check(CLI::IsMember({"black", "white"}));
+  cmd.add_flag("--white-bg", b.white, "Same as --bg white");
+}
+
+std::array<float, 3> background_rgb(const std::string& name) {
+  return name == "white" ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
+}
+
+std::string recorded_background(const fs::path& model) {
+  const fs::path c = model.parent_path() / "config.json";
+  if (!fs::exists(c)) return "";
+  try {
+    const auto j = nlohmann::json::parse(read_text(c));
+    if (!j.contains("white_bg")) return "";
+    return j.at("white_bg").get<bool>() ? "white" : "black";
+  } catch (const std::exception& e) {
+    fail(c.string(), std::string("white_bg: not readable (") + e.what() + ")");
+  }
+}
+
 void write_json(const fs::path& p, const nlohmann::json& j) {
   write_atomic(p, [&](const fs::path& tmp) {
     std::ofstream f(tmp);

@@ -121,7 +121,7 @@ ImageF abs_error(const ImageF& a, const ImageF& b) {
 }
 
 std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir, float bg,
-                                        const std::string& error_dir) {
+                                        const std::string& error_dir, float* used) {
   namespace fs = std::filesystem;
   for (const auto& d : {pred_dir, gt_dir})
     if (!fs::is_directory(d)) throw Error(d + ": not a folder");
@@ -133,8 +133,7 @@ std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::
   }
   std::sort(preds.begin(), preds.end());
   if (preds.empty()) throw Error(pred_dir + ": no PNG, JPG or EXR images");
-  std::vector<ImageScore> out;
-  std::vector<std::pair<std::string, ImageU8>> maps;  // written once every pair has scored
+  std::vector<fs::path> gts;
   for (const auto& p : preds) {
     fs::path g = fs::path(gt_dir) / p.filename();
     if (!fs::exists(g)) {
@@ -145,6 +144,29 @@ std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::
     }
     if (!fs::exists(g))
       throw Error(p.string() + ": no ground-truth image named " + p.stem().string() + " in " + gt_dir);
+    gts.push_back(g);
+  }
+  // The background the predictions were rendered over shows where the ground truth is transparent;
+  // the first pair with such pixels decides.
+  double bg_sum = 0;
+  size_t bg_n = 0;
+  for (size_t i = 0; i < preds.size() && bg_n == 0; ++i) {
+    if (bg >= 0 && !used) break;
+    const ImageF a = io::read_image_f(preds[i].string()), b = io::read_image_f(gts[i].string());
+    const int ca = a.channels(), cb = b.channels();
+    if (cb != 2 && cb != 4) break;  // opaque ground truth: the background does not matter
+    if (a.width() != b.width() || a.height() != b.height()) continue;
+    for (int y = 0; y < b.height(); ++y)
+      for (int x = 0; x < b.width(); ++x)
+        if (b.at(x, y, cb - 1) < 0.5f)
+          for (int k = 0; k < 3; ++k, ++bg_n) bg_sum += a.at(x, y, ca >= 3 ? k : 0);
+  }
+  if (bg < 0) bg = bg_n && bg_sum / double(bg_n) > 0.5 ? 1.f : 0.f;
+  if (used) *used = bg_n ? bg : -1.f;
+  std::vector<ImageScore> out;
+  std::vector<std::pair<std::string, ImageU8>> maps;  // written once every pair has scored
+  for (size_t i = 0; i < preds.size(); ++i) {
+    const fs::path &p = preds[i], &g = gts[i];
     ImageF a = to_rgb(io::read_image_f(p.string()), bg), b = to_rgb(io::read_image_f(g.string()), bg);
     if (a.width() != b.width() || a.height() != b.height())
       throw Error(strf("%s: size %dx%d differs from ground truth %s (%dx%d)", p.c_str(), a.width(),

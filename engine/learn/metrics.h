@@ -30,9 +30,14 @@ struct ImageScore {
 // <stem>_error.png there for each pair: the per-pixel mean |pred - gt| over
 // the channels, colour-mapped over [0, kErrorMapMax]; nothing is written
 // unless every pair scores.
+// A negative `background` detects it: the mean of the predictions over the
+// pixels where the ground truth is transparent (alpha < 0.5), rounded to
+// black or white; `used` (when given) receives the value composited over,
+// and -1 when no ground-truth pixel was transparent (nothing depends on it).
 inline constexpr float kErrorMapMax = 0.25f;
 std::vector<ImageScore> eval_image_dirs(const std::string& pred_dir, const std::string& gt_dir,
-                                        float background, const std::string& error_dir = {});
+                                        float background, const std::string& error_dir = {},
+                                        float* used = nullptr);
 
 // Per-pixel mean |a - b| over the channels (same sizes).
 ImageF abs_error(const ImageF& a, const ImageF& b);

@@ -79,10 +79,19 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
     for (uint32_t y = 0; y < R; ++y)
       for (uint32_t x = 0; x < R; ++x) pts.push_back(pos(x, y, z));
   std::vector<float> sigma = f.density(pts);
+  Mesh m;
+  const auto [mn, mx] = std::minmax_element(sigma.begin(), sigma.end());
+  m.density_min = *mn;
+  m.density_max = *mx;
+  if (!(threshold > m.density_min && threshold < m.density_max))
+    throw Error(
+        strf("invalid option --threshold: %g is outside the density range [%g, %g] of the %u^3 grid; "
+             "no surface crosses it (pick a value inside, e.g. %g)",
+             double(threshold), double(m.density_min), double(m.density_max), R,
+             double(std::sqrt(std::max(m.density_min, 1e-3f) * m.density_max))));
   auto id = [&](uint32_t x, uint32_t y, uint32_t z) {
     return uint64_t(x) + uint64_t(y) * R + uint64_t(z) * R * R;
   };
-  Mesh m;
   std::unordered_map<uint64_t, uint32_t> edge_vertex;
   auto vertex = [&](uint64_t a, uint64_t b) {
     if (a > b) std::swap(a, b);
@@ -146,6 +155,7 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
   // Vertex colours: the colour MLP viewed from outside (direction -normal by
   // the density gradient, estimated with central differences of sigma).
   m.colors.resize(m.vertices.size());
+  m.normals.resize(m.vertices.size());
   const size_t chunk = 1 << 16;
   const float h = s / (R - 1);
   for (size_t first = 0; first < m.vertices.size(); first += chunk) {
@@ -171,6 +181,7 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
       // Gradient points inward (density rises); look along it.
       smp[i] = {p[0], p[1], p[2], 0.f, g[0] / len, g[1] / len, g[2] / len, 0.f};
       if (len < 1e-6f) smp[i][6] = 1.f;
+      m.normals[first + i] = {-smp[i][4], -smp[i][5], -smp[i][6]};
     }
     auto raw = f.forward(smp);
     for (size_t i = 0; i < n; ++i)
@@ -180,26 +191,40 @@ Mesh extract_mesh(GpuField& f, uint32_t res, float threshold) {
   return m;
 }
 
-void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGrid& w2g) {
-  write_atomic(path, [&](const std::filesystem::path& tmp) {
-    std::ofstream f(tmp, std::ios::binary);
-    f << "ply\nformat binary_little_endian 1.0\ncomment parallax nerf mesh\nelement vertex "
-      << m.vertices.size()
-      << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\n"
-         "property uchar blue\nelement face "
-      << m.triangles.size() << "\nproperty list uchar uint vertex_indices\nend_header\n";
-    for (size_t i = 0; i < m.vertices.size(); ++i) {
-      Vec3 p = w2g.to_world(m.vertices[i]);
-      f.write(reinterpret_cast<const char*>(p.data()), 12);
-      f.write(reinterpret_cast<const char*>(m.colors[i].data()), 3);
+void ray_depth_to_camera_z(ImageF& depth, const NerfCamera& cam, float s) {
+  const bool distorted = cam.k1 != 0 || cam.k2 != 0 || cam.p1 != 0 || cam.p2 != 0;
+  for (int y = 0; y < depth.height(); ++y)
+    for (int x = 0; x < depth.width(); ++x) {
+      const double xd = (x + 0.5 - cam.cx) / cam.fx, yd = (y + 0.5 - cam.cy) / cam.fy;
+      double xu = xd, yu = yd;
+      // The fixed-point undistortion of shaders/nerf/nerf_ray.glsl.
+      for (int it = 0; distorted && it < 10; ++it) {
+        const double r2 = xu * xu + yu * yu, rad = 1 + r2 * (cam.k1 + r2 * cam.k2);
+        const double tx = 2 * cam.p1 * xu * yu + cam.p2 * (r2 + 2 * xu * xu),
+                     ty = cam.p1 * (r2 + 2 * yu * yu) + 2 * cam.p2 * xu * yu;
+        xu = (xd - tx) / rad, yu = (yd - ty) / rad;
+      }
+      float& d = depth.at(x, y);
+      d = float(d / (s * std::sqrt(1 + xu * xu + yu * yu)));
     }
-    for (auto& t : m.triangles) {
-      uint8_t n = 3;
-      f.write(reinterpret_cast<const char*>(&n), 1);
-      f.write(reinterpret_cast<const char*>(t.data()), 12);
-    }
-    if (!f) fail(path.string(), "write failed");
-  });
+}
+
+io::PointCloud mesh_to_world(const Mesh& m, const WorldToGrid& w2g) {
+  io::PointCloud pc;
+  pc.positions.reserve(m.vertices.size());
+  for (size_t i = 0; i < m.vertices.size(); ++i) {
+    const Vec3 p = w2g.to_world(m.vertices[i]);
+    pc.positions.emplace_back(p[0], p[1], p[2]);
+    // grid = s R world + t: a direction maps back by R^T.
+    const auto& n = m.normals[i];
+    const auto& R = w2g.R;
+    pc.normals.emplace_back(R[0] * n[0] + R[3] * n[1] + R[6] * n[2], R[1] * n[0] + R[4] * n[1] + R[7] * n[2],
+                            R[2] * n[0] + R[5] * n[1] + R[8] * n[2]);
+    pc.colors.emplace_back(Eigen::Vector3f(m.colors[i][0], m.colors[i][1], m.colors[i][2]) / 255.f);
+  }
+  pc.triangles = m.triangles;
+  pc.width = uint32_t(pc.size());
+  return pc;
 }
 
 double run_demo(const std::string& dataset_dir, const std::filesystem::path& out_dir, int steps) {

@@ -6,21 +6,32 @@
 #include <string>
 #include <vector>
 
+#include "io/point_cloud.h"
 #include "nerf/gpu_field.h"
 
 namespace px::nerf {
 
 struct Mesh {
   std::vector<std::array<float, 3>> vertices;  // grid space
+  std::vector<std::array<float, 3>> normals;   // unit, outward (down the density gradient)
   std::vector<std::array<uint8_t, 3>> colors;
   std::vector<std::array<uint32_t, 3>> triangles;
+  float density_min = 0, density_max = 0;  // over the sampled grid
 };
 // Marching tetrahedra (6 per cube) on sigma sampled at res^3 points over the
-// AABB; vertex colours from the colour MLP looking along -normal.
+// AABB; vertex colours from the colour MLP looking along -normal. A
+// threshold outside the sampled density range (no surface) is a px::Error
+// that gives the range.
 Mesh extract_mesh(GpuField& f, uint32_t res, float threshold);
-// Binary little-endian PLY with vertex colours; vertices mapped back to
-// world space with the model's world_to_grid.
-void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGrid& w2g);
+// GpuField::render's depth (expected distance along each unit ray, grid
+// units) to camera-space z in world units, the depth every other command
+// writes (docs/formats.md): z = t / (s |(x_u, y_u, 1)|), with (x_u, y_u) the
+// undistorted normalised coordinates of the pixel centre, as the ray
+// generation computes them.
+void ray_depth_to_camera_z(ImageF& depth, const NerfCamera& cam, float s);
+// The mesh in world space (the model's world_to_grid undone) as a cloud with
+// faces, colours and normals, for io::write_ply and the other mesh writers.
+io::PointCloud mesh_to_world(const Mesh& m, const WorldToGrid& w2g);
 
 // Centres of the occupied cells, in world space (each cascade's cells outside
 // the next finer one): where the scene is, for orbit paths.

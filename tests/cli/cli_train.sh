@@ -65,6 +65,20 @@ assert open(sys.argv[2], "rb").read()[25] == 6, "colour type"
 j = json.load(open(sys.argv[1]))
 assert j["mean"]["count"] == 4 and j["mean"]["psnr"] > 40, j
 PY
+# The background: eval images reads it off the predictions (white for nerf render's default) and says so;
+# splat render takes the one training recorded in config.json.
+"$P" -q eval images --pred "$T/nr" --gt "$T/data/val" --json >"$T/eb.json" || fail "eval images, detected background"
+python3 - "$T/eb.json" "$T/e.json" <<'PY' || fail "eval images: background not detected as white"
+import json, sys
+j, w = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+assert j["background"] == "white" and abs(j["mean"]["psnr"] - w["mean"]["psnr"]) < 1e-9, (j["mean"], w["mean"])
+PY
+"$P" -q splat train --data "$T/data" --out "$T/wb" --iters 2 --init-points 300 --bg white >/dev/null || fail "splat train --bg white"
+"$P" -q splat render --model "$T/wb/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/wr" >"$T/wr.txt" \
+  || fail "splat render of a white-bg model"
+grep -q "over white, the training background" "$T/wr.txt" || fail "splat render: $(cat "$T/wr.txt")"
+"$P" eval images --pred "$T/wr" --gt "$T/data/val" | grep -q "background white: detected" || fail "splat render ignored white_bg"
+bad splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/x" --bg black --white-bg
 bad splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/x" --alpha --white-bg
 [ ! -e "$T/x" ] || fail "splat render --alpha --white-bg left an output folder"
 "$P" -q nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/no" --frames 3 --width 16 --height 12 >/dev/null \
@@ -118,6 +132,14 @@ assert j["limit"], j
 PY
 bad nerf train --data "$T/data" --out "$T/x" --steps 2 --eval-at 0
 [ ! -e "$T/x" ] || fail "bad --eval-at left an output folder"
+# nerf mesh: a threshold no density crosses is refused with the range; one inside it gives faces with normals.
+bad nerf mesh --model "$T/nerf/model.pxnerf" --out "$T/x.ply" --res 24 --threshold 1e30
+grep -q "outside the density range" "$T/err" || fail "nerf mesh: no range: $(cat "$T/err")"
+[ ! -e "$T/x.ply" ] || fail "nerf mesh with an empty surface left a file"
+th=$(sed -n 's/.*range \[\([^,]*\), \([^]]*\)\].*/\1 \2/p' "$T/err" | awk '{print ($1 + $2) / 2}')
+"$P" -q nerf mesh --model "$T/nerf/model.pxnerf" --out "$T/mesh.ply" --res 24 --threshold "$th" >/dev/null || fail "nerf mesh at $th"
+"$P" points info "$T/mesh.ply" --json | python3 -c 'import json,sys; j=json.load(sys.stdin); assert j["normals"] and j["triangles"] > 0, j' \
+  || fail "nerf mesh: no normals or faces"
 head -c 1000 "$T/nerf/model.pxnerf" >"$T/cut.pxnerf"
 bad nerf orbit --model "$T/cut.pxnerf" --out "$T/x"
 bad nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/x" --elevation 90

@@ -12,6 +12,7 @@
 #include "camera_scene.h"
 #include "core/error.h"
 #include "nerf/dataset.h"
+#include "nerf/tools.h"
 #include "test_util.h"
 
 using namespace px;
@@ -137,4 +138,23 @@ TEST_CASE("nerf: COLMAP normalisation centres, scales and turns the cameras upri
                                                  look({1, 0, 0}, {1, 0, -1}, {0, 1, 0})};
   CHECK_THROWS_WITH(normalize_cameras(parallel, "p.bin"),
                     Catch::Contains("p.bin") && Catch::Contains("parallel"));
+}
+
+TEST_CASE("nerf: render depth (distance along the ray) becomes camera z, distortion undone", "[nerf]") {
+  // A point at camera z = 2 seen through pixel (3, 2) of a distorted camera: the ray's length to it is
+  // 2 |(xu, yu, 1)|; in grid units (scale s) s times that. nerf render --depth once wrote the length.
+  const double xu = 0.15, yu = -0.1, k1 = -0.12, k2 = 0.03, p1 = 0.002, p2 = -0.001, s = 0.33;
+  const double r2 = xu * xu + yu * yu, rad = 1 + r2 * (k1 + r2 * k2);
+  const double xd = xu * rad + 2 * p1 * xu * yu + p2 * (r2 + 2 * xu * xu),
+               yd = yu * rad + p1 * (r2 + 2 * yu * yu) + 2 * p2 * xu * yu;
+  NerfCamera cam{};
+  cam.fx = 100, cam.fy = 90;
+  cam.cx = float(3.5 - cam.fx * xd), cam.cy = float(2.5 - cam.fy * yd);
+  cam.k1 = float(k1), cam.k2 = float(k2), cam.p1 = float(p1), cam.p2 = float(p2);
+  cam.width = 6, cam.height = 4;
+  ImageF depth(6, 4, 1, 1.f);
+  depth.at(3, 2) = float(s * 2 * std::sqrt(1 + r2));
+  ray_depth_to_camera_z(depth, cam, float(s));
+  CHECK(depth.at(3, 2) == Approx(2.0).epsilon(1e-5));
+  CHECK(depth.at(0, 0) < 1 / s);  // off-axis: z is shorter than the distance
 }

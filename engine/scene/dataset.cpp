@@ -116,7 +116,7 @@ DatasetStats write_multiview(gpu::Context& ctx, Scene sc, const std::string& dir
     write_mask(base + "_mask.png", vi.instance, sc.objects.size());
     depth[i] = std::move(vi.depth);
     io::CameraView v;
-    v.name = "./" + stem;
+    v.name = "./" + stem + ".png";  // with its extension: nerfstudio's parser takes file_path as the file
     v.c2w = poses[i];
     v.id = int(i);
     idx[s].push_back(int(set.views.size()));
@@ -226,11 +226,12 @@ DatasetStats write_stereo(gpu::Context& ctx, Scene sc, const std::string& dir, c
   for (size_t i = 0; i < disp.pixels(); ++i)
     if (std::isfinite(disp.data()[i])) dmax = std::max(dmax, disp.data()[i]);
   int ndisp = std::max(16, int(std::ceil((dmax + 1) / 16.0)) * 16);
+  // calib.txt is Middlebury's (OpenCV's) convention, pixel centres at integers: cx - 0.5 (docs/formats.md).
+  const double cx = k.cx - 0.5, cy = k.cy - 0.5;
   std::string calib = strf(
       "cam0=[%.10g 0 %.10g; 0 %.10g %.10g; 0 0 1]\ncam1=[%.10g 0 %.10g; 0 %.10g %.10g; 0 0 1]\n"
       "doffs=0\nbaseline=%.10g\nwidth=%d\nheight=%d\nndisp=%d\nvmin=0\nvmax=%d\n",
-      k.fx, k.cx, k.fy, k.cy, k.fx, k.cx, k.fy, k.cy, B * 1000.0, k.width, k.height, ndisp,
-      int(std::ceil(dmax)));
+      k.fx, cx, k.fy, cy, k.fx, cx, k.fy, cy, B * 1000.0, k.width, k.height, ndisp, int(std::ceil(dmax)));
   write_atomic(d / "calib.txt", [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << calib;
@@ -240,7 +241,7 @@ DatasetStats write_stereo(gpu::Context& ctx, Scene sc, const std::string& dir, c
   set.intrinsics.push_back(k);
   for (int i = 0; i < 2; ++i) {
     io::CameraView v;
-    v.name = i == 0 ? "./left" : "./right";
+    v.name = i == 0 ? "./left.png" : "./right.png";
     v.c2w = poses[size_t(i)];
     v.id = i;
     set.views.push_back(v);

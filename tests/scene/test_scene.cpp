@@ -171,7 +171,8 @@ TEST_CASE("planes: rendered disparity equals the closed-form plane disparity", "
   CHECK(boundary < 400);
   std::ifstream calib(dir / "calib.txt");
   std::string text((std::istreambuf_iterator<char>(calib)), {});
-  CHECK(text.find("cam0=[300 0 160; 0 300 120; 0 0 1]") != std::string::npos);
+  // Middlebury's integer pixel centres: the camera's centre 160 (at i + 0.5) is 159.5 there.
+  CHECK(text.find("cam0=[300 0 159.5; 0 300 119.5; 0 0 1]") != std::string::npos);
   CHECK(text.find("baseline=200") != std::string::npos);
   CHECK(text.find("ndisp=32") != std::string::npos);
   fs::remove_all(dir);
@@ -282,7 +283,9 @@ TEST_CASE("datasets load back through the camera loaders", "[scene][cameras]") {
         if (split[size_t(i)] == s) order.push_back(i);
     for (size_t i = 0; i < 10; ++i) {
       CHECK((all.views[i].c2w - poses[size_t(order[i])]).norm() < 1e-6);
-      CHECK(fs::exists(dir / (all.views[i].name.substr(2) + ".png")));
+      CHECK(all.views[i].name.substr(all.views[i].name.size() - 4) ==
+            ".png");  // nerfstudio needs the extension
+      CHECK(fs::exists(dir / all.views[i].name.substr(2)));
     }
     const io::Intrinsics& k = all.of(all.views[0]);
     CHECK(k.width == 64);

@@ -1,5 +1,6 @@
 #include "io/cameras.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -524,6 +525,63 @@ void write_colmap_text(const std::string& dir, const CameraSet& set,
     p3 += "\n";
   }
   put("points3D.txt", p3);
+}
+
+DatasetLayout dataset_layout(const std::string& dir) {
+  for (const char* f :
+       {"transforms.json", "transforms_train.json", "transforms_val.json", "transforms_test.json"})
+    if (fs::exists(fs::path(dir) / f)) return DatasetLayout::transforms;
+  if (fs::is_directory(fs::path(dir) / "sparse")) return DatasetLayout::colmap;
+  fail(dir, "transforms_train.json / transforms.json: not found (and no COLMAP sparse/0 or sparse)");
+}
+
+DatasetSplit read_dataset_split(const std::string& dir, const std::string& split, DatasetLayout layout) {
+  DatasetSplit d;
+  fs::path json = fs::path(dir) / ("transforms_" + split + ".json"), base;
+  if (split.empty() || !fs::exists(json)) json = fs::path(dir) / "transforms.json";
+  if (layout == DatasetLayout::transforms) {
+    if (!fs::exists(json))
+      fail(dir, "transforms_" + (split.empty() ? std::string("train") : split) +
+                    ".json / transforms.json: not found");
+    d.set = read_transforms_json(json.string());
+    d.source = json.string();
+    base = json.parent_path();
+  } else {
+    d.source = colmap_model_dir(dir);
+    d.set = read_colmap(d.source);
+    d.colmap = true;
+    std::sort(d.set.views.begin(), d.set.views.end(), [](auto& a, auto& b) { return a.name < b.name; });
+    for (const auto& v : d.set.views) d.all_c2w.push_back(v.c2w);
+    std::vector<CameraView> keep;
+    for (size_t i = 0; i < d.set.views.size(); ++i)
+      if (split.empty() || (split == "train") == (i % 8 != 0)) keep.push_back(d.set.views[i]);
+    d.set.views = std::move(keep);
+    base = fs::is_directory(fs::path(dir) / "images") ? fs::path(dir) / "images" : fs::path(dir);
+  }
+  if (d.set.views.empty())
+    fail(d.source, d.colmap ? "images: none in this split" : "frames: missing or empty");
+  std::vector<CameraView> kept;
+  for (const auto& v : d.set.views) {
+    fs::path p = base / v.name;
+    for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG"})
+      if (!fs::is_regular_file(p) && fs::is_regular_file(base / (v.name + ext))) p = base / (v.name + ext);
+    if (!fs::is_regular_file(p)) continue;
+    kept.push_back(v);
+    d.images.push_back(p.string());
+  }
+  if (kept.size() != d.set.views.size())
+    log::warn("%s: %zu of %zu frames have no image file; skipped", d.source.c_str(),
+              d.set.views.size() - kept.size(), d.set.views.size());
+  if (kept.empty()) fail(d.source, "frames: no frame has an existing image file");
+  d.set.views = std::move(kept);
+  return d;
+}
+
+std::string held_out_split(const std::string& dir, DatasetLayout layout) {
+  if (layout == DatasetLayout::colmap) return "test";
+  for (const char* s : {"val", "test"})
+    if (fs::exists(fs::path(dir) / ("transforms_" + std::string(s) + ".json"))) return s;
+  return "";
 }
 
 }  // namespace px::io

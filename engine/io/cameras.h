@@ -99,4 +99,33 @@ struct Observation {
 void write_colmap_text(const std::string& dir, const CameraSet& set,
                        const std::vector<std::vector<Observation>>& tracks = {});
 
+// One split of a training dataset folder, as both trainers (splat, nerf) read
+// it: DIR/transforms_<split>.json; else DIR/transforms.json (instant-ngp's
+// single file: every frame, whatever the split); else a COLMAP model in
+// DIR/sparse/0 (or DIR/sparse), its views sorted by name, every 8th from the
+// first for "val"/"test", the others for "train", all for "". images[i] is
+// view i's image file: its name under the file's folder (COLMAP: DIR/images
+// when present, else DIR), as given or with .png/.jpg/.jpeg added. Frames
+// without an image file are dropped with a warning (instant-ngp's fox lists
+// 67 frames for 50 photos); none left is an error naming the source.
+struct DatasetSplit {
+  CameraSet set;
+  std::vector<std::string> images;
+  std::string source;  // the transforms file or the COLMAP model folder
+  bool colmap = false;
+  std::vector<Eigen::Matrix4d> all_c2w;  // COLMAP: every view before the split (one normalisation)
+};
+enum class DatasetLayout { transforms, colmap };
+// transforms when DIR has transforms.json or transforms_{train,val,test}.json,
+// else colmap when it has sparse/; else a px::Error naming DIR.
+DatasetLayout dataset_layout(const std::string& dir);
+DatasetSplit read_dataset_split(const std::string& dir, const std::string& split, DatasetLayout layout);
+inline DatasetSplit read_dataset_split(const std::string& dir, const std::string& split) {
+  return read_dataset_split(dir, split, dataset_layout(dir));
+}
+// The split a trainer holds out for scoring: "val" or "test" when that
+// transforms file exists, "test" for a COLMAP model, "" when there is none
+// (transforms.json alone, or transforms_train.json without val/test).
+std::string held_out_split(const std::string& dir, DatasetLayout layout);
+
 }  // namespace px::io

@@ -75,71 +75,27 @@ void finish_intrinsics(NerfCamera& c, uint32_t w, uint32_t h) {
   c.height = h;
 }
 
-fs::path image_path(const fs::path& dir, const std::string& file) {
-  fs::path p = dir / file;
-  if (fs::exists(p)) return p;
-  for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG"}) {
-    fs::path q = dir / (file + ext);
-    if (fs::exists(q)) return q;
-  }
-  return p;
-}
-
 }  // namespace
 
 Dataset load_dataset(const std::string& dir, const std::string& split, bool load_images, int downscale) {
   if (downscale < 1) fail(dir, "downscale: must be >= 1");
-  fs::path json_path = fs::path(dir) / ("transforms_" + split + ".json");
-  if (split.empty() || !fs::exists(json_path)) json_path = fs::path(dir) / "transforms.json";
+  io::DatasetSplit ds = io::read_dataset_split(dir, split);  // the loader splat uses too
   Dataset d;
-  fs::path base;
-  if (fs::exists(json_path)) {
-    d = from_set(io::read_transforms_json(json_path.string()), json_path.string());
-    base = json_path.parent_path();
-  } else if (fs::is_directory(fs::path(dir) / "sparse")) {
-    std::string model = io::colmap_model_dir(dir);
-    io::CameraSet set = io::read_colmap(model);
+  if (ds.colmap) {
     // One normalisation from every image, so all splits share the grid.
     std::vector<std::array<float, 12>> all;
-    for (const io::CameraView& v : set.views) all.push_back(gl_c2w(v));
-    const WorldToGrid w2g = normalize_cameras(all, model);
-    if (set.aabb_scale == 0) set.aabb_scale = 16;  // colmap2nerf's default for unbounded scenes
-    // Splits as splat's (the 3DGS reference's --eval): sorted by name, every
-    // 8th from the first is val/test, the rest train; no split = all.
-    std::sort(set.views.begin(), set.views.end(), [](auto& a, auto& b) { return a.name < b.name; });
-    std::vector<io::CameraView> keep;
-    for (size_t i = 0; i < set.views.size(); ++i)
-      if (split.empty() || (split == "train") == (i % 8 != 0)) keep.push_back(set.views[i]);
-    set.views = keep;
-    d = from_set(set, model, &w2g);
-    base = fs::is_directory(fs::path(dir) / "images") ? fs::path(dir) / "images" : fs::path(dir);
-    json_path = model;
+    for (const Eigen::Matrix4d& c2w : ds.all_c2w) all.push_back(gl_c2w({"", 0, c2w}));
+    const WorldToGrid w2g = normalize_cameras(all, ds.source);
+    if (ds.set.aabb_scale == 0) ds.set.aabb_scale = 16;  // colmap2nerf's default for unbounded scenes
+    d = from_set(ds.set, ds.source, &w2g);
   } else {
-    fail(dir,
-         "transforms_" + split + ".json / transforms.json: not found (and no COLMAP sparse/0 or sparse)");
+    d = from_set(ds.set, ds.source);
   }
-  // Frames whose image file is missing are skipped (instant-ngp's fox lists
-  // 67 frames for 50 photos), with a warning.
-  {
-    std::vector<NerfCamera> cams;
-    std::vector<std::string> files;
-    for (size_t i = 0; i < d.cameras.size(); ++i) {
-      if (!fs::exists(image_path(base, d.files[i]))) continue;
-      cams.push_back(d.cameras[i]);
-      files.push_back(d.files[i]);
-    }
-    if (cams.size() != d.cameras.size())
-      log::warn("%s: %zu of %zu frames have no image file; skipped", json_path.c_str(),
-                d.cameras.size() - cams.size(), d.cameras.size());
-    if (cams.empty()) fail(json_path.string(), "frames: no frame has an existing image file");
-    d.cameras = std::move(cams);
-    d.files = std::move(files);
-  }
+  d.files = ds.images;
   uint32_t offset = 0;
   for (size_t i = 0; i < d.cameras.size(); ++i) {
     NerfCamera& c = d.cameras[i];
-    fs::path ip = image_path(base, d.files[i]);
-    d.files[i] = ip.string();
+    const fs::path ip = d.files[i];
     if (!load_images) {
       finish_intrinsics(c, c.width / downscale, c.height / downscale);
       continue;

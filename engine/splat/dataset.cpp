@@ -49,14 +49,6 @@ ImageF resize(const ImageF& im, int w, int h) {
 namespace {
 namespace fs = std::filesystem;
 
-// The image of a view: NAME, NAME.png or NAME.jpg under the first root that has it.
-fs::path find_image(const std::vector<fs::path>& roots, const std::string& name, const std::string& where) {
-  for (const auto& r : roots)
-    for (const char* ext : {"", ".png", ".jpg"})
-      if (fs::is_regular_file(r / (name + ext))) return r / (name + ext);
-  fail(where, "image '" + name + "' not found");
-}
-
 // Resamples a distorted image onto the pinhole camera with the same fx, fy,
 // cx, cy (bilinear); pixels whose source falls outside get alpha 0, so they
 // composite to the background.
@@ -97,9 +89,9 @@ Camera to_camera(const io::CameraView& v, const io::Intrinsics& k, int w, int h)
 }
 
 // Loads, undistorts, composites over `bg` and resizes one view's image.
-View load_view(const io::CameraSet& set, const io::CameraView& cv, const std::vector<fs::path>& roots,
-               const std::string& where, float scale, const std::array<float, 3>& bg) {
-  ImageF im = io::read_image_f(find_image(roots, cv.name, where).string());
+View load_view(const io::CameraSet& set, const io::CameraView& cv, const std::string& image, float scale,
+               const std::array<float, 3>& bg) {
+  ImageF im = io::read_image_f(image);
   io::Intrinsics k = set.of(cv);
   int W = im.width(), H = im.height();
   if (W != k.width || H != k.height) {
@@ -126,14 +118,11 @@ View load_view(const io::CameraSet& set, const io::CameraView& cv, const std::ve
   return v;
 }
 
-std::vector<View> load_split(const fs::path& dir, const std::string& file, float scale,
-                             const std::array<float, 3>& bg) {
-  std::string path = (dir / file).string();
-  io::CameraSet set = io::read_transforms_json(path);
+// The views of one split through the loader NeRF uses too (io::read_dataset_split).
+std::vector<View> load_split(const io::DatasetSplit& ds, float scale, const std::array<float, 3>& bg) {
   std::vector<View> views;
-  for (size_t i = 0; i < set.views.size(); ++i)
-    views.push_back(
-        load_view(set, set.views[i], {dir}, strf("%s: frames[%zu].file_path", path.c_str(), i), scale, bg));
+  for (size_t i = 0; i < ds.set.views.size(); ++i)
+    views.push_back(load_view(ds.set, ds.set.views[i], ds.images[i], scale, bg));
   return views;
 }
 
@@ -182,46 +171,33 @@ std::vector<View> load_cameras(const std::string& json_path, int width, int heig
   return out;
 }
 
-Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test) {
+namespace {
+Dataset load_layout(const std::string& dir, io::DatasetLayout layout, float scale, bool white_bg,
+                    bool load_test) {
   Dataset d = start(scale, white_bg);
-  fs::path p(dir);
-  if (!fs::exists(p / "transforms_train.json")) fail(dir, "transforms_train.json: missing");
-  d.train = load_split(p, "transforms_train.json", scale, d.background);
-  if (load_test) {
-    if (fs::exists(p / "transforms_val.json"))
-      d.test = load_split(p, "transforms_val.json", scale, d.background);
-    else if (fs::exists(p / "transforms_test.json"))
-      d.test = load_split(p, "transforms_test.json", scale, d.background);
-  }
+  const bool colmap = layout == io::DatasetLayout::colmap;
+  const std::string held = load_test ? io::held_out_split(dir, layout) : "";
+  // "train": transforms_train.json (else transforms.json), or COLMAP's images outside the held-out eighth.
+  const io::DatasetSplit train = io::read_dataset_split(dir, colmap && held.empty() ? "" : "train", layout);
+  d.train = load_split(train, scale, d.background);
+  if (!held.empty()) d.test = load_split(io::read_dataset_split(dir, held, layout), scale, d.background);
+  if (colmap) add_points(train.set, d);  // training starts from its sparse points
+  if (colmap && d.train.empty()) fail(train.source, "images: too few images for a train split");
   set_extent(d);
   return d;
+}
+}  // namespace
+
+Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test) {
+  return load_layout(dir, io::DatasetLayout::transforms, scale, white_bg, load_test);
 }
 
 Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool load_test) {
-  Dataset d = start(scale, white_bg);
-  std::string model = io::colmap_model_dir(dir);
-  io::CameraSet set = io::read_colmap(model);
-  if (set.views.empty()) fail(model, "images: no images in the model");
-  // The reference's --eval: sorted by name, every 8th (from the first) is test.
-  std::vector<io::CameraView> views = set.views;
-  std::sort(views.begin(), views.end(), [](auto& a, auto& b) { return a.name < b.name; });
-  std::vector<fs::path> roots = {fs::path(dir) / "images", fs::path(dir)};
-  for (size_t i = 0; i < views.size(); ++i) {
-    View v = load_view(set, views[i], roots, strf("%s: images: %s", model.c_str(), views[i].name.c_str()),
-                       scale, d.background);
-    (load_test && i % 8 == 0 ? d.test : d.train).push_back(std::move(v));
-  }
-  if (d.train.empty()) fail(model, "images: too few images for a train split");
-  add_points(set, d);
-  set_extent(d);
-  return d;
+  return load_layout(dir, io::DatasetLayout::colmap, scale, white_bg, load_test);
 }
 
 Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool load_test) {
-  if (fs::exists(fs::path(dir) / "transforms_train.json"))
-    return load_transforms(dir, scale, white_bg, load_test);
-  if (fs::is_directory(fs::path(dir) / "sparse")) return load_colmap(dir, scale, white_bg, load_test);
-  fail(dir, "transforms_train.json: missing (and no COLMAP sparse/0 or sparse)");
+  return load_layout(dir, io::dataset_layout(dir), scale, white_bg, load_test);
 }
 
 // ---------------------------------------------------------------- training

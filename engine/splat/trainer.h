@@ -46,13 +46,15 @@ struct Dataset {
 // (instant-ngp k1..p2, COLMAP OPENCV/RADIAL) are undistorted on load to the
 // pinhole with the same fx, fy, cx, cy; pixels with no source take the background.
 //
-// NeRF-synthetic / instant-ngp transforms_{train,val|test}.json.
+// The views come from io::read_dataset_split, the loader NeRF uses too.
+// NeRF-synthetic transforms_{train,val|test}.json, or instant-ngp's single
+// transforms.json (every frame trains; no held-out split).
 Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool load_test = true);
 // COLMAP model in DIR/sparse/0 (or DIR/sparse), images by name under
 // DIR/images (or DIR). With load_test, every 8th image by name (from the
 // first) is held out as test, as the reference's --eval.
 Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool load_test = true);
-// load_transforms when DIR has transforms_train.json, else load_colmap.
+// load_transforms when DIR has a transforms file, else load_colmap.
 Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool load_test = true);
 // Cameras only (no images) from a transforms.json; sizes from w/h, the
 // image, or width/height when given (> 0, intrinsics scaled to it).

@@ -8,6 +8,7 @@
 
 #include "camera_scene.h"
 #include "core/error.h"
+#include "io/cameras.h"
 #include "splat/trainer.h"
 #include "test_util.h"
 
@@ -53,6 +54,23 @@ TEST_CASE("splat: a COLMAP model loads the same cameras as transforms.json; ever
   CHECK(load_dataset(dir.string(), 0.5f, true, true).test.size() == 2);
   std::filesystem::remove_all(dir / "sparse");
   CHECK_THROWS_WITH(load_dataset(dir.string(), 1.f, false), Catch::Contains("transforms_train.json"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("splat: instant-ngp's single transforms.json trains on every frame, skipping missing images",
+          "[splat][io]") {
+  auto dir = test::scratch("splat-single-transforms");
+  test::write_camera_scene(dir);
+  std::filesystem::rename(dir / "transforms_train.json", dir / "transforms.json");
+  std::filesystem::remove_all(dir / "sparse");
+  std::filesystem::remove(dir / "images" / "v_04.png");  // a frame without its photo, as in the fox
+  Dataset d = load_dataset(dir.string(), 0.5f, false, true);
+  CHECK(d.train.size() == 9);
+  CHECK(d.test.empty());  // no held-out split in this layout
+  // The same views as NeRF's loader reads (one loader for both).
+  io::DatasetSplit s = io::read_dataset_split(dir.string(), "train");
+  CHECK(s.set.views.size() == 9);
+  CHECK(s.source == (dir / "transforms.json").string());
   std::filesystem::remove_all(dir);
 }
 

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <zlib.h>
+
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
@@ -101,23 +103,10 @@ void write_jpg(const std::string& path, const ImageU8& im, int quality) {
   });
 }
 
-// stb_image_write has no 16-bit PNG: write it with a minimal encoder using
-// stored (uncompressed) deflate blocks. Readers of every kind accept these.
+// stb_image_write has no 16-bit PNG: this encoder filters each row as libpng's
+// default heuristic does (the filter with the smallest sum of |signed bytes|)
+// and deflates with zlib.
 namespace {
-uint32_t crc32(const uint8_t* p, size_t n, uint32_t c = 0xffffffffu) {
-  static uint32_t table[256];
-  static bool init = [] {
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t v = i;
-      for (int k = 0; k < 8; ++k) v = (v & 1) ? 0xedb88320u ^ (v >> 1) : v >> 1;
-      table[i] = v;
-    }
-    return true;
-  }();
-  (void)init;
-  for (size_t i = 0; i < n; ++i) c = table[(c ^ p[i]) & 0xff] ^ (c >> 8);
-  return c;
-}
 void put32(std::vector<uint8_t>& v, uint32_t x) {
   for (int s = 24; s >= 0; s -= 8) v.push_back(uint8_t(x >> s));
 }
@@ -126,40 +115,49 @@ void chunk(std::vector<uint8_t>& out, const char* type, const std::vector<uint8_
   size_t start = out.size();
   out.insert(out.end(), type, type + 4);
   out.insert(out.end(), data.begin(), data.end());
-  put32(out, crc32(out.data() + start, out.size() - start) ^ 0xffffffffu);
+  put32(out, uint32_t(::crc32(0, out.data() + start, uInt(out.size() - start))));
+}
+uint8_t paeth(int a, int b, int c) {
+  const int p = a + b - c, pa = std::abs(p - a), pb = std::abs(p - b), pc = std::abs(p - c);
+  return uint8_t(pa <= pb && pa <= pc ? a : pb <= pc ? b : c);
 }
 }  // namespace
 
 void write_png16(const std::string& path, const ImageU16& im) {
   check_channels(path, im.channels());
   const int w = im.width(), h = im.height(), c = im.channels();
-  std::vector<uint8_t> raw;  // filter byte 0 + big-endian samples per row
-  raw.reserve(size_t(h) * (1 + size_t(w) * c * 2));
+  const size_t stride = size_t(w) * c * 2, bpp = size_t(c) * 2;
+  std::vector<uint8_t> raw;  // filter byte + filtered big-endian samples per row
+  raw.reserve(size_t(h) * (1 + stride));
+  std::vector<uint8_t> prev(stride, 0), cur(stride), best, trial(stride);
   for (int y = 0; y < h; ++y) {
-    raw.push_back(0);
     const uint16_t* r = im.row(y);
-    for (int i = 0; i < w * c; ++i) {
-      raw.push_back(uint8_t(r[i] >> 8));
-      raw.push_back(uint8_t(r[i] & 0xff));
+    for (int i = 0; i < w * c; ++i) cur[2 * i] = uint8_t(r[i] >> 8), cur[2 * i + 1] = uint8_t(r[i] & 0xff);
+    uint64_t best_cost = ~uint64_t(0);
+    int best_f = 0;
+    for (int f = 0; f < 5; ++f) {
+      uint64_t cost = 0;
+      for (size_t i = 0; i < stride; ++i) {
+        const int a = i >= bpp ? cur[i - bpp] : 0, b = prev[i], cc = i >= bpp ? prev[i - bpp] : 0;
+        const uint8_t pred = f == 0   ? 0
+                             : f == 1 ? a
+                             : f == 2 ? b
+                             : f == 3 ? uint8_t((a + b) / 2)
+                                      : paeth(a, b, cc);
+        trial[i] = uint8_t(cur[i] - pred);
+        cost += std::abs(int(int8_t(trial[i])));
+      }
+      if (cost < best_cost) best_cost = cost, best_f = f, best = trial;
     }
+    raw.push_back(uint8_t(best_f));
+    raw.insert(raw.end(), best.begin(), best.end());
+    std::swap(prev, cur);
   }
-  std::vector<uint8_t> z = {0x78, 0x01};
-  uint32_t a = 1, b = 0;
-  for (uint8_t v : raw) {
-    a = (a + v) % 65521;
-    b = (b + a) % 65521;
-  }
-  for (size_t off = 0; off < raw.size() || off == 0; off += 65535) {
-    size_t n = std::min<size_t>(65535, raw.size() - off);
-    z.push_back(off + n >= raw.size() ? 1 : 0);
-    z.push_back(uint8_t(n));
-    z.push_back(uint8_t(n >> 8));
-    z.push_back(uint8_t(~n));
-    z.push_back(uint8_t(~n >> 8));
-    z.insert(z.end(), raw.begin() + off, raw.begin() + off + n);
-    if (raw.empty()) break;
-  }
-  put32(z, (b << 16) | a);
+  uLongf zlen = compressBound(uLong(raw.size()));
+  std::vector<uint8_t> z(zlen);
+  if (compress2(z.data(), &zlen, raw.data(), uLong(raw.size()), 6) != Z_OK)
+    fail(path, "zlib compression failed");
+  z.resize(zlen);
   static const uint8_t color_type[5] = {0, 0, 4, 2, 6};
   std::vector<uint8_t> ihdr;
   put32(ihdr, w);

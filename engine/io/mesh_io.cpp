@@ -40,8 +40,7 @@ void write_obj(const std::string& path, const PointCloud& m) {
       if (m.has_colors())
         std::snprintf(line, sizeof line, "v %.17g %.17g %.17g %.6g %.6g %.6g\n", p.x(), p.y(), p.z(),
                       double(m.colors[i].x()), double(m.colors[i].y()), double(m.colors[i].z()));
-      else
-        std::snprintf(line, sizeof line, "v %.17g %.17g %.17g\n", p.x(), p.y(), p.z());
+      else std::snprintf(line, sizeof line, "v %.17g %.17g %.17g\n", p.x(), p.y(), p.z());
       f << line;
     }
     for (const auto& n : m.normals) {
@@ -52,8 +51,7 @@ void write_obj(const std::string& path, const PointCloud& m) {
       if (m.has_normals())
         f << "f " << t[0] + 1 << "//" << t[0] + 1 << ' ' << t[1] + 1 << "//" << t[1] + 1 << ' ' << t[2] + 1
           << "//" << t[2] + 1 << '\n';
-      else
-        f << "f " << t[0] + 1 << ' ' << t[1] + 1 << ' ' << t[2] + 1 << '\n';
+      else f << "f " << t[0] + 1 << ' ' << t[1] + 1 << ' ' << t[2] + 1 << '\n';
     }
     if (!f) fail(path, "write failed");
   });

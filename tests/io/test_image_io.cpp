@@ -104,6 +104,24 @@ TEST_CASE("PNG 8-bit and 16-bit round-trip", "[io]") {
   std::filesystem::remove_all(dir);
 }
 
+TEST_CASE("16-bit PNG is deflated, not stored", "[io]") {
+  // A smooth 16-bit depth-like ramp with noise in the low bits: stored deflate blocks took the raw size.
+  auto dir = test::scratch("png16z");
+  ImageU16 d(200, 150, 1);
+  uint32_t s = 1;
+  for (int y = 0; y < d.height(); ++y)
+    for (int x = 0; x < d.width(); ++x) {
+      s = s * 1664525u + 1013904223u;
+      d.at(x, y) = uint16_t(20000 + 40 * x + 25 * y + (s >> 29));
+    }
+  io::write_png16((dir / "d.png").string(), d);
+  const auto size = std::filesystem::file_size(dir / "d.png"), raw = d.size() * 2;
+  INFO("file " << size << " bytes, raw " << raw);
+  CHECK(size < raw / 2);  // 36 % here; stored blocks are raw + 0.2 %
+  CHECK(io::read_image_u16((dir / "d.png").string()).storage() == d.storage());
+  std::filesystem::remove_all(dir);
+}
+
 TEST_CASE("JPG writes and reads back close to the input", "[io]") {
   auto dir = test::scratch("jpg");
   ImageU8 a(32, 16, 3);

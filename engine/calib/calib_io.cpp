@@ -229,9 +229,15 @@ struct Yaml {
     std::string line, cur;
     std::map<std::string, std::string> fields;
     std::string data;
-    bool in_data = false;
+    bool in_data = false, tagged = false;
     auto flush = [&] {
       if (cur.empty()) return;
+      // An untagged map (ROS camera_info's `camera_matrix:` with rows/cols/data) is a matrix only
+      // when it has data; any other nested map is skipped.
+      if (!tagged && !fields.count("rows") && data.empty()) {
+        cur.clear(), fields.clear();
+        return;
+      }
       int rows = 0, cols = 0;
       try {
         rows = std::stoi(fields.at("rows")), cols = std::stoi(fields.at("cols"));
@@ -259,14 +265,10 @@ struct Yaml {
       cur.clear(), fields.clear(), data.clear();
       in_data = false;
     };
-    bool first = true;
+    // cv::FileStorage starts with %YAML:1.0; ROS camera_info files have no header.
     while (std::getline(in, line)) {
-      if (first) {
-        if (line.rfind("%YAML", 0) != 0) fail(path, "not an OpenCV YAML file (no %YAML header)");
-        first = false;
-        continue;
-      }
-      if (line.empty() || line == "---" || line[0] == '#') continue;
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      if (line.empty() || line == "---" || line[0] == '#' || line.rfind("%YAML", 0) == 0) continue;
       if (in_data) {
         data += line;
         if (line.find(']') != std::string::npos) flush();
@@ -278,7 +280,8 @@ struct Yaml {
       val.erase(0, val.find_first_not_of(' '));
       if (line[0] != ' ') {
         flush();
-        if (val.rfind("!!opencv-matrix", 0) == 0) cur = key;
+        tagged = val.rfind("!!opencv-matrix", 0) == 0;
+        if (tagged || val.empty()) cur = key;
         else scalars[key] = val;
         continue;
       }
@@ -303,6 +306,15 @@ struct Yaml {
     return it->second.first;
   }
   bool has(const std::string& name) const { return mats.count(name) > 0; }
+  // The first of the names the file has (OpenCV's samples and ROS spell the same matrix differently).
+  std::string first_of(std::initializer_list<const char*> names) const {
+    std::string all;
+    for (const char* n : names) {
+      if (has(n)) return n;
+      all += std::string(all.empty() ? "" : " / ") + n;
+    }
+    fail(path, all + ": missing");
+  }
   int integer(const std::string& name) const {
     auto it = scalars.find(name);
     if (it == scalars.end()) fail(path, name + ": missing");
@@ -364,8 +376,9 @@ StereoCalib read_opencv_yaml_stereo(const std::string& path) {
   const Yaml y(path);
   const int w = y.integer("image_width"), h = y.integer("image_height");
   StereoCalib s;
-  s.left = y.camera("K1", "D1", w, h);
-  s.right = y.camera("K2", "D2", w, h);
+  // Ours and cv::stereoCalibrate's sample (M1 D1 M2 D2), or OpenCV's parameter names.
+  s.left = y.camera(y.first_of({"K1", "M1", "cameraMatrix1"}), y.first_of({"D1", "distCoeffs1"}), w, h);
+  s.right = y.camera(y.first_of({"K2", "M2", "cameraMatrix2"}), y.first_of({"D2", "distCoeffs2"}), w, h);
   s.R = y.mat("R", 3, 3);
   if ((s.R * s.R.transpose() - Mat3::Identity()).norm() > 1e-6 || s.R.determinant() < 0)
     fail(path, "R: not a rotation matrix");
@@ -389,8 +402,13 @@ StereoCalib read_opencv_yaml_stereo(const std::string& path) {
 
 Camera read_opencv_yaml_camera(const std::string& path) {
   const Yaml y(path);
-  return y.camera(y.has("K") ? "K" : "K1", y.has("K") ? "D" : "D1", y.integer("image_width"),
-                  y.integer("image_height"));
+  // Ours, OpenCV's calibration sample and ROS camera_info (camera_matrix, distortion_coefficients),
+  // cv::calibrateCamera's parameter names, or a stereo file's left camera.
+  const std::string K = y.first_of({"K", "camera_matrix", "cameraMatrix", "K1", "M1"});
+  const std::string D = K == "K1" || K == "M1"
+                            ? y.first_of({"D1"})
+                            : y.first_of({"D", "distortion_coefficients", "distCoeffs", "D1"});
+  return y.camera(K, D, y.integer("image_width"), y.integer("image_height"));
 }
 
 void write_stereo_calib(const std::string& path, const StereoCalib& c) {

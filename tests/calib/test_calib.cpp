@@ -308,7 +308,30 @@ TEST_CASE("calibration JSON round trip and bad files") {
     return std::string("no error");
   };
   std::string ytext = read_text(yml);
-  CHECK_THAT(ymsg(write("noheader.yml", ytext.substr(10))), Catch::Contains("%YAML"));
+  CHECK(ymsg(write("noheader.yml", ytext.substr(10))) == "no error");  // ROS files have no %YAML line
+  // cv::stereoCalibrate's sample names the cameras M1/M2.
+  std::string ysample = ytext;
+  ysample.replace(ysample.find("K1:"), 3, "M1:");
+  ysample.replace(ysample.find("K2:"), 3, "M2:");
+  CHECK(read_opencv_yaml_stereo(write("sample.yml", ysample)).right.k.fx == s.right.k.fx);
+  // OpenCV's calibration sample (tagged) and ROS camera_info (untagged maps, no header) for one camera.
+  CHECK(read_opencv_yaml_camera(write("cv.yml",
+                                      "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\n"
+                                      "camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+                                      "   data: [ 500., 0., 320., 0., 510., 240., 0., 0., 1. ]\n"
+                                      "distortion_coefficients: !!opencv-matrix\n   rows: 5\n   cols: 1\n"
+                                      "   dt: d\n   data: [ -0.1, 0.01, 0., 0., 0. ]\n"))
+            .k.fy == 510);
+  const auto ros = read_opencv_yaml_camera(
+      write("ros.yaml",
+            "image_width: 640\nimage_height: 480\ncamera_name: narrow_stereo\ncamera_matrix:\n"
+            "  rows: 3\n  cols: 3\n  data: [501, 0, 321, 0, 502, 241, 0, 0, 1]\n"
+            "distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n"
+            "  data: [-0.2, 0.03, 0.001, 0.002, 0]\nrectification_matrix:\n  rows: 3\n  cols: 3\n"
+            "  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n"));
+  CHECK(ros.k.cx == 321);
+  CHECK(ros.d.c[0] == -0.2);
+  CHECK(ros.width == 640);
   std::string ybad = ytext;
   ybad.replace(ybad.find("rows: 3"), 7, "rows: 2");
   CHECK_THAT(ymsg(write("rows.yml", ybad)), Catch::Contains("K1: data: expected 6 numbers"));

@@ -182,6 +182,7 @@ void add_train(CLI::App& splat) {
     double secs = timer.seconds() - eval_secs;
     bar.finish();
     splat::write_ply((fs::path(o->out) / "point_cloud.ply").string(), t.model());
+    splat::write_inria_layout(o->out, t.model(), d, {o->data, o->t.iters, white});
     const double steps = std::max(1u, o->t.iters - start);
     nlohmann::json stages = nlohmann::json::object();
     for (auto& [k, v] : stage_sum) stages[k] = v / steps;

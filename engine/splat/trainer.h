@@ -56,6 +56,20 @@ Dataset load_transforms(const std::string& dir, float scale, bool white_bg, bool
 Dataset load_colmap(const std::string& dir, float scale, bool white_bg, bool load_test = true);
 // load_transforms when DIR has a transforms file, else load_colmap.
 Dataset load_dataset(const std::string& dir, float scale, bool white_bg, bool load_test = true);
+// The Inria 3DGS output layout beside Parallax's own files:
+// DIR/point_cloud/iteration_N/point_cloud.ply (a hard link to
+// DIR/point_cloud.ply when that exists), DIR/cameras.json (every
+// view: id, img_name, width, height, position = centre, rotation =
+// camera-to-world in OpenCV axes, fx, fy; test views first, as the reference
+// lists them) and DIR/cfg_args (the reference's argparse Namespace: source
+// path, sh_degree, white_background, eval), so SIBR's viewer opens the run.
+struct InriaRun {
+  std::string source;  // the dataset folder
+  uint32_t iteration = 0;
+  bool white_background = false;
+};
+void write_inria_layout(const std::string& dir, const Model& m, const Dataset& d, const InriaRun& run);
+
 // Cameras only (no images) from a transforms.json; sizes from w/h, the
 // image, or width/height when given (> 0, intrinsics scaled to it).
 std::vector<View> load_cameras(const std::string& json_path, int width = 0, int height = 0);

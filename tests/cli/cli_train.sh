@@ -74,6 +74,18 @@ j, w = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
 assert j["background"] == "white" and abs(j["mean"]["psnr"] - w["mean"]["psnr"]) < 1e-9, (j["mean"], w["mean"])
 PY
 "$P" -q splat train --data "$T/data" --out "$T/wb" --iters 2 --init-points 300 --bg white >/dev/null || fail "splat train --bg white"
+# The Inria layout beside it, for SIBR's viewer: cameras.json holds each view's centre and camera-to-world rotation.
+[ -f "$T/wb/point_cloud/iteration_2/point_cloud.ply" ] || fail "no point_cloud/iteration_2/point_cloud.ply"
+grep -q "white_background=True" "$T/wb/cfg_args" || fail "cfg_args: $(cat "$T/wb/cfg_args")"
+python3 - "$T/wb/cameras.json" "$T/data/transforms_val.json" <<'PY' || fail "cameras.json is not the reference's camera_to_JSON"
+import json, sys
+cams, f = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))["frames"][0]
+M, c = f["transform_matrix"], cams[0]  # test (val) views come first
+assert len(cams) == 10 and c["img_name"] == "r_000" and c["width"] == 32, c
+assert max(abs(c["position"][r] - M[r][3]) for r in range(3)) < 1e-5, c
+cv = [[M[r][0], -M[r][1], -M[r][2]] for r in range(3)]  # OpenGL to OpenCV camera axes
+assert max(abs(c["rotation"][r][k] - cv[r][k]) for r in range(3) for k in range(3)) < 1e-5, c
+PY
 "$P" -q splat render --model "$T/wb/point_cloud.ply" --cameras "$T/data/transforms_val.json" --out "$T/wr" >"$T/wr.txt" \
   || fail "splat render of a white-bg model"
 grep -q "over white, the training background" "$T/wr.txt" || fail "splat render: $(cat "$T/wr.txt")"

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 
 #include "commands.h"
 #include "core/error.h"
@@ -18,6 +19,7 @@
 #include "gpu/context.h"
 #include "io/image_io.h"
 #include "io/points_io.h"
+#include "io/video.h"
 #include "learn/metrics.h"
 #include "nerf/dataset.h"
 #include "nerf/gpu_field.h"
@@ -303,6 +305,7 @@ void add_nerf(Families& fam) {
     int width = 0, height = 0;
     bool depth = false, alpha = false;
     BackgroundArg bg;
+    VideoArg video;
   };
   auto ra = std::make_shared<RenderArgs>();
   auto* rd = nerf->add_subcommand("render",
@@ -320,6 +323,7 @@ void add_nerf(Families& fam) {
                "Also write depth/NAME.exr: camera-space z in world units (what points fuse reads)");
   rd->add_flag("--alpha", ra->alpha, "RGBA PNGs: alpha = opacity, no background");
   add_background_option(*rd, ra->bg, kNerfBackground);
+  add_video_option(*rd, ra->video);
   rd->callback([ra] {
     const std::string bg = nerf_background(ra->bg, ra->alpha);
     Model m = Model::load(ra->model);
@@ -328,12 +332,15 @@ void add_nerf(Families& fam) {
     GpuField f(gpu::default_context(), m);
     // Depth in a subfolder keeps OUT a folder of colour images `eval images` can score.
     fs::create_directories(ra->depth ? fs::path(ra->out) / "depth" : fs::path(ra->out));
+    std::optional<io::VideoWriter> mp4;
+    if (!ra->video.path.empty()) mp4.emplace(ra->video.path, ra->video.fps);
     Progress prog("nerf render", d.cameras.size(), "image");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
       ImageF depth;
       const ImageF im = render_view(f, d.cameras[i], ra->alpha, bg, ra->depth ? &depth : nullptr);
       const std::string name = view_name(d, i);
       io::write_png((fs::path(ra->out) / (name + ".png")).string(), to_u8(im));
+      if (mp4) mp4->add(to_u8(im));
       if (ra->depth) {
         ray_depth_to_camera_z(depth, d.cameras[i], m.world_to_grid.s);
         io::write_exr((fs::path(ra->out) / "depth" / (name + ".exr")).string(), depth);
@@ -341,6 +348,7 @@ void add_nerf(Families& fam) {
       prog.update(i + 1);
     }
     prog.finish();
+    if (mp4) mp4->finish();
     std::printf("rendered %zu images into %s (background %s)\n", d.cameras.size(), ra->out.c_str(),
                 bg.c_str());
   });
@@ -351,6 +359,7 @@ void add_nerf(Families& fam) {
     float radius = 0, elevation = 30, fov = 40;
     bool alpha = false;
     BackgroundArg bg;
+    VideoArg video;
   };
   auto oa = std::make_shared<OrbitArgs>();
   auto* orb = nerf->add_subcommand("orbit", "Render a turntable path around a trained model");
@@ -367,6 +376,7 @@ void add_nerf(Families& fam) {
   orb->add_option("--up", oa->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
   orb->add_flag("--alpha", oa->alpha, "RGBA PNGs: alpha = opacity, no background");
   add_background_option(*orb, oa->bg, kNerfBackground);
+  add_video_option(*orb, oa->video);
   orb->callback([oa] {
     const std::string bg = nerf_background(oa->bg, oa->alpha);
     check_option(std::abs(oa->elevation) < 90, "--elevation",
@@ -389,13 +399,17 @@ void add_nerf(Families& fam) {
     move_to(d, m.world_to_grid);
     GpuField f(gpu::default_context(), m);
     fs::create_directories(oa->out);
+    std::optional<io::VideoWriter> mp4;
+    if (!oa->video.path.empty()) mp4.emplace(oa->video.path, oa->video.fps);
     Progress prog("nerf orbit", d.cameras.size(), "frame");
     for (size_t i = 0; i < d.cameras.size(); ++i) {
       const ImageF im = render_view(f, d.cameras[i], oa->alpha, bg);
       io::write_png((fs::path(oa->out) / strf("frame_%04zu.png", i)).string(), to_u8(im));
+      if (mp4) mp4->add(to_u8(im));
       prog.update(i + 1);
     }
     prog.finish();
+    if (mp4) mp4->finish();
     std::printf("rendered %d orbit frames (radius %.3g around %.3g %.3g %.3g) into %s (background %s)\n",
                 oa->frames, rad, c[0], c[1], c[2], oa->out.c_str(), bg.c_str());
   });

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <random>
 
 #include "commands.h"
@@ -19,6 +20,7 @@
 #include "geometry/orbit.h"
 #include "gpu/context.h"
 #include "io/image_io.h"
+#include "io/video.h"
 #include "learn/metrics.h"
 #include "run_files.h"
 #include "splat/model.h"
@@ -218,7 +220,9 @@ void add_train(CLI::App& splat) {
 
 // Over black or white, or with `alpha` as straight RGBA (rendered over black).
 void render_views(const splat::Model& model, const std::vector<splat::View>& views, const std::string& out,
-                  const std::string& bg, bool antialiased, bool alpha) {
+                  const std::string& bg, bool antialiased, bool alpha, const VideoArg& video) {
+  std::optional<io::VideoWriter> mp4;
+  if (!video.path.empty()) mp4.emplace(video.path, video.fps);
   fs::create_directories(out);
   splat::Renderer r(gpu::default_context());
   r.set_model(model);
@@ -230,11 +234,13 @@ void render_views(const splat::Model& model, const std::vector<splat::View>& vie
   for (size_t i = 0; i < views.size(); ++i) {
     splat::RenderImages im = r.render(views[i].cam, ro);
     std::string name = fs::path(views[i].name).stem().string();
-    io::write_image((fs::path(out) / (name + ".png")).string(),
-                    alpha ? straight_rgba(im.color, im.color, 3) : to_rgb8ready(im.color));
+    const ImageF rgb = alpha ? straight_rgba(im.color, im.color, 3) : to_rgb8ready(im.color);
+    io::write_image((fs::path(out) / (name + ".png")).string(), rgb);
+    if (mp4) mp4->add(to_u8(rgb));
     bar.update(i + 1);
   }
   bar.finish();
+  if (mp4) mp4->finish();
 }
 
 constexpr const char* kModelBackground =
@@ -263,6 +269,7 @@ void add_render(CLI::App& splat) {
     std::string model, cameras, out;
     int width = 0, height = 0;
     BackgroundArg bg;
+    VideoArg video;
     bool aa = false, alpha = false;
   };
   auto o = std::make_shared<Opts>();
@@ -272,13 +279,14 @@ void add_render(CLI::App& splat) {
   cmd->add_option("--width", o->width, "Output width (intrinsics scaled)");
   cmd->add_option("--height", o->height, "Output height (intrinsics scaled)");
   add_background_option(*cmd, o->bg, kModelBackground);
+  add_video_option(*cmd, o->video);
   cmd->add_flag("--antialiased", o->aa, "Mip-Splatting opacity compensation");
   cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
     const auto [bg, from] = splat_background(o->bg, o->alpha, o->model);
     splat::Model m = splat::read_ply(o->model);
     auto views = splat::load_cameras(o->cameras, o->width, o->height);
-    render_views(m, views, o->out, bg, o->aa, o->alpha);
+    render_views(m, views, o->out, bg, o->aa, o->alpha, o->video);
     std::printf("rendered %zu views to %s (%s)\n", views.size(), o->out.c_str(), from.c_str());
   });
 }
@@ -290,6 +298,7 @@ void add_orbit(CLI::App& splat) {
     int frames = 60, width = 400, height = 400;
     float radius = 0, elevation = 30, fov = 40;
     BackgroundArg bg;
+    VideoArg video;
     bool alpha = false;
   };
   auto o = std::make_shared<Opts>();
@@ -303,6 +312,7 @@ void add_orbit(CLI::App& splat) {
   cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 40)");
   cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
   add_background_option(*cmd, o->bg, kModelBackground);
+  add_video_option(*cmd, o->video);
   cmd->add_flag("--alpha", o->alpha, "RGBA PNGs: alpha = opacity, no background");
   cmd->callback([o] {
     const auto [bg, from] = splat_background(o->bg, o->alpha, o->model);
@@ -332,7 +342,7 @@ void add_orbit(CLI::App& splat) {
       v.cam.fy = fx;
       views.push_back(std::move(v));
     }
-    render_views(m, views, o->out, bg, false, o->alpha);
+    render_views(m, views, o->out, bg, false, o->alpha, o->video);
     std::printf("rendered %d orbit frames to %s (%s)\n", o->frames, o->out.c_str(), from.c_str());
   });
 }

@@ -21,6 +21,11 @@ void add_background_option(CLI::App& cmd, BackgroundArg& b, const std::string& d
   cmd.add_flag("--white-bg", b.white, "Same as --bg white");
 }
 
+void add_video_option(CLI::App& cmd, VideoArg& v) {
+  cmd.add_option("--video", v.path, "Also write the frames, in order, as an MP4 (H.264) file");
+  cmd.add_option("--fps", v.fps, "Frames per second of --video (default 30)")->check(CLI::Range(1, 240));
+}
+
 std::array<float, 3> background_rgb(const std::string& name) {
   return name == "white" ? std::array<float, 3>{1, 1, 1} : std::array<float, 3>{0, 0, 0};
 }

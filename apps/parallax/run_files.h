@@ -29,6 +29,13 @@ struct BackgroundArg {
 void add_background_option(CLI::App& cmd, BackgroundArg& b, const std::string& default_text);
 std::array<float, 3> background_rgb(const std::string& name);  // "black" or "white"
 
+// `--video FILE.mp4 [--fps N]` of the renderers: the frames as H.264 too.
+struct VideoArg {
+  std::string path;
+  int fps = 30;
+};
+void add_video_option(CLI::App& cmd, VideoArg& v);
+
 // The training background a splat model's run recorded (`white_bg` in the
 // config.json beside it): "white", "black", or "" when there is none.
 std::string recorded_background(const std::filesystem::path& model);

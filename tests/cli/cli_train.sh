@@ -96,6 +96,15 @@ bad splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transform
 "$P" -q nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/no" --frames 3 --width 16 --height 12 >/dev/null \
   || fail "nerf orbit"
 [ "$(ls "$T/no")" = "$(printf 'frame_0000.png\nframe_0001.png\nframe_0002.png')" ] || fail "nerf orbit: frames"
+# --video: the same frames as an MP4 (H.264), next to the PNGs.
+"$P" -q splat orbit --model "$T/splat/point_cloud.ply" --out "$T/so" --frames 4 --width 17 --height 12 --video "$T/so.mp4" \
+  --fps 8 >/dev/null || fail "splat orbit --video"
+python3 - "$T/so.mp4" <<'PY' || fail "splat orbit --video: not an MP4 of 4 H.264 frames"
+import struct, sys
+b = open(sys.argv[1], "rb").read()
+i = b.find(b"stsz")
+assert b[4:8] == b"ftyp" and b"avc1" in b and struct.unpack(">I", b[i + 12:i + 16])[0] == 4, len(b)
+PY
 # Resume: any PLY but checkpoint.ply starts at --start-iter (0), whatever checkpoint.json lies beside it;
 # checkpoint.ply continues from its iteration, and refuses an --iters it has already reached.
 "$P" -q splat train --data "$T/data" --out "$T/r1" --iters 2 --resume "$T/splat/point_cloud.ply" --json >"$T/r1.json" \

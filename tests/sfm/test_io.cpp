@@ -18,6 +18,7 @@
 #include "core/log.h"
 #include "io/cameras.h"
 #include "io/image_io.h"
+#include "io/video.h"
 #include "sfm/database.h"
 #include "sfm/image_set.h"
 #include "sfm/model_io.h"
@@ -993,5 +994,36 @@ TEST_CASE("sfm video: frames picked by timestamp, written as numbered images") {
   }
   opt.ext = "bmp";
   CHECK_THROWS_WITH(opt.check(), Catch::Contains("--frame-format"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("io video: renders written as H.264 MP4 decode back to the same frames") {
+  fs::path dir = test::scratch("io-video");
+  const int frames = 10;
+  {
+    io::VideoWriter w((dir / "clip.mp4").string(), 10);
+    for (int i = 0; i < frames; ++i) {
+      const auto c = clip_colour(i);
+      ImageU8 im(63, 47, 3);  // odd: padded to 64x48 for 4:2:0
+      for (int y = 0; y < 47; ++y)
+        for (int x = 0; x < 63; ++x)
+          for (int k = 0; k < 3; ++k) im.at(x, y, k) = uint8_t(c[size_t(k)]);
+      w.add(im);
+    }
+    CHECK_THROWS_WITH(w.add(ImageU8(20, 20, 3)), Catch::Contains("differs from the first frame"));
+    w.finish();
+  }
+  VideoOptions all;
+  all.fps = 0;
+  all.ext = "png";
+  std::vector<std::string> got = extract_frames((dir / "clip.mp4").string(), (dir / "f").string(), all);
+  REQUIRE(got.size() == size_t(frames));
+  for (int i = 0; i < frames; ++i) CHECK(which_frame(io::read_image_u8(got[size_t(i)]), frames) == i);
+  // An unfinished writer leaves nothing behind, not even its temp file.
+  {
+    io::VideoWriter w((dir / "cut.mp4").string(), 10);
+    w.add(ImageU8(16, 16, 3, 100));
+  }
+  for (auto& e : fs::directory_iterator(dir)) CHECK(e.path().filename().string().rfind("cut.mp4", 0) != 0);
   fs::remove_all(dir);
 }

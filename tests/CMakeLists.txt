@@ -87,3 +87,11 @@ endforeach()
 px_add_test(sfm SOURCES sfm/test_types.cpp sfm/test_io.cpp sfm/test_geometry.cpp sfm/test_mapper.cpp sfm/test_global.cpp
             sfm/test_bundle.cpp sfm/test_sift.cpp sfm/test_matching.cpp sfm/test_retrieval.cpp LIBS px_sfm
             PkgConfig::SQLITE3 PkgConfig::EXIV2 PkgConfig::LIBAV nlohmann_json::nlohmann_json)
+# The viewer: camera control and the frame renderer (no window), then the
+# window itself under Xvfb (tests/cli/cli_view.sh skips where Xvfb cannot start).
+px_add_test(view SOURCES view/test_view.cpp LIBS px_view)
+if(TARGET parallax AND PX_HAVE_VIEWER)
+  add_test(NAME cli_view COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_view.sh $<TARGET_FILE:parallax>)
+  set_tests_properties(cli_view PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe;PX_VALIDATION=1" LABELS unit
+                       SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()

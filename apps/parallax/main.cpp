@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   px::cli::add_nerf(f);
   px::cli::add_sfm(f);
   px::cli::add_sfm_bench(f);
+  px::cli::add_view(f);
   // Usage errors are one line, as data errors: "parallax: nerf train: --steps: ... (see --help)".
   app.failure_message([](const CLI::App* a, const CLI::Error& e) {
     std::string where = "parallax:", what = e.what();

@@ -48,6 +48,7 @@ namespace {
 
 std::atomic<uint32_t> g_validation_errors{0};
 std::string g_default_selector;
+std::vector<std::string> g_present_exts;
 
 VKAPI_ATTR VkBool32 VKAPI_CALL on_validation(VkDebugUtilsMessageSeverityFlagBitsEXT sev,
                                              VkDebugUtilsMessageTypeFlagsEXT,
@@ -86,7 +87,8 @@ bool has_device_ext(VkPhysicalDevice pd, const char* name) {
   return false;
 }
 
-VkInstance create_instance(bool validation, VkDebugUtilsMessengerEXT* messenger) {
+VkInstance create_instance(bool validation, VkDebugUtilsMessengerEXT* messenger,
+                           const std::vector<std::string>& extra_exts = {}) {
   auto app = vk_struct<VkApplicationInfo>(VK_STRUCTURE_TYPE_APPLICATION_INFO);
   app.pApplicationName = "parallax";
   app.pEngineName = "parallax";
@@ -96,6 +98,7 @@ VkInstance create_instance(bool validation, VkDebugUtilsMessengerEXT* messenger)
     layers.push_back("VK_LAYER_KHRONOS_validation");
     exts.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
   }
+  for (const auto& e : extra_exts) exts.push_back(e.c_str());
   auto ci = vk_struct<VkInstanceCreateInfo>(VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO);
   ci.pApplicationInfo = &app;
   ci.enabledLayerCount = uint32_t(layers.size());
@@ -297,6 +300,7 @@ std::vector<DeviceInfo> list_devices() {
 }
 
 void set_default_device(const std::string& selector) { g_default_selector = selector; }
+void set_presentation_extensions(const std::vector<std::string>& exts) { g_present_exts = exts; }
 
 namespace {
 Context* g_default_context = nullptr;
@@ -321,7 +325,8 @@ Context::Context(const std::string& selector_in) {
   bool want_validation = env_on("PX_VALIDATION");
 #endif
   validation_ = want_validation && has_layer("VK_LAYER_KHRONOS_validation");
-  instance_ = create_instance(validation_, &messenger_);
+  const bool present = !g_present_exts.empty();
+  instance_ = create_instance(validation_, &messenger_, g_present_exts);
 
   std::vector<VkPhysicalDevice> handles;
   auto devs = enumerate(instance_, &handles);
@@ -336,8 +341,15 @@ Context::Context(const std::string& selector_in) {
   std::vector<VkQueueFamilyProperties> qf(nq);
   vkGetPhysicalDeviceQueueFamilyProperties(phys_, &nq, qf.data());
   queue_family_ = ~0u;
+  // A window draws its panel with graphics: presenting wants a family with both.
+  VkQueueFlags want = VK_QUEUE_COMPUTE_BIT;
+  if (present && has_device_ext(phys_, VK_KHR_SWAPCHAIN_EXTENSION_NAME))
+    for (auto& q : qf)
+      if ((q.queueFlags & VK_QUEUE_GRAPHICS_BIT) && (q.queueFlags & VK_QUEUE_COMPUTE_BIT))
+        want |= VK_QUEUE_GRAPHICS_BIT;
+  swapchain_ = want & VK_QUEUE_GRAPHICS_BIT;
   for (uint32_t i = 0; i < nq; ++i)
-    if ((qf[i].queueFlags & VK_QUEUE_COMPUTE_BIT) &&
+    if ((qf[i].queueFlags & want) == want &&
         (queue_family_ == ~0u || (qf[i].timestampValidBits && !qf[queue_family_].timestampValidBits)))
       queue_family_ = i;
   if (queue_family_ == ~0u) throw Error("device '" + features_.name + "': no compute queue");
@@ -350,6 +362,7 @@ Context::Context(const std::string& selector_in) {
   bool atomic_ext = has_device_ext(phys_, VK_EXT_SHADER_ATOMIC_FLOAT_EXTENSION_NAME);
   if (atomic_ext) exts.push_back(VK_EXT_SHADER_ATOMIC_FLOAT_EXTENSION_NAME);
   if (!v13 && features_.subgroup_size_control) exts.push_back(VK_EXT_SUBGROUP_SIZE_CONTROL_EXTENSION_NAME);
+  if (swapchain_) exts.push_back(VK_KHR_SWAPCHAIN_EXTENSION_NAME);
 
   auto f2 = vk_struct<VkPhysicalDeviceFeatures2>(VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2);
   f2.features.shaderInt64 = features_.int64;

@@ -48,6 +48,10 @@ std::vector<DeviceInfo> list_devices();
 
 // Overrides $PX_DEVICE for default_context(); call before first use.
 void set_default_device(const std::string& selector);
+// A window system's instance extensions (GLFW's) for default_context(); call
+// before first use. The device then takes a graphics + compute queue and
+// enables VK_KHR_swapchain where it has them (Context::swapchain()).
+void set_presentation_extensions(const std::vector<std::string>& instance_extensions);
 
 class Context {
  public:
@@ -59,6 +63,8 @@ class Context {
   const Features& features() const { return features_; }
   uint32_t device_index() const { return device_index_; }
   bool validation() const { return validation_; }
+  // VK_KHR_swapchain enabled (presentation was asked for and the device has it).
+  bool swapchain() const { return swapchain_; }
   // Validation-layer errors seen so far (tests assert none).
   uint32_t validation_errors() const;
 
@@ -98,7 +104,7 @@ class Context {
   std::string pipeline_cache_path_;
   VkPhysicalDeviceMemoryProperties mem_props_{};
   Features features_;
-  bool validation_ = false;
+  bool validation_ = false, swapchain_ = false;
   std::mutex kernels_mu_;
   std::map<std::string, std::unique_ptr<Kernel>> kernels_;
 };

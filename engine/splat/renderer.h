@@ -131,6 +131,7 @@ class Renderer {
   const gpu::Buffer& densify() const { return densify_; }
   gpu::Buffer& loss_parts() { return loss_parts_; }
   const gpu::Buffer& out_color() const { return out_color_; }
+  const gpu::Buffer& out_depth() const { return out_depth_; }  // [P] sum of w z
   uint32_t pixels() const { return uint32_t(cam_.width) * uint32_t(cam_.height); }
   const Camera& camera() const { return cam_; }
   RenderImages download_images() const;

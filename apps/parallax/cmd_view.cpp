@@ -1,0 +1,152 @@
+// `parallax view PATH...` (the interactive viewer, engine/view) and
+// `parallax bench view` (frame times of its renderer, no window).
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "commands.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "gpu/context.h"
+#include "view/scene.h"
+#ifdef PX_HAVE_VIEWER
+#include "view/viewer.h"
+#endif
+
+namespace px::cli {
+namespace {
+
+std::array<float, 3> parse_rgb(const std::string& s) {
+  std::array<float, 3> c{};
+  if (std::sscanf(s.c_str(), "%f,%f,%f", &c[0], &c[1], &c[2]) != 3)
+    throw Error("invalid option --background: expected R,G,B in [0, 1]");
+  for (float v : c)
+    if (!(v >= 0 && v <= 1)) throw Error("invalid option --background: expected R,G,B in [0, 1]");
+  return c;
+}
+
+void add_view_command(Families& f) {
+  auto* cmd = f.app.add_subcommand(
+      "view", "Interactive viewer: splat PLYs, point clouds, camera sets (transforms.json, COLMAP)");
+  struct Opts {
+    std::vector<std::string> paths;
+    std::string camera, screenshot, save_camera = "camera.json", up = "z", background = "0,0,0";
+    int width = 0, height = 0, frames = 0;
+    float moving_scale = 0.5f, fov = 50;
+    bool no_panel = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("paths", o->paths, "Files or folders, one layer each")->required();
+  cmd->add_option("--camera", o->camera, "Start from the first camera of this transforms.json");
+  cmd->add_option("--screenshot", o->screenshot, "Draw one frame in the window, save it as PNG, exit");
+  cmd->add_option("--save-camera", o->save_camera, "Where C saves the current camera (default camera.json)");
+  cmd->add_option("--width", o->width, "Window width (default: the camera's, else 1280)");
+  cmd->add_option("--height", o->height, "Window height (default: the camera's, else 720)");
+  cmd->add_option("--moving-scale", o->moving_scale, "Resolution factor while the camera moves (default 0.5)");
+  cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 50)");
+  cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
+  cmd->add_option("--background", o->background, "Background R,G,B in [0, 1] (default 0,0,0)");
+  cmd->add_flag("--no-panel", o->no_panel, "Hide the ImGui panel (H toggles it)");
+  cmd->add_option("--frames", o->frames, "Close after N frames (scripts, tests)");
+  cmd->callback([o] {
+#ifdef PX_HAVE_VIEWER
+    check_option(o->fov > 0 && o->fov < 180, "--fov", "must be in (0, 180) degrees");
+    check_option(o->frames >= 0, "--frames", "must be >= 0");
+    view::ViewerOptions v;
+    v.paths = o->paths;
+    v.camera = o->camera;
+    v.screenshot = o->screenshot;
+    v.save_camera = o->save_camera;
+    v.width = o->width, v.height = o->height;
+    v.panel = !o->no_panel;
+    v.moving_scale = o->moving_scale;
+    v.fov = o->fov;
+    v.up = o->up;
+    v.background = parse_rgb(o->background);
+    v.max_frames = o->frames;
+    view::run_viewer(v);
+    if (!o->screenshot.empty()) std::printf("screenshot saved to %s\n", o->screenshot.c_str());
+#else
+    throw Error("view: this build has no viewer (install libglfw3-dev and libimgui-dev, then reconfigure)");
+#endif
+  });
+}
+
+// Frame times of the viewer's renderer at W x H: median of `reps` frames
+// after one warm-up, at full and at moving resolution (no window: render +
+// compose into the frame buffer; the swapchain copy and present are not in it).
+void add_view_bench(Families& f) {
+  auto* cmd = f.bench.add_subcommand("view", "Viewer frame times: 100k splats and a 1M-point cloud");
+  struct Opts {
+    int width = 1280, height = 720, reps = 5;
+    size_t splats = 100000, points = 1000000;
+    float moving_scale = 0.5f;
+    bool json = false;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--width", o->width, "Width (default 1280)");
+  cmd->add_option("--height", o->height, "Height (default 720)");
+  cmd->add_option("--reps", o->reps, "Frames timed per case (default 5)");
+  cmd->add_option("--splats", o->splats, "Gaussians (default 100000)");
+  cmd->add_option("--points", o->points, "Cloud points (default 1000000)");
+  cmd->add_option("--moving-scale", o->moving_scale, "Moving resolution factor (default 0.5)");
+  cmd->add_flag("--json", o->json, "JSON on stdout");
+  cmd->callback([o] {
+    check_option(o->width >= 16 && o->height >= 16 && o->width <= 8192 && o->height <= 8192, "--width/--height",
+                 "must be in [16, 8192]");
+    check_option(o->reps >= 1, "--reps", "must be >= 1");
+    check_option(o->moving_scale > 0 && o->moving_scale <= 1, "--moving-scale", "must be in (0, 1]");
+    gpu::Context& ctx = gpu::default_context();
+    std::vector<view::Layer> splat_scene(1), cloud_scene(1);
+    splat_scene[0].kind = view::Layer::Kind::splats;
+    splat_scene[0].model = splat::random_model(o->splats, {-1, -1, -1, 1, 1, 1}, 3, 7);
+    cloud_scene[0].kind = view::Layer::Kind::points;
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-1, 1);
+    cloud_scene[0].pos.resize(o->points);
+    for (auto& p : cloud_scene[0].pos) p = {u(rng), u(rng), u(rng)};
+    cloud_scene[0].color_by = view::ColorBy::height;
+    nlohmann::json out = {{"device", ctx.features().name}, {"width", o->width}, {"height", o->height}};
+    std::string text = strf("viewer frame times at %dx%d on %s (median of %d):\n", o->width, o->height,
+                            ctx.features().name.c_str(), o->reps);
+    for (auto* scene : {&splat_scene, &cloud_scene}) {
+      const bool is_splats = scene == &splat_scene;
+      view::FrameRenderer fr(ctx);
+      view::FrameOptions fo;
+      fr.sync(*scene, fo);
+      for (float s : {1.f, o->moving_scale}) {
+        const int rw = std::max(1, int(std::lround(o->width * s))), rh = std::max(1, int(std::lround(o->height * s)));
+        splat::Camera cam = splat::Camera::look_at({2.2f, -2.2f, 1.6f}, {0, 0, 0}, {0, 0, 1},
+                                                   0.5f * rw / std::tan(0.5f * 0.87f), rw, rh);
+        std::vector<double> ms;
+        for (int r = 0; r <= o->reps; ++r) {
+          auto t0 = std::chrono::steady_clock::now();
+          fr.render(cam, fo, uint32_t(o->width), uint32_t(o->height));
+          double dt = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+          if (r > 0) ms.push_back(dt);  // the first frame builds pipelines
+        }
+        std::sort(ms.begin(), ms.end());
+        const double med = ms[ms.size() / 2];
+        const std::string name = strf("%s_%s", is_splats ? "splats" : "points", s < 1 ? "moving" : "full");
+        out[name] = {{"ms", med}, {"fps", 1000 / med}, {"render_width", rw}, {"render_height", rh},
+                     {"items", is_splats ? o->splats : o->points}};
+        text += strf("  %-14s %zu %s at %dx%d: %8.1f ms  %6.1f fps\n", name.c_str(),
+                     is_splats ? o->splats : o->points, is_splats ? "splats" : "points", rw, rh, med, 1000 / med);
+      }
+    }
+    std::fputs(o->json ? (out.dump(2) + "\n").c_str() : text.c_str(), stdout);
+  });
+}
+
+}  // namespace
+
+void add_view(Families& f) {
+  add_view_command(f);
+  add_view_bench(f);
+}
+
+}  // namespace px::cli

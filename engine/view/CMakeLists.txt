@@ -1,0 +1,29 @@
+px_add_shaders(view points_depth.comp points_color.comp compose.comp)
+
+# The frame renderer and camera control: no window, always built (tests, bench view).
+add_library(px_view STATIC scene.cpp camera_control.cpp)
+target_link_libraries(px_view PUBLIC px_splat px_io px_gpu)
+
+# The window: GLFW + ImGui (Debian's libimgui-dev ships the core as a static
+# library and the backends as sources under its docs). Optional: without
+# them the rest builds, `parallax view` says so and the viewer tests skip.
+find_package(glfw3 3.3 QUIET)
+find_library(PX_IMGUI_LIB imgui)
+find_library(PX_STB_LIB stb)  # libimgui.a's image helpers
+find_path(PX_IMGUI_INCLUDE imgui.h PATH_SUFFIXES imgui)
+set(PX_IMGUI_BACKENDS /usr/share/doc/libimgui-dev/examples/backends CACHE PATH "ImGui backend sources")
+if(glfw3_FOUND AND PX_IMGUI_LIB AND PX_STB_LIB AND PX_IMGUI_INCLUDE AND EXISTS ${PX_IMGUI_BACKENDS}/imgui_impl_vulkan.cpp)
+  add_library(px_imgui_backends STATIC ${PX_IMGUI_BACKENDS}/imgui_impl_glfw.cpp
+                                       ${PX_IMGUI_BACKENDS}/imgui_impl_vulkan.cpp)
+  target_include_directories(px_imgui_backends PUBLIC ${PX_IMGUI_INCLUDE} ${PX_IMGUI_INCLUDE}/backends)
+  target_link_libraries(px_imgui_backends PUBLIC ${PX_IMGUI_LIB} ${PX_STB_LIB} glfw Vulkan::Vulkan)
+  # Upstream code: our warning flags are not its.
+  target_compile_options(px_imgui_backends PRIVATE -w)
+  add_library(px_view_window STATIC viewer.cpp)
+  target_link_libraries(px_view_window PUBLIC px_view PRIVATE px_imgui_backends)
+  set(PX_HAVE_VIEWER ON CACHE INTERNAL "")
+  message(STATUS "viewer: GLFW + ImGui found, building the window")
+else()
+  set(PX_HAVE_VIEWER OFF CACHE INTERNAL "")
+  message(STATUS "viewer: GLFW or ImGui (libglfw3-dev, libimgui-dev) missing: `parallax view` is not built")
+endif()

@@ -1,0 +1,33 @@
+#pragma once
+// The interactive viewer: a GLFW window with a Vulkan swapchain on the
+// engine's own device (gpu::default_context(), asked for presentation
+// first), the scene's frame renderer copying into the swapchain image and an
+// ImGui panel drawn over it. Built only with libglfw3-dev and libimgui-dev.
+#include <array>
+#include <string>
+#include <vector>
+
+namespace px::view {
+
+struct ViewerOptions {
+  std::vector<std::string> paths;
+  std::string camera;      // --camera: a transforms.json; its first frame
+  std::string screenshot;  // --screenshot: draw one frame, save it (PNG), exit
+  std::string save_camera = "camera.json";  // where C writes the current camera
+  int width = 0, height = 0;                // 0: the camera's size, else 1280 x 720
+  bool panel = true;
+  float moving_scale = 0.5f;  // render resolution factor while the camera moves
+  float fov = 50;             // degrees, horizontal (without --camera)
+  std::string up = "z";
+  std::array<float, 3> background = {0, 0, 0};
+  int max_frames = 0;  // > 0: close after this many frames (tests)
+};
+
+// Opens the window and runs until it is closed; px::Error (exit 2) for an
+// unreadable file, no display, or no surface support.
+void run_viewer(const ViewerOptions& o);
+
+// Whether this build has the window (GLFW + ImGui).
+bool viewer_available();
+
+}  // namespace px::view

@@ -1,0 +1,20 @@
+// A monotone integer key of depth z > 0: log2(z) in [-64, 64) at 2^-25 steps
+// (float's relative precision). Not the float's bits: llvmpipe (Mesa 22.3)
+// drops an atomicMin whose value is a floatBitsToUint.
+uint view_depth_key(float z) { return uint(clamp((log2(z) + 64.0) * 33554432.0, 0.0, 4294967040.0)); }
+
+// Projection of point i for points_depth / points_color: false when behind
+// the camera or off the image; else the square's first pixel and z.
+bool view_project(uint i, out ivec2 p0, out float z) {
+  vec3 p = PxVec3(pc.pos).v[i];
+  vec3 c = vec3(dot(vec3(pc.r[0], pc.r[1], pc.r[2]), p) + pc.r[3],
+                dot(vec3(pc.r[4], pc.r[5], pc.r[6]), p) + pc.r[7],
+                dot(vec3(pc.r[8], pc.r[9], pc.r[10]), p) + pc.r[11]);
+  z = c.z;
+  if (!(z > 1e-6)) return false;
+  float u = pc.fx * c.x / z + pc.cx, v = pc.fy * c.y / z + pc.cy;
+  if (!(u > -1e6 && u < 1e6 && v > -1e6 && v < 1e6)) return false;
+  p0 = ivec2(floor(u), floor(v)) - ivec2((pc.size - 1u) / 2u);
+  int s = int(pc.size);
+  return p0.x + s > 0 && p0.y + s > 0 && p0.x < int(pc.width) && p0.y < int(pc.height);
+}

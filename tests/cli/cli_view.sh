@@ -1,0 +1,137 @@
+#!/bin/bash
+# The viewer's window under Xvfb on lavapipe: a trained splat model's
+# screenshot (drawn in the window, read back from the swapchain image)
+# against `splat render` of the same camera (PSNR > 40 dB); a known cloud's
+# points at their exact pixels; --frames closes cleanly with no validation
+# errors; bad input (unreadable file, no display) exits 2 with one line.
+# Skips (77) only where Xvfb cannot start.
+# usage: cli_view.sh PARALLAX
+set -u
+P=$1
+T=$(mktemp -d)
+XPID=""
+trap '[ -n "$XPID" ] && kill $XPID 2>/dev/null; rm -rf "$T"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
+
+# Bad input first: no display needed for these.
+bad view "$T/missing.ply" --screenshot "$T/x.png"
+grep -q "missing.ply" "$T/err" || fail "unreadable file: $(cat "$T/err")"
+[ ! -e "$T/x.png" ] || fail "unreadable file: a screenshot was written"
+printf 'ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n' \
+  >"$T/one.ply"
+DISPLAY= WAYLAND_DISPLAY= bad view "$T/one.ply" --screenshot "$T/x.png"
+grep -q "no display" "$T/err" || fail "no display: $(cat "$T/err")"
+[ ! -e "$T/x.png" ] || fail "no display: a screenshot was written"
+
+command -v Xvfb >/dev/null || { echo "SKIP: Xvfb not installed"; exit 77; }
+for n in $(seq 90 140); do
+  [ -e /tmp/.X$n-lock ] && continue
+  Xvfb :$n -screen 0 1024x768x24 -nolisten tcp >"$T/xvfb.log" 2>&1 &
+  XPID=$!
+  for _ in $(seq 50); do
+    [ -e /tmp/.X11-unix/X$n ] && break
+    kill -0 $XPID 2>/dev/null || break
+    sleep 0.1
+  done
+  if kill -0 $XPID 2>/dev/null && [ -e /tmp/.X11-unix/X$n ]; then export DISPLAY=:$n; break; fi
+  XPID=""
+done
+[ -n "$XPID" ] || { echo "SKIP: Xvfb cannot start: $(tail -n 2 "$T/xvfb.log")"; exit 77; }
+
+# A small trained model and a camera of its val split.
+"$P" -q scene render object_orbit --out "$T/data" --width 48 --height 40 --views 6 --split 60/40/0 --points 800 \
+  --supersample 1 >/dev/null || fail "scene render"
+"$P" -q splat train --data "$T/data" --out "$T/splat" --iters 30 --init-points 800 >/dev/null || fail "splat train"
+M="$T/splat/point_cloud.ply"
+python3 - "$T/data/transforms_val.json" "$T/cam.json" <<'PY' || fail "camera file"
+import json, sys
+j = json.load(open(sys.argv[1]))
+j["frames"] = j["frames"][:1]
+json.dump(j, open(sys.argv[2], "w"))
+PY
+"$P" -q splat render --model "$M" --cameras "$T/cam.json" --out "$T/off" --width 160 --height 120 >/dev/null \
+  || fail "splat render"
+mkdir -p "$T/win"
+"$P" -q view "$M" --camera "$T/cam.json" --width 160 --height 120 --no-panel --screenshot "$T/win/r_000.png" \
+  >"$T/v.out" 2>"$T/v.err" || fail "view --screenshot: $(cat "$T/v.err")"
+grep -qi "validation" "$T/v.err" && fail "validation messages: $(cat "$T/v.err")"
+name=$(ls "$T/off")
+[ "$name" = r_000.png ] || mv "$T/win/r_000.png" "$T/win/$name"
+"$P" -q eval images --pred "$T/win" --gt "$T/off" --json >"$T/e.json" || fail "eval images"
+python3 - "$T/e.json" <<'PY' || fail "screenshot against splat render: $(cat "$T/e.json")"
+import json, sys
+j = json.load(open(sys.argv[1]))
+p = j["mean"]["psnr"]
+p = float("inf") if p is None else p  # identical images: JSON has no infinity
+assert p > 40, p
+print("view screenshot vs splat render: PSNR", p)
+PY
+
+# A known cloud: points at pixel centres of a known camera, coloured; the
+# screenshot must light exactly those pixels.
+python3 - "$T" <<'PY' || fail "cloud files"
+import json, math, sys
+T = sys.argv[1]
+W, H, f = 96, 64, 80.0
+# Camera at the origin looking down +z in OpenCV axes: c2w (OpenGL) = diag(1, -1, -1).
+cam = {"w": W, "h": H, "fl_x": f, "fl_y": f, "cx": W / 2, "cy": H / 2,
+       "camera_angle_x": 2 * math.atan(W / (2 * f)),
+       "frames": [{"file_path": "view", "transform_matrix": [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]]}]}
+json.dump(cam, open(T + "/cloud_cam.json", "w"))
+pts, want = [], []
+for k in range(20):
+    px, py, z = 4 + 4 * k, 3 + 3 * k % 57, 2 + 0.25 * k
+    pts.append(((px + 0.5 - W / 2) / f * z, (py + 0.5 - H / 2) / f * z, z, 255, 40 + 10 * k, 7))
+    want.append((px, py, 255, 40 + 10 * k, 7))
+with open(T + "/cloud.ply", "w") as o:
+    o.write("ply\nformat ascii 1.0\nelement vertex %d\n" % len(pts))
+    o.write("".join("property float %s\n" % a for a in "xyz"))
+    o.write("".join("property uchar %s\n" % a for a in ("red", "green", "blue")))
+    o.write("end_header\n")
+    for p in pts:
+        o.write("%.9g %.9g %.9g %d %d %d\n" % p)
+json.dump(want, open(T + "/want.json", "w"))
+PY
+"$P" -q view "$T/cloud.ply" --camera "$T/cloud_cam.json" --no-panel --screenshot "$T/cloud.png" \
+  >/dev/null 2>"$T/c.err" || fail "view cloud: $(cat "$T/c.err")"
+python3 - "$T/cloud.png" "$T/want.json" <<'PY' || fail "cloud pixels"
+import json, struct, sys, zlib
+def read_png(path):
+    b = open(path, "rb").read()
+    assert b[:8] == b"\x89PNG\r\n\x1a\n"
+    i, idat = 8, b""
+    while i < len(b):
+        n, t = struct.unpack(">I4s", b[i:i + 8])
+        d = b[i + 8:i + 8 + n]
+        if t == b"IHDR": w, h, depth, ctype = struct.unpack(">IIBB", d[:10])
+        if t == b"IDAT": idat += d
+        i += 12 + n
+    assert depth == 8 and ctype in (2, 6)
+    c = 3 if ctype == 2 else 4
+    raw, rows, prev = zlib.decompress(idat), [], bytearray(w * c)
+    for y in range(h):
+        ft, line = raw[y * (w * c + 1)], bytearray(raw[y * (w * c + 1) + 1:(y + 1) * (w * c + 1)])
+        for x in range(len(line)):
+            a = line[x - c] if x >= c else 0
+            up, ul = prev[x], prev[x - c] if x >= c else 0
+            if ft == 1: line[x] = (line[x] + a) & 255
+            elif ft == 2: line[x] = (line[x] + up) & 255
+            elif ft == 3: line[x] = (line[x] + (a + up) // 2) & 255
+            elif ft == 4:
+                p = a + up - ul; pa, pb, pc = abs(p - a), abs(p - up), abs(p - ul)
+                line[x] = (line[x] + (a if pa <= pb and pa <= pc else up if pb <= pc else ul)) & 255
+        rows.append(line); prev = line
+    return w, h, c, rows
+w, h, c, rows = read_png(sys.argv[1])
+want = {(x, y): (r, g, b) for x, y, r, g, b in json.load(open(sys.argv[2]))}
+assert (w, h) == (96, 64), (w, h)
+lit = {(x, y): tuple(rows[y][x * c:x * c + 3]) for y in range(h) for x in range(w) if any(rows[y][x * c:x * c + 3])}
+assert lit == want, (sorted(set(lit) ^ set(want))[:10], [(k, lit.get(k), want.get(k)) for k in list(want)[:3]])
+print("cloud: %d points at their exact pixels" % len(want))
+PY
+
+# The panel draws and the window closes by itself after --frames, cleanly.
+"$P" view "$M" "$T/cloud.ply" "$T/data/transforms_train.json" --width 200 --height 150 --frames 4 \
+  >/dev/null 2>"$T/f.err" || fail "view --frames: $(cat "$T/f.err")"
+grep -qi "validation\|error" "$T/f.err" && fail "view --frames: $(cat "$T/f.err")"
+echo "cli_view: ok"

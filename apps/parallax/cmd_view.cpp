@@ -46,7 +46,8 @@ void add_view_command(Families& f) {
   cmd->add_option("--save-camera", o->save_camera, "Where C saves the current camera (default camera.json)");
   cmd->add_option("--width", o->width, "Window width (default: the camera's, else 1280)");
   cmd->add_option("--height", o->height, "Window height (default: the camera's, else 720)");
-  cmd->add_option("--moving-scale", o->moving_scale, "Resolution factor while the camera moves (default 0.5)");
+  cmd->add_option("--moving-scale", o->moving_scale,
+                  "Resolution factor while the camera moves (default 0.5)");
   cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 50)");
   cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));
   cmd->add_option("--background", o->background, "Background R,G,B in [0, 1] (default 0,0,0)");
@@ -96,8 +97,8 @@ void add_view_bench(Families& f) {
   cmd->add_option("--moving-scale", o->moving_scale, "Moving resolution factor (default 0.5)");
   cmd->add_flag("--json", o->json, "JSON on stdout");
   cmd->callback([o] {
-    check_option(o->width >= 16 && o->height >= 16 && o->width <= 8192 && o->height <= 8192, "--width/--height",
-                 "must be in [16, 8192]");
+    check_option(o->width >= 16 && o->height >= 16 && o->width <= 8192 && o->height <= 8192,
+                 "--width/--height", "must be in [16, 8192]");
     check_option(o->reps >= 1, "--reps", "must be >= 1");
     check_option(o->moving_scale > 0 && o->moving_scale <= 1, "--moving-scale", "must be in (0, 1]");
     gpu::Context& ctx = gpu::default_context();
@@ -119,23 +120,28 @@ void add_view_bench(Families& f) {
       view::FrameOptions fo;
       fr.sync(*scene, fo);
       for (float s : {1.f, o->moving_scale}) {
-        const int rw = std::max(1, int(std::lround(o->width * s))), rh = std::max(1, int(std::lround(o->height * s)));
+        const int rw = std::max(1, int(std::lround(o->width * s))),
+                  rh = std::max(1, int(std::lround(o->height * s)));
         splat::Camera cam = splat::Camera::look_at({2.2f, -2.2f, 1.6f}, {0, 0, 0}, {0, 0, 1},
                                                    0.5f * rw / std::tan(0.5f * 0.87f), rw, rh);
-        std::vector<double> ms;
+        std::vector<double> ms, gpu_ms;
         for (int r = 0; r <= o->reps; ++r) {
           auto t0 = std::chrono::steady_clock::now();
           fr.render(cam, fo, uint32_t(o->width), uint32_t(o->height));
-          double dt = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-          if (r > 0) ms.push_back(dt);  // the first frame builds pipelines
+          double dt =
+              std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+          if (r > 0) ms.push_back(dt), gpu_ms.push_back(fr.times().total_ms);  // the first builds pipelines
         }
         std::sort(ms.begin(), ms.end());
-        const double med = ms[ms.size() / 2];
+        std::sort(gpu_ms.begin(), gpu_ms.end());
+        const double med = ms[ms.size() / 2], gmed = gpu_ms[gpu_ms.size() / 2];
         const std::string name = strf("%s_%s", is_splats ? "splats" : "points", s < 1 ? "moving" : "full");
-        out[name] = {{"ms", med}, {"fps", 1000 / med}, {"render_width", rw}, {"render_height", rh},
-                     {"items", is_splats ? o->splats : o->points}};
-        text += strf("  %-14s %zu %s at %dx%d: %8.1f ms  %6.1f fps\n", name.c_str(),
-                     is_splats ? o->splats : o->points, is_splats ? "splats" : "points", rw, rh, med, 1000 / med);
+        out[name] = {{"ms", med},           {"gpu_ms", gmed},
+                     {"fps", 1000 / med},   {"render_width", rw},
+                     {"render_height", rh}, {"items", is_splats ? o->splats : o->points}};
+        text += strf("  %-14s %zu %s at %dx%d: %8.1f ms (GPU %.1f ms)  %6.1f fps\n", name.c_str(),
+                     is_splats ? o->splats : o->points, is_splats ? "splats" : "points", rw, rh, med, gmed,
+                     1000 / med);
       }
     }
     std::fputs(o->json ? (out.dump(2) + "\n").c_str() : text.c_str(), stdout);

@@ -103,7 +103,8 @@ Layer camera_layer(const std::string& path, const io::CameraSet& set, const Eige
   if (set.views.empty()) fail(path, "no cameras");
   // Frustum depth: a fifth of the cameras' spread (or of the points' when one camera).
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e300), hi = -lo;
-  for (auto& v : set.views) lo = lo.cwiseMin(v.c2w.block<3, 1>(0, 3)), hi = hi.cwiseMax(v.c2w.block<3, 1>(0, 3));
+  for (auto& v : set.views)
+    lo = lo.cwiseMin(v.c2w.block<3, 1>(0, 3)), hi = hi.cwiseMax(v.c2w.block<3, 1>(0, 3));
   for (auto& p : set.points) lo = lo.cwiseMin(p.xyz), hi = hi.cwiseMax(p.xyz);
   float depth = float(std::max(0.05, 0.1 * (hi - lo).norm()));
   for (auto& v : set.views) {
@@ -133,7 +134,8 @@ std::vector<uint32_t> Layer::colors(const std::array<float, 3>& up) const {
   } else {
     std::vector<float> v(pos.size());
     for (size_t i = 0; i < pos.size(); ++i)
-      v[i] = by == ColorBy::intensity ? intensity[i] : pos[i][0] * up[0] + pos[i][1] * up[1] + pos[i][2] * up[2];
+      v[i] =
+          by == ColorBy::intensity ? intensity[i] : pos[i][0] * up[0] + pos[i][1] * up[1] + pos[i][2] * up[2];
     // 2nd..98th percentile, so a few outliers do not flatten the ramp.
     std::vector<float> s = v;
     float lo = 0, hi = 1;
@@ -184,7 +186,8 @@ Layer load_layer(const std::string& path, Eigen::Vector3d& origin, bool& origin_
     return L;
   }
   if (ext != ".ply" && ext != ".pcd" && ext != ".las" && ext != ".e57")
-    fail(path, "unknown file type '" + ext + "' (splat or cloud PLY, PCD, LAS, E57, transforms.json, COLMAP folder)");
+    fail(path, "unknown file type '" + ext +
+                   "' (splat or cloud PLY, PCD, LAS, E57, transforms.json, COLMAP folder)");
   io::PointCloud pc = io::read_points(path).finite();
   if (pc.empty()) fail(path, "no points");
   if (!origin_set) {
@@ -393,7 +396,8 @@ void write_camera_json(const std::string& path, const splat::Camera& cam, const 
   io::write_transforms_json(path, set, {0});
 }
 
-splat::Camera read_camera_json(const std::string& path, const Eigen::Vector3d& origin, int width, int height) {
+splat::Camera read_camera_json(const std::string& path, const Eigen::Vector3d& origin, int width,
+                               int height) {
   auto views = splat::load_cameras(path, width, height);
   if (views.empty()) fail(path, "frames: no camera");
   splat::Camera c = views[0].cam;

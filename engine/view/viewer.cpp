@@ -95,7 +95,7 @@ Viewer* from(GLFWwindow* w) { return static_cast<Viewer*>(glfwGetWindowUserPoint
 
 void on_mouse_button(GLFWwindow* w, int button, int action, int mods) {
   if (ImGui::GetCurrentContext() && ImGui::GetIO().WantCaptureMouse && action == GLFW_PRESS) return;
-  Button b = button == GLFW_MOUSE_BUTTON_LEFT ? Button::left
+  Button b = button == GLFW_MOUSE_BUTTON_LEFT    ? Button::left
              : button == GLFW_MOUSE_BUTTON_RIGHT ? Button::right
                                                  : Button::middle;
   from(w)->control.button(b, action == GLFW_PRESS, mods & GLFW_MOD_SHIFT);
@@ -176,7 +176,9 @@ void Viewer::open_window(int w, int h) {
     throw Error("view: no surface support: cannot create a Vulkan surface for the window");
   VkBool32 ok = VK_FALSE;
   vkGetPhysicalDeviceSurfaceSupportKHR(ctx.physical(), ctx.queue_family(), surface, &ok);
-  if (!ok) throw Error("view: no surface support: device '" + ctx.features().name + "' cannot present to this window");
+  if (!ok)
+    throw Error("view: no surface support: device '" + ctx.features().name +
+                "' cannot present to this window");
 }
 
 void Viewer::create_swapchain() {
@@ -225,9 +227,10 @@ void Viewer::create_swapchain() {
                   (sw.readable ? VK_IMAGE_USAGE_TRANSFER_SRC_BIT : 0);
   ci.imageSharingMode = VK_SHARING_MODE_EXCLUSIVE;
   ci.preTransform = caps.currentTransform;
-  ci.compositeAlpha = (caps.supportedCompositeAlpha & VK_COMPOSITE_ALPHA_OPAQUE_BIT_KHR)
-                          ? VK_COMPOSITE_ALPHA_OPAQUE_BIT_KHR
-                          : VkCompositeAlphaFlagBitsKHR(caps.supportedCompositeAlpha & -caps.supportedCompositeAlpha);
+  ci.compositeAlpha =
+      (caps.supportedCompositeAlpha & VK_COMPOSITE_ALPHA_OPAQUE_BIT_KHR)
+          ? VK_COMPOSITE_ALPHA_OPAQUE_BIT_KHR
+          : VkCompositeAlphaFlagBitsKHR(caps.supportedCompositeAlpha & -caps.supportedCompositeAlpha);
   ci.presentMode = mode;
   ci.clipped = VK_TRUE;
   ci.oldSwapchain = sw.sc;
@@ -374,9 +377,11 @@ void Viewer::build_panel() {
     if (ImGui::Checkbox(L.name.c_str(), &L.visible)) L.dirty = true, need_render = true;
     if (L.kind != Layer::Kind::splats) {
       int size = int(L.point_size);
-      if (ImGui::SliderInt("point size", &size, 1, 8)) L.point_size = uint32_t(size), L.dirty = need_render = true;
+      if (ImGui::SliderInt("point size", &size, 1, 8))
+        L.point_size = uint32_t(size), L.dirty = need_render = true;
       int c = int(L.color_by);
-      if (ImGui::Combo("colour", &c, "rgb\0height\0intensity\0white\0")) L.color_by = ColorBy(c), L.dirty = need_render = true;
+      if (ImGui::Combo("colour", &c, "rgb\0height\0intensity\0white\0"))
+        L.color_by = ColorBy(c), L.dirty = need_render = true;
     }
     ImGui::PopID();
   }
@@ -493,8 +498,8 @@ bool Viewer::draw(bool screenshot_now) {
   VkBufferImageCopy region{};
   region.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
   region.imageExtent = {W, H, 1};
-  vkCmdCopyBufferToImage(cmd, frame.output().handle(), sw.images[idx], VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1,
-                         &region);
+  vkCmdCopyBufferToImage(cmd, frame.output().handle(), sw.images[idx], VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                         1, &region);
   auto rp = vk_struct<VkRenderPassBeginInfo>(VK_STRUCTURE_TYPE_RENDER_PASS_BEGIN_INFO);
   rp.renderPass = pass;
   rp.framebuffer = sw.fbs[idx];
@@ -507,8 +512,8 @@ bool Viewer::draw(bool screenshot_now) {
     ib.dstAccessMask = VK_ACCESS_TRANSFER_READ_BIT;
     ib.oldLayout = VK_IMAGE_LAYOUT_PRESENT_SRC_KHR;
     ib.newLayout = VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL;
-    vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0,
-                         nullptr, 0, nullptr, 1, &ib);
+    vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT,
+                         0, 0, nullptr, 0, nullptr, 1, &ib);
     vkCmdCopyImageToBuffer(cmd, sw.images[idx], VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, readback.handle(), 1,
                            &region);
     ib.srcAccessMask = VK_ACCESS_TRANSFER_READ_BIT;
@@ -519,8 +524,8 @@ bool Viewer::draw(bool screenshot_now) {
     hb.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;
     hb.dstAccessMask = VK_ACCESS_HOST_READ_BIT;
     vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT,
-                         VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT | VK_PIPELINE_STAGE_HOST_BIT, 0, 1, &hb, 0, nullptr,
-                         1, &ib);
+                         VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT | VK_PIPELINE_STAGE_HOST_BIT, 0, 1, &hb, 0,
+                         nullptr, 1, &ib);
   }
   PX_VK(vkEndCommandBuffer(cmd));
   const VkPipelineStageFlags wait_stage = VK_PIPELINE_STAGE_TRANSFER_BIT;
@@ -543,8 +548,9 @@ bool Viewer::draw(bool screenshot_now) {
   PX_VK(vkWaitForFences(dev, 1, &fence, VK_TRUE, UINT64_MAX));
   PX_VK(vkResetFences(dev, 1, &fence));
   if (screenshot_now) {
-    if (shoot) save_screenshot(opt.screenshot.empty() ? strf("parallax-view-%d.png", ++shots) : opt.screenshot,
-                               readback);
+    if (shoot)
+      save_screenshot(opt.screenshot.empty() ? strf("parallax-view-%d.png", ++shots) : opt.screenshot,
+                      readback);
     else {
       // The window's images cannot be read: the frame without the panel.
       log::warn("view: swapchain images are not readable; the screenshot leaves out the panel");
@@ -573,12 +579,13 @@ void Viewer::run() {
     const auto now = Clock::now();
     control.update(std::chrono::duration<double>(now - prev).count());
     prev = now;
-    const bool shot = one_shot || want_screenshot;
+    // ImGui hides a window in the frame that first measures it: shoot from the third.
+    const bool shot = (one_shot && (!panel || frames >= 2)) || want_screenshot;
     if (!draw(shot)) continue;
     if (shot && !one_shot) std::printf("%s\n", status.c_str());
     want_screenshot = false;
     ++frames;
-    if (one_shot || (opt.max_frames > 0 && frames >= opt.max_frames)) break;
+    if ((one_shot && shot) || (opt.max_frames > 0 && frames >= opt.max_frames)) break;
   }
 }
 
@@ -588,7 +595,8 @@ void run_viewer(const ViewerOptions& o) {
   if (o.paths.empty()) throw Error("view: nothing to show (give one or more files or folders)");
   if (o.width < 0 || o.height < 0 || o.width > 16384 || o.height > 16384)
     throw Error("invalid option --width/--height: must be in [1, 16384]");
-  if (!(o.moving_scale > 0 && o.moving_scale <= 1)) throw Error("invalid option --moving-scale: must be in (0, 1]");
+  if (!(o.moving_scale > 0 && o.moving_scale <= 1))
+    throw Error("invalid option --moving-scale: must be in (0, 1]");
   if (o.up != "y" && o.up != "z") throw Error("invalid option --up: must be y or z");
   // Files first: an unreadable one fails before a window opens (and without a display).
   std::vector<Layer> layers;
@@ -605,7 +613,8 @@ void run_viewer(const ViewerOptions& o) {
   struct Terminate {
     ~Terminate() { glfwTerminate(); }
   } terminate;
-  if (!glfwVulkanSupported()) throw Error("view: no surface support: the Vulkan loader has no window-system surface");
+  if (!glfwVulkanSupported())
+    throw Error("view: no surface support: the Vulkan loader has no window-system surface");
   uint32_t n = 0;
   const char** names = glfwGetRequiredInstanceExtensions(&n);
   if (!names) throw Error("view: no surface support: no Vulkan surface extensions for this window system");
@@ -628,7 +637,9 @@ void run_viewer(const ViewerOptions& o) {
     for (size_t i = 0; i < L.cameras.size(); ++i) v.dataset_cams.push_back({L.camera_names[i], L.cameras[i]});
   // Home: the scene's robust bounds seen from 30 degrees above the horizon.
   const Bounds b = scene_bounds(v.layers);
-  const float d = b.radius / std::tan(0.5f * v.control.fov()) * 1.2f;
+  // Far enough that the radius fits the narrower of the two fields of view.
+  const float half = std::atan(std::tan(0.5f * v.control.fov()) * std::min(1.f, float(H) / float(W)));
+  const float d = 1.3f * b.radius / std::sin(half);
   const std::array<float, 3>& up = v.fo.up;
   std::array<float, 3> side = up[2] ? std::array<float, 3>{0, -1, 0} : std::array<float, 3>{0, 0, 1};
   std::array<float, 3> eye;

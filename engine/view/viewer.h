@@ -11,8 +11,8 @@ namespace px::view {
 
 struct ViewerOptions {
   std::vector<std::string> paths;
-  std::string camera;      // --camera: a transforms.json; its first frame
-  std::string screenshot;  // --screenshot: draw one frame, save it (PNG), exit
+  std::string camera;                       // --camera: a transforms.json; its first frame
+  std::string screenshot;                   // --screenshot: draw one frame, save it (PNG), exit
   std::string save_camera = "camera.json";  // where C writes the current camera
   int width = 0, height = 0;                // 0: the camera's size, else 1280 x 720
   bool panel = true;

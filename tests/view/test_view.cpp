@@ -22,13 +22,15 @@ namespace {
 
 std::array<float, 2> project(const splat::Camera& c, const std::array<float, 3>& p) {
   float x[3];
-  for (int r = 0; r < 3; ++r) x[r] = c.R[r * 3] * p[0] + c.R[r * 3 + 1] * p[1] + c.R[r * 3 + 2] * p[2] + c.t[r];
+  for (int r = 0; r < 3; ++r)
+    x[r] = c.R[r * 3] * p[0] + c.R[r * 3 + 1] * p[1] + c.R[r * 3 + 2] * p[2] + c.t[r];
   return {c.fx * x[0] / x[2] + c.cx, c.fy * x[1] / x[2] + c.cy};
 }
 
 float angle(const std::array<float, 3>& a, const std::array<float, 3>& b) {
   float d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-  float na = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), nb = std::sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+  float na = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]),
+        nb = std::sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
   return std::acos(std::clamp(d / (na * nb), -1.f, 1.f));
 }
 
@@ -150,8 +152,8 @@ TEST_CASE("view: points land on the pixels of their projection; nearer wins; siz
   auto at = [&](int px, int py, float z) {
     return Eigen::Vector3f((px + 0.5f - cam.cx) / cam.fx * z, (py + 0.5f - cam.cy) / cam.fy * z, z - 5);
   };
-  L.pos.push_back(at(40, 10, 7)), L.rgb.push_back({0, 0, 1});  // far
-  L.pos.push_back(at(40, 10, 6)), L.rgb.push_back({1, 0, 0});  // near: shown
+  L.pos.push_back(at(40, 10, 7)), L.rgb.push_back({0, 0, 1});   // far
+  L.pos.push_back(at(40, 10, 6)), L.rgb.push_back({1, 0, 0});   // near: shown
   L.pos.push_back(at(40, 10, -1)), L.rgb.push_back({1, 1, 1});  // behind the camera: never
   FrameRenderer fr(ctx);
   FrameOptions fo;

@@ -24,6 +24,7 @@
 #include "splat/model.h"
 #include "splat/renderer.h"
 #include "splat/trainer.h"
+#include "train_view.h"
 #include "training_args.h"
 
 namespace px::cli {
@@ -44,7 +45,8 @@ void add_train(CLI::App& splat) {
     splat::TrainOptions t;
     float scale = 1;
     bool white = false, eval = false, json = false;
-    uint32_t start_iter = 0;
+    uint32_t start_iter = 0, view_every = 10;
+    bool view = false;
     TrainingArgs train;  // --eval-at, --checkpoint-every, --resume, --deterministic
   };
   auto o = std::make_shared<Opts>();
@@ -78,6 +80,9 @@ void add_train(CLI::App& splat) {
       ->excludes("--resume");
   cmd->add_option("--start-iter", o->start_iter, "With --resume: iteration to continue schedules from");
   cmd->add_flag("--json", o->json, "Print the final metrics as JSON on stdout");
+  cmd->add_flag("--view", o->view,
+                "Show the model in the viewer while it trains (closing it keeps training)");
+  cmd->add_option("--view-every", o->view_every, "With --view: redraw every N iterations (default 10)");
   cmd->callback([o] {
     o->t.deterministic = o->train.deterministic;
     o->t.check();
@@ -109,6 +114,8 @@ void add_train(CLI::App& splat) {
         !o->train.resume.empty() && fs::path(o->train.resume).filename() == "checkpoint.ply";
     if (checkpoint && !start && fs::exists(ck_dir / "checkpoint.json"))
       start = nlohmann::json::parse(read_text(ck_dir / "checkpoint.json")).value("iteration", 0u);
+    // The window first: it asks the GPU context for presentation.
+    std::unique_ptr<TrainView> view = o->view ? std::make_unique<TrainView>(o->data, o->view_every) : nullptr;
     gpu::Context& ctx = gpu::default_context();
     splat::Trainer t(ctx, d, o->t, initp);
     if (start) t.set_iteration(start);
@@ -154,6 +161,7 @@ void add_train(CLI::App& splat) {
       loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
       psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
       bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu", loss_ema, psnr_ema, st.gaussians));
+      if (view) view->step(i + 1, o->t.iters, loss_ema, psnr_ema, [&] { return t.model(); });
       if (o->train.checkpoint_every && (i + 1) % o->train.checkpoint_every == 0) {
         splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());
         t.save_optimizer((fs::path(o->out) / "checkpoint_adam.bin").string());
@@ -178,6 +186,7 @@ void add_train(CLI::App& splat) {
     }
     double secs = timer.seconds() - eval_secs;
     bar.finish();
+    if (view) std::fprintf(stderr, "view: %d updates\n", view->updates());
     splat::write_ply((fs::path(o->out) / "point_cloud.ply").string(), t.model());
     const double steps = std::max(1u, o->t.iters - start);
     nlohmann::json stages = nlohmann::json::object();

@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "gpu/context.h"
+#include "train_view.h"
 #include "view/scene.h"
 #ifdef PX_HAVE_VIEWER
 #include "view/viewer.h"
@@ -149,6 +150,45 @@ void add_view_bench(Families& f) {
 }
 
 }  // namespace
+
+#ifdef PX_HAVE_VIEWER
+struct TrainView::Impl {
+  view::ViewerOptions opt;
+  std::unique_ptr<view::LiveView> live;
+  uint32_t every = 10, first_iter = 0;
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+};
+
+TrainView::TrainView(const std::string& data_dir, uint32_t every) : impl_(std::make_unique<Impl>()) {
+  check_option(every >= 1, "--view-every", "must be >= 1");
+  impl_->every = every;
+  impl_->opt.paths = {data_dir};  // the training cameras, to snap to
+  impl_->live = std::make_unique<view::LiveView>(impl_->opt);
+}
+
+void TrainView::step(uint32_t iter, uint32_t total, double loss, double psnr,
+                     const std::function<splat::Model()>& model) {
+  Impl& m = *impl_;
+  if (!m.live->open()) return;
+  if (m.first_iter == 0) m.first_iter = iter, m.t0 = std::chrono::steady_clock::now();
+  if (iter % m.every != 0 && iter != total) return;
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - m.t0).count();
+  const double eta = iter > m.first_iter ? secs / (iter - m.first_iter) * (total - iter) : 0;
+  const splat::Model snapshot = model();
+  m.live->update(&snapshot,
+                 strf("iteration %u / %u  loss %.4f  PSNR %.2f  ETA %.0f s", iter, total, loss, psnr, eta));
+}
+
+int TrainView::updates() const { return impl_->live->updates(); }
+#else
+struct TrainView::Impl {};
+TrainView::TrainView(const std::string&, uint32_t) {
+  throw Error("--view: this build has no viewer (install libglfw3-dev and libimgui-dev, then reconfigure)");
+}
+void TrainView::step(uint32_t, uint32_t, double, double, const std::function<splat::Model()>&) {}
+int TrainView::updates() const { return 0; }
+#endif
+TrainView::~TrainView() = default;
 
 void add_view(Families& f) {
   add_view_command(f);

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <optional>
 
 #include "core/error.h"
@@ -360,6 +361,7 @@ Viewer::~Viewer() {
   if (cmd) vkFreeCommandBuffers(dev, ctx.command_pool(), 1, &cmd);
   if (surface) vkDestroySurfaceKHR(ctx.instance(), surface, nullptr);
   if (win) glfwDestroyWindow(win);
+  glfwTerminate();
 }
 
 void Viewer::build_panel() {
@@ -589,19 +591,24 @@ void Viewer::run() {
   }
 }
 
-}  // namespace
-
-void run_viewer(const ViewerOptions& o) {
-  if (o.paths.empty()) throw Error("view: nothing to show (give one or more files or folders)");
+// Loads the layers (before any window: an unreadable file fails without a
+// display), opens the window on the default context and sets the home view.
+// `live`: a splat layer the caller fills (LiveView), first in the list.
+std::unique_ptr<Viewer> start(const ViewerOptions& o, bool live) {
+  if (o.paths.empty() && !live) throw Error("view: nothing to show (give one or more files or folders)");
   if (o.width < 0 || o.height < 0 || o.width > 16384 || o.height > 16384)
     throw Error("invalid option --width/--height: must be in [1, 16384]");
   if (!(o.moving_scale > 0 && o.moving_scale <= 1))
     throw Error("invalid option --moving-scale: must be in (0, 1]");
   if (o.up != "y" && o.up != "z") throw Error("invalid option --up: must be y or z");
-  // Files first: an unreadable one fails before a window opens (and without a display).
   std::vector<Layer> layers;
+  if (live) {
+    layers.emplace_back();
+    layers[0].kind = Layer::Kind::splats;
+    layers[0].name = "training";
+  }
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  bool origin_set = false;
+  bool origin_set = live;  // a trained model is in its data's frame: no recentring
   for (const auto& p : o.paths) layers.push_back(load_layer(p, origin, origin_set));
   std::optional<splat::Camera> cam0;
   if (!o.camera.empty()) cam0 = read_camera_json(o.camera, origin, o.width, o.height);
@@ -611,7 +618,10 @@ void run_viewer(const ViewerOptions& o) {
   glfwSetErrorCallback([](int, const char* what) { log::debug("glfw: %s", what); });
   if (!glfwInit()) throw Error("view: no display: cannot open a window (is $DISPLAY set? try xvfb-run)");
   struct Terminate {
-    ~Terminate() { glfwTerminate(); }
+    bool armed = true;
+    ~Terminate() {
+      if (armed) glfwTerminate();
+    }
   } terminate;
   if (!glfwVulkanSupported())
     throw Error("view: no surface support: the Vulkan loader has no window-system surface");
@@ -624,7 +634,9 @@ void run_viewer(const ViewerOptions& o) {
     throw Error("view: no surface support: device '" + ctx.features().name +
                 "' has no VK_KHR_swapchain with a graphics + compute queue");
 
-  Viewer v(ctx, o);
+  auto vp = std::make_unique<Viewer>(ctx, o);
+  terminate.armed = false;  // the viewer's destructor terminates GLFW from here on
+  Viewer& v = *vp;
   v.layers = std::move(layers);
   v.origin = origin;
   v.panel = o.panel;
@@ -666,7 +678,51 @@ void run_viewer(const ViewerOptions& o) {
   PX_VK(vkCreateSemaphore(ctx.device(), &sci, nullptr, &v.rendered));
   v.create_swapchain();
   v.init_imgui();
-  v.run();
+  return vp;
+}
+
+}  // namespace
+
+void run_viewer(const ViewerOptions& o) { start(o, false)->run(); }
+
+LiveView::LiveView(const ViewerOptions& o) : opt_(o) {
+  opt_.screenshot.clear();
+  viewer_ = start(opt_, true).release();
+}
+
+LiveView::~LiveView() { delete static_cast<Viewer*>(viewer_); }
+
+bool LiveView::open() const { return viewer_ != nullptr; }
+
+void LiveView::update(const splat::Model* m, const std::string& status) {
+  auto* v = static_cast<Viewer*>(viewer_);
+  if (!v) return;
+  if (m) {
+    // The model's centre is unknown until the first model: frame it then.
+    const bool first = v->layers[0].model.size() == 0;
+    v->layers[0].model = *m;
+    v->layers[0].dirty = true;
+    v->need_render = true;
+    ++updates_;
+    if (first && !v->exact) {
+      const Bounds b = scene_bounds(v->layers);
+      const auto f = v->control.forward();
+      const float d = 1.3f * b.radius / std::sin(0.5f * v->control.fov());
+      std::array<float, 3> eye;
+      for (int k = 0; k < 3; ++k) eye[k] = b.centre[k] - f[k] * d;
+      v->control.look_at(eye, b.centre);
+      v->control.take_changed();
+    }
+  }
+  v->status = status;
+  glfwPollEvents();
+  v->control.update(0);
+  v->draw(false);
+  if (glfwWindowShouldClose(v->win)) {
+    // Closing the window does not stop the caller (training goes on).
+    delete v;
+    viewer_ = nullptr;
+  }
 }
 
 }  // namespace px::view

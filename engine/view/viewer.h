@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "splat/model.h"
+
 namespace px::view {
 
 struct ViewerOptions {
@@ -29,5 +31,28 @@ void run_viewer(const ViewerOptions& o);
 
 // Whether this build has the window (GLFW + ImGui).
 bool viewer_available();
+
+// The viewer on a model that changes (live training): opens the window
+// (before anything else creates the GPU context: it asks for presentation),
+// with the live splats as the first layer and o.paths (the training data's
+// cameras, say) after it. Each update() replaces the model (when given),
+// shows the status line and draws one frame on the caller's thread; the
+// caller's GPU work never sees the viewer's buffers. Once the user closes
+// the window, update() does nothing and open() is false.
+class LiveView {
+ public:
+  explicit LiveView(const ViewerOptions& o);
+  ~LiveView();
+  LiveView(const LiveView&) = delete;
+  LiveView& operator=(const LiveView&) = delete;
+  bool open() const;
+  void update(const splat::Model* m, const std::string& status);
+  int updates() const { return updates_; }
+
+ private:
+  ViewerOptions opt_;
+  void* viewer_ = nullptr;  // the window (viewer.cpp)
+  int updates_ = 0;
+};
 
 }  // namespace px::view

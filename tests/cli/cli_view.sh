@@ -3,7 +3,8 @@
 # screenshot (drawn in the window, read back from the swapchain image)
 # against `splat render` of the same camera (PSNR > 40 dB); a known cloud's
 # points at their exact pixels; --frames closes cleanly with no validation
-# errors; bad input (unreadable file, no display) exits 2 with one line.
+# errors; `splat train --view` updates the window and trains the same model;
+# bad input (unreadable file, no display) exits 2 with one line.
 # Skips (77) only where Xvfb cannot start.
 # usage: cli_view.sh PARALLAX
 set -u
@@ -134,4 +135,15 @@ PY
 "$P" view "$M" "$T/cloud.ply" "$T/data/transforms_train.json" --width 200 --height 150 --frames 4 \
   >/dev/null 2>"$T/f.err" || fail "view --frames: $(cat "$T/f.err")"
 grep -qi "validation\|error" "$T/f.err" && fail "view --frames: $(cat "$T/f.err")"
+# Live training: the window updates every 4 iterations and the model is the
+# one trained without it (deterministic mode).
+"$P" -q splat train --data "$T/data" --out "$T/plain" --iters 12 --init-points 800 --deterministic >/dev/null \
+  || fail "splat train"
+"$P" -q splat train --data "$T/data" --out "$T/live" --iters 12 --init-points 800 --deterministic --view \
+  --view-every 4 >/dev/null 2>"$T/lv.err" || fail "splat train --view: $(cat "$T/lv.err")"
+grep -q "^view: 3 updates" "$T/lv.err" || fail "splat train --view: expected 3 updates: $(cat "$T/lv.err")"
+grep -qi "validation" "$T/lv.err" && fail "splat train --view: $(cat "$T/lv.err")"
+cmp -s "$T/plain/point_cloud.ply" "$T/live/point_cloud.ply" || fail "splat train --view changed the model"
+DISPLAY= WAYLAND_DISPLAY= bad splat train --data "$T/data" --out "$T/nodisp" --iters 2 --init-points 100 --view
+[ ! -e "$T/nodisp" ] || fail "splat train --view without a display left output"
 echo "cli_view: ok"

@@ -17,7 +17,8 @@ class TrainView {
   ~TrainView();
   // After iteration `iter` of `total`: every `every` iterations (and at the
   // last) downloads the model and draws it with the loss and an ETA.
-  void step(uint32_t iter, uint32_t total, double loss, double psnr, const std::function<splat::Model()>& model);
+  void step(uint32_t iter, uint32_t total, double loss, double psnr,
+            const std::function<splat::Model()>& model);
   int updates() const;
 
  private:

@@ -3,15 +3,17 @@
 # screenshot (drawn in the window, read back from the swapchain image)
 # against `splat render` of the same camera (PSNR > 40 dB); a known cloud's
 # points at their exact pixels; --frames closes cleanly with no validation
-# errors; `splat train --view` updates the window and trains the same model;
+# errors; real input (xdotool) orbits, saves the camera, resizes and
+# closes; `splat train --view` updates the window and trains the same model;
 # bad input (unreadable file, no display) exits 2 with one line.
 # Skips (77) only where Xvfb cannot start.
 # usage: cli_view.sh PARALLAX
 set -u
-P=$1
+P=$(realpath "$1")
 T=$(mktemp -d)
 XPID=""
-trap '[ -n "$XPID" ] && kill $XPID 2>/dev/null; rm -rf "$T"' EXIT
+VPID=""
+trap '[ -n "$VPID" ] && kill $VPID 2>/dev/null; [ -n "$XPID" ] && kill $XPID 2>/dev/null; rm -rf "$T"' EXIT
 . "$(dirname "$0")/cli_lib.sh"
 
 # Bad input first: no display needed for these.
@@ -135,6 +137,57 @@ PY
 "$P" view "$M" "$T/cloud.ply" "$T/data/transforms_train.json" --width 200 --height 150 --frames 4 \
   >/dev/null 2>"$T/f.err" || fail "view --frames: $(cat "$T/f.err")"
 grep -qi "validation\|error" "$T/f.err" && fail "view --frames: $(cat "$T/f.err")"
+# Real input through X (xdotool, where installed): C saves the camera, a
+# 60-pixel left drag orbits 60 * 0.005 rad about the up axis (z) at the same
+# height, a resize reaches the swapchain (F12's screenshot has the new size),
+# and Escape closes the window with exit 0.
+if command -v xdotool >/dev/null; then
+  wait_file() { for _ in $(seq 100); do [ -s "$1" ] && return 0; sleep 0.1; done; return 1; }
+  (cd "$T" && exec "$P" view "$M" --width 200 --height 150 --no-panel --save-camera "$T/saved.json") \
+    >"$T/i.out" 2>"$T/i.err" &
+  VPID=$!
+  WID=""
+  for _ in $(seq 100); do
+    WID=$(xdotool search --name "parallax view" 2>/dev/null | head -n 1)
+    [ -n "$WID" ] && break
+    sleep 0.1
+  done
+  [ -n "$WID" ] || fail "xdotool: no viewer window: $(cat "$T/i.err")"
+  sleep 0.5
+  xdotool mousemove --window "$WID" 60 70 && xdotool key c
+  wait_file "$T/saved.json" || fail "xdotool: C saved no camera: $(cat "$T/i.err")"
+  mv "$T/saved.json" "$T/saved0.json"
+  xdotool mousedown 1 && sleep 0.2 && xdotool mousemove --window "$WID" 120 70 && sleep 0.2 && xdotool mouseup 1
+  sleep 0.2
+  xdotool key c
+  wait_file "$T/saved.json" || fail "xdotool: no second camera"
+  python3 - "$T/saved0.json" "$T/saved.json" <<'PY' || fail "xdotool: orbit"
+import json, math, sys
+def pose(p):
+    m = json.load(open(p))["frames"][0]["transform_matrix"]
+    fwd = [-m[r][2] for r in range(3)]  # OpenGL camera looks down -z
+    return math.atan2(fwd[1], fwd[0]), m[2][3]
+(y0, z0), (y1, z1) = pose(sys.argv[1]), pose(sys.argv[2])
+d = (y1 - y0 + math.pi) % (2 * math.pi) - math.pi
+assert abs(abs(d) - 0.3) < 0.01, d
+assert abs(z1 - z0) < 1e-4, (z0, z1)
+print("xdotool: a 60 px drag turned the view by %.4f rad" % abs(d))
+PY
+  xdotool windowsize "$WID" 240 180 && sleep 0.5 && xdotool mousemove --window "$WID" 50 50 && xdotool key F12
+  wait_file "$T/parallax-view-1.png" || fail "xdotool: F12 saved no screenshot: $(cat "$T/i.err")"
+  python3 - "$T/parallax-view-1.png" <<'PY' || fail "xdotool: resize"
+import struct, sys
+w, h = struct.unpack(">II", open(sys.argv[1], "rb").read()[16:24])
+assert (w, h) == (240, 180), (w, h)
+PY
+  xdotool key Escape
+  wait $VPID || fail "xdotool: Escape: exit $?: $(cat "$T/i.err")"
+  VPID=""
+  grep -qi "validation\|error" "$T/i.err" && fail "xdotool session: $(cat "$T/i.err")"
+else
+  echo "note: xdotool not installed: real input events not tested"
+fi
+
 # Live training: the window updates every 4 iterations and the model is the
 # one trained without it (deterministic mode).
 "$P" -q splat train --data "$T/data" --out "$T/plain" --iters 12 --init-points 800 --deterministic >/dev/null \

@@ -55,9 +55,10 @@ void add_view_command(Families& f) {
   cmd->add_flag("--no-panel", o->no_panel, "Hide the ImGui panel (H toggles it)");
   cmd->add_option("--frames", o->frames, "Close after N frames (scripts, tests)");
   cmd->callback([o] {
-#ifdef PX_HAVE_VIEWER
     check_option(o->fov > 0 && o->fov < 180, "--fov", "must be in (0, 180) degrees");
     check_option(o->frames >= 0, "--frames", "must be >= 0");
+    const std::array<float, 3> background = parse_rgb(o->background);
+#ifdef PX_HAVE_VIEWER
     view::ViewerOptions v;
     v.paths = o->paths;
     v.camera = o->camera;
@@ -68,11 +69,12 @@ void add_view_command(Families& f) {
     v.moving_scale = o->moving_scale;
     v.fov = o->fov;
     v.up = o->up;
-    v.background = parse_rgb(o->background);
+    v.background = background;
     v.max_frames = o->frames;
     view::run_viewer(v);
     if (!o->screenshot.empty()) std::printf("screenshot saved to %s\n", o->screenshot.c_str());
 #else
+    (void)background;
     throw Error("view: this build has no viewer (install libglfw3-dev and libimgui-dev, then reconfigure)");
 #endif
   });

@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
 #include "core/error.h"
+#include "core/fs.h"
 #include "core/log.h"
 #include "gpu/context.h"
 #include "gpu/stream.h"
@@ -25,6 +27,8 @@ const char* color_by_name(ColorBy c) {
       return "height";
     case ColorBy::intensity:
       return "intensity";
+    case ColorBy::normal:
+      return "normal";
     default:
       return "white";
   }
@@ -83,6 +87,36 @@ void add_frustum(Layer& L, const io::CameraView& v, const io::Intrinsics& k, flo
     }
 }
 
+// antimatter15 .splat (splat::write_splat's layout): 32 bytes per Gaussian,
+// SH degree 0. Opacity 0 or 255 is clamped to a finite logit.
+splat::Model read_splat_file(const std::string& path) {
+  std::vector<uint8_t> b = read_file(path);
+  if (b.empty() || b.size() % 32 != 0)
+    fail(path, strf("size: %zu bytes is not a whole number of 32-byte Gaussians", b.size()));
+  const size_t n = b.size() / 32;
+  splat::Model m;
+  m.sh_degree = 0;
+  m.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const uint8_t* p = &b[i * 32];
+    float f[6];
+    std::memcpy(f, p, 24);
+    for (int a = 0; a < 3; ++a) {
+      if (!std::isfinite(f[a]) || !(f[3 + a] > 0) || !std::isfinite(f[3 + a]))
+        fail(path, strf("gaussian %zu: position or scale not finite and positive", i));
+      m.means[i * 3 + a] = f[a];
+      m.scales[i * 3 + a] = std::log(f[3 + a]);
+      m.sh[i * 3 + a] = (p[24 + a] / 255.f - 0.5f) / splat::kSH0;
+    }
+    const float o = std::clamp(p[27] / 255.f, 1e-4f, 1 - 1e-4f);
+    m.opacities[i] = std::log(o / (1 - o));
+    for (int a = 0; a < 4; ++a) m.quats[i * 4 + a] = (p[28 + a] - 128.f) / 128.f;
+    if (m.quats[i * 4] == 0 && m.quats[i * 4 + 1] == 0 && m.quats[i * 4 + 2] == 0 && m.quats[i * 4 + 3] == 0)
+      m.quats[i * 4] = 1;
+  }
+  return m;
+}
+
 splat::Camera to_camera(const io::CameraView& v, const io::Intrinsics& k, const Eigen::Vector3d& origin) {
   splat::Camera cam;
   Eigen::Matrix3d Rt = v.c2w.block<3, 3>(0, 0).transpose();
@@ -127,7 +161,11 @@ std::vector<uint32_t> Layer::colors(const std::array<float, 3>& up) const {
   ColorBy by = color_by;
   if (by == ColorBy::rgb && rgb.empty()) by = ColorBy::height;
   if (by == ColorBy::intensity && intensity.empty()) by = ColorBy::height;
-  if (by == ColorBy::rgb) {
+  if (by == ColorBy::normal && normals.empty()) by = ColorBy::height;
+  if (by == ColorBy::normal) {
+    for (size_t i = 0; i < pos.size(); ++i)
+      out[i] = pack(0.5f + 0.5f * normals[i][0], 0.5f + 0.5f * normals[i][1], 0.5f + 0.5f * normals[i][2]);
+  } else if (by == ColorBy::rgb) {
     for (size_t i = 0; i < pos.size(); ++i) out[i] = pack(rgb[i][0], rgb[i][1], rgb[i][2]);
   } else if (by == ColorBy::white) {
     std::fill(out.begin(), out.end(), pack(1, 1, 1));
@@ -185,9 +223,14 @@ Layer load_layer(const std::string& path, Eigen::Vector3d& origin, bool& origin_
     }
     return L;
   }
+  if (ext == ".splat") {
+    L.kind = Layer::Kind::splats;
+    L.model = read_splat_file(path);
+    return L;
+  }
   if (ext != ".ply" && ext != ".pcd" && ext != ".las" && ext != ".e57")
     fail(path, "unknown file type '" + ext +
-                   "' (splat or cloud PLY, PCD, LAS, E57, transforms.json, COLMAP folder)");
+                   "' (splat PLY or .splat, cloud PLY, PCD, LAS, E57, transforms.json, COLMAP folder)");
   io::PointCloud pc = io::read_points(path).finite();
   if (pc.empty()) fail(path, "no points");
   if (!origin_set) {
@@ -202,6 +245,7 @@ Layer load_layer(const std::string& path, Eigen::Vector3d& origin, bool& origin_
   for (size_t i = 0; i < pc.size(); ++i) L.pos[i] = (pc.positions[i] - origin).cast<float>();
   L.rgb = pc.colors;
   L.intensity = pc.intensity;
+  L.normals = pc.normals;
   if (L.rgb.empty()) L.color_by = ColorBy::height;
   return L;
 }

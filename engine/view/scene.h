@@ -26,7 +26,7 @@ class Context;
 
 namespace px::view {
 
-enum class ColorBy { rgb, height, intensity, white };
+enum class ColorBy { rgb, height, intensity, normal, white };
 const char* color_by_name(ColorBy c);
 
 struct Layer {
@@ -38,8 +38,9 @@ struct Layer {
   splat::Model model;
   // points: positions relative to the scene origin; colours by mode.
   std::vector<Eigen::Vector3f> pos;
-  std::vector<Eigen::Vector3f> rgb;  // empty: none
-  std::vector<float> intensity;      // empty: none
+  std::vector<Eigen::Vector3f> rgb;      // empty: none
+  std::vector<float> intensity;          // empty: none
+  std::vector<Eigen::Vector3f> normals;  // empty: none
   ColorBy color_by = ColorBy::rgb;
   uint32_t point_size = 1;
   // cameras (their points are the frustums' edges and the sparse points)
@@ -52,7 +53,7 @@ struct Layer {
 };
 
 // Reads one file or folder as a layer: a PLY with 3DGS properties (f_dc_0,
-// opacity) is splats, other PLY/PCD/LAS/E57 are points (a mesh's vertices);
+// opacity) or a .splat (antimatter15) is splats, other PLY/PCD/LAS/E57 are points (a mesh's vertices);
 // transforms*.json or a COLMAP model folder (or dataset folder with
 // sparse/) is a camera set. px::Error naming the file on bad input.
 // `origin` is subtracted from clouds' coordinates (the scene origin).

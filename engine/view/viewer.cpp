@@ -382,7 +382,7 @@ void Viewer::build_panel() {
       if (ImGui::SliderInt("point size", &size, 1, 8))
         L.point_size = uint32_t(size), L.dirty = need_render = true;
       int c = int(L.color_by);
-      if (ImGui::Combo("colour", &c, "rgb\0height\0intensity\0white\0"))
+      if (ImGui::Combo("colour", &c, "rgb\0height\0intensity\0normal\0white\0"))
         L.color_by = ColorBy(c), L.dirty = need_render = true;
     }
     ImGui::PopID();

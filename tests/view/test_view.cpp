@@ -4,6 +4,7 @@
 // and the camera file.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -238,6 +239,22 @@ TEST_CASE("view: layers by content; bad files name themselves", "[view]") {
   Layer s = load_layer((dir / "s.ply").string(), origin, set);
   CHECK(s.kind == Layer::Kind::splats);
   CHECK(s.model.size() == 10);
+  // .splat: the antimatter15 layout splat::write_splat writes, back to degree 0 within its 8-bit colours.
+  splat::Model m0 = splat::random_model(5, {-1, -1, -1, 1, 1, 1}, 0, 3);
+  splat::write_splat((dir / "m.splat").string(), m0);
+  Layer sp = load_layer((dir / "m.splat").string(), origin, set);
+  REQUIRE(sp.kind == Layer::Kind::splats);
+  REQUIRE(sp.model.size() == 5);
+  // write_splat reorders by size x opacity: compare the sorted positions (stored as floats: exact).
+  std::vector<float> xa, xb;
+  for (size_t i = 0; i < 5; ++i) xa.push_back(m0.means[i * 3]), xb.push_back(sp.model.means[i * 3]);
+  std::sort(xa.begin(), xa.end());
+  std::sort(xb.begin(), xb.end());
+  CHECK(xa == xb);
+  {
+    std::ofstream f(dir / "short.splat", std::ios::binary);
+    f << std::string(40, '\0');
+  }
   {
     std::ofstream f(dir / "bad.ply");
     f << "ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\n";
@@ -252,6 +269,8 @@ TEST_CASE("view: layers by content; bad files name themselves", "[view]") {
   };
   CHECK_THAT(msg((dir / "bad.ply").string()), Catch::Contains("bad.ply") && Catch::Contains("end_header"));
   CHECK_THAT(msg((dir / "none.ply").string()), Catch::Contains("none.ply"));
+  CHECK_THAT(msg((dir / "short.splat").string()),
+             Catch::Contains("short.splat") && Catch::Contains("32-byte"));
   CHECK_THAT(msg((dir / "x.txt").string()), Catch::Contains("x.txt"));
   std::filesystem::remove_all(dir);
 }

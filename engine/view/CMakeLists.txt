@@ -2,7 +2,7 @@ px_add_shaders(view points_depth.comp points_color.comp compose.comp)
 
 # The frame renderer and camera control: no window, always built (tests, bench view).
 add_library(px_view STATIC scene.cpp camera_control.cpp)
-target_link_libraries(px_view PUBLIC px_splat px_io px_gpu)
+target_link_libraries(px_view PUBLIC px_splat px_nerf px_io px_gpu)
 
 # The window: GLFW + ImGui (Debian's libimgui-dev ships the core as a static
 # library and the backends as sources under its docs). Optional: without

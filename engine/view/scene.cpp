@@ -1,6 +1,7 @@
 #include "view/scene.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -13,6 +14,8 @@
 #include "gpu/stream.h"
 #include "io/cameras.h"
 #include "io/points_io.h"
+#include "nerf/gpu_field.h"
+#include "nerf/nerf.h"
 #include "splat/trainer.h"
 #include "view/view_interface.h"
 
@@ -223,6 +226,13 @@ Layer load_layer(const std::string& path, Eigen::Vector3d& origin, bool& origin_
     }
     return L;
   }
+  if (ext == ".pxnerf") {
+    L.kind = Layer::Kind::nerf;
+    L.nerf = std::make_shared<const nerf::Model>(nerf::Model::load(path));
+    if (origin_set && origin.norm() > 0) fail(path, "a NeRF cannot join a recentred (georeferenced) scene");
+    origin_set = true;
+    return L;
+  }
   if (ext == ".splat") {
     L.kind = Layer::Kind::splats;
     L.model = read_splat_file(path);
@@ -255,7 +265,13 @@ Bounds scene_bounds(const std::vector<Layer>& layers) {
   for (const auto& L : layers) {
     if (!L.visible) continue;
     // A subsample keeps this cheap for millions of points.
-    if (L.kind == Layer::Kind::splats) {
+    if (L.kind == Layer::Kind::nerf) {
+      // The corners of its grid's unit cube, in world units.
+      for (int c = 0; c < 8; ++c) {
+        auto w = L.nerf->world_to_grid.to_world({float(c & 1), float((c >> 1) & 1), float((c >> 2) & 1)});
+        pts.push_back({w[0], w[1], w[2]});
+      }
+    } else if (L.kind == Layer::Kind::splats) {
       size_t step = std::max<size_t>(1, L.model.size() / 100000);
       for (size_t i = 0; i < L.model.size(); i += step)
         pts.push_back({L.model.means[i * 3], L.model.means[i * 3 + 1], L.model.means[i * 3 + 2]});
@@ -290,9 +306,20 @@ FrameRenderer::~FrameRenderer() = default;
 size_t FrameRenderer::splats() const { return splats_ ? splats_->size() : 0; }
 
 void FrameRenderer::sync(std::vector<Layer>& layers, const FrameOptions& o) {
-  bool splat_dirty = false, point_dirty = false;
+  bool splat_dirty = false, point_dirty = false, nerf_dirty = false;
   for (auto& L : layers)
-    if (L.dirty) (L.kind == Layer::Kind::splats ? splat_dirty : point_dirty) = true;
+    if (L.dirty)
+      (L.kind == Layer::Kind::splats ? splat_dirty
+       : L.kind == Layer::Kind::nerf ? nerf_dirty
+                                     : point_dirty) = true;
+  if (nerf_dirty) {
+    field_.reset();
+    for (auto& L : layers)
+      if (L.kind == Layer::Kind::nerf && L.visible && !field_) {
+        field_ = std::make_unique<nerf::GpuField>(ctx_, *L.nerf);
+        nerf_scale_ = L.nerf->world_to_grid.s;
+      }
+  }
   if (splat_dirty) {
     // Visible splat layers as one model, at the highest SH degree among them.
     splat::Model m;
@@ -326,7 +353,8 @@ void FrameRenderer::sync(std::vector<Layer>& layers, const FrameOptions& o) {
     std::vector<uint32_t> rgba;
     ranges_.clear();
     for (auto& L : layers) {
-      if (L.kind == Layer::Kind::splats || !L.visible || L.pos.empty()) continue;
+      if (L.kind == Layer::Kind::splats || L.kind == Layer::Kind::nerf || !L.visible || L.pos.empty())
+        continue;
       if (pos.size() + L.pos.size() > 0xffffffffu) fail(L.name, "more than 2^32 points in view");
       ranges_.push_back({uint32_t(pos.size()), uint32_t(L.pos.size()), std::max(1u, L.point_size)});
       pos.insert(pos.end(), L.pos.begin(), L.pos.end());
@@ -355,6 +383,38 @@ void FrameRenderer::render(const splat::Camera& cam, const FrameOptions& o, uint
     ro.background = o.background;
     ro.sh_degree = std::min(o.sh_degree, splats_->sh_degree());
     splats_->prepare(cam, ro);
+  }
+  const bool have_nerf = field_ && !have_splats;
+  double nerf_ms = 0;
+  if (have_nerf) {
+    // The camera in the NeRF's grid space, OpenGL axes (c2w_gl = c2w_cv diag(1, -1, -1)).
+    const auto t0 = std::chrono::steady_clock::now();
+    nerf::NerfCamera nc{};
+    const auto e = cam.center();
+    float c2w[12];
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) c2w[r * 4 + c] = cam.R[c * 3 + r] * (c == 0 ? 1.f : -1.f);
+      c2w[r * 4 + 3] = e[r];
+    }
+    field_->model().world_to_grid.c2w_to_grid(c2w);
+    std::copy(c2w, c2w + 12, nc.c2w);
+    nc.fx = cam.fx, nc.fy = cam.fy, nc.cx = cam.cx, nc.cy = cam.cy;
+    nc.width = rw, nc.height = rh;
+    ImageF depth;
+    const ImageF rgb = field_->render(nc, o.background, &depth);
+    std::vector<float> c4(size_t(rw) * rh * 4), d1(size_t(rw) * rh);
+    for (size_t i = 0; i < d1.size(); ++i) {
+      for (int k = 0; k < 3; ++k) c4[i * 4 + k] = rgb.data()[i * 3 + k];
+      c4[i * 4 + 3] = 1;
+      d1[i] = float(depth.data()[i] / nerf_scale_);
+    }
+    if (!nerf_color_.valid() || nerf_color_.size() < c4.size() * 4)
+      nerf_color_ = gpu::Buffer(ctx_, c4.size() * 4);
+    if (!nerf_depth_.valid() || nerf_depth_.size() < d1.size() * 4)
+      nerf_depth_ = gpu::Buffer(ctx_, d1.size() * 4);
+    nerf_color_.upload(c4);
+    nerf_depth_.upload(d1);
+    nerf_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   }
   gpu::Stream s(ctx_);
   if (have_splats) splats_->record_forward(s);
@@ -387,6 +447,7 @@ void FrameRenderer::render(const splat::Camera& cam, const FrameOptions& o, uint
     c.splat_color = splats_->out_color().address();
     c.splat_depth = splats_->out_depth().address();
   }
+  if (have_nerf) c.splat_color = nerf_color_.address(), c.splat_depth = nerf_depth_.address();
   if (have_points) c.pt_depth = depth_.address(), c.pt_color = color_.address();
   c.dst = out_.address();
   for (int k = 0; k < 3; ++k) c.bg[k] = o.background[k];
@@ -395,6 +456,7 @@ void FrameRenderer::render(const splat::Camera& cam, const FrameOptions& o, uint
   s.submit_and_wait();
   out_w_ = out_w, out_h_ = out_h;
   times_ = {};
+  times_.splat_ms = times_.total_ms = nerf_ms;  // NeRF: wall time (render, download, upload)
   if (have_splats)
     for (auto& [name, ms] : splats_->prepare_timings()) times_.splat_ms += ms;
   for (auto& [name, ms] : s.timings()) {

@@ -7,7 +7,9 @@
 // vertices, the frustums and sparse points of camera sets) by a z-buffered
 // point pass (shaders/view). A compose pass puts points in front of splats
 // where they are nearer than the splats' expected depth and resamples the
-// render resolution (reduced while moving) to the output.
+// render resolution (reduced while moving) to the output. A NeRF layer
+// (nerf::GpuField, the renderer of `nerf render`) stands in for the splats
+// when no splat layer is visible.
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
@@ -23,6 +25,10 @@
 namespace px::gpu {
 class Context;
 }
+namespace px::nerf {
+struct Model;
+class GpuField;
+}  // namespace px::nerf
 
 namespace px::view {
 
@@ -30,12 +36,14 @@ enum class ColorBy { rgb, height, intensity, normal, white };
 const char* color_by_name(ColorBy c);
 
 struct Layer {
-  enum class Kind { splats, points, cameras };
+  enum class Kind { splats, points, cameras, nerf };
   Kind kind = Kind::points;
   std::string name;  // file name
   bool visible = true;
   // splats
   splat::Model model;
+  // nerf (.pxnerf): drawn by nerf::GpuField::render, the renderer of `nerf render`
+  std::shared_ptr<const nerf::Model> nerf;
   // points: positions relative to the scene origin; colours by mode.
   std::vector<Eigen::Vector3f> pos;
   std::vector<Eigen::Vector3f> rgb;      // empty: none
@@ -54,7 +62,7 @@ struct Layer {
 
 // Reads one file or folder as a layer: a PLY with 3DGS properties (f_dc_0,
 // opacity) or a .splat (antimatter15) is splats, other PLY/PCD/LAS/E57 are points (a mesh's vertices);
-// transforms*.json or a COLMAP model folder (or dataset folder with
+// a .pxnerf is a NeRF; transforms*.json or a COLMAP model folder (or dataset folder with
 // sparse/) is a camera set. px::Error naming the file on bad input.
 // `origin` is subtracted from clouds' coordinates (the scene origin).
 Layer load_layer(const std::string& path, Eigen::Vector3d& origin, bool& origin_set);
@@ -98,6 +106,9 @@ class FrameRenderer {
  private:
   gpu::Context& ctx_;
   std::unique_ptr<splat::Renderer> splats_;
+  std::unique_ptr<nerf::GpuField> field_;  // the first visible NeRF layer (drawn where no splats are)
+  double nerf_scale_ = 1;                  // world_to_grid.s: NeRF depth to world units
+  gpu::Buffer nerf_color_, nerf_depth_;
   gpu::Buffer pos_, rgba_, depth_, color_, out_;
   struct Range {
     uint32_t first, count, size;

@@ -370,14 +370,14 @@ void Viewer::build_panel() {
   ImGui::Begin("parallax view");
   ImGui::Text("%.1f fps  %.1f ms/frame%s", fps, frame_ms, last_was_reduced ? "  (moving: reduced)" : "");
   const FrameTimes& t = frame.times();
-  ImGui::Text("GPU: splats %.1f ms, points %.1f ms", t.splat_ms, t.points_ms);
+  ImGui::Text("GPU: splats/NeRF %.1f ms, points %.1f ms", t.splat_ms, t.points_ms);
   ImGui::Text("%zu splats, %zu points", frame.splats(), frame.points());
   ImGui::Separator();
   for (size_t i = 0; i < layers.size(); ++i) {
     Layer& L = layers[i];
     ImGui::PushID(int(i));
     if (ImGui::Checkbox(L.name.c_str(), &L.visible)) L.dirty = true, need_render = true;
-    if (L.kind != Layer::Kind::splats) {
+    if (L.kind == Layer::Kind::points || L.kind == Layer::Kind::cameras) {
       int size = int(L.point_size);
       if (ImGui::SliderInt("point size", &size, 1, 8))
         L.point_size = uint32_t(size), L.dirty = need_render = true;

@@ -1,7 +1,8 @@
 #!/bin/bash
 # The viewer's window under Xvfb on lavapipe: a trained splat model's
 # screenshot (drawn in the window, read back from the swapchain image)
-# against `splat render` of the same camera (PSNR > 40 dB); a known cloud's
+# against `splat render` of the same camera (PSNR > 40 dB), and a NeRF's
+# against `nerf render`; a known cloud's
 # points at their exact pixels; --frames closes cleanly with no validation
 # errors; real input (xdotool) orbits, saves the camera, resizes and
 # closes; `splat train --view` updates the window and trains the same model;
@@ -68,6 +69,25 @@ p = j["mean"]["psnr"]
 p = float("inf") if p is None else p  # identical images: JSON has no infinity
 assert p > 40, p
 print("view screenshot vs splat render: PSNR", p)
+PY
+
+# A NeRF layer: the viewer's screenshot against `nerf render` (over white) of
+# the same camera. Small: an untrained model marches its whole grid.
+"$P" -q nerf train --data "$T/data" --out "$T/nerf" --steps 2 --target-samples 2048 --log2-table 12 >/dev/null \
+  || fail "nerf train"
+"$P" -q nerf render --model "$T/nerf/model.pxnerf" --cameras "$T/cam.json" --out "$T/noff" --width 48 \
+  --height 40 >/dev/null || fail "nerf render"
+mkdir -p "$T/nwin"
+"$P" -q view "$T/nerf/model.pxnerf" --camera "$T/cam.json" --width 48 --height 40 --background 1,1,1 \
+  --no-panel --screenshot "$T/nwin/$(ls "$T/noff")" >/dev/null 2>"$T/n.err" || fail "view nerf: $(cat "$T/n.err")"
+grep -qi "validation" "$T/n.err" && fail "view nerf: $(cat "$T/n.err")"
+"$P" -q eval images --pred "$T/nwin" --gt "$T/noff" --json >"$T/ne.json" || fail "eval images (nerf)"
+python3 - "$T/ne.json" <<'PY' || fail "NeRF screenshot against nerf render: $(cat "$T/ne.json")"
+import json, sys
+p = json.load(open(sys.argv[1]))["mean"]["psnr"]
+p = float("inf") if p is None else p
+assert p > 40, p
+print("view NeRF screenshot vs nerf render: PSNR", p)
 PY
 
 # A known cloud: points at pixel centres of a known camera, coloured; the

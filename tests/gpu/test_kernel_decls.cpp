@@ -20,6 +20,7 @@
 #include "sfm/sfm_interface.h"
 #include "splat/splat_interface.h"
 #include "stereo/stereo_interface.h"
+#include "view/view_interface.h"
 
 using namespace px;
 using namespace px::gpu;
@@ -89,6 +90,10 @@ std::vector<KernelDesc> all_declarations(uint32_t sg) {
       describe(kSiftOrient),
       describe(kSiftDescriptor),
       describe(kMatchNn, {{PX_SPEC_MATCH_SG, sg}}, sg),
+      // view
+      describe(kViewPointsDepth),
+      describe(kViewPointsColor),
+      describe(kViewCompose),
   };
 }
 

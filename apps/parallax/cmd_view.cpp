@@ -35,7 +35,8 @@ void add_view_command(Families& f) {
       "view", "Interactive viewer: splat PLYs, point clouds, camera sets (transforms.json, COLMAP)");
   struct Opts {
     std::vector<std::string> paths;
-    std::string camera, screenshot, save_camera = "camera.json", up = "z", background = "0,0,0";
+    std::string camera, screenshot, save_camera = "camera.json", save_path = "camera_path.json", up = "z",
+                                    background = "0,0,0";
     int width = 0, height = 0, frames = 0;
     float moving_scale = 0.5f, fov = 50;
     bool no_panel = false;
@@ -45,6 +46,8 @@ void add_view_command(Families& f) {
   cmd->add_option("--camera", o->camera, "Start from the first camera of this transforms.json");
   cmd->add_option("--screenshot", o->screenshot, "Draw one frame in the window, save it as PNG, exit");
   cmd->add_option("--save-camera", o->save_camera, "Where C saves the current camera (default camera.json)");
+  cmd->add_option("--save-path", o->save_path,
+                  "Where K appends the current camera to a path (default camera_path.json)");
   cmd->add_option("--width", o->width, "Window width (default: the camera's, else 1280)");
   cmd->add_option("--height", o->height, "Window height (default: the camera's, else 720)");
   cmd->add_option("--moving-scale", o->moving_scale,
@@ -64,6 +67,7 @@ void add_view_command(Families& f) {
     v.camera = o->camera;
     v.screenshot = o->screenshot;
     v.save_camera = o->save_camera;
+    v.save_path = o->save_path;
     v.width = o->width, v.height = o->height;
     v.panel = !o->no_panel;
     v.moving_scale = o->moving_scale;

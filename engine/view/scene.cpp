@@ -485,21 +485,33 @@ ImageU8 FrameRenderer::download_rgb(bool bgra) const {
 namespace px::view {
 
 void write_camera_json(const std::string& path, const splat::Camera& cam, const Eigen::Vector3d& origin) {
+  write_camera_path(path, {cam}, origin);
+}
+
+void write_camera_path(const std::string& path, const std::vector<splat::Camera>& cams,
+                       const Eigen::Vector3d& origin) {
+  if (cams.empty()) fail(path, "frames: no camera to write");
   io::CameraSet set;
-  io::Intrinsics k;
-  k.width = cam.width, k.height = cam.height;
-  k.fx = cam.fx, k.fy = cam.fy, k.cx = cam.cx, k.cy = cam.cy;
-  set.intrinsics.push_back(k);
-  io::CameraView v;
-  v.name = "view";
-  Eigen::Matrix3d R;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) R(r, c) = cam.R[r * 3 + c];
-  const auto e = cam.center();
-  v.c2w.block<3, 3>(0, 0) = R.transpose();
-  v.c2w.block<3, 1>(0, 3) = Eigen::Vector3d(e[0], e[1], e[2]) + origin;
-  set.views.push_back(v);
-  io::write_transforms_json(path, set, {0});
+  std::vector<int> idx;
+  for (size_t i = 0; i < cams.size(); ++i) {
+    const splat::Camera& cam = cams[i];
+    io::Intrinsics k;
+    k.width = cam.width, k.height = cam.height;
+    k.fx = cam.fx, k.fy = cam.fy, k.cx = cam.cx, k.cy = cam.cy;
+    set.intrinsics.push_back(k);
+    io::CameraView v;
+    v.name = cams.size() == 1 ? "view" : strf("view_%03zu", i);
+    v.intrinsics = int(i);
+    Eigen::Matrix3d R;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) R(r, c) = cam.R[r * 3 + c];
+    const auto e = cam.center();
+    v.c2w.block<3, 3>(0, 0) = R.transpose();
+    v.c2w.block<3, 1>(0, 3) = Eigen::Vector3d(e[0], e[1], e[2]) + origin;
+    set.views.push_back(v);
+    idx.push_back(int(i));
+  }
+  io::write_transforms_json(path, set, idx);
 }
 
 splat::Camera read_camera_json(const std::string& path, const Eigen::Vector3d& origin, int width,

@@ -125,6 +125,10 @@ namespace px::view {
 // The camera as a one-frame transforms.json (the file `splat render
 // --cameras` and `view --camera` read), in world coordinates (origin added back).
 void write_camera_json(const std::string& path, const splat::Camera& cam, const Eigen::Vector3d& origin);
+// A camera path (frames view_000, view_001, ...) in the same format: `splat
+// render --cameras` / `nerf render --cameras` replay it offscreen.
+void write_camera_path(const std::string& path, const std::vector<splat::Camera>& cams,
+                       const Eigen::Vector3d& origin);
 // The first camera of a transforms.json, moved into the scene frame (origin
 // subtracted), intrinsics scaled to width x height when > 0.
 splat::Camera read_camera_json(const std::string& path, const Eigen::Vector3d& origin, int width = 0,

@@ -69,6 +69,7 @@ struct Viewer {
   CameraControl control;
   std::optional<splat::Camera> exact;  // a dataset / --camera camera, until the user moves
   std::vector<std::pair<std::string, splat::Camera>> dataset_cams;
+  std::vector<splat::Camera> path;  // recorded with K
   int cam_index = -1;
   FrameRenderer frame;
   FrameOptions fo;
@@ -143,7 +144,14 @@ void on_key(GLFWwindow* w, int key, int, int action, int mods) {
   else if (key == GLFW_KEY_N || key == GLFW_KEY_RIGHT) v.snap(v.cam_index + 1);
   else if (key == GLFW_KEY_P || key == GLFW_KEY_LEFT) v.snap(v.cam_index - 1);
   else if (key == GLFW_KEY_F12) v.want_screenshot = true;
-  else if (key == GLFW_KEY_C && !(mods & GLFW_MOD_CONTROL)) {
+  else if (key == GLFW_KEY_K) {
+    int fw, fh;
+    glfwGetFramebufferSize(w, &fw, &fh);
+    v.path.push_back(v.exact ? scaled(*v.exact, fw, fh) : v.control.camera(fw, fh));
+    write_camera_path(v.opt.save_path, v.path, v.origin);
+    v.status = strf("camera path: %zu frames in %s", v.path.size(), v.opt.save_path.c_str());
+    std::printf("%s\n", v.status.c_str());
+  } else if (key == GLFW_KEY_C && !(mods & GLFW_MOD_CONTROL)) {
     int fw, fh;
     glfwGetFramebufferSize(w, &fw, &fh);
     splat::Camera cam = v.exact ? scaled(*v.exact, fw, fh) : v.control.camera(fw, fh);

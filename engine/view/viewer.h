@@ -13,10 +13,11 @@ namespace px::view {
 
 struct ViewerOptions {
   std::vector<std::string> paths;
-  std::string camera;                       // --camera: a transforms.json; its first frame
-  std::string screenshot;                   // --screenshot: draw one frame, save it (PNG), exit
-  std::string save_camera = "camera.json";  // where C writes the current camera
-  int width = 0, height = 0;                // 0: the camera's size, else 1280 x 720
+  std::string camera;                          // --camera: a transforms.json; its first frame
+  std::string screenshot;                      // --screenshot: draw one frame, save it (PNG), exit
+  std::string save_camera = "camera.json";     // where C writes the current camera
+  std::string save_path = "camera_path.json";  // where K appends the current camera to the path
+  int width = 0, height = 0;                   // 0: the camera's size, else 1280 x 720
   bool panel = true;
   float moving_scale = 0.5f;  // render resolution factor while the camera moves
   float fov = 50;             // degrees, horizontal (without --camera)

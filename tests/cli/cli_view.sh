@@ -159,11 +159,12 @@ PY
 grep -qi "validation\|error" "$T/f.err" && fail "view --frames: $(cat "$T/f.err")"
 # Real input through X (xdotool, where installed): C saves the camera, a
 # 60-pixel left drag orbits 60 * 0.005 rad about the up axis (z) at the same
-# height, a resize reaches the swapchain (F12's screenshot has the new size),
+# height, K records a camera path that splat render replays, a resize reaches the swapchain (F12's screenshot has the new size),
 # and Escape closes the window with exit 0.
 if command -v xdotool >/dev/null; then
   wait_file() { for _ in $(seq 100); do [ -s "$1" ] && return 0; sleep 0.1; done; return 1; }
-  (cd "$T" && exec "$P" view "$M" --width 200 --height 150 --no-panel --save-camera "$T/saved.json") \
+  (cd "$T" && exec "$P" view "$M" --width 200 --height 150 --no-panel --save-camera "$T/saved.json" \
+    --save-path "$T/path.json") \
     >"$T/i.out" 2>"$T/i.err" &
   VPID=$!
   WID=""
@@ -193,6 +194,11 @@ assert abs(abs(d) - 0.3) < 0.01, d
 assert abs(z1 - z0) < 1e-4, (z0, z1)
 print("xdotool: a 60 px drag turned the view by %.4f rad" % abs(d))
 PY
+  # A camera path: K twice, a scroll between; splat render replays it.
+  xdotool key k && sleep 0.3 && xdotool click 4 && sleep 0.3 && xdotool key k
+  for _ in $(seq 50); do grep -q view_001 "$T/path.json" 2>/dev/null && break; sleep 0.1; done
+  "$P" -q splat render --model "$M" --cameras "$T/path.json" --out "$T/replay" >/dev/null || fail "replay the path"
+  [ "$(ls "$T/replay")" = "$(printf 'view_000.png\nview_001.png')" ] || fail "replay: $(ls "$T/replay")"
   xdotool windowsize "$WID" 240 180 && sleep 0.5 && xdotool mousemove --window "$WID" 50 50 && xdotool key F12
   wait_file "$T/parallax-view-1.png" || fail "xdotool: F12 saved no screenshot: $(cat "$T/i.err")"
   python3 - "$T/parallax-view-1.png" <<'PY' || fail "xdotool: resize"

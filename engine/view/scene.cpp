@@ -452,6 +452,7 @@ void FrameRenderer::render(const splat::Camera& cam, const FrameOptions& o, uint
   c.dst = out_.address();
   for (int k = 0; k < 3; ++k) c.bg[k] = o.background[k];
   c.rw = rw, c.rh = rh, c.w = out_w, c.h = out_h, c.bgra = o.bgra ? 1u : 0u;
+  c.depth_mode = o.depth ? 1u : 0u, c.near = o.depth_near, c.far = o.depth_far;
   s.dispatch(ctx_.kernel(kViewCompose), gpu::Extent{out_w, out_h}, {}, c);
   s.submit_and_wait();
   out_w_ = out_w, out_h_ = out_h;

@@ -78,6 +78,9 @@ struct FrameOptions {
   std::array<float, 3> background = {0, 0, 0};
   uint32_t sh_degree = 3;
   bool bgra = false;  // output byte order B G R A (the swapchain's usual format)
+  // Render mode depth: camera depth from depth_near (blue) to depth_far (red).
+  bool depth = false;
+  float depth_near = 0, depth_far = 1;
   std::array<float, 3> up = {0, 0, 1};
 };
 

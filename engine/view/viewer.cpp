@@ -399,6 +399,17 @@ void Viewer::build_panel() {
   int sh = int(fo.sh_degree);
   if (ImGui::SliderInt("SH degree", &sh, 0, 3)) fo.sh_degree = uint32_t(sh), need_render = true;
   if (ImGui::ColorEdit3("background", fo.background.data())) need_render = true;
+  int mode = fo.depth ? 1 : 0;
+  if (ImGui::Combo("render", &mode, "colour\0depth\0")) {
+    fo.depth = mode == 1, need_render = true;
+    // Near and far: the scene's bounds seen from here.
+    const Bounds b = scene_bounds(layers);
+    const auto e = control.eye();
+    const float d =
+        std::sqrt((b.centre[0] - e[0]) * (b.centre[0] - e[0]) + (b.centre[1] - e[1]) * (b.centre[1] - e[1]) +
+                  (b.centre[2] - e[2]) * (b.centre[2] - e[2]));
+    fo.depth_near = std::max(0.f, d - b.radius), fo.depth_far = d + b.radius;
+  }
   float fov = control.fov() * 180.f / 3.14159265f;
   if (ImGui::SliderFloat("fov", &fov, 10, 120)) control.set_fov(fov * 3.14159265f / 180.f), exact.reset();
   bool fly = control.mode == Mode::fly;

@@ -26,7 +26,9 @@ struct ViewPointsPush {
 // compose, one invocation per output pixel: the render-resolution layers
 // (splat colour and depth, point depth and colour; null addresses when
 // absent) resampled nearest to the output size, points in front of splats,
-// packed RGBA8 (or BGRA8 with bgra) into dst.
+// packed RGBA8 (or BGRA8 with bgra) into dst. depth_mode: the nearer of
+// the two depths instead, near (blue) to far (red) on the viewer's ramp,
+// background where neither covers the pixel.
 struct ViewComposePush {
   PX_ADDR splat_color;  // [rw*rh] vec4, background composited
   PX_ADDR splat_depth;  // [rw*rh] float, sum of w z
@@ -34,12 +36,14 @@ struct ViewComposePush {
   PX_ADDR pt_color;     // [rw*rh] uint
   PX_ADDR dst;          // [w*h] uint
   PX_FLOAT bg[3];
-  PX_UINT rw, rh, w, h, bgra;
+  PX_UINT rw, rh, w, h, bgra, depth_mode;
+  PX_FLOAT near, far;
+  PX_UINT pad PX_ZERO;
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(ViewPointsPush) == 112);
-static_assert(sizeof(ViewComposePush) == 72);
+static_assert(sizeof(ViewComposePush) == 88);
 
 inline constexpr KernelDecl<ViewPointsPush> kViewPointsDepth{"view/points_depth", 0, {PX_VIEW_WG, 1, 1}};
 inline constexpr KernelDecl<ViewPointsPush> kViewPointsColor{"view/points_color", 0, {PX_VIEW_WG, 1, 1}};

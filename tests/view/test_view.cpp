@@ -171,6 +171,17 @@ TEST_CASE("view: points land on the pixels of their projection; nearer wins; siz
   }
   CHECK(int(im.at(40, 10, 0)) == 255);
   CHECK(int(im.at(40, 10, 2)) == 0);
+  // Depth mode: the ramp of the point's depth (red at far, blue at near), background elsewhere.
+  fo.depth = true;
+  fo.depth_near = 5, fo.depth_far = 6;
+  fr.render(cam, fo, W, H);
+  ImageU8 dm = fr.download_rgb(false);
+  CHECK(int(dm.at(3, 4, 2)) == 255);  // z = 5: near, blue
+  CHECK(int(dm.at(3, 4, 0)) == 0);
+  CHECK(int(dm.at(40, 10, 0)) == 255);  // z = 6: far, red
+  CHECK(int(dm.at(40, 10, 2)) == 0);
+  CHECK(int(dm.at(0, 0, 0)) + dm.at(0, 0, 1) + dm.at(0, 0, 2) == 0);
+  fo.depth = false;
   // Size 3: a 3 x 3 square centred on each pixel.
   L.point_size = 3;
   L.dirty = true;

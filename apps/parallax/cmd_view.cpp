@@ -131,21 +131,27 @@ void add_view_bench(Families& f) {
                   rh = std::max(1, int(std::lround(o->height * s)));
         splat::Camera cam = splat::Camera::look_at({2.2f, -2.2f, 1.6f}, {0, 0, 0}, {0, 0, 1},
                                                    0.5f * rw / std::tan(0.5f * 0.87f), rw, rh);
-        std::vector<double> ms, gpu_ms;
+        std::vector<double> ms, gpu_ms, pts_ms;
         for (int r = 0; r <= o->reps; ++r) {
           auto t0 = std::chrono::steady_clock::now();
           fr.render(cam, fo, uint32_t(o->width), uint32_t(o->height));
           double dt =
               std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-          if (r > 0) ms.push_back(dt), gpu_ms.push_back(fr.times().total_ms);  // the first builds pipelines
+          if (r > 0)  // the first builds pipelines
+            ms.push_back(dt), gpu_ms.push_back(fr.times().total_ms), pts_ms.push_back(fr.times().points_ms);
         }
         std::sort(ms.begin(), ms.end());
         std::sort(gpu_ms.begin(), gpu_ms.end());
+        std::sort(pts_ms.begin(), pts_ms.end());
         const double med = ms[ms.size() / 2], gmed = gpu_ms[gpu_ms.size() / 2];
         const std::string name = strf("%s_%s", is_splats ? "splats" : "points", s < 1 ? "moving" : "full");
-        out[name] = {{"ms", med},           {"gpu_ms", gmed},
-                     {"fps", 1000 / med},   {"render_width", rw},
-                     {"render_height", rh}, {"items", is_splats ? o->splats : o->points}};
+        out[name] = {{"ms", med},
+                     {"gpu_ms", gmed},
+                     {"point_pass_gpu_ms", pts_ms[pts_ms.size() / 2]},
+                     {"fps", 1000 / med},
+                     {"render_width", rw},
+                     {"render_height", rh},
+                     {"items", is_splats ? o->splats : o->points}};
         text += strf("  %-14s %zu %s at %dx%d: %8.1f ms (GPU %.1f ms)  %6.1f fps\n", name.c_str(),
                      is_splats ? o->splats : o->points, is_splats ? "splats" : "points", rw, rh, med, gmed,
                      1000 / med);

@@ -22,21 +22,6 @@
 namespace px::view {
 namespace fs = std::filesystem;
 
-const char* color_by_name(ColorBy c) {
-  switch (c) {
-    case ColorBy::rgb:
-      return "rgb";
-    case ColorBy::height:
-      return "height";
-    case ColorBy::intensity:
-      return "intensity";
-    case ColorBy::normal:
-      return "normal";
-    default:
-      return "white";
-  }
-}
-
 namespace {
 
 uint32_t pack(float r, float g, float b) {

@@ -33,7 +33,6 @@ class GpuField;
 namespace px::view {
 
 enum class ColorBy { rgb, height, intensity, normal, white };
-const char* color_by_name(ColorBy c);
 
 struct Layer {
   enum class Kind { splats, points, cameras, nerf };

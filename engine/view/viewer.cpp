@@ -23,8 +23,6 @@
 
 namespace px::view {
 
-bool viewer_available() { return true; }
-
 namespace {
 
 using Clock = std::chrono::steady_clock;

@@ -30,9 +30,6 @@ struct ViewerOptions {
 // unreadable file, no display, or no surface support.
 void run_viewer(const ViewerOptions& o);
 
-// Whether this build has the window (GLFW + ImGui).
-bool viewer_available();
-
 // The viewer on a model that changes (live training): opens the window
 // (before anything else creates the GPU context: it asks for presentation),
 // with the live splats as the first layer and o.paths (the training data's

@@ -31,8 +31,9 @@ std::array<float, 3> parse_rgb(const std::string& s) {
 }
 
 void add_view_command(Families& f) {
-  auto* cmd = f.app.add_subcommand(
-      "view", "Interactive viewer: splat PLYs, point clouds, camera sets (transforms.json, COLMAP)");
+  auto* cmd = f.app.add_subcommand("view",
+                                   "Interactive viewer: splats (PLY, .splat), .pxnerf, point clouds, camera "
+                                   "sets (transforms.json, COLMAP)");
   struct Opts {
     std::vector<std::string> paths;
     std::string camera, screenshot, save_camera = "camera.json", save_path = "camera_path.json", up = "z",

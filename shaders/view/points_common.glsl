@@ -1,6 +1,8 @@
 // A monotone integer key of depth z > 0: log2(z) in [-64, 64) at 2^-25 steps
-// (float's relative precision). Not the float's bits: llvmpipe (Mesa 22.3)
-// drops an atomicMin whose value is a floatBitsToUint.
+// (float's relative precision). Not the float's bits: here, on llvmpipe
+// (Mesa 22.3.6), atomicMin(v[k], floatBitsToUint(z)) left v untouched while
+// the same call with an integer-converted value worked (scene/raster.comp's
+// float-bits z-buffer does work; the cause was not found).
 uint view_depth_key(float z) { return uint(clamp((log2(z) + 64.0) * 33554432.0, 0.0, 4294967040.0)); }
 
 // Projection of point i for points_depth / points_color: false when behind

@@ -90,6 +90,10 @@ px_add_test(sfm SOURCES sfm/test_types.cpp sfm/test_io.cpp sfm/test_geometry.cpp
 # The viewer: camera control and the frame renderer (no window), then the
 # window itself under Xvfb (tests/cli/cli_view.sh skips where Xvfb cannot start).
 px_add_test(view SOURCES view/test_view.cpp LIBS px_view)
+# The point kernels' device-address variant (the default on this VM is bindings).
+add_test(NAME view_addresses COMMAND test_view)
+set_tests_properties(view_addresses PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe;PX_VALIDATION=1;PX_BINDINGS=0"
+                     LABELS unit TIMEOUT 120)
 if(TARGET parallax AND PX_HAVE_VIEWER)
   add_test(NAME cli_view COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_view.sh $<TARGET_FILE:parallax>)
   set_tests_properties(cli_view PROPERTIES ENVIRONMENT "PX_DEVICE=lavapipe;PX_VALIDATION=1" LABELS unit

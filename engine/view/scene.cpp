@@ -11,6 +11,7 @@
 #include "core/fs.h"
 #include "core/log.h"
 #include "gpu/context.h"
+#include "gpu/probe.h"
 #include "gpu/stream.h"
 #include "io/cameras.h"
 #include "io/points_io.h"
@@ -417,12 +418,21 @@ void FrameRenderer::render(const splat::Camera& cam, const FrameOptions& o, uint
     }
     p.fx = cam.fx, p.fy = cam.fy, p.cx = cam.cx, p.cy = cam.cy;
     p.width = rw, p.height = rh;
+    const uint64_t pos_bytes = n_points_ * 12;
+    const bool bind =
+        gpu::use_bindings(ctx_, -1, std::max<uint64_t>(pos_bytes, uint64_t(rw) * rh * 4), "view points");
+    const gpu::Bind b_pos = gpu::clamped_bind(ctx_, pos_, pos_bytes),
+                    b_depth = gpu::clamped_bind(ctx_, depth_, uint64_t(rw) * rh * 4),
+                    b_rgba = gpu::clamped_bind(ctx_, rgba_, n_points_ * 4),
+                    b_color = gpu::clamped_bind(ctx_, color_, uint64_t(rw) * rh * 4);
     for (int pass = 0; pass < 2; ++pass)
       for (const Range& g : ranges_) {
         p.pos = pos_.address(uint64_t(g.first) * 12);
         p.rgba = rgba_.address(uint64_t(g.first) * 4);
-        p.n = g.count, p.size = std::min(g.size, 64u);
-        s.dispatch(ctx_.kernel(pass == 0 ? kViewPointsDepth : kViewPointsColor), g.count, {}, p);
+        p.n = g.count, p.size = std::min(g.size, 64u), p.first = g.first;
+        const gpu::Spec spec = {{PX_SPEC_VIEW_BIND, bind ? 1u : 0u}};
+        if (pass == 0) s.dispatch(ctx_.kernel(kViewPointsDepth, spec), g.count, {b_pos, b_depth}, p);
+        else s.dispatch(ctx_.kernel(kViewPointsColor, spec), g.count, {b_pos, b_depth, b_rgba, b_color}, p);
       }
   }
   s.stage("compose");

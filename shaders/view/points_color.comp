@@ -12,12 +12,12 @@ void main() {
   float z;
   if (!view_project(i, p0, z)) return;
   uint bits = view_depth_key(z);
-  uint col = PxU32(pc.rgba).v[i];
+  uint col = ld_rgba(i);
   for (int dy = 0; dy < int(pc.size); ++dy)
     for (int dx = 0; dx < int(pc.size); ++dx) {
       ivec2 q = p0 + ivec2(dx, dy);
       if (q.x < 0 || q.y < 0 || q.x >= int(pc.width) || q.y >= int(pc.height)) continue;
       uint k = uint(q.y) * pc.width + uint(q.x);
-      if (PxU32(pc.depth).v[k] == bits) PxU32(pc.color).v[k] = col;
+      if (ld_depth(k) == bits) st_color(k, col);
     }
 }

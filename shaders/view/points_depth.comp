@@ -16,6 +16,6 @@ void main() {
     for (int dx = 0; dx < int(pc.size); ++dx) {
       ivec2 q = p0 + ivec2(dx, dy);
       if (q.x < 0 || q.y < 0 || q.x >= int(pc.width) || q.y >= int(pc.height)) continue;
-      atomicMin(PxU32(pc.depth).v[uint(q.y) * pc.width + uint(q.x)], bits);
+      min_depth(uint(q.y) * pc.width + uint(q.x), bits);
     }
 }

@@ -7,6 +7,11 @@ PX_SHADERIO_BEGIN
 #define PX_VIEW_WG 256
 #define PX_VIEW_WG2 16
 #define PX_VIEW_EMPTY 0xffffffffu  // depth key of a pixel no point reached
+// points_*: 1 = the arrays through bindings (pos, depth; points_color also
+// rgba, color),
+// else device addresses; lavapipe reads bindings faster on some hosts
+// (gpu::prefer_bindings).
+#define PX_SPEC_VIEW_BIND 0
 
 // points_depth / points_color, one invocation per point: world -> camera
 // (OpenCV axes), pinhole projection, pixel (floor(u), floor(v)) (centres at
@@ -21,6 +26,8 @@ struct ViewPointsPush {
   PX_FLOAT r[12];  // world-to-camera rotation rows r[4i..4i+2], translation r[3], r[7], r[11]
   PX_FLOAT fx, fy, cx, cy;
   PX_UINT width, height, n, size;
+  PX_UINT first;  // binding variant: the layer's first point in pos / rgba
+  PX_UINT pad PX_ZERO;
 };
 
 // compose, one invocation per output pixel: the render-resolution layers
@@ -42,11 +49,11 @@ struct ViewComposePush {
 };
 
 #ifdef __cplusplus
-static_assert(sizeof(ViewPointsPush) == 112);
+static_assert(sizeof(ViewPointsPush) == 120);
 static_assert(sizeof(ViewComposePush) == 88);
 
-inline constexpr KernelDecl<ViewPointsPush> kViewPointsDepth{"view/points_depth", 0, {PX_VIEW_WG, 1, 1}};
-inline constexpr KernelDecl<ViewPointsPush> kViewPointsColor{"view/points_color", 0, {PX_VIEW_WG, 1, 1}};
+inline constexpr KernelDecl<ViewPointsPush> kViewPointsDepth{"view/points_depth", 2, {PX_VIEW_WG, 1, 1}};
+inline constexpr KernelDecl<ViewPointsPush> kViewPointsColor{"view/points_color", 4, {PX_VIEW_WG, 1, 1}};
 inline constexpr KernelDecl<ViewComposePush> kViewCompose{"view/compose", 0, {PX_VIEW_WG2, PX_VIEW_WG2, 1}};
 #endif
 PX_SHADERIO_END

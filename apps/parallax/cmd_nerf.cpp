@@ -8,11 +8,13 @@
 #include <fstream>
 #include <map>
 
+#include "checks.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
 #include "core/progress.h"
+#include "core/signals.h"
 #include "core/timer.h"
 #include "geometry/orbit.h"
 #include "gpu/context.h"
@@ -95,6 +97,7 @@ void train(const TrainArgs& a) {
   gpu::Context& ctx = gpu::default_context();
   Dataset d = load_dataset(a.data, a.split, true, a.downscale);
   Model start;
+  const Resume resume = a.train.resume.empty() ? Resume{} : find_resume(a.train.resume, "model.pxnerf");
   if (a.train.resume.empty()) {
     Config c;
     c.aabb_scale = a.aabb_scale > 0 ? a.aabb_scale : d.aabb_scale;
@@ -103,7 +106,7 @@ void train(const TrainArgs& a) {
     start = Model::create(c);
     start.world_to_grid = d.world_to_grid;
   } else {
-    start = Model::load(a.train.resume);
+    start = Model::load(resume.model);
     if (a.log2_given && a.log2_table != start.config.log2_table)
       throw Error(strf("%s: log2_table: the model has %u, --log2-table asks for %u", a.train.resume.c_str(),
                        start.config.log2_table, a.log2_table));
@@ -138,18 +141,27 @@ void train(const TrainArgs& a) {
   f.set_data(d, o);
   const int first = int(start.step);
   // Adam's moments and the ray count, where the checkpoint left them.
-  const fs::path state = fs::path(a.train.resume).parent_path() / "checkpoint_adam.bin";
-  const bool with_state = !a.train.resume.empty() && fs::exists(state);
-  if (with_state) f.load_state(state);
+  const bool with_state = !resume.dir.empty();
+  if (with_state) f.load_state(resume.dir / "adam.bin");
   else if (!a.train.resume.empty())
-    log::warn("nerf train: no checkpoint_adam.bin beside %s: Adam restarts from zero moments",
+    log::warn("nerf train: %s is a model, not a checkpoint: Adam restarts from zero moments",
               a.train.resume.c_str());
+  StopScope stop;  // from here SIGINT/SIGTERM save a checkpoint and stop
   fs::create_directories(a.out);
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
   double eval_s = 0;  // kept out of the training time
   // A resumed run keeps the scores its checkpoint's run recorded up to the resume.
-  nlohmann::json evals = earlier_evaluations(a.train.resume, "step", uint64_t(first));
+  // The run's scores are in metrics.json beside the checkpoint folder (or the model).
+  nlohmann::json evals = earlier_evaluations(with_state ? resume.dir : resume.model, "step", uint64_t(first));
+  CheckpointClock clock(a.train.checkpoint_every, a.train.checkpoint_minutes);
+  auto save_checkpoint = [&](int step) {
+    write_checkpoint(a.out, [&](const fs::path& dir) {
+      f.sync().save(dir / "model.pxnerf");
+      f.save_state(dir / "adam.bin");
+      write_json(dir / "state.json", {{"step", step}});
+    });
+  };
   auto record = [&](int step, const EvalScore& e, double train_s) {
     evals.push_back(
         {{"step", step}, {"psnr", e.psnr}, {"ssim", e.ssim}, {"images", n_eval}, {"train_seconds", train_s}});
@@ -171,10 +183,6 @@ void train(const TrainArgs& a) {
         o.loss == Loss::l2 ? strf(" psnr %.2f", -10 * std::log10(std::max(loss_ema, 1e-10))) : "";
     prog.update(uint64_t(i + 1), strf("loss %.5f%s rays/s %.0f samples/s %.0f", loss_ema, psnr.c_str(),
                                       rays / secs, samples / secs));
-    if (a.train.checkpoint_every && ((i + 1) % a.train.checkpoint_every == 0 || i + 1 == a.steps)) {
-      f.sync().save(fs::path(a.out) / "checkpoint.pxnerf");
-      f.save_state(fs::path(a.out) / "checkpoint_adam.bin");
-    }
     // The last step's score, when --eval asks for one, comes from the final evaluation below.
     const bool final_one = a.eval && i + 1 == a.steps;
     if (!final_one &&
@@ -187,6 +195,14 @@ void train(const TrainArgs& a) {
       prog.note(strf("eval at %d: %zu %s images, PSNR %.2f dB SSIM %.4f (%.0f s of training)", i + 1, n_eval,
                      split.c_str(), e.psnr, e.ssim, train_s));
       write_json(fs::path(a.out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short
+    }
+    const bool stopping = stop_requested();
+    if (stopping || i + 1 == a.steps || clock.due(uint64_t(i + 1))) save_checkpoint(i + 1);
+    if (stopping) {
+      prog.finish();
+      log::warn("nerf train: stopped by signal %d at step %d; continue with --resume %s", stop_signal(),
+                i + 1, a.out.c_str());
+      throw Interrupted(stop_signal());
     }
   }
   double wall = t.seconds() - eval_s;
@@ -248,7 +264,8 @@ void add_nerf(Families& fam) {
   tr->add_option("--out", ta->out, "Output folder (model.pxnerf, metrics.json)")->required();
   tr->add_option("--steps", ta->steps, "Training steps in total (default 1000)")
       ->check(CLI::Range(1, 1000000));
-  tr->add_option("--split", ta->split, "Training split (default train)");
+  tr->add_option("--split", ta->split, "Training split (default train)")
+      ->check(CLI::IsMember({"train", "val", "test"}));
   tr->add_option("--downscale", ta->downscale, "Shrink images by this factor")->check(CLI::Range(1, 16));
   tr->add_option("--target-samples", ta->target, "Samples per batch (default 2^18)")
       ->check(CLI::Range(256, 419430));
@@ -259,11 +276,11 @@ void add_nerf(Families& fam) {
                        {.steps = "steps",
                         .split = "val (or test)",
                         .example = "500,2000",
-                        .checkpoint = "checkpoint.pxnerf and checkpoint_adam.bin",
-                        .resume = "Continue from a model (e.g. checkpoint.pxnerf) up to --steps in total",
+                        .model = "model.pxnerf",
                         .deterministic = "int64 fixed-point grid gradients"});
   tr->add_option("--eval-images", ta->eval_images,
-                 "With --eval or --eval-at: how many val images (default 10)");
+                 "With --eval or --eval-at: how many val images (default 10)")
+      ->check(at_least(1));
   tr->add_flag("--eval", ta->eval, "Render the val (or test) split and report PSNR");
   tr->add_flag("--huber", ta->huber, "Huber loss instead of L2");
   tr->add_flag("--fp16-grid", ta->fp16_grid,
@@ -294,7 +311,8 @@ void add_nerf(Families& fam) {
                  "transforms_X.json, or a dataset folder (as nerf train --data) with --split; cameras in the "
                  "training data's world")
       ->required();
-  rd->add_option("--split", ra->split, "With a dataset folder: train, val or test (default: every image)");
+  rd->add_option("--split", ra->split, "With a dataset folder: train, val or test (default: every image)")
+      ->check(CLI::IsMember({"train", "val", "test"}));
   rd->add_option("--out", ra->out, "Output folder for PNGs")->required();
   rd->add_option("--width", ra->width, "Width (default: the camera's)")->check(CLI::Range(1, 16384));
   rd->add_option("--height", ra->height, "Height (default: the camera's)")->check(CLI::Range(1, 16384));
@@ -337,7 +355,8 @@ void add_nerf(Families& fam) {
   orb->add_option("--width", oa->width, "Width (default 400)")->check(CLI::Range(1, 16384));
   orb->add_option("--height", oa->height, "Height (default 400)")->check(CLI::Range(1, 16384));
   orb->add_option("--radius", oa->radius,
-                  "Orbit radius, world units (default: the occupied region's robust radius fills the view)");
+                  "Orbit radius, world units (default: the occupied region's robust radius fills the view)")
+      ->check(above(0));
   orb->add_option("--elevation", oa->elevation, "Degrees above the horizon (default 30)");
   orb->add_option("--fov", oa->fov, "Horizontal field of view, degrees (default 40)")
       ->check(CLI::Range(1.0, 179.0));

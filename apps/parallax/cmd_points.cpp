@@ -11,6 +11,7 @@
 #include <random>
 #include <sstream>
 
+#include "checks.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -176,11 +177,11 @@ void add_filter(CLI::App& pts) {
                   "2. Oriented box: cx,cy,cz,rx,ry,rz,hx,hy,hz (rotation vector in degrees, half-extents)");
   cmd->add_option("--pass", o->pass,
                   "3. Pass-through: FIELD,MIN,MAX (x y z r g b nx ny nz intensity or a scalar field)");
-  cmd->add_option("--voxel", o->voxel, "4. Voxel downsample with this cell size");
+  cmd->add_option("--voxel", o->voxel, "4. Voxel downsample with this cell size")->check(at_least(0));
   cmd->add_option("--sor", o->sor, "5. Statistical outlier removal: K,STD_RATIO");
   cmd->add_option("--radius-outlier", o->radius, "6. Radius outlier removal: R,MIN_POINTS");
-  cmd->add_option("--random", o->random, "7. Random downsample: keep this fraction");
-  cmd->add_option("--uniform", o->uniform, "8. Keep every K-th point");
+  cmd->add_option("--random", o->random, "7. Random downsample: keep this fraction")->check(in_range(0, 1));
+  cmd->add_option("--uniform", o->uniform, "8. Keep every K-th point")->check(at_least(1));
   cmd->add_option("--fps", o->fps, "9. Farthest-point sample N points");
   cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
   cmd->add_flag("--json", o->json, "Per-step counts and times on stdout");
@@ -214,6 +215,7 @@ void add_filter(CLI::App& pts) {
       if (c1 == std::string::npos) throw Error("invalid option --pass: expected FIELD,MIN,MAX");
       std::string field = o->pass.substr(0, c1);
       auto v = numbers(o->pass.substr(c1 + 1), 2, "--pass");
+      check_option(v[0] <= v[1], "--pass", "MIN must not exceed MAX");
       step("pass", [&](const io::PointCloud& c) { return points::pass_through(c, field, v[0], v[1]); });
     }
     if (o->voxel != 0)
@@ -256,8 +258,9 @@ void add_normals(CLI::App& pts) {
   auto o = std::make_shared<O>();
   cmd->add_option("IN", o->in, "Input cloud")->required();
   cmd->add_option("OUT", o->out, "Output cloud (normals + a curvature field)")->required();
-  cmd->add_option("--knn", o->knn, "K nearest neighbours (default 30; with --radius: at most K within R)");
-  cmd->add_option("--radius", o->radius, "Neighbours within R");
+  cmd->add_option("--knn", o->knn, "K nearest neighbours (default 30; with --radius: at most K within R)")
+      ->check(at_least(1));
+  cmd->add_option("--radius", o->radius, "Neighbours within R")->check(above(0));
   cmd->add_option("--orient", o->orient, "none | viewpoint:X,Y,Z | direction:X,Y,Z | consistent[:K]");
   cmd->add_option("--encoding", o->encoding, "Output encoding (see convert)");
   cmd->callback([o] {

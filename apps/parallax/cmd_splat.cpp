@@ -10,11 +10,13 @@
 #include <map>
 #include <random>
 
+#include "checks.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
 #include "core/progress.h"
+#include "core/signals.h"
 #include "core/timer.h"
 #include "geometry/orbit.h"
 #include "gpu/context.h"
@@ -59,7 +61,8 @@ void add_train(CLI::App& splat) {
   cmd->add_option("--max-gaussians", o->t.max_gaussians, "Budget: densification never exceeds N Gaussians");
   cmd->add_flag("--mcmc", o->t.mcmc,
                 "MCMC densification (3DGS-MCMC) up to --max-gaussians instead of clone/split/prune");
-  cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)");
+  cmd->add_option("--init-points", o->t.init_points, "Random initial Gaussians (default 100000)")
+      ->check(in_range(1, 10e6));
   cmd->add_flag("--eval", o->eval, "Score the val/test split at the end: metrics.json");
   cmd->add_flag("--antialiased", o->t.antialiased, "Mip-Splatting opacity compensation");
   cmd->add_option("--ssim-weight", o->t.ssim_weight, "D-SSIM weight in the loss (default 0.2)");
@@ -68,8 +71,7 @@ void add_train(CLI::App& splat) {
                        {.steps = "iterations",
                         .split = "val/test",
                         .example = "1000,7000",
-                        .checkpoint = "checkpoint.ply",
-                        .resume = "Start from a PLY (e.g. a checkpoint)",
+                        .model = "splat PLY",
                         .deterministic = "no float atomics"});
   cmd->add_option(
          "--init-cloud", o->init_cloud,
@@ -90,6 +92,8 @@ void add_train(CLI::App& splat) {
     splat::Model init;
     const splat::Model* initp = nullptr;
     uint32_t start = 0;
+    const Resume resume =
+        o->train.resume.empty() ? Resume{} : find_resume(o->train.resume, "point_cloud.ply");
     if (!o->init_cloud.empty()) {
       init = splat::model_from_cloud_file(o->init_cloud, o->t.sh_degree);
       initp = &init;
@@ -98,22 +102,19 @@ void add_train(CLI::App& splat) {
       init = splat::model_from_points(d.points_xyz, d.points_rgb, o->t.sh_degree);
       initp = &init;
     } else if (!o->train.resume.empty()) {
-      init = splat::read_ply(o->train.resume);
+      init = splat::read_ply(resume.model.string());
       initp = &init;
       start = o->start_iter;
     }
-    // A checkpoint.ply has its iteration (checkpoint.json) and Adam's state beside it; any other PLY starts
-    // with fresh moments at --start-iter.
-    const fs::path ck_dir = fs::path(o->train.resume).parent_path();
-    const bool checkpoint =
-        !o->train.resume.empty() && fs::path(o->train.resume).filename() == "checkpoint.ply";
-    if (checkpoint && !start && fs::exists(ck_dir / "checkpoint.json"))
-      start = nlohmann::json::parse(read_text(ck_dir / "checkpoint.json")).value("iteration", 0u);
+    // A checkpoint carries Adam's state and the schedule; a bare PLY starts with fresh moments at
+    // --start-iter.
+    const bool checkpoint = !resume.dir.empty();
+    check_option(!(checkpoint && o->start_iter), "--start-iter", "a checkpoint knows its iteration");
     gpu::Context& ctx = gpu::default_context();
     splat::Trainer t(ctx, d, o->t, initp);
     if (start) t.set_iteration(start);
-    if (checkpoint && fs::exists(ck_dir / "checkpoint_adam.bin")) {
-      t.load_optimizer((ck_dir / "checkpoint_adam.bin").string());
+    if (checkpoint) {
+      t.load_optimizer((resume.dir / "adam.bin").string());
       start = t.iteration();  // the state's own iteration
     }
     if (start >= o->t.iters)
@@ -136,14 +137,24 @@ void add_train(CLI::App& splat) {
                           {"device", ctx.features().name},
                           {"train_views", d.train.size()},
                           {"extent", d.extent}};
+    StopScope stop;                  // from here SIGINT/SIGTERM save a checkpoint and stop
     fs::create_directories(o->out);  // only once the inputs have loaded: bad input leaves nothing behind
     write_json(fs::path(o->out) / "config.json", cfg);
     Progress bar("splat train", o->t.iters, "it", start);
     Timer timer;
     double eval_secs = 0;  // kept out of the training time
     // A resumed checkpoint keeps the scores its run recorded up to the resume.
+    // A checkpoint's run recorded its scores in metrics.json beside the checkpoint folder.
     nlohmann::json evals =
-        checkpoint ? earlier_evaluations(o->train.resume, "iteration", start) : nlohmann::json::array();
+        checkpoint ? earlier_evaluations(resume.dir, "iteration", start) : nlohmann::json::array();
+    CheckpointClock clock(o->train.checkpoint_every, o->train.checkpoint_minutes);
+    auto save_checkpoint = [&](uint32_t it) {
+      write_checkpoint(o->out, [&](const fs::path& dir) {
+        splat::write_ply((dir / "point_cloud.ply").string(), t.model());
+        t.save_optimizer((dir / "adam.bin").string());
+        write_json(dir / "state.json", {{"iteration", it}});
+      });
+    };
     splat::StepStats st;
     double loss_ema = 0, psnr_ema = 0, isect_sum = 0;
     std::map<std::string, double> stage_sum;  // GPU ms per stage, summed over steps
@@ -154,11 +165,6 @@ void add_train(CLI::App& splat) {
       loss_ema = i == start ? st.loss : 0.9 * loss_ema + 0.1 * st.loss;
       psnr_ema = i == start ? st.psnr : 0.9 * psnr_ema + 0.1 * st.psnr;
       bar.update(i + 1, strf("loss %.4f psnr %.2f gaussians %zu", loss_ema, psnr_ema, st.gaussians));
-      if (o->train.checkpoint_every && (i + 1) % o->train.checkpoint_every == 0) {
-        splat::write_ply((fs::path(o->out) / "checkpoint.ply").string(), t.model());
-        t.save_optimizer((fs::path(o->out) / "checkpoint_adam.bin").string());
-        write_json(fs::path(o->out) / "checkpoint.json", {{"iteration", i + 1}});
-      }
       if (std::find(o->train.eval_at.begin(), o->train.eval_at.end(), i + 1) != o->train.eval_at.end()) {
         Timer et;
         auto [p, s] = t.evaluate(d.test);
@@ -174,6 +180,14 @@ void add_train(CLI::App& splat) {
         bar.note(strf("eval at %u: val PSNR %.3f dB SSIM %.4f (%zu views, %zu Gaussians, %.0f s of training)",
                       i + 1, p, s, d.test.size(), st.gaussians, train_s));
         write_json(fs::path(o->out) / "metrics.json", {{"evaluations", evals}});  // survives a run cut short
+      }
+      const bool stopping = stop_requested();
+      if (stopping || i + 1 == o->t.iters || clock.due(i + 1)) save_checkpoint(i + 1);
+      if (stopping) {
+        bar.finish();
+        log::warn("splat train: stopped by signal %d at iteration %u; continue with --resume %s",
+                  stop_signal(), i + 1, o->out.c_str());
+        throw Interrupted(stop_signal());
       }
     }
     double secs = timer.seconds() - eval_secs;
@@ -269,10 +283,11 @@ void add_orbit(CLI::App& splat) {
   auto o = std::make_shared<Opts>();
   cmd->add_option("--model", o->model, "Gaussian splat PLY")->required();
   cmd->add_option("--out", o->out, "Output folder of PNGs")->required();
-  cmd->add_option("--frames", o->frames, "Frames (default 60)");
+  cmd->add_option("--frames", o->frames, "Frames (default 60)")->check(in_range(1, 100000));
   cmd->add_option("--width", o->width, "Width (default 400)");
   cmd->add_option("--height", o->height, "Height (default 400)");
-  cmd->add_option("--radius", o->radius, "Orbit radius (default: the model's robust radius fills the view)");
+  cmd->add_option("--radius", o->radius, "Orbit radius (default: the model's robust radius fills the view)")
+      ->check(above(0));
   cmd->add_option("--elevation", o->elevation, "Degrees above the horizon (default 30)");
   cmd->add_option("--fov", o->fov, "Horizontal field of view, degrees (default 40)");
   cmd->add_option("--up", o->up, "World up axis: z (NeRF-synthetic) or y")->check(CLI::IsMember({"y", "z"}));

@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "calib/calib_io.h"
+#include "checks.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/log.h"
@@ -397,16 +398,18 @@ void add_stereo(Families& f) {
     c->add_option("--paths", m->o.paths, "SGM paths: 4, 8 (default) or 16");
     c->add_option("--cost", m->cost, "census (default) or bt");
     c->add_option("--census", m->census, "Census window: 5x5, 7x7 or 9x7 (default)");
-    c->add_option("--p1", m->o.p1, "SGM P1 (default: 10 census, 8 bt)");
-    c->add_option("--p2", m->o.p2, "SGM P2 (default: 120 census, 64 bt)");
+    c->add_option("--p1", m->o.p1, "SGM P1 (default: 10 census, 8 bt)")->check(at_least(0));
+    c->add_option("--p2", m->o.p2, "SGM P2 (default: 120 census, 64 bt)")->check(at_least(0));
     c->add_flag("--no-subpixel", m->no_subpixel, "Integer disparities");
     c->add_option("--lr-check", m->o.lr_check,
                   "Left-right check threshold in px (default 1; negative = off)");
     c->add_option("--uniqueness", m->o.uniqueness, "Uniqueness ratio in percent (default 5; 0 = off)");
     c->add_option("--median", m->o.median, "Median filter size 0, 3 (default) or 5");
     c->add_option("--speckle-size", m->o.speckle_size,
-                  "Remove components smaller than this (default 200; 0 = off)");
-    c->add_option("--speckle-diff", m->o.speckle_diff, "Max disparity step inside a component (default 1)");
+                  "Remove components smaller than this (default 200; 0 = off)")
+        ->check(at_least(0));
+    c->add_option("--speckle-diff", m->o.speckle_diff, "Max disparity step inside a component (default 1)")
+        ->check(at_least(0));
     c->add_option("--bm-texture", m->o.bm_texture,
                   "BM: minimum summed |x-gradient| over the window (0 = off)");
     c->add_option("--bm-window", m->o.bm_window, "BM: texture window size (odd, default 9)");

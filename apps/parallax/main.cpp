@@ -4,12 +4,15 @@
 #include <exception>
 #include <string>
 
+#include "checks.h"
 #include "commands.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "core/signals.h"
 #include "gpu/context.h"
 
 int main(int argc, char** argv) {
+  px::install_signal_handlers();  // temporaries removed, training loops checkpoint and stop
   CLI::App app{"Parallax: GPU-compute 3D reconstruction on Vulkan"};
   app.set_version_flag("--version", std::string("parallax ") + PX_VERSION);
   app.require_subcommand(1);
@@ -21,6 +24,7 @@ int main(int argc, char** argv) {
     if (g.quiet) px::log::set_level(px::log::Level::warn);
     if (g.verbose) px::log::set_level(px::log::Level::debug);
     if (!g.device.empty()) px::gpu::set_default_device(g.device);
+    px::cli::check_parsed(app);  // NaN, negative counts, outputs: before any command starts
   });
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks: ours against peers, in the same run");
   bench->require_subcommand(1);
@@ -64,6 +68,8 @@ int main(int argc, char** argv) {
   } catch (const px::Error& e) {
     std::fprintf(stderr, "parallax: %s\n", e.what());
     return 2;
+  } catch (const px::Interrupted& e) {
+    return 128 + e.signal();  // the work so far is saved (the command said where)
   } catch (const px::InternalError& e) {
     std::fprintf(stderr, "parallax: internal error (please report): %s\n", e.what());
     return 70;

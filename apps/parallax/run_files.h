@@ -1,8 +1,11 @@
 #pragma once
 // Files a training command writes into its --out folder (nerf and splat).
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
+
+#include "core/timer.h"
 
 namespace px::cli {
 
@@ -15,5 +18,43 @@ void write_json(const std::filesystem::path& p, const nlohmann::json& j);
 // or unreadable: none (a warning for the latter).
 nlohmann::json earlier_evaluations(const std::filesystem::path& checkpoint, const std::string& key,
                                    uint64_t upto);
+
+// A training checkpoint is one folder, OUT/checkpoint, made visible by one
+// rename: `write` fills OUT/checkpoint.tmp-PID, which is then swapped with
+// the previous checkpoint (renameat2 RENAME_EXCHANGE) and the old one
+// removed. A kill at any moment leaves the previous checkpoint or the new
+// one, never a mix. Leftover checkpoint.tmp-* folders of a killed run are
+// removed first.
+void write_checkpoint(const std::filesystem::path& out,
+                      const std::function<void(const std::filesystem::path& dir)>& write);
+
+// What --resume names, the same in both trainers: a run's --out folder (its
+// checkpoint), a checkpoint folder (exactly where the run stopped), or a
+// model file (the weights only).
+struct Resume {
+  std::filesystem::path dir;    // the checkpoint folder; empty for a model file
+  std::filesystem::path model;  // the model to load
+  nlohmann::json state;         // the checkpoint's state.json; null for a model file
+};
+Resume find_resume(const std::string& arg, const std::string& model_name);
+
+// When a training loop writes its checkpoint: every N steps, every M minutes
+// of wall time (0 turns either off).
+class CheckpointClock {
+ public:
+  CheckpointClock(uint32_t every, double minutes) : every_(every), minutes_(minutes) {}
+  bool due(uint64_t steps_done) {
+    if ((every_ && steps_done % every_ == 0) || (minutes_ > 0 && since_.seconds() >= 60 * minutes_)) {
+      since_.reset();
+      return true;
+    }
+    return false;
+  }
+
+ private:
+  uint32_t every_;
+  double minutes_;
+  Timer since_;
+};
 
 }  // namespace px::cli

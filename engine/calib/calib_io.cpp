@@ -46,7 +46,7 @@ void write_json(const std::string& path, const json& j) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp);
     f << j.dump(2) << "\n";
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 
@@ -214,7 +214,7 @@ void write_yaml(const std::string& path, const std::string& text) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp);
     f << text;
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 

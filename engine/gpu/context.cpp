@@ -489,7 +489,7 @@ void Context::save_pipeline_cache() {
   write_atomic(pipeline_cache_path_, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f.write(reinterpret_cast<const char*>(blob.data()), std::streamsize(n));
-    if (!f) throw Error(pipeline_cache_path_ + ": cannot write pipeline cache");
+    close_checked(f, pipeline_cache_path_);
   });
 }
 

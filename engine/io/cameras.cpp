@@ -10,7 +10,9 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/limits.h"
 #include "core/log.h"
+#include "io/bytes.h"
 
 #include <stb/stb_image.h>  // declarations only; implemented in image_io.cpp
 
@@ -48,12 +50,21 @@ double num_or(const json& j, const std::string& path, const char* field, double 
   return j.contains(field) ? num(j, path, field) : dflt;
 }
 
+// An image side: a whole number within core/limits.h's (int() of 1e30 is undefined).
+int side(const json& j, const std::string& path, const char* field) {
+  double v = num(j, path, field);
+  if (!(v >= 1 && v <= double(limits::kMaxSide)) || v != std::floor(v))
+    fail(path,
+         strf("%s: %g is not an image size (a whole number 1-%lld)", field, v, (long long)limits::kMaxSide));
+  return int(v);
+}
+
 // Overrides `k` with the instant-ngp fields present in `j` (the top level or
 // one frame); returns whether any was present.
 bool parse_intrinsics(const json& j, const std::string& path, Intrinsics& k) {
   bool any = false;
-  if (j.contains("w")) k.width = int(num(j, path, "w")), any = true;
-  if (j.contains("h")) k.height = int(num(j, path, "h")), any = true;
+  if (j.contains("w")) k.width = side(j, path, "w"), any = true;
+  if (j.contains("h")) k.height = side(j, path, "h"), any = true;
   if (j.contains("fl_x")) k.fx = num(j, path, "fl_x"), any = true;
   if (j.contains("fl_y")) k.fy = num(j, path, "fl_y"), any = true;
   if (j.contains("cx")) k.cx = num(j, path, "cx"), any = true;
@@ -132,6 +143,7 @@ CameraSet read_transforms_json(const std::string& path) {
     Intrinsics k = base;
     parse_intrinsics(fr, path, k);
     if (k.width <= 0 || k.height <= 0) image_size(path, set.root, v.name, k.width, k.height);
+    limits::check_image_size(path, where + ": w/h", k.width, k.height);
     if (k.fx <= 0) {
       if (!have_angle_x) fail(path, "fl_x: missing (and no camera_angle_x)");
       k.fx = 0.5 * k.width / std::tan(0.5 * ax);
@@ -319,25 +331,23 @@ CameraSet read_colmap_text(const std::string& dir) {
 }
 
 namespace {
-struct BinReader {
-  std::vector<uint8_t> data;
-  size_t pos = 0;
-  std::string path;
-  template <class T>
-  T get(const char* what) {
-    if (pos + sizeof(T) > data.size()) fail(path, std::string(what) + ": file truncated");
-    T v;
-    std::memcpy(&v, data.data() + pos, sizeof(T));
-    pos += sizeof(T);
-    return v;
+// The binary files are read whole, through bounds-checked cursors; every
+// count is checked against the bytes left (core/limits.h) before it is used.
+struct BinFile {
+  std::vector<uint8_t> bytes;
+  detail::Reader r;
+  explicit BinFile(const fs::path& p) : bytes(read_file(p)), r{bytes.data(), bytes.size(), 0, p.string()} {}
+  uint64_t count(const char* field, uint64_t min_bytes) {
+    uint64_t n = r.get<uint64_t>(field);
+    limits::check_count(r.file, field, n, min_bytes, r.size - r.pos);
+    return n;
   }
-  std::string str(const char* what) {
-    std::string s;
-    while (true) {
-      char c = get<char>(what);
-      if (c == 0) return s;
-      s.push_back(c);
-    }
+  std::string cstr(const char* field) {
+    const void* z = std::memchr(r.data + r.pos, 0, r.size - r.pos);
+    if (!z) fail(r.file, std::string(field) + ": truncated (no terminating NUL)");
+    std::string s = r.str(size_t(static_cast<const uint8_t*>(z) - (r.data + r.pos)), field);
+    r.skip(1, field);
+    return s;
   }
 };
 }  // namespace
@@ -345,51 +355,50 @@ struct BinReader {
 CameraSet read_colmap_binary(const std::string& dir) {
   CameraSet set;
   std::map<int, int> cam_index;
-  BinReader c{read_file(fs::path(dir) / "cameras.bin"), 0, (fs::path(dir) / "cameras.bin").string()};
-  uint64_t nc = c.get<uint64_t>("num_cameras");
-  for (uint64_t i = 0; i < nc; ++i) {
+  BinFile cf(fs::path(dir) / "cameras.bin");
+  detail::Reader& c = cf.r;
+  for (uint64_t nc = cf.count("num_cameras", 24); nc--;) {
     int id = c.get<int32_t>("camera_id");
     int mid = c.get<int32_t>("model_id");
     uint64_t w = c.get<uint64_t>("width"), h = c.get<uint64_t>("height");
     const Model* m = model_by_id(mid);
-    if (!m) fail(c.path, "model_id: unsupported camera model " + std::to_string(mid));
+    if (!m) fail(c.file, "model_id: unsupported camera model " + std::to_string(mid));
+    limits::check_image_size(c.file, strf("camera %d: width/height", id),
+                             int64_t(std::min<uint64_t>(w, INT64_MAX)),
+                             int64_t(std::min<uint64_t>(h, INT64_MAX)));
     std::vector<double> p(size_t(m->params));
     for (auto& x : p) x = c.get<double>("params");
     cam_index[id] = int(set.intrinsics.size());
     set.intrinsics.push_back(from_params(*m, int(w), int(h), p));
   }
-  BinReader r{read_file(fs::path(dir) / "images.bin"), 0, (fs::path(dir) / "images.bin").string()};
-  uint64_t ni = r.get<uint64_t>("num_images");
-  for (uint64_t i = 0; i < ni; ++i) {
+  BinFile imf(fs::path(dir) / "images.bin");
+  detail::Reader& r = imf.r;
+  for (uint64_t ni = imf.count("num_images", 4 + 56 + 4 + 1 + 8); ni--;) {
     CameraView v;
     v.id = r.get<int32_t>("image_id");
     double q[4], t[3];
     for (auto& x : q) x = r.get<double>("qvec");
     for (auto& x : t) x = r.get<double>("tvec");
     int cam = r.get<int32_t>("camera_id");
-    v.name = r.str("name");
-    uint64_t n2 = r.get<uint64_t>("num_points2D");
-    if (r.pos + n2 * 24 > r.data.size()) fail(r.path, "points2D: file truncated");
-    r.pos += n2 * 24;
+    v.name = imf.cstr("name");
+    r.skip(size_t(imf.count("num_points2D", 24)) * 24, "points2D");
     auto it = cam_index.find(cam);
-    if (it == cam_index.end()) fail(r.path, "camera_id: " + std::to_string(cam) + " not in cameras.bin");
+    if (it == cam_index.end()) fail(r.file, "camera_id: " + std::to_string(cam) + " not in cameras.bin");
     v.intrinsics = it->second;
     v.c2w = c2w_from_colmap(q[0], q[1], q[2], q[3], t[0], t[1], t[2]);
     set.views.push_back(v);
   }
   fs::path pp = fs::path(dir) / "points3D.bin";
   if (fs::exists(pp)) {
-    BinReader p{read_file(pp), 0, pp.string()};
-    uint64_t np = p.get<uint64_t>("num_points");
-    for (uint64_t i = 0; i < np; ++i) {
+    BinFile pf(pp);
+    detail::Reader& p = pf.r;
+    for (uint64_t np = pf.count("num_points", 8 + 24 + 3 + 8 + 8); np--;) {
       Point3 pt;
       p.get<uint64_t>("point3D_id");
       for (int k = 0; k < 3; ++k) pt.xyz[k] = p.get<double>("xyz");
       for (int k = 0; k < 3; ++k) pt.rgb[k] = p.get<uint8_t>("rgb");
       pt.error = p.get<double>("error");
-      uint64_t nt = p.get<uint64_t>("track_length");
-      if (p.pos + nt * 8 > p.data.size()) fail(p.path, "track: file truncated");
-      p.pos += nt * 8;
+      p.skip(size_t(pf.count("track_length", 8)) * 8, "track");
       set.points.push_back(pt);
     }
   }
@@ -453,7 +462,7 @@ void write_transforms_json(const std::string& path, const CameraSet& set, const 
   write_atomic(path, [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << text << "\n";
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 
@@ -465,7 +474,7 @@ void write_colmap_text(const std::string& dir, const CameraSet& set,
     write_atomic(p, [&](const fs::path& tmp) {
       std::ofstream f(tmp);
       f << text;
-      if (!f) fail(p.string(), "write failed");
+      close_checked(f, p.string());
     });
   };
   std::string cams =

@@ -178,8 +178,14 @@ PointCloud read_e57(const std::string& path) {
     const Node* pts = scan->child("points");
     if (!pts || pts->type() != "CompressedVector")
       fail(path, "xml: data3D/" + scan->name + "/points: missing CompressedVector");
-    uint64_t count = uint64_t(attr_num(path, *pts, "recordCount", 0));
-    uint64_t off = uint64_t(attr_num(path, *pts, "fileOffset", 0));
+    const double count_d = attr_num(path, *pts, "recordCount", 0);
+    const double off_d = attr_num(path, *pts, "fileOffset", 0);
+    if (!(count_d >= 0 && count_d <= 9e15) || count_d != std::floor(count_d))
+      fail(path, strf("xml: points@recordCount: %g is not a count", count_d));
+    if (!(off_d >= 0 && off_d <= double(file.size())))
+      fail(path, strf("xml: points@fileOffset: %g is outside the file", off_d));
+    uint64_t count = uint64_t(count_d);
+    uint64_t off = uint64_t(off_d);
     const Node* proto = pts->child("prototype");
     if (!proto) fail(path, "xml: points/prototype: missing");
     if (count == 0) continue;
@@ -209,6 +215,19 @@ PointCloud read_e57(const std::string& path) {
       }
       st.push_back(std::move(s));
     }
+    // Every record takes its fields' bits in the file: a count the file cannot
+    // hold is refused before the points are allocated. All-constant fields
+    // (0 bits) would let a 1 KB file claim any count.
+    uint64_t record_bits = 0;
+    for (const Stream& s : st)
+      record_bits += s.kind == Stream::f32 ? 32 : s.kind == Stream::f64 ? 64 : s.bits;
+    if (record_bits == 0)
+      fail(path, strf("xml: points@recordCount: %llu records whose fields all take 0 bits (every "
+                      "prototype field is constant)",
+                      (unsigned long long)count));
+    if (count > uint64_t(file.size()) * 8 / record_bits)
+      fail(path, strf("xml: points@recordCount: %llu records of %llu bits do not fit the %zu-byte file",
+                      (unsigned long long)count, (unsigned long long)record_bits, file.size()));
     // Binary section header, then packets up to the section's logical length.
     uint64_t sec = logical_of(off);
     Reader r{log.data(), log.size(), 0, path};

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cctype>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -9,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/limits.h"
 #include "core/log.h"
 
 #define STB_IMAGE_IMPLEMENTATION
@@ -39,11 +41,40 @@ Image<T> contiguous(const Image<T>& im) {
   return out;
 }
 
+// Bytes a binary PGM/PPM (P5/P6) header takes, or 0 when the header is not
+// one: stb decodes a truncated one from uninitialised memory, so the
+// caller checks the pixel data is all there.
+size_t pnm_header_bytes(const std::vector<uint8_t>& b) {
+  if (b.size() < 2 || b[0] != 'P' || (b[1] != '5' && b[1] != '6')) return 0;
+  size_t pos = 2;
+  for (int field = 0; field < 3; ++field) {  // width, height, maxval
+    while (pos < b.size() && (std::isspace(b[pos]) || b[pos] == '#')) {
+      if (b[pos] == '#')
+        while (pos < b.size() && b[pos] != '\n') ++pos;
+      else ++pos;
+    }
+    while (pos < b.size() && std::isdigit(b[pos])) ++pos;
+  }
+  return pos + 1;  // one whitespace byte ends the header
+}
+
 template <class T, class Load>
 Image<T> load_stb(const std::string& path, int want, Load load) {
   auto bytes = read_file(path);
   if (bytes.empty()) fail(path, "file is empty");
+  if (bytes.size() > size_t(INT32_MAX)) fail(path, "file is over 2 GB, more than the image decoder reads");
   int w = 0, h = 0, c = 0;
+  // The header's size is checked before any pixel is allocated.
+  if (!stbi_info_from_memory(bytes.data(), int(bytes.size()), &w, &h, &c))
+    fail(path, std::string("cannot decode image: ") + stbi_failure_reason());
+  limits::check_image_size(path, "header: image size", w, h);
+  if (size_t hb = pnm_header_bytes(bytes)) {
+    const int bits = stbi_is_16_bit_from_memory(bytes.data(), int(bytes.size())) ? 2 : 1;
+    const size_t need = size_t(w) * size_t(h) * size_t(c) * size_t(bits);
+    if (bytes.size() < hb || bytes.size() - hb < need)
+      fail(path, strf("data: truncated, %zu of %zu bytes of pixels",
+                      bytes.size() - std::min(hb, bytes.size()), need));
+  }
   T* px = load(bytes.data(), int(bytes.size()), &w, &h, &c, want);
   if (!px) fail(path, std::string("cannot decode image: ") + stbi_failure_reason());
   int ch = want ? want : c;
@@ -51,6 +82,12 @@ Image<T> load_stb(const std::string& path, int want, Load load) {
   std::memcpy(im.data(), px, sizeof(T) * size_t(w) * h * ch);
   stbi_image_free(px);
   return im;
+}
+
+// stb_image_write's callback: appends to a byte vector.
+void append(void* ctx, void* data, int n) {
+  auto* v = static_cast<std::vector<uint8_t>*>(ctx);
+  v->insert(v->end(), static_cast<uint8_t*>(data), static_cast<uint8_t*>(data) + n);
 }
 
 }  // namespace
@@ -86,19 +123,23 @@ ImageF read_image_f(const std::string& path) {
 
 void write_png(const std::string& path, const ImageU8& im) {
   check_channels(path, im.channels());
-  write_atomic(path, [&](const std::filesystem::path& tmp) {
-    if (!stbi_write_png(tmp.c_str(), im.width(), im.height(), im.channels(), im.data(), int(im.stride())))
-      fail(path, "cannot write PNG");
-  });
+  // Encoded to memory: stb's file writer ignores fwrite's result.
+  std::vector<uint8_t> out;
+  if (!stbi_write_png_to_func(append, &out, im.width(), im.height(), im.channels(), im.data(),
+                              int(im.stride())))
+    fail(path, "cannot encode PNG");
+  write_atomic(path,
+               [&](const std::filesystem::path& tmp) { write_bytes(tmp, out.data(), out.size(), path); });
 }
 
 void write_jpg(const std::string& path, const ImageU8& im, int quality) {
   check_channels(path, im.channels());
   ImageU8 c = contiguous(im);
-  write_atomic(path, [&](const std::filesystem::path& tmp) {
-    if (!stbi_write_jpg(tmp.c_str(), c.width(), c.height(), c.channels(), c.data(), quality))
-      fail(path, "cannot write JPG");
-  });
+  std::vector<uint8_t> out;
+  if (!stbi_write_jpg_to_func(append, &out, c.width(), c.height(), c.channels(), c.data(), quality))
+    fail(path, "cannot encode JPG");
+  write_atomic(path,
+               [&](const std::filesystem::path& tmp) { write_bytes(tmp, out.data(), out.size(), path); });
 }
 
 // stb_image_write has no 16-bit PNG: write it with a minimal encoder using
@@ -169,11 +210,8 @@ void write_png16(const std::string& path, const ImageU16& im) {
   chunk(png, "IHDR", ihdr);
   chunk(png, "IDAT", z);
   chunk(png, "IEND", {});
-  write_atomic(path, [&](const std::filesystem::path& tmp) {
-    std::ofstream f(tmp, std::ios::binary);
-    f.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size()));
-    if (!f) fail(path, "cannot write PNG");
-  });
+  write_atomic(path,
+               [&](const std::filesystem::path& tmp) { write_bytes(tmp, png.data(), png.size(), path); });
 }
 
 ImageF read_pfm(const std::string& path) {
@@ -198,7 +236,7 @@ ImageF read_pfm(const std::string& path) {
   } catch (const std::logic_error&) {
     fail(path, "header: width, height or scale is not a number");
   }
-  if (w <= 0 || h <= 0 || w > (1 << 16) || h > (1 << 16)) fail(path, strf("header: bad size %dx%d", w, h));
+  limits::check_image_size(path, "header: image size", w, h);
   if (scale == 0) fail(path, "header: scale must be non-zero");
   ++pos;  // exactly one whitespace byte ends the header
   size_t need = size_t(w) * h * c * 4;
@@ -229,7 +267,7 @@ void write_pfm(const std::string& path, const ImageF& im) {
       << (std::endian::native == std::endian::little ? "-1.0" : "1.0") << "\n";
     for (int y = im.height() - 1; y >= 0; --y)
       f.write(reinterpret_cast<const char*>(im.row(y)), std::streamsize(4) * im.width() * im.channels());
-    if (!f) fail(path, "cannot write PFM");
+    close_checked(f, path);
   });
 }
 

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/limits.h"
 #include "core/log.h"
 #include "io/bytes.h"
 #include "io/points_io.h"
@@ -30,6 +31,21 @@ bool parse_type(const std::string& s, T& t) {
       return true;
     }
   return false;
+}
+
+size_t type_bytes(T t) {
+  switch (t) {
+    case T::i8:
+    case T::u8:
+      return 1;
+    case T::i16:
+    case T::u16:
+      return 2;
+    case T::f64:
+      return 8;
+    default:
+      return 4;
+  }
 }
 
 struct Prop {
@@ -154,10 +170,13 @@ PointCloud read_ply(const std::string& path) {
 
   PointCloud pc;
   for (auto& e : els) {
-    // Guard against absurd counts before reserving: every record needs at least one byte.
-    if (e.count > bytes.size())
-      fail(path,
-           strf("element %s: count %llu exceeds file size", e.name.c_str(), (unsigned long long)e.count));
+    // Absurd counts are refused before reserving (core/limits.h): a binary record takes its
+    // properties' bytes (a list at least its count), an ASCII one two bytes a property.
+    uint64_t min_bytes = 0;
+    for (const Prop& pr : e.props)
+      min_bytes += fmt == "ascii" ? 2 : type_bytes(pr.list ? pr.count_type : pr.type);
+    limits::check_count(path, "element " + e.name, e.count, min_bytes,
+                        bytes.size() - std::min(bytes.size(), data_start));
     bool vertex = e.name == "vertex", face = e.name == "face";
     if (vertex) {
       enum Sink { X, Y, Z, NX, NY, NZ, R, G, B, I, F, SKIP };

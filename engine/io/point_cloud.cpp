@@ -123,7 +123,7 @@ void save_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {
     std::ofstream f(tmp, std::ios::binary);
     if (!f) fail(path, "cannot open for writing");
     f.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 }  // namespace detail

@@ -40,7 +40,7 @@ void GpuField::save_state(const std::filesystem::path& path) {
     f.write(reinterpret_cast<const char*>(mv.data()), std::streamsize(mv.size() * 4));
     f.write(reinterpret_cast<const char*>(params.data()), std::streamsize(params.size() * 4));
     f.write(reinterpret_cast<const char*>(steps.data()), std::streamsize(steps.size() * 2));
-    if (!f) fail(path.string(), "write failed");
+    close_checked(f, path.string());
   });
 }
 

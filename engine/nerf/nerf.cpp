@@ -179,7 +179,7 @@ void Model::save(const std::filesystem::path& path) const {
     f.write(reinterpret_cast<const char*>(params.data()), std::streamsize(params.size() * 4));
     f.write(reinterpret_cast<const char*>(occ_density.data()), std::streamsize(occ_density.size() * 4));
     f.write(reinterpret_cast<const char*>(occ_bits.data()), std::streamsize(occ_bits.size() * 4));
-    if (!f) fail(path.string(), "write failed");
+    close_checked(f, path.string());
   });
 }
 

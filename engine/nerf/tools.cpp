@@ -198,7 +198,7 @@ void write_ply(const std::filesystem::path& path, const Mesh& m, const WorldToGr
       f.write(reinterpret_cast<const char*>(&n), 1);
       f.write(reinterpret_cast<const char*>(t.data()), 12);
     }
-    if (!f) fail(path.string(), "write failed");
+    close_checked(f, path.string());
   });
 }
 

@@ -330,7 +330,7 @@ void write_matrix4(const std::string& path, const Eigen::Matrix4d& T) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp);
     f << s;
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 

@@ -234,7 +234,7 @@ DatasetStats write_stereo(gpu::Context& ctx, Scene sc, const std::string& dir, c
   write_atomic(d / "calib.txt", [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << calib;
-    if (!f) fail((d / "calib.txt").string(), "write failed");
+    close_checked(f, (d / "calib.txt").string());
   });
   io::CameraSet set;
   set.intrinsics.push_back(k);

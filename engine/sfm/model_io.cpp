@@ -14,6 +14,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/limits.h"
 #include "core/log.h"
 #include "io/bytes.h"
 
@@ -56,7 +57,7 @@ void write_text(const std::string& path, const std::string& text) {
   write_atomic(path, [&](const fs::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f << text;
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 
@@ -326,10 +327,7 @@ Reader open_bin(const std::string& file, std::vector<uint8_t>& bytes) {
 // allocation trusts it.
 uint64_t count(Reader& r, const char* field, uint64_t min_bytes) {
   uint64_t n = r.get<uint64_t>(field);
-  size_t left = r.size - r.pos;
-  if (n > left / min_bytes)
-    fail(r.file, strf("%s: %llu records of at least %llu bytes do not fit the %zu bytes left", field,
-                      (unsigned long long)n, (unsigned long long)min_bytes, left));
+  limits::check_count(r.file, field, n, min_bytes, r.size - r.pos);
   return n;
 }
 

@@ -356,7 +356,7 @@ void map_model(const PipelineOptions& opt, PipelineReport& rep) {
   write_atomic(fs::path(opt.out) / "report.json", [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << report << "\n";
-    if (!f.flush()) throw Error(tmp.string() + ": write failed");
+    close_checked(f, (fs::path(opt.out) / "report.json").string());
   });
   // OUT/images beside OUT/sparse/0 is the COLMAP dataset layout `splat train --data OUT` reads.
   const fs::path link = fs::path(opt.out) / "images";

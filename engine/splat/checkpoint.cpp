@@ -53,7 +53,7 @@ void Trainer::save_optimizer(const std::string& path) const {
     put(head, sizeof head);
     put(order_.data(), order_.size() * 4);
     put(rs.data(), rs.size());
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 

@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/limits.h"
 #include "core/log.h"
 #include "io/points_io.h"
 
@@ -257,7 +258,7 @@ Model read_ply(const std::string& path) {
       if (seen_vertex && name != "vertex") break;  // later elements are ignored
       in_vertex = name == "vertex";
       if (in_vertex) {
-        if (c < 0) fail(path, "element vertex: bad count");
+        if (c < 0) fail(path, "element vertex: bad count");  // checked against the file's size below
         count = size_t(c), seen_vertex = true;
       } else if (!seen_vertex) fail(path, "element '" + name + "' before vertex unsupported");
     } else if (w == "property" && in_vertex) {
@@ -287,6 +288,13 @@ Model read_ply(const std::string& path) {
   else if (rest == 24) deg = 2;
   else if (rest == 45) deg = 3;
   else fail(path, strf("f_rest: %zu properties is no SH degree (0, 9, 24 or 45)", rest));
+  // The claimed count against the bytes after the header, before any allocation:
+  // a binary vertex takes the row's bytes, an ASCII one at least a digit and a
+  // separator per property.
+  const size_t body = bytes.size() - std::min(bytes.size(), end + 11);
+  size_t row_bytes = 0;
+  for (const auto& p : props) row_bytes += format == "ascii" ? 2 : p.size;
+  limits::check_count(path, "element vertex", count, row_bytes, body);
   Model m;
   m.sh_degree = deg;
   m.resize(count);
@@ -356,7 +364,7 @@ void write_ply(const std::string& path, const Model& m) {
     std::ofstream f(tmp, std::ios::binary);
     f.write(h.data(), std::streamsize(h.size()));
     f.write(reinterpret_cast<const char*>(data.data()), std::streamsize(data.size() * 4));
-    if (!f) fail(tmp.string(), "write failed");
+    close_checked(f, path);
   });
 }
 
@@ -390,7 +398,7 @@ void write_splat(const std::string& path, const Model& m) {
   write_atomic(path, [&](const std::filesystem::path& tmp) {
     std::ofstream f(tmp, std::ios::binary);
     f.write(reinterpret_cast<const char*>(out.data()), std::streamsize(out.size()));
-    if (!f) fail(tmp.string(), "write failed");
+    close_checked(f, path);
   });
 }
 

@@ -149,7 +149,7 @@ size_t write_ply_points(const std::string& path, const ImageF& xyz, const ImageU
     std::ofstream f(tmp, std::ios::binary);
     f.write(header.data(), header.size());
     f.write(body.data(), body.size());
-    if (!f) throw Error(path + ": write failed");
+    close_checked(f, path);
   });
   return n;
 }

@@ -70,13 +70,13 @@ bad splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transform
 "$P" -q nerf orbit --model "$T/nerf/model.pxnerf" --out "$T/no" --frames 3 --width 16 --height 12 >/dev/null \
   || fail "nerf orbit"
 [ "$(ls "$T/no")" = "$(printf 'frame_0000.png\nframe_0001.png\nframe_0002.png')" ] || fail "nerf orbit: frames"
-# Resume: any PLY but checkpoint.ply starts at --start-iter (0), whatever checkpoint.json lies beside it;
-# checkpoint.ply continues from its iteration, and refuses an --iters it has already reached.
+# Resume: a bare PLY starts at --start-iter (0); a run's folder continues from its checkpoint/ (written at
+# the end as well), and refuses an --iters it has already reached.
 "$P" -q splat train --data "$T/data" --out "$T/r1" --iters 2 --resume "$T/splat/point_cloud.ply" --json >"$T/r1.json" \
   || fail "splat train --resume point_cloud.ply"
 python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['train_loss'] > 0, j" "$T/r1.json" \
   || fail "splat resume from point_cloud.ply trained nothing"
-"$P" -q splat train --data "$T/data" --out "$T/r2" --iters 6 --resume "$T/splat/checkpoint.ply" --eval-at 6 \
+"$P" -q splat train --data "$T/data" --out "$T/r2" --iters 6 --resume "$T/splat" --eval-at 6 \
   --json >"$T/r2.json" || fail "splat train --resume checkpoint.ply"
 # The checkpoint's run scored 2 and 4; the resumed run keeps them and adds 6.
 python3 - "$T/r2.json" "$T/r2/metrics.json" <<'PY' || fail "splat resume: evaluations"
@@ -87,14 +87,14 @@ for f in sys.argv[1:]:
     assert "resumed_at_iteration" not in e[0], e
 PY
 "$P" -q nerf train --data "$T/data" --out "$T/n2" --steps 3 --target-samples 2048 --log2-table 12 \
-  --resume "$T/nerf/checkpoint.pxnerf" --eval-at 3 --eval-images 2 --json >"$T/n2.json" || fail "nerf train --resume"
+  --resume "$T/nerf" --eval-at 3 --eval-images 2 --json >"$T/n2.json" || fail "nerf train --resume"
 python3 - "$T/n2.json" <<'PY' || fail "nerf resume: evaluations"
 import json, sys
 e = json.load(open(sys.argv[1]))["evaluations"]
 assert [x["step"] for x in e] == [1, 2, 3] and e[2]["resumed_at_step"] == 2 and "resumed_at_step" not in e[1], e
 PY
-bad splat train --data "$T/data" --out "$T/x" --iters 4 --resume "$T/splat/checkpoint.ply"
-bad splat train --data "$T/data" --out "$T/x" --iters 6 --resume "$T/splat/checkpoint.ply" --eval-at 3
+bad splat train --data "$T/data" --out "$T/x" --iters 4 --resume "$T/splat"
+bad splat train --data "$T/data" --out "$T/x" --iters 6 --resume "$T/splat" --eval-at 3
 # .splat export: 32 bytes per Gaussian of the trained PLY.
 "$P" -q splat export --model "$T/splat/point_cloud.ply" --out "$T/m.splat" >/dev/null || fail "splat export"
 n=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['gaussians'])" "$T/s.json")

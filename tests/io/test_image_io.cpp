@@ -156,3 +156,65 @@ TEST_CASE("Middlebury ground truth loads as 8-bit PGM", "[io][dataset]") {
   REQUIRE(gt.height() == 375);
   REQUIRE(gt.channels() == 1);
 }
+
+namespace {
+void write_raw(const std::filesystem::path& p, const std::vector<uint8_t>& b) {
+  std::ofstream(p, std::ios::binary)
+      .write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+}
+// Big-endian 16-bit field at `at` (JPEG SOF dimensions).
+void put_be16(std::vector<uint8_t>& b, size_t at, uint16_t v) {
+  b[at] = uint8_t(v >> 8);
+  b[at + 1] = uint8_t(v);
+}
+}  // namespace
+
+TEST_CASE("Image headers are checked against the pixel cap before decoding", "[io][limits]") {
+  auto dir = test::scratch("cap");
+  // A small JPEG whose SOF0 claims 12000 x 12000: stb would decode it into 432 MB of garbage.
+  io::write_jpg((dir / "a.jpg").string(), ImageU8(16, 16, 3, 90));
+  auto jpg = read_file(dir / "a.jpg");
+  size_t sof = 2;
+  while (sof + 9 < jpg.size() && !(jpg[sof] == 0xFF && (jpg[sof + 1] == 0xC0 || jpg[sof + 1] == 0xC2))) ++sof;
+  REQUIRE(sof + 9 < jpg.size());
+  put_be16(jpg, sof + 5, 12000);
+  put_be16(jpg, sof + 7, 12000);
+  write_raw(dir / "big.jpg", jpg);
+  REQUIRE_THROWS_WITH(io::read_image_u8((dir / "big.jpg").string()),
+                      Catch::Contains("big.jpg") && Catch::Contains("pixel cap"));
+  // The same through PNG's IHDR (stb does not check the CRC).
+  io::write_png((dir / "a.png").string(), ImageU8(16, 16, 3, 90));
+  auto png = read_file(dir / "a.png");
+  for (size_t at : {16u, 20u}) png[at] = 0, png[at + 1] = 0, put_be16(png, at + 2, 12000);
+  write_raw(dir / "big.png", png);
+  REQUIRE_THROWS_WITH(io::read_image_u8((dir / "big.png").string()), Catch::Contains("pixel cap"));
+  REQUIRE_THROWS_WITH(io::read_image_f((dir / "big.png").string()), Catch::Contains("pixel cap"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("A truncated binary PGM is refused, not read from uninitialised memory", "[io][limits]") {
+  auto dir = test::scratch("pgm");
+  std::string head = "P5\n# comment\n4 4\n255\n";
+  std::vector<uint8_t> b(head.begin(), head.end());
+  for (int i = 0; i < 16; ++i) b.push_back(uint8_t(i * 10));
+  write_raw(dir / "ok.pgm", b);
+  ImageU8 ok = io::read_image_u8((dir / "ok.pgm").string());
+  REQUIRE(ok.width() == 4);
+  CHECK(ok.at(3, 3, 0) == 150);
+  b.resize(b.size() - 11);
+  write_raw(dir / "cut.pgm", b);
+  REQUIRE_THROWS_WITH(io::read_image_u8((dir / "cut.pgm").string()),
+                      Catch::Contains("cut.pgm") && Catch::Contains("truncated"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("A failed write or close is an error naming the file", "[io][fs]") {
+  if (!std::filesystem::exists("/dev/full")) return;  // not Linux
+  // /dev/full fails every write with ENOSPC: what a full disk does.
+  std::ofstream f("/dev/full", std::ios::binary);
+  f << "a few bytes that sit in the stream's buffer until the close";
+  REQUIRE_THROWS_WITH(close_checked(f, "out.txt"), Catch::Contains("out.txt: write failed"));
+  const char bytes[4] = {1, 2, 3, 4};
+  REQUIRE_THROWS_WITH(write_bytes("/dev/full", bytes, 4, "out.png"),
+                      Catch::Contains("out.png: write failed"));
+}

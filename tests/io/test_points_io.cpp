@@ -411,3 +411,22 @@ TEST_CASE("E57 with malformed XML names the file and the XML error", "[io][e57]"
   REQUIRE_THROWS_WITH(io::read_e57(p.string()),
                       Catch::Contains("x.e57") && Catch::Contains("xml: ") && Catch::Contains("line"));
 }
+
+TEST_CASE("E57 whose fields take 0 bits cannot claim any recordCount", "[io][e57][limits]") {
+  auto dir = test::scratch("e57zero");
+  auto p = dir / "z.e57";
+  // Constant integer coordinates: 0 bits per value, so no bytestream bounds the count.
+  const std::string proto =
+      "<cartesianX type=\"Integer\" minimum=\"0\" maximum=\"0\"/><cartesianY type=\"Integer\" minimum=\"0\" "
+      "maximum=\"0\"/><cartesianZ type=\"Integer\" minimum=\"0\" maximum=\"0\"/>";
+  write_bytes(p, make_e57(proto, "", {{}, {}, {}}, 100000000));
+  REQUIRE_THROWS_WITH(io::read_e57(p.string()), Catch::Contains("recordCount") && Catch::Contains("0 bits"));
+  // 17-bit fields: 100 M records need 637 MB, the file has 2 KB.
+  const std::string proto17 =
+      "<cartesianX type=\"Integer\" minimum=\"0\" maximum=\"100000\"/><cartesianY type=\"Integer\" "
+      "minimum=\"0\" maximum=\"100000\"/><cartesianZ type=\"Integer\" minimum=\"0\" maximum=\"100000\"/>";
+  write_bytes(p, make_e57(proto17, "", {pack({1}, 17), pack({2}, 17), pack({3}, 17)}, 100000000));
+  REQUIRE_THROWS_WITH(io::read_e57(p.string()),
+                      Catch::Contains("recordCount") && Catch::Contains("do not fit"));
+  std::filesystem::remove_all(dir);
+}

@@ -582,3 +582,67 @@ TEST_CASE("camera rigs: orbit, hemisphere, path and stereo poses", "[scene]") {
   Eigen::Vector3d in_left = (st[0].inverse() * st[1].col(3)).head<3>();
   CHECK((in_left - Eigen::Vector3d(0.15, 0, 0)).norm() < 1e-12);
 }
+
+TEST_CASE("COLMAP binary counts are checked against the bytes left, without overflow", "[scene][limits]") {
+  auto dir = test::scratch("colmap-overflow");
+  std::vector<uint8_t> buf;
+  auto put = [&](auto v) {
+    const uint8_t* b = reinterpret_cast<const uint8_t*>(&v);
+    buf.insert(buf.end(), b, b + sizeof v);
+  };
+  auto save = [&](const char* name) {
+    std::ofstream(dir / name, std::ios::binary)
+        .write(reinterpret_cast<const char*>(buf.data()), std::streamsize(buf.size()));
+    buf.clear();
+  };
+  put(uint64_t(1)), put(int32_t(1)), put(int32_t(1)), put(uint64_t(64)), put(uint64_t(48));
+  for (double v : {50.0, 50.0, 32.0, 24.0}) put(v);
+  save("cameras.bin");
+  // num_points2D * 24 wraps to 8 in 64 bits: the old reader skipped 8 bytes and went on.
+  const uint64_t wraps24 = 0x0AAAAAAAAAAAAAABull;
+  auto image = [&](uint64_t n2) {
+    put(int32_t(1));
+    for (double v : {1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}) put(v);
+    put(int32_t(1));
+    put(char('a')), put(char(0));
+    put(n2);
+  };
+  put(uint64_t(1));
+  image(wraps24);
+  put(uint64_t(0));  // 8 bytes for the wrapped skip to land on
+  save("images.bin");
+  REQUIRE_THROWS_WITH(io::read_colmap_binary(dir.string()),
+                      Catch::Contains("images.bin") && Catch::Contains("num_points2D"));
+  put(uint64_t(1));
+  image(0);
+  save("images.bin");
+  // track_length * 8 wraps to 0.
+  put(uint64_t(1)), put(uint64_t(1)), put(0.5), put(0.25), put(2.0);
+  put(uint8_t(1)), put(uint8_t(2)), put(uint8_t(3)), put(0.5), put(uint64_t(1) << 61);
+  save("points3D.bin");
+  REQUIRE_THROWS_WITH(io::read_colmap_binary(dir.string()),
+                      Catch::Contains("points3D.bin") && Catch::Contains("track_length"));
+  // A camera 1e9 pixels wide is refused by the pixel cap, not allocated later.
+  put(uint64_t(1)), put(int32_t(1)), put(int32_t(1)), put(uint64_t(1000000000)), put(uint64_t(48));
+  for (double v : {50.0, 50.0, 32.0, 24.0}) put(v);
+  save("cameras.bin");
+  REQUIRE_THROWS_WITH(io::read_colmap_binary(dir.string()),
+                      Catch::Contains("cameras.bin") && Catch::Contains("width/height"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("transforms.json image sizes are checked", "[scene][limits]") {
+  auto dir = test::scratch("tj-size");
+  for (const char* wh : {"\"w\": 100000, \"h\": 100000", "\"w\": 20000, \"h\": 20000", "\"w\": 0.5, \"h\": 8",
+                         "\"w\": 1e30, \"h\": 8"}) {
+    std::ofstream(dir / "transforms.json") << "{\"camera_angle_x\": 0.8, " << wh
+                                           << ", \"frames\": [{\"file_path\": \"a\", \"transform_matrix\": "
+                                              "[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]}";
+    INFO(wh);
+    REQUIRE_THROWS_WITH(io::read_transforms_json((dir / "transforms.json").string()),
+                        Catch::Contains("transforms.json") &&
+                            (Catch::Contains("pixel cap") || Catch::Contains("image size") ||
+                             Catch::Contains("out of range")));
+  }
+  fs::remove_all(dir);
+}

@@ -149,3 +149,23 @@ TEST_CASE("splat initialisation from a point-cloud file keeps positions and colo
   REQUIRE_THROWS_WITH(model_from_cloud_file((dir / "e.ply").string(), 1), Catch::Contains("e.ply"));
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("A 3DGS PLY whose vertex count lies is refused before allocating", "[splat][limits]") {
+  auto dir = test::scratch("splat-lie");
+  std::string h = "ply\nformat binary_little_endian 1.0\nelement vertex 1152921504606846976\n";
+  for (const char* p : {"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1",
+                        "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"})
+    h += std::string("property float ") + p + "\n";
+  h += "end_header\n";
+  std::string body(56 * 3, '\0');
+  const auto p = (dir / "lie.ply").string();
+  std::ofstream(p, std::ios::binary) << h << body;
+  // 2^60 vertices: the old reader sized the model first (bad_alloc, exit 1).
+  REQUIRE_THROWS_WITH(read_ply(p), Catch::Contains("lie.ply") && Catch::Contains("element vertex"));
+  // ASCII: at least two bytes per property.
+  std::string a = h;
+  a.replace(a.find("binary_little_endian"), 20, "ascii");
+  std::ofstream(p, std::ios::binary) << a << "0 0 0 0 0 0 0 0 0 0 1 0 0 0\n";
+  REQUIRE_THROWS_WITH(read_ply(p), Catch::Contains("element vertex"));
+  std::filesystem::remove_all(dir);
+}

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mapfile -t files < <(git ls-files 'engine/*.cpp' 'engine/*.h' 'apps/*.cpp' 'apps/*.h' 'tests/*.cpp' 'tests/*.h' \
-                                  'bench/*.cpp' 'bench/*.h')
+                                  'bench/*.cpp' 'bench/*.h' 'fuzz/*.cpp')
 if [ "${1:-}" = --check ]; then
   exec clang-format --dry-run -Werror "${files[@]}"
 fi

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 
 #include "checks.h"
 #include "commands.h"
@@ -146,7 +147,8 @@ void train(const TrainArgs& a) {
   else if (!a.train.resume.empty())
     log::warn("nerf train: %s is a model, not a checkpoint: Adam restarts from zero moments",
               a.train.resume.c_str());
-  StopScope stop;  // from here SIGINT/SIGTERM save a checkpoint and stop
+  // From here SIGINT/SIGTERM save a checkpoint and stop.
+  std::optional<StopScope> stop(std::in_place);
   fs::create_directories(a.out);
   Progress prog("nerf train", uint64_t(a.steps), "step", uint64_t(first));
   Timer t;
@@ -198,7 +200,7 @@ void train(const TrainArgs& a) {
     }
     const bool stopping = stop_requested();
     if (stopping || i + 1 == a.steps || clock.due(uint64_t(i + 1))) save_checkpoint(i + 1);
-    if (stopping) {
+    if (stopping && i + 1 < a.steps) {  // at the last one the model is written first
       prog.finish();
       log::warn("nerf train: stopped by signal %d at step %d; continue with --resume %s", stop_signal(),
                 i + 1, a.out.c_str());
@@ -209,6 +211,8 @@ void train(const TrainArgs& a) {
   prog.finish();
   const Model& m = f.sync();
   m.save(fs::path(a.out) / "model.pxnerf");
+  stop.reset();  // the model is saved: a signal in what follows (metrics, scoring) ends the run
+  if (stop_requested()) throw Interrupted(stop_signal());
   const int run = a.steps - first;
   nlohmann::json j;
   j["steps"] = a.steps;

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <random>
 
 #include "checks.h"
@@ -137,7 +138,8 @@ void add_train(CLI::App& splat) {
                           {"device", ctx.features().name},
                           {"train_views", d.train.size()},
                           {"extent", d.extent}};
-    StopScope stop;                  // from here SIGINT/SIGTERM save a checkpoint and stop
+    // From here SIGINT/SIGTERM save a checkpoint and stop.
+    std::optional<StopScope> stop(std::in_place);
     fs::create_directories(o->out);  // only once the inputs have loaded: bad input leaves nothing behind
     write_json(fs::path(o->out) / "config.json", cfg);
     Progress bar("splat train", o->t.iters, "it", start);
@@ -183,7 +185,7 @@ void add_train(CLI::App& splat) {
       }
       const bool stopping = stop_requested();
       if (stopping || i + 1 == o->t.iters || clock.due(i + 1)) save_checkpoint(i + 1);
-      if (stopping) {
+      if (stopping && i + 1 < o->t.iters) {  // at the last one the model is written first
         bar.finish();
         log::warn("splat train: stopped by signal %d at iteration %u; continue with --resume %s",
                   stop_signal(), i + 1, o->out.c_str());
@@ -193,6 +195,8 @@ void add_train(CLI::App& splat) {
     double secs = timer.seconds() - eval_secs;
     bar.finish();
     splat::write_ply((fs::path(o->out) / "point_cloud.ply").string(), t.model());
+    stop.reset();  // the model is saved: a signal in what follows (metrics, scoring) ends the run
+    if (stop_requested()) throw Interrupted(stop_signal());
     const double steps = std::max(1u, o->t.iters - start);
     nlohmann::json stages = nlohmann::json::object();
     for (auto& [k, v] : stage_sum) stages[k] = v / steps;

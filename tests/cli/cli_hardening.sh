@@ -106,6 +106,21 @@ cmp "$T/splat-whole/point_cloud.ply" "$T/splat-cut/point_cloud.ply" 2>/dev/null 
 term_and_resume nerf --steps 3 nerf train --data "$T/data" --target-samples 1024 --log2-table 12
 cmp "$T/nerf-whole/model.pxnerf" "$T/nerf-cut/model.pxnerf" 2>/dev/null \
   || [ ! -f "$T/nerf-cut/checkpoint/state.json" ] || fail "nerf: the resumed run differs from the whole run"
+# SIGKILL while checkpointing every iteration: the checkpoint left is whole (one folder, one rename) and resumes.
+"$P" -q splat train --data "$T/data" --init-points 200 --sh-degree 0 --out "$T/killed" --iters 100000 \
+  --checkpoint-every 1 >/dev/null 2>&1 &
+pid=$!
+for _ in $(seq 1 600); do [ -e "$T/killed/checkpoint" ] && break; sleep 0.05; done
+sleep 0.5
+kill -KILL $pid
+wait $pid 2>/dev/null
+ck="$T/killed/checkpoint"
+[ -f "$ck/state.json" ] && [ -f "$ck/adam.bin" ] && [ -f "$ck/point_cloud.ply" ] || fail "SIGKILL: a torn checkpoint: $(ls "$ck")"
+it=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['iteration'])" "$ck/state.json") \
+  || fail "SIGKILL: state.json unreadable"
+"$P" -q splat train --data "$T/data" --init-points 200 --sh-degree 0 --out "$T/killed" --iters $((it + 2)) \
+  --resume "$T/killed" >/dev/null || fail "SIGKILL: resume from iteration $it"
+[ -z "$(find "$T/killed" -name '*.tmp-*')" ] || fail "SIGKILL: the resumed run left the killed one's temporaries"
 # A torn or missing checkpoint is refused, not trained on.
 bad splat train --data "$T/data" --out "$T/x" --iters 10 --resume "$T/data"
 echo "cli_hardening: ok"

@@ -31,7 +31,8 @@ fs::path scratch() {
 }
 
 void put(const fs::path& p, const uint8_t* data, size_t n) {
-  std::ofstream(p, std::ios::binary | std::ios::trunc).write(reinterpret_cast<const char*>(data), std::streamsize(n));
+  std::ofstream(p, std::ios::binary | std::ios::trunc)
+      .write(reinterpret_cast<const char*>(data), std::streamsize(n));
 }
 
 // COLMAP models are three files: the input is split at its first two "\n--\n".
@@ -40,8 +41,7 @@ void put_three(const fs::path& dir, const char* const names[3], const uint8_t* d
   size_t a = s.find("\n--\n"), b = a == std::string::npos ? a : s.find("\n--\n", a + 4);
   std::string parts[3] = {s.substr(0, a), a == std::string::npos ? "" : s.substr(a + 4, b - a - 4),
                           b == std::string::npos ? "" : s.substr(b + 4)};
-  for (int i = 0; i < 3; ++i)
-    std::ofstream(dir / names[i], std::ios::binary | std::ios::trunc) << parts[i];
+  for (int i = 0; i < 3; ++i) std::ofstream(dir / names[i], std::ios::binary | std::ios::trunc) << parts[i];
 }
 
 }  // namespace
@@ -75,7 +75,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t n) {
       put_three(d, names, data, n);
       px::io::read_colmap_binary(d.string());
     }
-  } catch (const px::Error&) {
-  }
+  } catch (const px::Error&) {}
   return 0;
 }

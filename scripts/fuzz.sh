@@ -20,11 +20,11 @@ data=../shared/data
 if [ -z "$(ls -A "$corpus")" ] && [ -d "$data" ]; then
   case $t in
     colmap_text | colmap_bin) ;;  # three files per input: libFuzzer starts from nothing
-    transforms) find "$data" -name 'transforms*.json' -size -200k | head -n 20 | xargs -r cp -t "$corpus" ;;
-    *) find "$data" -iname "*.$t" -size -300k | head -n 20 | xargs -r cp -t "$corpus" ;;
-  esac
+    transforms) find "$data" -name 'transforms*.json' -size -200k | head -n 20 ;;
+    *) find "$data" -iname "*.$t" -size -300k | head -n 20 ;;
+  esac | while read -r f; do cp "$f" "$corpus/$(echo "$f" | md5sum | cut -c1-12)-$(basename "$f")"; done
 fi
 [ -d "tests/corpus/$t" ] && cp -n "tests/corpus/$t"/* "$corpus"/ 2>/dev/null || true
 ASAN_OPTIONS=detect_leaks=0:allocator_may_return_null=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-  "$B/fuzz_$t" -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 \
+  "$B/fuzz/fuzz_$t" -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 \
   -artifact_prefix="$B/findings/$t/" "$corpus"

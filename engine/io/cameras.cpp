@@ -13,8 +13,7 @@
 #include "core/limits.h"
 #include "core/log.h"
 #include "io/bytes.h"
-
-#include <stb/stb_image.h>  // declarations only; implemented in image_io.cpp
+#include "io/image_io.h"
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
@@ -83,8 +82,10 @@ void image_size(const std::string& path, const std::string& root, const std::str
   std::vector<std::string> tries = {name, name + ".png", name + ".jpg"};
   for (auto& t : tries) {
     fs::path p = fs::path(root) / t;
-    int c = 0;
-    if (fs::is_regular_file(p) && stbi_info(p.c_str(), &w, &h, &c)) return;
+    if (!fs::is_regular_file(p)) continue;
+    const ImageInfo i = read_image_info(p.string());  // the readers' checks, not bare stbi_info
+    w = i.width, h = i.height;
+    return;
   }
   fail(path, "w: image size not given and frame image '" + name + "' not readable");
 }

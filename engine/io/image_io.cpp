@@ -58,16 +58,54 @@ size_t pnm_header_bytes(const std::vector<uint8_t>& b) {
   return pos + 1;  // one whitespace byte ends the header
 }
 
+// stb_image 2.27 (Debian 12) writes past a Huffman table's 257-entry size
+// list when a JPEG DHT's 16 code counts sum past 256 (found by fuzz_jpg; later
+// stb versions refuse it): such files are refused before stb sees them.
+void check_jpeg_dht(const std::vector<uint8_t>& b, const std::string& path) {
+  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return;
+  size_t p = 2;
+  while (p + 4 <= b.size()) {
+    const uint8_t m = b[p + 1];
+    if (b[p] != 0xFF || m == 0xFF) {  // entropy-coded data, fill bytes
+      ++p;
+      continue;
+    }
+    if (m == 0x00 || m == 0x01 || (m >= 0xD0 && m <= 0xD8)) {  // stuffing, TEM, RSTn, SOI: no length
+      p += 2;
+      continue;
+    }
+    if (m == 0xD9) return;  // EOI
+    const size_t len = (size_t(b[p + 2]) << 8) | b[p + 3];
+    if (len < 2) return;  // stb reports it
+    const size_t end = std::min(b.size(), p + 2 + len);
+    if (m == 0xC4)
+      for (size_t q = p + 4; q + 17 <= end;) {
+        unsigned n = 0;
+        for (int i = 1; i <= 16; ++i) n += b[q + i];
+        if (n > 256) fail(path, strf("JPEG DHT: a Huffman table of %u codes (at most 256)", n));
+        q += 17 + n;
+      }
+    p = end;  // after a scan header its entropy-coded data is skipped byte by byte above
+  }
+}
+
+// The header's size, checked before any pixel is allocated.
+ImageInfo header_info(const std::vector<uint8_t>& bytes, const std::string& path) {
+  if (bytes.empty()) fail(path, "file is empty");
+  if (bytes.size() > size_t(INT32_MAX)) fail(path, "file is over 2 GB, more than the image decoder reads");
+  check_jpeg_dht(bytes, path);  // before stb parses any marker, stbi_info included
+  ImageInfo i;
+  if (!stbi_info_from_memory(bytes.data(), int(bytes.size()), &i.width, &i.height, &i.channels))
+    fail(path, std::string("cannot decode image: ") + stbi_failure_reason());
+  limits::check_image_size(path, "header: image size", i.width, i.height);
+  return i;
+}
+
 template <class T, class Load>
 Image<T> load_stb(const std::string& path, int want, Load load) {
   auto bytes = read_file(path);
-  if (bytes.empty()) fail(path, "file is empty");
-  if (bytes.size() > size_t(INT32_MAX)) fail(path, "file is over 2 GB, more than the image decoder reads");
-  int w = 0, h = 0, c = 0;
-  // The header's size is checked before any pixel is allocated.
-  if (!stbi_info_from_memory(bytes.data(), int(bytes.size()), &w, &h, &c))
-    fail(path, std::string("cannot decode image: ") + stbi_failure_reason());
-  limits::check_image_size(path, "header: image size", w, h);
+  const ImageInfo info = header_info(bytes, path);
+  int w = info.width, h = info.height, c = info.channels;
   if (size_t hb = pnm_header_bytes(bytes)) {
     const int bits = stbi_is_16_bit_from_memory(bytes.data(), int(bytes.size())) ? 2 : 1;
     const size_t need = size_t(w) * size_t(h) * size_t(c) * size_t(bits);
@@ -91,6 +129,8 @@ void append(void* ctx, void* data, int n) {
 }
 
 }  // namespace
+
+ImageInfo read_image_info(const std::string& path) { return header_info(read_file(path), path); }
 
 ImageU8 read_image_u8(const std::string& path, int want) {
   if (want < 0 || want > 4) fail(path, "requested channels must be 0-4");

@@ -10,6 +10,12 @@
 
 namespace px::io {
 
+// Size and channels of an stb-readable image from its header, with the same
+// checks as the readers (the pixel cap, corrupt JPEG tables); no pixels decoded.
+struct ImageInfo {
+  int width = 0, height = 0, channels = 0;
+};
+ImageInfo read_image_info(const std::string& path);
 // 8-bit image of any stb-readable format (16-bit files are scaled to 8 bits).
 ImageU8 read_image_u8(const std::string& path, int want_channels = 0);
 // 16-bit image (8-bit files are widened without scaling).

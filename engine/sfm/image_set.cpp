@@ -1,7 +1,5 @@
 #include "sfm/image_set.h"
 
-#include <stb/stb_image.h>  // declarations only; implemented in io/image_io.cpp
-
 #include <algorithm>
 #include <cmath>
 #include <exiv2/exiv2.hpp>
@@ -13,6 +11,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "core/progress.h"
+#include "io/image_io.h"
 
 namespace fs = std::filesystem;
 
@@ -49,9 +48,8 @@ bool is_image_name(const fs::path& p) {
 }
 
 void image_size(const std::string& path, int& w, int& h) {
-  int c = 0;
-  if (!stbi_info(path.c_str(), &w, &h, &c))
-    fail(path, std::string("not a readable image: ") + stbi_failure_reason());
+  const io::ImageInfo i = io::read_image_info(path);  // the readers' checks, not bare stbi_info
+  w = i.width, h = i.height;
 }
 
 std::string trimmed(std::string s) {

@@ -77,7 +77,7 @@ bad splat render --model "$T/splat/point_cloud.ply" --cameras "$T/data/transform
 python3 -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['train_loss'] > 0, j" "$T/r1.json" \
   || fail "splat resume from point_cloud.ply trained nothing"
 "$P" -q splat train --data "$T/data" --out "$T/r2" --iters 6 --resume "$T/splat" --eval-at 6 \
-  --json >"$T/r2.json" || fail "splat train --resume checkpoint.ply"
+  --json >"$T/r2.json" || fail "splat train --resume RUN"
 # The checkpoint's run scored 2 and 4; the resumed run keeps them and adds 6.
 python3 - "$T/r2.json" "$T/r2/metrics.json" <<'PY' || fail "splat resume: evaluations"
 import json, sys

@@ -218,3 +218,36 @@ TEST_CASE("A failed write or close is an error naming the file", "[io][fs]") {
   REQUIRE_THROWS_WITH(write_bytes("/dev/full", bytes, 4, "out.png"),
                       Catch::Contains("out.png: write failed"));
 }
+
+TEST_CASE("A JPEG Huffman table of more than 256 codes is refused before stb reads it", "[io][limits]") {
+  auto dir = test::scratch("dht");
+  io::write_jpg((dir / "a.jpg").string(), ImageU8(16, 16, 3, 90));
+  auto jpg = read_file(dir / "a.jpg");
+  size_t dht = 2;
+  while (dht + 21 < jpg.size() && !(jpg[dht] == 0xFF && jpg[dht + 1] == 0xC4)) ++dht;
+  REQUIRE(dht + 21 < jpg.size());
+  for (size_t i = 0; i < 16; ++i) jpg[dht + 5 + i] = 0xFF;  // 16 counts of 255: 4080 codes
+  write_raw(dir / "bad.jpg", jpg);
+  REQUIRE_THROWS_WITH(io::read_image_u8((dir / "bad.jpg").string()),
+                      Catch::Contains("bad.jpg") && Catch::Contains("DHT"));
+  REQUIRE_THROWS_WITH(io::read_image_info((dir / "bad.jpg").string()), Catch::Contains("DHT"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("Every file in tests/corpus gives a clean error", "[io][fuzz]") {
+  // Fuzz findings (tests/corpus/README.md), one folder per target.
+  const std::filesystem::path corpus = std::filesystem::path(PX_SOURCE_DIR) / "tests" / "corpus";
+  size_t n = 0;
+  for (const auto& dir : std::filesystem::directory_iterator(corpus)) {
+    if (!dir.is_directory()) continue;
+    const std::string t = dir.path().filename().string();
+    for (const auto& f : std::filesystem::directory_iterator(dir.path())) {
+      INFO(f.path().string());
+      if (t == "png" || t == "jpg" || t == "pgm")
+        CHECK_THROWS_AS(io::read_image_u8(f.path().string()), Error);
+      else if (t == "pfm" || t == "exr") CHECK_THROWS_AS(io::read_image_f(f.path().string()), Error);
+      ++n;
+    }
+  }
+  CHECK(n >= 1);
+}

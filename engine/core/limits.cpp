@@ -23,9 +23,10 @@ void check_count(const std::string& file, const std::string& field, uint64_t cou
                  uint64_t bytes_left) {
   if (min_bytes == 0) min_bytes = 1;
   if (count > bytes_left / min_bytes)
-    fail(file,
-         strf("%s: %llu records of at least %llu bytes do not fit the %llu bytes left", field.c_str(),
-              (unsigned long long)count, (unsigned long long)min_bytes, (unsigned long long)bytes_left));
+    fail(file, strf("%s: %llu records of at least %llu bytes do not fit the %llu bytes left (truncated, or a "
+                    "false count)",
+                    field.c_str(), (unsigned long long)count, (unsigned long long)min_bytes,
+                    (unsigned long long)bytes_left));
 }
 
 void check_image_size(const std::string& file, const std::string& field, int64_t w, int64_t h) {

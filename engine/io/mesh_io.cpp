@@ -53,7 +53,7 @@ void write_obj(const std::string& path, const PointCloud& m) {
           << "//" << t[2] + 1 << '\n';
       else f << "f " << t[0] + 1 << ' ' << t[1] + 1 << ' ' << t[2] + 1 << '\n';
     }
-    if (!f) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 
@@ -149,7 +149,8 @@ void write_glb(const std::string& path, const PointCloud& m) {
     std::ofstream f(tmp, std::ios::binary);
     if (!f) fail(path, "cannot open for writing");
     tinygltf::TinyGLTF w;
-    if (!w.WriteGltfSceneToStream(&g, f, false, true) || !f) fail(path, "write failed");
+    if (!w.WriteGltfSceneToStream(&g, f, false, true)) fail(path, "write failed");
+    close_checked(f, path);
   });
 }
 

@@ -143,8 +143,12 @@ void VideoWriter::finish() {
   if (!v.fmt) fail(v.path, "no frames");
   v.drain(nullptr);
   if (int rc = av_write_trailer(v.fmt); rc < 0) v.fail_av("mp4 trailer", rc);
+  // The last buffered bytes reach the disk here: a full disk shows up now, before the rename.
+  if (int rc = avio_closep(&v.fmt->pb); rc < 0) v.fail_av("mp4 close", rc);
   v.close_all();
-  std::filesystem::rename(v.tmp, v.path);
+  std::error_code ec;
+  std::filesystem::rename(v.tmp, v.path, ec);
+  if (ec) fail(v.path, "cannot rename into place: " + ec.message());
   v.done = true;
 }
 

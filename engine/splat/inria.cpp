@@ -55,7 +55,7 @@ void write_inria_layout(const std::string& dir, const Model& m, const Dataset& d
   write_atomic(out / "cameras.json", [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << cams.dump() << "\n";
-    if (!f) fail((out / "cameras.json").string(), "write failed");
+    close_checked(f, (out / "cameras.json").string());
   });
   // cfg_args: str(argparse.Namespace) of the reference's ModelParams, which SIBR parses for
   // source_path (the images) and white_background.
@@ -68,7 +68,7 @@ void write_inria_layout(const std::string& dir, const Model& m, const Dataset& d
   write_atomic(out / "cfg_args", [&](const fs::path& tmp) {
     std::ofstream f(tmp);
     f << cfg;
-    if (!f) fail((out / "cfg_args").string(), "write failed");
+    close_checked(f, (out / "cfg_args").string());
   });
 }
 

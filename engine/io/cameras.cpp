@@ -7,6 +7,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <numeric>
 #include <sstream>
 
 #include "core/error.h"
@@ -560,37 +561,56 @@ DatasetSplit read_dataset_split(const std::string& dir, const std::string& split
     d.source = colmap_model_dir(dir);
     d.set = read_colmap(d.source);
     d.colmap = true;
-    std::sort(d.set.views.begin(), d.set.views.end(), [](auto& a, auto& b) { return a.name < b.name; });
     for (const auto& v : d.set.views) d.all_c2w.push_back(v.c2w);
-    std::vector<CameraView> keep;
-    for (size_t i = 0; i < d.set.views.size(); ++i)
-      if (split.empty() || (split == "train") == (i % 8 != 0)) keep.push_back(d.set.views[i]);
-    d.set.views = std::move(keep);
     base = fs::is_directory(fs::path(dir) / "images") ? fs::path(dir) / "images" : fs::path(dir);
   }
   if (d.set.views.empty())
-    fail(d.source, d.colmap ? "images: none in this split" : "frames: missing or empty");
+    fail(d.source, d.colmap ? "images: none in the model" : "frames: missing or empty");
   std::vector<CameraView> kept;
+  std::vector<std::string> images;
   for (const auto& v : d.set.views) {
     fs::path p = base / v.name;
     for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG"})
       if (!fs::is_regular_file(p) && fs::is_regular_file(base / (v.name + ext))) p = base / (v.name + ext);
     if (!fs::is_regular_file(p)) continue;
     kept.push_back(v);
-    d.images.push_back(p.string());
+    images.push_back(p.string());
   }
   if (kept.size() != d.set.views.size())
     log::warn("%s: %zu of %zu frames have no image file; skipped", d.source.c_str(),
               d.set.views.size() - kept.size(), d.set.views.size());
   if (kept.empty()) fail(d.source, "frames: no frame has an existing image file");
-  d.set.views = std::move(kept);
+  // One file for every view (a COLMAP model, instant-ngp's transforms.json): the
+  // Mip-NeRF 360 protocol, every 8th image by name from the first held out
+  // for "val"/"test", the rest for "train", all for "".
+  const bool single = d.colmap || json.filename() == "transforms.json";
+  std::vector<size_t> order(kept.size());
+  std::iota(order.begin(), order.end(), size_t(0));
+  if (single)
+    std::stable_sort(order.begin(), order.end(),
+                     [&](size_t a, size_t b) { return kept[a].name < kept[b].name; });
+  d.set.views.clear();
+  for (size_t r = 0; r < order.size(); ++r)
+    if (!single || split.empty() || (split == "train") == (r % 8 != 0)) {
+      d.set.views.push_back(kept[order[r]]);
+      d.images.push_back(images[order[r]]);
+    }
+  if (d.set.views.empty()) fail(d.source, "frames: none in the " + split + " split");
   return d;
 }
 
 std::string held_out_split(const std::string& dir, DatasetLayout layout) {
   if (layout == DatasetLayout::colmap) return "test";
-  for (const char* s : {"val", "test"})
-    if (fs::exists(fs::path(dir) / ("transforms_" + std::string(s) + ".json"))) return s;
+  for (const char* s : {"val", "test"}) {
+    // An empty split file (a render with a 100/0/0 split) holds nothing out.
+    const fs::path f = fs::path(dir) / ("transforms_" + std::string(s) + ".json");
+    if (!fs::exists(f)) continue;
+    const nlohmann::json j = nlohmann::json::parse(read_text(f), nullptr, false);
+    if (j.is_object() && j.contains("frames") && j["frames"].is_array() && !j["frames"].empty()) return s;
+  }
+  // instant-ngp's single transforms.json: every 8th image (read_dataset_split).
+  if (!fs::exists(fs::path(dir) / "transforms_train.json") && fs::exists(fs::path(dir) / "transforms.json"))
+    return "test";
   return "";
 }
 

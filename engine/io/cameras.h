@@ -100,14 +100,15 @@ void write_colmap_text(const std::string& dir, const CameraSet& set,
                        const std::vector<std::vector<Observation>>& tracks = {});
 
 // One split of a training dataset folder, as both trainers (splat, nerf) read
-// it: DIR/transforms_<split>.json; else DIR/transforms.json (instant-ngp's
-// single file: every frame, whatever the split); else a COLMAP model in
-// DIR/sparse/0 (or DIR/sparse), its views sorted by name, every 8th from the
-// first for "val"/"test", the others for "train", all for "". images[i] is
-// view i's image file: its name under the file's folder (COLMAP: DIR/images
-// when present, else DIR), as given or with .png/.jpg/.jpeg added. Frames
-// without an image file are dropped with a warning (instant-ngp's fox lists
-// 67 frames for 50 photos); none left is an error naming the source.
+// it: DIR/transforms_<split>.json; else one file for every view, DIR/transforms.json
+// (instant-ngp's) or a COLMAP model in DIR/sparse/0 (or DIR/sparse), split by
+// the Mip-NeRF 360 protocol: the views with an image file sorted by name,
+// every 8th from the first for "val"/"test", the others for "train", all for
+// "". images[i] is view i's image file: its name under the file's folder
+// (COLMAP: DIR/images when present, else DIR), as given or with
+// .png/.jpg/.jpeg added. Frames without an image file are dropped with a
+// warning (instant-ngp's fox lists 67 frames for 50 photos); none left is an
+// error naming the source.
 struct DatasetSplit {
   CameraSet set;
   std::vector<std::string> images;
@@ -124,8 +125,9 @@ inline DatasetSplit read_dataset_split(const std::string& dir, const std::string
   return read_dataset_split(dir, split, dataset_layout(dir));
 }
 // The split a trainer holds out for scoring: "val" or "test" when that
-// transforms file exists, "test" for a COLMAP model, "" when there is none
-// (transforms.json alone, or transforms_train.json without val/test).
+// transforms file has frames, "test" for a COLMAP model or a transforms.json
+// alone (every 8th), "" when there is none (transforms_train.json without a
+// non-empty val/test).
 std::string held_out_split(const std::string& dir, DatasetLayout layout);
 
 }  // namespace px::io

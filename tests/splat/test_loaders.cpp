@@ -57,7 +57,7 @@ TEST_CASE("splat: a COLMAP model loads the same cameras as transforms.json; ever
   std::filesystem::remove_all(dir);
 }
 
-TEST_CASE("splat: instant-ngp's single transforms.json trains on every frame, skipping missing images",
+TEST_CASE("splat: instant-ngp's single transforms.json holds out every 8th photo, skipping missing images",
           "[splat][io]") {
   auto dir = test::scratch("splat-single-transforms");
   test::write_camera_scene(dir);
@@ -65,12 +65,16 @@ TEST_CASE("splat: instant-ngp's single transforms.json trains on every frame, sk
   std::filesystem::remove_all(dir / "sparse");
   std::filesystem::remove(dir / "images" / "v_04.png");  // a frame without its photo, as in the fox
   Dataset d = load_dataset(dir.string(), 0.5f, false, true);
-  CHECK(d.train.size() == 9);
-  CHECK(d.test.empty());  // no held-out split in this layout
-  // The same views as NeRF's loader reads (one loader for both).
+  // The 9 photos by name: the 1st and 9th (v_00, v_09) held out, the Mip-NeRF 360 protocol.
+  CHECK(d.train.size() == 7);
+  REQUIRE(d.test.size() == 2);
+  CHECK(d.test[0].name == "v_00");
+  CHECK(d.test[1].name == "v_09");
+  // The same views as NeRF's loader reads (one loader for both); "" is every photo.
   io::DatasetSplit s = io::read_dataset_split(dir.string(), "train");
-  CHECK(s.set.views.size() == 9);
+  CHECK(s.set.views.size() == 7);
   CHECK(s.source == (dir / "transforms.json").string());
+  CHECK(io::read_dataset_split(dir.string(), "").set.views.size() == 9);
   std::filesystem::remove_all(dir);
 }
 

@@ -30,7 +30,8 @@ grep -q "no display" "$T/err" || fail "no display: $(cat "$T/err")"
 command -v Xvfb >/dev/null || { echo "SKIP: Xvfb not installed"; exit 77; }
 for n in $(seq 90 140); do
   [ -e /tmp/.X$n-lock ] && continue
-  Xvfb :$n -screen 0 1024x768x24 -nolisten tcp >"$T/xvfb.log" 2>&1 &
+  # -noreset: the server does not regenerate when a client exits, which refuses the next one for a moment.
+  Xvfb :$n -screen 0 1024x768x24 -nolisten tcp -noreset >"$T/xvfb.log" 2>&1 &
   XPID=$!
   for _ in $(seq 50); do
     [ -e /tmp/.X11-unix/X$n ] && break

@@ -156,12 +156,10 @@ fs::path scene_dir(const BenchArgs& b, const std::string& scene) {
   return dir;
 }
 
+// Strecha's truth sits in gt_dense_cameras/; a NeRF dataset's is the folder's transforms*.json.
 std::map<std::string, sfm::TruePose> scene_truth(const fs::path& dir) {
-  if (fs::is_directory(dir / "gt_dense_cameras"))
-    return sfm::read_strecha_cameras((dir / "gt_dense_cameras").string());
-  if (fs::is_regular_file(dir / "transforms.json"))
-    return sfm::read_transforms_truth((dir / "transforms.json").string());
-  throw Error(dir.string() + ": no truth (gt_dense_cameras/ or transforms.json)");
+  const fs::path strecha = dir / "gt_dense_cameras";
+  return sfm::read_truth((fs::is_directory(strecha) ? strecha : dir).string());
 }
 
 json model_json(const sfm::Reconstruction& m) {
